@@ -1,0 +1,99 @@
+# dapple - build, test, run. `make run` and `make test` bootstrap through `deps`.
+#
+#   make deps     check the Debian packages with pkg-config; as root, apt-get install what is missing
+#   make all      build build/dappled and the test runner
+#   make run      build and start dappled with the built-in default scene
+#   make test     build and run every test (SAN=1: with AddressSanitizer + UBSan)
+#   make bench    occlusion-ray throughput on generated trees (never part of `make test`)
+#   make clean
+
+PKGS       := OpenImageIO libmicrohttpd libcjson assimp
+DEB_PKGS   := pkg-config g++ make libopenimageio-dev libmicrohttpd-dev libcjson-dev libassimp-dev curl
+CC         ?= gcc
+CXX        ?= g++
+
+ifeq ($(SAN),1)
+BUILD      := build/san
+SANFLAGS   := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+OPT        := -O1
+else
+BUILD      := build
+SANFLAGS   :=
+OPT        := -O2
+endif
+
+PKG_CFLAGS  = $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
+PKG_LIBS    = $(shell pkg-config --libs $(PKGS) 2>/dev/null)
+# -ffp-contract=off: the watertight intersection relies on a*b - c*d being
+# exactly the negation of c*d - a*b; fused multiply-adds would break that.
+COMMON     := $(OPT) -g -Wall -Wextra -pthread -ffp-contract=off -MMD -MP $(SANFLAGS)
+CFLAGS_ALL  = -std=c11 -D_DEFAULT_SOURCE $(COMMON) $(PKG_CFLAGS) $(CFLAGS)
+CXXFLAGS_ALL = -std=c++17 $(COMMON) $(PKG_CFLAGS) $(CXXFLAGS)
+LDLIBS_ALL  = $(PKG_LIBS) -lstdc++ -lm -pthread $(SANFLAGS) $(LDLIBS)
+
+CORE_C     := $(wildcard core/*.c)
+CORE_CXX   := $(wildcard core/*.cpp)
+SERVER_C   := $(wildcard server/*.c)
+TEST_C     := $(wildcard tests/unit/*.c)
+CORE_OBJ   := $(CORE_C:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o)
+SERVER_OBJ := $(SERVER_C:%.c=$(BUILD)/%.o)
+TEST_OBJ   := $(TEST_C:%.c=$(BUILD)/%.o)
+
+DAPPLED    := $(BUILD)/dappled
+TESTBIN    := $(BUILD)/dapple_tests
+PORT       ?= 8080
+
+.PHONY: all deps run test bench clean
+
+all: $(DAPPLED) $(TESTBIN)
+
+deps:
+	@missing=""; \
+	for p in $(PKGS); do pkg-config --exists $$p 2>/dev/null || missing="$$missing $$p"; done; \
+	command -v $(CXX) >/dev/null 2>&1 || missing="$$missing $(CXX)"; \
+	if [ -z "$$missing" ]; then echo "deps: all present ($(PKGS))"; exit 0; fi; \
+	echo "deps: missing:$$missing"; \
+	if [ "$$(id -u)" = 0 ]; then \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  apt-get update -qq && apt-get install -y -qq --no-install-recommends $(DEB_PKGS); \
+	else \
+	  echo "deps: run as root: apt-get install -y $(DEB_PKGS)"; exit 1; \
+	fi
+
+$(BUILD)/libdapple_core.a: $(CORE_OBJ)
+	@mkdir -p $(@D)
+	ar rcs $@ $^
+
+$(DAPPLED): $(SERVER_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(SERVER_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+
+$(TESTBIN): $(TEST_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(TEST_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+
+$(BUILD)/%.o: %.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_ALL) -c $< -o $@
+
+$(BUILD)/%.o: %.cpp
+	@mkdir -p $(@D)
+	$(CXX) $(CXXFLAGS_ALL) -c $< -o $@
+
+run: deps
+	@$(MAKE) --no-print-directory $(DAPPLED)
+	@echo "rendering the built-in default scene (shadow and AO) into $(BUILD)/ ..."
+	$(DAPPLED) render default -o $(BUILD)/default-shadow.png --effect shadow --output shaded --width 320 --height 240
+	$(DAPPLED) render default -o $(BUILD)/default-ao.png --effect ao --output shaded --width 320 --height 240
+	@echo "wrote $(BUILD)/default-shadow.png and $(BUILD)/default-ao.png"
+
+test: deps
+	@$(MAKE) --no-print-directory all
+	DAPPLED=$(abspath $(DAPPLED)) DAPPLE_TESTDATA=$(abspath tests/data) $(TESTBIN)
+
+bench: deps
+	@$(MAKE) --no-print-directory $(DAPPLED)
+	DAPPLED=$(abspath $(DAPPLED)) bash tests/bench/rays.sh
+
+clean:
+	rm -rf build
+
+-include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d)

@@ -1,0 +1,49 @@
+/* bvh.h - a binned-SAH bounding volume hierarchy over triangles.
+ *
+ * Nodes and triangles live in flat arrays addressed by 32-bit indices (no
+ * pointers), so the structure can be written to a file and mapped back.
+ * The children of an interior node are adjacent: `first` and `first + 1`. */
+#ifndef DP_BVH_H
+#define DP_BVH_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "dp_error.h"
+#include "trilist.h"
+
+#define BVH_MAX_LEAF 8    /* triangles per leaf at most */
+#define BVH_BINS 32       /* SAH bins per axis */
+#define BVH_MAX_DEPTH 64  /* traversal stacks are sized by this */
+
+typedef struct bvh_node {
+    float bmin[3];
+    uint32_t first; /* leaf: first triangle; interior: index of the left child */
+    float bmax[3];
+    uint32_t count; /* leaf: number of triangles (> 0); interior: 0 */
+} bvh_node;
+
+typedef struct dp_bvh {
+    bvh_node *nodes;
+    uint32_t nnodes;
+    dp_tri *tris;     /* the scene's triangles in leaf order */
+    uint32_t ntris;
+    uint32_t depth;   /* longest root-to-leaf path, in nodes */
+    int all_opaque;   /* every triangle has alpha == 1 */
+    double build_seconds;
+} dp_bvh;
+
+/* Builds over a copy of tris[0..n) using up to `threads` threads (n may be 0: an
+ * empty tree). The result is the same for any thread count. Returns DP_OK or
+ * DP_ERR_NOMEM, in which case *bvh is zeroed. */
+dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp_error *err);
+
+/* Frees what bvh_build allocated and zeroes *bvh. */
+void bvh_free(dp_bvh *bvh);
+
+/* Resident bytes of nodes and triangles. */
+size_t bvh_bytes(const dp_bvh *bvh);
+
+static inline int bvh_is_leaf(const bvh_node *n) { return n->count != 0; }
+
+#endif

@@ -1,0 +1,303 @@
+/* mesh.c - mesh files through Assimp's C API, flattened into world-space triangles.
+ * We walk the node tree ourselves (not aiProcess_PreTransformVertices) so depth, node
+ * count and work stay bounded on hostile files, and re-check every pointer and index. */
+#include "mesh.h"
+
+#include <assimp/cfileio.h>
+#include <assimp/cimport.h>
+#include <assimp/config.h>
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define DP_MESH_FLAGS \
+    (aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType | aiProcess_ValidateDataStructure)
+#define DP_MESH_MAX_DEPTH 128         /* also stops a cyclic node graph */
+#define DP_MESH_MAX_NODES (1u << 22)  /* stops a node DAG that is exponential when walked as a tree */
+#define DP_MESH_MAX_HINT 15
+
+/* aiGetErrorString() reads one process-wide string that every failing import
+ * overwrites; imports are serialised so the message we report is our own. */
+static pthread_mutex_t import_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* An affine transform, rows of [R | t]: node transforms are affine, and doubles
+ * keep deep hierarchies from drifting. */
+typedef struct affine {
+    double m[3][4];
+} affine;
+
+typedef struct walk {
+    const struct aiScene *scene;
+    dp_trilist *out;
+    float alpha;
+    const char *field;
+    dp_error *err;
+    uint64_t faces, face_budget; /* faces looked at, dropped ones included */
+    uint32_t nodes;
+} walk;
+
+/* out = parent * local (local's bottom row is ignored: it is 0 0 0 1 in any sane file). */
+static void compose(const affine *parent, const struct aiMatrix4x4 *local, affine *out)
+{
+    const double l[3][4] = {{local->a1, local->a2, local->a3, local->a4},
+                            {local->b1, local->b2, local->b3, local->b4},
+                            {local->c1, local->c2, local->c3, local->c4}};
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 4; c++) {
+            double s = parent->m[r][0] * l[0][c] + parent->m[r][1] * l[1][c] + parent->m[r][2] * l[2][c];
+            out->m[r][c] = c == 3 ? s + parent->m[r][3] : s;
+        }
+}
+
+/* World-space position of vertex v (an overflow becomes inf, which the list drops). */
+static dp_vec3 transform(const affine *a, struct aiVector3D v)
+{
+    const double (*m)[4] = a->m;
+    return v3((float)(m[0][0] * v.x + m[0][1] * v.y + m[0][2] * v.z + m[0][3]),
+              (float)(m[1][0] * v.x + m[1][1] * v.y + m[1][2] * v.z + m[1][3]),
+              (float)(m[2][0] * v.x + m[2][1] * v.y + m[2][2] * v.z + m[2][3]));
+}
+
+/* Appends the triangles of one mesh instance; other primitives are skipped. */
+static dp_status push_mesh(walk *w, const struct aiMesh *mesh, const affine *world)
+{
+    if (!mesh->mVertices || mesh->mNumVertices == 0 || !mesh->mFaces)
+        return DP_OK;
+    for (unsigned f = 0; f < mesh->mNumFaces; f++) {
+        /* Bounds work even when every face is dropped as degenerate. */
+        if (++w->faces > w->face_budget)
+            return dp_fail(w->err, DP_ERR_TOO_LARGE, "geometry", "scene exceeds %u triangles",
+                           (unsigned)(w->face_budget / 2u));
+        const struct aiFace *face = &mesh->mFaces[f];
+        if (face->mNumIndices != 3 || !face->mIndices)
+            continue;
+        dp_vec3 p[3];
+        for (int k = 0; k < 3; k++) {
+            unsigned idx = face->mIndices[k];
+            if (idx >= mesh->mNumVertices)
+                return dp_fail(w->err, DP_ERR_INVALID, w->field, "mesh face refers to vertex %u of %u", idx,
+                               mesh->mNumVertices);
+            p[k] = transform(world, mesh->mVertices[idx]);
+        }
+        dp_status st = dp_trilist_push(w->out, p[0], p[1], p[2], w->alpha, w->err);
+        if (st != DP_OK)
+            return st;
+    }
+    return DP_OK;
+}
+
+/* Appends every mesh under node, each moved by its accumulated transform. */
+static dp_status walk_node(walk *w, const struct aiNode *node, const affine *parent, unsigned depth)
+{
+    if (depth > DP_MESH_MAX_DEPTH)
+        return dp_fail(w->err, DP_ERR_INVALID, w->field, "mesh node hierarchy is deeper than %d levels",
+                       DP_MESH_MAX_DEPTH);
+    if (++w->nodes > DP_MESH_MAX_NODES)
+        return dp_fail(w->err, DP_ERR_INVALID, w->field, "mesh file has more than %u nodes", DP_MESH_MAX_NODES);
+    affine world;
+    compose(parent, &node->mTransformation, &world);
+    const struct aiScene *s = w->scene;
+    if (node->mMeshes && s->mMeshes)
+        for (unsigned i = 0; i < node->mNumMeshes; i++) {
+            unsigned idx = node->mMeshes[i];
+            if (idx >= s->mNumMeshes || !s->mMeshes[idx])
+                return dp_fail(w->err, DP_ERR_INVALID, w->field, "mesh node refers to mesh %u of %u", idx,
+                               s->mNumMeshes);
+            dp_status st = push_mesh(w, s->mMeshes[idx], &world);
+            if (st != DP_OK)
+                return st;
+        }
+    if (node->mChildren)
+        for (unsigned i = 0; i < node->mNumChildren; i++) {
+            if (!node->mChildren[i])
+                continue;
+            dp_status st = walk_node(w, node->mChildren[i], &world, depth + 1);
+            if (st != DP_OK)
+                return st;
+        }
+    return DP_OK;
+}
+
+/* Appends the scene's triangles to out, or restores out and fails. */
+static dp_status flatten(const struct aiScene *scene, float alpha, dp_trilist *out, const char *field, dp_error *err)
+{
+    uint32_t limit = (out->limit == 0 || out->limit > DP_MAX_TRIANGLES) ? DP_MAX_TRIANGLES : out->limit;
+    walk w = {scene, out, alpha, field, err, 0, 2u * (uint64_t)limit, 0};
+    uint32_t count = out->count, degenerate = out->degenerate;
+    static const affine identity = {{{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}}};
+    dp_status st = scene->mRootNode ? walk_node(&w, scene->mRootNode, &identity, 0) : DP_OK;
+    if (st == DP_OK && out->count == count)
+        st = dp_fail(err, DP_ERR_INVALID, field, "mesh file contains no triangles");
+    if (st != DP_OK) {
+        out->count = count; /* storage may have grown; the contents are as before */
+        out->degenerate = degenerate;
+    }
+    return st;
+}
+
+/* Imports name through io (NULL: the real file system); on failure copies Assimp's reason to why. */
+static const struct aiScene *import(const char *name, struct aiFileIO *io, char *why, size_t why_size)
+{
+    /* Points and lines are skipped in push_mesh, not removed by AI_CONFIG_PP_SBP_REMOVE, which
+     * turns a lines-only file into "No meshes remaining" instead of our "contains no triangles".
+     * Logging needs no property: Assimp's DefaultLogger is null until a stream is attached. */
+    struct aiPropertyStore *props = aiCreatePropertyStore();
+    /* A skeleton-only file must not turn into visualisation geometry that casts shadows. */
+    aiSetImportPropertyInteger(props, AI_CONFIG_IMPORT_NO_SKELETON_MESHES, 1);
+    pthread_mutex_lock(&import_lock);
+    const struct aiScene *scene = aiImportFileExWithProperties(name, DP_MESH_FLAGS, io, props);
+    if (!scene) {
+        const char *e = aiGetErrorString();
+        snprintf(why, why_size, "%s", e && *e ? e : "unknown error");
+    }
+    pthread_mutex_unlock(&import_lock);
+    /* Assimp quotes bytes of the file in some messages; keep ours printable ASCII. */
+    for (char *c = why; !scene && *c; c++)
+        if ((unsigned char)*c < 0x20 || (unsigned char)*c > 0x7e)
+            *c = '?';
+    aiReleasePropertyStore(props);
+    return scene;
+}
+
+/* Loads the file at path; see mesh.h. */
+dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const char *field, dp_error *err)
+{
+    if (!isfinite(alpha))
+        return dp_fail(err, DP_ERR_INTERNAL, field, "mesh opacity is not finite");
+    if (!path || !*path)
+        return dp_fail(err, DP_ERR_INVALID, field, "mesh path is empty");
+    /* Tell "cannot read" from "cannot parse": Assimp reports both alike. A
+     * directory opens fine on Linux and only fails on read, hence the getc. */
+    FILE *f = fopen(path, "rb");
+    if (!f || (getc(f) == EOF && ferror(f))) {
+        int e = errno;
+        if (f)
+            fclose(f);
+        return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", path, strerror(e));
+    }
+    fclose(f);
+    char why[200];
+    const struct aiScene *scene = import(path, NULL, why, sizeof why);
+    if (!scene)
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", path, why);
+    dp_status st = flatten(scene, alpha, out, field, err);
+    aiReleaseImport(scene);
+    return st;
+}
+
+/* A read-only file system holding exactly one file: the buffer. Assimp's own
+ * memory import falls back to the real file system for any other name, so an
+ * uploaded OBJ or glTF could pull in files of the server (mtllib, buffer uri). */
+typedef struct memfs {
+    const char *name;
+    const unsigned char *data;
+    size_t size;
+} memfs;
+
+typedef struct memfile {
+    struct aiFile file; /* first: Assimp hands back this pointer */
+    const memfs *fs;
+    size_t pos;
+} memfile;
+
+/* Reads whole items, as fread does. */
+static size_t mem_read(struct aiFile *file, char *buf, size_t size, size_t count)
+{
+    memfile *m = (memfile *)file;
+    if (size == 0)
+        return 0;
+    size_t n = (m->fs->size - m->pos) / size;
+    if (n > count)
+        n = count;
+    if (n > 0) { /* data may be NULL for an empty buffer */
+        memcpy(buf, m->fs->data + m->pos, n * size);
+        m->pos += n * size;
+    }
+    return n;
+}
+
+/* Writes nothing: the buffer is the caller's and read-only. */
+static size_t mem_write(struct aiFile *file, const char *buf, size_t size, size_t count)
+{
+    (void)file, (void)buf, (void)size, (void)count;
+    return 0;
+}
+
+/* Current position. */
+static size_t mem_tell(struct aiFile *file) { return ((memfile *)file)->pos; }
+
+/* Buffer size. */
+static size_t mem_size(struct aiFile *file) { return ((memfile *)file)->fs->size; }
+
+/* Nothing buffered to flush. */
+static void mem_flush(struct aiFile *file) { (void)file; }
+
+/* Seeks as Assimp's MemoryIOStream does: for aiOrigin_END the offset counts back from the end. */
+static enum aiReturn mem_seek(struct aiFile *file, size_t offset, enum aiOrigin origin)
+{
+    memfile *m = (memfile *)file;
+    size_t size = m->fs->size, pos;
+    switch (origin) {
+    case aiOrigin_SET: pos = offset; break;
+    case aiOrigin_CUR: pos = offset > size - m->pos ? SIZE_MAX : m->pos + offset; break;
+    case aiOrigin_END: pos = offset > size ? SIZE_MAX : size - offset; break;
+    default: return aiReturn_FAILURE;
+    }
+    if (pos > size)
+        return aiReturn_FAILURE;
+    m->pos = pos;
+    return aiReturn_SUCCESS;
+}
+
+/* Opens the one file for reading; any other name or a write mode fails. */
+static struct aiFile *mem_open(struct aiFileIO *io, const char *name, const char *mode)
+{
+    const memfs *fs = (const memfs *)io->UserData;
+    if (!name || strcmp(name, fs->name) != 0 || !mode || strpbrk(mode, "wa+"))
+        return NULL;
+    memfile *m = calloc(1, sizeof *m);
+    if (!m)
+        return NULL;
+    m->file = (struct aiFile){mem_read, mem_write, mem_tell, mem_size, mem_seek, mem_flush, NULL};
+    m->fs = fs;
+    return &m->file;
+}
+
+/* Frees a file from mem_open. */
+static void mem_close(struct aiFileIO *io, struct aiFile *file)
+{
+    (void)io;
+    free(file);
+}
+
+/* Loads from bytes in memory; see mesh.h. */
+dp_status dp_mesh_load_memory(const void *data, size_t size, const char *hint, float alpha, dp_trilist *out,
+                              const char *field, dp_error *err)
+{
+    if (!isfinite(alpha))
+        return dp_fail(err, DP_ERR_INTERNAL, field, "mesh opacity is not finite");
+    if (!data && size > 0)
+        return dp_fail(err, DP_ERR_INVALID, field, "mesh data is missing");
+    /* The hint becomes a file name extension: keep it to a plain word. */
+    size_t n = hint ? strlen(hint) : 0;
+    static const char word[] = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789";
+    if (n == 0 || n > DP_MESH_MAX_HINT || strspn(hint, word) != n)
+        return dp_fail(err, DP_ERR_INVALID, field, "mesh format hint must be a short extension such as \"obj\"");
+    char name[32];
+    snprintf(name, sizeof name, "dapple-upload.%s", hint);
+    memfs fs = {name, data, data ? size : 0};
+    struct aiFileIO io = {mem_open, mem_close, (aiUserData)(void *)&fs};
+    char why[200];
+    const struct aiScene *scene = import(name, &io, why, sizeof why);
+    if (!scene)
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse %s mesh data: %s", hint, why);
+    dp_status st = flatten(scene, alpha, out, field, err);
+    aiReleaseImport(scene);
+    return st;
+}

@@ -1,0 +1,400 @@
+/* render.c - camera rays, shadow and AO integrators, and the tile scheduler.
+ *
+ * Every random number is drawn from a stream keyed by (seed, absolute pixel,
+ * camera sample), so a pixel's value does not depend on which thread rendered
+ * it, on the tile size, or on whether it was rendered as part of a tile window. */
+#include "render.h"
+
+#include <float.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "clock.h"
+#include "sampling.h"
+
+#define PI_F 3.14159265358979323846f
+#define SHADED_ALBEDO 0.8f
+#define SHADED_AMBIENT 0.08f
+
+typedef struct cam_frame {
+    dp_vec3 eye, fwd, right, up;
+    float tan_half, aspect;
+} cam_frame;
+
+typedef struct render_job {
+    const dp_scene *s;
+    const dp_render_params *p;
+    cam_frame cam;
+    dp_plan plan;
+    int wx, wy, ww, wh; /* window */
+    int tile, tiles_x, ntiles;
+    atomic_int next;
+    float *pixels;
+    pthread_mutex_t lock;
+    dp_render_stats total;
+} render_job;
+
+void dp_render_defaults(const dp_scene *s, dp_render_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->effect = s->neffects > 0 ? s->effects[0] : DP_AO;
+    p->mode = DP_MODE_PREFILTERED;
+    p->width = p->height = 256;
+    p->spp = 4;
+    p->rays = 16;
+    p->camera = s->camera;
+    p->ao_distance = s->ao_distance;
+    p->seed = 1;
+    p->threads = 1;
+}
+
+int dp_render_window(const dp_render_params *p, int *x, int *y, int *w, int *h)
+{
+    if (p->tile_w > 0) {
+        *x = p->tile_x;
+        *y = p->tile_y;
+        *w = p->tile_w;
+        *h = p->tile_h;
+    } else {
+        *x = *y = 0;
+        *w = p->width;
+        *h = p->height;
+    }
+    return *w * *h;
+}
+
+dp_status dp_render_validate(const dp_scene *s, const dp_render_params *p, int force, dp_error *err)
+{
+    if (p->effect != DP_SHADOW && p->effect != DP_AO)
+        return dp_fail(err, DP_ERR_INVALID, "effect", "effect must be shadow or ao");
+    if (!force && !dp_scene_has_effect(s, p->effect))
+        return dp_fail(err, DP_ERR_INVALID, "effect",
+                       "effect %s is not declared by the scene (set force to render it anyway)",
+                       dp_effect_name(p->effect));
+    if (p->mode != DP_MODE_PREFILTERED && p->mode != DP_MODE_ORDINARY)
+        return dp_fail(err, DP_ERR_INVALID, "mode", "mode must be prefiltered or ordinary");
+    if (p->width < 1 || p->width > DP_MAX_IMAGE_SIDE)
+        return dp_fail(err, DP_ERR_INVALID, "width", "width must be in 1..%d", DP_MAX_IMAGE_SIDE);
+    if (p->height < 1 || p->height > DP_MAX_IMAGE_SIDE)
+        return dp_fail(err, DP_ERR_INVALID, "height", "height must be in 1..%d", DP_MAX_IMAGE_SIDE);
+    if (p->spp < 1 || p->spp > DP_MAX_SPP)
+        return dp_fail(err, DP_ERR_INVALID, "spp", "spp must be in 1..%d", DP_MAX_SPP);
+    if (p->rays < 1 || p->rays > DP_MAX_RAYS)
+        return dp_fail(err, DP_ERR_INVALID, "rays", "rays must be in 1..%d", DP_MAX_RAYS);
+    if (p->effect == DP_SHADOW && (p->light < 0 || p->light >= s->nlights))
+        return dp_fail(err, DP_ERR_INVALID, "light", "light must be in 0..%d", s->nlights - 1);
+    if (p->effect == DP_AO && !(p->ao_distance > 0.0f && isfinite(p->ao_distance)))
+        return dp_fail(err, DP_ERR_INVALID, "ao_distance", "ao_distance must be a finite number > 0");
+    if (p->output != DP_OUT_VISIBILITY && p->output != DP_OUT_SHADED)
+        return dp_fail(err, DP_ERR_INVALID, "output", "output must be visibility or shaded");
+    if (p->threads < 0 || p->threads > DP_MAX_THREADS)
+        return dp_fail(err, DP_ERR_INVALID, "threads", "threads must be in 1..%d", DP_MAX_THREADS);
+    if (p->tile_size < 0 || p->tile_size > DP_MAX_IMAGE_SIDE)
+        return dp_fail(err, DP_ERR_INVALID, "tile_size", "tile size must be in 1..%d", DP_MAX_IMAGE_SIDE);
+    if (p->tile_w != 0 || p->tile_h != 0) {
+        if (p->tile_w < 1 || p->tile_h < 1 || p->tile_x < 0 || p->tile_y < 0 ||
+            (int64_t)p->tile_x + p->tile_w > p->width || (int64_t)p->tile_y + p->tile_h > p->height)
+            return dp_fail(err, DP_ERR_INVALID, "tile", "tile must be a non-empty window inside the %dx%d image",
+                           p->width, p->height);
+    }
+    const dp_camera *c = &p->camera;
+    if (!v3_finite(c->eye) || !v3_finite(c->look_at) || !v3_finite(c->up))
+        return dp_fail(err, DP_ERR_INVALID, "camera", "camera vectors must be finite");
+    if (!(c->fov_deg > 0.0f && c->fov_deg < 180.0f))
+        return dp_fail(err, DP_ERR_INVALID, "camera.fov_deg", "camera.fov_deg must be in (0, 180)");
+    dp_vec3 f = v3_sub(c->look_at, c->eye);
+    if (!(v3_len(f) > 0.0f) || !(v3_len(v3_cross(v3_norm(f), v3_norm(c->up))) > 1e-6f))
+        return dp_fail(err, DP_ERR_INVALID, "camera", "camera look_at must differ from eye and up must not be "
+                                                      "parallel to the view direction");
+    int x, y, w, h;
+    dp_render_window(p, &x, &y, &w, &h);
+    dp_plan plan;
+    dp_render_plan(s, p, &plan);
+    uint64_t total = (uint64_t)w * (uint64_t)h * (uint64_t)p->spp * (uint64_t)(1 + plan.rays_per_sample);
+    if (total > DP_MAX_TOTAL_RAYS)
+        return dp_fail(err, DP_ERR_TOO_LARGE, "rays",
+                       "request traces %llu rays, over the limit of 2^34 (width*height*spp*(1+rays))",
+                       (unsigned long long)total);
+    return DP_OK;
+}
+
+static void note(dp_plan *plan, const char *text)
+{
+    size_t n = strlen(plan->notes);
+    snprintf(plan->notes + n, sizeof plan->notes - n, "%s%s", n ? "; " : "", text);
+}
+
+void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan)
+{
+    memset(plan, 0, sizeof *plan);
+    plan->effect = p->effect;
+    plan->rays_per_sample = p->rays;
+    plan->any_hit = s->bvh.all_opaque;
+    if (p->effect == DP_AO) {
+        note(plan, "shadow rays skipped: effect is ao");
+    } else {
+        note(plan, "ao rays skipped: effect is shadow");
+        const dp_light *l = &s->lights[p->light >= 0 && p->light < s->nlights ? p->light : 0];
+        static const char *kinds[] = {"rect", "sphere", "point", "distant"};
+        snprintf(plan->light_kind, sizeof plan->light_kind, "%s", kinds[l->type]);
+        if (l->type == DP_LIGHT_POINT || (l->type == DP_LIGHT_DISTANT && l->angle_deg == 0.0f)) {
+            plan->rays_per_sample = 1;
+            note(plan, "one unwidened shadow ray per sample: the light has no extent");
+        }
+    }
+    if (plan->any_hit)
+        note(plan, "any-hit: every triangle is opaque, compositing skipped");
+    if (p->mode == DP_MODE_ORDINARY)
+        note(plan, "node opacities unused: ordinary mode");
+    else
+        note(plan, "prefiltered node opacities not available yet: ordinary traversal");
+}
+
+static void cam_setup(const dp_camera *c, int width, int height, cam_frame *f)
+{
+    f->eye = c->eye;
+    f->fwd = v3_norm(v3_sub(c->look_at, c->eye));
+    f->right = v3_norm(v3_cross(f->fwd, c->up));
+    f->up = v3_cross(f->right, f->fwd);
+    f->tan_half = tanf(0.5f * c->fov_deg * PI_F / 180.0f);
+    f->aspect = (float)width / (float)height;
+}
+
+/* A point on the light for sample (u, v) seen from x, with the ray-cone width of
+ * the 1/N patch it stands for; *dist is INFINITY for distant lights. */
+static dp_vec3 light_sample(const dp_light *l, dp_vec3 x, float u, float v, int n, dp_vec3 *dir, float *dist,
+                            float *patch)
+{
+    switch (l->type) {
+    case DP_LIGHT_RECT: {
+        dp_vec3 y = v3_add(l->p, v3_add(v3_mul(l->u, u), v3_mul(l->v, v)));
+        dp_vec3 d = v3_sub(y, x);
+        *dist = v3_len(d);
+        *dir = v3_mul(d, 1.0f / *dist);
+        *patch = sqrtf(v3_len(v3_cross(l->u, l->v)) / (float)n);
+        return y;
+    }
+    case DP_LIGHT_SPHERE: {
+        /* Area-uniform over the cap visible from x (uniform in cos alpha, Archimedes);
+         * the whole sphere when x is inside it. */
+        dp_vec3 w = v3_sub(x, l->p);
+        float D = v3_len(w), r = l->radius;
+        float cmin = D > r ? r / D : -1.0f;
+        w = D > 0.0f ? v3_mul(w, 1.0f / D) : v3(0, 1, 0);
+        dp_vec3 t, b;
+        v3_basis(w, &t, &b);
+        float ca = 1.0f - u * (1.0f - cmin), sa = sqrtf(fmaxf(0.0f, 1.0f - ca * ca)), ph = 2.0f * PI_F * v;
+        dp_vec3 y = v3_add(l->p, v3_mul(v3_add(v3_add(v3_mul(t, sa * cosf(ph)), v3_mul(b, sa * sinf(ph))),
+                                               v3_mul(w, ca)), r));
+        dp_vec3 d = v3_sub(y, x);
+        *dist = v3_len(d);
+        *dir = *dist > 0.0f ? v3_mul(d, 1.0f / *dist) : w;
+        *patch = sqrtf(2.0f * PI_F * r * r * (1.0f - cmin) / (float)n);
+        return y;
+    }
+    case DP_LIGHT_POINT: {
+        dp_vec3 d = v3_sub(l->p, x);
+        *dist = v3_len(d);
+        *dir = *dist > 0.0f ? v3_mul(d, 1.0f / *dist) : v3(0, 1, 0);
+        *patch = 0.0f;
+        return l->p;
+    }
+    case DP_LIGHT_DISTANT:
+    default: {
+        dp_vec3 w = v3_mul(l->dir, -1.0f);
+        float half = 0.5f * l->angle_deg * PI_F / 180.0f;
+        if (half > 0.0f) {
+            dp_vec3 t, b, c = dp_uniform_cone(u, v, cosf(half));
+            v3_basis(w, &t, &b);
+            w = v3_norm(v3_add(v3_add(v3_mul(t, c.x), v3_mul(b, c.y)), v3_mul(w, c.z)));
+            /* Each ray stands for 1/N of the cone's solid angle: a sub-cone of half-angle th. */
+            float cth = 1.0f - (1.0f - cosf(half)) / (float)n;
+            *patch = 2.0f * tanf(acosf(cth)); /* width per unit distance */
+        } else {
+            *patch = 0.0f;
+        }
+        *dir = w;
+        *dist = INFINITY;
+        return x;
+    }
+    }
+}
+
+/* Light direction used by the shaded output's cosine term. */
+static dp_vec3 light_center_dir(const dp_light *l, dp_vec3 x)
+{
+    switch (l->type) {
+    case DP_LIGHT_RECT:
+        return v3_norm(v3_sub(v3_add(l->p, v3_mul(v3_add(l->u, l->v), 0.5f)), x));
+    case DP_LIGHT_SPHERE:
+    case DP_LIGHT_POINT:
+        return v3_norm(v3_sub(l->p, x));
+    default:
+        return v3_mul(l->dir, -1.0f);
+    }
+}
+
+/* Value of one camera sample. */
+static float shade_sample(const render_job *job, int px, int py, int s, dp_render_stats *st, dp_trace_stats *ts)
+{
+    const dp_render_params *p = job->p;
+    const dp_scene *sc = job->s;
+    uint32_t pixel = (uint32_t)py * (uint32_t)p->width + (uint32_t)px;
+    dp_rng pr = dp_rng_make(p->seed, pixel, 0x63616d);
+    float sx, sy;
+    dp_cmj((uint32_t)s, (uint32_t)p->spp, dp_rng_u32(&pr), &sx, &sy);
+    float nx = (2.0f * ((float)px + sx) / (float)p->width - 1.0f) * job->cam.tan_half * job->cam.aspect;
+    float ny = (1.0f - 2.0f * ((float)py + sy) / (float)p->height) * job->cam.tan_half;
+    dp_ray ray;
+    ray.o = job->cam.eye;
+    ray.d = v3_norm(v3_add(job->cam.fwd, v3_add(v3_mul(job->cam.right, nx), v3_mul(job->cam.up, ny))));
+    ray.tmax = INFINITY;
+    ray.skip = DP_NO_TRI;
+    ray.cone.width0 = 0.0f;
+    ray.cone.spread = 2.0f * job->cam.tan_half / ((float)p->height * sqrtf((float)p->spp));
+    st->camera_rays++;
+    dp_hit hit;
+    if (!dp_trace_nearest(&sc->bvh, &ray, &hit, ts))
+        return 1.0f;
+    const dp_tri *tri = &sc->bvh.tris[hit.tri];
+    dp_vec3 x, xerr, n = dp_tri_normal(tri);
+    dp_hit_point(tri, &hit, &x, &xerr);
+    if (v3_dot(n, ray.d) > 0.0f)
+        n = v3_mul(n, -1.0f);
+    float w0 = hit.t * ray.cone.spread; /* camera footprint at the hit (DESIGN.md "Cones") */
+
+    dp_rng lr = dp_rng_make(p->seed, pixel, 0x6c6974000000ull + (uint64_t)s);
+    uint32_t pattern = dp_rng_u32(&lr);
+    int nrays = job->plan.rays_per_sample;
+    float sum = 0.0f;
+    dp_ray occ;
+    occ.skip = hit.tri;
+    occ.cone.width0 = w0;
+    if (p->effect == DP_AO) {
+        dp_vec3 t, b;
+        v3_basis(n, &t, &b);
+        /* Each of N rays stands for 2pi/N sr: half-angle acos(1 - 1/N), capped short of 90 degrees. */
+        float th = acosf(fmaxf(1.0f - 1.0f / (float)nrays, 0.0f));
+        occ.cone.spread = 2.0f * tanf(fminf(th, 1.5f));
+        for (int k = 0; k < nrays; k++) {
+            float u, v;
+            dp_cmj((uint32_t)k, (uint32_t)nrays, pattern, &u, &v);
+            dp_vec3 l = dp_cosine_hemisphere(u, v);
+            occ.d = v3_add(v3_add(v3_mul(t, l.x), v3_mul(b, l.y)), v3_mul(n, l.z));
+            occ.o = dp_offset_origin(x, xerr, n, occ.d);
+            occ.tmax = p->ao_distance;
+            sum += dp_trace_transmittance(&sc->bvh, &occ, ts);
+        }
+    } else {
+        const dp_light *l = &sc->lights[p->light];
+        for (int k = 0; k < nrays; k++) {
+            float u = 0.5f, v = 0.5f, dist, patch;
+            if (nrays > 1)
+                dp_cmj((uint32_t)k, (uint32_t)nrays, pattern, &u, &v);
+            dp_vec3 dir;
+            light_sample(l, x, u, v, nrays, &dir, &dist, &patch);
+            occ.o = dp_offset_origin(x, xerr, n, dir);
+            if (isfinite(dist)) {
+                dp_vec3 y = v3_add(x, v3_mul(dir, dist));
+                dp_vec3 d = v3_sub(y, occ.o);
+                dist = v3_len(d);
+                dir = dist > 0.0f ? v3_mul(d, 1.0f / dist) : dir;
+                occ.cone.spread = dist > 0.0f ? (patch - w0) / dist : 0.0f;
+            } else {
+                occ.cone.spread = patch;
+            }
+            occ.d = dir;
+            occ.tmax = dist;
+            sum += dp_trace_transmittance(&sc->bvh, &occ, ts);
+        }
+    }
+    st->occlusion_rays += (uint64_t)nrays;
+    float vis = sum / (float)nrays;
+    if (p->output == DP_OUT_VISIBILITY)
+        return vis;
+    if (p->effect == DP_AO)
+        return SHADED_ALBEDO * vis;
+    float cosl = fmaxf(0.0f, v3_dot(n, light_center_dir(&sc->lights[p->light], x)));
+    return SHADED_ALBEDO * (SHADED_AMBIENT + (1.0f - SHADED_AMBIENT) * vis * cosl);
+}
+
+static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_stats *ts)
+{
+    int tx = t % job->tiles_x, ty = t / job->tiles_x;
+    int x0 = job->wx + tx * job->tile, y0 = job->wy + ty * job->tile;
+    int x1 = x0 + job->tile < job->wx + job->ww ? x0 + job->tile : job->wx + job->ww;
+    int y1 = y0 + job->tile < job->wy + job->wh ? y0 + job->tile : job->wy + job->wh;
+    for (int y = y0; y < y1; y++)
+        for (int x = x0; x < x1; x++) {
+            float acc = 0.0f;
+            for (int s = 0; s < job->p->spp; s++)
+                acc += shade_sample(job, x, y, s, st, ts);
+            job->pixels[(size_t)(y - job->wy) * (size_t)job->ww + (size_t)(x - job->wx)] = acc / (float)job->p->spp;
+        }
+}
+
+static void *render_worker(void *arg)
+{
+    render_job *job = arg;
+    dp_render_stats st = {0};
+    dp_trace_stats ts = {0};
+    int t;
+    while ((t = atomic_fetch_add(&job->next, 1)) < job->ntiles) {
+        if (job->p->cancel && atomic_load(job->p->cancel))
+            break;
+        render_tile(job, t, &st, &ts);
+        st.tiles++;
+        if (job->p->tiles_done)
+            atomic_fetch_add(job->p->tiles_done, 1);
+    }
+    pthread_mutex_lock(&job->lock);
+    job->total.camera_rays += st.camera_rays;
+    job->total.occlusion_rays += st.occlusion_rays;
+    job->total.tiles += st.tiles;
+    job->total.node_visits += ts.node_visits;
+    job->total.tri_tests += ts.tri_tests;
+    job->total.terminated_at_nodes += ts.terminated_at_nodes;
+    pthread_mutex_unlock(&job->lock);
+    return NULL;
+}
+
+dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels, dp_render_stats *stats,
+                    dp_error *err)
+{
+    double t0 = dp_now_seconds();
+    dp_status st = dp_render_validate(s, p, 1, err);
+    if (st != DP_OK)
+        return st;
+    render_job job;
+    memset(&job, 0, sizeof job);
+    job.s = s;
+    job.p = p;
+    cam_setup(&p->camera, p->width, p->height, &job.cam);
+    dp_render_plan(s, p, &job.plan);
+    dp_render_window(p, &job.wx, &job.wy, &job.ww, &job.wh);
+    job.tile = p->tile_size > 0 ? p->tile_size : 32;
+    job.tiles_x = (job.ww + job.tile - 1) / job.tile;
+    job.ntiles = job.tiles_x * ((job.wh + job.tile - 1) / job.tile);
+    job.pixels = pixels;
+    atomic_init(&job.next, 0);
+    pthread_mutex_init(&job.lock, NULL);
+    int threads = p->threads > 0 ? p->threads : 1;
+    pthread_t tid[DP_MAX_THREADS];
+    int started = 0;
+    for (int i = 1; i < threads && i < job.ntiles; i++)
+        if (pthread_create(&tid[started], NULL, render_worker, &job) == 0)
+            started++;
+    render_worker(&job);
+    for (int i = 0; i < started; i++)
+        pthread_join(tid[i], NULL);
+    pthread_mutex_destroy(&job.lock);
+    job.total.render_seconds = dp_now_seconds() - t0;
+    if (stats)
+        *stats = job.total;
+    if (job.total.tiles < job.ntiles)
+        return dp_fail(err, DP_ERR_CANCELLED, "", "render cancelled after %d of %d tiles", job.total.tiles,
+                       job.ntiles);
+    return DP_OK;
+}

@@ -1,0 +1,87 @@
+/* render.h - the integrators: `shadow` (visibility of one light) and `ao`
+ * (cosine-weighted ambient occlusion), on tiles spread over threads.
+ *
+ * Conventions (API.md): pixel (0,0) is the top-left; a camera sample whose ray
+ * misses contributes 1; shadow is the area-uniform mean of transmittance over
+ * the light (no cosine, no 1/r^2); ao is the cosine-weighted mean transmittance
+ * over the hemisphere of the geometric normal turned toward the viewer, rays cut
+ * at ao_distance. The shading point's own triangle never occludes it. */
+#ifndef DP_RENDER_H
+#define DP_RENDER_H
+
+#include <stdatomic.h>
+#include <stdint.h>
+
+#include "dp_error.h"
+#include "scene.h"
+#include "trace.h"
+
+/* Limits of API.md. */
+#define DP_MAX_IMAGE_SIDE 16384
+#define DP_MAX_SPP 4096
+#define DP_MAX_RAYS 4096
+#define DP_MAX_TOTAL_RAYS (UINT64_C(1) << 34)
+#define DP_MAX_THREADS 256
+
+typedef enum dp_mode { DP_MODE_PREFILTERED = 0, DP_MODE_ORDINARY = 1 } dp_mode;
+typedef enum dp_output { DP_OUT_VISIBILITY = 0, DP_OUT_SHADED = 1 } dp_output;
+
+typedef struct dp_render_params {
+    int effect;        /* DP_SHADOW or DP_AO */
+    dp_mode mode;
+    int width, height;
+    int spp;           /* camera samples per pixel */
+    int rays;          /* occlusion rays per camera sample */
+    int light;         /* index into the scene's lights */
+    dp_camera camera;
+    float ao_distance; /* > 0 */
+    int tile_x, tile_y, tile_w, tile_h; /* window to render; tile_w == 0: whole image */
+    uint64_t seed;
+    dp_output output;
+    int threads;       /* 0: one */
+    int tile_size;     /* scheduling tile side in pixels; 0: 32 */
+    const atomic_int *cancel;  /* optional: nonzero asks the render to stop */
+    atomic_int *tiles_done;    /* optional: incremented as tiles finish */
+} dp_render_params;
+
+/* What a render does, decided from scene and request before any ray is traced
+ * ("simulate only what the scene calls for"). */
+typedef struct dp_plan {
+    int effect;
+    int rays_per_sample; /* occlusion rays actually traced per camera sample */
+    int any_hit;         /* every triangle opaque: first hit ends an occlusion ray */
+    int prefiltered;     /* node opacities used (0 until the prefilter exists) */
+    char light_kind[16]; /* "rect", "sphere", "point", "distant", or "" for ao */
+    char notes[384];     /* what was skipped and why, '; '-separated */
+} dp_plan;
+
+typedef struct dp_render_stats {
+    double render_seconds;
+    uint64_t camera_rays;
+    uint64_t occlusion_rays;
+    uint64_t node_visits;
+    uint64_t tri_tests;
+    uint64_t terminated_at_nodes;
+    int tiles;
+} dp_render_stats;
+
+/* Fills p with the defaults for scene s: its first effect, prefiltered, 256x256,
+ * spp 4, rays 16, light 0, its camera and AO distance, seed 1, visibility. */
+void dp_render_defaults(const dp_scene *s, dp_render_params *p);
+
+/* Checks p against the scene and the limits. Returns DP_OK or DP_ERR_INVALID /
+ * DP_ERR_TOO_LARGE naming the field. `force` allows an effect the scene does not declare. */
+dp_status dp_render_validate(const dp_scene *s, const dp_render_params *p, int force, dp_error *err);
+
+/* Decides the passes for p on s. */
+void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan);
+
+/* Number of pixels in the requested window (tile_w x tile_h, or the whole image). */
+int dp_render_window(const dp_render_params *p, int *x, int *y, int *w, int *h);
+
+/* Renders the window into pixels (w*h floats, top row first). The scene's BVH must
+ * be built. Returns DP_OK, DP_ERR_CANCELLED (pixels incomplete), or a validation error. */
+dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels, dp_render_stats *stats,
+                    dp_error *err);
+
+#endif

@@ -1,0 +1,482 @@
+/* scene.c - the scene description of API.md into a dp_scene.
+ *
+ * Validation is strict: unknown fields, wrong types, NaN/Inf and out-of-range
+ * values fail with the field named (e.g. "geometry[1].opacity"), so a typo never
+ * silently renders something else. */
+#include "scene.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "clock.h"
+#include "jsonutil.h"
+#include "mesh.h"
+#include "procedural.h"
+
+#define SCENE_MAX_FILE_BYTES (1u << 30)
+
+#define TRY(x)               \
+    do {                     \
+        dp_status st_ = (x); \
+        if (st_ != DP_OK)    \
+            return st_;      \
+    } while (0)
+
+/* A 3x4 affine matrix, rows. */
+typedef struct xform {
+    float m[3][4];
+} xform;
+
+static dp_vec3 xform_apply(const xform *x, dp_vec3 p)
+{
+    return v3(x->m[0][0] * p.x + x->m[0][1] * p.y + x->m[0][2] * p.z + x->m[0][3],
+              x->m[1][0] * p.x + x->m[1][1] * p.y + x->m[1][2] * p.z + x->m[1][3],
+              x->m[2][0] * p.x + x->m[2][1] * p.y + x->m[2][2] * p.z + x->m[2][3]);
+}
+
+static const char *const XFORM_KEYS[] = {"translate", "rotate_deg", "scale", NULL};
+
+/* M = T * Rz * Ry * Rx * S: scale first, then rotate about x, y, z, then translate. */
+static dp_status parse_xform(const cJSON *t, const char *pf, xform *x, int *identity, dp_error *err)
+{
+    char path[160];
+    dp_vec3 tr, rot, sc;
+    *identity = 1;
+    memset(x, 0, sizeof *x);
+    x->m[0][0] = x->m[1][1] = x->m[2][2] = 1.0f;
+    if (!t)
+        return DP_OK;
+    if (!cJSON_IsObject(t))
+        return dp_fail(err, DP_ERR_INVALID, pf, "%s must be an object", pf);
+    TRY(dp_json_check_keys(t, XFORM_KEYS, pf, err));
+    TRY(dp_json_vec3(t, "translate", v3(0, 0, 0), &tr, pf, err));
+    TRY(dp_json_vec3(t, "rotate_deg", v3(0, 0, 0), &rot, pf, err));
+    const cJSON *s = cJSON_GetObjectItemCaseSensitive(t, "scale");
+    if (cJSON_IsNumber(s)) {
+        double k;
+        TRY(dp_json_num(t, "scale", 1.0, -1e30, 1e30, &k, pf, err));
+        sc = v3((float)k, (float)k, (float)k);
+    } else {
+        TRY(dp_json_vec3(t, "scale", v3(1, 1, 1), &sc, pf, err));
+    }
+    if (sc.x == 0.0f || sc.y == 0.0f || sc.z == 0.0f)
+        return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "scale"), "%s must be nonzero", path);
+    const double d2r = 3.14159265358979323846 / 180.0;
+    double cx = cos(rot.x * d2r), sx = sin(rot.x * d2r), cy = cos(rot.y * d2r), sy = sin(rot.y * d2r);
+    double cz = cos(rot.z * d2r), sz = sin(rot.z * d2r);
+    double r[3][3] = {{cy * cz, sx * sy * cz - cx * sz, cx * sy * cz + sx * sz},
+                      {cy * sz, sx * sy * sz + cx * cz, cx * sy * sz - sx * cz},
+                      {-sy, sx * cy, cx * cy}};
+    double scv[3] = {sc.x, sc.y, sc.z}, trv[3] = {tr.x, tr.y, tr.z};
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++)
+            x->m[i][j] = (float)(r[i][j] * scv[j]);
+        x->m[i][3] = (float)trv[i];
+    }
+    *identity = tr.x == 0 && tr.y == 0 && tr.z == 0 && rot.x == 0 && rot.y == 0 && rot.z == 0 && sc.x == 1 &&
+                sc.y == 1 && sc.z == 1;
+    return DP_OK;
+}
+
+/* Transforms tris[from..) in place, dropping (and counting) any the transform made degenerate. */
+static void transform_range(dp_trilist *l, uint32_t from, const xform *x)
+{
+    uint32_t w = from;
+    for (uint32_t i = from; i < l->count; i++) {
+        dp_tri t = l->tris[i];
+        for (int k = 0; k < 3; k++)
+            t.v[k] = xform_apply(x, t.v[k]);
+        if (dp_tri_is_degenerate(t.v[0], t.v[1], t.v[2])) {
+            l->degenerate++;
+            continue;
+        }
+        l->tris[w++] = t;
+    }
+    l->count = w;
+}
+
+/* Resolves a mesh path against base_dir; with confine, refuses anything that
+ * could leave base_dir (absolute paths, "..", symlinks pointing out). */
+static dp_status resolve_mesh_path(const char *rel, const dp_load_opts *o, const char *field, char *out, size_t n,
+                                   dp_error *err)
+{
+    const char *base = o && o->base_dir && o->base_dir[0] ? o->base_dir : ".";
+    if (rel[0] == '\0')
+        return dp_fail(err, DP_ERR_INVALID, field, "%s must not be empty", field);
+    if (o && o->confine) {
+        if (rel[0] == '/')
+            return dp_fail(err, DP_ERR_INVALID, field, "%s: absolute paths are not allowed", field);
+        for (const char *p = rel; *p;) {
+            const char *e = strchr(p, '/');
+            size_t len = e ? (size_t)(e - p) : strlen(p);
+            if (len == 2 && p[0] == '.' && p[1] == '.')
+                return dp_fail(err, DP_ERR_INVALID, field, "%s: '..' is not allowed", field);
+            p += len + (e ? 1 : 0);
+        }
+    }
+    int w = rel[0] == '/' ? snprintf(out, n, "%s", rel) : snprintf(out, n, "%s/%s", base, rel);
+    if (w < 0 || (size_t)w >= n)
+        return dp_fail(err, DP_ERR_INVALID, field, "%s is too long", field);
+    if (o && o->confine) {
+        char rb[PATH_MAX], rp[PATH_MAX];
+        if (!realpath(base, rb))
+            return dp_fail(err, DP_ERR_IO, field, "scene root %s is unreadable: %s", base, strerror(errno));
+        if (!realpath(out, rp))
+            return dp_fail(err, DP_ERR_INVALID, field, "%s: cannot open %s: %s", field, rel, strerror(errno));
+        size_t bl = strlen(rb);
+        if (strncmp(rp, rb, bl) != 0 || (rp[bl] != '/' && rp[bl] != '\0'))
+            return dp_fail(err, DP_ERR_INVALID, field, "%s: path leaves the scene root", field);
+    }
+    return DP_OK;
+}
+
+static const char *const ITEM_KEYS[] = {"mesh", "triangles", "opacity", "transform", NULL};
+
+static dp_status parse_geometry_item(const cJSON *it, int idx, const dp_load_opts *o, dp_trilist *out,
+                                     dp_error *err)
+{
+    char pf[64], path[160];
+    snprintf(pf, sizeof pf, "geometry[%d]", idx);
+    if (!cJSON_IsObject(it))
+        return dp_fail(err, DP_ERR_INVALID, pf, "%s must be an object", pf);
+    xform x;
+    int identity;
+    TRY(parse_xform(cJSON_GetObjectItemCaseSensitive(it, "transform"), dp_json_path(path, sizeof path, pf, "transform"),
+                    &x, &identity, err));
+    uint32_t from = out->count;
+    const cJSON *mesh = cJSON_GetObjectItemCaseSensitive(it, "mesh");
+    const cJSON *tris = cJSON_GetObjectItemCaseSensitive(it, "triangles");
+    const cJSON *proc = cJSON_GetObjectItemCaseSensitive(it, "procedural");
+    if ((mesh != NULL) + (tris != NULL) + (proc != NULL) != 1)
+        return dp_fail(err, DP_ERR_INVALID, pf, "%s needs exactly one of mesh, procedural, triangles", pf);
+    dp_status st;
+    if (proc) {
+        st = dp_procedural(it, pf, out, err);
+    } else {
+        double opacity;
+        TRY(dp_json_check_keys(it, ITEM_KEYS, pf, err));
+        TRY(dp_json_num(it, "opacity", 1.0, 0.0, 1.0, &opacity, pf, err));
+        if (mesh) {
+            char full[PATH_MAX];
+            dp_json_path(path, sizeof path, pf, "mesh");
+            if (!cJSON_IsString(mesh))
+                return dp_fail(err, DP_ERR_INVALID, path, "%s must be a string", path);
+            TRY(resolve_mesh_path(mesh->valuestring, o, path, full, sizeof full, err));
+            st = dp_mesh_load(full, (float)opacity, out, path, err);
+        } else {
+            dp_json_path(path, sizeof path, pf, "triangles");
+            int n = cJSON_IsArray(tris) ? cJSON_GetArraySize(tris) : -1;
+            if (n <= 0 || n % 9 != 0)
+                return dp_fail(err, DP_ERR_INVALID, path, "%s must be a non-empty array of 9k numbers", path);
+            st = DP_OK;
+            const cJSON *e = tris->child;
+            for (int t = 0; t < n / 9 && st == DP_OK; t++) {
+                float c[9];
+                for (int k = 0; k < 9; k++, e = e->next) {
+                    if (!cJSON_IsNumber(e) || !isfinite(e->valuedouble) || fabs(e->valuedouble) > 3.0e38)
+                        return dp_fail(err, DP_ERR_INVALID, path, "%s[%d] must be a finite number", path, t * 9 + k);
+                    c[k] = (float)e->valuedouble;
+                }
+                st = dp_trilist_push(out, v3(c[0], c[1], c[2]), v3(c[3], c[4], c[5]), v3(c[6], c[7], c[8]),
+                                     (float)opacity, err);
+            }
+        }
+    }
+    if (st != DP_OK)
+        return st;
+    if (!identity)
+        transform_range(out, from, &x);
+    return DP_OK;
+}
+
+static const char *const LIGHT_KEYS[] = {"type", "corner", "u", "v", "center", "radius", "position",
+                                         "direction", "angle_deg", NULL};
+
+static dp_status parse_light(const cJSON *it, int idx, dp_light *l, dp_error *err)
+{
+    char pf[64], path[160], type[16];
+    snprintf(pf, sizeof pf, "lights[%d]", idx);
+    if (!cJSON_IsObject(it))
+        return dp_fail(err, DP_ERR_INVALID, pf, "%s must be an object", pf);
+    TRY(dp_json_check_keys(it, LIGHT_KEYS, pf, err));
+    TRY(dp_json_str(it, "type", "", type, sizeof type, pf, err));
+    memset(l, 0, sizeof *l);
+    dp_vec3 none = v3(NAN, NAN, NAN);
+    if (strcmp(type, "rect") == 0) {
+        l->type = DP_LIGHT_RECT;
+        TRY(dp_json_vec3(it, "corner", none, &l->p, pf, err));
+        TRY(dp_json_vec3(it, "u", none, &l->u, pf, err));
+        TRY(dp_json_vec3(it, "v", none, &l->v, pf, err));
+        if (!v3_finite(l->p) || !v3_finite(l->u) || !v3_finite(l->v))
+            return dp_fail(err, DP_ERR_INVALID, pf, "%s: a rect light needs corner, u and v", pf);
+        if (!(v3_len(v3_cross(l->u, l->v)) > 0.0f))
+            return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "u"),
+                           "%s: u and v must span a nonzero area", pf);
+    } else if (strcmp(type, "sphere") == 0) {
+        double r;
+        l->type = DP_LIGHT_SPHERE;
+        TRY(dp_json_vec3(it, "center", none, &l->p, pf, err));
+        TRY(dp_json_num(it, "radius", -1.0, 1e-30, 1e30, &r, pf, err));
+        if (!v3_finite(l->p) || r <= 0.0)
+            return dp_fail(err, DP_ERR_INVALID, pf, "%s: a sphere light needs center and radius > 0", pf);
+        l->radius = (float)r;
+    } else if (strcmp(type, "point") == 0) {
+        l->type = DP_LIGHT_POINT;
+        TRY(dp_json_vec3(it, "position", none, &l->p, pf, err));
+        if (!v3_finite(l->p))
+            return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "position"),
+                           "%s: a point light needs position", pf);
+    } else if (strcmp(type, "distant") == 0) {
+        double a;
+        l->type = DP_LIGHT_DISTANT;
+        TRY(dp_json_vec3(it, "direction", none, &l->dir, pf, err));
+        TRY(dp_json_num(it, "angle_deg", 0.0, 0.0, 179.0, &a, pf, err));
+        if (!v3_finite(l->dir) || !(v3_len(l->dir) > 0.0f))
+            return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "direction"),
+                           "%s.direction must be a nonzero vector", pf);
+        l->dir = v3_norm(l->dir);
+        l->angle_deg = (float)a;
+    } else {
+        return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "type"),
+                       "%s must be one of rect, sphere, point, distant", path);
+    }
+    return DP_OK;
+}
+
+static const char *const CAMERA_KEYS[] = {"eye", "look_at", "up", "fov_deg", NULL};
+
+dp_status dp_camera_parse(const cJSON *c, const char *pf, const dp_camera *def, dp_camera *out, dp_error *err)
+{
+    double fov;
+    if (!cJSON_IsObject(c))
+        return dp_fail(err, DP_ERR_INVALID, pf, "%s must be an object", pf);
+    TRY(dp_json_check_keys(c, CAMERA_KEYS, pf, err));
+    TRY(dp_json_vec3(c, "eye", def->eye, &out->eye, pf, err));
+    TRY(dp_json_vec3(c, "look_at", def->look_at, &out->look_at, pf, err));
+    TRY(dp_json_vec3(c, "up", def->up, &out->up, pf, err));
+    TRY(dp_json_num(c, "fov_deg", def->fov_deg, 0.0, 180.0, &fov, pf, err));
+    char path[160];
+    if (fov <= 0.0 || fov >= 180.0)
+        return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "fov_deg"),
+                       "%s must be in (0, 180)", path);
+    out->fov_deg = (float)fov;
+    dp_vec3 f = v3_sub(out->look_at, out->eye);
+    if (!(v3_len(f) > 0.0f))
+        return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "look_at"),
+                       "%s must differ from eye", path);
+    if (!(v3_len(v3_cross(v3_norm(f), v3_norm(out->up))) > 1e-6f))
+        return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "up"),
+                       "%s must not be parallel to the view direction", path);
+    return DP_OK;
+}
+
+static const char *const SCENE_KEYS[] = {"name", "geometry", "lights", "camera", "effects", "ao", "prefilter", NULL};
+static const char *const AO_KEYS[] = {"distance", NULL};
+static const char *const PF_KEYS[] = {"basis", "classify", NULL};
+
+static dp_status parse_scene(const cJSON *root, const dp_load_opts *o, dp_scene *s, dp_error *err)
+{
+    if (!cJSON_IsObject(root))
+        return dp_fail(err, DP_ERR_INVALID, "", "a scene must be a JSON object");
+    TRY(dp_json_check_keys(root, SCENE_KEYS, "", err));
+    TRY(dp_json_str(root, "name", "", s->name, sizeof s->name, "", err));
+    for (const char *c = s->name; *c; c++)
+        if (!((*c >= 'a' && *c <= 'z') || (*c >= 'A' && *c <= 'Z') || (*c >= '0' && *c <= '9') || *c == '-' ||
+              *c == '_' || *c == '.'))
+            return dp_fail(err, DP_ERR_INVALID, "name", "name may hold only letters, digits, '-', '_' and '.'");
+    const cJSON *geo = cJSON_GetObjectItemCaseSensitive(root, "geometry");
+    if (!cJSON_IsArray(geo) || cJSON_GetArraySize(geo) == 0)
+        return dp_fail(err, DP_ERR_INVALID, "geometry", "geometry must be a non-empty array");
+    s->geom.limit = o && o->max_triangles ? o->max_triangles : 0;
+    int idx = 0;
+    for (const cJSON *it = geo->child; it; it = it->next, idx++)
+        TRY(parse_geometry_item(it, idx, o, &s->geom, err));
+    if (s->geom.count == 0)
+        return dp_fail(err, DP_ERR_UNPROCESSABLE, "geometry",
+                       "the scene has no usable triangles (%u degenerate dropped)", s->geom.degenerate);
+
+    dp_vec3 lo = s->geom.tris[0].v[0], hi = lo;
+    for (uint32_t i = 0; i < s->geom.count; i++)
+        for (int k = 0; k < 3; k++) {
+            lo = v3_min(lo, s->geom.tris[i].v[k]);
+            hi = v3_max(hi, s->geom.tris[i].v[k]);
+        }
+    s->bmin = lo;
+    s->bmax = hi;
+    float diag = v3_len(v3_sub(hi, lo));
+
+    const cJSON *lights = cJSON_GetObjectItemCaseSensitive(root, "lights");
+    if (lights) {
+        if (!cJSON_IsArray(lights))
+            return dp_fail(err, DP_ERR_INVALID, "lights", "lights must be an array");
+        if (cJSON_GetArraySize(lights) > DP_MAX_LIGHTS)
+            return dp_fail(err, DP_ERR_INVALID, "lights", "lights holds more than %d lights", DP_MAX_LIGHTS);
+        idx = 0;
+        for (const cJSON *it = lights->child; it; it = it->next, idx++)
+            TRY(parse_light(it, idx, &s->lights[s->nlights++], err));
+    }
+
+    dp_vec3 c = v3_mul(v3_add(lo, hi), 0.5f);
+    dp_camera def = {v3_add(c, v3(0.0f, 0.25f * diag, 1.3f * diag)), c, v3(0, 1, 0), 40.0f};
+    const cJSON *cam = cJSON_GetObjectItemCaseSensitive(root, "camera");
+    s->camera = def;
+    if (cam)
+        TRY(dp_camera_parse(cam, "camera", &def, &s->camera, err));
+
+    const cJSON *eff = cJSON_GetObjectItemCaseSensitive(root, "effects");
+    if (eff) {
+        if (!cJSON_IsArray(eff) || cJSON_GetArraySize(eff) == 0 || cJSON_GetArraySize(eff) > 2)
+            return dp_fail(err, DP_ERR_INVALID, "effects", "effects must be a non-empty array of shadow, ao");
+        for (const cJSON *it = eff->child; it; it = it->next) {
+            int e = cJSON_IsString(it) ? dp_effect_from_name(it->valuestring) : -1;
+            if (e < 0)
+                return dp_fail(err, DP_ERR_INVALID, "effects", "effects may hold only \"shadow\" and \"ao\"");
+            if (dp_scene_has_effect(s, e))
+                return dp_fail(err, DP_ERR_INVALID, "effects", "effects lists %s twice", dp_effect_name(e));
+            s->effects[s->neffects++] = e;
+        }
+    } else {
+        s->effects[s->neffects++] = s->nlights > 0 ? DP_SHADOW : DP_AO;
+    }
+    if (dp_scene_has_effect(s, DP_SHADOW) && s->nlights == 0)
+        return dp_fail(err, DP_ERR_UNPROCESSABLE, "lights", "effect shadow needs at least one light");
+
+    double aod = 0.25 * diag;
+    const cJSON *ao = cJSON_GetObjectItemCaseSensitive(root, "ao");
+    if (ao) {
+        if (!cJSON_IsObject(ao))
+            return dp_fail(err, DP_ERR_INVALID, "ao", "ao must be an object");
+        TRY(dp_json_check_keys(ao, AO_KEYS, "ao", err));
+        TRY(dp_json_num(ao, "distance", aod, 1e-30, 1e30, &aod, "ao", err));
+    }
+    s->ao_distance = (float)aod;
+
+    const cJSON *pf = cJSON_GetObjectItemCaseSensitive(root, "prefilter");
+    snprintf(s->prefilter.basis, sizeof s->prefilter.basis, "cube3");
+    snprintf(s->prefilter.classify, sizeof s->prefilter.classify, "auto");
+    if (pf) {
+        if (!cJSON_IsObject(pf))
+            return dp_fail(err, DP_ERR_INVALID, "prefilter", "prefilter must be an object");
+        TRY(dp_json_check_keys(pf, PF_KEYS, "prefilter", err));
+        TRY(dp_json_str(pf, "basis", "cube3", s->prefilter.basis, sizeof s->prefilter.basis, "prefilter", err));
+        TRY(dp_json_str(pf, "classify", "auto", s->prefilter.classify, sizeof s->prefilter.classify, "prefilter",
+                        err));
+        const char *b = s->prefilter.basis, *k = s->prefilter.classify;
+        if (strcmp(b, "cube3") && strcmp(b, "sh6") && strcmp(b, "dc"))
+            return dp_fail(err, DP_ERR_INVALID, "prefilter.basis", "prefilter.basis must be cube3, sh6 or dc");
+        if (strcmp(k, "auto") && strcmp(k, "translucent") && strcmp(k, "opaque"))
+            return dp_fail(err, DP_ERR_INVALID, "prefilter.classify",
+                           "prefilter.classify must be auto, translucent or opaque");
+    }
+    return DP_OK;
+}
+
+dp_scene *dp_scene_parse(const char *json, size_t len, const dp_load_opts *opts, dp_error *err)
+{
+    double t0 = dp_now_seconds();
+    const char *end = NULL;
+    cJSON *root = cJSON_ParseWithLengthOpts(json, len, &end, 0);
+    if (!root) {
+        size_t at = end && end >= json ? (size_t)(end - json) : 0;
+        dp_fail(err, DP_ERR_INVALID, "", "malformed JSON near byte %zu", at);
+        return NULL;
+    }
+    dp_scene *s = calloc(1, sizeof *s);
+    if (!s) {
+        cJSON_Delete(root);
+        dp_fail(err, DP_ERR_NOMEM, "", "out of memory");
+        return NULL;
+    }
+    dp_trilist_init(&s->geom);
+    dp_status st = parse_scene(root, opts, s, err);
+    cJSON_Delete(root);
+    if (st != DP_OK) {
+        dp_scene_free(s);
+        return NULL;
+    }
+    s->load_seconds = dp_now_seconds() - t0;
+    return s;
+}
+
+dp_scene *dp_scene_load_file(const char *path, dp_error *err)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        dp_fail(err, DP_ERR_IO, "scene", "cannot open %s: %s", path, strerror(errno));
+        return NULL;
+    }
+    char *buf = NULL;
+    size_t len = 0, cap = 0;
+    for (;;) {
+        if (len == cap) {
+            cap = cap ? cap * 2 : 65536;
+            char *nb = cap <= SCENE_MAX_FILE_BYTES ? realloc(buf, cap) : NULL;
+            if (!nb) {
+                free(buf);
+                fclose(f);
+                dp_fail(err, DP_ERR_TOO_LARGE, "scene", "%s is larger than %u bytes", path, SCENE_MAX_FILE_BYTES);
+                return NULL;
+            }
+            buf = nb;
+        }
+        size_t r = fread(buf + len, 1, cap - len, f);
+        len += r;
+        if (r == 0)
+            break;
+    }
+    int bad = ferror(f);
+    fclose(f);
+    if (bad) {
+        free(buf);
+        dp_fail(err, DP_ERR_IO, "scene", "error reading %s", path);
+        return NULL;
+    }
+    char dir[PATH_MAX];
+    snprintf(dir, sizeof dir, "%s", path);
+    char *slash = strrchr(dir, '/');
+    if (slash)
+        *slash = '\0';
+    else
+        snprintf(dir, sizeof dir, ".");
+    dp_load_opts o = {dir, 0, 0};
+    dp_scene *s = dp_scene_parse(buf, len, &o, err);
+    free(buf);
+    return s;
+}
+
+dp_status dp_scene_build(dp_scene *s, int threads, dp_error *err)
+{
+    return bvh_build(&s->bvh, s->geom.tris, s->geom.count, threads, err);
+}
+
+void dp_scene_free(dp_scene *s)
+{
+    if (!s)
+        return;
+    dp_trilist_free(&s->geom);
+    bvh_free(&s->bvh);
+    free(s);
+}
+
+int dp_effect_from_name(const char *name)
+{
+    if (strcmp(name, "shadow") == 0)
+        return DP_SHADOW;
+    if (strcmp(name, "ao") == 0)
+        return DP_AO;
+    return -1;
+}
+
+const char *dp_effect_name(int effect) { return effect == DP_AO ? "ao" : "shadow"; }
+
+int dp_scene_has_effect(const dp_scene *s, int effect)
+{
+    for (int i = 0; i < s->neffects; i++)
+        if (s->effects[i] == effect)
+            return 1;
+    return 0;
+}

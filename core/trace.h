@@ -1,0 +1,66 @@
+/* trace.h - ray queries against a BVH: nearest hit for camera rays, and
+ * transmittance (product of 1 - alpha over every crossing) for occlusion rays. */
+#ifndef DP_TRACE_H
+#define DP_TRACE_H
+
+#include <stdint.h>
+
+#include "bvh.h"
+#include "vec.h"
+
+/* Transmittance below which an occlusion ray stops and reports 0. */
+#define DP_T_CUTOFF 1e-4f
+
+#define DP_NO_TRI 0xffffffffu
+
+/* A ray cone: width at the origin and growth of the width per unit distance
+ * (DESIGN.md, "Cones"). Ordinary traversal ignores it; prefiltering uses it. */
+typedef struct dp_cone {
+    float width0;
+    float spread; /* d(width)/dt */
+} dp_cone;
+
+typedef struct dp_ray {
+    dp_vec3 o, d; /* d need not be normalised; t is in units of |d| */
+    float tmax;   /* hits with 0 < t < tmax count */
+    uint32_t skip; /* triangle the ray leaves (never hit), or DP_NO_TRI */
+    dp_cone cone;
+} dp_ray;
+
+typedef struct dp_hit {
+    float t;
+    float b0, b1, b2; /* barycentrics of v[0], v[1], v[2] */
+    uint32_t tri;     /* index into bvh->tris */
+} dp_hit;
+
+typedef struct dp_trace_stats {
+    uint64_t node_visits;
+    uint64_t tri_tests;
+    uint64_t terminated_at_nodes;
+} dp_trace_stats;
+
+/* Nearest hit with every triangle opaque. Returns 1 and fills *hit, or 0 on a miss. */
+int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
+
+/* Transmittance along the ray: the product of (1 - alpha) over every triangle it
+ * crosses with 0 < t < tmax, each crossing counted once (shared edges and vertices
+ * included). Stops and returns 0 once below DP_T_CUTOFF; returns 0 at the first hit
+ * when the tree is all opaque. */
+float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
+
+/* The hit point p = v0 + b1 (v1 - v0) + b2 (v2 - v0) and a conservative bound on
+ * its floating-point error per component. The affine form keeps p on the plane
+ * for any barycentrics, and the final sum's rounding error is taken exactly
+ * (TwoSum), so the bound is tight: 0 for a flat floor at 1e6, where pbrt-v4's
+ * gamma(7) (|b0 v0| + |b1 v1| + |b2 v2|) would be seven ulps. */
+void dp_hit_point(const dp_tri *tri, const dp_hit *hit, dp_vec3 *p, dp_vec3 *err);
+
+/* Unit geometric normal of a triangle (v1 - v0) x (v2 - v0), normalised. */
+dp_vec3 dp_tri_normal(const dp_tri *tri);
+
+/* Moves p off its surface along the geometric normal n, to the side of w, by p's
+ * error bound, then one ulp further away (pbrt-v4's OffsetRayOrigin), so a ray
+ * leaving in w cannot re-hit the surface it starts on at any scene scale. */
+dp_vec3 dp_offset_origin(dp_vec3 p, dp_vec3 perr, dp_vec3 n, dp_vec3 w);
+
+#endif

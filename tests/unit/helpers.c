@@ -1,0 +1,90 @@
+/* helpers.c - test fixtures. */
+#include "helpers.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+dp_scene *h_scene(const char *json)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    dp_scene *s = dp_scene_parse(json, strlen(json), NULL, &err);
+    if (!s) {
+        fprintf(stderr, "    h_scene: %s: %s\n", err.field, err.message);
+        exit(3);
+    }
+    if (dp_scene_build(s, 2, &err) != DP_OK) {
+        fprintf(stderr, "    h_scene build: %s\n", err.message);
+        exit(3);
+    }
+    return s;
+}
+
+dp_error h_scene_error(const char *json, const dp_load_opts *opts)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    dp_scene *s = dp_scene_parse(json, strlen(json), opts, &err);
+    if (s) {
+        dp_scene_free(s);
+        err.code = DP_OK;
+    }
+    return err;
+}
+
+float h_transmit(const dp_scene *s, dp_vec3 o, dp_vec3 d, float tmax)
+{
+    dp_ray r;
+    memset(&r, 0, sizeof r);
+    r.o = o;
+    r.d = d;
+    r.tmax = tmax;
+    r.skip = DP_NO_TRI;
+    return dp_trace_transmittance(&s->bvh, &r, NULL);
+}
+
+float *h_render(const dp_scene *s, const dp_render_params *p, dp_render_stats *st)
+{
+    int x, y, w, h;
+    dp_render_window(p, &x, &y, &w, &h);
+    float *px = malloc((size_t)w * (size_t)h * sizeof *px);
+    dp_error err;
+    dp_render_stats local;
+    if (!px || dp_render(s, p, px, st ? st : &local, &err) != DP_OK) {
+        fprintf(stderr, "    h_render: %s\n", px ? err.message : "out of memory");
+        exit(3);
+    }
+    return px;
+}
+
+const char *h_data(const char *rel)
+{
+    static char buf[4][4096];
+    static int k;
+    const char *root = getenv("DAPPLE_TESTDATA");
+    char *b = buf[k++ & 3];
+    snprintf(b, sizeof buf[0], "%s/%s", root && root[0] ? root : "tests/data", rel);
+    return b;
+}
+
+const char *h_tmpfile(const char *suffix, const char *text)
+{
+    static char buf[4][256];
+    static int k;
+    char *b = buf[k++ & 3];
+    snprintf(b, sizeof buf[0], "/tmp/dapple-test-XXXXXX%s", suffix);
+    int fd = mkstemps(b, (int)strlen(suffix));
+    if (fd < 0) {
+        perror("mkstemps");
+        exit(3);
+    }
+    size_t n = strlen(text);
+    if (write(fd, text, n) != (ssize_t)n) {
+        perror("write");
+        exit(3);
+    }
+    close(fd);
+    return b;
+}

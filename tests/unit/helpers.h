@@ -1,0 +1,27 @@
+/* helpers.h - shared test fixtures: scenes from JSON, single rays, renders. */
+#ifndef DP_TEST_HELPERS_H
+#define DP_TEST_HELPERS_H
+
+#include "../../core/render.h"
+#include "../../core/scene.h"
+#include "../../core/trace.h"
+
+/* Parses and builds a scene from JSON; aborts the test process on failure. */
+dp_scene *h_scene(const char *json);
+
+/* Parses a scene expecting failure; returns the error (scene freed if it loaded). */
+dp_error h_scene_error(const char *json, const dp_load_opts *opts);
+
+/* Transmittance of one occlusion ray from o toward o + d*tmax. */
+float h_transmit(const dp_scene *s, dp_vec3 o, dp_vec3 d, float tmax);
+
+/* Renders p into a new malloc'ed buffer (w*h floats of the window); aborts on error. */
+float *h_render(const dp_scene *s, const dp_render_params *p, dp_render_stats *st);
+
+/* Path of a file under tests/data (from $DAPPLE_TESTDATA, else "tests/data"). */
+const char *h_data(const char *rel);
+
+/* Writes text to a new temporary file with the given suffix; returns its path (static buffer rotation). */
+const char *h_tmpfile(const char *suffix, const char *text);
+
+#endif

@@ -1,0 +1,48 @@
+/* test.h - a tiny test registry. Tests register themselves; assertions are never
+ * compiled out; each test runs in its own process so a crash fails one test. */
+#ifndef DP_TEST_H
+#define DP_TEST_H
+
+#include <math.h>
+#include <stdio.h>
+
+typedef void (*t_fn)(void);
+void t_register(const char *name, const char *file, t_fn fn);
+void t_fail(const char *file, int line, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+int t_failed(void);
+
+#define TEST(name)                                                           \
+    static void test_##name(void);                                           \
+    __attribute__((constructor)) static void register_##name(void)           \
+    {                                                                        \
+        t_register(#name, __FILE__, test_##name);                            \
+    }                                                                        \
+    static void test_##name(void)
+
+#define CHECK(cond)                                          \
+    do {                                                     \
+        if (!(cond)) {                                       \
+            t_fail(__FILE__, __LINE__, "CHECK(%s)", #cond);  \
+            return;                                          \
+        }                                                    \
+    } while (0)
+
+#define CHECK_MSG(cond, ...)                        \
+    do {                                            \
+        if (!(cond)) {                              \
+            t_fail(__FILE__, __LINE__, __VA_ARGS__); \
+            return;                                 \
+        }                                           \
+    } while (0)
+
+#define CHECK_NEAR(a, b, tol)                                                                       \
+    do {                                                                                            \
+        double a_ = (double)(a), b_ = (double)(b), t_ = (double)(tol);                              \
+        if (!(fabs(a_ - b_) <= t_)) {                                                               \
+            t_fail(__FILE__, __LINE__, "CHECK_NEAR(%s, %s, %s): %.9g vs %.9g (|diff| %.3g > %.3g)", \
+                   #a, #b, #tol, a_, b_, fabs(a_ - b_), t_);                                        \
+            return;                                                                                 \
+        }                                                                                           \
+    } while (0)
+
+#endif
