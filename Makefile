@@ -87,7 +87,7 @@ run: deps
 
 test: deps
 	@$(MAKE) --no-print-directory all
-	DAPPLED=$(abspath $(DAPPLED)) DAPPLE_TESTDATA=$(abspath tests/data) $(TESTBIN)
+	DAPPLED=$(abspath $(DAPPLED)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
 
 bench: deps
 	@$(MAKE) --no-print-directory $(DAPPLED)

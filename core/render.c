@@ -326,13 +326,17 @@ static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_st
     int x0 = job->wx + tx * job->tile, y0 = job->wy + ty * job->tile;
     int x1 = x0 + job->tile < job->wx + job->ww ? x0 + job->tile : job->wx + job->ww;
     int y1 = y0 + job->tile < job->wy + job->wh ? y0 + job->tile : job->wy + job->wh;
-    for (int y = y0; y < y1; y++)
+    for (int y = y0; y < y1; y++) {
+        /* Checked per row too, so a cancelled render stops within milliseconds. */
+        if (job->p->cancel && atomic_load(job->p->cancel))
+            return;
         for (int x = x0; x < x1; x++) {
             float acc = 0.0f;
             for (int s = 0; s < job->p->spp; s++)
                 acc += shade_sample(job, x, y, s, st, ts);
             job->pixels[(size_t)(y - job->wy) * (size_t)job->ww + (size_t)(x - job->wx)] = acc / (float)job->p->spp;
         }
+    }
 }
 
 static void *render_worker(void *arg)
@@ -345,6 +349,8 @@ static void *render_worker(void *arg)
         if (job->p->cancel && atomic_load(job->p->cancel))
             break;
         render_tile(job, t, &st, &ts);
+        if (job->p->cancel && atomic_load(job->p->cancel))
+            break;
         st.tiles++;
         if (job->p->tiles_done)
             atomic_fetch_add(job->p->tiles_done, 1);

@@ -450,7 +450,21 @@ dp_scene *dp_scene_load_file(const char *path, dp_error *err)
 
 dp_status dp_scene_build(dp_scene *s, int threads, dp_error *err)
 {
-    return bvh_build(&s->bvh, s->geom.tris, s->geom.count, threads, err);
+    dp_status st = bvh_build(&s->bvh, s->geom.tris, s->geom.count, threads, err);
+    s->info.build_seconds = s->bvh.build_seconds;
+    return st;
+}
+
+dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, dp_error *err)
+{
+    if (cancel && atomic_load(cancel))
+        return dp_fail(err, DP_ERR_CANCELLED, "", "scene preparation cancelled");
+    return dp_scene_build(s, threads, err);
+}
+
+size_t dp_scene_bytes(const dp_scene *s)
+{
+    return sizeof *s + (size_t)s->geom.cap * sizeof(dp_tri) + bvh_bytes(&s->bvh);
 }
 
 void dp_scene_free(dp_scene *s)

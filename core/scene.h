@@ -4,6 +4,7 @@
 #ifndef DP_SCENE_H
 #define DP_SCENE_H
 
+#include <stdatomic.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -40,6 +41,14 @@ typedef struct dp_prefilter_params {
     char classify[16];/* "auto", "translucent", "opaque" */
 } dp_prefilter_params;
 
+/* What preparing the scene (BVH build and prefilter) measured. */
+typedef struct dp_prepare_info {
+    double build_seconds;
+    double prefilter_seconds;
+    uint32_t translucent_nodes;
+    uint32_t opaque_nodes;
+} dp_prepare_info;
+
 typedef struct dp_scene {
     char name[64];
     dp_trilist geom;         /* as loaded; the BVH holds a reordered copy */
@@ -53,6 +62,7 @@ typedef struct dp_scene {
     dp_vec3 bmin, bmax;
     dp_bvh bvh;
     double load_seconds;
+    dp_prepare_info info;
 } dp_scene;
 
 typedef struct dp_load_opts {
@@ -71,6 +81,14 @@ dp_scene *dp_scene_load_file(const char *path, dp_error *err);
 
 /* Builds the scene's BVH with `threads` threads. Returns DP_OK or DP_ERR_NOMEM. */
 dp_status dp_scene_build(dp_scene *s, int threads, dp_error *err);
+
+/* Makes a parsed scene renderable: builds the BVH and prefilters it (node
+ * opacities), filling s->info. `cancel` (optional) stops it early with
+ * DP_ERR_CANCELLED. Returns DP_OK, DP_ERR_NOMEM or DP_ERR_CANCELLED. */
+dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, dp_error *err);
+
+/* Resident bytes of the scene: triangles, BVH, node opacities. */
+size_t dp_scene_bytes(const dp_scene *s);
 
 /* Frees the scene and everything it owns; NULL is allowed. */
 void dp_scene_free(dp_scene *s);

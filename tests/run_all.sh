@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# run_all.sh - runs the unit-test runner and every tests/integration/*.sh script,
+# streams their output, and closes with one summary line "N passed, N failed".
+# Each runner prints "ok NAME" / "FAIL NAME" lines; a runner that exits non-zero
+# without printing a FAIL line counts as one failure.
+set -u
+here=$(cd "$(dirname "$0")" && pwd)
+: "${DAPPLED:?set DAPPLED to the dappled binary}"
+: "${DAPPLE_TESTBIN:?set DAPPLE_TESTBIN to the unit-test runner}"
+export DAPPLED DAPPLE_TESTDATA="${DAPPLE_TESTDATA:-$here/data}"
+pass=0
+fail=0
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+run() {
+    "$@" 2>&1 | grep -Ev '^[0-9]+ passed, [0-9]+ failed$' | tee "$log"
+    local rc=${PIPESTATUS[0]} p f
+    p=$(grep -c '^ok ' "$log" || true)
+    f=$(grep -c '^FAIL ' "$log" || true)
+    if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then
+        echo "FAIL $* (exit $rc)"
+        f=1
+    fi
+    pass=$((pass + p))
+    fail=$((fail + f))
+}
+run "$DAPPLE_TESTBIN" ${DAPPLE_TEST_FILTER:-}
+if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
+    for t in "$here"/integration/*.sh; do
+        [ -e "$t" ] || continue
+        run bash "$t"
+    done
+fi
+echo "$pass passed, $fail failed"
+[ "$fail" -eq 0 ]
