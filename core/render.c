@@ -48,6 +48,7 @@ void dp_render_defaults(const dp_scene *s, dp_render_params *p)
     p->ao_distance = s->ao_distance;
     p->seed = 1;
     p->threads = 1;
+    p->traverse = s->prefilter.traverse;
 }
 
 int dp_render_window(const dp_render_params *p, int *x, int *y, int *w, int *h)
@@ -148,8 +149,16 @@ void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan)
         note(plan, "any-hit: every triangle is opaque, compositing skipped");
     if (p->mode == DP_MODE_ORDINARY)
         note(plan, "node opacities unused: ordinary mode");
+    else if (plan->rays_per_sample == 1 && p->effect == DP_SHADOW)
+        note(plan, "node opacities unused: unwidened shadow rays are too narrow to stop at a node");
+    else if (s->pf.nnodes == 0)
+        note(plan, "node opacities unused: the scene is not prefiltered");
+    else if (!(p->traverse.lambda > 0.0f))
+        note(plan, "node opacities unused: lambda is 0");
+    else if (s->pf.translucent_nodes == 0)
+        note(plan, "node opacities unused: every node is classified opaque");
     else
-        note(plan, "prefiltered node opacities not available yet: ordinary traversal");
+        plan->prefiltered = 1;
 }
 
 static void cam_setup(const dp_camera *c, int width, int height, cam_frame *f)
@@ -267,6 +276,8 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
 
     dp_rng lr = dp_rng_make(p->seed, pixel, 0x6c6974000000ull + (uint64_t)s);
     uint32_t pattern = dp_rng_u32(&lr);
+    uint64_t key = dp_rng_u64(&lr); /* each ray's blending decisions: key + k */
+    const int pf = job->plan.prefiltered;
     int nrays = job->plan.rays_per_sample;
     float sum = 0.0f;
     dp_ray occ;
@@ -285,7 +296,8 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             occ.d = v3_add(v3_add(v3_mul(t, l.x), v3_mul(b, l.y)), v3_mul(n, l.z));
             occ.o = dp_offset_origin(x, xerr, n, occ.d);
             occ.tmax = p->ao_distance;
-            sum += dp_trace_transmittance(&sc->bvh, &occ, ts);
+            sum += pf ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &p->traverse, &occ, key + (uint64_t)k, ts)
+                      : dp_trace_transmittance(&sc->bvh, &occ, ts);
         }
     } else {
         const dp_light *l = &sc->lights[p->light];
@@ -307,7 +319,8 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             }
             occ.d = dir;
             occ.tmax = dist;
-            sum += dp_trace_transmittance(&sc->bvh, &occ, ts);
+            sum += pf ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &p->traverse, &occ, key + (uint64_t)k, ts)
+                      : dp_trace_transmittance(&sc->bvh, &occ, ts);
         }
     }
     st->occlusion_rays += (uint64_t)nrays;

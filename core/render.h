@@ -40,6 +40,7 @@ typedef struct dp_render_params {
     dp_output output;
     int threads;       /* 0: one */
     int tile_size;     /* scheduling tile side in pixels; 0: 32 */
+    pf_traverse_params traverse; /* prefiltered stops: lambda, band, min_height (scene's defaults) */
     const atomic_int *cancel;  /* optional: nonzero asks the render to stop */
     atomic_int *tiles_done;    /* optional: incremented as tiles finish */
 } dp_render_params;
@@ -50,7 +51,7 @@ typedef struct dp_plan {
     int effect;
     int rays_per_sample; /* occlusion rays actually traced per camera sample */
     int any_hit;         /* every triangle opaque: first hit ends an occlusion ray */
-    int prefiltered;     /* node opacities used (0 until the prefilter exists) */
+    int prefiltered;     /* occlusion rays stop at prefiltered nodes */
     char light_kind[16]; /* "rect", "sphere", "point", "distant", or "" for ao */
     char notes[384];     /* what was skipped and why, '; '-separated */
 } dp_plan;

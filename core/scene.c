@@ -276,7 +276,56 @@ dp_status dp_camera_parse(const cJSON *c, const char *pf, const dp_camera *def, 
 
 static const char *const SCENE_KEYS[] = {"name", "geometry", "lights", "camera", "effects", "ao", "prefilter", NULL};
 static const char *const AO_KEYS[] = {"distance", NULL};
-static const char *const PF_KEYS[] = {"basis", "classify", NULL};
+static const char *const PF_KEYS[] = {"basis", "classify", "method", "hc", "samples", "lambda", "band",
+                                      "min_height", NULL};
+
+static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_error *err)
+{
+    char method[16];
+    pf_default_params(&out->build);
+    pf_default_traverse(&out->traverse);
+    snprintf(out->basis, sizeof out->basis, "cube3");
+    snprintf(out->classify, sizeof out->classify, "auto");
+    if (!pf)
+        return DP_OK;
+    if (!cJSON_IsObject(pf))
+        return dp_fail(err, DP_ERR_INVALID, "prefilter", "prefilter must be an object");
+    TRY(dp_json_check_keys(pf, PF_KEYS, "prefilter", err));
+    TRY(dp_json_str(pf, "basis", "cube3", out->basis, sizeof out->basis, "prefilter", err));
+    TRY(dp_json_str(pf, "classify", "auto", out->classify, sizeof out->classify, "prefilter", err));
+    TRY(dp_json_str(pf, "method", "estimate", method, sizeof method, "prefilter", err));
+    const char *k = out->classify;
+    if ((out->build.basis = pf_basis_from_name(out->basis)) < 0)
+        return dp_fail(err, DP_ERR_INVALID, "prefilter.basis", "prefilter.basis must be cube3, sh6 or dc");
+    if (!strcmp(k, "auto"))
+        out->build.classify = PF_CLASSIFY_AUTO;
+    else if (!strcmp(k, "translucent"))
+        out->build.classify = PF_CLASSIFY_TRANSLUCENT;
+    else if (!strcmp(k, "opaque"))
+        out->build.classify = PF_CLASSIFY_OPAQUE;
+    else
+        return dp_fail(err, DP_ERR_INVALID, "prefilter.classify",
+                       "prefilter.classify must be auto, translucent or opaque");
+    if (!strcmp(method, "estimate"))
+        out->build.method = PF_METHOD_ESTIMATE;
+    else if (!strcmp(method, "measure"))
+        out->build.method = PF_METHOD_MEASURE;
+    else
+        return dp_fail(err, DP_ERR_INVALID, "prefilter.method", "prefilter.method must be estimate or measure");
+    int64_t hc, samples, minh;
+    double lambda, band;
+    TRY(dp_json_int(pf, "hc", out->build.hc, 0, PF_MAX_HC, &hc, "prefilter", err));
+    TRY(dp_json_int(pf, "samples", out->build.samples, 1, PF_MAX_SAMPLES, &samples, "prefilter", err));
+    TRY(dp_json_num(pf, "lambda", out->traverse.lambda, 0.0, 64.0, &lambda, "prefilter", err));
+    TRY(dp_json_num(pf, "band", out->traverse.band, 0.0, 0.99, &band, "prefilter", err));
+    TRY(dp_json_int(pf, "min_height", out->traverse.min_height, 0, 255, &minh, "prefilter", err));
+    out->build.hc = (int)hc;
+    out->build.samples = (int)samples;
+    out->traverse.lambda = (float)lambda;
+    out->traverse.band = (float)band;
+    out->traverse.min_height = (int)minh;
+    return DP_OK;
+}
 
 static dp_status parse_scene(const cJSON *root, const dp_load_opts *o, dp_scene *s, dp_error *err)
 {
@@ -355,23 +404,7 @@ static dp_status parse_scene(const cJSON *root, const dp_load_opts *o, dp_scene 
     }
     s->ao_distance = (float)aod;
 
-    const cJSON *pf = cJSON_GetObjectItemCaseSensitive(root, "prefilter");
-    snprintf(s->prefilter.basis, sizeof s->prefilter.basis, "cube3");
-    snprintf(s->prefilter.classify, sizeof s->prefilter.classify, "auto");
-    if (pf) {
-        if (!cJSON_IsObject(pf))
-            return dp_fail(err, DP_ERR_INVALID, "prefilter", "prefilter must be an object");
-        TRY(dp_json_check_keys(pf, PF_KEYS, "prefilter", err));
-        TRY(dp_json_str(pf, "basis", "cube3", s->prefilter.basis, sizeof s->prefilter.basis, "prefilter", err));
-        TRY(dp_json_str(pf, "classify", "auto", s->prefilter.classify, sizeof s->prefilter.classify, "prefilter",
-                        err));
-        const char *b = s->prefilter.basis, *k = s->prefilter.classify;
-        if (strcmp(b, "cube3") && strcmp(b, "sh6") && strcmp(b, "dc"))
-            return dp_fail(err, DP_ERR_INVALID, "prefilter.basis", "prefilter.basis must be cube3, sh6 or dc");
-        if (strcmp(k, "auto") && strcmp(k, "translucent") && strcmp(k, "opaque"))
-            return dp_fail(err, DP_ERR_INVALID, "prefilter.classify",
-                           "prefilter.classify must be auto, translucent or opaque");
-    }
+    return parse_prefilter(cJSON_GetObjectItemCaseSensitive(root, "prefilter"), &s->prefilter, err);
     return DP_OK;
 }
 
@@ -459,12 +492,22 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
 {
     if (cancel && atomic_load(cancel))
         return dp_fail(err, DP_ERR_CANCELLED, "", "scene preparation cancelled");
-    return dp_scene_build(s, threads, err);
+    dp_status st = s->bvh.nodes ? DP_OK : dp_scene_build(s, threads, err);
+    if (st != DP_OK)
+        return st;
+    pf_free(&s->pf);
+    st = pf_build(&s->pf, &s->bvh, &s->prefilter.build, threads, cancel, err);
+    if (st != DP_OK)
+        return st;
+    s->info.prefilter_seconds = s->pf.seconds;
+    s->info.translucent_nodes = s->pf.translucent_nodes;
+    s->info.opaque_nodes = s->pf.opaque_nodes;
+    return DP_OK;
 }
 
 size_t dp_scene_bytes(const dp_scene *s)
 {
-    return sizeof *s + (size_t)s->geom.cap * sizeof(dp_tri) + bvh_bytes(&s->bvh);
+    return sizeof *s + (size_t)s->geom.cap * sizeof(dp_tri) + bvh_bytes(&s->bvh) + pf_bytes(&s->pf);
 }
 
 void dp_scene_free(dp_scene *s)
@@ -473,6 +516,7 @@ void dp_scene_free(dp_scene *s)
         return;
     dp_trilist_free(&s->geom);
     bvh_free(&s->bvh);
+    pf_free(&s->pf);
     free(s);
 }
 

@@ -11,6 +11,7 @@
 #include <cjson/cJSON.h>
 
 #include "bvh.h"
+#include "prefilter.h"
 #include "dp_error.h"
 #include "trilist.h"
 #include "vec.h"
@@ -39,6 +40,8 @@ typedef enum dp_effect { DP_SHADOW = 0, DP_AO = 1 } dp_effect;
 typedef struct dp_prefilter_params {
     char basis[8];    /* "cube3", "sh6", "dc" */
     char classify[16];/* "auto", "translucent", "opaque" */
+    pf_build_params build;       /* the same, parsed, plus method, h_c and samples */
+    pf_traverse_params traverse; /* defaults for renders: lambda, band, min_height */
 } dp_prefilter_params;
 
 /* What preparing the scene (BVH build and prefilter) measured. */
@@ -61,6 +64,7 @@ typedef struct dp_scene {
     dp_prefilter_params prefilter;
     dp_vec3 bmin, bmax;
     dp_bvh bvh;
+    dp_prefilter pf;         /* node opacities, once prepared */
     double load_seconds;
     dp_prepare_info info;
 } dp_scene;

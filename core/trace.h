@@ -48,6 +48,13 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
  * when the tree is all opaque. */
 float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 
+/* Same, for the subtree under node `root` only (prefiltering measures nodes this way). */
+float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray *ray, dp_trace_stats *st);
+
+/* The ray's parameter interval [*t0, *t1] inside the box, unclamped (t0 < 0 when
+ * the origin is inside, or behind). Returns 0 if the line misses the box. */
+int dp_ray_box(const dp_ray *ray, const float bmin[3], const float bmax[3], float *t0, float *t1);
+
 /* The hit point p = v0 + b1 (v1 - v0) + b2 (v2 - v0) and a conservative bound on
  * its floating-point error per component. The affine form keeps p on the plane
  * for any barycentrics, and the final sum's rounding error is taken exactly

@@ -32,7 +32,16 @@ static void render_usage(FILE *f)
             "  --threads N       render and build threads (default: online cores)\n"
             "  --tile X,Y,W,H    render only that window of the image\n"
             "  --tile-size N     scheduling tile side in pixels (default 32)\n"
-            "  --camera-eye X,Y,Z --camera-look-at X,Y,Z --camera-up X,Y,Z --camera-fov DEG\n");
+            "  --camera-eye X,Y,Z --camera-look-at X,Y,Z --camera-up X,Y,Z --camera-fov DEG\n"
+            "prefiltering (override the scene's prefilter block):\n"
+            "  --basis B         cube3 | sh6 | dc\n"
+            "  --classify C      auto | translucent | opaque\n"
+            "  --pf-method M     estimate | measure (how nodes below h_c get their opacity)\n"
+            "  --hc N            correlation height, 0..16\n"
+            "  --pf-samples K    K x K rays or directions per texel, 1..16\n"
+            "  --lambda L        stop at nodes smaller than L x the cone width, 0..64 (0: never)\n"
+            "  --band B          blending band, 0..0.99\n"
+            "  --min-height N    lowest node height a ray may stop at\n");
 }
 
 static int bad(const char *field, const char *msg)
@@ -91,12 +100,15 @@ static void format_stats(char *buf, size_t n, const dp_scene *s, const dp_render
              "\"occlusion_rays_per_second\":%.0f,\"node_visits\":%llu,\"triangle_tests\":%llu,"
              "\"terminated_at_nodes\":%llu,\"triangles\":%u,\"degenerate_dropped\":%u,\"bvh_nodes\":%u,"
              "\"bvh_bytes\":%zu,\"build_seconds\":%.6f,\"load_seconds\":%.6f,\"threads\":%d,"
-             "\"effect\":\"%s\",\"rays_per_sample\":%d,\"plan\":\"%s\"}",
+             "\"prefilter_seconds\":%.6f,\"prefilter_bytes\":%zu,\"translucent_nodes\":%u,\"opaque_nodes\":%u,"
+             "\"prefiltered\":%s,\"effect\":\"%s\",\"rays_per_sample\":%d,\"plan\":\"%s\"}",
              st->render_seconds, (unsigned long long)st->camera_rays, (unsigned long long)st->occlusion_rays, rps,
              st->render_seconds > 0 ? (double)st->occlusion_rays / st->render_seconds : 0,
              (unsigned long long)st->node_visits, (unsigned long long)st->tri_tests,
              (unsigned long long)st->terminated_at_nodes, s->geom.count, s->geom.degenerate, s->bvh.nnodes,
-             bvh_bytes(&s->bvh), s->bvh.build_seconds, s->load_seconds, p->threads, dp_effect_name(p->effect),
+             bvh_bytes(&s->bvh), s->bvh.build_seconds, s->load_seconds, p->threads, s->info.prefilter_seconds,
+             pf_bytes(&s->pf), s->pf.translucent_nodes, s->pf.opaque_nodes, plan->prefiltered ? "true" : "false",
+             dp_effect_name(p->effect),
              plan->rays_per_sample, plan->notes);
 }
 
@@ -107,6 +119,8 @@ int srv_cmd_render(int argc, char **argv)
     const char *opt_w = NULL, *opt_h = NULL, *opt_spp = NULL, *opt_rays = NULL, *opt_seed = NULL;
     const char *opt_threads = NULL, *opt_light = NULL, *opt_aod = NULL, *opt_ts = NULL;
     const char *opt_eye = NULL, *opt_at = NULL, *opt_up = NULL, *opt_fov = NULL;
+    const char *opt_basis = NULL, *opt_classify = NULL, *opt_method = NULL, *opt_hc = NULL, *opt_pfs = NULL;
+    const char *opt_lambda = NULL, *opt_band = NULL, *opt_minh = NULL;
     int force = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -136,6 +150,14 @@ int srv_cmd_render(int argc, char **argv)
         else if (!strcmp(a, "--camera-look-at")) slot = &opt_at;
         else if (!strcmp(a, "--camera-up")) slot = &opt_up;
         else if (!strcmp(a, "--camera-fov")) slot = &opt_fov;
+        else if (!strcmp(a, "--basis")) slot = &opt_basis;
+        else if (!strcmp(a, "--classify")) slot = &opt_classify;
+        else if (!strcmp(a, "--pf-method")) slot = &opt_method;
+        else if (!strcmp(a, "--hc")) slot = &opt_hc;
+        else if (!strcmp(a, "--pf-samples")) slot = &opt_pfs;
+        else if (!strcmp(a, "--lambda")) slot = &opt_lambda;
+        else if (!strcmp(a, "--band")) slot = &opt_band;
+        else if (!strcmp(a, "--min-height")) slot = &opt_minh;
         else if (a[0] == '-' && a[1]) {
             render_usage(stderr);
             return bad(a, "unknown flag");
@@ -263,12 +285,74 @@ int srv_cmd_render(int argc, char **argv)
         p.tile_w = (int)t[2];
         p.tile_h = (int)t[3];
     }
+    pf_build_params *bp = &s->prefilter.build;
+    if (opt_basis && (bp->basis = pf_basis_from_name(opt_basis)) < 0) {
+        rc = bad("prefilter.basis", "must be cube3, sh6 or dc");
+        goto out;
+    }
+    if (opt_basis)
+        snprintf(s->prefilter.basis, sizeof s->prefilter.basis, "%s", opt_basis);
+    if (opt_classify) {
+        if (!strcmp(opt_classify, "auto"))
+            bp->classify = PF_CLASSIFY_AUTO;
+        else if (!strcmp(opt_classify, "translucent"))
+            bp->classify = PF_CLASSIFY_TRANSLUCENT;
+        else if (!strcmp(opt_classify, "opaque"))
+            bp->classify = PF_CLASSIFY_OPAQUE;
+        else {
+            rc = bad("prefilter.classify", "must be auto, translucent or opaque");
+            goto out;
+        }
+        snprintf(s->prefilter.classify, sizeof s->prefilter.classify, "%s", opt_classify);
+    }
+    if (opt_method) {
+        if (!strcmp(opt_method, "estimate"))
+            bp->method = PF_METHOD_ESTIMATE;
+        else if (!strcmp(opt_method, "measure"))
+            bp->method = PF_METHOD_MEASURE;
+        else {
+            rc = bad("prefilter.method", "must be estimate or measure");
+            goto out;
+        }
+    }
+    if (opt_hc) {
+        if (parse_int(opt_hc, 0, PF_MAX_HC, &v)) {
+            rc = bad("prefilter.hc", "must be an integer in 0..16");
+            goto out;
+        }
+        bp->hc = (int)v;
+    }
+    if (opt_pfs) {
+        if (parse_int(opt_pfs, 1, PF_MAX_SAMPLES, &v)) {
+            rc = bad("prefilter.samples", "must be an integer in 1..16");
+            goto out;
+        }
+        bp->samples = (int)v;
+    }
+    if (opt_minh) {
+        if (parse_int(opt_minh, 0, 255, &v)) {
+            rc = bad("prefilter.min_height", "must be an integer in 0..255");
+            goto out;
+        }
+        p.traverse.min_height = (int)v;
+    }
+    if (opt_lambda && (parse_float(opt_lambda, &p.traverse.lambda) || p.traverse.lambda < 0 ||
+                       p.traverse.lambda > 64)) {
+        rc = bad("prefilter.lambda", "must be a number in [0, 64]");
+        goto out;
+    }
+    if (opt_band && (parse_float(opt_band, &p.traverse.band) || p.traverse.band < 0 || p.traverse.band > 0.99f)) {
+        rc = bad("prefilter.band", "must be a number in [0, 0.99]");
+        goto out;
+    }
     if (dp_render_validate(s, &p, force, &err) != DP_OK) {
         fprintf(stderr, "dappled render: %s: %s\n", err.field, err.message);
         goto out;
     }
     rc = 1;
-    if (dp_scene_build(s, p.threads, &err) != DP_OK) {
+    /* Ordinary renders need no node opacities: skip the prefilter. */
+    if ((p.mode == DP_MODE_ORDINARY ? dp_scene_build(s, p.threads, &err)
+                                    : dp_scene_prepare(s, p.threads, NULL, &err)) != DP_OK) {
         fprintf(stderr, "dappled render: %s\n", err.message);
         goto out;
     }
@@ -291,10 +375,14 @@ int srv_cmd_render(int argc, char **argv)
     format_stats(stats, sizeof stats, s, &p, &plan, &st);
     snprintf(settings, sizeof settings,
              "{\"scene\":\"%s\",\"effect\":\"%s\",\"mode\":\"%s\",\"width\":%d,\"height\":%d,\"spp\":%d,"
-             "\"rays\":%d,\"light\":%d,\"seed\":%llu,\"output\":\"%s\",\"tile\":[%d,%d,%d,%d]}",
+             "\"rays\":%d,\"light\":%d,\"seed\":%llu,\"output\":\"%s\",\"tile\":[%d,%d,%d,%d],"
+             "\"prefilter\":{\"basis\":\"%s\",\"classify\":\"%s\",\"hc\":%d,\"samples\":%d,\"lambda\":%g,"
+             "\"band\":%g,\"min_height\":%d}}",
              s->name, dp_effect_name(p.effect), p.mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", p.width,
              p.height, p.spp, p.rays, p.light, (unsigned long long)p.seed,
-             p.output == DP_OUT_SHADED ? "shaded" : "visibility", wx, wy, ww, wh);
+             p.output == DP_OUT_SHADED ? "shaded" : "visibility", wx, wy, ww, wh, pf_basis_name(bp->basis),
+             s->prefilter.classify, bp->hc, bp->samples, (double)p.traverse.lambda, (double)p.traverse.band,
+             p.traverse.min_height);
     dp_kv meta[] = {{"dapple:settings", settings}, {"dapple:stats", stats}, {"Software", "dapple"}};
     if (dp_image_write(out_path, fmt, ww, wh, 1, px, meta, 3, &err) != DP_OK) {
         fprintf(stderr, "dappled render: %s\n", err.message);

@@ -1,0 +1,330 @@
+/* prefilter.c - node opacities, bottom-up by height, in parallel per height.
+ *
+ * Below the correlation height h_c a node's texels come from its own triangles:
+ * either the per-triangle projected-area estimate (DESIGN.md "Working formulas")
+ * or a k x k jittered grid of parallel rays across the node's box, traced
+ * against the subtree. Above h_c a node is composed from its two children's
+ * stored opacities under the independence assumption: the same ray grid across
+ * the parent's box, each ray multiplying (1 - alpha_c) for every child box it
+ * crosses. Work per node is constant above h_c, so the total is linear. */
+#include "prefilter.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "clock.h"
+#include "sampling.h"
+#include "trace.h"
+
+#define CHUNK 64 /* nodes per work item */
+
+void pf_default_params(pf_build_params *p)
+{
+    p->basis = PF_CUBE3;
+    p->classify = PF_CLASSIFY_AUTO;
+    p->method = PF_METHOD_ESTIMATE;
+    p->hc = 2;
+    p->samples = 3;
+}
+
+size_t pf_bytes_per_node(int basis)
+{
+    size_t b = basis == PF_SH6 ? PF_SH6_COEFFS * sizeof(int16_t) : basis == PF_DC ? 1 : PF_CUBE3_BYTES;
+    return b + 2 * sizeof(uint8_t) + sizeof(float);
+}
+
+size_t pf_bytes(const dp_prefilter *pf) { return (size_t)pf->nnodes * pf_bytes_per_node(pf->params.basis); }
+
+/* One sample direction of a texel, with everything that depends only on it. */
+typedef struct pf_dir {
+    dp_vec3 w, t, b;  /* direction and the plane basis normal to it */
+    dp_vec3 at, ab;   /* |t|, |b|: box half-extent projections are dot(half, at), dot(half, ab) */
+    float inv[3];     /* 1 / w for slab tests */
+    pf_lookup lk;
+} pf_dir;
+
+typedef struct pf_ctx {
+    pf_dir *dirs;              /* PF_TEXELS x k^2, texel-major */
+    dp_prefilter *pf;
+    const dp_bvh *bvh;
+    uint32_t *tri_lo, *tri_hi; /* each subtree's contiguous triangle range */
+    uint32_t *order;           /* node indices sorted by height */
+    uint32_t level_begin, level_end;
+    atomic_uint next;
+    const atomic_int *cancel;
+} pf_ctx;
+
+static void node_box(const bvh_node *n, dp_vec3 *lo, dp_vec3 *hi)
+{
+    *lo = v3(n->bmin[0], n->bmin[1], n->bmin[2]);
+    *hi = v3(n->bmax[0], n->bmax[1], n->bmax[2]);
+}
+
+/* Stores 27 texel opacities in the node's slot of the chosen basis. */
+static void store(dp_prefilter *pf, uint32_t n, const float alpha[PF_TEXELS])
+{
+    switch (pf->params.basis) {
+    case PF_SH6: pf_fit_sh6(alpha, pf->sh + (size_t)n * PF_SH6_COEFFS); break;
+    case PF_DC: pf->alpha8[n] = pf_fit_dc(alpha); break;
+    default: pf_fit_cube3(alpha, pf->alpha8 + (size_t)n * PF_CUBE3_BYTES); break;
+    }
+}
+
+/* Per-triangle estimate for all k^2 directions of every texel at once:
+ * alpha(w) = 1 - prod_i (1 - a_i min(1, A_i |n_i.w| / A_B(w))) (DESIGN.md). Each
+ * triangle's area vector is computed once per node, not once per direction. */
+static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
+{
+    const bvh_node *nd = &c->bvh->nodes[n];
+    const int kk = c->pf->params.samples * c->pf->params.samples, nd_dirs = PF_TEXELS * kk;
+    dp_vec3 lo, hi;
+    node_box(nd, &lo, &hi);
+    dp_vec3 e = v3_sub(hi, lo);
+    float T[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES], inv_area[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    for (int d = 0; d < nd_dirs; d++) {
+        dp_vec3 aw = v3_abs(c->dirs[d].w);
+        float box_area = aw.x * e.y * e.z + aw.y * e.x * e.z + aw.z * e.x * e.y;
+        inv_area[d] = box_area > 0.0f ? 1.0f / box_area : 0.0f;
+        T[d] = 1.0f;
+    }
+    for (uint32_t i = c->tri_lo[n]; i < c->tri_hi[n]; i++) {
+        const dp_tri *t = &c->bvh->tris[i];
+        if (t->alpha == 0.0f)
+            continue;
+        dp_vec3 av = v3_mul(v3_cross(v3_sub(t->v[1], t->v[0]), v3_sub(t->v[2], t->v[0])), 0.5f);
+        for (int d = 0; d < nd_dirs; d++) {
+            float cov = fabsf(v3_dot(av, c->dirs[d].w)) * inv_area[d];
+            T[d] *= 1.0f - t->alpha * (cov < 1.0f ? cov : 1.0f);
+        }
+    }
+    for (int tx = 0; tx < PF_TEXELS; tx++) {
+        double s = 0.0;
+        for (int k = 0; k < kk; k++)
+            s += inv_area[tx * kk + k] > 0.0f ? 1.0f - T[tx * kk + k] : 0.0f;
+        alpha[tx] = (float)(s / kk);
+    }
+}
+
+/* Slab test of the line o + s w against a box, with precomputed 1/w. */
+static inline int line_box(dp_vec3 o, const float inv[3], const bvh_node *n)
+{
+    const float oc[3] = {o.x, o.y, o.z};
+    float t0 = -INFINITY, t1 = INFINITY;
+    for (int i = 0; i < 3; i++) {
+        float lo = (n->bmin[i] - oc[i]) * inv[i], hi = (n->bmax[i] - oc[i]) * inv[i];
+        if (inv[i] < 0.0f) {
+            float t = lo;
+            lo = hi;
+            hi = t;
+        }
+        t0 = lo > t0 ? lo : t0;
+        t1 = hi < t1 ? hi : t1;
+    }
+    return t0 <= t1;
+}
+
+/* Measures or composes the 27 texels of node n. The sample directions are the
+ * same for every node (precomputed); the ray positions are jittered per node. */
+static void prefilter_node(pf_ctx *c, uint32_t n)
+{
+    dp_prefilter *pf = c->pf;
+    const bvh_node *nd = &c->bvh->nodes[n];
+    const int k = pf->params.samples, kk = k * k;
+    const int from_tris = pf->height[n] < pf->params.hc || bvh_is_leaf(nd);
+    const int estimate_only = from_tris && pf->params.method == PF_METHOD_ESTIMATE;
+    dp_vec3 lo, hi;
+    node_box(nd, &lo, &hi);
+    dp_vec3 centre = v3_mul(v3_add(lo, hi), 0.5f), half = v3_mul(v3_sub(hi, lo), 0.5f);
+    float reach = v3_len(half) * 1.01f + 1e-30f;
+    float alpha[PF_TEXELS];
+    if (estimate_only) {
+        estimate_node(c, n, alpha);
+        store(pf, n, alpha);
+        return;
+    }
+    dp_rng rng = dp_rng_make(0x70726566696c74ull, n, 0);
+    for (int tx = 0; tx < PF_TEXELS; tx++) {
+        double sum = 0.0;
+        int hits = 0;
+        for (int s = 0; s < kk; s++) {
+            const pf_dir *d = &c->dirs[tx * kk + s];
+            float et = v3_dot(half, d->at), eb = v3_dot(half, d->ab);
+            float pt = et * (2.0f * (((float)(s % k) + dp_rng_float(&rng)) / (float)k) - 1.0f);
+            float pb = eb * (2.0f * (((float)(s / k) + dp_rng_float(&rng)) / (float)k) - 1.0f);
+            dp_vec3 o = v3_add(centre, v3_add(v3_add(v3_mul(d->t, pt), v3_mul(d->b, pb)), v3_mul(d->w, -reach)));
+            if (!line_box(o, d->inv, nd))
+                continue; /* outside the box's outline: not a line through the box */
+            hits++;
+            if (from_tris) {
+                dp_ray r;
+                memset(&r, 0, sizeof r);
+                r.o = o;
+                r.d = d->w;
+                r.tmax = 2.0f * reach;
+                r.skip = DP_NO_TRI;
+                sum += 1.0 - dp_trace_transmittance_from(c->bvh, n, &r, NULL);
+            } else {
+                float T = 1.0f;
+                for (uint32_t ch = nd->first; ch < nd->first + 2; ch++)
+                    if (line_box(o, d->inv, &c->bvh->nodes[ch]))
+                        T *= 1.0f - pf_node_alpha(pf, ch, &d->lk);
+                sum += 1.0 - T;
+            }
+        }
+        alpha[tx] = hits ? (float)(sum / hits) : 0.0f;
+    }
+    store(pf, n, alpha);
+}
+
+static void *level_worker(void *arg)
+{
+    pf_ctx *c = arg;
+    unsigned i;
+    while ((i = atomic_fetch_add(&c->next, CHUNK)) < c->level_end - c->level_begin) {
+        if (c->cancel && atomic_load(c->cancel))
+            return NULL;
+        unsigned end = i + CHUNK < c->level_end - c->level_begin ? i + CHUNK : c->level_end - c->level_begin;
+        for (unsigned j = i; j < end; j++)
+            prefilter_node(c, c->order[c->level_begin + j]);
+    }
+    return NULL;
+}
+
+dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p, int threads,
+                   const atomic_int *cancel, dp_error *err)
+{
+    double t0 = dp_now_seconds();
+    memset(pf, 0, sizeof *pf);
+    pf->params = *p;
+    uint32_t nn = bvh->nnodes;
+    pf->nnodes = nn;
+    size_t per = p->basis == PF_CUBE3 ? PF_CUBE3_BYTES : 1;
+    pf_ctx c;
+    memset(&c, 0, sizeof c);
+    c.pf = pf;
+    c.bvh = bvh;
+    c.cancel = cancel;
+    if (p->basis == PF_SH6)
+        pf->sh = malloc((size_t)nn * PF_SH6_COEFFS * sizeof *pf->sh + 1);
+    else
+        pf->alpha8 = malloc((size_t)nn * per + 1);
+    pf->flags = calloc((size_t)nn + 1, 1);
+    pf->height = malloc((size_t)nn + 1);
+    pf->diag = malloc(((size_t)nn + 1) * sizeof *pf->diag);
+    c.tri_lo = malloc(((size_t)nn + 1) * sizeof *c.tri_lo);
+    c.tri_hi = malloc(((size_t)nn + 1) * sizeof *c.tri_hi);
+    c.order = malloc(((size_t)nn + 1) * sizeof *c.order);
+    c.dirs = malloc((size_t)PF_TEXELS * (size_t)(p->samples * p->samples) * sizeof *c.dirs);
+    if (c.dirs) {
+        /* k x k stratified directions inside each texel, fixed for the whole build. */
+        dp_rng rng = dp_rng_make(0x646972ull, 0, 0);
+        int k = p->samples;
+        for (int tx = 0; tx < PF_TEXELS; tx++)
+            for (int s = 0; s < k * k; s++) {
+                pf_dir *d = &c.dirs[tx * k * k + s];
+                d->w = pf_texel_dir(tx, ((float)(s % k) + dp_rng_float(&rng)) / (float)k,
+                                    ((float)(s / k) + dp_rng_float(&rng)) / (float)k);
+                v3_basis(d->w, &d->t, &d->b);
+                d->at = v3_abs(d->t);
+                d->ab = v3_abs(d->b);
+                d->inv[0] = 1.0f / d->w.x;
+                d->inv[1] = 1.0f / d->w.y;
+                d->inv[2] = 1.0f / d->w.z;
+                pf_lookup_init(&d->lk, d->w);
+            }
+    }
+    uint32_t counts[256] = {0};
+    dp_status st = DP_OK;
+    if ((!pf->sh && !pf->alpha8) || !pf->flags || !pf->height || !pf->diag || !c.tri_lo || !c.tri_hi || !c.order ||
+        !c.dirs) {
+        st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory prefiltering %u nodes", nn);
+        goto done;
+    }
+    /* Children have larger indices than parents, so a reverse sweep is bottom-up. */
+    for (uint32_t i = nn; i-- > 0;) {
+        const bvh_node *nd = &bvh->nodes[i];
+        dp_vec3 lo, hi;
+        node_box(nd, &lo, &hi);
+        pf->diag[i] = v3_len(v3_sub(hi, lo));
+        if (bvh_is_leaf(nd) || (nd->count == 0 && nd->first == 0)) { /* leaf, or the empty tree */
+            pf->height[i] = 0;
+            c.tri_lo[i] = nd->first;
+            c.tri_hi[i] = nd->first + nd->count;
+        } else {
+            uint32_t l = nd->first, r = nd->first + 1;
+            int h = 1 + (pf->height[l] > pf->height[r] ? pf->height[l] : pf->height[r]);
+            pf->height[i] = (uint8_t)(h > 255 ? 255 : h);
+            c.tri_lo[i] = c.tri_lo[l] < c.tri_lo[r] ? c.tri_lo[l] : c.tri_lo[r];
+            c.tri_hi[i] = c.tri_hi[l] > c.tri_hi[r] ? c.tri_hi[l] : c.tri_hi[r];
+        }
+        counts[pf->height[i]]++;
+    }
+    uint32_t start[257];
+    start[0] = 0;
+    for (int h = 0; h < 256; h++)
+        start[h + 1] = start[h] + counts[h];
+    {
+        uint32_t fill[256];
+        memcpy(fill, start, sizeof fill);
+        for (uint32_t i = 0; i < nn; i++)
+            c.order[fill[pf->height[i]]++] = i;
+    }
+    if (p->classify == PF_CLASSIFY_AUTO) {
+        long solid = pf_classify_solid(bvh, pf->flags);
+        if (solid < 0) {
+            st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory classifying %u nodes", nn);
+            goto done;
+        }
+        pf->solid_components = (uint32_t)solid;
+    } else if (p->classify == PF_CLASSIFY_OPAQUE) {
+        memset(pf->flags, PF_FLAG_OPAQUE, nn);
+    }
+    for (int h = 0; h < 256; h++) {
+        if (!counts[h])
+            continue;
+        c.level_begin = start[h];
+        c.level_end = start[h + 1];
+        atomic_store(&c.next, 0);
+        pthread_t tid[64];
+        int started = 0;
+        for (int i = 1; i < threads && i < 64 && (uint32_t)i * CHUNK < counts[h]; i++)
+            if (pthread_create(&tid[started], NULL, level_worker, &c) == 0)
+                started++;
+        level_worker(&c);
+        for (int i = 0; i < started; i++)
+            pthread_join(tid[i], NULL);
+        if (cancel && atomic_load(cancel)) {
+            st = dp_fail(err, DP_ERR_CANCELLED, "", "prefilter cancelled");
+            goto done;
+        }
+    }
+    for (uint32_t i = 0; i < nn; i++) {
+        if (pf->flags[i] & PF_FLAG_OPAQUE)
+            pf->opaque_nodes++;
+        else
+            pf->translucent_nodes++;
+    }
+done:
+    free(c.tri_lo);
+    free(c.tri_hi);
+    free(c.order);
+    free(c.dirs);
+    if (st != DP_OK) {
+        pf_free(pf);
+        return st;
+    }
+    pf->seconds = dp_now_seconds() - t0;
+    return DP_OK;
+}
+
+void pf_free(dp_prefilter *pf)
+{
+    free(pf->alpha8);
+    free(pf->sh);
+    free(pf->flags);
+    free(pf->height);
+    free(pf->diag);
+    memset(pf, 0, sizeof *pf);
+}

@@ -1,0 +1,102 @@
+/* prefilter.h - prefiltered directional opacity for every BVH node (Lacewell,
+ * Burley, Boulos, Shirley 2008) and the classification that keeps connected,
+ * closed geometry from leaking light.
+ *
+ * All data live in flat per-node arrays indexed like bvh->nodes, so they can be
+ * written to a file and mapped back. */
+#ifndef DP_PREFILTER_H
+#define DP_PREFILTER_H
+
+#include <stdatomic.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "bvh.h"
+#include "dp_error.h"
+#include "pf_basis.h"
+#include "trace.h"
+
+enum { PF_CLASSIFY_AUTO = 0, PF_CLASSIFY_TRANSLUCENT = 1, PF_CLASSIFY_OPAQUE = 2 };
+enum { PF_METHOD_ESTIMATE = 0, PF_METHOD_MEASURE = 1 };
+#define PF_FLAG_OPAQUE 1u /* solid geometry below: rays never stop here, they descend */
+
+#define PF_MAX_SAMPLES 16
+#define PF_MAX_HC 16
+
+/* What determines the prefiltered data (so it goes into a scene's content hash). */
+typedef struct pf_build_params {
+    int basis;    /* PF_CUBE3, PF_SH6, PF_DC */
+    int classify; /* PF_CLASSIFY_* */
+    int method;   /* below h_c: PF_METHOD_ESTIMATE (per-triangle projected area) or _MEASURE (rays) */
+    int hc;       /* correlation height: nodes of height < hc come from their triangles, above by composition */
+    int samples;  /* k: k x k jittered rays (or directions) per texel */
+} pf_build_params;
+
+typedef struct dp_prefilter {
+    pf_build_params params;
+    uint32_t nnodes;
+    uint8_t *alpha8;   /* cube3: 27 per node; dc: 1 per node; NULL for sh6 */
+    int16_t *sh;       /* sh6: 6 per node; NULL otherwise */
+    uint8_t *flags;    /* PF_FLAG_* per node */
+    uint8_t *height;   /* 0 for leaves */
+    float *diag;       /* box diagonal length per node */
+    uint32_t translucent_nodes, opaque_nodes;
+    uint32_t solid_components; /* closed connected pieces found by classification */
+    double seconds;
+} dp_prefilter;
+
+/* The defaults: cube3, auto, estimate, h_c 2, 3x3 samples. */
+void pf_default_params(pf_build_params *p);
+
+/* Computes node opacities for bvh with `threads` threads; the result does not
+ * depend on the thread count. Returns DP_OK, DP_ERR_NOMEM or DP_ERR_CANCELLED
+ * (then *pf is zeroed). */
+dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p, int threads,
+                   const atomic_int *cancel, dp_error *err);
+
+/* Frees the arrays and zeroes *pf. */
+void pf_free(dp_prefilter *pf);
+
+/* Resident bytes of the per-node arrays. */
+size_t pf_bytes(const dp_prefilter *pf);
+
+/* Bytes per node the chosen basis stores (27, 12 or 1) plus flags, height, diagonal. */
+size_t pf_bytes_per_node(int basis);
+
+/* Opacity of node n in the direction prepared in lk. */
+static inline float pf_node_alpha(const dp_prefilter *pf, uint32_t n, const pf_lookup *lk)
+{
+    switch (pf->params.basis) {
+    case PF_SH6: return pf_eval_sh6(pf->sh + (size_t)n * PF_SH6_COEFFS, lk);
+    case PF_DC: return pf_eval_dc(pf->alpha8[n]);
+    default: return pf_eval_cube3(pf->alpha8 + (size_t)n * PF_CUBE3_BYTES, lk);
+    }
+}
+
+/* Traversal-time parameters: they change which nodes a ray stops at, not the data. */
+typedef struct pf_traverse_params {
+    float lambda;   /* stop at a node whose diagonal is <= lambda x the cone width at entry */
+    float band;     /* blend over r = diag / (lambda w) in (1 - band, 1): stop with probability (1 - r) / band */
+    int min_height; /* never stop below this node height (0: leaves may stop) */
+} pf_traverse_params;
+
+/* Defaults: lambda 1, band 0.5, min_height 0. */
+void pf_default_traverse(pf_traverse_params *t);
+
+/* Prefiltered transmittance (trace_pf.c): traverses like the ordinary query but
+ * stops at translucent nodes that the ray's cone covers, compositing
+ * T *= 1 - alpha_n(w). A node is only stopped at when the ray crosses it whole
+ * (enters after its origin, leaves before tmax), so a ray never composites the
+ * node it starts in or the node its light lies in. `key` seeds the ray's own
+ * blending decisions (deterministic). Counts stops in st->terminated_at_nodes. */
+float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
+                                const dp_ray *ray, uint64_t key, dp_trace_stats *st);
+
+/* Classification (pf_classify.c): marks PF_FLAG_OPAQUE on every node whose
+ * triangles are mostly from closed connected components (every edge shared by
+ * two triangles: the blob, a scanned statue, a brick), and on every ancestor of
+ * such a node. Linear in the number of triangles and nodes. Returns the number
+ * of closed components, or -1 out of memory. */
+long pf_classify_solid(const dp_bvh *bvh, uint8_t *flags);
+
+#endif

@@ -1,0 +1,150 @@
+/* trace_inline.h - the ray/box and ray/triangle kernels shared by the ordinary
+ * and the prefiltered traversals (trace.c, trace_pf.c). Internal to core/.
+ *
+ * Crossings exactly on a shared edge or vertex are assigned to one triangle by a
+ * top-left style ownership rule on the edge's direction in the ray's sheared 2D
+ * space: both triangles see the same edge with opposite orientation, so exactly
+ * one owns it, and an occlusion ray composites that crossing once. */
+#ifndef DP_TRACE_INLINE_H
+#define DP_TRACE_INLINE_H
+
+#include <math.h>
+
+#include "trace.h"
+
+/* pbrt's gamma(n) = n u / (1 - n u), u = 2^-24. */
+#define DP_GAMMA(n) (((float)(n) * 0x1.0p-24f) / (1.0f - (float)(n) * 0x1.0p-24f))
+
+typedef struct ray_pre {
+    dp_vec3 o;
+    float inv[3];
+    int kx, ky, kz;
+    float sx, sy, sz;
+    int neg[3];
+} ray_pre;
+
+static inline void ray_prepare(const dp_ray *r, ray_pre *p)
+{
+    p->o = r->o;
+    float d[3] = {r->d.x, r->d.y, r->d.z};
+    for (int i = 0; i < 3; i++) {
+        p->inv[i] = 1.0f / d[i]; /* +-inf for a zero component; the slab test copes */
+        p->neg[i] = signbit(d[i]) != 0;
+    }
+    int kz = 0;
+    if (fabsf(d[1]) > fabsf(d[kz]))
+        kz = 1;
+    if (fabsf(d[2]) > fabsf(d[kz]))
+        kz = 2;
+    int kx = kz == 2 ? 0 : kz + 1;
+    int ky = kx == 2 ? 0 : kx + 1;
+    if (d[kz] < 0.0f) { /* keep the winding of the sheared space */
+        int t = kx;
+        kx = ky;
+        ky = t;
+    }
+    p->kx = kx;
+    p->ky = ky;
+    p->kz = kz;
+    p->sx = d[kx] / d[kz];
+    p->sy = d[ky] / d[kz];
+    p->sz = 1.0f / d[kz];
+}
+
+/* Slab test: entry distance in *tnear, or 0 if the box is missed within (0, tmax). */
+static inline int box_hit(const ray_pre *r, const float bmin[3], const float bmax[3], float tmax, float *tnear)
+{
+    const float o[3] = {r->o.x, r->o.y, r->o.z};
+    float t0 = 0.0f, t1 = tmax;
+    for (int i = 0; i < 3; i++) {
+        float lo = (bmin[i] - o[i]) * r->inv[i];
+        float hi = (bmax[i] - o[i]) * r->inv[i];
+        if (r->neg[i]) {
+            float t = lo;
+            lo = hi;
+            hi = t;
+        }
+        hi *= 1.0f + 2.0f * DP_GAMMA(3);
+        /* Written so that a NaN (0 * inf: origin on a slab plane) leaves the interval alone. */
+        t0 = lo > t0 ? lo : t0;
+        t1 = hi < t1 ? hi : t1;
+    }
+    *tnear = t0;
+    return t0 <= t1;
+}
+
+/* Does the edge p -> q (sheared 2D coordinates) belong to a triangle whose
+ * determinant has the sign of det? Top-left rule on the oriented direction. */
+static inline int edge_owned(float det, float px, float py, float qx, float qy)
+{
+    float ex = qx - px, ey = qy - py;
+    if (det < 0.0f) {
+        ex = -ex;
+        ey = -ey;
+    }
+    return ey > 0.0f || (ey == 0.0f && ex > 0.0f);
+}
+
+/* Watertight intersection. On a hit with 0 < t < tmax returns 1 and fills t, b*. */
+static inline int tri_hit(const ray_pre *r, const dp_tri *tri, float tmax, dp_hit *h)
+{
+    const int kx = r->kx, ky = r->ky, kz = r->kz;
+    float a[3] = {tri->v[0].x - r->o.x, tri->v[0].y - r->o.y, tri->v[0].z - r->o.z};
+    float b[3] = {tri->v[1].x - r->o.x, tri->v[1].y - r->o.y, tri->v[1].z - r->o.z};
+    float c[3] = {tri->v[2].x - r->o.x, tri->v[2].y - r->o.y, tri->v[2].z - r->o.z};
+    float ax = a[kx] - r->sx * a[kz], ay = a[ky] - r->sy * a[kz];
+    float bx = b[kx] - r->sx * b[kz], by = b[ky] - r->sy * b[kz];
+    float cx = c[kx] - r->sx * c[kz], cy = c[ky] - r->sy * c[kz];
+    float u = cx * by - cy * bx;
+    float v = ax * cy - ay * cx;
+    float w = bx * ay - by * ax;
+    if (u == 0.0f || v == 0.0f || w == 0.0f) {
+        /* Products of floats are exact in double: the sign is then right. */
+        u = (float)((double)cx * by - (double)cy * bx);
+        v = (float)((double)ax * cy - (double)ay * cx);
+        w = (float)((double)bx * ay - (double)by * ax);
+    }
+    if ((u < 0.0f || v < 0.0f || w < 0.0f) && (u > 0.0f || v > 0.0f || w > 0.0f))
+        return 0;
+    float det = u + v + w;
+    if (det == 0.0f)
+        return 0;
+    if (u == 0.0f && !edge_owned(det, bx, by, cx, cy))
+        return 0;
+    if (v == 0.0f && !edge_owned(det, cx, cy, ax, ay))
+        return 0;
+    if (w == 0.0f && !edge_owned(det, ax, ay, bx, by))
+        return 0;
+    float az = r->sz * a[kz], bz = r->sz * b[kz], cz = r->sz * c[kz];
+    float t = u * az + v * bz + w * cz;
+    if (det < 0.0f) {
+        t = -t;
+        det = -det;
+        u = -u;
+        v = -v;
+        w = -w;
+    }
+    if (!(t > 0.0f) || !(t < tmax * det))
+        return 0;
+    float inv = 1.0f / det;
+    h->t = t * inv;
+    /* Reject t within its own rounding error of 0 (pbrt-v4, Section 6.8.4): with
+     * the origin offset this keeps a ray from re-hitting the surface it leaves,
+     * even off large triangles whose sheared coordinates carry big errors. */
+    float max_zt = fmaxf(fabsf(az), fmaxf(fabsf(bz), fabsf(cz)));
+    float max_xt = fmaxf(fabsf(ax), fmaxf(fabsf(bx), fabsf(cx)));
+    float max_yt = fmaxf(fabsf(ay), fmaxf(fabsf(by), fabsf(cy)));
+    float dz = DP_GAMMA(3) * max_zt;
+    float dx = DP_GAMMA(5) * (max_xt + max_zt), dy = DP_GAMMA(5) * (max_yt + max_zt);
+    float de = 2.0f * (DP_GAMMA(2) * max_xt * max_yt + dy * max_xt + dx * max_yt);
+    float max_e = fmaxf(fabsf(u), fmaxf(fabsf(v), fabsf(w)));
+    float dt = 3.0f * (DP_GAMMA(3) * max_e * max_zt + de * max_zt + dz * max_e) * inv;
+    if (!(h->t > dt))
+        return 0;
+    h->b0 = u * inv;
+    h->b1 = v * inv;
+    h->b2 = w * inv;
+    return h->t < tmax;
+}
+
+#endif

@@ -1,0 +1,124 @@
+/* trace_pf.c - cone traversal over prefiltered nodes (Lacewell et al. 2008, Sec. 4).
+ *
+ * At a node entered at distance t, with r = diag / (lambda * w(t)) and
+ * w(t) = width0 + spread * t: r <= 1 - band stops; r >= 1 descends; in between
+ * the ray stops with probability (1 - r) / band, drawn from a hash of the ray's
+ * key and the node index, so images do not pop as lambda, distance or the ray
+ * count change, and stay deterministic. */
+#include <math.h>
+
+#include "prefilter.h"
+#include "sampling.h"
+#include "trace_inline.h"
+
+void pf_default_traverse(pf_traverse_params *t)
+{
+    t->lambda = 1.0f;
+    t->band = 0.5f;
+    t->min_height = 0;
+}
+
+/* Raw slab interval [t0, t1] of the box (NaN-safe); 0 if the line misses it. */
+static inline int box_interval(const ray_pre *r, const bvh_node *n, float *t0, float *t1)
+{
+    const float o[3] = {r->o.x, r->o.y, r->o.z};
+    float lo_t = -INFINITY, hi_t = INFINITY;
+    for (int i = 0; i < 3; i++) {
+        float lo = (n->bmin[i] - o[i]) * r->inv[i], hi = (n->bmax[i] - o[i]) * r->inv[i];
+        if (r->neg[i]) {
+            float t = lo;
+            lo = hi;
+            hi = t;
+        }
+        hi *= 1.0f + 2.0f * DP_GAMMA(3);
+        lo_t = lo > lo_t ? lo : lo_t;
+        hi_t = hi < hi_t ? hi : hi_t;
+    }
+    *t0 = lo_t;
+    *t1 = hi_t;
+    return lo_t <= hi_t;
+}
+
+typedef struct pf_entry {
+    uint32_t node;
+    float t0, t1;
+} pf_entry;
+
+float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
+                                const dp_ray *ray, uint64_t key, dp_trace_stats *st)
+{
+    if (bvh->ntris == 0)
+        return 1.0f;
+    ray_pre r;
+    ray_prepare(ray, &r);
+    pf_lookup lk;
+    pf_lookup_init(&lk, ray->d);
+    const float tmax = ray->tmax;
+    const float inv_lambda = tp->lambda > 0.0f ? 1.0f / tp->lambda : 0.0f;
+    const float band = tp->band, stop_below = 1.0f - tp->band;
+    float T = 1.0f;
+    uint64_t visits = 0, tests = 0, stops = 0;
+    pf_entry stack[BVH_MAX_DEPTH * 2];
+    int sp = 0;
+    const bvh_node *nodes = bvh->nodes;
+    float t0, t1;
+    if (box_interval(&r, &nodes[0], &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
+        stack[sp++] = (pf_entry){0, t0, t1};
+    while (sp > 0) {
+        pf_entry e = stack[--sp];
+        const bvh_node *nd = &nodes[e.node];
+        visits++;
+        if (e.t0 > 0.0f && e.t1 < tmax && !(pf->flags[e.node] & PF_FLAG_OPAQUE) &&
+            pf->height[e.node] >= tp->min_height) {
+            float w = ray->cone.width0 + ray->cone.spread * e.t0;
+            float rr = w > 0.0f ? pf->diag[e.node] * inv_lambda / w : INFINITY;
+            int stop = rr <= stop_below;
+            if (!stop && rr < 1.0f) {
+                uint64_t h = dp_mix64(key ^ ((uint64_t)e.node * 0x9e3779b97f4a7c15ull));
+                stop = (float)(h >> 40) * 0x1.0p-24f * band < 1.0f - rr;
+            }
+            if (stop) {
+                stops++;
+                T *= 1.0f - pf_node_alpha(pf, e.node, &lk);
+                if (T < DP_T_CUTOFF) {
+                    T = 0.0f;
+                    break;
+                }
+                continue;
+            }
+        }
+        if (bvh_is_leaf(nd)) {
+            for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
+                dp_hit h;
+                tests++;
+                if (i != ray->skip && tri_hit(&r, &bvh->tris[i], tmax, &h)) {
+                    T *= 1.0f - bvh->tris[i].alpha;
+                    if (T < DP_T_CUTOFF) {
+                        T = 0.0f;
+                        goto done;
+                    }
+                }
+            }
+            continue;
+        }
+        pf_entry ch[2];
+        int nch = 0;
+        for (uint32_t c = nd->first; c < nd->first + 2; c++)
+            if (box_interval(&r, &nodes[c], &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
+                ch[nch++] = (pf_entry){c, t0, t1};
+        if (nch == 2 && ch[0].t0 < ch[1].t0) {
+            stack[sp++] = ch[1];
+            stack[sp++] = ch[0];
+        } else {
+            for (int i = 0; i < nch; i++)
+                stack[sp++] = ch[i];
+        }
+    }
+done:
+    if (st) {
+        st->node_visits += visits;
+        st->tri_tests += tests;
+        st->terminated_at_nodes += stops;
+    }
+    return T;
+}
