@@ -34,9 +34,11 @@ LDLIBS_ALL  = $(PKG_LIBS) -lstdc++ -lm -pthread $(SANFLAGS) $(LDLIBS)
 CORE_C     := $(wildcard core/*.c)
 CORE_CXX   := $(wildcard core/*.cpp)
 SERVER_C   := $(wildcard server/*.c)
+API_C      := $(wildcard api/*.c)
 TEST_C     := $(wildcard tests/unit/*.c)
 CORE_OBJ   := $(CORE_C:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o)
 SERVER_OBJ := $(SERVER_C:%.c=$(BUILD)/%.o)
+API_OBJ    := $(API_C:%.c=$(BUILD)/%.o)
 TEST_OBJ   := $(TEST_C:%.c=$(BUILD)/%.o)
 
 DAPPLED    := $(BUILD)/dappled
@@ -64,11 +66,11 @@ $(BUILD)/libdapple_core.a: $(CORE_OBJ)
 	@mkdir -p $(@D)
 	ar rcs $@ $^
 
-$(DAPPLED): $(SERVER_OBJ) $(BUILD)/libdapple_core.a
-	$(CC) -o $@ $(SERVER_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+$(DAPPLED): $(SERVER_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
-$(TESTBIN): $(TEST_OBJ) $(BUILD)/libdapple_core.a
-	$(CC) -o $@ $(TEST_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+$(TESTBIN): $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
 $(BUILD)/%.o: %.c
 	@mkdir -p $(@D)
@@ -96,4 +98,4 @@ bench: deps
 clean:
 	rm -rf build
 
--include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d)
+-include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d)

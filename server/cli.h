@@ -6,4 +6,8 @@
  * as one JSON line. Returns the process exit status (0 ok, 1 runtime error, 2 usage). */
 int srv_cmd_render(int argc, char **argv);
 
+/* `dappled serve [flags]`: the HTTP server of API.md, in the foreground until SIGTERM/SIGINT.
+ * Returns the process exit status (0 after a graceful shutdown, 1 runtime error, 2 usage). */
+int srv_cmd_serve(int argc, char **argv);
+
 #endif

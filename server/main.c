@@ -12,9 +12,11 @@ static void usage(FILE *f)
 {
     fprintf(f, "dappled %s - prefiltered occlusion render server\n\n"
                "usage:\n"
+               "  dappled serve [--listen HOST:PORT] [--scene-root DIR] [--workers N] [--scene FILE.json]... [flags]\n"
+               "                                                                       the HTTP/JSON render server\n"
                "  dappled render SCENE.json|default -o OUT.{png,exr,tiff,pfm} [flags]   render locally\n"
                "  dappled version\n\n"
-               "run `dappled render --help` for the render flags\n",
+               "run `dappled serve --help` or `dappled render --help` for their flags\n",
             DAPPLE_VERSION);
 }
 
@@ -24,6 +26,8 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
+    if (strcmp(argv[1], "serve") == 0)
+        return srv_cmd_serve(argc - 1, argv + 1);
     if (strcmp(argv[1], "render") == 0)
         return srv_cmd_render(argc - 1, argv + 1);
     if (strcmp(argv[1], "version") == 0 || strcmp(argv[1], "--version") == 0) {

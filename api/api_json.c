@@ -1,0 +1,181 @@
+/* api_json.c - the JSON views of API.md: scene summaries, render statistics,
+ * the plan line, health. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "api.h"
+
+#include <math.h>
+
+/* Seconds to the microsecond: JSON stays short and readable. */
+static double secs(double s) { return round(s * 1e6) / 1e6; }
+
+static cJSON *vec3_json(dp_vec3 v)
+{
+    double d[3] = {v.x, v.y, v.z};
+    return cJSON_CreateDoubleArray(d, 3);
+}
+
+static cJSON *camera_json(const dp_camera *c)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddItemToObject(o, "eye", vec3_json(c->eye));
+    cJSON_AddItemToObject(o, "look_at", vec3_json(c->look_at));
+    cJSON_AddItemToObject(o, "up", vec3_json(c->up));
+    cJSON_AddNumberToObject(o, "fov_deg", c->fov_deg);
+    return o;
+}
+
+/* A light as the scene description spells it. */
+static cJSON *light_json(const dp_light *l)
+{
+    cJSON *o = cJSON_CreateObject();
+    switch (l->type) {
+    case DP_LIGHT_RECT:
+        cJSON_AddStringToObject(o, "type", "rect");
+        cJSON_AddItemToObject(o, "corner", vec3_json(l->p));
+        cJSON_AddItemToObject(o, "u", vec3_json(l->u));
+        cJSON_AddItemToObject(o, "v", vec3_json(l->v));
+        break;
+    case DP_LIGHT_SPHERE:
+        cJSON_AddStringToObject(o, "type", "sphere");
+        cJSON_AddItemToObject(o, "center", vec3_json(l->p));
+        cJSON_AddNumberToObject(o, "radius", l->radius);
+        break;
+    case DP_LIGHT_POINT:
+        cJSON_AddStringToObject(o, "type", "point");
+        cJSON_AddItemToObject(o, "position", vec3_json(l->p));
+        break;
+    default:
+        cJSON_AddStringToObject(o, "type", "distant");
+        cJSON_AddItemToObject(o, "direction", vec3_json(l->dir));
+        cJSON_AddNumberToObject(o, "angle_deg", l->angle_deg);
+        break;
+    }
+    return o;
+}
+
+cJSON *api_scene_summary(const api_scene_view *v)
+{
+    cJSON *o = cJSON_CreateObject();
+    if (!o)
+        return NULL;
+    const dp_scene *s = v->scene;
+    cJSON_AddStringToObject(o, "id", v->id);
+    cJSON_AddStringToObject(o, "name", v->name ? v->name : "");
+    cJSON_AddStringToObject(o, "state", v->state);
+    if (v->error && v->error->code != DP_OK) {
+        cJSON *e = cJSON_AddObjectToObject(o, "error");
+        cJSON_AddStringToObject(e, "code", api_code_name(api_code_from_dp(v->error->code)));
+        cJSON_AddStringToObject(e, "message", v->error->message);
+        if (v->error->field[0])
+            cJSON_AddStringToObject(e, "field", v->error->field);
+        else
+            cJSON_AddNullToObject(e, "field");
+    } else {
+        cJSON_AddNullToObject(o, "error");
+    }
+    cJSON_AddNumberToObject(o, "triangles", s ? s->geom.count : v->triangles);
+    if (s) {
+        cJSON_AddNumberToObject(o, "degenerate_dropped", s->geom.degenerate);
+        cJSON_AddNumberToObject(o, "bvh_nodes", s->bvh.nnodes);
+    } else {
+        cJSON_AddNullToObject(o, "bvh_nodes");
+    }
+    cJSON_AddNumberToObject(o, "bytes", (double)v->bytes);
+    if (!s) {
+        static const char *nulls[] = {"bounds", "effects", "lights", "camera", "prefilter"};
+        for (size_t i = 0; i < sizeof nulls / sizeof nulls[0]; i++)
+            cJSON_AddNullToObject(o, nulls[i]);
+    } else {
+        cJSON *b = cJSON_AddObjectToObject(o, "bounds");
+        cJSON_AddItemToObject(b, "min", vec3_json(s->bmin));
+        cJSON_AddItemToObject(b, "max", vec3_json(s->bmax));
+        cJSON *eff = cJSON_AddArrayToObject(o, "effects");
+        for (int i = 0; i < s->neffects; i++)
+            cJSON_AddItemToArray(eff, cJSON_CreateString(dp_effect_name(s->effects[i])));
+        cJSON *ls = cJSON_AddArrayToObject(o, "lights");
+        for (int i = 0; i < s->nlights; i++)
+            cJSON_AddItemToArray(ls, light_json(&s->lights[i]));
+        cJSON_AddItemToObject(o, "camera", camera_json(&s->camera));
+        cJSON_AddNumberToObject(o, "ao_distance", s->ao_distance);
+        cJSON *pf = cJSON_AddObjectToObject(o, "prefilter");
+        cJSON_AddStringToObject(pf, "basis", s->prefilter.basis);
+        cJSON_AddStringToObject(pf, "classify", s->prefilter.classify);
+        cJSON_AddNumberToObject(pf, "seconds", secs(s->info.prefilter_seconds));
+        cJSON_AddNumberToObject(pf, "translucent_nodes", s->info.translucent_nodes);
+        cJSON_AddNumberToObject(pf, "opaque_nodes", s->info.opaque_nodes);
+        cJSON_AddBoolToObject(o, "all_opaque", s->bvh.all_opaque);
+    }
+    cJSON_AddNumberToObject(o, "load_seconds", secs(v->load_seconds));
+    if (s)
+        cJSON_AddNumberToObject(o, "build_seconds", secs(s->info.build_seconds));
+    else
+        cJSON_AddNullToObject(o, "build_seconds");
+    cJSON_AddNumberToObject(o, "prepare_seconds", secs(v->prepare_seconds));
+    cJSON_AddNumberToObject(o, "renders", v->renders);
+    return o;
+}
+
+cJSON *api_stats_json(const dp_render_stats *st, const dp_plan *plan, const dp_render_params *p, double wall_s)
+{
+    cJSON *o = cJSON_CreateObject();
+    if (!o)
+        return NULL;
+    int ao = plan->effect == DP_AO;
+    cJSON_AddNumberToObject(o, "render_seconds", secs(wall_s));
+    cJSON_AddNumberToObject(o, "camera_rays", (double)st->camera_rays);
+    cJSON_AddNumberToObject(o, "shadow_rays", ao ? 0.0 : (double)st->occlusion_rays);
+    cJSON_AddNumberToObject(o, "ao_rays", ao ? (double)st->occlusion_rays : 0.0);
+    cJSON_AddNumberToObject(o, "occlusion_rays", (double)st->occlusion_rays);
+    cJSON_AddNumberToObject(o, "node_visits", (double)st->node_visits);
+    cJSON_AddNumberToObject(o, "triangle_tests", (double)st->tri_tests);
+    cJSON_AddNumberToObject(o, "terminated_at_nodes", (double)st->terminated_at_nodes);
+    double rays = (double)(st->camera_rays + st->occlusion_rays);
+    cJSON_AddNumberToObject(o, "rays_per_second", wall_s > 0 ? round(rays / wall_s) : 0.0);
+    cJSON_AddNumberToObject(o, "tiles", st->tiles);
+    cJSON *pl = cJSON_AddObjectToObject(o, "plan");
+    cJSON_AddStringToObject(pl, "effect", dp_effect_name(plan->effect));
+    cJSON_AddStringToObject(pl, "mode", p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered");
+    if (!ao)
+        cJSON_AddStringToObject(pl, "light", plan->light_kind);
+    cJSON_AddNumberToObject(pl, "rays_per_sample", plan->rays_per_sample);
+    cJSON_AddBoolToObject(pl, "any_hit", plan->any_hit);
+    cJSON_AddBoolToObject(pl, "prefiltered", plan->prefiltered);
+    cJSON_AddStringToObject(pl, "skipped", plan->notes);
+    return o;
+}
+
+const char *api_plan_text(const dp_plan *plan, const dp_render_params *p, char *buf, size_t n)
+{
+    int ao = plan->effect == DP_AO;
+    snprintf(buf, n, "ran: camera rays (%d spp), %s rays (%d per sample%s%s%s, %s, %s); skipped: %s", p->spp,
+             ao ? "ao" : "shadow", plan->rays_per_sample, ao ? "" : ", ", ao ? "" : plan->light_kind,
+             ao ? "" : " light", plan->any_hit ? "any-hit" : "composited transmittance",
+             plan->prefiltered ? "prefiltered node opacities" : "ordinary traversal", plan->notes);
+    for (char *c = buf; *c; c++)
+        if ((unsigned char)*c < 0x20 || (unsigned char)*c >= 0x7f)
+            *c = '?';
+    return buf;
+}
+
+cJSON *api_health_json(const char *version, double uptime_s)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "status", "ok");
+    cJSON_AddStringToObject(o, "version", version);
+    cJSON_AddNumberToObject(o, "uptime_s", round(uptime_s * 1e3) / 1e3);
+    return o;
+}
+
+char *api_json_compact(const cJSON *obj)
+{
+    char *s = obj ? cJSON_PrintUnformatted(obj) : NULL;
+    if (!s)
+        return NULL;
+    for (char *c = s; *c; c++)
+        if ((unsigned char)*c >= 0x80)
+            *c = '?'; /* header values stay ASCII */
+    return s;
+}

@@ -1,0 +1,409 @@
+/* cmd_serve.c - `dappled serve`: flags, start-up scenes, the signal wait and
+ * the graceful shutdown (stop accepting, finish or cancel jobs within
+ * --drain-seconds, free everything, exit 0). */
+#include <arpa/inet.h>
+#include <errno.h>
+#include <limits.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "../core/clock.h"
+#include "../core/default_scene.h"
+#include "cli.h"
+#include "srv.h"
+
+#define SCENE_FILE_MAX (256u << 20)
+
+static void serve_usage(FILE *f)
+{
+    fprintf(f,
+        "usage: dappled serve [flags]\n\n"
+        "Serves the HTTP/JSON API of API.md: resident scenes, renders, async jobs.\n\n"
+        "  --listen HOST:PORT          address to listen on (default 127.0.0.1:8080; numeric IPv4, [IPv6],\n"
+        "                              or localhost; port 0 picks a free port). A non-loopback address needs\n"
+        "                              --token or --insecure-no-auth\n"
+        "  --token TOKEN               require \"Authorization: Bearer TOKEN\" on POST, PUT and DELETE\n"
+        "                              (also read from $DAPPLE_TOKEN)\n"
+        "  --insecure-no-auth          allow a non-loopback --listen without a token\n"
+        "  --scene-root DIR            mesh paths of posted scenes are relative to DIR and may not leave it\n"
+        "                              (default: the working directory)\n"
+        "  --scene FILE.json           load this scene at start-up (repeatable; mesh paths relative to the\n"
+        "                              file); /readyz answers 503 until every start-up scene is ready\n"
+        "  --no-default-scene          do not load the built-in `default` scene (a ~500k-triangle tree)\n"
+        "  --workers N                 render worker threads (default: one per online core)\n"
+        "  --http-threads N            libmicrohttpd polling threads (default 2)\n"
+        "  --queue N                   render jobs queued or running at most; beyond: 503 busy (default 64)\n"
+        "  --max-loads N               scene loads in progress at most; beyond: 503 busy (default 4)\n"
+        "  --max-scene-bytes N         budget for resident scenes, with K/M/G suffixes; 0: none\n"
+        "                              (default: half the physical memory)\n"
+        "  --max-render-bytes N        pixel memory of the renders in flight (default 2G)\n"
+        "  --max-json-bytes N          largest JSON request body (default 1M)\n"
+        "  --max-connections N         connections at once (default 1024)\n"
+        "  --max-connections-per-ip N  connections at once from one address (default 256)\n"
+        "  --timeout S                 idle connection timeout in seconds (default 60)\n"
+        "  --drain-seconds S           on SIGTERM/SIGINT, time for jobs to finish before they are\n"
+        "                              cancelled (default 10)\n"
+        "  --job-ttl S                 seconds a finished async job (and its image) is kept (default 600)\n"
+        "  --max-jobs N                finished async jobs kept at most (default 1000)\n"
+        "  --retry-after S             Retry-After of 503 answers (default 1)\n"
+        "  --quiet                     no request log lines (start-up and errors are still logged)\n"
+        "  -h, --help                  this text\n\n"
+        "Logs are JSON lines on stderr, one per request: method, path, status, ms, bytes.\n");
+}
+
+/* Parses a non-negative size with an optional K/M/G/T suffix (powers of 1024). */
+static int parse_size(const char *s, size_t *out)
+{
+    char *end;
+    errno = 0;
+    unsigned long long v = strtoull(s, &end, 10);
+    if (errno || end == s || s[0] == '-')
+        return -1;
+    int shift = 0;
+    switch (*end) {
+    case 'k': case 'K': shift = 10; end++; break;
+    case 'm': case 'M': shift = 20; end++; break;
+    case 'g': case 'G': shift = 30; end++; break;
+    case 't': case 'T': shift = 40; end++; break;
+    default: break;
+    }
+    if (*end == 'i' || *end == 'B')
+        end += *end == 'i' && end[1] == 'B' ? 2 : 1;
+    if (*end || (shift && v > (ULLONG_MAX >> shift)))
+        return -1;
+    *out = (size_t)(v << shift);
+    return 0;
+}
+
+static int parse_long(const char *s, long lo, long hi, long *out)
+{
+    char *end;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (errno || end == s || *end || v < lo || v > hi)
+        return -1;
+    *out = v;
+    return 0;
+}
+
+/* Splits HOST:PORT ([v6]:PORT, localhost:PORT) into cfg. Returns 0 or -1. */
+static int parse_listen(const char *arg, srv_config *cfg)
+{
+    char host[64];
+    const char *colon;
+    if (arg[0] == '[') {
+        const char *rb = strchr(arg, ']');
+        if (!rb || rb[1] != ':' || (size_t)(rb - arg - 1) >= sizeof host)
+            return -1;
+        memcpy(host, arg + 1, (size_t)(rb - arg - 1));
+        host[rb - arg - 1] = '\0';
+        colon = rb + 1;
+    } else {
+        colon = strrchr(arg, ':');
+        if (!colon || (size_t)(colon - arg) >= sizeof host)
+            return -1;
+        memcpy(host, arg, (size_t)(colon - arg));
+        host[colon - arg] = '\0';
+    }
+    long port;
+    if (parse_long(colon + 1, 0, 65535, &port))
+        return -1;
+    if (!host[0] || !strcmp(host, "localhost"))
+        snprintf(host, sizeof host, "127.0.0.1");
+    unsigned char buf[16];
+    if (inet_pton(AF_INET, host, buf) != 1 && inet_pton(AF_INET6, host, buf) != 1)
+        return -1;
+    snprintf(cfg->host, sizeof cfg->host, "%s", host);
+    cfg->port = (int)port;
+    return 0;
+}
+
+/* 127.0.0.0/8, ::1 and ::ffff:127.x.y.z. */
+static int is_loopback(const char *host)
+{
+    unsigned char b[16];
+    if (inet_pton(AF_INET, host, b) == 1)
+        return b[0] == 127;
+    if (inet_pton(AF_INET6, host, b) != 1)
+        return 0;
+    static const unsigned char one[16] = {[15] = 1}, v4[12] = {[10] = 0xff, [11] = 0xff};
+    return memcmp(b, one, 16) == 0 || (memcmp(b, v4, 12) == 0 && b[12] == 127);
+}
+
+static void config_defaults(srv_config *c)
+{
+    memset(c, 0, sizeof *c);
+    snprintf(c->host, sizeof c->host, "127.0.0.1");
+    c->port = 8080;
+    c->scene_root = ".";
+    long cores = sysconf(_SC_NPROCESSORS_ONLN);
+    c->workers = cores > 0 ? (int)(cores > 256 ? 256 : cores) : 1;
+    c->http_threads = 2;
+    c->queue = 64;
+    c->max_loads = 4;
+    long pages = sysconf(_SC_PHYS_PAGES), psz = sysconf(_SC_PAGESIZE);
+    c->max_scene_bytes = pages > 0 && psz > 0 ? (size_t)pages * (size_t)psz / 2 : (size_t)8 << 30;
+    c->max_render_bytes = (size_t)2 << 30;
+    c->max_json_bytes = API_MAX_JSON_BODY;
+    c->drain_seconds = 10;
+    c->max_connections = 1024;
+    c->max_per_ip = 256;
+    c->timeout_s = 60;
+    c->job_ttl_s = 600;
+    c->max_jobs = 1000;
+    c->retry_after_s = 1;
+    c->token = getenv("DAPPLE_TOKEN") && getenv("DAPPLE_TOKEN")[0] ? getenv("DAPPLE_TOKEN") : NULL;
+}
+
+static int bad(const char *flag, const char *msg)
+{
+    fprintf(stderr, "dappled serve: %s: %s\n", flag, msg);
+    return 2;
+}
+
+/* Parses argv into c. Returns -1 to go on, or an exit status. */
+static int parse_flags(int argc, char **argv, srv_config *c)
+{
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        long n;
+        size_t z;
+        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+            serve_usage(stdout);
+            return 0;
+        }
+        if (!strcmp(a, "--no-default-scene")) { c->no_default_scene = 1; continue; }
+        if (!strcmp(a, "--insecure-no-auth")) { c->insecure_no_auth = 1; continue; }
+        if (!strcmp(a, "--quiet")) { c->quiet = 1; continue; }
+        if (a[0] != '-' || !a[1]) {
+            serve_usage(stderr);
+            return bad(a, "unexpected argument");
+        }
+        if (!v)
+            return bad(a, "needs a value (see --help)");
+        i++;
+        struct { const char *flag; int *dst; long lo, hi; } ints[] = {
+            {"--workers", &c->workers, 1, 256},          {"--http-threads", &c->http_threads, 1, 64},
+            {"--queue", &c->queue, 1, 100000},           {"--max-loads", &c->max_loads, 1, 1024},
+            {"--max-connections", &c->max_connections, 1, 100000},
+            {"--max-connections-per-ip", &c->max_per_ip, 1, 100000},
+            {"--timeout", &c->timeout_s, 1, 86400},      {"--job-ttl", &c->job_ttl_s, 1, 7 * 86400},
+            {"--max-jobs", &c->max_jobs, 1, 1000000},    {"--retry-after", &c->retry_after_s, 1, 3600},
+        };
+        int done = 0;
+        for (size_t k = 0; k < sizeof ints / sizeof ints[0] && !done; k++)
+            if (!strcmp(a, ints[k].flag)) {
+                if (parse_long(v, ints[k].lo, ints[k].hi, &n)) {
+                    fprintf(stderr, "dappled serve: %s: must be an integer in %ld..%ld\n", a, ints[k].lo, ints[k].hi);
+                    return 2;
+                }
+                *ints[k].dst = (int)n;
+                done = 1;
+            }
+        if (done)
+            continue;
+        if (!strcmp(a, "--listen")) {
+            if (parse_listen(v, c))
+                return bad(a, "must be HOST:PORT with a numeric address, [IPv6]:PORT or localhost:PORT");
+        } else if (!strcmp(a, "--token")) {
+            if (!v[0])
+                return bad(a, "must not be empty");
+            c->token = v;
+        } else if (!strcmp(a, "--scene-root")) {
+            if (access(v, R_OK | X_OK) != 0)
+                return bad(a, "is not a readable directory");
+            c->scene_root = v;
+        } else if (!strcmp(a, "--scene")) {
+            if (c->nscenes >= SRV_MAX_STARTUP_SCENES)
+                return bad(a, "given too many times");
+            c->scenes[c->nscenes++] = v;
+        } else if (!strcmp(a, "--max-scene-bytes") || !strcmp(a, "--max-render-bytes") ||
+                   !strcmp(a, "--max-json-bytes")) {
+            if (parse_size(v, &z))
+                return bad(a, "must be a size in bytes, e.g. 512M or 4G");
+            if (!strcmp(a, "--max-scene-bytes"))
+                c->max_scene_bytes = z;
+            else if (!strcmp(a, "--max-render-bytes"))
+                c->max_render_bytes = z ? z : SIZE_MAX;
+            else if (z < 1024)
+                return bad(a, "must be at least 1K");
+            else
+                c->max_json_bytes = z;
+        } else if (!strcmp(a, "--drain-seconds")) {
+            char *end;
+            double d = strtod(v, &end);
+            if (end == v || *end || !(d >= 0 && d <= 3600))
+                return bad(a, "must be a number of seconds in 0..3600");
+            c->drain_seconds = d;
+        } else {
+            serve_usage(stderr);
+            return bad(a, "unknown flag");
+        }
+    }
+    if (!is_loopback(c->host) && !c->token && !c->insecure_no_auth)
+        return bad("--listen", "a non-loopback address needs --token TOKEN (or --insecure-no-auth)");
+    return -1;
+}
+
+/* Reads a start-up scene file and queues its load (mesh paths relative to its folder). */
+static int load_file(srv *s, const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "dappled serve: --scene %s: %s\n", path, strerror(errno));
+        return -1;
+    }
+    srv_load ld;
+    memset(&ld, 0, sizeof ld);
+    size_t cap = 1 << 16;
+    ld.json = malloc(cap);
+    size_t r;
+    while (ld.json && (r = fread(ld.json + ld.len, 1, cap - ld.len, f)) > 0) {
+        ld.len += r;
+        if (ld.len == cap) {
+            char *nb = cap < SCENE_FILE_MAX ? realloc(ld.json, cap *= 2) : NULL;
+            if (!nb) {
+                free(ld.json);
+                ld.json = NULL;
+            }
+            ld.json = nb;
+        }
+    }
+    fclose(f);
+    if (!ld.json) {
+        fprintf(stderr, "dappled serve: --scene %s: too large or out of memory\n", path);
+        return -1;
+    }
+    char full[PATH_MAX];
+    if (!realpath(path, full))
+        snprintf(full, sizeof full, "%s", path);
+    char *slash = strrchr(full, '/');
+    if (slash)
+        *slash = '\0';
+    snprintf(ld.base_dir, sizeof ld.base_dir, "%s", slash ? full : ".");
+    ld.startup = 1;
+    snprintf(ld.label, sizeof ld.label, "--scene %s", path);
+    api_response e;
+    api_response_init(&e);
+    int rc = srv_registry_load(s->reg, &ld, &e);
+    api_response_free(&e);
+    return rc;
+}
+
+static int load_default(srv *s)
+{
+    srv_load ld;
+    memset(&ld, 0, sizeof ld);
+    ld.len = strlen(dp_default_scene_json);
+    ld.json = malloc(ld.len + 1);
+    if (!ld.json)
+        return -1;
+    memcpy(ld.json, dp_default_scene_json, ld.len + 1);
+    ld.startup = 1;
+    snprintf(ld.label, sizeof ld.label, "default scene");
+    api_response e;
+    api_response_init(&e);
+    int rc = srv_registry_load(s->reg, &ld, &e);
+    api_response_free(&e);
+    return rc;
+}
+
+static void sleep_ms(int ms)
+{
+    struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
+    nanosleep(&ts, NULL);
+}
+
+/* Stops accepting, lets jobs finish for up to drain seconds, then cancels the
+ * rest and waits until every parked connection has had its answer. */
+static void drain(srv *s, const sigset_t *sigs)
+{
+    atomic_store(&s->stopping, 1);
+    srv_http_quiesce(s);
+    srv_registry_cancel_all(s->reg);
+    double deadline = dp_now_seconds() + s->cfg.drain_seconds;
+    struct timespec zero = {0, 0};
+    int cancelled = 0;
+    while (srv_jobs_active(s->jobs) > 0 || atomic_load(&s->active_requests) > 0) {
+        /* A second signal cuts the drain short. */
+        if (!cancelled && (dp_now_seconds() >= deadline || sigtimedwait(sigs, NULL, &zero) > 0)) {
+            srv_log("info", NULL, "drain: cancelling %d job(s)", srv_jobs_active(s->jobs));
+            srv_jobs_cancel_all(s->jobs);
+            cancelled = 1;
+            deadline = dp_now_seconds() + 2.0; /* for the cancelled answers to go out */
+        } else if (cancelled && dp_now_seconds() >= deadline) {
+            break;
+        }
+        sleep_ms(5);
+    }
+}
+
+int srv_cmd_serve(int argc, char **argv)
+{
+    srv *s = calloc(1, sizeof *s);
+    if (!s)
+        return 1;
+    config_defaults(&s->cfg);
+    int rc = parse_flags(argc, argv, &s->cfg);
+    if (rc >= 0) {
+        free(s);
+        return rc;
+    }
+    /* Every thread inherits this mask; only the main thread takes the signals, with sigwait. */
+    sigset_t sigs;
+    sigemptyset(&sigs);
+    sigaddset(&sigs, SIGINT);
+    sigaddset(&sigs, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &sigs, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    s->t_start = dp_now_seconds();
+    srv_metrics_init(&s->metrics);
+    s->watch = srv_watch_start();
+    s->reg = srv_registry_new(s);
+    s->jobs = s->reg ? srv_jobs_start(s, s->cfg.workers) : NULL;
+    char why[256] = "out of memory or threads";
+    rc = 1;
+    if (!s->watch || !s->reg || !s->jobs || srv_http_start(s, why, sizeof why) != 0) {
+        fprintf(stderr, "dappled serve: %s\n", why);
+        goto out;
+    }
+    char extra[512];
+    snprintf(extra, sizeof extra,
+             "\"listen\":\"%s:%d\",\"workers\":%d,\"http_threads\":%d,\"queue\":%d,\"auth\":%s,\"scene_root\":\"%s\"",
+             s->cfg.host, s->port, s->cfg.workers, s->cfg.http_threads, s->cfg.queue, s->cfg.token ? "true" : "false",
+             s->cfg.scene_root);
+    srv_log("info", extra, "dappled %s serving", DAPPLE_VERSION);
+    int v6 = strchr(s->cfg.host, ':') != NULL;
+    printf("dappled: listening on http://%s%s%s:%d\n", v6 ? "[" : "", s->cfg.host, v6 ? "]" : "", s->port);
+    fflush(stdout);
+    if (!s->cfg.no_default_scene)
+        load_default(s);
+    for (int i = 0; i < s->cfg.nscenes; i++)
+        load_file(s, s->cfg.scenes[i]);
+
+    int sig = 0;
+    while (sigwait(&sigs, &sig) != 0)
+        ;
+    srv_log("info", NULL, "signal %d: shutting down (drain %.1f s)", sig, s->cfg.drain_seconds);
+    drain(s, &sigs);
+    rc = 0;
+out:
+    if (s->watch && srv_watch_count(s->watch) > 0) {
+        /* MHD may not be stopped with parked connections: leave it to the exit. */
+        srv_log("warn", NULL, "%d connection(s) still parked at exit", srv_watch_count(s->watch));
+        return rc;
+    }
+    srv_http_stop(s);
+    srv_jobs_stop(s->jobs);
+    srv_registry_free(s->reg, 2.0);
+    srv_watch_stop(s->watch);
+    srv_metrics_destroy(&s->metrics);
+    srv_log("info", NULL, "stopped");
+    free(s);
+    return rc;
+}

@@ -1,0 +1,232 @@
+/* handlers.c - one function per endpoint of API.md: api/ parses and formats,
+ * the registry and the scheduler do the work. Runs on the HTTP threads, so
+ * nothing here may take long: renders and scene loads are handed off. */
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "../core/clock.h"
+#include "srv.h"
+
+double srv_uptime(const srv *s) { return dp_now_seconds() - s->t_start; }
+
+void srv_log(const char *level, const char *extra, const char *fmt, ...)
+{
+    char msg[512], esc[1100], ts[40], line[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    size_t w = 0;
+    for (const unsigned char *c = (const unsigned char *)msg; *c && w + 7 < sizeof esc; c++) {
+        if (*c == '"' || *c == '\\') {
+            esc[w++] = '\\';
+            esc[w++] = (char)*c;
+        } else if (*c < 0x20) {
+            w += (size_t)snprintf(esc + w, sizeof esc - w, "\\u%04x", *c);
+        } else {
+            esc[w++] = (char)*c;
+        }
+    }
+    esc[w] = '\0';
+    struct timespec now;
+    clock_gettime(CLOCK_REALTIME, &now);
+    struct tm tm;
+    gmtime_r(&now.tv_sec, &tm);
+    size_t tl = strftime(ts, sizeof ts, "%Y-%m-%dT%H:%M:%S", &tm);
+    snprintf(ts + tl, sizeof ts - tl, ".%03ldZ", now.tv_nsec / 1000000L);
+    snprintf(line, sizeof line, "{\"ts\":\"%s\",\"level\":\"%s\",\"msg\":\"%s\"%s%s}\n", ts, level, esc,
+             extra && extra[0] ? "," : "", extra ? extra : "");
+    fputs(line, stderr); /* one write per line: lines from many threads never interleave */
+}
+
+/* Value of query parameter key, or NULL. */
+static const char *query_get(const srv_request *rq, const char *key)
+{
+    for (int i = 0; i < rq->nquery; i++)
+        if (strcmp(rq->query[i].key, key) == 0)
+            return rq->query[i].value ? rq->query[i].value : "";
+    return NULL;
+}
+
+static int truthy(const char *v) { return v && (!v[0] || !strcmp(v, "1") || !strcmp(v, "true") || !strcmp(v, "yes")); }
+
+static void h_health(srv *s, api_response *resp)
+{
+    cJSON *o = api_health_json(DAPPLE_VERSION, srv_uptime(s));
+    int counts[5], busy;
+    srv_jobs_counts(s->jobs, counts, &busy);
+    cJSON_AddNumberToObject(o, "workers", s->cfg.workers);
+    cJSON_AddNumberToObject(o, "workers_busy", busy);
+    cJSON_AddNumberToObject(o, "jobs_queued", counts[0]);
+    cJSON_AddNumberToObject(o, "jobs_running", counts[1]);
+    api_response_json(resp, 200, o);
+}
+
+static void h_ready(srv *s, api_response *resp)
+{
+    char why[512];
+    if (srv_registry_ready(s->reg, why, sizeof why)) {
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddBoolToObject(o, "ready", 1);
+        api_response_json(resp, 200, o);
+        return;
+    }
+    api_error_busy(resp, 1, "not ready: %s", why);
+}
+
+static void h_metrics(srv *s, api_response *resp)
+{
+    size_t n = 0;
+    char *text = srv_metrics_text(s, &n);
+    if (!text) {
+        api_error(resp, API_INTERNAL, NULL, "out of memory");
+        return;
+    }
+    api_response_take(resp, 200, "text/plain; version=0.0.4; charset=utf-8", text, n);
+}
+
+/* POST /v1/scenes: the load runs on its own thread; the answer comes when the
+ * scene is parsed (202), found (200), rejected (4xx), or with ?wait=1 final. */
+static void h_scene_post(srv *s, const srv_request *rq, api_response *resp, srv_defer **defer)
+{
+    if (!rq->body || rq->body_len == 0) {
+        api_error(resp, API_BAD_REQUEST, NULL, "POST /v1/scenes needs a scene description as its JSON body");
+        return;
+    }
+    srv_load ld;
+    memset(&ld, 0, sizeof ld);
+    ld.json = malloc(rq->body_len + 1);
+    srv_defer *d = srv_defer_new(NULL);
+    if (!ld.json || !d) {
+        free(ld.json);
+        srv_defer_release(d);
+        api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
+        return;
+    }
+    memcpy(ld.json, rq->body, rq->body_len);
+    ld.json[rq->body_len] = '\0';
+    ld.len = rq->body_len;
+    snprintf(ld.base_dir, sizeof ld.base_dir, "%s", s->cfg.scene_root);
+    ld.confine = 1;
+    ld.wait = truthy(query_get(rq, "wait"));
+    snprintf(ld.label, sizeof ld.label, "POST /v1/scenes");
+    srv_defer_retain(d);
+    ld.defer = d;
+    if (srv_registry_load(s->reg, &ld, resp) != 0) {
+        srv_defer_release(d);
+        srv_defer_release(d);
+        return;
+    }
+    *defer = d;
+}
+
+/* Checks the scene, parses and validates the request, queues the job. */
+static void do_render(srv *s, const cJSON *root, api_response *resp, srv_defer **defer)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    char scene[API_MAX_ID];
+    if (api_render_scene_ref(root, scene, sizeof scene, &err) != DP_OK) {
+        api_error_from_dp(resp, &err);
+        return;
+    }
+    srv_scene *sc = srv_scene_acquire(s->reg, scene, resp);
+    if (!sc)
+        return;
+    api_render_req req;
+    if (api_render_parse(root, sc->scene, &req, &err) != DP_OK) {
+        srv_scene_unacquire(sc);
+        api_error_from_dp(resp, &err);
+        return;
+    }
+    char id[33];
+    if (req.async) {
+        if (srv_jobs_submit(s->jobs, sc, &req, NULL, id, resp) != 0)
+            return;
+        char url[96];
+        snprintf(url, sizeof url, "/v1/jobs/%s", id);
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddStringToObject(o, "job", id);
+        cJSON_AddStringToObject(o, "status_url", url);
+        cJSON_AddStringToObject(o, "state", "queued");
+        api_response_json(resp, 202, o);
+        api_response_header(resp, "Location", "%s", url);
+        return;
+    }
+    srv_defer *d = srv_defer_new(NULL);
+    if (!d) {
+        srv_scene_unacquire(sc);
+        api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
+        return;
+    }
+    if (srv_jobs_submit(s->jobs, sc, &req, d, id, resp) != 0) {
+        srv_defer_release(d);
+        return;
+    }
+    *defer = d;
+}
+
+static void h_render_post(srv *s, const srv_request *rq, api_response *resp, srv_defer **defer)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    cJSON *root = api_parse_json_body(rq->body, rq->body_len, &err);
+    if (!root) {
+        api_error_from_dp(resp, &err);
+        return;
+    }
+    do_render(s, root, resp, defer);
+    cJSON_Delete(root);
+}
+
+static void h_render_get(srv *s, const srv_request *rq, api_response *resp, srv_defer **defer)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    cJSON *root = api_render_query_to_json(rq->query, rq->nquery, &err);
+    if (!root) {
+        api_error_from_dp(resp, &err);
+        return;
+    }
+    do_render(s, root, resp, defer);
+    cJSON_Delete(root);
+}
+
+void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response *resp, srv_defer **defer)
+{
+    *defer = NULL;
+    int del = strcmp(rq->method, "DELETE") == 0, post = strcmp(rq->method, "POST") == 0;
+    switch (rt->id) {
+    case API_R_INDEX:
+        api_response_text(resp, 200, "text/html; charset=utf-8", api_index_html, strlen(api_index_html));
+        break;
+    case API_R_HEALTHZ: h_health(s, resp); break;
+    case API_R_READYZ: h_ready(s, resp); break;
+    case API_R_METRICS: h_metrics(s, resp); break;
+    case API_R_SCENES:
+        if (post)
+            h_scene_post(s, rq, resp, defer);
+        else
+            srv_registry_list(s->reg, resp);
+        break;
+    case API_R_SCENE:
+        if (del)
+            srv_registry_delete(s->reg, rt->arg, resp);
+        else
+            srv_registry_get(s->reg, rt->arg, resp);
+        break;
+    case API_R_RENDERS: h_render_post(s, rq, resp, defer); break;
+    case API_R_RENDER_GET: h_render_get(s, rq, resp, defer); break;
+    case API_R_JOB:
+        if (del)
+            srv_jobs_cancel(s->jobs, rt->arg, resp);
+        else
+            srv_jobs_status(s->jobs, rt->arg, resp);
+        break;
+    case API_R_JOB_IMAGE: srv_jobs_image(s->jobs, rt->arg, resp); break;
+    default: api_error(resp, API_NOT_FOUND, NULL, "no endpoint %s %s", rq->method, rq->path); break;
+    }
+}

@@ -1,0 +1,319 @@
+/* http.c - libmicrohttpd glue: an internal epoll thread pool parses requests
+ * and writes responses; it never renders. A request whose answer comes from a
+ * render worker or a scene loader is parked with MHD_suspend_connection and
+ * resumed when the answer is ready (defer.c), so the polling threads stay free
+ * for /healthz and everything else. */
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <microhttpd.h>
+
+#include "../core/clock.h"
+#include "srv.h"
+
+#define SRV_CONN_MEMORY (256u * 1024u) /* per connection: headers, long query strings */
+#define SRV_DISCARD_FACTOR 4           /* an over-long body is drained up to this many limits, then cut */
+
+typedef struct conn_req {
+    srv *s;
+    double t0;
+    char method[16];
+    char *path;
+    api_route route;
+    int routed;
+    char *body;
+    size_t len, cap, limit, discarded;
+    int too_large;
+    srv_defer *defer;
+    int responded;
+    int status;
+    size_t bytes;
+} conn_req;
+
+static MHD_socket g_quiesced = MHD_INVALID_SOCKET;
+
+/* Hands r to MHD (its body moves into the MHD response). Returns MHD's verdict. */
+static enum MHD_Result send_response(struct MHD_Connection *c, conn_req *rq, api_response *r)
+{
+    static char empty[1];
+    struct MHD_Response *mr =
+        r->body && r->body_len ? MHD_create_response_from_buffer(r->body_len, r->body, MHD_RESPMEM_MUST_FREE)
+                               : MHD_create_response_from_buffer(0, empty, MHD_RESPMEM_PERSISTENT);
+    if (!mr) {
+        api_response_free(r);
+        return MHD_NO;
+    }
+    if (r->body && r->body_len)
+        r->body = NULL; /* MHD frees it now */
+    if (r->content_type[0] && r->status != 204)
+        MHD_add_response_header(mr, MHD_HTTP_HEADER_CONTENT_TYPE, r->content_type);
+    for (int i = 0; i < r->nheaders; i++)
+        MHD_add_response_header(mr, r->headers[i].name, r->headers[i].value);
+    MHD_add_response_header(mr, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
+    if (atomic_load(&rq->s->stopping))
+        MHD_add_response_header(mr, MHD_HTTP_HEADER_CONNECTION, "close");
+    rq->status = r->status;
+    rq->bytes = r->body_len;
+    rq->responded = 1;
+    enum MHD_Result ok = MHD_queue_response(c, (unsigned)r->status, mr);
+    MHD_destroy_response(mr);
+    api_response_free(r);
+    return ok;
+}
+
+typedef struct query_ctx {
+    api_kv kv[API_MAX_QUERY];
+    int n, overflow;
+} query_ctx;
+
+static enum MHD_Result collect_arg(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
+{
+    (void)kind;
+    query_ctx *q = cls;
+    if (q->n >= API_MAX_QUERY) {
+        q->overflow = 1;
+        return MHD_NO;
+    }
+    q->kv[q->n].key = key;
+    q->kv[q->n].value = value;
+    q->n++;
+    return MHD_YES;
+}
+
+/* Checks done as soon as the headers are in: shutdown, route, token, body type and size.
+ * Returns 1 and fills e when the request is answered already. */
+static int early_checks(srv *s, struct MHD_Connection *c, conn_req *rq, const char *url, api_response *e)
+{
+    if (atomic_load(&s->stopping)) {
+        api_error_busy(e, s->cfg.retry_after_s, "the server is shutting down");
+        return 1;
+    }
+    if (api_route_match(rq->method, url, &rq->route, e) != 0)
+        return 1;
+    rq->routed = 1;
+    if (s->cfg.token && api_method_mutates(rq->method) &&
+        !api_auth_ok(MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_AUTHORIZATION), s->cfg.token)) {
+        api_error(e, API_UNAUTHORIZED, "Authorization", "%s needs the header \"Authorization: Bearer TOKEN\"",
+                  rq->method);
+        api_response_header(e, "WWW-Authenticate", "Bearer realm=\"dapple\"");
+        return 1;
+    }
+    rq->limit = s->cfg.max_json_bytes;
+    if (rq->route.body) {
+        if (api_check_json_type(MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_TYPE), e))
+            return 1;
+    }
+    const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_LENGTH);
+    if (cl && strtoull(cl, NULL, 10) > rq->limit) {
+        api_error(e, API_TOO_LARGE, "body", "the body is %s bytes; the limit for JSON bodies is %zu (--max-json-bytes)",
+                  cl, rq->limit);
+        return 1;
+    }
+    return 0;
+}
+
+/* Appends upload data, or counts it as discarded once over the limit. Returns 0, or -1 to cut the connection. */
+static int take_body(conn_req *rq, const char *data, size_t n)
+{
+    if (rq->responded || rq->too_large || rq->len + n > rq->limit) {
+        rq->too_large = !rq->responded;
+        rq->discarded += n;
+        return rq->discarded > SRV_DISCARD_FACTOR * (rq->limit + 1) ? -1 : 0;
+    }
+    if (rq->len + n + 1 > rq->cap) {
+        size_t cap = rq->cap ? rq->cap : 4096;
+        while (cap < rq->len + n + 1)
+            cap *= 2;
+        char *b = realloc(rq->body, cap);
+        if (!b)
+            return -1;
+        rq->body = b;
+        rq->cap = cap;
+    }
+    memcpy(rq->body + rq->len, data, n);
+    rq->len += n;
+    rq->body[rq->len] = '\0';
+    return 0;
+}
+
+static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url, const char *method,
+                                  const char *version, const char *upload_data, size_t *upload_data_size,
+                                  void **con_cls)
+{
+    (void)version;
+    srv *s = cls;
+    conn_req *rq = *con_cls;
+    api_response r;
+    api_response_init(&r);
+    if (!rq) {
+        rq = calloc(1, sizeof *rq);
+        if (!rq)
+            return MHD_NO;
+        rq->s = s;
+        rq->t0 = dp_now_seconds();
+        snprintf(rq->method, sizeof rq->method, "%s", method);
+        rq->path = strdup(url);
+        rq->route.name = API_ROUTE_UNMATCHED;
+        *con_cls = rq;
+        atomic_fetch_add(&s->active_requests, 1);
+        if (early_checks(s, c, rq, url, &r))
+            return send_response(c, rq, &r);
+        return MHD_YES;
+    }
+    if (*upload_data_size) {
+        int rc = take_body(rq, upload_data, *upload_data_size);
+        *upload_data_size = 0;
+        return rc ? MHD_NO : MHD_YES;
+    }
+    if (rq->responded)
+        return MHD_YES;
+    if (rq->defer) {
+        /* Resumed: the answer is ready (or, spuriously, not yet: park again). */
+        if (srv_defer_take(rq->defer, &r))
+            return send_response(c, rq, &r);
+        const union MHD_ConnectionInfo *ci = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
+        if (srv_defer_suspend(rq->defer, c, ci ? ci->connect_fd : -1, s->watch))
+            return MHD_YES;
+        srv_defer_take(rq->defer, &r);
+        return send_response(c, rq, &r);
+    }
+    if (rq->too_large) {
+        api_error(&r, API_TOO_LARGE, "body", "the body is over the limit of %zu bytes for JSON (--max-json-bytes)",
+                  rq->limit);
+        return send_response(c, rq, &r);
+    }
+    query_ctx q = {.n = 0};
+    MHD_get_connection_values(c, MHD_GET_ARGUMENT_KIND, collect_arg, &q);
+    if (q.overflow) {
+        api_error(&r, API_BAD_REQUEST, "query", "more than %d query parameters", API_MAX_QUERY);
+        return send_response(c, rq, &r);
+    }
+    srv_request req = {rq->method, rq->path, q.kv, q.n, rq->body, rq->len};
+    srv_defer *d = NULL;
+    srv_handle(s, &rq->route, &req, &r, &d);
+    if (!d)
+        return send_response(c, rq, &r);
+    api_response_free(&r);
+    rq->defer = d;
+    const union MHD_ConnectionInfo *ci = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
+    if (srv_defer_suspend(d, c, ci ? ci->connect_fd : -1, s->watch))
+        return MHD_YES;
+    srv_defer_take(d, &r);
+    return send_response(c, rq, &r);
+}
+
+/* Appends s to buf as a JSON string body (no quotes). */
+static void json_escape(char *buf, size_t n, const char *s)
+{
+    size_t w = 0;
+    for (; s && *s && w + 7 < n; s++) {
+        unsigned char ch = (unsigned char)*s;
+        if (ch == '"' || ch == '\\') {
+            buf[w++] = '\\';
+            buf[w++] = (char)ch;
+        } else if (ch < 0x20 || ch >= 0x7f) {
+            w += (size_t)snprintf(buf + w, n - w, "\\u%04x", ch);
+        } else {
+            buf[w++] = (char)ch;
+        }
+    }
+    buf[w] = '\0';
+}
+
+static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, enum MHD_RequestTerminationCode toe)
+{
+    (void)c;
+    srv *s = cls;
+    conn_req *rq = *con_cls;
+    if (!rq)
+        return;
+    *con_cls = NULL;
+    double ms = (dp_now_seconds() - rq->t0) * 1e3;
+    if (rq->responded)
+        srv_metrics_request(&s->metrics, rq->route.name, rq->status);
+    if (!s->cfg.quiet) {
+        char path[512], extra[768];
+        json_escape(path, sizeof path, rq->path);
+        snprintf(extra, sizeof extra, "\"method\":\"%s\",\"path\":\"%s\",\"status\":%d,\"ms\":%.3f,\"bytes\":%zu%s",
+                 rq->method, path, rq->responded ? rq->status : 0, ms, rq->bytes,
+                 toe == MHD_REQUEST_TERMINATED_COMPLETED_OK ? "" : ",\"aborted\":true");
+        srv_log("info", extra, "request");
+    }
+    if (rq->defer)
+        srv_defer_release(rq->defer);
+    free(rq->body);
+    free(rq->path);
+    free(rq);
+    atomic_fetch_sub(&s->active_requests, 1);
+}
+
+static void mhd_log(void *cls, const char *fmt, va_list ap)
+{
+    (void)cls;
+    char msg[512];
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    size_t n = strlen(msg);
+    while (n && (msg[n - 1] == '\n' || msg[n - 1] == '\r'))
+        msg[--n] = '\0';
+    srv_log("warn", "\"source\":\"libmicrohttpd\"", "%s", msg);
+}
+
+int srv_http_start(srv *s, char *why, size_t n)
+{
+    struct sockaddr_storage ss;
+    memset(&ss, 0, sizeof ss);
+    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL | MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG;
+    struct sockaddr_in *a4 = (struct sockaddr_in *)&ss;
+    struct sockaddr_in6 *a6 = (struct sockaddr_in6 *)&ss;
+    if (inet_pton(AF_INET, s->cfg.host, &a4->sin_addr) == 1) {
+        a4->sin_family = AF_INET;
+        a4->sin_port = htons((uint16_t)s->cfg.port);
+    } else if (inet_pton(AF_INET6, s->cfg.host, &a6->sin6_addr) == 1) {
+        a6->sin6_family = AF_INET6;
+        a6->sin6_port = htons((uint16_t)s->cfg.port);
+        flags |= MHD_USE_IPv6;
+    } else {
+        snprintf(why, n, "--listen: %s is not a numeric IPv4 or IPv6 address", s->cfg.host);
+        return -1;
+    }
+    struct MHD_Daemon *d = MHD_start_daemon(
+        flags, (uint16_t)s->cfg.port, NULL, NULL, on_request, s, MHD_OPTION_EXTERNAL_LOGGER, mhd_log, NULL, MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&ss,
+        MHD_OPTION_THREAD_POOL_SIZE, (unsigned)s->cfg.http_threads, MHD_OPTION_CONNECTION_LIMIT,
+        (unsigned)s->cfg.max_connections, MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)s->cfg.max_per_ip,
+        MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)s->cfg.timeout_s, MHD_OPTION_CONNECTION_MEMORY_LIMIT,
+        (size_t)SRV_CONN_MEMORY, MHD_OPTION_LISTEN_BACKLOG_SIZE, 512u, MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
+        MHD_OPTION_END);
+    if (!d) {
+        snprintf(why, n, "cannot listen on %s:%d (in use, or not an address of this machine)", s->cfg.host,
+                 s->cfg.port);
+        return -1;
+    }
+    const union MHD_DaemonInfo *di = MHD_get_daemon_info(d, MHD_DAEMON_INFO_BIND_PORT);
+    s->port = di && di->port ? di->port : s->cfg.port;
+    s->mhd = d;
+    return 0;
+}
+
+void srv_http_quiesce(srv *s)
+{
+    if (s->mhd && g_quiesced == MHD_INVALID_SOCKET)
+        g_quiesced = MHD_quiesce_daemon(s->mhd);
+}
+
+void srv_http_stop(srv *s)
+{
+    if (!s->mhd)
+        return;
+    MHD_stop_daemon(s->mhd);
+    s->mhd = NULL;
+    if (g_quiesced != MHD_INVALID_SOCKET) {
+        close(g_quiesced);
+        g_quiesced = MHD_INVALID_SOCKET;
+    }
+}

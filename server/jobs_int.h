@@ -1,0 +1,71 @@
+/* jobs_int.h - the render scheduler's private state, shared by jobs.c (the
+ * table and the HTTP-facing calls) and jobs_run.c (the workers). */
+#ifndef SRV_JOBS_INT_H
+#define SRV_JOBS_INT_H
+
+#include "srv.h"
+
+typedef enum srv_job_state { JOB_QUEUED = 0, JOB_RUNNING, JOB_DONE, JOB_FAILED, JOB_CANCELLED, JOB_NSTATES } srv_job_state;
+
+/* Work per chunk, in rays: a few milliseconds on one core, so a job arriving
+ * behind a long one waits at most about that long for a worker. */
+#define SRV_CHUNK_RAYS 4096
+#define SRV_CHUNK_MAX_SIDE 64
+
+typedef struct srv_job {
+    char id[33];
+    int refs;               /* under the lock: the scheduler's and the table's */
+    srv_scene *sc;          /* acquired (renders++) */
+    api_render_req req;
+    dp_plan plan;
+    int wx, wy, ww, wh;     /* the window rendered */
+    int chunk, ncx, nchunks;/* square chunks of `chunk` pixels, ncx per row */
+    int next_chunk, done_chunks, in_flight;
+    float *pixels;          /* ww*wh, freed when finished */
+    size_t pixel_bytes;
+    atomic_int cancel;      /* per-row check inside dp_render */
+    srv_job_state state;    /* what GET /v1/jobs shows */
+    int finished;           /* accounting done: no longer active */
+    int in_ring, async;
+    int encoding;           /* the last chunk's worker is encoding without the lock */
+    char scene_id[65];      /* kept after the scene is released */
+    dp_render_stats stats;
+    double worker_seconds;
+    double t_submit, t_start, t_end;
+    api_response result;    /* the answer once done (async: kept for /image) */
+    dp_error err;
+    srv_defer *defer;       /* sync: the connection waiting */
+    const char *cancel_why;
+    struct srv_job *rnext, *rprev; /* round-robin ring of jobs with chunks left */
+    struct srv_job *tnext;         /* async table */
+} srv_job;
+
+struct srv_jobs {
+    pthread_mutex_t lock;
+    pthread_cond_t work, idle;
+    srv *srv;
+    srv_job *ring;          /* next job to take a chunk from */
+    srv_job *table;         /* async jobs, newest first */
+    int ntable;
+    int active;             /* jobs not finished */
+    int busy;               /* workers rendering a chunk */
+    size_t pixel_bytes;     /* of active jobs */
+    int counts[JOB_NSTATES];
+    int stop;
+    int nworkers;
+    pthread_t *tids;
+};
+
+/* Changes a job's visible state, keeping the per-state counts; caller holds the lock. */
+void srv_job_set_state(srv_jobs *j, srv_job *job, srv_job_state st);
+/* Drops a reference; the last one frees the job. Caller holds the lock. */
+void srv_job_unref_locked(srv_jobs *j, srv_job *job);
+/* Removes job from the ring; caller holds the lock. */
+void srv_ring_remove(srv_jobs *j, srv_job *job);
+/* Ends a cancelled job whose chunks have all returned; caller holds the lock,
+ * which is released and re-taken around answering its connection. */
+void srv_job_finish_cancelled(srv_jobs *j, srv_job *job);
+/* Worker thread body. */
+void *srv_worker_main(void *arg);
+
+#endif

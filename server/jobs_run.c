@@ -1,0 +1,249 @@
+/* jobs_run.c - the render workers. Every job is cut into small square chunks
+ * (about SRV_CHUNK_RAYS rays each) rendered as tile windows, which the core
+ * guarantees are identical to the same pixels of a full render; workers take
+ * one chunk at a time from the jobs in round-robin order, so a long render
+ * shares the workers with every job behind it instead of blocking them, and one
+ * job alone still uses every worker. */
+#define _GNU_SOURCE /* SCHED_BATCH, gettid */
+#include <math.h>
+#include <pthread.h>
+#include <sched.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include "../core/clock.h"
+#include "../core/image.h"
+#include "jobs_int.h"
+
+/* Workers yield to the HTTP threads: SCHED_BATCH and a higher nice value keep
+ * /healthz answering in milliseconds while every core renders. */
+#define SRV_WORKER_NICE 5
+
+/* Builds the image (or statistics) response of a finished job. Runs without the lock. */
+static void build_result(srv_job *job, double wall, api_response *res)
+{
+    char plan[640], settings[768];
+    const dp_render_params *p = &job->req.params;
+    cJSON *st = api_stats_json(&job->stats, &job->plan, p, wall);
+    cJSON_AddNumberToObject(st, "worker_seconds", round(job->worker_seconds * 1e6) / 1e6);
+    char *stats = api_json_compact(st);
+    api_plan_text(&job->plan, p, plan, sizeof plan);
+    snprintf(settings, sizeof settings,
+             "{\"scene\":\"%s\",\"effect\":\"%s\",\"mode\":\"%s\",\"width\":%d,\"height\":%d,\"spp\":%d,"
+             "\"rays\":%d,\"light\":%d,\"seed\":%llu,\"output\":\"%s\",\"tile\":[%d,%d,%d,%d]}",
+             job->sc->id, dp_effect_name(p->effect), p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered",
+             p->width, p->height, p->spp, p->rays, p->light, (unsigned long long)p->seed,
+             p->output == DP_OUT_SHADED ? "shaded" : "visibility", job->wx, job->wy, job->ww, job->wh);
+    if (job->req.format == API_FMT_JSON) {
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddItemToObject(o, "stats", st);
+        st = NULL;
+        cJSON_AddItemToObject(o, "settings", cJSON_Parse(settings));
+        cJSON_AddStringToObject(o, "plan", plan);
+        api_response_json(res, 200, o);
+    } else {
+        dp_kv meta[] = {{"dapple:settings", settings}, {"dapple:stats", stats ? stats : "{}"}, {"Software", "dapple"}};
+        unsigned char *buf = NULL;
+        size_t len = 0;
+        dp_error err;
+        dp_error_clear(&err);
+        if (dp_image_encode(job->req.format, job->ww, job->wh, 1, job->pixels, meta, 3, &buf, &len, &err) == DP_OK)
+            api_response_take(res, 200, dp_image_mime(job->req.format), buf, len);
+        else
+            api_error(res, API_INTERNAL, "format", "encoding the image failed: %s", err.message);
+    }
+    cJSON_Delete(st);
+    if (stats)
+        api_response_header(res, "X-Dapple-Stats", "%s", stats);
+    api_response_header(res, "X-Dapple-Plan", "%s", plan);
+    api_response_header(res, "X-Dapple-Scene", "%s", job->sc->id);
+    if (job->async)
+        api_response_header(res, "X-Dapple-Job", "%s", job->id);
+    free(stats);
+}
+
+/* Accounting shared by every way a job ends; answers a sync request with res
+ * (moved). Caller holds the lock. */
+static void finish_locked(srv_jobs *j, srv_job *job, api_response *res)
+{
+    job->finished = 1;
+    job->t_end = dp_now_seconds();
+    j->active--;
+    j->pixel_bytes -= job->pixel_bytes;
+    free(job->pixels);
+    job->pixels = NULL;
+    srv_scene_unacquire(job->sc); /* the registry lock comes after ours, never before */
+    job->sc = NULL;
+    if (job->defer) {
+        srv_defer_complete(job->defer, res);
+        srv_defer_release(job->defer);
+        job->defer = NULL;
+    } else {
+        api_response_move(&job->result, res);
+    }
+    api_response_free(res);
+    pthread_cond_broadcast(&j->idle);
+    srv_job_unref_locked(j, job); /* the scheduler's reference */
+}
+
+void srv_job_finish_cancelled(srv_jobs *j, srv_job *job)
+{
+    if (job->finished)
+        return;
+    if (job->state != JOB_CANCELLED)
+        srv_job_set_state(j, job, JOB_CANCELLED);
+    api_response res;
+    api_response_init(&res);
+    if (atomic_load(&j->srv->stopping))
+        api_error_busy(&res, j->srv->cfg.retry_after_s, "render cancelled: the server is shutting down");
+    else
+        api_error(&res, API_CONFLICT, NULL, "render cancelled%s%s", job->cancel_why ? ": " : "",
+                  job->cancel_why ? job->cancel_why : " (the client went away)");
+    finish_locked(j, job, &res);
+}
+
+/* Renders chunk c of job into buf and copies it into the job's pixels. */
+static dp_status render_chunk(srv_job *job, int c, float *buf, dp_render_stats *st, dp_error *err)
+{
+    dp_render_params p = job->req.params;
+    int cx = c % job->ncx, cy = c / job->ncx;
+    int x0 = job->wx + cx * job->chunk, y0 = job->wy + cy * job->chunk;
+    int w = job->wx + job->ww - x0 < job->chunk ? job->wx + job->ww - x0 : job->chunk;
+    int h = job->wy + job->wh - y0 < job->chunk ? job->wy + job->wh - y0 : job->chunk;
+    p.tile_x = x0;
+    p.tile_y = y0;
+    p.tile_w = w;
+    p.tile_h = h;
+    p.tile_size = job->chunk;
+    p.threads = 1;
+    dp_status rc = dp_render(job->sc->scene, &p, buf, st, err);
+    if (rc != DP_OK)
+        return rc;
+    for (int y = 0; y < h; y++)
+        memcpy(job->pixels + (size_t)(y0 - job->wy + y) * (size_t)job->ww + (size_t)(x0 - job->wx),
+               buf + (size_t)y * (size_t)w, (size_t)w * sizeof(float));
+    return DP_OK;
+}
+
+static void add_stats(dp_render_stats *a, const dp_render_stats *b)
+{
+    a->camera_rays += b->camera_rays;
+    a->occlusion_rays += b->occlusion_rays;
+    a->node_visits += b->node_visits;
+    a->tri_tests += b->tri_tests;
+    a->terminated_at_nodes += b->terminated_at_nodes;
+    a->tiles += b->tiles;
+}
+
+/* Called after a chunk returns: ends the job if that was its last one. Caller holds the lock. */
+static void after_chunk(srv_jobs *j, srv_job *job)
+{
+    if (job->finished)
+        return;
+    int stopped = atomic_load(&job->cancel) || job->state == JOB_FAILED;
+    if (stopped) {
+        if (!job->in_ring && job->in_flight == 0) {
+            if (job->state == JOB_FAILED) {
+                api_response res;
+                api_response_init(&res);
+                api_error_from_dp(&res, &job->err);
+                finish_locked(j, job, &res);
+            } else {
+                srv_job_finish_cancelled(j, job);
+            }
+        }
+        return;
+    }
+    if (job->done_chunks < job->nchunks)
+        return;
+    /* The last chunk: encode without the lock (the job is out of the ring and
+     * nothing else touches its pixels now). */
+    double wall = dp_now_seconds() - job->t_start;
+    job->refs++;
+    job->encoding = 1;
+    pthread_mutex_unlock(&j->lock);
+    api_response res;
+    api_response_init(&res);
+    build_result(job, wall, &res);
+    pthread_mutex_lock(&j->lock);
+    job->encoding = 0;
+    if (job->state == JOB_CANCELLED) {
+        api_response_free(&res);
+        srv_job_finish_cancelled(j, job);
+    } else {
+        srv_job_set_state(j, job, res.status == 200 ? JOB_DONE : JOB_FAILED);
+        if (res.status != 200)
+            dp_fail(&job->err, DP_ERR_INTERNAL, "format", "encoding the image failed");
+        srv_metrics_render(&j->srv->metrics, wall, job->stats.camera_rays, job->stats.occlusion_rays,
+                           job->req.params.effect);
+        job->t_end = dp_now_seconds();
+        finish_locked(j, job, &res);
+    }
+    srv_job_unref_locked(j, job);
+}
+
+void *srv_worker_main(void *arg)
+{
+    srv_jobs *j = arg;
+    struct sched_param sp = {0};
+    pthread_setschedparam(pthread_self(), SCHED_BATCH, &sp);
+    setpriority(PRIO_PROCESS, (id_t)gettid(), SRV_WORKER_NICE);
+    float *buf = malloc(sizeof(float) * SRV_CHUNK_MAX_SIDE * SRV_CHUNK_MAX_SIDE);
+    pthread_mutex_lock(&j->lock);
+    for (;;) {
+        while (!j->stop && !j->ring)
+            pthread_cond_wait(&j->work, &j->lock);
+        if (!j->ring)
+            break;
+        srv_job *job = j->ring;
+        if (atomic_load(&job->cancel) || !buf) {
+            if (!buf) {
+                dp_fail(&job->err, DP_ERR_NOMEM, "", "out of memory for a worker buffer");
+                srv_job_set_state(j, job, JOB_FAILED);
+            }
+            srv_ring_remove(j, job);
+            after_chunk(j, job);
+            continue;
+        }
+        int c = job->next_chunk++;
+        job->in_flight++;
+        if (job->next_chunk >= job->nchunks)
+            srv_ring_remove(j, job);
+        else
+            j->ring = job->rnext; /* round robin: the next job gets the next chunk */
+        if (job->state == JOB_QUEUED) {
+            srv_job_set_state(j, job, JOB_RUNNING);
+            job->t_start = dp_now_seconds();
+        }
+        j->busy++;
+        pthread_mutex_unlock(&j->lock);
+
+        dp_render_stats st;
+        memset(&st, 0, sizeof st);
+        dp_error err;
+        dp_error_clear(&err);
+        double t0 = dp_now_seconds();
+        dp_status rc = render_chunk(job, c, buf, &st, &err);
+        double dt = dp_now_seconds() - t0;
+
+        pthread_mutex_lock(&j->lock);
+        j->busy--;
+        job->in_flight--;
+        job->worker_seconds += dt;
+        add_stats(&job->stats, &st);
+        if (rc == DP_OK) {
+            job->done_chunks++;
+        } else if (rc != DP_ERR_CANCELLED && job->state != JOB_CANCELLED && job->state != JOB_FAILED) {
+            job->err = err;
+            srv_job_set_state(j, job, JOB_FAILED);
+            srv_ring_remove(j, job);
+        }
+        after_chunk(j, job);
+    }
+    pthread_mutex_unlock(&j->lock);
+    free(buf);
+    return NULL;
+}

@@ -1,0 +1,106 @@
+/* scene_id.c - content-hash scene ids: SHA-256 over the id version, the
+ * canonical scene description and the bytes of every mesh file it names. Two
+ * posts of the same scene (whatever their formatting or key order) get the same
+ * id; editing a mesh file on disk gives a new one. */
+#include <errno.h>
+#include <fcntl.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "../core/hash.h"
+#include "srv.h"
+
+/* Resolves rel like the core loader (confined: no absolute paths, no "..", no
+ * symlink out of base). Returns 0 with the full path in out, -1 if refused. */
+static int resolve(const char *rel, const char *base_dir, int confine, char *out, size_t n)
+{
+    const char *base = base_dir && base_dir[0] ? base_dir : ".";
+    if (!rel[0])
+        return -1;
+    if (confine) {
+        if (rel[0] == '/')
+            return -1;
+        for (const char *p = rel; *p;) {
+            const char *e = strchr(p, '/');
+            size_t len = e ? (size_t)(e - p) : strlen(p);
+            if (len == 2 && p[0] == '.' && p[1] == '.')
+                return -1;
+            p += len + (e ? 1 : 0);
+        }
+    }
+    char joined[PATH_MAX];
+    int w = rel[0] == '/' ? snprintf(joined, sizeof joined, "%s", rel)
+                          : snprintf(joined, sizeof joined, "%s/%s", base, rel);
+    if (w < 0 || (size_t)w >= sizeof joined || !realpath(joined, out))
+        return -1;
+    (void)n;
+    if (confine) {
+        char rb[PATH_MAX];
+        if (!realpath(base, rb))
+            return -1;
+        size_t bl = strlen(rb);
+        if (strncmp(out, rb, bl) != 0 || (out[bl] != '/' && out[bl] != '\0'))
+            return -1;
+    }
+    return 0;
+}
+
+/* SHA-256 of a regular file's bytes as hex. Returns 0, or -1 (then nothing is written). */
+static int hash_file(const char *path, char hex[DP_SHA256_HEX])
+{
+    int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+    if (fd < 0)
+        return -1;
+    struct stat st;
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        close(fd);
+        return -1;
+    }
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    static __thread unsigned char buf[1 << 16];
+    ssize_t r;
+    while ((r = read(fd, buf, sizeof buf)) > 0)
+        dp_sha256_update(&c, buf, (size_t)r);
+    close(fd);
+    if (r < 0)
+        return -1;
+    unsigned char d[DP_SHA256_BYTES];
+    dp_sha256_final(&c, d);
+    dp_hex_encode(d, sizeof d, hex);
+    return 0;
+}
+
+int srv_scene_id(const cJSON *root, const char *base_dir, int confine, char out[65])
+{
+    size_t clen;
+    char *canon = api_canonical_json(root, &clen);
+    if (!canon)
+        return -1;
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, SRV_SCENE_ID_VERSION "\n", sizeof SRV_SCENE_ID_VERSION);
+    dp_sha256_update(&c, canon, clen);
+    free(canon);
+    const cJSON *geo = cJSON_GetObjectItemCaseSensitive(root, "geometry");
+    int i = 0;
+    for (const cJSON *it = cJSON_IsArray(geo) ? geo->child : NULL; it; it = it->next, i++) {
+        const cJSON *mesh = cJSON_GetObjectItemCaseSensitive(it, "mesh");
+        if (!cJSON_IsString(mesh))
+            continue;
+        char full[PATH_MAX], hex[DP_SHA256_HEX], line[128];
+        /* An unreadable or refused path hashes as such: the loader will reject the scene anyway. */
+        if (resolve(mesh->valuestring, base_dir, confine, full, sizeof full) || hash_file(full, hex))
+            snprintf(hex, sizeof hex, "unresolved");
+        int n = snprintf(line, sizeof line, "\nmesh[%d]=%s", i, hex);
+        dp_sha256_update(&c, line, (size_t)n);
+    }
+    unsigned char d[DP_SHA256_BYTES];
+    dp_sha256_final(&c, d);
+    dp_hex_encode(d, sizeof d, out);
+    return 0;
+}

@@ -1,0 +1,272 @@
+/* srv.h - the `dappled serve` process: configuration, deferred responses,
+ * the scene registry, the render job scheduler, metrics and the HTTP glue.
+ * Prefix srv_ throughout. */
+#ifndef SRV_H
+#define SRV_H
+
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "../api/api.h"
+#include "../core/dp_error.h"
+#include "../core/scene.h"
+
+#ifndef DAPPLE_VERSION
+#define DAPPLE_VERSION "0.1.0"
+#endif
+
+#define SRV_MAX_STARTUP_SCENES 64
+
+typedef struct srv_config {
+    char host[64];          /* numeric IPv4 or IPv6 address */
+    int port;               /* 0: any free port */
+    const char *token;      /* bearer token for POST/PUT/DELETE, or NULL */
+    int insecure_no_auth;
+    const char *scene_root; /* mesh paths of posted scenes are confined here */
+    int workers;            /* render threads */
+    int http_threads;       /* libmicrohttpd polling threads */
+    int queue;              /* render jobs queued or running at most */
+    int max_loads;          /* scene loads in flight at most */
+    size_t max_scene_bytes; /* resident scene budget; 0: unlimited */
+    size_t max_render_bytes;/* pixel buffers of jobs in flight */
+    size_t max_json_bytes;
+    const char *scenes[SRV_MAX_STARTUP_SCENES];
+    int nscenes;
+    int no_default_scene;
+    double drain_seconds;
+    int max_connections, max_per_ip, timeout_s;
+    int job_ttl_s, max_jobs;
+    int quiet;              /* no request log lines */
+    int retry_after_s;
+} srv_config;
+
+typedef struct srv srv;
+typedef struct srv_registry srv_registry;
+typedef struct srv_jobs srv_jobs;
+typedef struct srv_watch srv_watch;
+
+/* ---- defer.c: a response produced later, on another thread ---- */
+
+typedef struct srv_defer {
+    pthread_mutex_t lock;
+    atomic_int refs;
+    int done;       /* resp is final */
+    int suspended;  /* the connection waits in MHD_suspend_connection */
+    void *conn;     /* struct MHD_Connection * */
+    int fd;         /* the client socket while suspended, for disconnect checks */
+    api_response resp;
+    atomic_int *cancel; /* set to 1 when the client disconnects; may be NULL */
+    srv_watch *watch;
+    struct srv_defer *wnext, *wprev;
+} srv_defer;
+
+/* New deferral with one reference; cancel (optional) is raised on client disconnect. NULL out of memory. */
+srv_defer *srv_defer_new(atomic_int *cancel);
+void srv_defer_retain(srv_defer *d);
+/* Drops a reference; the last one frees d and its response. */
+void srv_defer_release(srv_defer *d);
+/* Makes resp (moved out) the answer and resumes the waiting connection. Later calls are ignored. */
+void srv_defer_complete(srv_defer *d, api_response *resp);
+/* Parks the connection until completion. Returns 1 if suspended, 0 if already done. */
+int srv_defer_suspend(srv_defer *d, void *conn, int fd, srv_watch *w);
+/* Moves the final response into out. Returns 1 if there was one, 0 if not done yet. */
+int srv_defer_take(srv_defer *d, api_response *out);
+
+/* The watcher thread: notices clients that hang up while their connection is suspended. */
+srv_watch *srv_watch_start(void);
+/* Stops and frees the watcher (no deferral may still be suspended). */
+void srv_watch_stop(srv_watch *w);
+/* Number of connections suspended now. */
+int srv_watch_count(srv_watch *w);
+
+/* ---- metrics.c ---- */
+
+#define SRV_HIST_BUCKETS 14
+typedef struct srv_metrics {
+    pthread_mutex_t lock;
+    struct {
+        const char *route;
+        int code;
+        uint64_t n;
+    } req[160];
+    int nreq;
+    uint64_t hist[SRV_HIST_BUCKETS + 1];
+    double hist_sum;
+    uint64_t hist_count;
+    uint64_t rays_camera, rays_shadow, rays_ao;
+    double prefilter_seconds, prepare_seconds;
+    uint64_t busy_rejections;
+} srv_metrics;
+
+void srv_metrics_init(srv_metrics *m);
+void srv_metrics_destroy(srv_metrics *m);
+/* Counts one answered request (route template, status). */
+void srv_metrics_request(srv_metrics *m, const char *route, int code);
+/* Records a finished render. */
+void srv_metrics_render(srv_metrics *m, double seconds, uint64_t camera_rays, uint64_t occlusion_rays, int effect);
+/* Records a finished scene preparation. */
+void srv_metrics_prepare(srv_metrics *m, double prefilter_s, double prepare_s);
+/* Prometheus text exposition of every metric into a malloc'ed string. */
+char *srv_metrics_text(srv *s, size_t *len);
+
+/* ---- registry.c, scene_load.c, scene_id.c ---- */
+
+typedef enum srv_scene_state { SC_LOADING = 0, SC_PREFILTERING, SC_READY, SC_FAILED } srv_scene_state;
+
+typedef struct srv_waiter {
+    srv_defer *defer;
+    int created; /* the POST that created the scene: 201 rather than 200 */
+    struct srv_waiter *next;
+} srv_waiter;
+
+typedef struct srv_scene {
+    char id[65];
+    char name[64];
+    atomic_int refs;
+    srv_registry *reg;
+    /* Under the registry lock: */
+    srv_scene_state state;
+    dp_error err;
+    dp_scene *scene;     /* immutable once READY */
+    uint32_t triangles;
+    size_t bytes;        /* resident, or the reservation while loading */
+    double load_seconds, prepare_seconds;
+    int listed;          /* addressable; 0 once deleted */
+    int startup;         /* given at start-up: /readyz waits for it */
+    int renders;         /* jobs holding it */
+    srv_waiter *waiters; /* ?wait=1 posts */
+    atomic_int cancel;   /* asks dp_scene_prepare to stop (DELETE, shutdown) */
+    struct srv_scene *next;
+} srv_scene;
+
+struct srv_registry {
+    pthread_mutex_t lock;
+    pthread_cond_t loads_done;
+    srv *srv;
+    srv_scene *list;
+    size_t bytes;         /* every scene not yet freed, listed or not */
+    int alive;            /* scenes not yet freed */
+    int loads;            /* load threads running */
+    int startup_pending;  /* start-up loads not yet registered or failed */
+    int startup_failed;
+    char startup_error[512];
+};
+
+/* A scene load: parse, register, prepare; on its own thread. */
+typedef struct srv_load {
+    char *json;
+    size_t len;
+    char base_dir[4096];
+    int confine;
+    int startup;
+    int wait;
+    srv_defer *defer; /* the POST waiting for its answer; NULL at start-up */
+    char label[256];  /* for the log: a file name, or "POST /v1/scenes" */
+} srv_load;
+
+srv_registry *srv_registry_new(srv *s);
+/* Waits up to timeout_s for load threads, then frees every scene nobody holds. */
+void srv_registry_free(srv_registry *r, double timeout_s);
+/* Starts a load (json is taken over). Returns 0, or -1 with e filled (busy, out of memory). */
+int srv_registry_load(srv_registry *r, srv_load *ld, api_response *e);
+/* Finds a listed scene by id or unique name and retains it. NULL if none. */
+srv_scene *srv_scene_find(srv_registry *r, const char *id_or_name);
+/* Retains a READY scene for a render (renders++). Returns NULL with e filled (404 / 409). */
+srv_scene *srv_scene_acquire(srv_registry *r, const char *id_or_name, api_response *e);
+/* Undoes srv_scene_acquire. */
+void srv_scene_unacquire(srv_scene *sc);
+void srv_scene_retain(srv_scene *sc);
+/* Drops a reference; the last one frees the scene and returns its bytes to the budget. */
+void srv_scene_release(srv_scene *sc);
+/* The summary of API.md; the caller holds the registry lock. */
+cJSON *srv_scene_summary_locked(const srv_scene *sc);
+/* Fills resp with 200 {"scenes": [...]}. */
+void srv_registry_list(srv_registry *r, api_response *resp);
+/* Fills resp with the summary of one scene, or 404. */
+void srv_registry_get(srv_registry *r, const char *id_or_name, api_response *resp);
+/* Unlists a scene (renders holding it finish first) and fills resp: 204 or 404. */
+void srv_registry_delete(srv_registry *r, const char *id_or_name, api_response *resp);
+/* 1 when every start-up scene is ready; else 0 with a reason in why. */
+int srv_registry_ready(srv_registry *r, char *why, size_t n);
+/* Counts for /metrics: scenes listed, resident bytes. */
+void srv_registry_stats(srv_registry *r, int *scenes, size_t *bytes, int *by_state);
+/* Asks every preparation in progress to stop. */
+void srv_registry_cancel_all(srv_registry *r);
+
+/* The content-hash id (64 hex) of a scene description: canonical JSON, the bytes of
+ * every mesh it names (resolved like the loader does), and the id version. */
+int srv_scene_id(const cJSON *root, const char *base_dir, int confine, char out[65]);
+#define SRV_SCENE_ID_VERSION "dapple-scene-id/1"
+
+/* ---- jobs.c, jobs_run.c ---- */
+
+/* Starts the scheduler and its worker threads. NULL on failure. */
+srv_jobs *srv_jobs_start(srv *s, int workers);
+/* Accepts a render of sc (a reference taken by srv_scene_acquire, now owned by the job).
+ * defer: the sync request waiting for the image, or NULL for async. On success returns 0
+ * and writes the job id; else -1 with e filled (503 busy, 413) and sc released. */
+int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, char id[33],
+                    api_response *e);
+/* GET /v1/jobs/{id}. */
+void srv_jobs_status(srv_jobs *j, const char *id, api_response *resp);
+/* GET /v1/jobs/{id}/image. */
+void srv_jobs_image(srv_jobs *j, const char *id, api_response *resp);
+/* DELETE /v1/jobs/{id}: cancels a queued or running job. */
+void srv_jobs_cancel(srv_jobs *j, const char *id, api_response *resp);
+/* Cancels every unfinished job (shutdown). */
+void srv_jobs_cancel_all(srv_jobs *j);
+/* Jobs queued or running. */
+int srv_jobs_active(srv_jobs *j);
+/* Counts per state (queued, running, done, failed, cancelled) and workers busy. */
+void srv_jobs_counts(srv_jobs *j, int counts[5], int *busy);
+/* Stops the workers (after cancelling what is left) and frees everything. */
+void srv_jobs_stop(srv_jobs *j);
+
+/* ---- the process ---- */
+
+struct srv {
+    srv_config cfg;
+    double t_start;
+    void *mhd; /* struct MHD_Daemon * */
+    int port;  /* bound */
+    srv_registry *reg;
+    srv_jobs *jobs;
+    srv_watch *watch;
+    srv_metrics metrics;
+    atomic_int stopping;
+    atomic_int active_requests;
+};
+
+/* ---- http.c ---- */
+
+/* Starts libmicrohttpd on cfg's address. Returns 0, or -1 with a message in why. */
+int srv_http_start(srv *s, char *why, size_t n);
+/* Stops accepting new connections (existing ones are served). */
+void srv_http_quiesce(srv *s);
+/* Stops the daemon; every suspended connection must have been resumed. */
+void srv_http_stop(srv *s);
+
+/* ---- handlers.c ---- */
+
+typedef struct srv_request {
+    const char *method;
+    const char *path;
+    const api_kv *query;
+    int nquery;
+    const char *body;
+    size_t body_len;
+} srv_request;
+
+/* Answers one routed request: fills resp now, or returns a deferral (*defer,
+ * with a reference for the caller) that another thread completes. */
+void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response *resp, srv_defer **defer);
+
+/* Seconds since the server started. */
+double srv_uptime(const srv *s);
+
+/* One JSON log line on stderr: {"ts":..,"level":..,"msg":..} plus extra (a JSON fragment or NULL). */
+void srv_log(const char *level, const char *extra_json, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+
+#endif
