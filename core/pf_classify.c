@@ -10,6 +10,7 @@
  * every ancestor of one, as opaque: rays descend through them to the real
  * triangles instead of stopping. Open aggregates (leaves, blades, strands,
  * tubes) have boundary edges and stay translucent. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -66,7 +67,17 @@ static size_t table_size(size_t n)
     return s;
 }
 
-long pf_classify_solid(const dp_bvh *bvh, uint8_t *flags)
+/* Are two edge-adjacent triangles one flat patch (coplanar, same opacity)? */
+static int same_patch(const dp_tri *a, const dp_tri *b)
+{
+    if (a->alpha != b->alpha)
+        return 0;
+    dp_vec3 na = v3_norm(v3_cross(v3_sub(a->v[1], a->v[0]), v3_sub(a->v[2], a->v[0])));
+    dp_vec3 nb = v3_norm(v3_cross(v3_sub(b->v[1], b->v[0]), v3_sub(b->v[2], b->v[0])));
+    return fabsf(v3_dot(na, nb)) > 0.9999f;
+}
+
+long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
 {
     uint32_t n = bvh->ntris;
     if (n == 0)
@@ -75,14 +86,16 @@ long pf_classify_solid(const dp_bvh *bvh, uint8_t *flags)
     vslot *vt = calloc(vs, sizeof *vt);
     eslot *et = calloc(es, sizeof *et);
     uint32_t *parent = malloc((size_t)n * sizeof *parent);
+    uint32_t *pparent = patch ? patch : malloc((size_t)n * sizeof *pparent);
     uint32_t *comp_edges = calloc(n, sizeof *comp_edges), *comp_two = calloc(n, sizeof *comp_two);
     uint32_t *comp_tris = calloc(n, sizeof *comp_tris);
     long closed = -1;
-    if (!vt || !et || !parent || !comp_edges || !comp_two || !comp_tris)
+    if (!vt || !et || !parent || !pparent || !comp_edges || !comp_two || !comp_tris)
         goto out;
     uint32_t nverts = 0;
     for (uint32_t t = 0; t < n; t++) {
         parent[t] = t;
+        pparent[t] = t;
         uint32_t vid[3];
         for (int k = 0; k < 3; k++) {
             const float *p = &bvh->tris[t].v[k].x;
@@ -108,12 +121,16 @@ long pf_classify_solid(const dp_bvh *bvh, uint8_t *flags)
                 et[h].tri = t;
             } else {
                 unite(parent, t, et[h].tri);
+                if (et[h].count == 1 && same_patch(&bvh->tris[t], &bvh->tris[et[h].tri]))
+                    unite(pparent, t, et[h].tri);
             }
             et[h].count++;
         }
     }
-    for (uint32_t t = 0; t < n; t++)
+    for (uint32_t t = 0; t < n; t++) {
         comp_tris[find(parent, t)]++;
+        pparent[t] = find(pparent, t);
+    }
     for (size_t h = 0; h < es; h++) {
         if (!et[h].key)
             continue;
@@ -136,9 +153,9 @@ long pf_classify_solid(const dp_bvh *bvh, uint8_t *flags)
             uint32_t s = 0;
             for (uint32_t t = nd->first; t < nd->first + nd->count; t++)
                 s += comp_two[find(parent, t)];
-            if (2 * s > nd->count)
+            if (flags && 2 * s > nd->count)
                 flags[i] |= PF_FLAG_OPAQUE;
-        } else if (nd->first != 0) {
+        } else if (flags && nd->first != 0) {
             if ((flags[nd->first] | flags[nd->first + 1]) & PF_FLAG_OPAQUE)
                 flags[i] |= PF_FLAG_OPAQUE;
         }
@@ -147,6 +164,8 @@ out:
     free(vt);
     free(et);
     free(parent);
+    if (!patch)
+        free(pparent);
     free(comp_edges);
     free(comp_two);
     free(comp_tris);

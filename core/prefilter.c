@@ -26,7 +26,7 @@ void pf_default_params(pf_build_params *p)
     p->classify = PF_CLASSIFY_AUTO;
     p->method = PF_METHOD_ESTIMATE;
     p->hc = 2;
-    p->samples = 3;
+    p->samples = 2;
 }
 
 size_t pf_bytes_per_node(int basis)
@@ -42,14 +42,18 @@ typedef struct pf_dir {
     dp_vec3 w, t, b;  /* direction and the plane basis normal to it */
     dp_vec3 at, ab;   /* |t|, |b|: box half-extent projections are dot(half, at), dot(half, ab) */
     float inv[3];     /* 1 / w for slab tests */
+    float axis_t[3], axis_b[3]; /* t and b by component: where each box axis projects */
+    float hex[6][3];  /* outline corners as +-1 per axis, counter-clockwise */
     pf_lookup lk;
 } pf_dir;
 
 typedef struct pf_ctx {
     pf_dir *dirs;              /* PF_TEXELS x k^2, texel-major */
+    pf_dir centre[PF_TEXELS];  /* each texel's centre direction (composition) */
     dp_prefilter *pf;
     const dp_bvh *bvh;
     uint32_t *tri_lo, *tri_hi; /* each subtree's contiguous triangle range */
+    uint32_t *patch;           /* flat patch id per triangle (estimate method) */
     uint32_t *order;           /* node indices sorted by height */
     uint32_t level_begin, level_end;
     atomic_uint next;
@@ -89,21 +93,183 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
         inv_area[d] = box_area > 0.0f ? 1.0f / box_area : 0.0f;
         T[d] = 1.0f;
     }
+    /* Triangles of one flat patch (the two halves of a leaf quad) never overlap:
+     * their areas add before the independence product, else a quad that fills
+     * its box would read as 1 - (1 - a/2)^2 instead of a. */
+    enum { MAX_PATCHES = 256 };
+    struct {
+        uint32_t id;
+        float alpha;
+        dp_vec3 area;
+    } pt[MAX_PATCHES];
+    int np = 0;
+    const int merge = c->patch != NULL;
     for (uint32_t i = c->tri_lo[n]; i < c->tri_hi[n]; i++) {
         const dp_tri *t = &c->bvh->tris[i];
         if (t->alpha == 0.0f)
             continue;
         dp_vec3 av = v3_mul(v3_cross(v3_sub(t->v[1], t->v[0]), v3_sub(t->v[2], t->v[0])), 0.5f);
-        for (int d = 0; d < nd_dirs; d++) {
-            float cov = fabsf(v3_dot(av, c->dirs[d].w)) * inv_area[d];
-            T[d] *= 1.0f - t->alpha * (cov < 1.0f ? cov : 1.0f);
+        /* The pieces of a patch sit next to each other in leaf order: look back a few. */
+        int j = np - 1;
+        if (merge)
+            while (j >= 0 && j >= np - 8 && pt[j].id != c->patch[i])
+                j--;
+        if (merge && j >= 0 && j >= np - 8) {
+            pt[j].area = v3_dot(pt[j].area, av) >= 0.0f ? v3_add(pt[j].area, av) : v3_sub(pt[j].area, av);
+            continue;
         }
+        if (np == MAX_PATCHES) { /* flush: apply what is gathered */
+            for (int q = 0; q < np; q++)
+                for (int d = 0; d < nd_dirs; d++) {
+                    float cov = fabsf(v3_dot(pt[q].area, c->dirs[d].w)) * inv_area[d];
+                    T[d] *= 1.0f - pt[q].alpha * (cov < 1.0f ? cov : 1.0f);
+                }
+            np = 0;
+        }
+        pt[np].id = merge ? c->patch[i] : i;
+        pt[np].alpha = t->alpha;
+        pt[np].area = av;
+        np++;
     }
+    for (int q = 0; q < np; q++)
+        for (int d = 0; d < nd_dirs; d++) {
+            float cov = fabsf(v3_dot(pt[q].area, c->dirs[d].w)) * inv_area[d];
+            T[d] *= 1.0f - pt[q].alpha * (cov < 1.0f ? cov : 1.0f);
+        }
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         double s = 0.0;
         for (int k = 0; k < kk; k++)
             s += inv_area[tx * kk + k] > 0.0f ? 1.0f - T[tx * kk + k] : 0.0f;
         alpha[tx] = (float)(s / kk);
+    }
+}
+
+/* The outline of a box seen along w, counter-clockwise on (t, b): the six corners
+ * other than the nearest and the farthest, in the fixed cyclic order stored in
+ * d->hex (a rectangle with repeated vertices when w lies in an axis plane). */
+static int box_outline(const bvh_node *n, const pf_dir *d, float hx[8], float hy[8])
+{
+    float h[3], cx = 0.0f, cy = 0.0f;
+    for (int a = 0; a < 3; a++) {
+        float c = 0.5f * (n->bmin[a] + n->bmax[a]);
+        h[a] = 0.5f * (n->bmax[a] - n->bmin[a]);
+        cx += c * d->axis_t[a];
+        cy += c * d->axis_b[a];
+    }
+    for (int v = 0; v < 6; v++) {
+        float x = cx, y = cy;
+        for (int a = 0; a < 3; a++) {
+            float s = d->hex[v][a] * h[a];
+            x += s * d->axis_t[a];
+            y += s * d->axis_b[a];
+        }
+        hx[v] = x;
+        hy[v] = y;
+    }
+    return 6;
+}
+
+/* Fills d->hex and d->axis_* for direction d->w (see box_outline). */
+static void outline_setup(pf_dir *d)
+{
+    const float w[3] = {d->w.x, d->w.y, d->w.z};
+    const int flips[6][3] = {{1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0, 1, 1}, {0, 0, 1}, {1, 0, 1}};
+    for (int a = 0; a < 3; a++) {
+        d->axis_t[a] = v3_get(d->t, a);
+        d->axis_b[a] = v3_get(d->b, a);
+    }
+    for (int v = 0; v < 6; v++)
+        for (int a = 0; a < 3; a++) {
+            float m = w[a] >= 0.0f ? -1.0f : 1.0f; /* the nearest corner */
+            d->hex[v][a] = flips[v][a] ? -m : m;
+        }
+    /* Orient counter-clockwise: reverse if the unit cube's outline comes out clockwise. */
+    double area = 0.0;
+    float x[6], y[6];
+    for (int v = 0; v < 6; v++) {
+        x[v] = y[v] = 0.0f;
+        for (int a = 0; a < 3; a++) {
+            x[v] += d->hex[v][a] * d->axis_t[a];
+            y[v] += d->hex[v][a] * d->axis_b[a];
+        }
+    }
+    for (int v = 0; v < 6; v++)
+        area += (double)x[v] * y[(v + 1) % 6] - (double)x[(v + 1) % 6] * y[v];
+    if (area < 0.0)
+        for (int v = 0; v < 3; v++)
+            for (int a = 0; a < 3; a++) {
+                float t = d->hex[v][a];
+                d->hex[v][a] = d->hex[5 - v][a];
+                d->hex[5 - v][a] = t;
+            }
+}
+
+static double poly_area(const float *x, const float *y, int n)
+{
+    double a = 0.0;
+    for (int i = 0; i < n; i++) {
+        int j = (i + 1) % n;
+        a += (double)x[i] * y[j] - (double)x[j] * y[i];
+    }
+    return 0.5 * fabs(a);
+}
+
+/* Area of the intersection of two convex counter-clockwise polygons
+ * (Sutherland-Hodgman: clip a by each edge of b). */
+static double overlap_area(const float *ax, const float *ay, int na, const float *bx, const float *by, int nb)
+{
+    float x[2][24], y[2][24];
+    int n = na, cur = 0;
+    for (int i = 0; i < na; i++) {
+        x[0][i] = ax[i];
+        y[0][i] = ay[i];
+    }
+    for (int e = 0; e < nb && n > 0; e++) {
+        float ex0 = bx[e], ey0 = by[e], ex1 = bx[(e + 1) % nb], ey1 = by[(e + 1) % nb];
+        int m = 0, nxt = cur ^ 1;
+        for (int i = 0; i < n && m < 22; i++) {
+            float px = x[cur][i], py = y[cur][i], qx = x[cur][(i + 1) % n], qy = y[cur][(i + 1) % n];
+            float sp = (ex1 - ex0) * (py - ey0) - (ey1 - ey0) * (px - ex0);
+            float sq = (ex1 - ex0) * (qy - ey0) - (ey1 - ey0) * (qx - ex0);
+            if (sp >= 0.0f) {
+                x[nxt][m] = px;
+                y[nxt][m] = py;
+                m++;
+            }
+            if ((sp >= 0.0f) != (sq >= 0.0f)) {
+                float f = sp / (sp - sq);
+                x[nxt][m] = px + f * (qx - px);
+                y[nxt][m] = py + f * (qy - py);
+                m++;
+            }
+        }
+        n = m;
+        cur = nxt;
+    }
+    return n >= 3 ? poly_area(x[cur], y[cur], n) : 0.0;
+}
+
+/* Composition under independence, exactly: a line through the parent crosses
+ * child i with probability P_i = A_i / A_p and both with P_12 = A_12 / A_p (areas
+ * of the boxes' outlines along w), so
+ * alpha_p = P_1 a_1 + P_2 a_2 - P_12 a_1 a_2. No sampling noise, 27 directions. */
+static void compose_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
+{
+    const bvh_node *nd = &c->bvh->nodes[n], *c1 = &c->bvh->nodes[nd->first], *c2 = c1 + 1;
+    for (int tx = 0; tx < PF_TEXELS; tx++) {
+        const pf_dir *d = &c->centre[tx];
+        float px[8], py[8], ax[8], ay[8], bx[8], by[8];
+        int np = box_outline(nd, d, px, py), na = box_outline(c1, d, ax, ay), nb = box_outline(c2, d, bx, by);
+        double ap = np >= 3 ? poly_area(px, py, np) : 0.0;
+        if (!(ap > 0.0)) {
+            alpha[tx] = 0.0f;
+            continue;
+        }
+        double a1 = na >= 3 ? poly_area(ax, ay, na) : 0.0, a2 = nb >= 3 ? poly_area(bx, by, nb) : 0.0;
+        double a12 = na >= 3 && nb >= 3 ? overlap_area(ax, ay, na, bx, by, nb) : 0.0;
+        double o1 = pf_node_alpha(c->pf, nd->first, &d->lk), o2 = pf_node_alpha(c->pf, nd->first + 1, &d->lk);
+        double a = (a1 * o1 + a2 * o2 - a12 * o1 * o2) / ap;
+        alpha[tx] = (float)(a < 0.0 ? 0.0 : (a > 1.0 ? 1.0 : a));
     }
 }
 
@@ -139,8 +305,11 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
     dp_vec3 centre = v3_mul(v3_add(lo, hi), 0.5f), half = v3_mul(v3_sub(hi, lo), 0.5f);
     float reach = v3_len(half) * 1.01f + 1e-30f;
     float alpha[PF_TEXELS];
-    if (estimate_only) {
-        estimate_node(c, n, alpha);
+    if (estimate_only || !from_tris) {
+        if (estimate_only)
+            estimate_node(c, n, alpha);
+        else
+            compose_node(c, n, alpha);
         store(pf, n, alpha);
         return;
     }
@@ -148,7 +317,11 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         double sum = 0.0;
         int hits = 0;
-        for (int s = 0; s < kk; s++) {
+        /* Lines are placed over the rectangle around the box's outline and those
+         * missing the box are dropped; stratified passes repeat until k^2 lines
+         * crossed it, so thin boxes are not judged from a line or two (or none,
+         * which would read as fully transparent). */
+        for (int pass = 0, s = 0; hits < kk && pass < 16; s = (s + 1) % kk, pass += s == 0) {
             const pf_dir *d = &c->dirs[tx * kk + s];
             float et = v3_dot(half, d->at), eb = v3_dot(half, d->ab);
             float pt = et * (2.0f * (((float)(s % k) + dp_rng_float(&rng)) / (float)k) - 1.0f);
@@ -234,6 +407,13 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
                 d->inv[2] = 1.0f / d->w.z;
                 pf_lookup_init(&d->lk, d->w);
             }
+        for (int tx = 0; tx < PF_TEXELS; tx++) {
+            pf_dir *d = &c.centre[tx];
+            d->w = pf_texel_dir(tx, 0.5f, 0.5f);
+            v3_basis(d->w, &d->t, &d->b);
+            outline_setup(d);
+            pf_lookup_init(&d->lk, d->w);
+        }
     }
     uint32_t counts[256] = {0};
     dp_status st = DP_OK;
@@ -271,16 +451,21 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
         for (uint32_t i = 0; i < nn; i++)
             c.order[fill[pf->height[i]]++] = i;
     }
-    if (p->classify == PF_CLASSIFY_AUTO) {
-        long solid = pf_classify_solid(bvh, pf->flags);
+    if (p->method == PF_METHOD_ESTIMATE && !(c.patch = malloc(((size_t)bvh->ntris + 1) * sizeof *c.patch))) {
+        st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory prefiltering %u nodes", nn);
+        goto done;
+    }
+    if (p->classify == PF_CLASSIFY_AUTO || c.patch) {
+        long solid = pf_analyze(bvh, p->classify == PF_CLASSIFY_AUTO ? pf->flags : NULL, c.patch);
         if (solid < 0) {
             st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory classifying %u nodes", nn);
             goto done;
         }
-        pf->solid_components = (uint32_t)solid;
-    } else if (p->classify == PF_CLASSIFY_OPAQUE) {
-        memset(pf->flags, PF_FLAG_OPAQUE, nn);
+        if (p->classify == PF_CLASSIFY_AUTO)
+            pf->solid_components = (uint32_t)solid;
     }
+    if (p->classify == PF_CLASSIFY_OPAQUE)
+        memset(pf->flags, PF_FLAG_OPAQUE, nn);
     for (int h = 0; h < 256; h++) {
         if (!counts[h])
             continue;
@@ -311,6 +496,7 @@ done:
     free(c.tri_hi);
     free(c.order);
     free(c.dirs);
+    free(c.patch);
     if (st != DP_OK) {
         pf_free(pf);
         return st;

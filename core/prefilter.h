@@ -45,7 +45,7 @@ typedef struct dp_prefilter {
     double seconds;
 } dp_prefilter;
 
-/* The defaults: cube3, auto, estimate, h_c 2, 3x3 samples. */
+/* The defaults: cube3, auto, estimate, h_c 2, 2x2 samples (measured best accuracy per second). */
 void pf_default_params(pf_build_params *p);
 
 /* Computes node opacities for bvh with `threads` threads; the result does not
@@ -92,11 +92,14 @@ void pf_default_traverse(pf_traverse_params *t);
 float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
                                 const dp_ray *ray, uint64_t key, dp_trace_stats *st);
 
-/* Classification (pf_classify.c): marks PF_FLAG_OPAQUE on every node whose
+/* Connectivity analysis (pf_classify.c), linear in triangles and nodes.
+ * Classification: if flags is non-NULL, marks PF_FLAG_OPAQUE on every node whose
  * triangles are mostly from closed connected components (every edge shared by
- * two triangles: the blob, a scanned statue, a brick), and on every ancestor of
- * such a node. Linear in the number of triangles and nodes. Returns the number
- * of closed components, or -1 out of memory. */
-long pf_classify_solid(const dp_bvh *bvh, uint8_t *flags);
+ * two triangles: the blob, a scanned statue, a brick) and on every ancestor of
+ * such a node. Patches: if patch is non-NULL (ntris entries), patch[t] names the
+ * flat patch of triangle t (edge-adjacent, coplanar, equal opacity: a leaf quad),
+ * which the per-triangle estimate treats as one piece. Returns the number of
+ * closed components, or -1 out of memory. */
+long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch);
 
 #endif

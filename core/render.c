@@ -246,7 +246,8 @@ static dp_vec3 light_center_dir(const dp_light *l, dp_vec3 x)
 }
 
 /* Value of one camera sample. */
-static float shade_sample(const render_job *job, int px, int py, int s, dp_render_stats *st, dp_trace_stats *ts)
+static float shade_sample(const render_job *job, int px, int py, int s, dp_render_stats *st, dp_trace_stats *cs,
+                          dp_trace_stats *ts)
 {
     const dp_render_params *p = job->p;
     const dp_scene *sc = job->s;
@@ -265,7 +266,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     ray.cone.spread = 2.0f * job->cam.tan_half / ((float)p->height * sqrtf((float)p->spp));
     st->camera_rays++;
     dp_hit hit;
-    if (!dp_trace_nearest(&sc->bvh, &ray, &hit, ts))
+    if (!dp_trace_nearest(&sc->bvh, &ray, &hit, cs))
         return 1.0f;
     const dp_tri *tri = &sc->bvh.tris[hit.tri];
     dp_vec3 x, xerr, n = dp_tri_normal(tri);
@@ -333,7 +334,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     return SHADED_ALBEDO * (SHADED_AMBIENT + (1.0f - SHADED_AMBIENT) * vis * cosl);
 }
 
-static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_stats *ts)
+static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_stats *cs, dp_trace_stats *ts)
 {
     int tx = t % job->tiles_x, ty = t / job->tiles_x;
     int x0 = job->wx + tx * job->tile, y0 = job->wy + ty * job->tile;
@@ -346,7 +347,7 @@ static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_st
         for (int x = x0; x < x1; x++) {
             float acc = 0.0f;
             for (int s = 0; s < job->p->spp; s++)
-                acc += shade_sample(job, x, y, s, st, ts);
+                acc += shade_sample(job, x, y, s, st, cs, ts);
             job->pixels[(size_t)(y - job->wy) * (size_t)job->ww + (size_t)(x - job->wx)] = acc / (float)job->p->spp;
         }
     }
@@ -356,12 +357,12 @@ static void *render_worker(void *arg)
 {
     render_job *job = arg;
     dp_render_stats st = {0};
-    dp_trace_stats ts = {0};
+    dp_trace_stats cs = {0}, ts = {0}; /* camera rays, occlusion rays */
     int t;
     while ((t = atomic_fetch_add(&job->next, 1)) < job->ntiles) {
         if (job->p->cancel && atomic_load(job->p->cancel))
             break;
-        render_tile(job, t, &st, &ts);
+        render_tile(job, t, &st, &cs, &ts);
         if (job->p->cancel && atomic_load(job->p->cancel))
             break;
         st.tiles++;
@@ -372,8 +373,10 @@ static void *render_worker(void *arg)
     job->total.camera_rays += st.camera_rays;
     job->total.occlusion_rays += st.occlusion_rays;
     job->total.tiles += st.tiles;
-    job->total.node_visits += ts.node_visits;
-    job->total.tri_tests += ts.tri_tests;
+    job->total.node_visits += cs.node_visits + ts.node_visits;
+    job->total.tri_tests += cs.tri_tests + ts.tri_tests;
+    job->total.occlusion_node_visits += ts.node_visits;
+    job->total.occlusion_tri_tests += ts.tri_tests;
     job->total.terminated_at_nodes += ts.terminated_at_nodes;
     pthread_mutex_unlock(&job->lock);
     return NULL;

@@ -60,8 +60,10 @@ typedef struct dp_render_stats {
     double render_seconds;
     uint64_t camera_rays;
     uint64_t occlusion_rays;
-    uint64_t node_visits;
-    uint64_t tri_tests;
+    uint64_t node_visits;           /* all rays */
+    uint64_t tri_tests;             /* all rays */
+    uint64_t occlusion_node_visits; /* shadow and AO rays only */
+    uint64_t occlusion_tri_tests;
     uint64_t terminated_at_nodes;
     int tiles;
 } dp_render_stats;

@@ -98,13 +98,14 @@ static void format_stats(char *buf, size_t n, const dp_scene *s, const dp_render
     snprintf(buf, n,
              "{\"render_seconds\":%.6f,\"camera_rays\":%llu,\"occlusion_rays\":%llu,\"rays_per_second\":%.0f,"
              "\"occlusion_rays_per_second\":%.0f,\"node_visits\":%llu,\"triangle_tests\":%llu,"
-             "\"terminated_at_nodes\":%llu,\"triangles\":%u,\"degenerate_dropped\":%u,\"bvh_nodes\":%u,"
+             "\"occlusion_node_visits\":%llu,\"occlusion_triangle_tests\":%llu,\"terminated_at_nodes\":%llu,\"triangles\":%u,\"degenerate_dropped\":%u,\"bvh_nodes\":%u,"
              "\"bvh_bytes\":%zu,\"build_seconds\":%.6f,\"load_seconds\":%.6f,\"threads\":%d,"
              "\"prefilter_seconds\":%.6f,\"prefilter_bytes\":%zu,\"translucent_nodes\":%u,\"opaque_nodes\":%u,"
              "\"prefiltered\":%s,\"effect\":\"%s\",\"rays_per_sample\":%d,\"plan\":\"%s\"}",
              st->render_seconds, (unsigned long long)st->camera_rays, (unsigned long long)st->occlusion_rays, rps,
              st->render_seconds > 0 ? (double)st->occlusion_rays / st->render_seconds : 0,
              (unsigned long long)st->node_visits, (unsigned long long)st->tri_tests,
+             (unsigned long long)st->occlusion_node_visits, (unsigned long long)st->occlusion_tri_tests,
              (unsigned long long)st->terminated_at_nodes, s->geom.count, s->geom.degenerate, s->bvh.nnodes,
              bvh_bytes(&s->bvh), s->bvh.build_seconds, s->load_seconds, p->threads, s->info.prefilter_seconds,
              pf_bytes(&s->pf), s->pf.translucent_nodes, s->pf.opaque_nodes, plan->prefiltered ? "true" : "false",

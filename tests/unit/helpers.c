@@ -22,6 +22,17 @@ dp_scene *h_scene(const char *json)
     return s;
 }
 
+dp_scene *h_scene_pf(const char *json)
+{
+    dp_scene *s = h_scene(json);
+    dp_error err;
+    if (dp_scene_prepare(s, 2, NULL, &err) != DP_OK) {
+        fprintf(stderr, "    h_scene_pf: %s\n", err.message);
+        exit(3);
+    }
+    return s;
+}
+
 dp_error h_scene_error(const char *json, const dp_load_opts *opts)
 {
     dp_error err;

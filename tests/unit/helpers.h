@@ -6,8 +6,12 @@
 #include "../../core/scene.h"
 #include "../../core/trace.h"
 
-/* Parses and builds a scene from JSON; aborts the test process on failure. */
+/* Parses and builds a scene's BVH from JSON (no prefilter: its renders are
+ * ordinary whatever the mode); aborts the test process on failure. */
 dp_scene *h_scene(const char *json);
+
+/* Parses and prepares (BVH and prefilter) a scene from JSON; aborts on failure. */
+dp_scene *h_scene_pf(const char *json);
 
 /* Parses a scene expecting failure; returns the error (scene freed if it loaded). */
 dp_error h_scene_error(const char *json, const dp_load_opts *opts);

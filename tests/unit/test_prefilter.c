@@ -1,0 +1,405 @@
+/* test_prefilter.c - prefiltered occlusion: exactness for narrow cones, node
+ * opacities against analytic values, agreement with ordinary renders, lower
+ * variance, bounded cost growth, leak-free classification. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../../core/prefilter.h"
+#include "../../core/sampling.h"
+#include "helpers.h"
+#include "test.h"
+
+#define TREE(leaves)                                                                                       \
+    "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":" #leaves ",\"seed\":7},"                           \
+    "{\"procedural\":\"ground\",\"size\":20}],"                                                             \
+    "\"lights\":[{\"type\":\"rect\",\"corner\":[-3,9,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"                    \
+    "\"camera\":{\"eye\":[1.5,9,1.5],\"look_at\":[1.5,0,0.5],\"up\":[0,0,-1],\"fov_deg\":40},"              \
+    "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":2}}"
+
+static double mean_abs_diff(const float *a, const float *b, int n)
+{
+    double s = 0;
+    for (int i = 0; i < n; i++)
+        s += fabs((double)a[i] - b[i]);
+    return s / n;
+}
+
+static double mean_diff(const float *a, const float *b, int n)
+{
+    double s = 0;
+    for (int i = 0; i < n; i++)
+        s += (double)a[i] - b[i];
+    return s / n;
+}
+
+TEST(narrow_cones_give_ordinary_results_exactly)
+{
+    dp_scene *s = h_scene_pf(TREE(5000));
+    /* Rays with no cone never stop at a node: bit-identical transmittance. */
+    dp_rng r = dp_rng_make(3, 0, 0);
+    for (int i = 0; i < 20000; i++) {
+        dp_ray ray;
+        memset(&ray, 0, sizeof ray);
+        ray.o = v3(dp_rng_float(&r) * 4 - 2, dp_rng_float(&r) * 0.5f, dp_rng_float(&r) * 4 - 2);
+        ray.d = v3_norm(v3(dp_rng_float(&r) - 0.5f, 1.0f, dp_rng_float(&r) - 0.5f));
+        ray.tmax = 20;
+        ray.skip = DP_NO_TRI;
+        dp_trace_stats st = {0};
+        float a = dp_trace_transmittance(&s->bvh, &ray, NULL);
+        float b = dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &ray, (uint64_t)i, &st);
+        CHECK_MSG(a == b, "ray %d: ordinary %g prefiltered %g", i, a, b);
+        CHECK(st.terminated_at_nodes == 0);
+    }
+    /* lambda 0 turns stopping off: the whole render equals ordinary. */
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.width = p.height = 24;
+    p.rays = 8;
+    p.mode = DP_MODE_ORDINARY;
+    float *ord = h_render(s, &p, NULL);
+    p.mode = DP_MODE_PREFILTERED;
+    p.traverse.lambda = 0;
+    float *pf = h_render(s, &p, NULL);
+    CHECK(memcmp(ord, pf, sizeof(float) * 24 * 24) == 0);
+    free(ord);
+    free(pf);
+    dp_scene_free(s);
+}
+
+TEST(point_light_shadows_are_ordinary_in_prefiltered_mode)
+{
+    dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":5000},"
+                             "{\"procedural\":\"ground\",\"size\":20}],"
+                             "\"lights\":[{\"type\":\"point\",\"position\":[-2,9,0]}],\"effects\":[\"shadow\"]}");
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.width = p.height = 24;
+    dp_render_stats st;
+    dp_plan plan;
+    dp_render_plan(s, &p, &plan);
+    CHECK(!plan.prefiltered && plan.rays_per_sample == 1);
+    float *pf = h_render(s, &p, &st);
+    CHECK(st.terminated_at_nodes == 0);
+    p.mode = DP_MODE_ORDINARY;
+    float *ord = h_render(s, &p, NULL);
+    CHECK(memcmp(ord, pf, sizeof(float) * 24 * 24) == 0);
+    free(ord);
+    free(pf);
+    dp_scene_free(s);
+}
+
+/* N square leaves of side a, random orientation and position in the unit cube. */
+static void random_leaves(dp_trilist *l, int n, float a, float alpha, uint64_t seed)
+{
+    dp_rng r = dp_rng_make(seed, 1, 2);
+    for (int i = 0; i < n; i++) {
+        float z = dp_rng_float(&r) * 2 - 1, ph = dp_rng_float(&r) * 6.2831853f, sz = sqrtf(1 - z * z);
+        dp_vec3 nrm = v3(sz * cosf(ph), sz * sinf(ph), z), t, b;
+        v3_basis(nrm, &t, &b);
+        t = v3_mul(t, a / 2);
+        b = v3_mul(b, a / 2);
+        dp_vec3 c = v3(a + dp_rng_float(&r) * (1 - 2 * a), a + dp_rng_float(&r) * (1 - 2 * a),
+                       a + dp_rng_float(&r) * (1 - 2 * a));
+        dp_trilist_push_quad(l, v3_sub(v3_sub(c, t), b), v3_sub(v3_add(c, t), b), v3_add(v3_add(c, t), b),
+                             v3_add(v3_sub(c, t), b), alpha, NULL);
+    }
+}
+
+TEST(node_opacity_of_random_leaves_matches_analytic_expectation)
+{
+    /* For N independent leaves of area s^2 with isotropic normals inside a box,
+     * E[alpha(w)] = 1 - (1 - alpha s^2 / (2 A_B(w)))^N, A_B the box's projected
+     * area along w: the root (measured from its triangles: h_c above the tree)
+     * must match per texel, for both ways of reading the triangles. */
+    dp_trilist l;
+    dp_trilist_init(&l);
+    const int n = 3000;
+    const float a = 0.02f, alpha = 0.85f;
+    random_leaves(&l, n, a, alpha, 77);
+    dp_bvh bvh;
+    dp_error err;
+    CHECK(bvh_build(&bvh, l.tris, l.count, 2, &err) == DP_OK);
+    const bvh_node *root = &bvh.nodes[0];
+    dp_vec3 e = v3(root->bmax[0] - root->bmin[0], root->bmax[1] - root->bmin[1], root->bmax[2] - root->bmin[2]);
+    for (int method = 0; method < 2; method++) {
+        pf_build_params bp;
+        pf_default_params(&bp);
+        bp.hc = PF_MAX_HC;
+        bp.method = method;
+        bp.samples = method == PF_METHOD_MEASURE ? 16 : 4;
+        bp.classify = PF_CLASSIFY_TRANSLUCENT;
+        dp_prefilter pf;
+        CHECK(pf_build(&pf, &bvh, &bp, 2, NULL, &err) == DP_OK);
+        double worst = 0, sum = 0;
+        for (int t = 0; t < PF_TEXELS; t++) {
+            /* A texel holds the average over its directions (uniform in face coordinates). */
+            double expect = 0;
+            for (int g = 0; g < 256; g++) {
+                dp_vec3 w = v3_abs(pf_texel_dir(t, ((float)(g % 16) + 0.5f) / 16, ((float)(g / 16) + 0.5f) / 16));
+                double area = w.x * e.y * e.z + w.y * e.x * e.z + w.z * e.x * e.y;
+                expect += (1.0 - pow(1.0 - alpha * a * a / (2.0 * area), n)) / 256;
+            }
+            double got = pf.alpha8[t] / 255.0;
+            worst = fmax(worst, fabs(got - expect));
+            if (getenv("DAPPLE_TEST_VERBOSE"))
+                printf("    method %d texel %d: expect %.4f got %.4f\n", method, t, expect, got);
+            sum += got - expect;
+        }
+        /* The estimate reads the actual leaves (1% fluctuation of their summed
+         * projected area); measurement adds 256-ray noise per texel (sd 0.03). */
+        CHECK_MSG(worst < (method == PF_METHOD_MEASURE ? 0.1 : 0.02), "method %d: worst texel off by %.4f", method,
+                  worst);
+        CHECK_MSG(fabs(sum / PF_TEXELS) < (method == PF_METHOD_MEASURE ? 0.02 : 0.01), "method %d: mean off by %.4f",
+                  method, sum / PF_TEXELS);
+        pf_free(&pf);
+    }
+    bvh_free(&bvh);
+    dp_trilist_free(&l);
+}
+
+TEST(prefilter_is_identical_across_thread_counts)
+{
+    dp_scene *s = h_scene(TREE(20000));
+    pf_build_params bp;
+    pf_default_params(&bp);
+    for (int basis = 0; basis < 3; basis++) {
+        bp.basis = basis;
+        dp_prefilter a, b;
+        dp_error err;
+        CHECK(pf_build(&a, &s->bvh, &bp, 1, NULL, &err) == DP_OK);
+        CHECK(pf_build(&b, &s->bvh, &bp, 3, NULL, &err) == DP_OK);
+        if (basis == PF_SH6)
+            CHECK(memcmp(a.sh, b.sh, a.nnodes * PF_SH6_COEFFS * sizeof(int16_t)) == 0);
+        else
+            CHECK(memcmp(a.alpha8, b.alpha8, a.nnodes * (basis == PF_CUBE3 ? PF_CUBE3_BYTES : 1)) == 0);
+        CHECK(memcmp(a.flags, b.flags, a.nnodes) == 0);
+        pf_free(&a);
+        pf_free(&b);
+    }
+    dp_scene_free(s);
+}
+
+TEST(basis_reconstructions_stay_in_unit_interval)
+{
+    dp_rng r = dp_rng_make(8, 8, 8);
+    for (int trial = 0; trial < 2000; trial++) {
+        float alpha[PF_TEXELS];
+        for (int t = 0; t < PF_TEXELS; t++) /* extremes: texels of exactly 0 and 1 mixed */
+            alpha[t] = trial % 3 == 0 ? (float)(dp_rng_u32(&r) & 1) : dp_rng_float(&r);
+        uint8_t cube[PF_CUBE3_BYTES];
+        int16_t sh[PF_SH6_COEFFS];
+        pf_fit_cube3(alpha, cube);
+        pf_fit_sh6(alpha, sh);
+        uint8_t dc = pf_fit_dc(alpha);
+        for (int k = 0; k < 20; k++) {
+            pf_lookup lk;
+            dp_vec3 w = v3(dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f);
+            if (k == 0)
+                w = v3(0, 0, -1); /* axis directions and their negatives */
+            pf_lookup_init(&lk, w);
+            float c = pf_eval_cube3(cube, &lk), s = pf_eval_sh6(sh, &lk), d = pf_eval_dc(dc);
+            CHECK(c >= 0 && c <= 1 && s >= 0 && s <= 1 && d >= 0 && d <= 1);
+        }
+    }
+    /* A constant opacity is reproduced by every basis in every direction. */
+    float half[PF_TEXELS];
+    for (int t = 0; t < PF_TEXELS; t++)
+        half[t] = 0.5f;
+    uint8_t cube[PF_CUBE3_BYTES];
+    int16_t sh[PF_SH6_COEFFS];
+    pf_fit_cube3(half, cube);
+    pf_fit_sh6(half, sh);
+    for (int k = 0; k < 100; k++) {
+        pf_lookup lk;
+        pf_lookup_init(&lk, v3(dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f));
+        CHECK_NEAR(pf_eval_cube3(cube, &lk), 0.5, 0.5 / 255 + 1e-6);
+        CHECK_NEAR(pf_eval_sh6(sh, &lk), 0.5, 0.01);
+    }
+    CHECK_NEAR(pf_eval_dc(pf_fit_dc(half)), 0.5, 0.5 / 255 + 1e-6);
+}
+
+/* Converged renders (256 rays) of prefiltered and ordinary (512 rays) modes. */
+static void converged_pair(const char *json, int effect, double *mae)
+{
+    dp_scene *s = h_scene_pf(json);
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.effect = effect;
+    p.width = p.height = 20;
+    p.spp = 2;
+    p.rays = 256;
+    p.threads = 2;
+    float *pf = h_render(s, &p, NULL);
+    p.mode = DP_MODE_ORDINARY;
+    p.rays = 512;
+    float *ord = h_render(s, &p, NULL);
+    *mae = mean_abs_diff(pf, ord, 400);
+    free(pf);
+    free(ord);
+    dp_scene_free(s);
+}
+
+TEST(converged_prefiltered_renders_agree_with_ordinary_within_0_02)
+{
+    const char *scenes[] = {
+        TREE(20000),
+        "{\"geometry\":[{\"procedural\":\"grass\",\"blades\":20000,\"size\":2,\"seed\":3},"
+        "{\"procedural\":\"ground\",\"size\":4}],"
+        "\"lights\":[{\"type\":\"rect\",\"corner\":[0.5,1.5,-0.5],\"u\":[0.5,0,0],\"v\":[0,0,0.5]}],"
+        "\"camera\":{\"eye\":[0,0.8,1.2],\"look_at\":[0,0.1,0],\"fov_deg\":40},\"effects\":[\"shadow\",\"ao\"],"
+        "\"ao\":{\"distance\":0.3}}",
+        "{\"geometry\":[{\"procedural\":\"hair\",\"strands\":5000,\"seed\":5},"
+        "{\"procedural\":\"ground\",\"size\":8,\"y\":-1.2}],"
+        "\"lights\":[{\"type\":\"sphere\",\"center\":[2,4,1],\"radius\":0.7}],"
+        "\"camera\":{\"eye\":[0,1,4.5],\"look_at\":[0,-0.3,0],\"fov_deg\":45},\"effects\":[\"shadow\",\"ao\"],"
+        "\"ao\":{\"distance\":1}}"};
+    const char *names[] = {"tree", "grass", "hair"};
+    for (int i = 0; i < 3; i++)
+        for (int e = 0; e < 2; e++) {
+            double mae;
+            converged_pair(scenes[i], e, &mae);
+            printf("    %s %s: MAE %.4f\n", names[i], dp_effect_name(e), mae);
+            CHECK_MSG(mae <= 0.02, "%s %s: MAE %.4f > 0.02", names[i], dp_effect_name(e), mae);
+        }
+}
+
+TEST(prefiltered_variance_across_seeds_is_lower_at_equal_rays)
+{
+    dp_scene *s = h_scene_pf(TREE(100000));
+    const int n = 24 * 24, seeds = 6;
+    double var[2];
+    for (int m = 0; m < 2; m++) {
+        double *sum = calloc(n, sizeof *sum), *sq = calloc(n, sizeof *sq);
+        for (int k = 0; k < seeds; k++) {
+            dp_render_params p;
+            dp_render_defaults(s, &p);
+            p.mode = m == 0 ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
+            p.width = p.height = 24;
+            p.spp = 1;
+            p.rays = 4;
+            p.seed = (uint64_t)k + 1;
+            p.threads = 2;
+            float *px = h_render(s, &p, NULL);
+            for (int i = 0; i < n; i++) {
+                sum[i] += px[i];
+                sq[i] += (double)px[i] * px[i];
+            }
+            free(px);
+        }
+        double v = 0;
+        for (int i = 0; i < n; i++)
+            v += (sq[i] - sum[i] * sum[i] / seeds) / (seeds - 1);
+        var[m] = v / n;
+        free(sum);
+        free(sq);
+    }
+    printf("    per-pixel variance, 4 rays: ordinary %.5f, prefiltered %.5f\n", var[0], var[1]);
+    CHECK(var[1] < 0.5 * var[0]);
+    dp_scene_free(s);
+}
+
+/* Occlusion-ray node visits per ray for a tree of `leaves` leaves (2 triangles
+ * each), for shadow (v[0]) and AO (v[1]) rays of 4 per sample: wide cones. */
+static void visits_per_wide_ray(int leaves, double v[2])
+{
+    char json[2048];
+    snprintf(json, sizeof json,
+             "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":%d,\"seed\":7},"
+             "{\"procedural\":\"ground\",\"size\":20}],"
+             "\"lights\":[{\"type\":\"rect\",\"corner\":[-3,9,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+             "\"camera\":{\"eye\":[1.5,9,1.5],\"look_at\":[1.5,0,0.5],\"up\":[0,0,-1],\"fov_deg\":40},"
+             "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":2}}",
+             leaves);
+    dp_scene *s = h_scene_pf(json);
+    for (int e = 0; e < 2; e++) {
+        dp_render_params p;
+        dp_render_defaults(s, &p);
+        p.effect = e;
+        p.width = p.height = 24;
+        p.spp = 1;
+        p.rays = 4;
+        p.threads = 2;
+        dp_render_stats st;
+        free(h_render(s, &p, &st));
+        v[e] = (double)st.occlusion_node_visits / (double)st.occlusion_rays;
+    }
+    dp_scene_free(s);
+}
+
+TEST(wide_ray_node_visits_grow_at_most_1_3x_from_100k_to_4M_triangles)
+{
+    double small[2], big[2];
+    visits_per_wide_ray(50000, small);
+    visits_per_wide_ray(2000000, big);
+    printf("    node visits per ray, 100k -> 4M triangles: shadow %.1f -> %.1f, ao %.1f -> %.1f\n", small[0], big[0],
+           small[1], big[1]);
+    CHECK(big[0] <= 1.3 * small[0]);
+    CHECK(big[1] <= 1.3 * small[1]);
+}
+
+/* Mean difference of a prefiltered render (given classification) from ordinary at the same rays and seed. */
+static double leak(const char *json, const char *classify, uint64_t *visits)
+{
+    char buf[4096];
+    snprintf(buf, sizeof buf, "%.*s,\"prefilter\":{\"classify\":\"%s\"}}", (int)strlen(json) - 1, json, classify);
+    dp_scene *s = h_scene_pf(buf);
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.width = p.height = 32;
+    p.spp = 2;
+    p.rays = 16;
+    p.threads = 2;
+    dp_render_stats st;
+    float *pf = h_render(s, &p, &st);
+    *visits = st.occlusion_node_visits;
+    p.mode = DP_MODE_ORDINARY;
+    float *ord = h_render(s, &p, NULL);
+    double d = mean_diff(pf, ord, 32 * 32);
+    free(pf);
+    free(ord);
+    dp_scene_free(s);
+    return d;
+}
+
+TEST(auto_classification_stops_closed_meshes_leaking_and_keeps_foliage_fast)
+{
+    char buddha[1024];
+    snprintf(buddha, sizeof buddha,
+             "{\"geometry\":[{\"mesh\":\"%s\",\"transform\":{\"scale\":0.3}},{\"procedural\":\"ground\",\"size\":20}],"
+             "\"lights\":[{\"type\":\"rect\",\"corner\":[-2,6,0],\"u\":[1.5,0,0],\"v\":[0,0,1.5]}],"
+             "\"camera\":{\"eye\":[1.5,4,3],\"look_at\":[0.8,1,0],\"fov_deg\":40},\"effects\":[\"shadow\"]}",
+             h_data("models/happy-buddha-100k/stanford-buddha.obj"));
+    const char *blob = "{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":96,\"transform\":{\"translate\":[0,1.5,0]}},"
+                       "{\"procedural\":\"ground\",\"size\":20}],"
+                       "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,6,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+                       "\"camera\":{\"eye\":[0,7,3],\"look_at\":[0,0,0],\"fov_deg\":45},\"effects\":[\"shadow\"]}";
+    const char *scenes[] = {blob, buddha};
+    for (int i = 0; i < 2; i++) {
+        uint64_t v;
+        double lt = leak(scenes[i], "translucent", &v), la = leak(scenes[i], "auto", &v);
+        printf("    %s: mean error vs ordinary: translucent %+.4f, auto %+.4f\n", i ? "buddha" : "blob", lt, la);
+        CHECK(fabs(lt) > 0.002); /* naive prefiltering really errs here (either way) */
+        CHECK(fabs(la) <= fabs(lt) / 5);
+    }
+    uint64_t v_ord, v_tr, v_auto;
+    {
+        dp_scene *s = h_scene(TREE(50000));
+        dp_render_params p;
+        dp_render_defaults(s, &p);
+        p.width = p.height = 32;
+        p.spp = 2;
+        p.rays = 16;
+        p.mode = DP_MODE_ORDINARY;
+        dp_render_stats st;
+        free(h_render(s, &p, &st));
+        v_ord = st.occlusion_node_visits;
+        dp_scene_free(s);
+    }
+    leak(TREE(50000), "translucent", &v_tr);
+    leak(TREE(50000), "auto", &v_auto);
+    double sp_tr = (double)v_ord / v_tr, sp_auto = (double)v_ord / v_auto;
+    printf("    tree: node-visit speed-up translucent %.2fx, auto %.2fx\n", sp_tr, sp_auto);
+    CHECK(sp_tr > 1.0);
+    CHECK(sp_auto >= 0.9 * sp_tr);
+}
