@@ -356,6 +356,13 @@ static dp_status parse_scene(const cJSON *root, const dp_load_opts *o, dp_scene 
         }
     s->bmin = lo;
     s->bmax = hi;
+    return dp_scene_parse_meta(root, s, err);
+}
+
+dp_status dp_scene_parse_meta(const cJSON *root, dp_scene *s, dp_error *err)
+{
+    int idx;
+    dp_vec3 lo = s->bmin, hi = s->bmax;
     float diag = v3_len(v3_sub(hi, lo));
 
     const cJSON *lights = cJSON_GetObjectItemCaseSensitive(root, "lights");

@@ -80,6 +80,11 @@ typedef struct dp_load_opts {
  * the field; DP_ERR_UNPROCESSABLE for a scene with no usable triangles. */
 dp_scene *dp_scene_parse(const char *json, size_t len, const dp_load_opts *opts, dp_error *err);
 
+/* Parses the parts of a scene description other than geometry (lights, camera,
+ * effects, ao, prefilter) into s, whose bounds must be set (camera and AO
+ * defaults derive from them). Returns DP_OK or DP_ERR_INVALID/UNPROCESSABLE. */
+dp_status dp_scene_parse_meta(const cJSON *root, dp_scene *s, dp_error *err);
+
 /* Reads and parses a scene file; mesh paths are relative to the file's folder. */
 dp_scene *dp_scene_load_file(const char *path, dp_error *err);
 

@@ -7,7 +7,6 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "../core/default_scene.h"
 #include "../core/image.h"
 #include "../core/render.h"
 #include "../core/scene.h"
@@ -193,14 +192,11 @@ int srv_cmd_render(int argc, char **argv)
 
     dp_error err;
     dp_error_clear(&err);
-    dp_scene *s = !strcmp(scene_path, "default")
-                      ? dp_scene_parse(dp_default_scene_json, strlen(dp_default_scene_json), NULL, &err)
-                      : dp_scene_load_file(scene_path, &err);
-    if (!s) {
-        fprintf(stderr, "dappled render: %s%s%s\n", err.field[0] ? err.field : "", err.field[0] ? ": " : "",
-                err.message);
-        return err.code == DP_ERR_IO ? 1 : 2;
-    }
+    dp_scene *s;
+    int prepared;
+    int lrc = srv_load_scene("render", scene_path, &s, &prepared);
+    if (lrc)
+        return lrc;
     dp_render_params p;
     dp_render_defaults(s, &p);
     p.threads = (int)threads;
@@ -287,49 +283,15 @@ int srv_cmd_render(int argc, char **argv)
         p.tile_h = (int)t[3];
     }
     pf_build_params *bp = &s->prefilter.build;
-    if (opt_basis && (bp->basis = pf_basis_from_name(opt_basis)) < 0) {
-        rc = bad("prefilter.basis", "must be cube3, sh6 or dc");
-        goto out;
-    }
-    if (opt_basis)
-        snprintf(s->prefilter.basis, sizeof s->prefilter.basis, "%s", opt_basis);
-    if (opt_classify) {
-        if (!strcmp(opt_classify, "auto"))
-            bp->classify = PF_CLASSIFY_AUTO;
-        else if (!strcmp(opt_classify, "translucent"))
-            bp->classify = PF_CLASSIFY_TRANSLUCENT;
-        else if (!strcmp(opt_classify, "opaque"))
-            bp->classify = PF_CLASSIFY_OPAQUE;
-        else {
-            rc = bad("prefilter.classify", "must be auto, translucent or opaque");
+    const char *bflags[] = {"--basis", "--classify", "--pf-method", "--hc", "--pf-samples"};
+    const char *bvals[] = {opt_basis, opt_classify, opt_method, opt_hc, opt_pfs};
+    for (int i = 0; i < 5; i++)
+        if (bvals[i] && (prepared || srv_build_flag("render", &s->prefilter, bflags[i], bvals[i]) < 0)) {
+            if (prepared)
+                fprintf(stderr, "dappled render: %s: a prefiltered scene file's build settings are fixed\n",
+                        bflags[i]);
             goto out;
         }
-        snprintf(s->prefilter.classify, sizeof s->prefilter.classify, "%s", opt_classify);
-    }
-    if (opt_method) {
-        if (!strcmp(opt_method, "estimate"))
-            bp->method = PF_METHOD_ESTIMATE;
-        else if (!strcmp(opt_method, "measure"))
-            bp->method = PF_METHOD_MEASURE;
-        else {
-            rc = bad("prefilter.method", "must be estimate or measure");
-            goto out;
-        }
-    }
-    if (opt_hc) {
-        if (parse_int(opt_hc, 0, PF_MAX_HC, &v)) {
-            rc = bad("prefilter.hc", "must be an integer in 0..16");
-            goto out;
-        }
-        bp->hc = (int)v;
-    }
-    if (opt_pfs) {
-        if (parse_int(opt_pfs, 1, PF_MAX_SAMPLES, &v)) {
-            rc = bad("prefilter.samples", "must be an integer in 1..16");
-            goto out;
-        }
-        bp->samples = (int)v;
-    }
     if (opt_minh) {
         if (parse_int(opt_minh, 0, 255, &v)) {
             rc = bad("prefilter.min_height", "must be an integer in 0..255");
@@ -352,8 +314,8 @@ int srv_cmd_render(int argc, char **argv)
     }
     rc = 1;
     /* Ordinary renders need no node opacities: skip the prefilter. */
-    if ((p.mode == DP_MODE_ORDINARY ? dp_scene_build(s, p.threads, &err)
-                                    : dp_scene_prepare(s, p.threads, NULL, &err)) != DP_OK) {
+    if (!prepared && (p.mode == DP_MODE_ORDINARY ? dp_scene_build(s, p.threads, &err)
+                                                 : dp_scene_prepare(s, p.threads, NULL, &err)) != DP_OK) {
         fprintf(stderr, "dappled render: %s\n", err.message);
         goto out;
     }

@@ -14,7 +14,8 @@ static void usage(FILE *f)
                "usage:\n"
                "  dappled serve [--listen HOST:PORT] [--scene-root DIR] [--workers N] [--scene FILE.json]... [flags]\n"
                "                                                                       the HTTP/JSON render server\n"
-               "  dappled render SCENE.json|default -o OUT.{png,exr,tiff,pfm} [flags]   render locally\n"
+               "  dappled render SCENE.json|FILE.dapple|default -o OUT.{png,exr,tiff,pfm} [flags]   render locally\n"
+               "  dappled prefilter SCENE.json|default -o FILE.dapple [flags]           write the prefiltered scene file\n"
                "  dappled version\n\n"
                "run `dappled serve --help` or `dappled render --help` for their flags\n",
             DAPPLE_VERSION);
@@ -30,6 +31,8 @@ int main(int argc, char **argv)
         return srv_cmd_serve(argc - 1, argv + 1);
     if (strcmp(argv[1], "render") == 0)
         return srv_cmd_render(argc - 1, argv + 1);
+    if (strcmp(argv[1], "prefilter") == 0)
+        return srv_cmd_prefilter(argc - 1, argv + 1);
     if (strcmp(argv[1], "version") == 0 || strcmp(argv[1], "--version") == 0) {
         printf("dappled %s\n", DAPPLE_VERSION);
         return 0;

@@ -1,0 +1,427 @@
+/* scenefile.c - writing and verifying prefiltered scene files (scenefile.h).
+ * Little-endian only: the endianness marker refuses files from big-endian hosts
+ * rather than byte-swapping them. */
+#include "scenefile.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "hash.h"
+
+#define MAGIC "DAPPLSC\0"
+#define HEADER_BYTES 128
+#define ENDIAN_MARK 0x01020304u
+#define ALIGN 64
+#define MAX_SECTIONS 16
+#define MAX_FILE_BYTES ((size_t)8 << 30)
+
+enum { SEC_META = 0x4154454d, SEC_TRIS = 0x53495254, SEC_NODE = 0x45444f4e, SEC_PFA8 = 0x38414650,
+       SEC_PFSH = 0x48534650, SEC_PFFL = 0x4c464650, SEC_PFHT = 0x54484650, SEC_PFDG = 0x47444650 };
+
+typedef struct file_header {
+    char magic[8];
+    uint32_t version;
+    uint32_t endian;
+    uint32_t header_bytes;
+    uint32_t nsections;
+    uint64_t file_bytes;
+    unsigned char checksum[32]; /* SHA-256 of bytes [HEADER_BYTES, file_bytes) */
+    char id[DP_SCENEFILE_ID_LEN];
+} file_header;
+
+typedef struct section {
+    uint32_t tag;
+    uint32_t elem_size;
+    uint64_t offset;
+    uint64_t count;
+} section;
+
+_Static_assert(sizeof(file_header) == HEADER_BYTES, "header layout");
+_Static_assert(sizeof(section) == 24, "section layout");
+_Static_assert(sizeof(bvh_node) == 32 && sizeof(dp_tri) == 40, "array layouts");
+
+static size_t align_up(size_t x) { return (x + ALIGN - 1) & ~(size_t)(ALIGN - 1); }
+
+static cJSON *vec_json(dp_vec3 v)
+{
+    cJSON *a = cJSON_CreateArray();
+    cJSON_AddItemToArray(a, cJSON_CreateNumber(v.x));
+    cJSON_AddItemToArray(a, cJSON_CreateNumber(v.y));
+    cJSON_AddItemToArray(a, cJSON_CreateNumber(v.z));
+    return a;
+}
+
+/* The scene's non-geometry parts in the scene-description format, plus file facts. */
+static char *meta_json(const dp_scene *s)
+{
+    cJSON *root = cJSON_CreateObject(), *sc = cJSON_AddObjectToObject(root, "scene");
+    cJSON_AddStringToObject(sc, "name", s->name);
+    cJSON *lights = cJSON_AddArrayToObject(sc, "lights");
+    static const char *kinds[] = {"rect", "sphere", "point", "distant"};
+    for (int i = 0; i < s->nlights; i++) {
+        const dp_light *l = &s->lights[i];
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddStringToObject(o, "type", kinds[l->type]);
+        if (l->type == DP_LIGHT_RECT) {
+            cJSON_AddItemToObject(o, "corner", vec_json(l->p));
+            cJSON_AddItemToObject(o, "u", vec_json(l->u));
+            cJSON_AddItemToObject(o, "v", vec_json(l->v));
+        } else if (l->type == DP_LIGHT_SPHERE) {
+            cJSON_AddItemToObject(o, "center", vec_json(l->p));
+            cJSON_AddNumberToObject(o, "radius", l->radius);
+        } else if (l->type == DP_LIGHT_POINT) {
+            cJSON_AddItemToObject(o, "position", vec_json(l->p));
+        } else {
+            cJSON_AddItemToObject(o, "direction", vec_json(l->dir));
+            cJSON_AddNumberToObject(o, "angle_deg", l->angle_deg);
+        }
+        cJSON_AddItemToArray(lights, o);
+    }
+    cJSON *cam = cJSON_AddObjectToObject(sc, "camera");
+    cJSON_AddItemToObject(cam, "eye", vec_json(s->camera.eye));
+    cJSON_AddItemToObject(cam, "look_at", vec_json(s->camera.look_at));
+    cJSON_AddItemToObject(cam, "up", vec_json(s->camera.up));
+    cJSON_AddNumberToObject(cam, "fov_deg", s->camera.fov_deg);
+    cJSON *eff = cJSON_AddArrayToObject(sc, "effects");
+    for (int i = 0; i < s->neffects; i++)
+        cJSON_AddItemToArray(eff, cJSON_CreateString(dp_effect_name(s->effects[i])));
+    cJSON_AddNumberToObject(cJSON_AddObjectToObject(sc, "ao"), "distance", s->ao_distance);
+    const dp_prefilter_params *pp = &s->prefilter;
+    cJSON *pf = cJSON_AddObjectToObject(sc, "prefilter");
+    cJSON_AddStringToObject(pf, "basis", pf_basis_name(pp->build.basis));
+    cJSON_AddStringToObject(pf, "classify", pp->classify);
+    cJSON_AddStringToObject(pf, "method", pp->build.method == PF_METHOD_MEASURE ? "measure" : "estimate");
+    cJSON_AddNumberToObject(pf, "hc", pp->build.hc);
+    cJSON_AddNumberToObject(pf, "samples", pp->build.samples);
+    cJSON_AddNumberToObject(pf, "lambda", pp->traverse.lambda);
+    cJSON_AddNumberToObject(pf, "band", pp->traverse.band);
+    cJSON_AddNumberToObject(pf, "min_height", pp->traverse.min_height);
+    cJSON *f = cJSON_AddObjectToObject(root, "file");
+    cJSON_AddNumberToObject(f, "degenerate_dropped", s->geom.degenerate);
+    cJSON_AddNumberToObject(f, "bvh_depth", s->bvh.depth);
+    cJSON_AddNumberToObject(f, "solid_components", s->pf.solid_components);
+    char *txt = cJSON_PrintUnformatted(root);
+    cJSON_Delete(root);
+    return txt;
+}
+
+dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char **out, size_t *len, dp_error *err)
+{
+    const dp_bvh *b = &s->bvh;
+    const dp_prefilter *pf = &s->pf;
+    if (!b->nodes || !pf->flags || pf->nnodes != b->nnodes)
+        return dp_fail(err, DP_ERR_INVALID, "scene", "the scene is not prefiltered yet");
+    char *meta = meta_json(s);
+    if (!meta)
+        return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
+    uint32_t nn = b->nnodes;
+    struct {
+        uint32_t tag, elem;
+        const void *data;
+        uint64_t count;
+    } parts[] = {{SEC_META, 1, meta, strlen(meta)},
+                 {SEC_TRIS, sizeof(dp_tri), b->tris, b->ntris},
+                 {SEC_NODE, sizeof(bvh_node), b->nodes, nn},
+                 {SEC_PFA8, 1, pf->alpha8, pf->alpha8 ? (uint64_t)nn * (pf->params.basis == PF_CUBE3 ? 27 : 1) : 0},
+                 {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},
+                 {SEC_PFFL, 1, pf->flags, nn},
+                 {SEC_PFHT, 1, pf->height, nn},
+                 {SEC_PFDG, sizeof(float), pf->diag, nn}};
+    const uint32_t nsec = sizeof parts / sizeof parts[0];
+    size_t off = align_up(HEADER_BYTES + nsec * sizeof(section));
+    section secs[MAX_SECTIONS];
+    for (uint32_t i = 0; i < nsec; i++) {
+        secs[i] = (section){parts[i].tag, parts[i].elem, off, parts[i].count};
+        off = align_up(off + parts[i].count * parts[i].elem);
+    }
+    unsigned char *buf = calloc(1, off);
+    if (!buf) {
+        free(meta);
+        return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory for a %zu-byte scene file", off);
+    }
+    file_header h;
+    memset(&h, 0, sizeof h);
+    memcpy(h.magic, MAGIC, 8);
+    h.version = DP_SCENEFILE_VERSION;
+    h.endian = ENDIAN_MARK;
+    h.header_bytes = HEADER_BYTES;
+    h.nsections = nsec;
+    h.file_bytes = off;
+    if (id)
+        memcpy(h.id, id, strnlen(id, sizeof h.id));
+    memcpy(buf + HEADER_BYTES, secs, nsec * sizeof(section));
+    for (uint32_t i = 0; i < nsec; i++)
+        if (parts[i].count)
+            memcpy(buf + secs[i].offset, parts[i].data, parts[i].count * parts[i].elem);
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, buf + HEADER_BYTES, off - HEADER_BYTES);
+    dp_sha256_final(&c, h.checksum);
+    memcpy(buf, &h, sizeof h);
+    free(meta);
+    *out = buf;
+    *len = off;
+    return DP_OK;
+}
+
+int dp_scenefile_sniff(const void *data, size_t len) { return len >= 8 && memcmp(data, MAGIC, 8) == 0; }
+
+#define BAD(...) (dp_fail(err, DP_ERR_INVALID, "file", __VA_ARGS__), (dp_scene *)NULL)
+
+/* Finds section `tag` and checks it lies inside the file with the expected element size. */
+static const section *find_section(const section *secs, uint32_t n, uint32_t tag, uint32_t elem, size_t len)
+{
+    for (uint32_t i = 0; i < n; i++)
+        if (secs[i].tag == tag) {
+            const section *s = &secs[i];
+            if (s->elem_size != elem || s->offset % ALIGN != 0 || s->offset > len ||
+                s->count > (len - s->offset) / elem)
+                return NULL;
+            return s;
+        }
+    return NULL;
+}
+
+/* Checks every node: children after their parent (so no cycles), ranges inside
+ * the arrays, finite boxes, depth within the traversal stacks. */
+static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint32_t *depth_out)
+{
+    uint8_t *depth = calloc(nn, 1);
+    if (!depth)
+        return 0;
+    int ok = nn > 0;
+    depth[0] = 1;
+    uint32_t maxd = 1;
+    for (uint32_t i = 0; i < nn && ok; i++) {
+        const bvh_node *n = &nodes[i];
+        for (int k = 0; k < 3; k++)
+            ok &= isfinite(n->bmin[k]) && isfinite(n->bmax[k]) && n->bmin[k] <= n->bmax[k];
+        if (n->count > 0) {
+            ok &= n->first <= ntris && n->count <= ntris - n->first;
+        } else if (!(nn == 1 && ntris == 0)) {
+            ok &= n->first > i && n->first < nn - 1 && depth[i] > 0 && depth[i] < BVH_MAX_DEPTH;
+            if (ok)
+                depth[n->first] = depth[n->first + 1] = (uint8_t)(depth[i] + 1);
+            if (ok && depth[i] + 1u > maxd)
+                maxd = depth[i] + 1u;
+        }
+    }
+    for (uint32_t i = 0; i < nn && ok; i++)
+        ok &= depth[i] > 0; /* every node reached from the root */
+    free(depth);
+    *depth_out = maxd;
+    return ok;
+}
+
+dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *err)
+{
+    const unsigned char *p = data;
+    file_header h;
+    if (len < HEADER_BYTES || !dp_scenefile_sniff(data, len))
+        return BAD("not a dapple scene file (bad magic)");
+    memcpy(&h, p, sizeof h);
+    if (h.endian != ENDIAN_MARK)
+        return BAD("scene file has the wrong byte order");
+    if (h.version != DP_SCENEFILE_VERSION)
+        return BAD("scene file version %u is not supported (this build reads %d)", h.version, DP_SCENEFILE_VERSION);
+    if (h.header_bytes != HEADER_BYTES || h.file_bytes != len || h.nsections == 0 || h.nsections > MAX_SECTIONS ||
+        HEADER_BYTES + (size_t)h.nsections * sizeof(section) > len)
+        return BAD("scene file is truncated or its sizes are inconsistent (%zu bytes, header says %llu)", len,
+                   (unsigned long long)h.file_bytes);
+    unsigned char sum[32];
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, p + HEADER_BYTES, len - HEADER_BYTES);
+    dp_sha256_final(&c, sum);
+    if (memcmp(sum, h.checksum, 32) != 0)
+        return BAD("scene file checksum mismatch: the file is corrupted");
+    section secs[MAX_SECTIONS];
+    memcpy(secs, p + HEADER_BYTES, h.nsections * sizeof(section));
+    const section *sm = find_section(secs, h.nsections, SEC_META, 1, len);
+    const section *st = find_section(secs, h.nsections, SEC_TRIS, sizeof(dp_tri), len);
+    const section *sn = find_section(secs, h.nsections, SEC_NODE, sizeof(bvh_node), len);
+    const section *sa = find_section(secs, h.nsections, SEC_PFA8, 1, len);
+    const section *ss = find_section(secs, h.nsections, SEC_PFSH, sizeof(int16_t), len);
+    const section *sf = find_section(secs, h.nsections, SEC_PFFL, 1, len);
+    const section *sh = find_section(secs, h.nsections, SEC_PFHT, 1, len);
+    const section *sd = find_section(secs, h.nsections, SEC_PFDG, sizeof(float), len);
+    if (!sm || !st || !sn || !sa || !ss || !sf || !sh || !sd)
+        return BAD("scene file lacks a section or a section lies outside the file");
+    if (st->count == 0 || st->count > DP_MAX_TRIANGLES || sn->count == 0 || sn->count > 2 * st->count)
+        return BAD("scene file holds %llu triangles and %llu nodes", (unsigned long long)st->count,
+                   (unsigned long long)sn->count);
+    uint32_t nt = (uint32_t)st->count, nn = (uint32_t)sn->count;
+    if (sf->count != nn || sh->count != nn || sd->count != nn)
+        return BAD("scene file's node arrays disagree in length");
+    cJSON *meta = cJSON_ParseWithLength((const char *)p + sm->offset, sm->count);
+    const cJSON *scj = meta ? cJSON_GetObjectItemCaseSensitive(meta, "scene") : NULL;
+    if (!cJSON_IsObject(scj)) {
+        cJSON_Delete(meta);
+        return BAD("scene file's description is not valid JSON");
+    }
+    dp_scene *s = calloc(1, sizeof *s);
+    if (!s) {
+        cJSON_Delete(meta);
+        dp_fail(err, DP_ERR_NOMEM, "file", "out of memory");
+        return NULL;
+    }
+    dp_trilist_init(&s->geom);
+    const dp_tri *tris = (const dp_tri *)(p + st->offset);
+    const char *why = NULL;
+    for (uint32_t i = 0; i < nt && !why; i++) {
+        if (!(tris[i].alpha >= 0.0f && tris[i].alpha <= 1.0f) || !v3_finite(tris[i].v[0]) ||
+            !v3_finite(tris[i].v[1]) || !v3_finite(tris[i].v[2]))
+            why = "a triangle has a non-finite vertex or an opacity outside [0, 1]";
+    }
+    uint32_t depth = 0;
+    if (!why && !nodes_valid((const bvh_node *)(p + sn->offset), nn, nt, &depth))
+        why = "the BVH's node indices, ranges or boxes are invalid";
+    dp_error merr;
+    if (!why && dp_scene_parse_meta(scj, s, &merr) != DP_OK)
+        why = merr.message;
+    int basis = s->prefilter.build.basis;
+    if (!why && (basis == PF_SH6 ? (ss->count != (uint64_t)nn * PF_SH6_COEFFS || sa->count != 0)
+                                 : (sa->count != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ss->count != 0)))
+        why = "the node opacities do not match the basis";
+    const float *diag = (const float *)(p + sd->offset);
+    for (uint32_t i = 0; i < nn && !why; i++)
+        if (!(diag[i] >= 0.0f && isfinite(diag[i])))
+            why = "a node diagonal is not a finite length";
+    if (why) {
+        char msg[256];
+        snprintf(msg, sizeof msg, "%s", why);
+        cJSON_Delete(meta);
+        dp_scene_free(s);
+        return BAD("scene file rejected: %s", msg);
+    }
+    const cJSON *fi = cJSON_GetObjectItemCaseSensitive(meta, "file");
+    const cJSON *dd = cJSON_GetObjectItemCaseSensitive(fi, "degenerate_dropped");
+    const cJSON *sc = cJSON_GetObjectItemCaseSensitive(fi, "solid_components");
+    if (cJSON_IsNumber(dd) && dd->valuedouble >= 0 && dd->valuedouble < 4e9)
+        s->geom.degenerate = (uint32_t)dd->valuedouble;
+    if (cJSON_IsNumber(sc) && sc->valuedouble >= 0 && sc->valuedouble < 4e9)
+        s->pf.solid_components = (uint32_t)sc->valuedouble;
+    const cJSON *nm = cJSON_GetObjectItemCaseSensitive(scj, "name");
+    if (cJSON_IsString(nm) && strlen(nm->valuestring) < sizeof s->name &&
+        strspn(nm->valuestring, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.") ==
+            strlen(nm->valuestring))
+        snprintf(s->name, sizeof s->name, "%s", nm->valuestring);
+    cJSON_Delete(meta);
+    /* Copy the arrays out (the buffer belongs to the caller). */
+    s->geom.tris = malloc((size_t)nt * sizeof(dp_tri));
+    s->bvh.tris = malloc((size_t)nt * sizeof(dp_tri));
+    s->bvh.nodes = malloc((size_t)nn * sizeof(bvh_node));
+    dp_prefilter *pf = &s->pf;
+    pf->params = s->prefilter.build;
+    pf->nnodes = nn;
+    if (basis == PF_SH6)
+        pf->sh = malloc(ss->count * sizeof(int16_t));
+    else
+        pf->alpha8 = malloc(sa->count);
+    pf->flags = malloc(nn);
+    pf->height = malloc(nn);
+    pf->diag = malloc((size_t)nn * sizeof(float));
+    if (!s->geom.tris || !s->bvh.tris || !s->bvh.nodes || (!pf->sh && !pf->alpha8) || !pf->flags || !pf->height ||
+        !pf->diag) {
+        dp_scene_free(s);
+        dp_fail(err, DP_ERR_NOMEM, "file", "out of memory loading a scene file of %zu bytes", len);
+        return NULL;
+    }
+    memcpy(s->geom.tris, tris, (size_t)nt * sizeof(dp_tri));
+    memcpy(s->bvh.tris, tris, (size_t)nt * sizeof(dp_tri));
+    memcpy(s->bvh.nodes, p + sn->offset, (size_t)nn * sizeof(bvh_node));
+    if (pf->sh)
+        memcpy(pf->sh, p + ss->offset, ss->count * sizeof(int16_t));
+    else
+        memcpy(pf->alpha8, p + sa->offset, sa->count);
+    memcpy(pf->flags, p + sf->offset, nn);
+    memcpy(pf->height, p + sh->offset, nn);
+    memcpy(pf->diag, diag, (size_t)nn * sizeof(float));
+    s->geom.count = s->geom.cap = nt;
+    s->bvh.ntris = nt;
+    s->bvh.nnodes = nn;
+    s->bvh.depth = depth;
+    s->bvh.all_opaque = 1;
+    dp_vec3 lo = tris[0].v[0], hi = lo;
+    for (uint32_t i = 0; i < nt; i++) {
+        s->bvh.all_opaque &= tris[i].alpha == 1.0f;
+        for (int k = 0; k < 3; k++) {
+            lo = v3_min(lo, tris[i].v[k]);
+            hi = v3_max(hi, tris[i].v[k]);
+        }
+    }
+    s->bmin = lo;
+    s->bmax = hi;
+    for (uint32_t i = 0; i < nn; i++) {
+        pf->flags[i] &= PF_FLAG_OPAQUE;
+        if (pf->flags[i])
+            pf->opaque_nodes++;
+        else
+            pf->translucent_nodes++;
+    }
+    s->info.translucent_nodes = pf->translucent_nodes;
+    s->info.opaque_nodes = pf->opaque_nodes;
+    if (id) {
+        memcpy(id, h.id, DP_SCENEFILE_ID_LEN);
+        id[DP_SCENEFILE_ID_LEN] = '\0';
+    }
+    return s;
+}
+
+dp_scene *dp_scenefile_read(const char *path, char *id, dp_error *err)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        dp_fail(err, DP_ERR_IO, "file", "cannot open %s: %s", path, strerror(errno));
+        return NULL;
+    }
+    unsigned char *buf = NULL;
+    size_t len = 0, cap = 0;
+    for (;;) {
+        if (len == cap) {
+            cap = cap ? cap * 2 : 1 << 20;
+            unsigned char *nb = cap <= MAX_FILE_BYTES ? realloc(buf, cap) : NULL;
+            if (!nb) {
+                free(buf);
+                fclose(f);
+                dp_fail(err, DP_ERR_TOO_LARGE, "file", "%s is too large", path);
+                return NULL;
+            }
+            buf = nb;
+        }
+        size_t r = fread(buf + len, 1, cap - len, f);
+        len += r;
+        if (r == 0)
+            break;
+    }
+    int bad = ferror(f);
+    fclose(f);
+    dp_scene *s = bad ? NULL : dp_scenefile_decode(buf, len, id, err);
+    if (bad)
+        dp_fail(err, DP_ERR_IO, "file", "error reading %s", path);
+    free(buf);
+    return s;
+}
+
+dp_status dp_scenefile_write(const dp_scene *s, const char *id, const char *path, dp_error *err)
+{
+    unsigned char *buf;
+    size_t len;
+    dp_status st = dp_scenefile_encode(s, id, &buf, &len, err);
+    if (st != DP_OK)
+        return st;
+    FILE *f = fopen(path, "wb");
+    int ok = f && fwrite(buf, 1, len, f) == len;
+    ok = f && fclose(f) == 0 && ok;
+    free(buf);
+    if (!ok) {
+        unlink(path);
+        return dp_fail(err, DP_ERR_IO, "output", "cannot write %s: %s", path, strerror(errno));
+    }
+    return DP_OK;
+}

@@ -1,0 +1,95 @@
+/* cli_common.c - what `dappled render` and `dappled prefilter` share: loading a
+ * scene (JSON, "default", or a prefiltered .dapple file) and the prefilter
+ * build flags. */
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../core/default_scene.h"
+#include "../core/scenefile.h"
+#include "cli.h"
+
+int srv_load_scene(const char *cmd, const char *path, dp_scene **out, int *prepared)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    *prepared = 0;
+    dp_scene *s = NULL;
+    if (!strcmp(path, "default")) {
+        s = dp_scene_parse(dp_default_scene_json, strlen(dp_default_scene_json), NULL, &err);
+    } else {
+        FILE *f = fopen(path, "rb");
+        char magic[8] = {0};
+        size_t n = f ? fread(magic, 1, sizeof magic, f) : 0;
+        if (f)
+            fclose(f);
+        if (dp_scenefile_sniff(magic, n)) {
+            s = dp_scenefile_read(path, NULL, &err);
+            *prepared = s != NULL;
+        } else {
+            s = dp_scene_load_file(path, &err);
+        }
+    }
+    if (!s) {
+        fprintf(stderr, "dappled %s: %s%s%s\n", cmd, err.field[0] ? err.field : "", err.field[0] ? ": " : "",
+                err.message);
+        return err.code == DP_ERR_IO ? 1 : 2;
+    }
+    *out = s;
+    return 0;
+}
+
+static int parse_small_int(const char *v, int lo, int hi, int *out)
+{
+    char *end;
+    errno = 0;
+    long x = strtol(v, &end, 10);
+    if (errno || end == v || *end || x < lo || x > hi)
+        return -1;
+    *out = (int)x;
+    return 0;
+}
+
+int srv_build_flag(const char *cmd, dp_prefilter_params *pp, const char *flag, const char *value)
+{
+    pf_build_params *bp = &pp->build;
+    int v;
+    if (!strcmp(flag, "--basis")) {
+        if ((bp->basis = pf_basis_from_name(value)) < 0)
+            goto bad;
+        snprintf(pp->basis, sizeof pp->basis, "%s", value);
+    } else if (!strcmp(flag, "--classify")) {
+        if (!strcmp(value, "auto"))
+            bp->classify = PF_CLASSIFY_AUTO;
+        else if (!strcmp(value, "translucent"))
+            bp->classify = PF_CLASSIFY_TRANSLUCENT;
+        else if (!strcmp(value, "opaque"))
+            bp->classify = PF_CLASSIFY_OPAQUE;
+        else
+            goto bad;
+        snprintf(pp->classify, sizeof pp->classify, "%s", value);
+    } else if (!strcmp(flag, "--pf-method")) {
+        if (!strcmp(value, "estimate"))
+            bp->method = PF_METHOD_ESTIMATE;
+        else if (!strcmp(value, "measure"))
+            bp->method = PF_METHOD_MEASURE;
+        else
+            goto bad;
+    } else if (!strcmp(flag, "--hc")) {
+        if (parse_small_int(value, 0, PF_MAX_HC, &v))
+            goto bad;
+        bp->hc = v;
+    } else if (!strcmp(flag, "--pf-samples")) {
+        if (parse_small_int(value, 1, PF_MAX_SAMPLES, &v))
+            goto bad;
+        bp->samples = v;
+    } else {
+        return 0;
+    }
+    return 1;
+bad:
+    fprintf(stderr, "dappled %s: prefilter.%s: invalid value \"%s\" (see --help)\n", cmd,
+            !strcmp(flag, "--pf-method") ? "method" : !strcmp(flag, "--pf-samples") ? "samples" : flag + 2, value);
+    return -1;
+}

@@ -1,0 +1,150 @@
+/* test_scenefile.c - the prefiltered scene file: a round trip renders the same
+ * image; corrupted, truncated, foreign and hostile files are refused. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "../../core/hash.h"
+#include "../../core/scenefile.h"
+#include "helpers.h"
+#include "test.h"
+
+static const char *SCENE = "{\"name\":\"filetest\",\"geometry\":[{\"procedural\":\"tree\",\"leaves\":3000},"
+                           "{\"procedural\":\"ground\",\"size\":12}],"
+                           "\"lights\":[{\"type\":\"rect\",\"corner\":[-3,9,-1],\"u\":[2,0,0],\"v\":[0,0,2]},"
+                           "{\"type\":\"distant\",\"direction\":[0.3,-1,0.2],\"angle_deg\":2}],"
+                           "\"camera\":{\"eye\":[0,3,10],\"look_at\":[0,2,0],\"fov_deg\":40},"
+                           "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":1.5},"
+                           "\"prefilter\":{\"basis\":\"sh6\",\"lambda\":1.5}}";
+
+/* Recomputes the header checksum after a deliberate edit (a hostile, well-formed file). */
+static void reseal(unsigned char *buf, size_t len)
+{
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, buf + 128, len - 128);
+    dp_sha256_final(&c, buf + 32);
+}
+
+TEST(scene_file_round_trip_renders_identically)
+{
+    dp_scene *s = h_scene_pf(SCENE);
+    unsigned char *buf;
+    size_t len;
+    dp_error err;
+    CHECK(dp_scenefile_encode(s, "0123abcd", &buf, &len, &err) == DP_OK);
+    char id[DP_SCENEFILE_ID_LEN + 1];
+    dp_scene *r = dp_scenefile_decode(buf, len, id, &err);
+    CHECK_MSG(r, "%s", err.message);
+    CHECK(strcmp(id, "0123abcd") == 0);
+    CHECK(strcmp(r->name, "filetest") == 0);
+    CHECK(r->nlights == 2 && r->neffects == 2 && r->ao_distance == 1.5f);
+    CHECK(r->prefilter.build.basis == PF_SH6 && r->prefilter.traverse.lambda == 1.5f);
+    CHECK(r->bvh.nnodes == s->bvh.nnodes && r->pf.translucent_nodes == s->pf.translucent_nodes);
+    for (int e = 0; e < 2; e++) {
+        dp_render_params p;
+        dp_render_defaults(s, &p);
+        p.effect = e;
+        p.width = p.height = 24;
+        float *a = h_render(s, &p, NULL);
+        dp_render_defaults(r, &p);
+        p.effect = e;
+        p.width = p.height = 24;
+        float *b = h_render(r, &p, NULL);
+        CHECK(memcmp(a, b, sizeof(float) * 24 * 24) == 0);
+        free(a);
+        free(b);
+    }
+    /* The same scene encodes to the same bytes. */
+    unsigned char *again;
+    size_t len2;
+    CHECK(dp_scenefile_encode(r, "0123abcd", &again, &len2, &err) == DP_OK);
+    CHECK(len2 == len && memcmp(again, buf, len) == 0);
+    free(again);
+    free(buf);
+    dp_scene_free(r);
+    dp_scene_free(s);
+}
+
+TEST(scene_file_refuses_corrupt_truncated_and_hostile_files)
+{
+    dp_scene *s = h_scene_pf(SCENE);
+    unsigned char *buf;
+    size_t len;
+    dp_error err;
+    CHECK(dp_scenefile_encode(s, "x", &buf, &len, &err) == DP_OK);
+    unsigned char *b = malloc(len);
+    /* A flipped byte anywhere after the header: checksum. */
+    for (size_t at = 128; at < len; at += len / 7) {
+        memcpy(b, buf, len);
+        b[at] ^= 0x40;
+        CHECK(!dp_scenefile_decode(b, len, NULL, &err));
+        CHECK(err.code == DP_ERR_INVALID && strcmp(err.field, "file") == 0 && strstr(err.message, "checksum"));
+    }
+    /* Truncated anywhere, or empty. */
+    for (size_t cut = 0; cut < len; cut += len / 5 + 1)
+        CHECK(!dp_scenefile_decode(buf, cut, NULL, &err) && err.code == DP_ERR_INVALID);
+    /* Wrong magic, version, byte order. */
+    memcpy(b, buf, len);
+    b[0] = 'X';
+    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "magic"));
+    memcpy(b, buf, len);
+    b[8] = 99;
+    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "version"));
+    memcpy(b, buf, len);
+    b[12] = 0x01, b[13] = 0x02, b[14] = 0x03, b[15] = 0x04;
+    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "byte order"));
+    /* Hostile but checksummed: a node pointing outside the tree, a NaN vertex, an opacity of 2. */
+    uint64_t node_off, tri_off;
+    memcpy(&tri_off, buf + 128 + 24 * 1 + 8, 8);
+    memcpy(&node_off, buf + 128 + 24 * 2 + 8, 8);
+    memcpy(b, buf, len);
+    bvh_node root;
+    memcpy(&root, b + node_off, sizeof root);
+    root.first = 0x7fffffff;
+    memcpy(b + node_off, &root, sizeof root);
+    reseal(b, len);
+    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "BVH"));
+    memcpy(b, buf, len);
+    dp_tri t;
+    memcpy(&t, b + tri_off, sizeof t);
+    t.v[1].y = NAN;
+    memcpy(b + tri_off, &t, sizeof t);
+    reseal(b, len);
+    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "triangle"));
+    memcpy(b, buf, len);
+    memcpy(&t, b + tri_off, sizeof t);
+    t.alpha = 2.0f;
+    memcpy(b + tri_off, &t, sizeof t);
+    reseal(b, len);
+    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "opacity"));
+    /* Unreadable path: an I/O error. */
+    CHECK(!dp_scenefile_read("/nonexistent/scene.dapple", NULL, &err) && err.code == DP_ERR_IO);
+    free(b);
+    free(buf);
+    dp_scene_free(s);
+}
+
+TEST(cli_prefilter_writes_a_file_that_renders_like_the_json)
+{
+    const char *bin = getenv("DAPPLED");
+    CHECK_MSG(bin, "DAPPLED is not set");
+    const char *json = h_tmpfile(".json", SCENE);
+    char file[128], a[128], b[128], cmd[1024];
+    snprintf(file, sizeof file, "/tmp/dapple-pf-%d.dapple", (int)getpid());
+    snprintf(a, sizeof a, "/tmp/dapple-pf-a-%d.pfm", (int)getpid());
+    snprintf(b, sizeof b, "/tmp/dapple-pf-b-%d.pfm", (int)getpid());
+    snprintf(cmd, sizeof cmd,
+             "%s prefilter %s -o %s >/dev/null && %s render %s -o %s --width 20 --height 20 >/dev/null && "
+             "%s render %s -o %s --width 20 --height 20 >/dev/null && cmp -s %s %s",
+             bin, json, file, bin, file, a, bin, json, b, a, b);
+    CHECK_MSG(system(cmd) == 0, "%s", cmd);
+    /* Build settings of a prefiltered file cannot be changed at render time. */
+    snprintf(cmd, sizeof cmd, "%s render %s -o %s --basis dc 2>/dev/null", bin, file, a);
+    CHECK(system(cmd) != 0);
+    unlink(file);
+    unlink(a);
+    unlink(b);
+    unlink(json);
+}
