@@ -302,8 +302,14 @@ int srv_http_start(srv *s, char *why, size_t n)
 
 void srv_http_quiesce(srv *s)
 {
-    if (s->mhd && g_quiesced == MHD_INVALID_SOCKET)
+    if (s->mhd && g_quiesced == MHD_INVALID_SOCKET) {
         g_quiesced = MHD_quiesce_daemon(s->mhd);
+        /* MHD no longer polls it; on Linux shutdown() makes the socket stop
+         * listening, so new clients are refused at once instead of waiting in
+         * the backlog. It is closed only after MHD_stop_daemon, as MHD asks. */
+        if (g_quiesced != MHD_INVALID_SOCKET)
+            shutdown(g_quiesced, SHUT_RDWR);
+    }
 }
 
 void srv_http_stop(srv *s)

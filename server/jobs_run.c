@@ -45,12 +45,14 @@ static void build_result(srv_job *job, double wall, api_response *res)
         cJSON_AddStringToObject(o, "plan", plan);
         api_response_json(res, 200, o);
     } else {
-        dp_kv meta[] = {{"dapple:settings", settings}, {"dapple:stats", stats ? stats : "{}"}, {"Software", "dapple"}};
+        /* Only deterministic metadata goes into the file (timings would break "same
+         * request, same bytes"); the statistics travel in X-Dapple-Stats. */
+        dp_kv meta[] = {{"dapple:settings", settings}, {"Software", "dapple " DAPPLE_VERSION}};
         unsigned char *buf = NULL;
         size_t len = 0;
         dp_error err;
         dp_error_clear(&err);
-        if (dp_image_encode(job->req.format, job->ww, job->wh, 1, job->pixels, meta, 3, &buf, &len, &err) == DP_OK)
+        if (dp_image_encode(job->req.format, job->ww, job->wh, 1, job->pixels, meta, 2, &buf, &len, &err) == DP_OK)
             api_response_take(res, 200, dp_image_mime(job->req.format), buf, len);
         else
             api_error(res, API_INTERNAL, "format", "encoding the image failed: %s", err.message);
