@@ -6,10 +6,13 @@
  * neighbouring nodes tile exactly. Composing them leaks light. So we weld
  * vertices by exact position, join triangles across shared edges (union-find),
  * call a component closed when nearly all its edges are shared by exactly two
- * of its triangles, and mark every node made mostly of such triangles, and
- * every ancestor of one, as opaque: rays descend through them to the real
- * triangles instead of stopping. Open aggregates (leaves, blades, strands,
- * tubes) have boundary edges and stay translucent. */
+ * of its triangles and it encloses volume (a double-sided leaf card is closed
+ * but flat). A node holding part of such a solid is opaque: rays descend
+ * through it to the real triangles instead of stopping (stopping at several
+ * pieces of one surface would treat them as independent and leak). A node
+ * holding whole solids only may be stopped at, and is measured directly when
+ * its children split a solid. So a scanned statue is traced exactly, while a
+ * bush of small closed leaves, grass, hair and tubes stay translucent. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -20,6 +23,9 @@
  * (a scanned mesh with a few holes or dropped degenerate triangles still counts). */
 #define CLOSED_EDGE_SHARE 0.95
 #define CLOSED_MIN_TRIS 4
+/* ... and when it encloses volume: |V| / A^1.5 (0.094 for a sphere, 0.054 for a
+ * 4x2x1 brick) above this. A double-sided card is closed but encloses nothing. */
+#define SOLID_MIN_VOLUME_RATIO 1e-3
 
 static inline uint64_t mix(uint64_t z)
 {
@@ -89,8 +95,10 @@ long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
     uint32_t *pparent = patch ? patch : malloc((size_t)n * sizeof *pparent);
     uint32_t *comp_edges = calloc(n, sizeof *comp_edges), *comp_two = calloc(n, sizeof *comp_two);
     uint32_t *comp_tris = calloc(n, sizeof *comp_tris);
+    double *comp_vol = calloc(n, sizeof *comp_vol), *comp_area = calloc(n, sizeof *comp_area);
     long closed = -1;
-    if (!vt || !et || !parent || !pparent || !comp_edges || !comp_two || !comp_tris)
+    if (!vt || !et || !parent || !pparent || !comp_edges || !comp_two || !comp_tris || !comp_vol ||
+        !comp_area)
         goto out;
     uint32_t nverts = 0;
     for (uint32_t t = 0; t < n; t++) {
@@ -128,8 +136,17 @@ long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
         }
     }
     for (uint32_t t = 0; t < n; t++) {
-        comp_tris[find(parent, t)]++;
+        uint32_t c = find(parent, t);
+        comp_tris[c]++;
         pparent[t] = find(pparent, t);
+        /* Signed volume by the divergence theorem, from a point on the component
+         * (its root triangle's first vertex), so it does not depend on where the
+         * component sits and is 0 for any flat piece whatever its winding. */
+        const dp_tri *tr = &bvh->tris[t];
+        dp_vec3 ref = bvh->tris[c].v[0];
+        dp_vec3 a = v3_sub(tr->v[0], ref), b = v3_sub(tr->v[1], ref), d = v3_sub(tr->v[2], ref);
+        comp_vol[c] += (double)v3_dot(a, v3_cross(b, d)) / 6.0;
+        comp_area[c] += 0.5 * (double)v3_len(v3_cross(v3_sub(b, a), v3_sub(d, a)));
     }
     for (size_t h = 0; h < es; h++) {
         if (!et[h].key)
@@ -141,24 +158,108 @@ long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
     closed = 0;
     for (uint32_t c = 0; c < n; c++) {
         int is_closed = comp_tris[c] >= CLOSED_MIN_TRIS && comp_edges[c] > 0 &&
-                        (double)comp_two[c] >= CLOSED_EDGE_SHARE * (double)comp_edges[c];
+                        (double)comp_two[c] >= CLOSED_EDGE_SHARE * (double)comp_edges[c] &&
+                        fabs(comp_vol[c]) > SOLID_MIN_VOLUME_RATIO * pow(comp_area[c], 1.5);
         comp_two[c] = (uint32_t)is_closed; /* reuse: component is closed */
         closed += is_closed;
     }
-    /* Bottom-up: a leaf is opaque when most of its triangles are closed geometry;
-     * an interior node when either child is. */
-    for (uint32_t i = bvh->nnodes; i-- > 0;) {
-        const bvh_node *nd = &bvh->nodes[i];
-        if (bvh_is_leaf(nd)) {
-            uint32_t s = 0;
-            for (uint32_t t = nd->first; t < nd->first + nd->count; t++)
-                s += comp_two[find(parent, t)];
-            if (flags && 2 * s > nd->count)
-                flags[i] |= PF_FLAG_OPAQUE;
-        } else if (flags && nd->first != 0) {
-            if ((flags[nd->first] | flags[nd->first + 1]) & PF_FLAG_OPAQUE)
-                flags[i] |= PF_FLAG_OPAQUE;
+    /* Triangles of a subtree form a contiguous range [lo, hi) in leaf order, so a
+     * node holds all of a component exactly when the component's first and last
+     * triangle fall inside its range. Per node, bottom-up: span = the smallest
+     * first and largest last triangle of the closed components it touches, and
+     * the largest diagonal of those components. A node touching a solid larger
+     * than itself holds part of a surface: opaque (rays descend to the real
+     * triangles). A node holding only pieces smaller than itself (whole small
+     * solids, or a few cut ones such as the closed leaves of a bush) stays
+     * translucent; if a child cuts a solid it is measured directly rather than
+     * composed, which keeps that correlation. */
+    if (flags) {
+        uint32_t *cmin = comp_edges, *cmax = comp_tris; /* reused per component */
+        float *cdiag = malloc((size_t)n * 7 * sizeof *cdiag); /* box (6) then diagonal */
+        if (!cdiag) {
+            closed = -1;
+            goto out;
         }
+        for (uint32_t c = 0; c < n; c++) {
+            cmin[c] = UINT32_MAX;
+            cmax[c] = 0;
+            float *b = cdiag + (size_t)c * 7;
+            b[0] = b[1] = b[2] = INFINITY;
+            b[3] = b[4] = b[5] = -INFINITY;
+        }
+        for (uint32_t t = 0; t < n; t++) {
+            uint32_t c = find(parent, t);
+            if (!comp_two[c])
+                continue;
+            cmin[c] = t < cmin[c] ? t : cmin[c];
+            cmax[c] = t > cmax[c] ? t : cmax[c];
+            float *b = cdiag + (size_t)c * 7;
+            for (int k = 0; k < 3; k++)
+                for (int a = 0; a < 3; a++) {
+                    float x = v3_get(bvh->tris[t].v[k], a);
+                    b[a] = fminf(b[a], x);
+                    b[3 + a] = fmaxf(b[3 + a], x);
+                }
+        }
+        for (uint32_t c = 0; c < n; c++) {
+            float *b = cdiag + (size_t)c * 7;
+            b[6] = comp_two[c] ? v3_len(v3(b[3] - b[0], b[4] - b[1], b[5] - b[2])) : 0.0f;
+        }
+        uint32_t nn = bvh->nnodes;
+        uint32_t *slo = malloc((size_t)nn * sizeof *slo), *shi = malloc((size_t)nn * sizeof *shi);
+        uint32_t *rlo = malloc((size_t)nn * sizeof *rlo), *rhi = malloc((size_t)nn * sizeof *rhi);
+        float *sd = malloc((size_t)nn * sizeof *sd);
+        if (!slo || !shi || !rlo || !rhi || !sd) {
+            free(slo);
+            free(shi);
+            free(rlo);
+            free(rhi);
+            free(sd);
+            free(cdiag);
+            closed = -1;
+            goto out;
+        }
+        for (uint32_t i = nn; i-- > 0;) {
+            const bvh_node *nd = &bvh->nodes[i];
+            slo[i] = UINT32_MAX;
+            shi[i] = 0;
+            sd[i] = 0.0f;
+            if (bvh_is_leaf(nd) || nd->first == 0) {
+                rlo[i] = nd->first;
+                rhi[i] = nd->first + nd->count;
+                for (uint32_t t = nd->first; t < nd->first + nd->count; t++) {
+                    uint32_t c = find(parent, t);
+                    if (comp_two[c]) {
+                        slo[i] = cmin[c] < slo[i] ? cmin[c] : slo[i];
+                        shi[i] = cmax[c] + 1 > shi[i] ? cmax[c] + 1 : shi[i];
+                        sd[i] = fmaxf(sd[i], cdiag[(size_t)c * 7 + 6]);
+                    }
+                }
+            } else {
+                uint32_t l = nd->first, r = l + 1;
+                rlo[i] = rlo[l] < rlo[r] ? rlo[l] : rlo[r];
+                rhi[i] = rhi[l] > rhi[r] ? rhi[l] : rhi[r];
+                slo[i] = slo[l] < slo[r] ? slo[l] : slo[r];
+                shi[i] = shi[l] > shi[r] ? shi[l] : shi[r];
+                sd[i] = fmaxf(sd[l], sd[r]);
+            }
+            float diag = v3_len(v3(nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]));
+            if (sd[i] > diag)
+                flags[i] |= PF_FLAG_OPAQUE;
+            else if (!bvh_is_leaf(nd) && nd->first != 0) {
+                uint32_t l = nd->first, r = l + 1;
+                int cut = (slo[l] != UINT32_MAX && (slo[l] < rlo[l] || shi[l] > rhi[l])) ||
+                          (slo[r] != UINT32_MAX && (slo[r] < rlo[r] || shi[r] > rhi[r]));
+                if (cut)
+                    flags[i] |= PF_FLAG_MEASURE;
+            }
+        }
+        free(sd);
+        free(cdiag);
+        free(slo);
+        free(shi);
+        free(rlo);
+        free(rhi);
     }
 out:
     free(vt);
@@ -169,5 +270,7 @@ out:
     free(comp_edges);
     free(comp_two);
     free(comp_tris);
+    free(comp_vol);
+    free(comp_area);
     return closed;
 }

@@ -298,8 +298,9 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
     dp_prefilter *pf = c->pf;
     const bvh_node *nd = &c->bvh->nodes[n];
     const int k = pf->params.samples, kk = k * k;
-    const int from_tris = pf->height[n] < pf->params.hc || bvh_is_leaf(nd);
-    const int estimate_only = from_tris && pf->params.method == PF_METHOD_ESTIMATE;
+    const int must_measure = (pf->flags[n] & PF_FLAG_MEASURE) != 0;
+    const int from_tris = pf->height[n] < pf->params.hc || bvh_is_leaf(nd) || must_measure;
+    const int estimate_only = from_tris && pf->params.method == PF_METHOD_ESTIMATE && !must_measure;
     dp_vec3 lo, hi;
     node_box(nd, &lo, &hi);
     dp_vec3 centre = v3_mul(v3_add(lo, hi), 0.5f), half = v3_mul(v3_sub(hi, lo), 0.5f);

@@ -18,7 +18,8 @@
 
 enum { PF_CLASSIFY_AUTO = 0, PF_CLASSIFY_TRANSLUCENT = 1, PF_CLASSIFY_OPAQUE = 2 };
 enum { PF_METHOD_ESTIMATE = 0, PF_METHOD_MEASURE = 1 };
-#define PF_FLAG_OPAQUE 1u /* solid geometry below: rays never stop here, they descend */
+#define PF_FLAG_OPAQUE 1u  /* holds part of a solid: rays never stop here, they descend */
+#define PF_FLAG_MEASURE 2u /* its children split a solid: measured from triangles, not composed */
 
 #define PF_MAX_SAMPLES 16
 #define PF_MAX_HC 16
@@ -93,10 +94,10 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
                                 const dp_ray *ray, uint64_t key, dp_trace_stats *st);
 
 /* Connectivity analysis (pf_classify.c), linear in triangles and nodes.
- * Classification: if flags is non-NULL, marks PF_FLAG_OPAQUE on every node whose
- * triangles are mostly from closed connected components (every edge shared by
- * two triangles: the blob, a scanned statue, a brick) and on every ancestor of
- * such a node. Patches: if patch is non-NULL (ntris entries), patch[t] names the
+ * Classification: if flags is non-NULL, finds closed connected components that
+ * enclose volume (every edge shared by two triangles: the blob, a scanned
+ * statue, a brick), marks PF_FLAG_OPAQUE on every node holding part of one and
+ * PF_FLAG_MEASURE on nodes that hold them whole while a child does not. Patches: if patch is non-NULL (ntris entries), patch[t] names the
  * flat patch of triangle t (edge-adjacent, coplanar, equal opacity: a leaf quad),
  * which the per-triangle estimate treats as one piece. Returns the number of
  * closed components, or -1 out of memory. */

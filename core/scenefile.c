@@ -358,8 +358,8 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     s->bmin = lo;
     s->bmax = hi;
     for (uint32_t i = 0; i < nn; i++) {
-        pf->flags[i] &= PF_FLAG_OPAQUE;
-        if (pf->flags[i])
+        pf->flags[i] &= PF_FLAG_OPAQUE | PF_FLAG_MEASURE;
+        if (pf->flags[i] & PF_FLAG_OPAQUE)
             pf->opaque_nodes++;
         else
             pf->translucent_nodes++;
