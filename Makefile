@@ -82,10 +82,11 @@ $(BUILD)/%.o: %.cpp
 
 run: deps
 	@$(MAKE) --no-print-directory $(DAPPLED)
-	@echo "rendering the built-in default scene (shadow and AO) into $(BUILD)/ ..."
-	$(DAPPLED) render default -o $(BUILD)/default-shadow.png --effect shadow --output shaded --width 320 --height 240
-	$(DAPPLED) render default -o $(BUILD)/default-ao.png --effect ao --output shaded --width 320 --height 240
-	@echo "wrote $(BUILD)/default-shadow.png and $(BUILD)/default-ao.png"
+	@echo "starting dappled serve on http://127.0.0.1:$(PORT)/ with the default scene (ready in a few seconds; Ctrl-C stops it)"
+	@echo "  page:   http://127.0.0.1:$(PORT)/"
+	@echo "  render: curl -o shadow.png 'http://127.0.0.1:$(PORT)/v1/render?scene=default&effect=shadow&output=shaded&width=320&height=240'"
+	@echo "  more:   bash clients/curl-examples.sh http://127.0.0.1:$(PORT)   (README.md, section Server)"
+	exec $(DAPPLED) serve --listen 127.0.0.1:$(PORT)
 
 test: deps
 	@$(MAKE) --no-print-directory all
