@@ -68,12 +68,18 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
         pf_entry e = stack[--sp];
         const bvh_node *nd = &nodes[e.node];
         visits++;
-        if (e.t0 > 0.0f && e.t1 < tmax && !(pf->flags[e.node] & PF_FLAG_OPAQUE) &&
-            pf->height[e.node] >= tp->min_height) {
-            float w = ray->cone.width0 + ray->cone.spread * e.t0;
-            float rr = w > 0.0f ? pf->diag[e.node] * inv_lambda / w : INFINITY;
+        /* Cheapest tests first: the node is crossed whole, and its box (already in
+         * cache: it was just tested) is small enough against the cone; only then
+         * are the prefilter arrays touched. */
+        float w = ray->cone.width0 + ray->cone.spread * e.t0;
+        float reach = w * inv_lambda; /* diag / reach = r */
+        float dx = nd->bmax[0] - nd->bmin[0], dy = nd->bmax[1] - nd->bmin[1], dz = nd->bmax[2] - nd->bmin[2];
+        float d2 = dx * dx + dy * dy + dz * dz;
+        if (e.t0 > 0.0f && e.t1 < tmax && d2 < reach * reach && !(pf->flags[e.node] & PF_FLAG_OPAQUE) &&
+            (tp->min_height == 0 || pf->height[e.node] >= tp->min_height)) {
+            float rr = sqrtf(d2) / reach;
             int stop = rr <= stop_below;
-            if (!stop && rr < 1.0f) {
+            if (!stop) {
                 uint64_t h = dp_mix64(key ^ ((uint64_t)e.node * 0x9e3779b97f4a7c15ull));
                 stop = (float)(h >> 40) * 0x1.0p-24f * band < 1.0f - rr;
             }
