@@ -1,0 +1,428 @@
+# openapi.yaml - the dapple HTTP/JSON API, version 1 (../../shared/API.md is the
+# contract; this document follows it and the server in server/ implements it).
+# Kept in sync with api/api_route.c (routes), api/api_render.c (render fields)
+# and api/api_json.c (response shapes).
+openapi: 3.0.3
+info:
+  title: dapple
+  version: "1"
+  description: |
+    Soft shadows and ambient occlusion through aggregate geometry, rendered by a
+    resident-scene server. Scenes are loaded and prefiltered once, addressed by a
+    content-hash id or a unique name, and rendered by worker threads.
+    State-changing requests (POST, PUT, DELETE) need `Authorization: Bearer TOKEN`
+    when the server was started with --token (required for non-loopback addresses).
+    Every error is a non-2xx status with the Error body.
+servers:
+  - url: http://127.0.0.1:8080
+security: [{}, {bearer: []}]
+paths:
+  /healthz:
+    get:
+      summary: Liveness
+      responses:
+        "200":
+          description: Alive.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [status, version, uptime_s]
+                properties:
+                  status: {type: string, enum: [ok]}
+                  version: {type: string}
+                  uptime_s: {type: number}
+                  workers: {type: integer}
+                  workers_busy: {type: integer}
+                  jobs_queued: {type: integer}
+                  jobs_running: {type: integer}
+  /readyz:
+    get:
+      summary: Readiness - 200 once every scene given at start-up is ready
+      responses:
+        "200":
+          description: Ready.
+          content:
+            application/json:
+              schema: {type: object, properties: {ready: {type: boolean}}}
+        "503": {$ref: "#/components/responses/Busy"}
+  /metrics:
+    get:
+      summary: Prometheus text exposition
+      description: |
+        dapple_requests_total{route,code}, dapple_render_seconds (histogram),
+        dapple_rays_total{kind=camera|shadow|ao}, dapple_scenes_resident,
+        dapple_scenes{state}, dapple_scene_bytes, dapple_scene_bytes_budget,
+        dapple_prefilter_seconds_total, dapple_prepare_seconds_total, dapple_jobs{state},
+        dapple_queue_capacity, dapple_workers{state}, dapple_http_requests_in_flight,
+        dapple_uptime_seconds.
+      responses:
+        "200":
+          description: Metrics.
+          content:
+            text/plain: {schema: {type: string}}
+  /:
+    get:
+      summary: A small web page to pick a scene, set parameters, render and view
+      responses:
+        "200":
+          description: HTML.
+          content:
+            text/html: {schema: {type: string}}
+  /v1/scenes:
+    get:
+      summary: Every resident scene
+      responses:
+        "200":
+          description: Summaries.
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  scenes: {type: array, items: {$ref: "#/components/schemas/SceneSummary"}}
+    post:
+      summary: Load and prefilter a scene
+      description: |
+        The id is a content hash (SHA-256, hex) of the canonical scene description
+        (keys sorted), the bytes of every mesh file it names and the id version: the
+        same scene posted twice gets the same id and is loaded and prefiltered once.
+        Mesh paths are relative to --scene-root; absolute paths, ".." and symlinks
+        leaving the root are a 400. The answer comes once the description is parsed
+        and its geometry loaded (so every input error is reported here).
+      parameters:
+        - name: wait
+          in: query
+          description: "1 or true: answer only when the scene is ready (201, or 200 if it was resident) or failed (its error)."
+          schema: {type: string}
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/SceneDescription"}
+      responses:
+        "202":
+          description: Accepted; loading and prefiltering in the background.
+          headers:
+            Location: {schema: {type: string}, description: "/v1/scenes/{id}"}
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string}
+                  name: {type: string}
+                  state: {type: string, enum: [loading]}
+                  status_url: {type: string}
+        "200":
+          description: Already resident (or ready, with wait=1).
+          headers:
+            Location: {schema: {type: string}}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/SceneSummary"}
+        "201":
+          description: "With wait=1: loaded, prefiltered and ready."
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/SceneSummary"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "409": {$ref: "#/components/responses/Conflict"}
+        "413": {$ref: "#/components/responses/TooLarge"}
+        "415": {$ref: "#/components/responses/UnsupportedMediaType"}
+        "422": {$ref: "#/components/responses/Unprocessable"}
+        "503": {$ref: "#/components/responses/Busy"}
+  /v1/scenes/{id}:
+    parameters:
+      - {name: id, in: path, required: true, description: Scene id or unique name, schema: {type: string}}
+    get:
+      summary: One scene's summary
+      responses:
+        "200":
+          description: Summary.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/SceneSummary"}
+        "404": {$ref: "#/components/responses/NotFound"}
+    delete:
+      summary: Unlist a scene; renders already running on it finish first, then it is freed
+      responses:
+        "204": {description: Deleted.}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+  /v1/renders:
+    post:
+      summary: Render an image (or, with async, start a job)
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/RenderRequest"}
+      responses:
+        "200": {$ref: "#/components/responses/Image"}
+        "202": {$ref: "#/components/responses/JobAccepted"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "409": {$ref: "#/components/responses/Conflict"}
+        "413": {$ref: "#/components/responses/TooLarge"}
+        "415": {$ref: "#/components/responses/UnsupportedMediaType"}
+        "503": {$ref: "#/components/responses/Busy"}
+  /v1/render:
+    get:
+      summary: The same as POST /v1/renders with the fields as flat query parameters
+      description: |
+        Every RenderRequest field; nested ones flattened: camera.eye=0,3,10,
+        camera.look_at=..., camera.up=..., camera.fov_deg=40, tile=X,Y,W,H or
+        tile.x=...&tile.y=...&tile.width=...&tile.height=..., force=true, async=true.
+        Unknown parameters are a 400.
+      parameters:
+        - {name: scene, in: query, schema: {type: string}}
+        - {name: effect, in: query, schema: {type: string, enum: [shadow, ao]}}
+        - {name: mode, in: query, schema: {type: string, enum: [prefiltered, ordinary]}}
+        - {name: width, in: query, schema: {type: integer}}
+        - {name: height, in: query, schema: {type: integer}}
+        - {name: spp, in: query, schema: {type: integer}}
+        - {name: rays, in: query, schema: {type: integer}}
+        - {name: light, in: query, schema: {type: integer}}
+        - {name: camera.eye, in: query, schema: {type: string}, example: "0,3,10"}
+        - {name: camera.look_at, in: query, schema: {type: string}}
+        - {name: camera.up, in: query, schema: {type: string}}
+        - {name: camera.fov_deg, in: query, schema: {type: number}}
+        - {name: ao_distance, in: query, schema: {type: number}}
+        - {name: tile, in: query, schema: {type: string}, example: "0,0,128,128"}
+        - {name: seed, in: query, schema: {type: integer}}
+        - {name: output, in: query, schema: {type: string, enum: [visibility, shaded]}}
+        - {name: format, in: query, schema: {type: string, enum: [png, exr, tiff, pfm, json]}}
+        - {name: force, in: query, schema: {type: boolean}}
+        - {name: async, in: query, schema: {type: boolean}}
+      responses:
+        "200": {$ref: "#/components/responses/Image"}
+        "202": {$ref: "#/components/responses/JobAccepted"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "409": {$ref: "#/components/responses/Conflict"}
+        "413": {$ref: "#/components/responses/TooLarge"}
+        "503": {$ref: "#/components/responses/Busy"}
+  /v1/jobs/{job}:
+    parameters:
+      - {name: job, in: path, required: true, schema: {type: string}}
+    get:
+      summary: An async job's state and progress
+      responses:
+        "200":
+          description: Status.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/JobStatus"}
+        "404": {$ref: "#/components/responses/NotFound"}
+    delete:
+      summary: Cancel a queued or running job (workers stop within 100 ms); a finished job is unchanged
+      responses:
+        "200":
+          description: Status after cancelling.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/JobStatus"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+  /v1/jobs/{job}/image:
+    parameters:
+      - {name: job, in: path, required: true, schema: {type: string}}
+    get:
+      summary: The image of a finished job (kept for --job-ttl seconds)
+      responses:
+        "200": {$ref: "#/components/responses/Image"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "409": {$ref: "#/components/responses/Conflict"}
+components:
+  securitySchemes:
+    bearer: {type: http, scheme: bearer}
+  schemas:
+    Vec3: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+    Error:
+      type: object
+      required: [error]
+      properties:
+        error:
+          type: object
+          required: [code, message, field]
+          properties:
+            code:
+              type: string
+              enum: [bad_request, unauthorized, not_found, method_not_allowed, conflict, too_large,
+                     unsupported_media_type, unprocessable, internal, busy]
+            message: {type: string}
+            field: {type: string, nullable: true, example: camera.fov_deg}
+    Camera:
+      type: object
+      additionalProperties: false
+      properties:
+        eye: {$ref: "#/components/schemas/Vec3"}
+        look_at: {$ref: "#/components/schemas/Vec3"}
+        up: {$ref: "#/components/schemas/Vec3"}
+        fov_deg: {type: number, exclusiveMinimum: true, minimum: 0, exclusiveMaximum: true, maximum: 180}
+    SceneDescription:
+      type: object
+      description: The scene description of API.md (unknown fields are a 400).
+      required: [geometry]
+      properties:
+        name: {type: string, pattern: "^[A-Za-z0-9._-]*$", maxLength: 63}
+        geometry:
+          type: array
+          minItems: 1
+          items:
+            type: object
+            description: Exactly one of mesh, procedural, triangles; opacity in [0, 1]; transform {translate, rotate_deg, scale}.
+        lights: {type: array, maxItems: 64, items: {type: object}}
+        camera: {$ref: "#/components/schemas/Camera"}
+        effects: {type: array, items: {type: string, enum: [shadow, ao]}}
+        ao: {type: object, properties: {distance: {type: number}}}
+        prefilter:
+          type: object
+          properties:
+            basis: {type: string, enum: [cube3, sh6, dc]}
+            classify: {type: string, enum: [auto, translucent, opaque]}
+    SceneSummary:
+      type: object
+      properties:
+        id: {type: string, description: SHA-256 hex content hash}
+        name: {type: string}
+        state: {type: string, enum: [loading, prefiltering, ready, failed]}
+        error: {nullable: true, allOf: [{$ref: "#/components/schemas/Error/properties/error"}]}
+        triangles: {type: integer}
+        degenerate_dropped: {type: integer}
+        bvh_nodes: {type: integer, nullable: true}
+        bytes: {type: integer}
+        bounds:
+          nullable: true
+          type: object
+          properties:
+            min: {$ref: "#/components/schemas/Vec3"}
+            max: {$ref: "#/components/schemas/Vec3"}
+        effects: {type: array, nullable: true, items: {type: string}}
+        lights: {type: array, nullable: true, items: {type: object}}
+        camera: {nullable: true, allOf: [{$ref: "#/components/schemas/Camera"}]}
+        ao_distance: {type: number}
+        prefilter:
+          nullable: true
+          type: object
+          properties:
+            basis: {type: string}
+            classify: {type: string}
+            seconds: {type: number}
+            translucent_nodes: {type: integer}
+            opaque_nodes: {type: integer}
+        all_opaque: {type: boolean}
+        load_seconds: {type: number}
+        build_seconds: {type: number, nullable: true}
+        prepare_seconds: {type: number}
+        renders: {type: integer, description: renders holding the scene now}
+    RenderRequest:
+      type: object
+      additionalProperties: false
+      properties:
+        scene: {type: string, default: default, description: id or name}
+        effect: {type: string, enum: [shadow, ao], description: "default: the scene's first effect"}
+        force: {type: boolean, default: false, description: render an effect the scene does not declare}
+        mode: {type: string, enum: [prefiltered, ordinary], default: prefiltered}
+        width: {type: integer, minimum: 1, maximum: 16384, default: 256}
+        height: {type: integer, minimum: 1, maximum: 16384, default: 256}
+        spp: {type: integer, minimum: 1, maximum: 4096, default: 4}
+        rays: {type: integer, minimum: 1, maximum: 4096, default: 16}
+        light: {type: integer, minimum: 0, default: 0}
+        camera: {$ref: "#/components/schemas/Camera"}
+        ao_distance: {type: number}
+        tile:
+          type: object
+          required: [x, y, width, height]
+          properties:
+            x: {type: integer}
+            y: {type: integer}
+            width: {type: integer}
+            height: {type: integer}
+        seed: {type: integer, minimum: 0, default: 1}
+        output: {type: string, enum: [visibility, shaded], default: visibility}
+        format: {type: string, enum: [png, exr, tiff, pfm, json], default: png}
+        async: {type: boolean, default: false}
+    Stats:
+      type: object
+      description: Also the X-Dapple-Stats header (compact JSON).
+      properties:
+        render_seconds: {type: number}
+        camera_rays: {type: integer}
+        shadow_rays: {type: integer}
+        ao_rays: {type: integer}
+        occlusion_rays: {type: integer}
+        node_visits: {type: integer}
+        triangle_tests: {type: integer}
+        terminated_at_nodes: {type: integer}
+        rays_per_second: {type: number}
+        tiles: {type: integer}
+        worker_seconds: {type: number}
+        plan:
+          type: object
+          properties:
+            effect: {type: string}
+            mode: {type: string}
+            light: {type: string}
+            rays_per_sample: {type: integer}
+            any_hit: {type: boolean}
+            prefiltered: {type: boolean}
+            skipped: {type: string}
+    JobStatus:
+      type: object
+      properties:
+        job: {type: string}
+        state: {type: string, enum: [queued, running, done, failed, cancelled]}
+        progress: {type: number, minimum: 0, maximum: 1}
+        scene: {type: string}
+        status_url: {type: string}
+        image_url: {type: string}
+        queued_seconds: {type: number}
+        stats: {nullable: true, allOf: [{$ref: "#/components/schemas/Stats"}]}
+        error: {nullable: true, type: object}
+  responses:
+    Image:
+      description: The image (or, for format json, the statistics).
+      headers:
+        X-Dapple-Stats: {schema: {type: string}, description: compact JSON, see Stats}
+        X-Dapple-Plan: {schema: {type: string}, description: which passes ran, which were skipped and why}
+        X-Dapple-Scene: {schema: {type: string}, description: the scene id rendered}
+      content:
+        image/png: {schema: {type: string, format: binary}}
+        image/x-exr: {schema: {type: string, format: binary}}
+        image/tiff: {schema: {type: string, format: binary}}
+        image/x-portable-floatmap: {schema: {type: string, format: binary}}
+        application/json:
+          schema:
+            type: object
+            properties:
+              stats: {$ref: "#/components/schemas/Stats"}
+              settings: {type: object}
+              plan: {type: string}
+    JobAccepted:
+      description: Accepted as an async job.
+      headers:
+        Location: {schema: {type: string}}
+      content:
+        application/json:
+          schema:
+            type: object
+            properties:
+              job: {type: string}
+              status_url: {type: string}
+              state: {type: string, enum: [queued]}
+    BadRequest: {description: bad_request, content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    Unauthorized: {description: unauthorized (WWW-Authenticate Bearer), content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    NotFound: {description: not_found, content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    Conflict: {description: "conflict: name taken, scene not ready, job not done or cancelled", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    TooLarge: {description: "too_large: body, total rays (2^34), pixel memory or scene budget", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    UnsupportedMediaType: {description: unsupported_media_type, content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    Unprocessable: {description: "unprocessable: valid JSON, impossible scene", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    Busy:
+      description: "busy: queue full, shutting down, or not ready"
+      headers:
+        Retry-After: {schema: {type: integer}}
+      content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}
