@@ -134,8 +134,14 @@ static inline int tri_hit(const ray_pre *r, const dp_tri *tri, float tmax, dp_hi
     float max_zt = fmaxf(fabsf(az), fmaxf(fabsf(bz), fabsf(cz)));
     float max_xt = fmaxf(fabsf(ax), fmaxf(fabsf(bx), fabsf(cx)));
     float max_yt = fmaxf(fabsf(ay), fmaxf(fabsf(by), fabsf(cy)));
+    /* pbrt bounds the sheared x error by gamma(5)(max|x'| + max|z'|); the z term
+     * comes from the shear x' = x - Sx z, so it is scaled by |Sx| here (0 for an
+     * axis-aligned ray), which keeps the bound from rejecting real hits on
+     * slivers far from the origin. */
+    float max_az = fmaxf(fabsf(a[kz]), fmaxf(fabsf(b[kz]), fabsf(c[kz])));
     float dz = DP_GAMMA(3) * max_zt;
-    float dx = DP_GAMMA(5) * (max_xt + max_zt), dy = DP_GAMMA(5) * (max_yt + max_zt);
+    float dx = DP_GAMMA(5) * (max_xt + 2.0f * fabsf(r->sx) * max_az);
+    float dy = DP_GAMMA(5) * (max_yt + 2.0f * fabsf(r->sy) * max_az);
     float de = 2.0f * (DP_GAMMA(2) * max_xt * max_yt + dy * max_xt + dx * max_yt);
     float max_e = fmaxf(fabsf(u), fmaxf(fabsf(v), fabsf(w)));
     float dt = 3.0f * (DP_GAMMA(3) * max_e * max_zt + de * max_zt + dz * max_e) * inv;
