@@ -284,3 +284,43 @@ TEST(shadows_survive_translation_to_1e6_and_scaling_to_1e_minus_6)
     }
     free(ref);
 }
+
+TEST(real_models_render_with_contact_shadows_and_open_ground)
+{
+    /* The Stanford bunny (copied with its licence into tests/data/models) on a
+     * ground plane, seen from above: AO is exactly 1 on ground farther than
+     * ao_distance from the bunny, and darker at its feet; its shadow falls away from the light. */
+    char json[2048];
+    snprintf(json, sizeof json,
+             "{\"geometry\":[{\"mesh\":\"%s\",\"transform\":{\"scale\":20,\"translate\":[0.34,-0.66,0]}},"
+             "{\"procedural\":\"ground\",\"size\":10}],"
+             "\"lights\":[{\"type\":\"rect\",\"corner\":[4,4,-0.5],\"u\":[1,0,0],\"v\":[0,0,1]}],"
+             "\"camera\":{\"eye\":[0,9,0.01],\"look_at\":[0,0,0],\"fov_deg\":40},"
+             "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":0.5}}",
+             h_data("models/stanford-bunny/stanford-bunny.obj"));
+    dp_scene *s = h_scene_pf(json);
+    CHECK(s->geom.count == 69451 + 2);
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.width = p.height = 48;
+    p.rays = 32;
+    p.effect = DP_AO;
+    float *ao = h_render(s, &p, NULL);
+    p.effect = DP_SHADOW;
+    float *sh = h_render(s, &p, NULL);
+    /* Corners of the view are ground more than 2 units from the bunny. */
+    CHECK(ao[0] == 1.0f && ao[47] == 1.0f && ao[47 * 48] == 1.0f && ao[48 * 48 - 1] == 1.0f);
+    /* The light stands off to +x: the bunny casts a shadow on the ground toward -x. */
+    double dark = 1;
+    int shadowed = 0;
+    for (int i = 0; i < 48 * 48; i++) {
+        CHECK(ao[i] >= 0 && ao[i] <= 1 && sh[i] >= 0 && sh[i] <= 1);
+        dark = fmin(dark, ao[i]);
+        shadowed += sh[i] < 0.2f && i % 48 < 24;
+    }
+    CHECK(dark < 0.8);
+    CHECK(shadowed > 20);
+    free(ao);
+    free(sh);
+    dp_scene_free(s);
+}
