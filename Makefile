@@ -4,7 +4,8 @@
 #   make all      build build/dappled and the test runner
 #   make run      build and start dappled with the built-in default scene
 #   make test     build and run every test (SAN=1: with AddressSanitizer + UBSan)
-#   make bench    occlusion-ray throughput on generated trees (never part of `make test`)
+#   make bench    what accuracy costs in time: ordinary vs prefiltered vs Embree, scaling, server
+#                 overhead, into build/bench/ (QUICK=1: a small run; never part of `make test`)
 #   make clean
 
 PKGS       := OpenImageIO libmicrohttpd libcjson assimp
@@ -45,7 +46,7 @@ DAPPLED    := $(BUILD)/dappled
 TESTBIN    := $(BUILD)/dapple_tests
 PORT       ?= 8080
 
-.PHONY: all deps run test bench clean
+.PHONY: all deps run test bench bench-deps clean
 
 all: $(DAPPLED) $(TESTBIN)
 
@@ -92,11 +93,56 @@ test: deps
 	@$(MAKE) --no-print-directory all
 	DAPPLED=$(abspath $(DAPPLED)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
 
-bench: deps
-	@$(MAKE) --no-print-directory $(DAPPLED)
-	DAPPLED=$(abspath $(DAPPLED)) bash tests/bench/rays.sh
+# ---- make bench: bench-only packages (gnuplot, Embree 3) and binaries; `make test` never needs them ----
+BENCH_C     := bench_main harness sweep scale latency embree_peer report markdown plot
+BENCH_OBJ   := $(BENCH_C:%=$(BUILD)/bench/obj/%.o)
+BENCHBIN    := $(BUILD)/dapple_bench
+HTTPLOAD    := $(BUILD)/dapple_httpload
+# Debian 12's libembree-dev has no embree3.pc, so the header is checked too. Lazy (=):
+# only bench recipes expand these.
+EMBREE_OK      = $(shell pkg-config --exists embree3 2>/dev/null && echo 1 || { test -f /usr/include/embree3/rtcore.h && echo 1; })
+EMBREE_CFLAGS  = $(if $(EMBREE_OK),-DDP_HAVE_EMBREE $(shell pkg-config --cflags embree3 2>/dev/null))
+EMBREE_LIBS    = $(if $(EMBREE_OK),$(shell pkg-config --libs embree3 2>/dev/null || echo -lembree3))
+
+bench: deps bench-deps
+	@$(MAKE) --no-print-directory $(DAPPLED) $(BENCHBIN) $(HTTPLOAD)
+	DAPPLED=$(abspath $(DAPPLED)) BENCH=$(abspath $(BENCHBIN)) HTTPLOAD=$(abspath $(HTTPLOAD)) \
+	  QUICK=$(QUICK) BENCH_OUT=$(abspath $(BUILD))/bench bash tests/bench/run.sh
+
+bench-deps:
+	@missing=""; \
+	command -v gnuplot >/dev/null 2>&1 || missing="$$missing gnuplot-nox"; \
+	{ pkg-config --exists embree3 2>/dev/null || test -f /usr/include/embree3/rtcore.h; } || missing="$$missing libembree-dev"; \
+	if [ -z "$$missing" ]; then echo "bench-deps: gnuplot and Embree 3 present"; exit 0; fi; \
+	echo "bench-deps: missing:$$missing"; \
+	if [ "$$(id -u)" = 0 ]; then \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  apt-get update -qq && apt-get install -y -qq --no-install-recommends $$missing || \
+	    echo "bench-deps: install failed; the bench runs without:$$missing"; \
+	else \
+	  echo "bench-deps: as root: apt-get install -y$$missing; the bench runs without them"; \
+	fi
+
+$(BENCHBIN): $(BENCH_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(BENCH_OBJ) $(BUILD)/libdapple_core.a $(EMBREE_LIBS) $(LDLIBS_ALL)
+
+$(HTTPLOAD): $(BUILD)/bench/obj/httpload.o
+	$(CC) -o $@ $< -lm -pthread $(SANFLAGS)
+
+# Rebuild embree_peer.o (and relink) when Embree appears or goes: the flags live in a file.
+$(BUILD)/bench/embree.flags: FORCE
+	@mkdir -p $(@D)
+	@echo '$(EMBREE_CFLAGS)' | cmp -s - $@ || echo '$(EMBREE_CFLAGS)' > $@
+
+$(BUILD)/bench/obj/embree_peer.o: $(BUILD)/bench/embree.flags
+
+$(BUILD)/bench/obj/%.o: tests/bench/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_ALL) $(if $(filter embree_peer,$*),$(EMBREE_CFLAGS)) -c $< -o $@
+
+FORCE:
 
 clean:
 	rm -rf build
 
--include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d)
+-include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)

@@ -1,0 +1,268 @@
+/* embree_peer.c - Embree 3 as the peer: the same triangles, the same rays.
+ *
+ * Camera rays use rtcIntersect1. Occlusion rays use rtcOccluded1 with an
+ * occlusion filter that multiplies the ray's transmittance by (1 - alpha) of
+ * each triangle reported and rejects the hit, so Embree keeps traversing; once
+ * T falls below DP_T_CUTOFF the filter accepts the hit and Embree stops, as our
+ * traversal does. Embree may report one triangle twice in a ray (spatial
+ * splits), so each ray keeps a small set of the primIDs it has composited.
+ * Built only when DP_HAVE_EMBREE is defined (the Makefile finds embree3); the
+ * stubs at the end keep `make bench` working without it. */
+#include "bench.h"
+
+#include <stdio.h>
+#include <string.h>
+
+#ifdef DP_HAVE_EMBREE
+#include <embree3/rtcore.h>
+#include <math.h>
+#include <stdatomic.h>
+#include <stdlib.h>
+
+#include "../../core/clock.h"
+
+#define SEEN_MAX 256 /* distinct triangles a ray remembers; more than enough above the cutoff */
+
+struct bh_embree {
+    RTCDevice dev;
+    RTCScene scene;
+    float *alpha;    /* per primID */
+    atomic_llong bytes, peak;
+    atomic_uint_fast64_t duplicates, overflow;
+    char error[256];
+};
+
+/* Per-ray state handed to the filter through the intersect context (first member). */
+typedef struct occ_ctx {
+    struct RTCIntersectContext ctx;
+    const bh_embree *e;
+    float T;
+    uint32_t skip;
+    int nseen;
+    uint32_t seen[SEEN_MAX];
+    uint64_t duplicates;
+} occ_ctx;
+
+static void on_error(void *user, enum RTCError code, const char *msg)
+{
+    bh_embree *e = user;
+    snprintf(e->error, sizeof e->error, "embree error %d: %s", (int)code, msg ? msg : "");
+}
+
+/* Tracks Embree's allocations so we can report its resident bytes; never refuses. */
+static bool on_memory(void *user, ssize_t bytes, bool post)
+{
+    bh_embree *e = user;
+    (void)post;
+    long long now = atomic_fetch_add(&e->bytes, (long long)bytes) + (long long)bytes;
+    long long pk = atomic_load(&e->peak);
+    while (now > pk && !atomic_compare_exchange_weak(&e->peak, &pk, now))
+        ;
+    return true;
+}
+
+/* The occlusion filter: composite each new triangle once, reject, stop below the cutoff. */
+static void occ_filter(const struct RTCFilterFunctionNArguments *args)
+{
+    occ_ctx *oc = (occ_ctx *)args->context;
+    const unsigned N = args->N;
+    const unsigned *prim = (const unsigned *)args->hit + 5 * N; /* SOA: Ng_x, Ng_y, Ng_z, u, v, primID */
+    for (unsigned i = 0; i < N; i++) {
+        if (args->valid[i] == 0)
+            continue;
+        uint32_t id = prim[i];
+        args->valid[i] = 0;
+        if (id == oc->skip)
+            continue;
+        int dup = 0;
+        for (int k = 0; k < oc->nseen; k++)
+            if (oc->seen[k] == id) {
+                dup = 1;
+                break;
+            }
+        if (dup) {
+            oc->duplicates++;
+            continue;
+        }
+        if (oc->nseen < SEEN_MAX)
+            oc->seen[oc->nseen++] = id;
+        oc->T *= 1.0f - oc->e->alpha[id];
+        if (oc->T < DP_T_CUTOFF) {
+            oc->T = 0.0f;
+            args->valid[i] = -1; /* accept: Embree ends the ray */
+        }
+    }
+}
+
+static int emb_nearest(void *ctx, const dp_ray *ray, dp_hit *hit)
+{
+    bh_embree *e = ctx;
+    struct RTCIntersectContext ic;
+    rtcInitIntersectContext(&ic);
+    struct RTCRayHit rh;
+    memset(&rh, 0, sizeof rh);
+    rh.ray.org_x = ray->o.x, rh.ray.org_y = ray->o.y, rh.ray.org_z = ray->o.z;
+    rh.ray.dir_x = ray->d.x, rh.ray.dir_y = ray->d.y, rh.ray.dir_z = ray->d.z;
+    rh.ray.tnear = 0.0f;
+    rh.ray.tfar = ray->tmax;
+    rh.ray.mask = 0xffffffffu;
+    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+    rtcIntersect1(e->scene, &ic, &rh);
+    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID)
+        return 0;
+    hit->t = rh.ray.tfar;
+    hit->b1 = rh.hit.u; /* Embree: p = (1-u-v) v0 + u v1 + v v2, as dp_hit_point's affine form */
+    hit->b2 = rh.hit.v;
+    hit->b0 = 1.0f - rh.hit.u - rh.hit.v;
+    hit->tri = rh.hit.primID;
+    return 1;
+}
+
+static float emb_transmittance(void *ctx, const dp_ray *ray, uint64_t key)
+{
+    bh_embree *e = ctx;
+    (void)key;
+    occ_ctx oc;
+    rtcInitIntersectContext(&oc.ctx);
+    oc.e = e;
+    oc.T = 1.0f;
+    oc.skip = ray->skip;
+    oc.nseen = 0;
+    oc.duplicates = 0;
+    struct RTCRay r;
+    memset(&r, 0, sizeof r);
+    r.org_x = ray->o.x, r.org_y = ray->o.y, r.org_z = ray->o.z;
+    r.dir_x = ray->d.x, r.dir_y = ray->d.y, r.dir_z = ray->d.z;
+    r.tnear = 0.0f;
+    r.tfar = ray->tmax;
+    r.mask = 0xffffffffu;
+    rtcOccluded1(e->scene, &oc.ctx, &r);
+    if (oc.duplicates)
+        atomic_fetch_add(&e->duplicates, oc.duplicates);
+    if (oc.nseen == SEEN_MAX)
+        atomic_fetch_add(&e->overflow, 1);
+    return r.tfar == -INFINITY ? 0.0f : oc.T;
+}
+
+int bh_embree_available(void) { return 1; }
+
+const char *bh_embree_version(void) { return RTC_VERSION_STRING; }
+
+bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, size_t *bytes, char *why,
+                         size_t whylen)
+{
+    bh_embree *e = calloc(1, sizeof *e);
+    if (!e) {
+        snprintf(why, whylen, "out of memory");
+        return NULL;
+    }
+    atomic_init(&e->bytes, 0);
+    atomic_init(&e->peak, 0);
+    atomic_init(&e->duplicates, 0);
+    atomic_init(&e->overflow, 0);
+    char cfg[64];
+    snprintf(cfg, sizeof cfg, "threads=%d", threads > 0 ? threads : 1);
+    e->dev = rtcNewDevice(cfg);
+    if (!e->dev) {
+        snprintf(why, whylen, "rtcNewDevice failed");
+        free(e);
+        return NULL;
+    }
+    rtcSetDeviceErrorFunction(e->dev, on_error, e);
+    rtcSetDeviceMemoryMonitorFunction(e->dev, on_memory, e);
+    e->alpha = malloc((size_t)bvh->ntris * sizeof *e->alpha + 1);
+    RTCGeometry g = rtcNewGeometry(e->dev, RTC_GEOMETRY_TYPE_TRIANGLE);
+    float *v = rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float),
+                                       3 * (size_t)bvh->ntris);
+    unsigned *ix = rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned),
+                                           bvh->ntris);
+    if (!e->alpha || !v || !ix) {
+        snprintf(why, whylen, "%s", e->error[0] ? e->error : "out of memory");
+        rtcReleaseGeometry(g);
+        bh_embree_free(e);
+        return NULL;
+    }
+    /* One vertex triple per triangle: the same floats we trace, unshared. */
+    for (uint32_t t = 0; t < bvh->ntris; t++) {
+        const dp_tri *tr = &bvh->tris[t];
+        for (int k = 0; k < 3; k++) {
+            v[9 * (size_t)t + 3 * k + 0] = tr->v[k].x;
+            v[9 * (size_t)t + 3 * k + 1] = tr->v[k].y;
+            v[9 * (size_t)t + 3 * k + 2] = tr->v[k].z;
+            ix[3 * (size_t)t + k] = 3 * t + (unsigned)k;
+        }
+        e->alpha[t] = tr->alpha;
+    }
+    rtcSetGeometryOccludedFilterFunction(g, occ_filter);
+    rtcCommitGeometry(g);
+    e->scene = rtcNewScene(e->dev);
+    rtcAttachGeometry(e->scene, g);
+    rtcReleaseGeometry(g);
+    double t0 = dp_now_seconds();
+    rtcCommitScene(e->scene);
+    *build_seconds = dp_now_seconds() - t0;
+    if (rtcGetDeviceError(e->dev) != RTC_ERROR_NONE || e->error[0]) {
+        snprintf(why, whylen, "%s", e->error[0] ? e->error : "rtcCommitScene failed");
+        bh_embree_free(e);
+        return NULL;
+    }
+    *bytes = (size_t)atomic_load(&e->bytes);
+    return e;
+}
+
+void bh_embree_tracer(bh_embree *e, bh_tracer *tr)
+{
+    tr->name = "embree";
+    tr->ctx = e;
+    tr->nearest = emb_nearest;
+    tr->transmittance = emb_transmittance;
+}
+
+uint64_t bh_embree_duplicates(const bh_embree *e) { return e ? atomic_load(&e->duplicates) : 0; }
+
+void bh_embree_free(bh_embree *e)
+{
+    if (!e)
+        return;
+    if (e->scene)
+        rtcReleaseScene(e->scene);
+    if (e->dev)
+        rtcReleaseDevice(e->dev);
+    free(e->alpha);
+    free(e);
+}
+
+#else /* built without Embree */
+
+struct bh_embree {
+    int unused;
+};
+
+int bh_embree_available(void) { return 0; }
+
+const char *bh_embree_version(void) { return "unavailable"; }
+
+bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, size_t *bytes, char *why,
+                         size_t whylen)
+{
+    (void)bvh, (void)threads, (void)build_seconds, (void)bytes;
+    snprintf(why, whylen, "built without Embree (install libembree-dev and rebuild)");
+    return NULL;
+}
+
+void bh_embree_tracer(bh_embree *e, bh_tracer *tr)
+{
+    (void)e;
+    memset(tr, 0, sizeof *tr);
+}
+
+uint64_t bh_embree_duplicates(const bh_embree *e)
+{
+    (void)e;
+    return 0;
+}
+
+void bh_embree_free(bh_embree *e) { (void)e; }
+
+#endif

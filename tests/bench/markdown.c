@@ -1,0 +1,379 @@
+/* markdown.c - the Markdown tables of `dapple_bench report` (results.md). */
+#include "report.h"
+
+#include <math.h>
+#include <string.h>
+
+/* Prints x with 3 significant digits ("-" for NaN). */
+static void num(FILE *f, double x)
+{
+    if (!isfinite(x))
+        fprintf(f, "-");
+    else if (fabs(x) >= 1000)
+        fprintf(f, "%.0f", x);
+    else
+        fprintf(f, "%.3g", x);
+}
+
+static void header(FILE *f, const cJSON *meta)
+{
+    fprintf(f, "Machine: %s. Date: %s. Commit: `%s`. Command: `%s` (%s run, %s threads).\n\n",
+            rp_str(meta, "machine"), rp_str(meta, "date"), rp_str(meta, "commit"), rp_str(meta, "command"),
+            cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(meta, "quick")) ? "QUICK" : "full",
+            rp_str(meta, "threads"));
+    fprintf(f, "Times are CPU seconds of the rendering process (all threads), so other processes on a shared "
+               "machine slow them less than wall time; quote the ratios. RMSE is against the converged "
+               "reference, with the reference's own noise removed in quadrature.\n\n");
+}
+
+static void figure1_table(FILE *f, const cJSON *derived)
+{
+    fprintf(f, "### Equal RMSE (the paper's Figure 1)\n\n");
+    fprintf(f, "Prefiltered at 9 rays per camera sample against ordinary and Embree at the ray count that gives "
+               "the same RMSE (interpolated in log-log between measured ray counts; `~` marks an extrapolation "
+               "past the largest count, `<=` that ordinary at 1 ray is already as good).\n\n");
+    fprintf(f, "| scene | basis | RMSE @ 9 rays | bias | ordinary RMSE @ 9 | ordinary rays, same RMSE | "
+               "speed-up: ours ordinary / prefiltered | Embree / prefiltered | ordinary RMSE / prefiltered "
+               "RMSE at equal time |\n|---|---|---|---|---|---|---|---|---|\n");
+    const cJSON *r;
+    cJSON_ArrayForEach(r, cJSON_GetObjectItemCaseSensitive(derived, "figure1"))
+    {
+        int fo = (int)rp_num(r, "ordinary_flag"), fe = (int)rp_num(r, "embree_flag");
+        const char *po = fo == 1 ? "~" : fo == -1 ? "<=" : "";
+        const char *pe = fe == 1 ? "~" : fe == -1 ? "<=" : "";
+        fprintf(f, "| %s | %s | ", rp_str(r, "scene"), rp_str(r, "variant"));
+        num(f, rp_num(r, "pf_rmse"));
+        fprintf(f, " | ");
+        num(f, rp_num(r, "pf_bias"));
+        fprintf(f, " | ");
+        num(f, rp_num(r, "ordinary9_rmse"));
+        fprintf(f, " | %s", fo == -1 ? "<= " : po);
+        num(f, rp_num(r, "ordinary_rays"));
+        fprintf(f, " | %s", po);
+        num(f, rp_num(r, "speedup_ordinary"));
+        fprintf(f, "x | %s", pe);
+        num(f, rp_num(r, "speedup_embree"));
+        fprintf(f, "x | ");
+        num(f, rp_num(r, "equal_time_rmse_ratio"));
+        fprintf(f, " |\n");
+    }
+    fprintf(f, "\n");
+}
+
+/* One table per scene: RMSE and CPU seconds for every variant at every ray count. */
+static void sweep_tables(FILE *f, const cJSON *arr)
+{
+    const char *scenes[RP_MAX], *vars[RP_MAX];
+    int ns = rp_distinct(arr, "sweep", NULL, "scene", scenes, RP_MAX);
+    fprintf(f, "### Accuracy against time\n\nEach cell: RMSE / CPU seconds. `cube3-translucent` is cube3 with "
+               "every node classified translucent: the paper's independence assumption everywhere, closed meshes "
+               "included.\n\n");
+    for (int s = 0; s < ns; s++) {
+        const cJSON *sc = rp_find(arr, "scene", scenes[s], NULL);
+        int nv = rp_distinct(arr, "sweep", scenes[s], "variant", vars, RP_MAX);
+        fprintf(f, "**%s** (", scenes[s]);
+        num(f, rp_num(sc, "triangles"));
+        fprintf(f, " triangles, %s, %.0fx%.0f, %.0f spp)\n\n| rays |", rp_str(sc, "effect"), rp_num(sc, "width"),
+                rp_num(sc, "height"), rp_num(sc, "spp"));
+        for (int v = 0; v < nv; v++)
+            fprintf(f, " %s |", vars[v]);
+        fprintf(f, "\n|---|");
+        for (int v = 0; v < nv; v++)
+            fprintf(f, "---|");
+        fprintf(f, "\n");
+        rp_point c[RP_MAX][RP_MAX];
+        int nc[RP_MAX];
+        for (int v = 0; v < nv; v++)
+            nc[v] = rp_curve(arr, scenes[s], vars[v], c[v], RP_MAX);
+        for (int i = 0; i < nc[0]; i++) {
+            fprintf(f, "| %.0f |", c[0][i].rays);
+            for (int v = 0; v < nv; v++) {
+                fprintf(f, " ");
+                if (i < nc[v]) {
+                    num(f, c[v][i].rmse);
+                    fprintf(f, " / ");
+                    num(f, c[v][i].cpu);
+                }
+                fprintf(f, " |");
+            }
+            fprintf(f, "\n");
+        }
+        fprintf(f, "\n");
+    }
+}
+
+/* Bias against RMSE at 9 rays and at the largest ray count: where bias dominates. */
+static void bias_table(FILE *f, const cJSON *arr)
+{
+    const char *scenes[RP_MAX], *vars[RP_MAX];
+    int ns = rp_distinct(arr, "sweep", NULL, "scene", scenes, RP_MAX);
+    fprintf(f, "### Bias\n\nbias = mean(test - reference); bias^2 / RMSE^2 is the share of the squared error "
+               "that more rays cannot remove.\n\n| scene | variant | bias @ 9 | RMSE @ 9 | bias @ max rays | RMSE @ "
+               "max rays | bias^2 / RMSE^2 @ max |\n|---|---|---|---|---|---|---|\n");
+    for (int s = 0; s < ns; s++) {
+        int nv = rp_distinct(arr, "sweep", scenes[s], "variant", vars, RP_MAX);
+        for (int v = 0; v < nv; v++) {
+            rp_point c[RP_MAX];
+            int n = rp_curve(arr, scenes[s], vars[v], c, RP_MAX);
+            const rp_point *p9 = NULL, *pm = n ? &c[n - 1] : NULL;
+            for (int i = 0; i < n; i++)
+                if (c[i].rays == 9)
+                    p9 = &c[i];
+            if (!pm)
+                continue;
+            fprintf(f, "| %s | %s | ", scenes[s], vars[v]);
+            num(f, p9 ? p9->bias : NAN);
+            fprintf(f, " | ");
+            num(f, p9 ? p9->rmse : NAN);
+            fprintf(f, " | ");
+            num(f, pm->bias);
+            fprintf(f, " | ");
+            num(f, pm->rmse);
+            fprintf(f, " (%.0f rays) | %.0f%% |\n", pm->rays, 100.0 * fmin(1.0, pm->bias * pm->bias / (pm->rmse * pm->rmse)));
+        }
+    }
+    fprintf(f, "\n");
+}
+
+static void reference_table(FILE *f, const cJSON *arr)
+{
+    fprintf(f, "### References\n\nEach reference is the mean of two ordinary renders with the sweep's camera samples "
+               "and independent light/hemisphere samples; half the RMSE between the two is the reference's own "
+               "noise.\n\n| scene | effect | image, spp | rays per camera sample | CPU s to render | its noise "
+               "(RMSE) | smallest RMSE measured | (noise / smallest)^2 |\n|---|---|---|---|---|---|---|---|\n");
+    const cJSON *o;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (strcmp(rp_str(o, "kind"), "scene"))
+            continue;
+        double small = INFINITY;
+        const cJSON *p;
+        cJSON_ArrayForEach(p, arr)
+        {
+            if (!strcmp(rp_str(p, "kind"), "sweep") && !strcmp(rp_str(p, "scene"), rp_str(o, "scene")))
+                small = fmin(small, rp_num(p, "rmse"));
+        }
+        double noise = rp_num(o, "ref_noise_rmse");
+        fprintf(f, "| %s | %s | %.0fx%.0f, %.0f | %.0f (2 x %.0f) | ", rp_str(o, "scene"), rp_str(o, "effect"),
+                rp_num(o, "width"), rp_num(o, "height"), rp_num(o, "spp"), rp_num(o, "ref_total_rays"),
+                rp_num(o, "ref_rays"));
+        if (cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(o, "ref_cached")))
+            fprintf(f, "cached");
+        else
+            num(f, rp_num(o, "ref_seconds"));
+        fprintf(f, " | ");
+        num(f, noise);
+        fprintf(f, " | ");
+        num(f, small);
+        fprintf(f, " | %.1f%% |\n", 100.0 * noise * noise / (small * small));
+    }
+    fprintf(f, "\n");
+}
+
+static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
+{
+    fprintf(f, "### Embree 3 on the same rays (ordinary mode)\n\nSame triangles (primID = our index), same camera and "
+               "occlusion rays through the same integrator; Embree's occlusion filter multiplies transmittance and "
+               "rejects hits, counting a triangle once per ray. Rays = camera + occlusion rays.\n\n"
+               "| scene | triangles | BVH build s: ours / Embree | resident bytes per triangle: ours (BVH + "
+               "triangles) / Embree | rays per CPU-second: ours / Embree | ours / Embree | RMSE(Embree - ours) | "
+               "noise level | duplicate hits |\n|---|---|---|---|---|---|---|---|---|\n");
+    const cJSON *o;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (strcmp(rp_str(o, "kind"), "peer"))
+            continue;
+        const char *sn = rp_str(o, "scene");
+        const cJSON *sc = rp_find(arr, "scene", sn, NULL), *eb = rp_find(arr, "embree_build", sn, NULL);
+        double tris = rp_num(sc, "triangles");
+        fprintf(f, "| %s | ", sn);
+        num(f, tris);
+        fprintf(f, " | ");
+        num(f, rp_num(sc, "build_seconds"));
+        fprintf(f, " / ");
+        num(f, rp_num(eb, "build_seconds"));
+        fprintf(f, " | ");
+        num(f, rp_num(sc, "bvh_bytes") / tris);
+        fprintf(f, " / ");
+        num(f, rp_num(eb, "bytes") / tris);
+        fprintf(f, " | ");
+        num(f, rp_num(o, "ours_rays_per_cpu_second"));
+        fprintf(f, " / ");
+        num(f, rp_num(o, "embree_rays_per_cpu_second"));
+        fprintf(f, " | ");
+        num(f, rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second"));
+        fprintf(f, " | ");
+        num(f, rp_num(o, "rmse_embree_vs_ours"));
+        fprintf(f, " | ");
+        num(f, rp_num(o, "rmse_noise_level"));
+        fprintf(f, " | %.0f |\n", rp_num(o, "embree_duplicate_hits"));
+    }
+    const cJSON *ps = cJSON_GetObjectItemCaseSensitive(derived, "peer");
+    if (ps) {
+        fprintf(f, "\nGeometric mean over the %.0f scenes: ours / Embree = ", rp_num(ps, "scenes"));
+        num(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree"));
+        fprintf(f, " in rays per CPU-second; BVH build seconds ours / Embree = ");
+        num(f, rp_num(ps, "build_seconds_ours_over_embree"));
+        fprintf(f, ".\n");
+    }
+    int same = 1, any = 0;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (!strcmp(rp_str(o, "kind"), "identity")) {
+            any = 1;
+            same &= rp_num(o, "ordinary_max_diff") == 0 && !(rp_num(o, "cube3_max_diff") > 0);
+        }
+    }
+    if (any)
+        fprintf(f, "\nThe bench integrator that drives Embree reproduces `dp_render` bit for bit with our tracer: %s.\n",
+                same ? "max |difference| = 0 on every scene (ordinary and prefiltered)" : "NO - see identity records");
+    fprintf(f, "\n");
+}
+
+static void prefilter_table(FILE *f, const cJSON *arr)
+{
+    fprintf(f, "### Prefiltering cost\n\n| scene | basis | seconds | nodes | ns per node | bytes per node | "
+               "translucent / opaque nodes |\n|---|---|---|---|---|---|---|\n");
+    const cJSON *o;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (strcmp(rp_str(o, "kind"), "prefilter"))
+            continue;
+        double nodes = rp_num(o, "nodes");
+        fprintf(f, "| %s | %s | ", rp_str(o, "scene"), rp_str(o, "variant"));
+        num(f, rp_num(o, "seconds"));
+        fprintf(f, " | ");
+        num(f, nodes);
+        fprintf(f, " | ");
+        num(f, 1e9 * rp_num(o, "seconds") / nodes);
+        fprintf(f, " | ");
+        num(f, rp_num(o, "bytes") / nodes);
+        fprintf(f, " | %.0f / %.0f |\n", rp_num(o, "translucent_nodes"), rp_num(o, "opaque_nodes"));
+    }
+    fprintf(f, "\n");
+}
+
+static void scale_table(FILE *f, const cJSON *arr, const cJSON *derived)
+{
+    fprintf(f, "### Scaling: the same canopy cut into more, smaller leaves\n\nCPU microseconds per occlusion ray "
+               "(camera rays timed separately and subtracted); AO and rect-light shadow rays, 16 per camera "
+               "sample (wide: each AO ray stands for 2pi/16 sr).\n\n| triangles | build s (us/tri) | prefilter s "
+               "(us/tri) | bytes/tri: scene / Embree | Embree build s | AO us/ray: ordinary / prefiltered / Embree | "
+               "shadow us/ray: ordinary / prefiltered / Embree |\n|---|---|---|---|---|---|---|\n");
+    const cJSON *o;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (strcmp(rp_str(o, "kind"), "scale"))
+            continue;
+        double t = rp_num(o, "triangles");
+        fprintf(f, "| ");
+        num(f, t);
+        fprintf(f, " | ");
+        num(f, rp_num(o, "build_seconds"));
+        fprintf(f, " (");
+        num(f, 1e6 * rp_num(o, "build_seconds") / t);
+        fprintf(f, ") | ");
+        num(f, rp_num(o, "prefilter_seconds"));
+        fprintf(f, " (");
+        num(f, 1e6 * rp_num(o, "prefilter_seconds") / t);
+        fprintf(f, ") | ");
+        num(f, rp_num(o, "scene_bytes") / t);
+        fprintf(f, " / ");
+        num(f, rp_num(o, "embree_bytes") / t);
+        fprintf(f, " | ");
+        num(f, rp_num(o, "embree_build_seconds"));
+        static const char *fx[] = {"ao", "shadow"}, *md[] = {"ordinary", "prefiltered", "embree"};
+        for (int e = 0; e < 2; e++) {
+            fprintf(f, " | ");
+            for (int m = 0; m < 3; m++) {
+                char k[32];
+                snprintf(k, sizeof k, "%s_%s", fx[e], md[m]);
+                num(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, k), "us_per_ray"));
+                fprintf(f, m < 2 ? " / " : "");
+            }
+        }
+        fprintf(f, " |\n");
+    }
+    const cJSON *r = cJSON_GetObjectItemCaseSensitive(derived, "scaling");
+    if (r) {
+        fprintf(f, "\nCost per wide ray, largest / smallest tree (");
+        num(f, rp_num(r, "triangles_large"));
+        fprintf(f, " / ");
+        num(f, rp_num(r, "triangles_small"));
+        fprintf(f, " triangles): AO ordinary x");
+        num(f, rp_num(r, "ao_ordinary"));
+        fprintf(f, ", prefiltered x");
+        num(f, rp_num(r, "ao_prefiltered"));
+        fprintf(f, ", Embree x");
+        num(f, rp_num(r, "ao_embree"));
+        fprintf(f, "; shadow ordinary x");
+        num(f, rp_num(r, "shadow_ordinary"));
+        fprintf(f, ", prefiltered x");
+        num(f, rp_num(r, "shadow_prefiltered"));
+        fprintf(f, ", Embree x");
+        num(f, rp_num(r, "shadow_embree"));
+        fprintf(f, ".\n");
+    }
+    fprintf(f, "\n");
+}
+
+static void server_table(FILE *f, const cJSON *arr)
+{
+    const cJSON *ov = rp_find(arr, "server_overhead", NULL, NULL);
+    if (!ov && !rp_find(arr, "server_load", NULL, NULL)) {
+        const cJSON *sk = rp_find(arr, "server_skipped", NULL, NULL);
+        if (sk)
+            fprintf(f, "### Server\n\nSkipped: %s\n\n", rp_str(sk, "why"));
+        return;
+    }
+    fprintf(f, "### Server overhead (`dappled serve` on 127.0.0.1)\n\n");
+    if (ov) {
+        fprintf(f, "A %s render, %.0f requests one after another: latency through HTTP against the same render in "
+                   "process (dp_render).\n\n| | p50 ms | p99 ms |\n|---|---|---|\n| in process | ",
+                rp_str(ov, "render"), rp_num(ov, "requests"));
+        num(f, rp_num(ov, "inprocess_p50_ms"));
+        fprintf(f, " | ");
+        num(f, rp_num(ov, "inprocess_p99_ms"));
+        fprintf(f, " |\n| HTTP | ");
+        num(f, rp_num(ov, "http_p50_ms"));
+        fprintf(f, " | ");
+        num(f, rp_num(ov, "http_p99_ms"));
+        fprintf(f, " |\n| HTTP - in process | ");
+        num(f, rp_num(ov, "http_p50_ms") - rp_num(ov, "inprocess_p50_ms"));
+        fprintf(f, " | ");
+        num(f, rp_num(ov, "http_p99_ms") - rp_num(ov, "inprocess_p99_ms"));
+        fprintf(f, " |\n\n");
+    }
+    fprintf(f, "| concurrent clients | requests | errors | requests/s | p50 ms | p99 ms | render |\n"
+               "|---|---|---|---|---|---|---|\n");
+    const cJSON *o;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (strcmp(rp_str(o, "kind"), "server_load"))
+            continue;
+        fprintf(f, "| %.0f | %.0f | %.0f | ", rp_num(o, "clients"), rp_num(o, "requests"), rp_num(o, "errors"));
+        num(f, rp_num(o, "requests_per_second"));
+        fprintf(f, " | ");
+        num(f, rp_num(o, "p50_ms"));
+        fprintf(f, " | ");
+        num(f, rp_num(o, "p99_ms"));
+        fprintf(f, " | %s |\n", rp_str(o, "render"));
+    }
+    fprintf(f, "\n");
+}
+
+void rp_markdown(FILE *f, const cJSON *meta, const cJSON *arr, const cJSON *derived, const char *img)
+{
+    header(f, meta);
+    figure1_table(f, derived);
+    fprintf(f, "![RMSE against CPU seconds, log-log, per scene](%saccuracy.png)\n\n", img);
+    sweep_tables(f, arr);
+    bias_table(f, arr);
+    reference_table(f, arr);
+    peer_table(f, arr, derived);
+    prefilter_table(f, arr);
+    scale_table(f, arr, derived);
+    if (rp_find(arr, "scale", NULL, NULL))
+        fprintf(f, "![CPU time per wide ray against triangles](%sscaling.png)\n\n", img);
+    server_table(f, arr);
+}

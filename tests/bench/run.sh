@@ -1,0 +1,152 @@
+#!/usr/bin/env bash
+# run.sh - the `make bench` driver: what accuracy costs in time.
+#
+#   make bench            full run (< 30 min on 2 cores) into build/bench/
+#   make bench QUICK=1    small run (< 3 min) into build/bench/quick/
+#
+# 1. accuracy/time sweep per scene (dapple_bench sweep): ordinary, prefiltered
+#    cube3/sh6/dc and Embree on the same rays, RMSE against cached references
+#    (build/bench/ref/, shared by both runs);
+# 2. scaling over tree sizes (dapple_bench scale);
+# 3. server overhead and throughput through `dappled serve` on 127.0.0.1
+#    (dapple_httpload), skipped with a note if the server does not start;
+# 4. report: results.md, results.json, accuracy.png, scaling.png (gnuplot).
+# Never part of `make test`. Embree and gnuplot are optional: without them the
+# Embree columns and the plots are left out.
+set -euo pipefail
+
+root=$(cd "$(dirname "$0")/../.." && pwd)
+cd "$root"
+: "${BENCH:=$root/build/dapple_bench}" "${DAPPLED:=$root/build/dappled}" "${HTTPLOAD:=$root/build/dapple_httpload}"
+: "${BENCH_OUT:=$root/build/bench}"
+QUICK=${QUICK:-}
+[ "$QUICK" = 0 ] && QUICK=
+threads=${BENCH_THREADS:-$(nproc)}
+base=$BENCH_OUT
+out=$base
+[ -n "$QUICK" ] && out=$base/quick
+ref=$base/ref
+mkdir -p "$out/img" "$ref"
+rm -f "$out"/{sweep,scale,server}.jsonl "$out"/*.dat "$out"/*.png
+exec > >(tee "$out/bench.log") 2>&1
+t_start=$(date +%s)
+say() { printf '[bench %4ds] %s\n' $(( $(date +%s) - t_start )) "$*"; }
+
+# --- meta: where these numbers come from ---
+model=$(lscpu 2>/dev/null | sed -n 's/^Model name: *//p' | head -1)
+mem=$(awk '/MemTotal/ {printf "%.0f", $2 / 1048576}' /proc/meminfo)
+commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
+if [ -n "$(git status --porcelain --untracked-files=no 2>/dev/null)" ]; then
+    commit="$commit (+ uncommitted changes in the working tree)"
+fi
+cat > "$out/meta.json" <<EOF
+{"machine": "${model:-unknown CPU}, $(nproc) cores, ${mem} GiB RAM, Debian $(cat /etc/debian_version 2>/dev/null || echo '?')",
+ "date": "$(date -u +%Y-%m-%dT%H:%MZ)", "commit": "$commit",
+ "command": "make bench${QUICK:+ QUICK=1}", "quick": $([ -n "$QUICK" ] && echo true || echo false),
+ "threads": "$threads", "embree": "$("$BENCH" embree 2>/dev/null || true)"}
+EOF
+say "machine: $model, $(nproc) cores; commit $commit; Embree: $("$BENCH" embree || true)"
+
+# --- 1. accuracy against time ---
+# sweep NAME FILE EFFECT WIDTH HEIGHT RAYS REF_RAYS MODES
+sweep() {
+    say "sweep $1 ($3, $4x$5, rays $6, reference 2 x $7)"
+    "$BENCH" sweep --name "$1" --scene "tests/bench/scenes/$2" --effect "$3" --width "$4" --height "$5" \
+        --spp 25 --rays "$6" --ref-rays "$7" --modes "$8" --threads "$threads" --seed 1 \
+        --ref-dir "$ref" --images "$out/img" --out "$out/sweep.jsonl"
+}
+all=ordinary,cube3,sh6,dc,embree
+closed=ordinary,cube3,sh6,dc,cube3-translucent,embree
+if [ -n "$QUICK" ]; then
+    R=1,4,9,16
+    sweep bush-200k bush-small.json shadow 32 24 $R 64 $all
+    sweep grass grass.json ao 32 24 $R 64 $all
+    sweep hairball hair.json ao 32 24 $R 64 $all
+    sweep scopia-bush scopia.json shadow 32 24 $R 64 $closed
+    sweep blob blob.json shadow 32 24 $R 64 $closed
+else
+    R=1,4,9,16,25,49,100
+    sweep bush bush.json shadow 64 48 $R 512 $all
+    sweep grass grass.json ao 64 48 $R 512 $all
+    sweep hairball hair.json ao 64 48 $R 512 $all
+    sweep scopia-bush scopia.json shadow 64 48 $R 512 $closed
+    sweep blob blob.json shadow 64 48 $R 512 $closed
+    sweep buddha buddha.json shadow 64 48 $R 512 $closed
+fi
+
+# --- 2. scaling: the same canopy in 100k .. 10M triangles ---
+if [ -n "$QUICK" ]; then
+    say "scaling: 100k, 316k, 1M triangles"
+    "$BENCH" scale --out "$out/scale.jsonl" --leaves 50000,158114,500000 --width 32 --height 32 --spp 4 \
+        --rays 16 --threads "$threads"
+else
+    say "scaling: 100k .. 10M triangles"
+    "$BENCH" scale --out "$out/scale.jsonl" --leaves 50000,158114,500000,1581139,5000000 --width 64 --height 64 \
+        --spp 4 --rays 16 --threads "$threads"
+fi
+
+# --- 3. server overhead (loopback only, bounded loops) ---
+server() {
+    local srv_out=$out/serve.out srv_err=$out/serve.err scene=$out/server-scene.json body=$out/server-render.json
+    local nlat=200 rpc1=100 rpc8=25 rpc64=5
+    [ -n "$QUICK" ] && { nlat=40; rpc1=40; rpc8=10; rpc64=2; }
+    cat > "$scene" <<'EOF'
+{"name": "bench-tree", "geometry": [{"procedural": "tree", "leaves": 50000, "seed": 5, "opacity": 0.85},
+  {"procedural": "ground", "size": 12, "opacity": 1.0}],
+ "lights": [{"type": "rect", "corner": [-3, 8, 1], "u": [1.5, 0, 0], "v": [0, 0, 1.5]}],
+ "camera": {"eye": [0, 2.6, 5.6], "look_at": [0, 2.4, 0], "fov_deg": 34},
+ "effects": ["ao", "shadow"], "ao": {"distance": 1.0}}
+EOF
+    local render='64x64, 1 spp, 4 AO rays, prefiltered, PNG; 100k-triangle tree'
+    echo '{"scene": "bench-tree", "effect": "ao", "mode": "prefiltered", "width": 64, "height": 64, "spp": 1, "rays": 4, "format": "png"}' > "$body"
+    skip() { say "server skipped: $1"; printf '{"kind":"server_skipped","why":"%s"}\n' "$1" >> "$out/server.jsonl"; }
+    if ! "$DAPPLED" serve --help >/dev/null 2>&1; then skip "dappled serve is not available"; return; fi
+    "$DAPPLED" serve --listen 127.0.0.1:0 --no-default-scene --workers "$threads" --quiet > "$srv_out" 2> "$srv_err" &
+    local pid=$! port=""
+    trap 'kill '$pid' 2>/dev/null || true' EXIT
+    for _ in $(seq 100); do
+        port=$(sed -n 's|.*listening on http://127\.0\.0\.1:\([0-9]*\).*|\1|p' "$srv_out" | head -1)
+        [ -n "$port" ] && break
+        kill -0 $pid 2>/dev/null || break
+        sleep 0.1
+    done
+    if [ -z "$port" ]; then kill $pid 2>/dev/null || true; wait $pid 2>/dev/null || true; skip "dappled serve did not start"; return; fi
+    say "server on 127.0.0.1:$port (pid $pid, $threads workers)"
+    local posted
+    posted=$(curl -s --max-time 300 -H 'Content-Type: application/json' --data-binary @"$scene" \
+        "http://127.0.0.1:$port/v1/scenes?wait=1" || true)
+    if ! grep -q '"ready"' <<<"$posted"; then
+        kill $pid; wait $pid 2>/dev/null || true; skip "posting the scene failed: ${posted//\"/\'}"; return
+    fi
+    "$HTTPLOAD" --port "$port" --body "$body" --clients 1 --requests 10 > /dev/null # warm-up
+    local http inproc
+    http=$("$HTTPLOAD" --port "$port" --body "$body" --clients 1 --requests $nlat --max-seconds 120)
+    inproc=$("$BENCH" latency --scene "$scene" --effect ao --mode prefiltered --width 64 --height 64 --spp 1 \
+        --rays 4 --threads "$threads" --requests $nlat)
+    field() { grep -oE "\"$1\":[0-9.e+-]+" <<<"$2" | head -1 | cut -d: -f2; }
+    printf '{"kind":"server_overhead","render":"%s","requests":%s,"http_p50_ms":%s,"http_p99_ms":%s,"inprocess_p50_ms":%s,"inprocess_p99_ms":%s,"http_errors":%s}\n' \
+        "$render" $nlat "$(field p50_ms "$http")" "$(field p99_ms "$http")" "$(field p50_ms "$inproc")" \
+        "$(field p99_ms "$inproc")" "$(field errors "$http")" >> "$out/server.jsonl"
+    say "latency p50: HTTP $(field p50_ms "$http") ms, in process $(field p50_ms "$inproc") ms"
+    for c in 1 8 64; do
+        local rpc=$rpc1
+        [ $c = 8 ] && rpc=$rpc8
+        [ $c = 64 ] && rpc=$rpc64
+        local line
+        line=$("$HTTPLOAD" --port "$port" --body "$body" --clients $c --requests $rpc --max-seconds 60)
+        echo "$line" | sed "s|^{|{\"kind\":\"server_load\",\"render\":\"$render\",|" >> "$out/server.jsonl"
+        say "$c clients: $(field requests_per_second "$line") requests/s, p99 $(field p99_ms "$line") ms, errors $(field errors "$line")"
+    done
+    kill $pid
+    wait $pid 2>/dev/null || true
+}
+server
+
+# --- 4. report and plots ---
+"$BENCH" report "$out"
+if command -v gnuplot >/dev/null 2>&1; then
+    (cd "$out" && gnuplot plots.gp) && say "plots: $out/accuracy.png, $out/scaling.png"
+else
+    say "gnuplot not found: plots skipped (install gnuplot-nox)"
+fi
+say "done: $out/results.md, $out/results.json"
