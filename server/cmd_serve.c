@@ -220,6 +220,10 @@ static int parse_flags(int argc, char **argv, srv_config *c)
         } else if (!strcmp(a, "--scene")) {
             if (c->nscenes >= SRV_MAX_STARTUP_SCENES)
                 return bad(a, "given too many times");
+            if (access(v, R_OK) != 0) {
+                fprintf(stderr, "dappled serve: --scene %s: %s\n", v, strerror(errno));
+                return 2;
+            }
             c->scenes[c->nscenes++] = v;
         } else if (!strcmp(a, "--max-scene-bytes") || !strcmp(a, "--max-render-bytes") ||
                    !strcmp(a, "--max-json-bytes")) {

@@ -74,14 +74,30 @@ static int add_waiter_locked(srv_scene *sc, srv_defer *d, int created)
     return 0;
 }
 
-/* Marks sc failed with err, unlists it and answers its waiters; caller holds the lock. */
-static void fail_locked(srv_scene *sc, const dp_error *err)
+/* Unlists sc, dropping the registry's reference (the caller holds another); caller holds the lock. */
+static void unlist_locked(srv_scene *sc)
+{
+    if (sc->listed) {
+        sc->listed = 0;
+        atomic_fetch_sub(&sc->refs, 1);
+    }
+}
+
+/* Marks sc failed with err and answers its waiters; caller holds the lock. A
+ * scene whose input was refused is unlisted (its POST got the error); one whose
+ * preparation failed stays listed as "failed", without its geometry, until it is
+ * deleted or posted again. */
+static void fail_locked(srv_scene *sc, const dp_error *err, int unlist)
 {
     sc->state = SC_FAILED;
     sc->err = *err;
-    if (sc->listed) {
-        sc->listed = 0;
-        atomic_fetch_sub(&sc->refs, 1); /* the registry's; the loader still holds one */
+    if (unlist)
+        unlist_locked(sc);
+    if (sc->scene) {
+        dp_scene_free(sc->scene);
+        sc->scene = NULL;
+        sc->reg->bytes -= sc->bytes;
+        sc->bytes = 0;
     }
     answer_waiters_locked(sc);
 }
@@ -97,6 +113,19 @@ static srv_scene *register_scene(srv_registry *r, const srv_load *ld, const cJSO
         snprintf(name, sizeof name, "%s", nm->valuestring);
     api_response resp;
     api_response_init(&resp);
+    /* A failed scene with this id or name gives way to a new try. */
+    srv_scene *drop[2];
+    int ndrop = 0;
+    pthread_mutex_lock(&r->lock);
+    for (srv_scene *sc = r->list; sc && ndrop < 2; sc = sc->next)
+        if (sc->listed && sc->state == SC_FAILED &&
+            (strcmp(sc->id, id) == 0 || (name[0] && strcmp(sc->name, name) == 0))) {
+            sc->listed = 0;
+            drop[ndrop++] = sc;
+        }
+    pthread_mutex_unlock(&r->lock);
+    for (int i = 0; i < ndrop; i++)
+        srv_scene_release(drop[i]); /* the registry's reference */
     pthread_mutex_lock(&r->lock);
     srv_scene *old = NULL, *clash = NULL;
     for (srv_scene *sc = r->list; sc; sc = sc->next) {
@@ -169,7 +198,7 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
                 "%.1f MiB and %.1f MiB are resident", sc->id, est / 1048576.0, max / 1048576.0,
                 r->bytes / 1048576.0);
     if (err.code != DP_OK) {
-        fail_locked(sc, &err);
+        fail_locked(sc, &err, 1);
         pthread_mutex_unlock(&r->lock);
         dp_scene_free(s);
         if (!ld->wait)
@@ -218,7 +247,7 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
         sc->state = SC_READY;
         answer_waiters_locked(sc);
     } else {
-        fail_locked(sc, &err);
+        fail_locked(sc, &err, 0);
     }
     pthread_mutex_unlock(&r->lock);
     if (st == DP_OK) {

@@ -156,10 +156,20 @@ req DELETE "$A_URL/v1/scenes/aoonly" -H 'Authorization: Bearer s3cret'
 check delete_with_token_204 [ "$CODE" = 204 ]
 stop_server "$A_PID"
 
+# A start-up scene that fails keeps /readyz at 503 with the reason; a missing file stops the start.
+echo '{"name":"bad","geometry":[{"procedural":"tree","opacity":2}]}' >"$T_TMP/bad.json"
+start_server B --no-default-scene --workers 1 --scene "$T_TMP/bad.json" || exit 1
+for i in $(seq 1 100); do req GET "$B_URL/readyz"; grep -q opacity "$BODY" && break; sleep 0.05; done
+check readyz_503_when_startup_scene_fails bash -c "[ $CODE = 503 ] && grep -q 'opacity' $BODY"
+stop_server "$B_PID"
+timeout 10 "$DAPPLED" serve --listen 127.0.0.1:1 --no-default-scene --scene "$T_TMP/nosuch.json" >/dev/null 2>&1
+check missing_startup_scene_file_exit_2 [ $? = 2 ]
+
 # Flags: a non-loopback address without a token is refused before binding.
-"$DAPPLED" serve --listen 0.0.0.0:1 --no-default-scene >/dev/null 2>"$T_TMP/nl.err"
+# 192.0.2.1 (TEST-NET-1) is no address of this machine: even a broken check could not listen anywhere.
+timeout 10 "$DAPPLED" serve --listen 192.0.2.1:1 --no-default-scene >/dev/null 2>"$T_TMP/nl.err"
 check non_loopback_needs_token bash -c "[ $? = 2 ] && grep -q token $T_TMP/nl.err"
-"$DAPPLED" serve --workers 0 >/dev/null 2>&1
+timeout 10 "$DAPPLED" serve --listen 127.0.0.1:1 --no-default-scene --workers 0 >/dev/null 2>&1
 check bad_flag_exit_2 [ $? = 2 ]
 "$DAPPLED" serve --help | grep -q -- '--drain-seconds' && ok help_documents_flags || fail help_documents_flags
 t_done
