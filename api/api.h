@@ -115,6 +115,7 @@ typedef enum api_route_id {
     API_R_RENDER_GET, /* GET /v1/render */
     API_R_JOB,        /* GET, DELETE /v1/jobs/{id} */
     API_R_JOB_IMAGE,  /* GET /v1/jobs/{id}/image */
+    API_R_SCENE_FILE, /* GET, PUT /v1/scenes/{id}/prefiltered */
     API_R_NROUTES
 } api_route_id;
 
@@ -123,6 +124,7 @@ typedef struct api_route {
     const char *name; /* template, e.g. "/v1/scenes/{id}": the metrics label */
     char arg[API_MAX_ID]; /* the {id} segment, "" if none */
     int body;         /* 1 if the route reads a JSON body */
+    int file_body;    /* 1 if it reads a binary scene file (application/octet-stream) */
 } api_route;
 
 /* Matches method and (percent-decoded) path. Returns 0 with *r filled, or -1
@@ -139,6 +141,10 @@ int api_method_mutates(const char *method);
 /* Checks an Authorization header value against token (constant time).
  * Returns 1 if it is exactly "Bearer TOKEN". */
 int api_auth_ok(const char *authorization, const char *token);
+
+/* Checks a request Content-Type for a scene-file body: absent or
+ * application/octet-stream. Returns 0, or -1 with a 415 in e. */
+int api_check_file_type(const char *content_type, api_response *e);
 
 /* Checks a request Content-Type for a JSON body: absent, application/json,
  * +json, text/plain and curl's default form type pass. Returns 0, or -1 with a 415 in e. */

@@ -13,21 +13,22 @@ typedef struct route_def {
     const char *name;   /* template; "{id}" marks the captured segment */
     int methods;
     int body_methods;   /* methods for which a JSON body is read */
+    int file_methods;   /* methods for which a binary scene file is read */
 } route_def;
 
-/* Order matters only for readability: templates never overlap. The two
- * /v1/scenes/{id}/prefiltered routes belong to the scene-file format work. */
+/* Order matters only for readability: templates never overlap. */
 static const route_def ROUTES[] = {
-    {API_R_INDEX, "/", M_GET, 0},
-    {API_R_HEALTHZ, "/healthz", M_GET, 0},
-    {API_R_READYZ, "/readyz", M_GET, 0},
-    {API_R_METRICS, "/metrics", M_GET, 0},
-    {API_R_SCENES, "/v1/scenes", M_GET | M_POST, M_POST},
-    {API_R_SCENE, "/v1/scenes/{id}", M_GET | M_DELETE, 0},
-    {API_R_RENDERS, "/v1/renders", M_POST, M_POST},
-    {API_R_RENDER_GET, "/v1/render", M_GET, 0},
-    {API_R_JOB, "/v1/jobs/{id}", M_GET | M_DELETE, 0},
-    {API_R_JOB_IMAGE, "/v1/jobs/{id}/image", M_GET, 0},
+    {API_R_INDEX, "/", M_GET, 0, 0},
+    {API_R_HEALTHZ, "/healthz", M_GET, 0, 0},
+    {API_R_READYZ, "/readyz", M_GET, 0, 0},
+    {API_R_METRICS, "/metrics", M_GET, 0, 0},
+    {API_R_SCENES, "/v1/scenes", M_GET | M_POST, M_POST, 0},
+    {API_R_SCENE, "/v1/scenes/{id}", M_GET | M_DELETE, 0, 0},
+    {API_R_RENDERS, "/v1/renders", M_POST, M_POST, 0},
+    {API_R_RENDER_GET, "/v1/render", M_GET, 0, 0},
+    {API_R_JOB, "/v1/jobs/{id}", M_GET | M_DELETE, 0, 0},
+    {API_R_JOB_IMAGE, "/v1/jobs/{id}/image", M_GET, 0, 0},
+    {API_R_SCENE_FILE, "/v1/scenes/{id}/prefiltered", M_GET | M_PUT, 0, M_PUT},
 };
 
 static int method_bit(const char *m)
@@ -104,6 +105,7 @@ int api_route_match(const char *method, const char *path, api_route *r, api_resp
         }
         r->id = ROUTES[i].id;
         r->body = (ROUTES[i].body_methods & m) != 0;
+        r->file_body = (ROUTES[i].file_methods & m) != 0;
         snprintf(r->arg, sizeof r->arg, "%s", arg);
         return 0;
     }
@@ -132,6 +134,18 @@ int api_auth_ok(const char *authorization, const char *token)
     for (size_t i = 0; i < tl; i++)
         diff |= (unsigned char)token[i] ^ (unsigned char)(i < gl ? given[i] : 0);
     return diff == 0 && tl > 0;
+}
+
+int api_check_file_type(const char *ct, api_response *e)
+{
+    if (!ct || !ct[0])
+        return 0;
+    size_t n = strcspn(ct, "; ");
+    if (n == strlen("application/octet-stream") && strncasecmp(ct, "application/octet-stream", n) == 0)
+        return 0;
+    api_error(e, API_UNSUPPORTED_MEDIA_TYPE, "Content-Type",
+              "a prefiltered scene file is sent as application/octet-stream, not %.100s", ct);
+    return -1;
 }
 
 int api_check_json_type(const char *ct, api_response *e)

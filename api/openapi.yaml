@@ -227,6 +227,42 @@ paths:
               schema: {$ref: "#/components/schemas/JobStatus"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
+  /v1/scenes/{id}/prefiltered:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}, description: scene id (or name for GET)}
+    get:
+      summary: The ready scene as a prefiltered scene file (what farm nodes share)
+      description: >
+        Self-describing, versioned, checksummed: a 128-byte header (magic DAPPLSC, format version,
+        endianness marker, sizes, SHA-256 of the rest, scene id), a section table and 64-byte aligned
+        flat arrays (triangles in BVH order, nodes, node opacities, flags, heights, diagonals) plus the
+        scene's lights, camera, effects and prefilter settings as JSON. Encoded off the HTTP threads.
+      responses:
+        "200":
+          description: the scene file
+          content: {application/octet-stream: {schema: {type: string, format: binary}}}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "409": {$ref: "#/components/responses/Conflict"}
+        "503": {$ref: "#/components/responses/Busy"}
+    put:
+      summary: Install a scene file received from a peer
+      description: >
+        Verified before use (magic, version, byte order, sizes, checksum, every index and value the
+        traversal relies on, and the id in the file equal to the id in the URL); a bad file is a 400
+        naming the field (file or id) and changes nothing. Limited by --max-file-bytes (256 MiB).
+      security: [{bearer: []}]
+      requestBody:
+        required: true
+        content: {application/octet-stream: {schema: {type: string, format: binary}}}
+      responses:
+        "201": {description: installed and ready, content: {application/json: {schema: {$ref: "#/components/schemas/SceneSummary"}}}}
+        "200": {description: that id is resident already, content: {application/json: {schema: {$ref: "#/components/schemas/SceneSummary"}}}}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "409": {$ref: "#/components/responses/Conflict"}
+        "413": {$ref: "#/components/responses/TooLarge"}
+        "415": {$ref: "#/components/responses/UnsupportedMediaType"}
+        "503": {$ref: "#/components/responses/Busy"}
   /v1/jobs/{job}/image:
     parameters:
       - {name: job, in: path, required: true, schema: {type: string}}

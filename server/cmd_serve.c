@@ -42,6 +42,7 @@ static void serve_usage(FILE *f)
         "                              (default: half the physical memory)\n"
         "  --max-render-bytes N        pixel memory of the renders in flight (default 2G)\n"
         "  --max-json-bytes N          largest JSON request body (default 1M)\n"
+        "  --max-file-bytes N          largest prefiltered scene file a PUT may send (default 256M)\n"
         "  --max-connections N         connections at once (default 1024)\n"
         "  --max-connections-per-ip N  connections at once from one address (default 256)\n"
         "  --timeout S                 idle connection timeout in seconds (default 60)\n"
@@ -149,6 +150,7 @@ static void config_defaults(srv_config *c)
     c->max_scene_bytes = pages > 0 && psz > 0 ? (size_t)pages * (size_t)psz / 2 : (size_t)8 << 30;
     c->max_render_bytes = (size_t)2 << 30;
     c->max_json_bytes = API_MAX_JSON_BODY;
+    c->max_file_bytes = API_MAX_FILE_BODY;
     c->drain_seconds = 10;
     c->max_connections = 1024;
     c->max_per_ip = 256;
@@ -226,13 +228,15 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             }
             c->scenes[c->nscenes++] = v;
         } else if (!strcmp(a, "--max-scene-bytes") || !strcmp(a, "--max-render-bytes") ||
-                   !strcmp(a, "--max-json-bytes")) {
+                   !strcmp(a, "--max-json-bytes") || !strcmp(a, "--max-file-bytes")) {
             if (parse_size(v, &z))
                 return bad(a, "must be a size in bytes, e.g. 512M or 4G");
             if (!strcmp(a, "--max-scene-bytes"))
                 c->max_scene_bytes = z;
             else if (!strcmp(a, "--max-render-bytes"))
                 c->max_render_bytes = z ? z : SIZE_MAX;
+            else if (!strcmp(a, "--max-file-bytes"))
+                c->max_file_bytes = z < 1024 ? 1024 : z;
             else if (z < 1024)
                 return bad(a, "must be at least 1K");
             else

@@ -227,6 +227,12 @@ void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response
             srv_jobs_status(s->jobs, rt->arg, resp);
         break;
     case API_R_JOB_IMAGE: srv_jobs_image(s->jobs, rt->arg, resp); break;
+    case API_R_SCENE_FILE:
+        if (strcmp(rq->method, "PUT") == 0)
+            srv_scene_file_put(s, rt->arg, rq->body, rq->body_len, resp, defer);
+        else
+            srv_scene_file_get(s, rt->arg, resp, defer);
+        break;
     default: api_error(resp, API_NOT_FOUND, NULL, "no endpoint %s %s", rq->method, rq->path); break;
     }
 }

@@ -104,15 +104,17 @@ static int early_checks(srv *s, struct MHD_Connection *c, conn_req *rq, const ch
         api_response_header(e, "WWW-Authenticate", "Bearer realm=\"dapple\"");
         return 1;
     }
-    rq->limit = s->cfg.max_json_bytes;
-    if (rq->route.body) {
-        if (api_check_json_type(MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_TYPE), e))
-            return 1;
-    }
+    rq->limit = rq->route.file_body ? s->cfg.max_file_bytes : s->cfg.max_json_bytes;
+    const char *ct = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_TYPE);
+    if (rq->route.body && api_check_json_type(ct, e))
+        return 1;
+    if (rq->route.file_body && api_check_file_type(ct, e))
+        return 1;
     const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_LENGTH);
     if (cl && strtoull(cl, NULL, 10) > rq->limit) {
-        api_error(e, API_TOO_LARGE, "body", "the body is %s bytes; the limit for JSON bodies is %zu (--max-json-bytes)",
-                  cl, rq->limit);
+        api_error(e, API_TOO_LARGE, "body", "the body is %s bytes; the limit for %s is %zu (%s)", cl,
+                  rq->route.file_body ? "scene files" : "JSON bodies", rq->limit,
+                  rq->route.file_body ? "--max-file-bytes" : "--max-json-bytes");
         return 1;
     }
     return 0;
@@ -184,8 +186,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
         return send_response(c, rq, &r);
     }
     if (rq->too_large) {
-        api_error(&r, API_TOO_LARGE, "body", "the body is over the limit of %zu bytes for JSON (--max-json-bytes)",
-                  rq->limit);
+        api_error(&r, API_TOO_LARGE, "body", "the body is over the limit of %zu bytes for %s (%s)", rq->limit,
+                  rq->route.file_body ? "scene files" : "JSON", rq->route.file_body ? "--max-file-bytes" : "--max-json-bytes");
         return send_response(c, rq, &r);
     }
     query_ctx q = {.n = 0};

@@ -32,6 +32,7 @@ typedef struct srv_config {
     size_t max_scene_bytes; /* resident scene budget; 0: unlimited */
     size_t max_render_bytes;/* pixel buffers of jobs in flight */
     size_t max_json_bytes;
+    size_t max_file_bytes;  /* PUT /v1/scenes/{id}/prefiltered bodies */
     const char *scenes[SRV_MAX_STARTUP_SCENES];
     int nscenes;
     int no_default_scene;
@@ -194,6 +195,13 @@ int srv_registry_ready(srv_registry *r, char *why, size_t n);
 void srv_registry_stats(srv_registry *r, int *scenes, size_t *bytes, int *by_state);
 /* Asks every preparation in progress to stop. */
 void srv_registry_cancel_all(srv_registry *r);
+
+/* GET /v1/scenes/{id}/prefiltered: the ready scene as a scene file, encoded on its own thread. */
+void srv_scene_file_get(srv *s, const char *key, api_response *resp, srv_defer **defer);
+/* PUT /v1/scenes/{id}/prefiltered: verifies (magic, version, checksum, structure, id) and lists
+ * the scene ready: 201 (200 if that id is resident already); a bad file is a 400 and changes nothing. */
+void srv_scene_file_put(srv *s, const char *id, const char *body, size_t len, api_response *resp,
+                        srv_defer **defer);
 
 /* The content-hash id (64 hex) of a scene description: canonical JSON, the bytes of
  * every mesh it names (resolved like the loader does), and the id version. */

@@ -1,0 +1,238 @@
+/* scene_file.c - GET and PUT /v1/scenes/{id}/prefiltered: sharing prepared
+ * scenes between farm nodes. Both run on their own thread (encoding or
+ * verifying a scene file of tens of megabytes takes a while), counted among the
+ * registry's loads so shutdown waits for them. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../core/clock.h"
+#include "../core/scenefile.h"
+#include "srv.h"
+
+typedef struct file_job {
+    srv_registry *reg;
+    srv_scene *sc;     /* export: the scene, acquired */
+    char id[65];       /* install: the id in the URL */
+    char *body;        /* install: the file */
+    size_t len;
+    srv_defer *defer;
+} file_job;
+
+/* Counts a file job among the registry's loads. Returns 0, or -1 with a 503 in e. */
+static int begin_job(srv_registry *r, api_response *e)
+{
+    pthread_mutex_lock(&r->lock);
+    if (r->loads >= r->srv->cfg.max_loads || atomic_load(&r->srv->stopping)) {
+        pthread_mutex_unlock(&r->lock);
+        api_error_busy(e, r->srv->cfg.retry_after_s, "%d scene loads are in progress (--max-loads); retry later",
+                       r->srv->cfg.max_loads);
+        return -1;
+    }
+    r->loads++;
+    pthread_mutex_unlock(&r->lock);
+    return 0;
+}
+
+static void end_job(srv_registry *r)
+{
+    pthread_mutex_lock(&r->lock);
+    r->loads--;
+    pthread_cond_broadcast(&r->loads_done);
+    pthread_mutex_unlock(&r->lock);
+}
+
+static void *export_main(void *arg)
+{
+    file_job *j = arg;
+    api_response resp;
+    api_response_init(&resp);
+    unsigned char *buf;
+    size_t len;
+    dp_error err;
+    if (dp_scenefile_encode(j->sc->scene, j->sc->id, &buf, &len, &err) == DP_OK) {
+        api_response_take(&resp, 200, "application/octet-stream", buf, len);
+        api_response_header(&resp, "Content-Disposition", "attachment; filename=\"%s.dapple\"", j->sc->id);
+    } else {
+        api_error_from_dp(&resp, &err);
+    }
+    srv_scene_unacquire(j->sc);
+    srv_defer_complete(j->defer, &resp);
+    srv_defer_release(j->defer);
+    end_job(j->reg);
+    free(j);
+    return NULL;
+}
+
+/* Verifies the file, checks its id and the budget, and lists it ready. */
+static void install(file_job *j, api_response *resp)
+{
+    srv_registry *r = j->reg;
+    dp_error err;
+    dp_error_clear(&err);
+    char fid[DP_SCENEFILE_ID_LEN + 1];
+    double t0 = dp_now_seconds();
+    dp_scene *s = dp_scenefile_decode(j->body, j->len, fid, &err);
+    if (!s) {
+        api_error_from_dp(resp, &err);
+        return;
+    }
+    if (strcmp(fid, j->id) != 0) {
+        dp_scene_free(s);
+        api_error(resp, API_BAD_REQUEST, "id", "the file holds scene \"%s\", not \"%s\"", fid, j->id);
+        return;
+    }
+    size_t bytes = dp_scene_bytes(s);
+    pthread_mutex_lock(&r->lock);
+    srv_scene *old = NULL, *clash = NULL;
+    for (srv_scene *sc = r->list; sc; sc = sc->next) {
+        if (sc->listed && strcmp(sc->id, j->id) == 0)
+            old = sc;
+        else if (sc->listed && s->name[0] && strcmp(sc->name, s->name) == 0)
+            clash = sc;
+    }
+    size_t max = r->srv->cfg.max_scene_bytes;
+    if (old && old->state != SC_FAILED) {
+        cJSON *o = srv_scene_summary_locked(old);
+        pthread_mutex_unlock(&r->lock);
+        dp_scene_free(s);
+        api_response_json(resp, 200, o);
+        return;
+    }
+    if (clash || (max && r->bytes + bytes > max) || old) {
+        if (old)
+            api_error(resp, API_CONFLICT, "id", "scene %s failed to load here; delete it before installing it",
+                      j->id);
+        else if (clash)
+            api_error(resp, API_CONFLICT, "name", "a different scene named \"%s\" is resident (id %s)", s->name,
+                      clash->id);
+        else
+            api_error(resp, API_TOO_LARGE, "body", "the scene needs %.1f MiB; the budget (--max-scene-bytes) is "
+                      "%.1f MiB and %.1f MiB are resident", bytes / 1048576.0, max / 1048576.0, r->bytes / 1048576.0);
+        pthread_mutex_unlock(&r->lock);
+        dp_scene_free(s);
+        return;
+    }
+    srv_scene *sc = calloc(1, sizeof *sc);
+    if (!sc) {
+        pthread_mutex_unlock(&r->lock);
+        dp_scene_free(s);
+        api_error(resp, API_INTERNAL, NULL, "out of memory");
+        return;
+    }
+    snprintf(sc->id, sizeof sc->id, "%s", j->id);
+    snprintf(sc->name, sizeof sc->name, "%s", s->name);
+    atomic_init(&sc->refs, 1); /* the registry's */
+    atomic_init(&sc->cancel, 0);
+    sc->reg = r;
+    sc->scene = s;
+    sc->triangles = s->geom.count;
+    sc->bytes = bytes;
+    sc->load_seconds = dp_now_seconds() - t0;
+    sc->state = SC_READY;
+    sc->listed = 1;
+    sc->next = r->list;
+    r->list = sc;
+    r->alive++;
+    r->bytes += bytes;
+    cJSON *o = srv_scene_summary_locked(sc);
+    pthread_mutex_unlock(&r->lock);
+    api_response_json(resp, 201, o);
+    api_response_header(resp, "Location", "/v1/scenes/%s", sc->id);
+    char extra[160];
+    snprintf(extra, sizeof extra, "\"scene\":\"%s\",\"triangles\":%u", sc->id, sc->triangles);
+    srv_log("info", extra, "scene installed from a prefiltered file");
+}
+
+static void *install_main(void *arg)
+{
+    file_job *j = arg;
+    api_response resp;
+    api_response_init(&resp);
+    install(j, &resp);
+    free(j->body);
+    srv_defer_complete(j->defer, &resp);
+    srv_defer_release(j->defer);
+    end_job(j->reg);
+    free(j);
+    return NULL;
+}
+
+/* Starts fn on a detached thread for j. Returns 0, or -1 (then the caller cleans up). */
+static int spawn(void *(*fn)(void *), file_job *j)
+{
+    pthread_attr_t at;
+    pthread_attr_init(&at);
+    pthread_attr_setdetachstate(&at, PTHREAD_CREATE_DETACHED);
+    pthread_t tid;
+    int rc = pthread_create(&tid, &at, fn, j);
+    pthread_attr_destroy(&at);
+    return rc == 0 ? 0 : -1;
+}
+
+void srv_scene_file_get(srv *s, const char *key, api_response *resp, srv_defer **defer)
+{
+    srv_scene *sc = srv_scene_acquire(s->reg, key, resp);
+    if (!sc)
+        return;
+    file_job *j = calloc(1, sizeof *j);
+    srv_defer *d = srv_defer_new(NULL);
+    if (!j || !d || begin_job(s->reg, resp) != 0) {
+        if (!j || !d)
+            api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
+        free(j);
+        srv_defer_release(d);
+        srv_scene_unacquire(sc);
+        return;
+    }
+    j->reg = s->reg;
+    j->sc = sc;
+    j->defer = d;
+    srv_defer_retain(d);
+    if (spawn(export_main, j) != 0) {
+        srv_defer_release(d);
+        srv_defer_release(d);
+        srv_scene_unacquire(sc);
+        end_job(s->reg);
+        free(j);
+        api_error_busy(resp, s->cfg.retry_after_s, "cannot start a thread");
+        return;
+    }
+    *defer = d;
+}
+
+void srv_scene_file_put(srv *s, const char *id, const char *body, size_t len, api_response *resp, srv_defer **defer)
+{
+    if (!body || len == 0) {
+        api_error(resp, API_BAD_REQUEST, "body", "PUT /v1/scenes/{id}/prefiltered needs a prefiltered scene file");
+        return;
+    }
+    file_job *j = calloc(1, sizeof *j);
+    char *copy = malloc(len);
+    srv_defer *d = srv_defer_new(NULL);
+    if (!j || !copy || !d || begin_job(s->reg, resp) != 0) {
+        if (!j || !copy || !d)
+            api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
+        free(j);
+        free(copy);
+        srv_defer_release(d);
+        return;
+    }
+    memcpy(copy, body, len);
+    j->reg = s->reg;
+    snprintf(j->id, sizeof j->id, "%s", id);
+    j->body = copy;
+    j->len = len;
+    j->defer = d;
+    srv_defer_retain(d);
+    if (spawn(install_main, j) != 0) {
+        srv_defer_release(d);
+        srv_defer_release(d);
+        end_job(s->reg);
+        free(copy);
+        free(j);
+        api_error_busy(resp, s->cfg.retry_after_s, "cannot start a thread");
+        return;
+    }
+    *defer = d;
+}
