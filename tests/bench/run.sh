@@ -6,7 +6,9 @@
 #
 # 1. accuracy/time sweep per scene (dapple_bench sweep): ordinary, prefiltered
 #    cube3/sh6/dc and Embree on the same rays, RMSE against cached references
-#    (build/bench/ref/, shared by both runs);
+#    (build/bench/ref/, shared by both runs). Ray counts and spp are squares:
+#    core's dp_cmj is biased for counts that do not fill its grid (512: -1.6%
+#    in E[y]), so a 512-ray reference would be off by ~0.01 in AO;
 # 2. scaling over tree sizes (dapple_bench scale);
 # 3. server overhead and throughput through `dappled serve` on 127.0.0.1
 #    (dapple_httpload), skipped with a note if the server does not start;
@@ -66,12 +68,12 @@ if [ -n "$QUICK" ]; then
     sweep blob blob.json shadow 32 24 $R 64 $closed
 else
     R=1,4,9,16,25,49,100
-    sweep bush bush.json shadow 64 48 $R 512 $all
-    sweep grass grass.json ao 64 48 $R 512 $all
-    sweep hairball hair.json ao 64 48 $R 512 $all
-    sweep scopia-bush scopia.json shadow 64 48 $R 512 $closed
-    sweep blob blob.json shadow 64 48 $R 512 $closed
-    sweep buddha buddha.json shadow 64 48 $R 512 $closed
+    sweep bush bush.json shadow 64 48 $R 576 $all
+    sweep grass grass.json ao 64 48 $R 576 $all
+    sweep hairball hair.json ao 64 48 $R 576 $all
+    sweep scopia-bush scopia.json shadow 64 48 $R 576 $closed
+    sweep blob blob.json shadow 64 48 $R 576 $closed
+    sweep buddha buddha.json shadow 64 48 $R 576 $closed
 fi
 
 # --- 2. scaling: the same canopy in 100k .. 10M triangles ---

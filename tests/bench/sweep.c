@@ -42,6 +42,16 @@ typedef struct variant {
     pf_build_params bp;
 } variant;
 
+/* Nonzero when core's dp_cmj stratifies n samples without bias: it lays them
+ * on a ceil(sqrt n) x k grid and, for n short of a full grid, always leaves the
+ * same cells empty (the sample index is not permuted first, as Kensler 2013
+ * does), which biases the mean (n = 512: E[y] = 0.484). */
+static int cmj_full_grid(int n)
+{
+    int m = (int)ceilf(sqrtf((float)n));
+    return n <= 1 || m * ((n + m - 1) / m) == n;
+}
+
 /* Parses the sweep's flags into *a. Returns 0, or -1 after printing why. */
 static int parse_args(int argc, char **argv, sweep_args *a)
 {
@@ -89,6 +99,14 @@ static int parse_args(int argc, char **argv, sweep_args *a)
                         "  [--ref-rays R --ref-dir DIR --images DIR --threads N --seed S --repeat K --peer-rays R]\n");
         return -1;
     }
+    if (!cmj_full_grid(a->ref_rays) || !cmj_full_grid(a->spp)) {
+        fprintf(stderr, "sweep: --ref-rays %d / --spp %d: use a count that fills dp_cmj's grid (a square such as 576); "
+                        "others are biased (see cmj_full_grid)\n", a->ref_rays, a->spp);
+        return -1;
+    }
+    for (int i = 0; i < a->nrays; i++)
+        if (!cmj_full_grid(a->rays[i]))
+            fprintf(stderr, "sweep: warning: %d rays do not fill dp_cmj's grid: that point is biased\n", a->rays[i]);
     return 0;
 }
 
