@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "clock.h"
+#include "fileio.h"
 #include "jsonutil.h"
 #include "mesh.h"
 #include "procedural.h"
@@ -444,37 +445,10 @@ dp_scene *dp_scene_parse(const char *json, size_t len, const dp_load_opts *opts,
 
 dp_scene *dp_scene_load_file(const char *path, dp_error *err)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        dp_fail(err, DP_ERR_IO, "scene", "cannot open %s: %s", path, strerror(errno));
+    char *buf;
+    size_t len;
+    if (dp_read_file(path, SCENE_MAX_FILE_BYTES, "scene", &buf, &len, err) != DP_OK)
         return NULL;
-    }
-    char *buf = NULL;
-    size_t len = 0, cap = 0;
-    for (;;) {
-        if (len == cap) {
-            cap = cap ? cap * 2 : 65536;
-            char *nb = cap <= SCENE_MAX_FILE_BYTES ? realloc(buf, cap) : NULL;
-            if (!nb) {
-                free(buf);
-                fclose(f);
-                dp_fail(err, DP_ERR_TOO_LARGE, "scene", "%s is larger than %u bytes", path, SCENE_MAX_FILE_BYTES);
-                return NULL;
-            }
-            buf = nb;
-        }
-        size_t r = fread(buf + len, 1, cap - len, f);
-        len += r;
-        if (r == 0)
-            break;
-    }
-    int bad = ferror(f);
-    fclose(f);
-    if (bad) {
-        free(buf);
-        dp_fail(err, DP_ERR_IO, "scene", "error reading %s", path);
-        return NULL;
-    }
     char dir[PATH_MAX];
     snprintf(dir, sizeof dir, "%s", path);
     char *slash = strrchr(dir, '/');

@@ -11,6 +11,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "fileio.h"
 #include "hash.h"
 
 #define MAGIC "DAPPLSC\0"
@@ -274,9 +275,11 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     const dp_tri *tris = (const dp_tri *)(p + st->offset);
     const char *why = NULL;
     for (uint32_t i = 0; i < nt && !why; i++) {
-        if (!(tris[i].alpha >= 0.0f && tris[i].alpha <= 1.0f) || !v3_finite(tris[i].v[0]) ||
-            !v3_finite(tris[i].v[1]) || !v3_finite(tris[i].v[2]))
-            why = "a triangle has a non-finite vertex or an opacity outside [0, 1]";
+        /* The loaders never let a degenerate triangle in (trilist.h), and the
+         * renderer normalises its normal: an overflowing one would give NaN. */
+        if (!(tris[i].alpha >= 0.0f && tris[i].alpha <= 1.0f) ||
+            dp_tri_is_degenerate(tris[i].v[0], tris[i].v[1], tris[i].v[2]))
+            why = "a triangle is degenerate, has a non-finite vertex or an opacity outside [0, 1]";
     }
     uint32_t depth = 0;
     if (!why && !nodes_valid((const bvh_node *)(p + sn->offset), nn, nt, &depth))
@@ -375,35 +378,11 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
 
 dp_scene *dp_scenefile_read(const char *path, char *id, dp_error *err)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        dp_fail(err, DP_ERR_IO, "file", "cannot open %s: %s", path, strerror(errno));
+    char *buf;
+    size_t len;
+    if (dp_read_file(path, MAX_FILE_BYTES, "file", &buf, &len, err) != DP_OK)
         return NULL;
-    }
-    unsigned char *buf = NULL;
-    size_t len = 0, cap = 0;
-    for (;;) {
-        if (len == cap) {
-            cap = cap ? cap * 2 : 1 << 20;
-            unsigned char *nb = cap <= MAX_FILE_BYTES ? realloc(buf, cap) : NULL;
-            if (!nb) {
-                free(buf);
-                fclose(f);
-                dp_fail(err, DP_ERR_TOO_LARGE, "file", "%s is too large", path);
-                return NULL;
-            }
-            buf = nb;
-        }
-        size_t r = fread(buf + len, 1, cap - len, f);
-        len += r;
-        if (r == 0)
-            break;
-    }
-    int bad = ferror(f);
-    fclose(f);
-    dp_scene *s = bad ? NULL : dp_scenefile_decode(buf, len, id, err);
-    if (bad)
-        dp_fail(err, DP_ERR_IO, "file", "error reading %s", path);
+    dp_scene *s = dp_scenefile_decode(buf, len, id, err);
     free(buf);
     return s;
 }

@@ -87,17 +87,8 @@ float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray
         const bvh_node *nd = &nodes[stack[--sp]];
         visits++;
         if (bvh_is_leaf(nd)) {
-            for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
-                dp_hit h;
-                tests++;
-                if (i != ray->skip && tri_hit(&r, &bvh->tris[i], tmax, &h)) {
-                    T *= 1.0f - bvh->tris[i].alpha;
-                    if (T < DP_T_CUTOFF) {
-                        T = 0.0f;
-                        goto done;
-                    }
-                }
-            }
+            if (leaf_transmittance(bvh, nd, &r, ray->skip, tmax, &T, &tests))
+                break;
             continue;
         }
         const bvh_node *l = &nodes[nd->first], *rr = &nodes[nd->first + 1];
@@ -118,7 +109,6 @@ float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray
             stack[sp++] = nd->first + 1;
         }
     }
-done:
     if (st) {
         st->node_visits += visits;
         st->tri_tests += tests;
@@ -128,23 +118,9 @@ done:
 
 int dp_ray_box(const dp_ray *ray, const float bmin[3], const float bmax[3], float *t0, float *t1)
 {
-    const float o[3] = {ray->o.x, ray->o.y, ray->o.z}, d[3] = {ray->d.x, ray->d.y, ray->d.z};
-    float lo_t = -INFINITY, hi_t = INFINITY;
-    for (int i = 0; i < 3; i++) {
-        float inv = 1.0f / d[i];
-        float lo = (bmin[i] - o[i]) * inv, hi = (bmax[i] - o[i]) * inv;
-        if (inv < 0.0f) {
-            float t = lo;
-            lo = hi;
-            hi = t;
-        }
-        hi *= 1.0f + 2.0f * DP_GAMMA(3);
-        lo_t = lo > lo_t ? lo : lo_t;
-        hi_t = hi < hi_t ? hi : hi_t;
-    }
-    *t0 = lo_t;
-    *t1 = hi_t;
-    return lo_t <= hi_t;
+    ray_pre r;
+    ray_prepare(ray, &r);
+    return box_interval(&r, bmin, bmax, t0, t1);
 }
 
 void dp_hit_point(const dp_tri *tri, const dp_hit *hit, dp_vec3 *p, dp_vec3 *err)

@@ -153,4 +153,44 @@ static inline int tri_hit(const ray_pre *r, const dp_tri *tri, float tmax, dp_hi
     return h->t < tmax;
 }
 
+/* Raw slab interval [t0, t1] of the box (NaN-safe); 0 if the line misses it. */
+static inline int box_interval(const ray_pre *r, const float bmin[3], const float bmax[3], float *t0, float *t1)
+{
+    const float o[3] = {r->o.x, r->o.y, r->o.z};
+    float lo_t = -INFINITY, hi_t = INFINITY;
+    for (int i = 0; i < 3; i++) {
+        float lo = (bmin[i] - o[i]) * r->inv[i], hi = (bmax[i] - o[i]) * r->inv[i];
+        if (r->neg[i]) {
+            float t = lo;
+            lo = hi;
+            hi = t;
+        }
+        hi *= 1.0f + 2.0f * DP_GAMMA(3);
+        lo_t = lo > lo_t ? lo : lo_t;
+        hi_t = hi < hi_t ? hi : hi_t;
+    }
+    *t0 = lo_t;
+    *t1 = hi_t;
+    return lo_t <= hi_t;
+}
+
+/* Composites the leaf's triangles into *T (all but `skip`). Returns 1 when T fell
+ * below DP_T_CUTOFF (then *T = 0 and the ray is done). Counts tests in *tests. */
+static inline int leaf_transmittance(const dp_bvh *bvh, const bvh_node *nd, const ray_pre *r, uint32_t skip,
+                                     float tmax, float *T, uint64_t *tests)
+{
+    for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
+        dp_hit h;
+        (*tests)++;
+        if (i != skip && tri_hit(r, &bvh->tris[i], tmax, &h)) {
+            *T *= 1.0f - bvh->tris[i].alpha;
+            if (*T < DP_T_CUTOFF) {
+                *T = 0.0f;
+                return 1;
+            }
+        }
+    }
+    return 0;
+}
+
 #endif

@@ -18,27 +18,6 @@ void pf_default_traverse(pf_traverse_params *t)
     t->min_height = 0;
 }
 
-/* Raw slab interval [t0, t1] of the box (NaN-safe); 0 if the line misses it. */
-static inline int box_interval(const ray_pre *r, const bvh_node *n, float *t0, float *t1)
-{
-    const float o[3] = {r->o.x, r->o.y, r->o.z};
-    float lo_t = -INFINITY, hi_t = INFINITY;
-    for (int i = 0; i < 3; i++) {
-        float lo = (n->bmin[i] - o[i]) * r->inv[i], hi = (n->bmax[i] - o[i]) * r->inv[i];
-        if (r->neg[i]) {
-            float t = lo;
-            lo = hi;
-            hi = t;
-        }
-        hi *= 1.0f + 2.0f * DP_GAMMA(3);
-        lo_t = lo > lo_t ? lo : lo_t;
-        hi_t = hi < hi_t ? hi : hi_t;
-    }
-    *t0 = lo_t;
-    *t1 = hi_t;
-    return lo_t <= hi_t;
-}
-
 typedef struct pf_entry {
     uint32_t node;
     float t0, t1;
@@ -62,7 +41,7 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
     int sp = 0;
     const bvh_node *nodes = bvh->nodes;
     float t0, t1;
-    if (box_interval(&r, &nodes[0], &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
+    if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
         stack[sp++] = (pf_entry){0, t0, t1};
     while (sp > 0) {
         pf_entry e = stack[--sp];
@@ -94,23 +73,14 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
             }
         }
         if (bvh_is_leaf(nd)) {
-            for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
-                dp_hit h;
-                tests++;
-                if (i != ray->skip && tri_hit(&r, &bvh->tris[i], tmax, &h)) {
-                    T *= 1.0f - bvh->tris[i].alpha;
-                    if (T < DP_T_CUTOFF) {
-                        T = 0.0f;
-                        goto done;
-                    }
-                }
-            }
+            if (leaf_transmittance(bvh, nd, &r, ray->skip, tmax, &T, &tests))
+                break;
             continue;
         }
         pf_entry ch[2];
         int nch = 0;
         for (uint32_t c = nd->first; c < nd->first + 2; c++)
-            if (box_interval(&r, &nodes[c], &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
+            if (box_interval(&r, nodes[c].bmin, nodes[c].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
                 ch[nch++] = (pf_entry){c, t0, t1};
         if (nch == 2 && ch[0].t0 < ch[1].t0) {
             stack[sp++] = ch[1];
@@ -120,7 +90,6 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
                 stack[sp++] = ch[i];
         }
     }
-done:
     if (st) {
         st->node_visits += visits;
         st->tri_tests += tests;
