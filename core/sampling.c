@@ -61,12 +61,16 @@ void dp_cmj(uint32_t s, uint32_t n, uint32_t pattern, float *x, float *y)
     }
     uint32_t m = (uint32_t)ceilf(sqrtf((float)n));
     uint32_t k = (n + m - 1) / m;
-    uint32_t sx = cmj_permute(s % m, m, pattern * 0xa511e9b3u);
-    uint32_t sy = cmj_permute(s / m, k, pattern * 0x63d83595u);
-    float jx = cmj_randfloat(s, pattern * 0xa399d265u);
-    float jy = cmj_randfloat(s, pattern * 0x711ad6a5u);
-    float fx = ((float)(s % m) + ((float)sy + jx) / (float)k) / (float)m;
-    float fy = ((float)(s / m) + ((float)sx + jy) / (float)m) / (float)k;
+    /* When n does not fill the m x k grid, a pattern-dependent choice of n of its
+     * cells (not always the first n) keeps every cell equally likely: otherwise the
+     * unfilled last row would bias the mean (n = 512: E[y] = 0.484). */
+    uint32_t c = n == m * k ? s : cmj_permute(s, m * k, pattern * 0x51633e2du);
+    uint32_t sx = cmj_permute(c % m, m, pattern * 0xa511e9b3u);
+    uint32_t sy = cmj_permute(c / m, k, pattern * 0x63d83595u);
+    float jx = cmj_randfloat(c, pattern * 0xa399d265u);
+    float jy = cmj_randfloat(c, pattern * 0x711ad6a5u);
+    float fx = ((float)(c % m) + ((float)sy + jx) / (float)k) / (float)m;
+    float fy = ((float)(c / m) + ((float)sx + jy) / (float)m) / (float)k;
     /* Rounding may reach 1.0f; keep the half-open domain callers rely on. */
     *x = fx < 1.0f ? fx : 0x1.fffffep-1f;
     *y = fy < 1.0f ? fy : 0x1.fffffep-1f;

@@ -3,6 +3,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../../core/sampling.h"
 #include "helpers.h"
 #include "test.h"
 
@@ -323,4 +324,27 @@ TEST(real_models_render_with_contact_shadows_and_open_ground)
     free(ao);
     free(sh);
     dp_scene_free(s);
+}
+
+TEST(stratified_patterns_are_unbiased_for_any_count)
+{
+    /* Over many patterns, the mean of every coordinate is 1/2 and each sample
+     * falls in [0, 1)^2, also when n does not fill its m x k grid. */
+    const uint32_t counts[] = {1, 2, 3, 5, 16, 17, 50, 512};
+    for (size_t c = 0; c < sizeof counts / sizeof counts[0]; c++) {
+        uint32_t n = counts[c];
+        double sx = 0, sy = 0;
+        int patterns = 20000 / (int)n + 50;
+        for (int p = 0; p < patterns; p++)
+            for (uint32_t s = 0; s < n; s++) {
+                float x, y;
+                dp_cmj(s, n, (uint32_t)p * 2654435761u + 7u, &x, &y);
+                CHECK(x >= 0.0f && x < 1.0f && y >= 0.0f && y < 1.0f);
+                sx += x;
+                sy += y;
+            }
+        double total = (double)patterns * n;
+        CHECK_MSG(fabs(sx / total - 0.5) < 0.01 && fabs(sy / total - 0.5) < 0.01, "n %u: mean (%.4f, %.4f)", n,
+                  sx / total, sy / total);
+    }
 }
