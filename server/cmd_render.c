@@ -89,6 +89,8 @@ static int parse_vec3(const char *s, dp_vec3 *out)
     return 0;
 }
 
+static double per_ray(uint64_t n, uint64_t rays) { return rays ? (double)n / (double)rays : 0.0; }
+
 /* Writes the statistics line (also stored in the image as "dapple:stats"). */
 static void format_stats(char *buf, size_t n, const dp_scene *s, const dp_render_params *p, const dp_plan *plan,
                          const dp_render_stats *st)
@@ -100,6 +102,8 @@ static void format_stats(char *buf, size_t n, const dp_scene *s, const dp_render
              "\"occlusion_node_visits\":%llu,\"occlusion_triangle_tests\":%llu,\"terminated_at_nodes\":%llu,\"triangles\":%u,\"degenerate_dropped\":%u,\"bvh_nodes\":%u,"
              "\"bvh_bytes\":%zu,\"build_seconds\":%.6f,\"load_seconds\":%.6f,\"threads\":%d,"
              "\"prefilter_seconds\":%.6f,\"prefilter_bytes\":%zu,\"translucent_nodes\":%u,\"opaque_nodes\":%u,"
+             "\"prefilter_nodes_per_second\":%.0f,\"node_visits_per_occlusion_ray\":%.2f,"
+             "\"triangle_tests_per_occlusion_ray\":%.2f,\"terminations_per_occlusion_ray\":%.3f,"
              "\"prefiltered\":%s,\"effect\":\"%s\",\"rays_per_sample\":%d,\"plan\":\"%s\"}",
              st->render_seconds, (unsigned long long)st->camera_rays, (unsigned long long)st->occlusion_rays, rps,
              st->render_seconds > 0 ? (double)st->occlusion_rays / st->render_seconds : 0,
@@ -107,7 +111,10 @@ static void format_stats(char *buf, size_t n, const dp_scene *s, const dp_render
              (unsigned long long)st->occlusion_node_visits, (unsigned long long)st->occlusion_tri_tests,
              (unsigned long long)st->terminated_at_nodes, s->geom.count, s->geom.degenerate, s->bvh.nnodes,
              bvh_bytes(&s->bvh), s->bvh.build_seconds, s->load_seconds, p->threads, s->info.prefilter_seconds,
-             pf_bytes(&s->pf), s->pf.translucent_nodes, s->pf.opaque_nodes, plan->prefiltered ? "true" : "false",
+             pf_bytes(&s->pf), s->pf.translucent_nodes, s->pf.opaque_nodes,
+             s->info.prefilter_seconds > 0 ? s->pf.nnodes / s->info.prefilter_seconds : 0.0,
+             per_ray(st->occlusion_node_visits, st->occlusion_rays), per_ray(st->occlusion_tri_tests, st->occlusion_rays),
+             per_ray(st->terminated_at_nodes, st->occlusion_rays), plan->prefiltered ? "true" : "false",
              dp_effect_name(p->effect),
              plan->rays_per_sample, plan->notes);
 }
