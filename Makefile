@@ -4,6 +4,7 @@
 #   make all      build build/dappled and the test runner
 #   make run      build and start dappled with the built-in default scene
 #   make test     build and run every test (SAN=1: with AddressSanitizer + UBSan)
+#   make fuzz     libFuzzer targets, FUZZ_SECONDS (60) each; make fuzz-smoke: ~10 s each (tests/fuzz/fuzz.mk)
 #   make bench    what accuracy costs in time: ordinary vs prefiltered vs Embree, scaling, server
 #                 overhead, into build/bench/ (QUICK=1: a small run; never part of `make test`)
 #   make clean
@@ -36,7 +37,7 @@ CORE_C     := $(wildcard core/*.c)
 CORE_CXX   := $(wildcard core/*.cpp)
 SERVER_C   := $(wildcard server/*.c)
 API_C      := $(wildcard api/*.c)
-TEST_C     := $(wildcard tests/unit/*.c)
+TEST_C     := $(wildcard tests/unit/*.c) tests/fuzz/fz_entry.c
 CORE_OBJ   := $(CORE_C:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o)
 SERVER_OBJ := $(SERVER_C:%.c=$(BUILD)/%.o)
 API_OBJ    := $(API_C:%.c=$(BUILD)/%.o)
@@ -144,5 +145,7 @@ FORCE:
 
 clean:
 	rm -rf build
+
+include tests/fuzz/fuzz.mk
 
 -include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)

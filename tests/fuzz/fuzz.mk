@@ -1,0 +1,66 @@
+# fuzz.mk - libFuzzer targets (included by the Makefile).
+#
+#   make fuzz         build every target into build/fuzz/ and run each for FUZZ_SECONDS (60)
+#   make fuzz-smoke   the same for ~10 s each (CI)
+#   make fuzz-build   only build them
+#
+# The core, api and fuzz sources are compiled with clang (core/image.cpp with
+# clang++: the render-request target needs its format names) into
+# build/fuzz/obj, apart from the gcc build in build/. Needs clang and
+# libclang-rt-14-dev (libFuzzer, ASan, UBSan runtimes): `make fuzz-deps`
+# apt-gets them as root.
+
+FZ_CC        ?= clang
+FZ_CXX       ?= clang++
+FZ_BUILD     := build/fuzz
+FZ_OBJDIR    := $(FZ_BUILD)/obj
+FZ_TARGETS   := scene render_request mesh scenefile
+FZ_BINS      := $(FZ_TARGETS:%=$(FZ_BUILD)/fuzz_%)
+FZ_DEB_PKGS  := clang libclang-rt-14-dev
+FUZZ_SECONDS ?= 60
+# UB stops the run (a finding), as a memory error does.
+FZ_SAN       := -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
+FZ_COMMON    := -O1 -g -Wall -Wextra -pthread -ffp-contract=off -MMD -MP $(FZ_SAN) -fsanitize=fuzzer-no-link
+FZ_CFLAGS     = -std=c11 -D_DEFAULT_SOURCE $(FZ_COMMON) $(PKG_CFLAGS)
+FZ_CXXFLAGS   = -std=c++17 $(FZ_COMMON) $(PKG_CFLAGS)
+FZ_LIB_SRC   := $(CORE_C) $(CORE_CXX) $(API_C) tests/fuzz/fz_entry.c
+FZ_LIB_OBJ   := $(patsubst %.cpp,$(FZ_OBJDIR)/%.o,$(FZ_LIB_SRC:%.c=$(FZ_OBJDIR)/%.o))
+
+.PHONY: fuzz fuzz-smoke fuzz-build fuzz-deps
+
+fuzz-deps: deps
+	@if command -v $(FZ_CC) >/dev/null 2>&1 && echo 'int main(void){return 0;}' | \
+	    $(FZ_CC) -x c -fsanitize=fuzzer-no-link,address,undefined -o /dev/null - 2>/dev/null; then \
+	  echo "fuzz-deps: $(FZ_CC) with sanitizer runtimes present"; \
+	elif [ "$$(id -u)" = 0 ]; then \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  apt-get update -qq && apt-get install -y -qq --no-install-recommends $(FZ_DEB_PKGS); \
+	else \
+	  echo "fuzz-deps: run as root: apt-get install -y $(FZ_DEB_PKGS)"; exit 1; \
+	fi
+
+fuzz-build: fuzz-deps
+	@$(MAKE) --no-print-directory $(FZ_BINS)
+
+fuzz: fuzz-build
+	FUZZ_SECONDS=$(FUZZ_SECONDS) bash tests/fuzz/run.sh $(FZ_TARGETS)
+
+fuzz-smoke: fuzz-build
+	FUZZ_SECONDS=10 bash tests/fuzz/run.sh $(FZ_TARGETS)
+
+$(FZ_BUILD)/libfz.a: $(FZ_LIB_OBJ)
+	@mkdir -p $(@D)
+	ar rcs $@ $^
+
+$(FZ_BUILD)/fuzz_%: $(FZ_OBJDIR)/tests/fuzz/fuzz_%.o $(FZ_BUILD)/libfz.a
+	$(FZ_CXX) -fsanitize=fuzzer $(FZ_SAN) -o $@ $< $(FZ_BUILD)/libfz.a $(PKG_LIBS) -lm -pthread
+
+$(FZ_OBJDIR)/%.o: %.c
+	@mkdir -p $(@D)
+	$(FZ_CC) $(FZ_CFLAGS) -c $< -o $@
+
+$(FZ_OBJDIR)/%.o: %.cpp
+	@mkdir -p $(@D)
+	$(FZ_CXX) $(FZ_CXXFLAGS) -c $< -o $@
+
+-include $(FZ_LIB_OBJ:.o=.d) $(FZ_TARGETS:%=$(FZ_OBJDIR)/tests/fuzz/fuzz_%.d)

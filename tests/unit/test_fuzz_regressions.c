@@ -1,0 +1,107 @@
+/* test_fuzz_regressions.c - every input the fuzzers ever broke something with
+ * (tests/fuzz/regressions/TARGET/) and every seed (tests/fuzz/corpus/TARGET/)
+ * is replayed through the same entry the fuzzer calls (tests/fuzz/fz_entry.c),
+ * each in its own process, so the gcc build checks them on every `make test`. */
+#include <dirent.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "../fuzz/fz_entry.h"
+#include "helpers.h"
+#include "test.h"
+
+#define MAX_INPUT_BYTES (1u << 20)
+
+/* Runs fn on the file's bytes in a child. Returns 0 if it returned, else the
+ * wait status (a signal from abort() or a crash). -1 if unreadable. */
+static int replay_file(fz_fn fn, const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return -1;
+    unsigned char *buf = malloc(MAX_INPUT_BYTES);
+    size_t n = buf ? fread(buf, 1, MAX_INPUT_BYTES, f) : 0;
+    fclose(f);
+    if (!buf)
+        return -1;
+    fflush(stdout);
+    fflush(stderr);
+    pid_t pid = fork();
+    if (pid == 0) {
+        /* The exact size, in a buffer of its own: ASan sees reads past the end. */
+        unsigned char *exact = malloc(n ? n : 1);
+        memcpy(exact, buf, n);
+        fn(exact, n);
+        free(exact);
+        free(buf);
+        fz_cleanup();
+        _exit(0);
+    }
+    free(buf);
+    int status = 0;
+    if (pid < 0 || waitpid(pid, &status, 0) < 0)
+        return -1;
+    return WIFEXITED(status) && WEXITSTATUS(status) == 0 ? 0 : (status ? status : -1);
+}
+
+/* Replays every regular file of tests/fuzz/<kind>/<target>; returns the count
+ * replayed (-1 when a file breaks, with the test failed and the file named). */
+static int replay_dir(const char *kind, const char *target)
+{
+    char rel[128], dir[4096];
+    snprintf(rel, sizeof rel, "../fuzz/%s/%s", kind, target);
+    snprintf(dir, sizeof dir, "%s", h_data(rel));
+    fz_fn fn = fz_target(target);
+    if (!fn) {
+        t_fail(__FILE__, __LINE__, "no fuzz entry named %s", target);
+        return -1;
+    }
+    DIR *d = opendir(dir);
+    if (!d)
+        return 0; /* a target without regressions yet */
+    int count = 0;
+    struct dirent *e;
+    while ((e = readdir(d))) {
+        if (e->d_name[0] == '.')
+            continue;
+        char path[8192];
+        snprintf(path, sizeof path, "%s/%s", dir, e->d_name);
+        int st = replay_file(fn, path);
+        if (st != 0) {
+            t_fail(__FILE__, __LINE__, "%s/%s/%s: %s %d", kind, target, e->d_name,
+                   st < 0 ? "cannot replay" : WIFSIGNALED(st) ? "killed by signal" : "exit status",
+                   st < 0 ? 0 : WIFSIGNALED(st) ? WTERMSIG(st) : WEXITSTATUS(st));
+            closedir(d);
+            return -1;
+        }
+        count++;
+    }
+    closedir(d);
+    return count;
+}
+
+/* Replays a target's regressions and seeds; the seeds must exist. */
+static void replay_target(const char *target)
+{
+    int r = replay_dir("regressions", target);
+    if (r < 0)
+        return;
+    int c = replay_dir("corpus", target);
+    if (c < 0)
+        return;
+    CHECK_MSG(c > 0, "no seed corpus for fuzz target %s", target);
+}
+
+TEST(fuzz_inputs_of_scene_parser_replay_without_crash_or_broken_invariant) { replay_target("scene"); }
+
+TEST(fuzz_inputs_of_render_request_parsers_replay_without_crash_or_broken_invariant)
+{
+    replay_target("render_request");
+}
+
+TEST(fuzz_inputs_of_mesh_loader_replay_without_crash_or_broken_invariant) { replay_target("mesh"); }
+
+TEST(fuzz_inputs_of_scene_file_reader_replay_without_crash_or_broken_invariant) { replay_target("scenefile"); }
