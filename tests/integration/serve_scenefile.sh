@@ -31,10 +31,8 @@ put_file() { # URL FILE [curl args]
 head -c 4000 "$FILE" >"$T_TMP/truncated"
 put_file "$B_URL/v1/scenes/$ID/prefiltered" "$T_TMP/truncated"
 check "put_truncated_file_400" is_error 400 bad_request file
-python3 - "$FILE" "$T_TMP/flipped" <<'PY' 2>/dev/null || { cp "$FILE" "$T_TMP/flipped"; printf '\x55' | dd of="$T_TMP/flipped" bs=1 seek=3000 conv=notrunc 2>/dev/null; }
-import sys
-b = bytearray(open(sys.argv[1], "rb").read()); b[3000] ^= 0x55; open(sys.argv[2], "wb").write(b)
-PY
+cp "$FILE" "$T_TMP/flipped"
+printf '\336\255\276\357' | dd of="$T_TMP/flipped" bs=1 seek=3000 conv=notrunc 2>/dev/null
 put_file "$B_URL/v1/scenes/$ID/prefiltered" "$T_TMP/flipped"
 check "put_corrupted_file_names_the_checksum" grep -q checksum "$BODY"
 check "put_corrupted_file_is_bad_request" is_error 400 bad_request file
