@@ -165,6 +165,56 @@ static const struct aiScene *import(const char *name, struct aiFileIO *io, char 
     return scene;
 }
 
+/* Assimp 5.2's PLY reader runs past the end of its buffer when the header has
+ * no end_header line (a SEGV found by the mesh fuzzer; tests/fuzz/regressions/mesh/).
+ * Such a file is malformed anyway, so it is refused before Assimp sees it. */
+#define DP_PLY_END "end_header"
+
+/* Nonzero if the bytes start (after whitespace) with the PLY magic "ply", as Assimp
+ * sniffs it whatever the file's extension. */
+static int looks_like_ply(const unsigned char *d, size_t n)
+{
+    size_t i = 0;
+    while (i < n && (d[i] == ' ' || d[i] == '\t' || d[i] == '\r' || d[i] == '\n'))
+        i++;
+    return n - i >= 3 && (d[i] | 0x20) == 'p' && (d[i + 1] | 0x20) == 'l' && (d[i + 2] | 0x20) == 'y' &&
+           (n - i == 3 || d[i + 3] == ' ' || d[i + 3] == '\t' || d[i + 3] == '\r' || d[i + 3] == '\n');
+}
+
+/* Scans the next n bytes for a line starting (after blanks) with end_header; *at
+ * carries the match state across calls (-1 to start: the first line is "ply").
+ * Returns 1 once found. */
+static int ply_scan_end(const unsigned char *d, size_t n, int *at)
+{
+    for (size_t i = 0; i < n; i++) {
+        unsigned char c = d[i];
+        if (c == '\n' || c == '\r')
+            *at = 0;
+        else if (*at == 0 && (c == ' ' || c == '\t'))
+            continue;
+        else if (*at >= 0 && c == (unsigned char)DP_PLY_END[*at]) {
+            if (++*at == (int)sizeof DP_PLY_END - 1)
+                return 1;
+        } else
+            *at = -1;
+    }
+    return 0;
+}
+
+/* Nonzero if the open file f is a PLY file without an end_header line. */
+static int ply_file_unterminated(FILE *f)
+{
+    unsigned char buf[4096];
+    size_t n = fread(buf, 1, sizeof buf, f);
+    if (!looks_like_ply(buf, n))
+        return 0;
+    int at = -1;
+    for (; n > 0; n = fread(buf, 1, sizeof buf, f))
+        if (ply_scan_end(buf, n, &at))
+            return 0;
+    return 1;
+}
+
 /* Loads the file at path; see mesh.h. */
 dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const char *field, dp_error *err)
 {
@@ -181,7 +231,12 @@ dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const cha
             fclose(f);
         return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", path, strerror(e));
     }
+    rewind(f);
+    int bad_ply = ply_file_unterminated(f);
     fclose(f);
+    if (bad_ply)
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': PLY header has no end_header line",
+                       path);
     char why[200];
     const struct aiScene *scene = import(path, NULL, why, sizeof why);
     if (!scene)
@@ -289,6 +344,9 @@ dp_status dp_mesh_load_memory(const void *data, size_t size, const char *hint, f
     static const char word[] = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789";
     if (n == 0 || n > DP_MESH_MAX_HINT || strspn(hint, word) != n)
         return dp_fail(err, DP_ERR_INVALID, field, "mesh format hint must be a short extension such as \"obj\"");
+    int at = -1;
+    if (data && looks_like_ply(data, size) && !ply_scan_end(data, size, &at))
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse %s mesh data: PLY header has no end_header line", hint);
     char name[32];
     snprintf(name, sizeof name, "dapple-upload.%s", hint);
     memfs fs = {name, data, data ? size : 0};

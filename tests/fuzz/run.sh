@@ -11,6 +11,8 @@ secs=${FUZZ_SECONDS:-60}
 rss=${FUZZ_RSS_MB:-2048}
 timeout=${FUZZ_TIMEOUT:-10}
 cd "$root"
+# Assimp leaks on some malformed files (its bug; see lsan.supp); our leaks still fail a run.
+export LSAN_OPTIONS="suppressions=$here/lsan.supp${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
 status=0
 summary=()
 for t in "$@"; do

@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "../../core/mesh.h"
 #include "../fuzz/fz_entry.h"
 #include "helpers.h"
 #include "test.h"
@@ -105,3 +106,32 @@ TEST(fuzz_inputs_of_render_request_parsers_replay_without_crash_or_broken_invari
 TEST(fuzz_inputs_of_mesh_loader_replay_without_crash_or_broken_invariant) { replay_target("mesh"); }
 
 TEST(fuzz_inputs_of_scene_file_reader_replay_without_crash_or_broken_invariant) { replay_target("scenefile"); }
+
+/* The mesh fuzzer's first crash: Assimp 5.2's PLY reader runs off the end of a
+ * header without end_header. A file on disk is screened too, whatever its name
+ * (Assimp sniffs the "ply" magic); a terminated header still loads. */
+TEST(ply_file_without_end_header_is_refused_before_assimp)
+{
+    const char *bad = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n";
+    const char *paths[] = {h_tmpfile(".ply", bad), h_tmpfile(".txt", bad)};
+    for (int i = 0; i < 2; i++) {
+        dp_trilist l;
+        dp_trilist_init(&l);
+        dp_error err;
+        dp_status st = dp_mesh_load(paths[i], 1.0f, &l, "mesh", &err);
+        unlink(paths[i]);
+        CHECK(st == DP_ERR_INVALID && strstr(err.message, "end_header") && l.count == 0);
+        dp_trilist_free(&l);
+    }
+    const char *good = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                       "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                       "  end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+    const char *path = h_tmpfile(".ply", good);
+    dp_trilist l;
+    dp_trilist_init(&l);
+    dp_error err;
+    dp_status st = dp_mesh_load(path, 1.0f, &l, "mesh", &err);
+    unlink(path);
+    CHECK_MSG(st == DP_OK && l.count == 1, "%s", err.message);
+    dp_trilist_free(&l);
+}
