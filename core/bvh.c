@@ -74,6 +74,14 @@ static void set_box(bvh_node *nd, const aabb *b)
     nd->bmax[0] = b->hi.x; nd->bmax[1] = b->hi.y; nd->bmax[2] = b->hi.z;
 }
 
+/* Bin of a centroid offset times the axis scale, clamped to the bins. Near
+ * FLT_MAX an extent overflows to inf, its scale is 0 and the product NaN
+ * (found by the mesh fuzzer, UBSan): casting that to int is undefined, so NaN goes to bin 0. */
+static inline int bin_index(float f)
+{
+    return f > 0.0f ? (f < (float)BVH_BINS ? (int)f : BVH_BINS - 1) : 0;
+}
+
 /* Chooses a split of index[begin, end) and partitions it. Returns the split
  * point, or 0 if a leaf is cheaper (or unavoidable). */
 static uint32_t split_range(build_ctx *c, uint32_t begin, uint32_t end, const aabb *box)
@@ -98,8 +106,7 @@ static uint32_t split_range(build_ctx *c, uint32_t begin, uint32_t end, const aa
             bins[b] = aabb_empty();
         for (uint32_t i = begin; i < end; i++) {
             uint32_t t = c->index[i];
-            int b = (int)((v3_get(c->centroid[t], axis) - lo) * scale);
-            b = b < 0 ? 0 : (b >= BVH_BINS ? BVH_BINS - 1 : b);
+            int b = bin_index((v3_get(c->centroid[t], axis) - lo) * scale);
             counts[b]++;
             aabb_merge(&bins[b], &c->tri_box[t]);
         }
@@ -147,8 +154,7 @@ static uint32_t split_range(build_ctx *c, uint32_t begin, uint32_t end, const aa
     uint32_t i = begin, j = end;
     while (i < j) {
         uint32_t t = c->index[i];
-        int b = (int)((v3_get(c->centroid[t], best_axis) - lo) * scale);
-        b = b < 0 ? 0 : (b >= BVH_BINS ? BVH_BINS - 1 : b);
+        int b = bin_index((v3_get(c->centroid[t], best_axis) - lo) * scale);
         if (b <= best_bin) {
             i++;
         } else {
