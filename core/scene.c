@@ -383,6 +383,11 @@ dp_status dp_scene_parse_meta(const cJSON *root, dp_scene *s, dp_error *err)
     s->camera = def;
     if (cam)
         TRY(dp_camera_parse(cam, "camera", &def, &s->camera, err));
+    /* Coordinates up to 3e38 are accepted, so the default camera can overflow
+     * float (found fuzzing): such a scene must place its camera. */
+    if (!v3_finite(s->camera.eye) || !v3_finite(s->camera.look_at))
+        return dp_fail(err, DP_ERR_UNPROCESSABLE, "camera",
+                       "the scene is too large for a default camera: give camera.eye and camera.look_at");
 
     const cJSON *eff = cJSON_GetObjectItemCaseSensitive(root, "effects");
     if (eff) {
@@ -402,7 +407,7 @@ dp_status dp_scene_parse_meta(const cJSON *root, dp_scene *s, dp_error *err)
     if (dp_scene_has_effect(s, DP_SHADOW) && s->nlights == 0)
         return dp_fail(err, DP_ERR_UNPROCESSABLE, "lights", "effect shadow needs at least one light");
 
-    double aod = 0.25 * diag;
+    double aod = fmin(0.25 * diag, 1e30); /* finite even when diag overflowed; 1e30 is the largest allowed */
     const cJSON *ao = cJSON_GetObjectItemCaseSensitive(root, "ao");
     if (ao) {
         if (!cJSON_IsObject(ao))
