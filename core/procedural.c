@@ -24,6 +24,21 @@
             return st_;           \
     } while (0)
 
+/* Refuses an item that would push `tris` more triangles than a budget of twice
+ * the list's limit, counting what the list took and dropped so far: degenerate
+ * triangles are dropped without counting against the limit, so without this a
+ * 90-byte item (hair of 16M strands of 256 segments of width 1e-30) ran for
+ * minutes (found reviewing the fuzz target's work caps). Same budget as mesh.c's. */
+static dp_status check_budget(const dp_trilist *out, uint64_t tris, const char *pf, dp_error *err)
+{
+    uint32_t limit = (out->limit == 0 || out->limit > DP_MAX_TRIANGLES) ? DP_MAX_TRIANGLES : out->limit;
+    uint64_t done = (uint64_t)out->count + out->degenerate;
+    if (done + tris > 2u * (uint64_t)limit)
+        return dp_fail(err, DP_ERR_TOO_LARGE, pf, "%s would generate %llu triangles; the scene limit is %u", pf,
+                       (unsigned long long)tris, (unsigned)limit);
+    return DP_OK;
+}
+
 static float rng_range(dp_rng *r, float lo, float hi) { return lo + (hi - lo) * dp_rng_float(r); }
 
 static dp_vec3 rng_unit(dp_rng *r)
@@ -78,6 +93,7 @@ static dp_status gen_tree(const cJSON *it, const char *pf, dp_trilist *out, dp_e
     TRY(dp_json_num(it, "leaf_size", 0.0, 0.0, 1e30, &leaf_size, pf, err));
     TRY(dp_json_int(it, "branches", 7, 0, 64, &branches, pf, err));
     TRY(dp_json_num(it, "wood_opacity", 1.0, 0.0, 1.0, &wood, pf, err));
+    TRY(check_budget(out, 2u * (uint64_t)leaves + 16u + 60u * (uint64_t)branches, pf, err));
     dp_rng r = dp_rng_make((uint64_t)seed, 0x7472656575ull, 0);
     float h = (float)height, R = (float)canopy;
     dp_vec3 cc = v3(0, 0.68f * h, 0), ce = v3(R, 0.8f * R, R);
@@ -125,6 +141,7 @@ static dp_status gen_ground(const cJSON *it, const char *pf, dp_trilist *out, dp
     TRY(dp_json_num(it, "size", 20.0, 1e-30, 1e30, &size, pf, err));
     TRY(dp_json_num(it, "y", 0.0, -1e30, 1e30, &y, pf, err));
     TRY(dp_json_int(it, "divisions", 1, 1, 4096, &div, pf, err));
+    TRY(check_budget(out, 2u * (uint64_t)div * (uint64_t)div, pf, err));
     float h = (float)size * 0.5f, step = (float)size / (float)div, fy = (float)y;
     for (int64_t i = 0; i < div; i++)
         for (int64_t j = 0; j < div; j++) {
@@ -152,6 +169,7 @@ static dp_status gen_grass(const cJSON *it, const char *pf, dp_trilist *out, dp_
     TRY(dp_json_num(it, "height", 0.3, 1e-30, 1e30, &height, pf, err));
     TRY(dp_json_num(it, "width", 0.02 * height, 1e-30, 1e30, &width, pf, err));
     TRY(dp_json_int(it, "segments", 3, 1, 16, &segs, pf, err));
+    TRY(check_budget(out, (uint64_t)blades * (2u * (uint64_t)segs - 1u), pf, err));
     dp_rng r = dp_rng_make((uint64_t)seed, 0x6772617373ull, 0);
     float hs = 0.5f * (float)size, bh = (float)height;
     for (int64_t i = 0; i < blades; i++) {
@@ -197,6 +215,7 @@ static dp_status gen_hair(const cJSON *it, const char *pf, dp_trilist *out, dp_e
     TRY(dp_json_num(it, "length", 0.8 * radius, 1e-30, 1e30, &length, pf, err));
     TRY(dp_json_num(it, "width", 0.006 * radius, 1e-30, 1e30, &width, pf, err));
     TRY(dp_json_num(it, "curl", 0.6, 0.0, 10.0, &curl, pf, err));
+    TRY(check_budget(out, 2u * (uint64_t)strands * (uint64_t)segs, pf, err));
     dp_rng r = dp_rng_make((uint64_t)seed, 0x68616972ull, 0);
     float step = (float)length / (float)segs, hw = 0.5f * (float)width;
     for (int64_t i = 0; i < strands; i++) {
@@ -237,6 +256,7 @@ static dp_status gen_blob(const cJSON *it, const char *pf, dp_trilist *out, dp_e
     TRY(dp_json_num(it, "radius", 1.0, 1e-30, 1e30, &radius, pf, err));
     TRY(dp_json_int(it, "resolution", 64, 3, 2048, &res, pf, err));
     TRY(dp_json_num(it, "displacement", 0.25, 0.0, 0.9, &disp, pf, err));
+    TRY(check_budget(out, 4u * (uint64_t)res * (uint64_t)res, pf, err));
     dp_rng r = dp_rng_make((uint64_t)seed, 0x626c6f62ull, 0);
     dp_vec3 wave_dir[4];
     float wave_k[4], wave_ph[4];
