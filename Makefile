@@ -6,7 +6,8 @@
 #   make test     build and run every test (SAN=1: with AddressSanitizer + UBSan)
 #   make fuzz     libFuzzer targets, FUZZ_SECONDS (60) each; make fuzz-smoke: ~10 s each (tests/fuzz/fuzz.mk)
 #   make bench    what accuracy costs in time: ordinary vs prefiltered vs Embree, scaling, server
-#                 overhead, into build/bench/ (QUICK=1: a small run; never part of `make test`)
+#                 overhead, into build/bench/ (QUICK=1: a small run; BENCH_ONLY=scale,server:
+#                 rerun those stages only; never part of `make test`)
 #   make clean
 
 PKGS       := OpenImageIO libmicrohttpd libcjson assimp
@@ -108,7 +109,7 @@ EMBREE_LIBS    = $(if $(EMBREE_OK),$(shell pkg-config --libs embree3 2>/dev/null
 bench: deps bench-deps
 	@$(MAKE) --no-print-directory $(DAPPLED) $(BENCHBIN) $(HTTPLOAD)
 	DAPPLED=$(abspath $(DAPPLED)) BENCH=$(abspath $(BENCHBIN)) HTTPLOAD=$(abspath $(HTTPLOAD)) \
-	  QUICK=$(QUICK) BENCH_OUT=$(abspath $(BUILD))/bench bash tests/bench/run.sh
+	  QUICK=$(QUICK) BENCH_ONLY=$(BENCH_ONLY) BENCH_OUT=$(abspath $(BUILD))/bench bash tests/bench/run.sh
 
 bench-deps:
 	@missing=""; \

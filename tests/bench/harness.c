@@ -281,7 +281,7 @@ int bh_parse_ints(const char *s, int *out)
     while (*c) {
         char *end;
         long v = strtol(c, &end, 10);
-        if (end == c || v < 1 || v > 1 << 20 || n == BH_MAX_LIST)
+        if (end == c || v < 1 || v > 1 << 26 || n == BH_MAX_LIST)
             return -1;
         out[n++] = (int)v;
         if (*end == ',')

@@ -259,7 +259,8 @@ static void scale_table(FILE *f, const cJSON *arr, const cJSON *derived)
                "(camera rays timed separately and subtracted); AO and rect-light shadow rays, 16 per camera "
                "sample (wide: each AO ray stands for 2pi/16 sr).\n\n| triangles | build s (us/tri) | prefilter s "
                "(us/tri) | bytes/tri: scene / Embree | Embree build s | AO us/ray: ordinary / prefiltered / Embree | "
-               "shadow us/ray: ordinary / prefiltered / Embree |\n|---|---|---|---|---|---|---|\n");
+               "shadow us/ray: ordinary / prefiltered / Embree | AO node visits per ray: ordinary / prefiltered |\n"
+               "|---|---|---|---|---|---|---|---|\n");
     const cJSON *o;
     cJSON_ArrayForEach(o, arr)
     {
@@ -292,6 +293,10 @@ static void scale_table(FILE *f, const cJSON *arr, const cJSON *derived)
                 fprintf(f, m < 2 ? " / " : "");
             }
         }
+        fprintf(f, " | ");
+        num(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, "ao_ordinary"), "nodes_per_ray"));
+        fprintf(f, " / ");
+        num(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, "ao_prefiltered"), "nodes_per_ray"));
         fprintf(f, " |\n");
     }
     const cJSON *r = cJSON_GetObjectItemCaseSensitive(derived, "scaling");

@@ -6,15 +6,16 @@
 #
 # 1. accuracy/time sweep per scene (dapple_bench sweep): ordinary, prefiltered
 #    cube3/sh6/dc and Embree on the same rays, RMSE against cached references
-#    (build/bench/ref/, shared by both runs). Ray counts and spp are squares:
-#    core's dp_cmj is biased for counts that do not fill its grid (512: -1.6%
-#    in E[y]), so a 512-ray reference would be off by ~0.01 in AO;
+#    (build/bench/ref/, shared by both runs, keyed by a fingerprint of the
+#    scene and of core's output). Ray counts and spp are squares, whose CMJ
+#    grids are full (best stratified; before c817bab other counts were biased);
 # 2. scaling over tree sizes (dapple_bench scale);
 # 3. server overhead and throughput through `dappled serve` on 127.0.0.1
 #    (dapple_httpload), skipped with a note if the server does not start;
 # 4. report: results.md, results.json, accuracy.png, scaling.png (gnuplot).
 # Never part of `make test`. Embree and gnuplot are optional: without them the
-# Embree columns and the plots are left out.
+# Embree columns and the plots are left out. BENCH_ONLY=sweep,scale,server
+# reruns only those stages, keeping the other stages' results, then reports.
 set -euo pipefail
 
 root=$(cd "$(dirname "$0")/../.." && pwd)
@@ -29,7 +30,10 @@ out=$base
 [ -n "$QUICK" ] && out=$base/quick
 ref=$base/ref
 mkdir -p "$out/img" "$ref"
-rm -f "$out"/{sweep,scale,server}.jsonl "$out"/*.dat "$out"/*.png
+only=${BENCH_ONLY:-sweep,scale,server}
+stage() { [[ ",$only," == *",$1,"* ]]; }
+for st in sweep scale server; do stage $st && rm -f "$out/$st.jsonl"; done
+rm -f "$out"/*.dat "$out"/*.png
 exec > >(tee "$out/bench.log") 2>&1
 t_start=$(date +%s)
 say() { printf '[bench %4ds] %s\n' $(( $(date +%s) - t_start )) "$*"; }
@@ -59,7 +63,9 @@ sweep() {
 }
 all=ordinary,cube3,sh6,dc,embree
 closed=ordinary,cube3,sh6,dc,cube3-translucent,embree
-if [ -n "$QUICK" ]; then
+if ! stage sweep; then
+    say "sweep: kept from the last run"
+elif [ -n "$QUICK" ]; then
     R=1,4,9,16
     sweep bush-200k bush-small.json shadow 32 24 $R 64 $all
     sweep grass grass.json ao 32 24 $R 64 $all
@@ -77,7 +83,9 @@ else
 fi
 
 # --- 2. scaling: the same canopy in 100k .. 10M triangles ---
-if [ -n "$QUICK" ]; then
+if ! stage scale; then
+    say "scaling: kept from the last run"
+elif [ -n "$QUICK" ]; then
     say "scaling: 100k, 316k, 1M triangles"
     "$BENCH" scale --out "$out/scale.jsonl" --leaves 50000,158114,500000 --width 32 --height 32 --spp 4 \
         --rays 16 --threads "$threads"
@@ -142,7 +150,7 @@ EOF
     kill $pid
     wait $pid 2>/dev/null || true
 }
-server
+if stage server; then server; else say "server: kept from the last run"; fi
 
 # --- 4. report and plots ---
 "$BENCH" report "$out"

@@ -42,16 +42,6 @@ typedef struct variant {
     pf_build_params bp;
 } variant;
 
-/* Nonzero when core's dp_cmj stratifies n samples without bias: it lays them
- * on a ceil(sqrt n) x k grid and, for n short of a full grid, always leaves the
- * same cells empty (the sample index is not permuted first, as Kensler 2013
- * does), which biases the mean (n = 512: E[y] = 0.484). */
-static int cmj_full_grid(int n)
-{
-    int m = (int)ceilf(sqrtf((float)n));
-    return n <= 1 || m * ((n + m - 1) / m) == n;
-}
-
 /* Parses the sweep's flags into *a. Returns 0, or -1 after printing why. */
 static int parse_args(int argc, char **argv, sweep_args *a)
 {
@@ -99,14 +89,6 @@ static int parse_args(int argc, char **argv, sweep_args *a)
                         "  [--ref-rays R --ref-dir DIR --images DIR --threads N --seed S --repeat K --peer-rays R]\n");
         return -1;
     }
-    if (!cmj_full_grid(a->ref_rays) || !cmj_full_grid(a->spp)) {
-        fprintf(stderr, "sweep: --ref-rays %d / --spp %d: use a count that fills dp_cmj's grid (a square such as 576); "
-                        "others are biased (see cmj_full_grid)\n", a->ref_rays, a->spp);
-        return -1;
-    }
-    for (int i = 0; i < a->nrays; i++)
-        if (!cmj_full_grid(a->rays[i]))
-            fprintf(stderr, "sweep: warning: %d rays do not fill dp_cmj's grid: that point is biased\n", a->rays[i]);
     return 0;
 }
 
@@ -146,6 +128,33 @@ static char *slurp(const char *path, size_t *len)
         *len = (size_t)n;
     }
     return buf;
+}
+
+/* A fingerprint of everything that shapes the reference besides its own
+ * settings: the scene text and a tiny ordinary render (16x12, 4 spp, 4 rays),
+ * so a change in core's sampling, traversal or geometry code retires cached
+ * references instead of comparing new renders with stale ones. Fills hex. */
+static int ref_fingerprint(const dp_scene *s, const sweep_args *a, const char *text, size_t len,
+                           char hex[DP_SHA256_HEX])
+{
+    dp_render_params p;
+    params_for(s, a, DP_MODE_ORDINARY, 4, &p);
+    p.width = 16, p.height = 12, p.spp = 4;
+    float px[16 * 12];
+    bh_ours o = {s, NULL, {0, 0, 0}};
+    bh_tracer tr;
+    bh_ours_tracer(&o, &tr);
+    dp_error err;
+    if (bh_render(s, &p, REF_LIGHT_SEED, &tr, px, NULL, &err) != DP_OK)
+        return -1;
+    dp_sha256 h;
+    unsigned char d[DP_SHA256_BYTES];
+    dp_sha256_init(&h);
+    dp_sha256_update(&h, text, len);
+    dp_sha256_update(&h, px, sizeof px);
+    dp_sha256_final(&h, d);
+    dp_hex_encode(d, sizeof d, hex);
+    return 0;
 }
 
 /* Loads a cached reference half, or renders and caches it. Returns 0 or -1. */
@@ -426,9 +435,10 @@ int bh_cmd_sweep(int argc, char **argv)
     if (nv < 0)
         goto done;
 
-    /* The reference, cached by scene text, size, samples and seed. */
+    /* The reference, cached by size, samples, seed and the fingerprint. */
     char hex[DP_SHA256_HEX], path[2][BH_PATH];
-    dp_sha256_hex(text, len, hex);
+    if (ref_fingerprint(s, &a, text, len, hex) != 0)
+        goto done;
     mkdir(a.ref_dir, 0777);
     double ref_seconds = 0;
     int cached[2];
