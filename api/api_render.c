@@ -22,7 +22,8 @@ static const char *const TILE_KEYS[] = {"x", "y", "width", "height", NULL};
             return st_;      \
     } while (0)
 
-/* Fails on a key given twice: cJSON keeps both and would read the first silently. */
+/* Fails on a key given twice: cJSON keeps both and would read the first silently.
+ * Quadratic in distinct keys: call it after the keys are checked against a short list. */
 static dp_status check_dups(const cJSON *obj, const char *prefix, dp_error *err)
 {
     char path[160];
@@ -131,9 +132,11 @@ dp_status api_render_parse(const cJSON *req, const dp_scene *s, api_render_req *
     p->seed = (uint64_t)seed;
     const cJSON *cam = cJSON_GetObjectItemCaseSensitive(req, "camera");
     if (cam) {
-        if (cJSON_IsObject(cam))
-            TRY(check_dups(cam, "camera", err));
+        /* Keys first (dp_camera_parse refuses unknown ones), then duplicates: the
+         * other order was quadratic in a camera of 100k distinct keys (minutes
+         * for one 1 MB body; found reviewing the request fuzz target). */
         TRY(dp_camera_parse(cam, "camera", &s->camera, &p->camera, err));
+        TRY(check_dups(cam, "camera", err));
     }
     const cJSON *tile = cJSON_GetObjectItemCaseSensitive(req, "tile");
     if (tile && !cJSON_IsNull(tile)) {

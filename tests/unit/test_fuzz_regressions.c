@@ -7,8 +7,10 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
+#include "../../api/api.h"
 #include "../../core/mesh.h"
 #include "../fuzz/fz_entry.h"
 #include "helpers.h"
@@ -134,4 +136,34 @@ TEST(ply_file_without_end_header_is_refused_before_assimp)
     unlink(path);
     CHECK_MSG(st == DP_OK && l.count == 1, "%s", err.message);
     dp_trilist_free(&l);
+}
+
+/* Found reviewing the request target: duplicate keys were looked for before
+ * unknown ones, so a 1 MB body whose camera held 100k distinct keys took
+ * minutes (quadratic). Now the unknown key is refused at once. */
+TEST(render_request_camera_of_many_keys_is_refused_in_linear_time)
+{
+    enum { KEYS = 50000 };
+    size_t cap = (size_t)KEYS * 16 + 64, n = 0;
+    char *body = malloc(cap);
+    CHECK(body);
+    n += (size_t)snprintf(body + n, cap - n, "{\"camera\":{");
+    for (int i = 0; i < KEYS; i++)
+        n += (size_t)snprintf(body + n, cap - n, "%s\"k%d\":0", i ? "," : "", i);
+    n += (size_t)snprintf(body + n, cap - n, "}}");
+    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"ground\",\"size\":2}]}");
+    dp_error err;
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    cJSON *root = api_parse_json_body(body, n, &err);
+    CHECK(root);
+    api_render_req req;
+    dp_status st = api_render_parse(root, s, &req, &err);
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    double secs = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+    CHECK(st == DP_ERR_INVALID && strcmp(err.field, "camera.k0") == 0);
+    CHECK_MSG(secs < 5.0, "refusing took %.2f s", secs);
+    cJSON_Delete(root);
+    dp_scene_free(s);
+    free(body);
 }
