@@ -188,14 +188,14 @@ static const section *find_section(const section *secs, uint32_t n, uint32_t tag
     return NULL;
 }
 
-/* Checks every node: children after their parent (so no cycles), ranges inside
- * the arrays, finite boxes, depth within the traversal stacks. */
+/* Checks every node: children after their parent (so no cycles) and of no other
+ * parent (a tree, not a DAG), leaf ranges inside the triangles and disjoint,
+ * finite boxes, depth within the traversal stacks. Returns 1 if valid (0 also
+ * out of memory). */
 static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint32_t *depth_out)
 {
-    uint8_t *depth = calloc(nn, 1);
-    if (!depth)
-        return 0;
-    int ok = nn > 0;
+    uint8_t *depth = calloc(nn, 1), *used = calloc(ntris ? ntris : 1, 1);
+    int ok = nn > 0 && depth && used;
     depth[0] = 1;
     uint32_t maxd = 1;
     for (uint32_t i = 0; i < nn && ok; i++) {
@@ -204,8 +204,15 @@ static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint3
             ok &= isfinite(n->bmin[k]) && isfinite(n->bmax[k]) && n->bmin[k] <= n->bmax[k];
         if (n->count > 0) {
             ok &= n->first <= ntris && n->count <= ntris - n->first;
+            /* Leaves partition the triangles: overlapping ranges would let a
+             * small file cost O(ntris^2) triangle tests per ray. */
+            for (uint32_t t = n->first; ok && t < n->first + n->count; t++)
+                ok = !used[t]++;
         } else if (!(nn == 1 && ntris == 0)) {
             ok &= n->first > i && n->first < nn - 1 && depth[i] > 0 && depth[i] < BVH_MAX_DEPTH;
+            /* One parent per node: children shared by two parents make a DAG whose
+             * traversal visits 2^depth nodes (81 nodes: days per ray). */
+            ok = ok && depth[n->first] == 0 && depth[n->first + 1] == 0;
             if (ok)
                 depth[n->first] = depth[n->first + 1] = (uint8_t)(depth[i] + 1);
             if (ok && depth[i] + 1u > maxd)
@@ -215,6 +222,7 @@ static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint3
     for (uint32_t i = 0; i < nn && ok; i++)
         ok &= depth[i] > 0; /* every node reached from the root */
     free(depth);
+    free(used);
     *depth_out = maxd;
     return ok;
 }
