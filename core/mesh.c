@@ -170,15 +170,14 @@ static const struct aiScene *import(const char *name, struct aiFileIO *io, char 
  * Such a file is malformed anyway, so it is refused before Assimp sees it. */
 #define DP_PLY_END "end_header"
 
-/* Nonzero if the bytes start (after whitespace) with the PLY magic "ply", as Assimp
- * sniffs it whatever the file's extension. */
+/* Nonzero if the bytes start (after whitespace) with "ply" in any case, whatever
+ * follows: Assimp takes "plyterragen..." for PLY too (found by the fuzzer). */
 static int looks_like_ply(const unsigned char *d, size_t n)
 {
     size_t i = 0;
     while (i < n && (d[i] == ' ' || d[i] == '\t' || d[i] == '\r' || d[i] == '\n'))
         i++;
-    return n - i >= 3 && (d[i] | 0x20) == 'p' && (d[i + 1] | 0x20) == 'l' && (d[i + 2] | 0x20) == 'y' &&
-           (n - i == 3 || d[i + 3] == ' ' || d[i + 3] == '\t' || d[i + 3] == '\r' || d[i + 3] == '\n');
+    return n - i >= 3 && (d[i] | 0x20) == 'p' && (d[i + 1] | 0x20) == 'l' && (d[i + 2] | 0x20) == 'y';
 }
 
 /* Scans the next n bytes for a line starting (after blanks) with end_header; *at
