@@ -282,13 +282,22 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     dp_trilist_init(&s->geom);
     const dp_tri *tris = (const dp_tri *)(p + st->offset);
     const char *why = NULL;
+    dp_vec3 lo = tris[0].v[0], hi = lo;
     for (uint32_t i = 0; i < nt && !why; i++) {
         /* The loaders never let a degenerate triangle in (trilist.h), and the
          * renderer normalises its normal: an overflowing one would give NaN. */
         if (!(tris[i].alpha >= 0.0f && tris[i].alpha <= 1.0f) ||
             dp_tri_is_degenerate(tris[i].v[0], tris[i].v[1], tris[i].v[2]))
             why = "a triangle is degenerate, has a non-finite vertex or an opacity outside [0, 1]";
+        for (int k = 0; k < 3; k++) {
+            lo = v3_min(lo, tris[i].v[k]);
+            hi = v3_max(hi, tris[i].v[k]);
+        }
     }
+    /* Before the description: its camera and AO defaults derive from the bounds
+     * (a description without "camera" got eye == look_at; found by the fuzzer). */
+    s->bmin = lo;
+    s->bmax = hi;
     uint32_t depth = 0;
     if (!why && !nodes_valid((const bvh_node *)(p + sn->offset), nn, nt, &depth))
         why = "the BVH's node indices, ranges or boxes are invalid";
@@ -358,16 +367,8 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     s->bvh.nnodes = nn;
     s->bvh.depth = depth;
     s->bvh.all_opaque = 1;
-    dp_vec3 lo = tris[0].v[0], hi = lo;
-    for (uint32_t i = 0; i < nt; i++) {
+    for (uint32_t i = 0; i < nt; i++)
         s->bvh.all_opaque &= tris[i].alpha == 1.0f;
-        for (int k = 0; k < 3; k++) {
-            lo = v3_min(lo, tris[i].v[k]);
-            hi = v3_max(hi, tris[i].v[k]);
-        }
-    }
-    s->bmin = lo;
-    s->bmax = hi;
     for (uint32_t i = 0; i < nn; i++) {
         pf->flags[i] &= PF_FLAG_OPAQUE | PF_FLAG_MEASURE;
         if (pf->flags[i] & PF_FLAG_OPAQUE)
