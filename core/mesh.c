@@ -15,6 +15,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #define DP_MESH_FLAGS \
     (aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType | aiProcess_ValidateDataStructure)
@@ -165,10 +166,19 @@ static const struct aiScene *import(const char *name, struct aiFileIO *io, char 
     return scene;
 }
 
-/* Assimp 5.2's PLY reader runs past the end of its buffer when the header has
- * no end_header line (a SEGV found by the mesh fuzzer; tests/fuzz/regressions/mesh/).
- * Such a file is malformed anyway, so it is refused before Assimp sees it. */
-#define DP_PLY_END "end_header"
+/* Assimp 5.2 trusts a PLY header: without an end_header line its reader runs
+ * past the end of the buffer (SEGV) or loops forever, and it allocates every
+ * declared element up front ("element vertex 2222222224" in 300 bytes asks for
+ * 28 GB). All found by the mesh fuzzer (tests/fuzz/regressions/mesh/). Such
+ * files are refused before Assimp sees them: every element takes a byte at least. */
+#define DP_PLY_LINE 256
+
+typedef struct ply_header {
+    char line[DP_PLY_LINE]; /* the current line, truncated */
+    size_t len;
+    int done;               /* an end_header line was seen */
+    uint64_t elements;      /* declared element counts, summed (saturating) */
+} ply_header;
 
 /* Nonzero if the bytes start (after whitespace) with "ply" in any case, whatever
  * follows: Assimp takes "plyterragen..." for PLY too (found by the fuzzer). */
@@ -180,38 +190,58 @@ static int looks_like_ply(const unsigned char *d, size_t n)
     return n - i >= 3 && (d[i] | 0x20) == 'p' && (d[i + 1] | 0x20) == 'l' && (d[i + 2] | 0x20) == 'y';
 }
 
-/* Scans the next n bytes for a line starting (after blanks) with end_header; *at
- * carries the match state across calls (-1 to start: the first line is "ply").
- * Returns 1 once found. */
-static int ply_scan_end(const unsigned char *d, size_t n, int *at)
+/* Reads one header line: "end_header" ends the header, "element NAME COUNT" adds COUNT. */
+static void ply_line(ply_header *h)
 {
-    for (size_t i = 0; i < n; i++) {
-        unsigned char c = d[i];
-        if (c == '\n' || c == '\r')
-            *at = 0;
-        else if (*at == 0 && (c == ' ' || c == '\t'))
-            continue;
-        else if (*at >= 0 && c == (unsigned char)DP_PLY_END[*at]) {
-            if (++*at == (int)sizeof DP_PLY_END - 1)
-                return 1;
-        } else
-            *at = -1;
+    h->line[h->len] = '\0';
+    const char *p = h->line + strspn(h->line, " \t");
+    if (strncmp(p, "end_header", 10) == 0 && p[10 + strspn(p + 10, " \t")] == '\0') {
+        h->done = 1;
+    } else if (strncmp(p, "element", 7) == 0 && (p[7] == ' ' || p[7] == '\t')) {
+        p += 7 + strspn(p + 7, " \t");
+        p += strcspn(p, " \t"); /* the element's name */
+        unsigned long long n = strtoull(p, NULL, 10); /* ULLONG_MAX on overflow; "-1" wraps: huge */
+        h->elements = n > UINT64_MAX - h->elements ? UINT64_MAX : h->elements + n;
     }
-    return 0;
 }
 
-/* Nonzero if the open file f is a PLY file without an end_header line. */
-static int ply_file_unterminated(FILE *f)
+/* Feeds the next n bytes of the file; returns 1 once the header is complete. */
+static int ply_feed(ply_header *h, const unsigned char *d, size_t n)
+{
+    for (size_t i = 0; i < n && !h->done; i++) {
+        if (d[i] == '\n' || d[i] == '\r') {
+            ply_line(h);
+            h->len = 0;
+        } else if (h->len < DP_PLY_LINE - 1) {
+            h->line[h->len++] = (char)d[i];
+        }
+    }
+    return h->done;
+}
+
+/* Nonzero (with the reason in why) if a fed header is one Assimp must not see. */
+static int ply_refused(const ply_header *h, uint64_t size, char *why, size_t n)
+{
+    if (!h->done)
+        snprintf(why, n, "PLY header has no end_header line");
+    else if (h->elements > size)
+        snprintf(why, n, "PLY header declares %llu elements in %llu bytes", (unsigned long long)h->elements,
+                 (unsigned long long)size);
+    return !h->done || h->elements > size;
+}
+
+/* Nonzero (reason in why) if the open file f is a PLY file with a header Assimp must not see. */
+static int ply_file_refused(FILE *f, char *why, size_t whyn)
 {
     unsigned char buf[4096];
     size_t n = fread(buf, 1, sizeof buf, f);
-    if (!looks_like_ply(buf, n))
+    struct stat sb;
+    if (!looks_like_ply(buf, n) || fstat(fileno(f), &sb) != 0)
         return 0;
-    int at = -1;
-    for (; n > 0; n = fread(buf, 1, sizeof buf, f))
-        if (ply_scan_end(buf, n, &at))
-            return 0;
-    return 1;
+    ply_header h = {{0}, 0, 0, 0};
+    for (; n > 0 && !ply_feed(&h, buf, n); n = fread(buf, 1, sizeof buf, f))
+        ;
+    return ply_refused(&h, (uint64_t)sb.st_size, why, whyn);
 }
 
 /* Loads the file at path; see mesh.h. */
@@ -230,13 +260,12 @@ dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const cha
             fclose(f);
         return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", path, strerror(e));
     }
+    char why[200];
     rewind(f);
-    int bad_ply = ply_file_unterminated(f);
+    int bad_ply = ply_file_refused(f, why, sizeof why);
     fclose(f);
     if (bad_ply)
-        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': PLY header has no end_header line",
-                       path);
-    char why[200];
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", path, why);
     const struct aiScene *scene = import(path, NULL, why, sizeof why);
     if (!scene)
         return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", path, why);
@@ -343,14 +372,14 @@ dp_status dp_mesh_load_memory(const void *data, size_t size, const char *hint, f
     static const char word[] = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789";
     if (n == 0 || n > DP_MESH_MAX_HINT || strspn(hint, word) != n)
         return dp_fail(err, DP_ERR_INVALID, field, "mesh format hint must be a short extension such as \"obj\"");
-    int at = -1;
-    if (data && looks_like_ply(data, size) && !ply_scan_end(data, size, &at))
-        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse %s mesh data: PLY header has no end_header line", hint);
+    char why[200];
+    ply_header ph = {{0}, 0, 0, 0};
+    if (data && looks_like_ply(data, size) && (ply_feed(&ph, data, size), ply_refused(&ph, size, why, sizeof why)))
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse %s mesh data: %s", hint, why);
     char name[32];
     snprintf(name, sizeof name, "dapple-upload.%s", hint);
     memfs fs = {name, data, data ? size : 0};
     struct aiFileIO io = {mem_open, mem_close, (aiUserData)(void *)&fs};
-    char why[200];
     const struct aiScene *scene = import(name, &io, why, sizeof why);
     if (!scene)
         return dp_fail(err, DP_ERR_INVALID, field, "cannot parse %s mesh data: %s", hint, why);

@@ -109,20 +109,24 @@ TEST(fuzz_inputs_of_mesh_loader_replay_without_crash_or_broken_invariant) { repl
 
 TEST(fuzz_inputs_of_scene_file_reader_replay_without_crash_or_broken_invariant) { replay_target("scenefile"); }
 
-/* The mesh fuzzer's first crash: Assimp 5.2's PLY reader runs off the end of a
- * header without end_header. A file on disk is screened too, whatever its name
- * (Assimp sniffs the "ply" magic); a terminated header still loads. */
-TEST(ply_file_without_end_header_is_refused_before_assimp)
+/* The mesh fuzzer's crashes in Assimp 5.2's PLY reader: a header without
+ * end_header (SEGV, or a hang for this text one) and a header declaring more
+ * elements than the file has bytes (a 28 GB allocation). A file on disk is
+ * screened too, whatever its name (Assimp sniffs the "ply" magic); a sound
+ * header still loads. */
+TEST(ply_file_with_unterminated_or_oversized_header_is_refused_before_assimp)
 {
-    const char *bad = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n";
-    const char *paths[] = {h_tmpfile(".ply", bad), h_tmpfile(".txt", bad)};
-    for (int i = 0; i < 2; i++) {
+    const char *bad[] = {"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n",
+                         "ply\nformat ascii 1.0\nelement vertex 2222222224\nproperty float x\nend_header\n0\n"};
+    const char *why[] = {"end_header", "declares 2222222224 elements"};
+    const char *paths[] = {h_tmpfile(".ply", bad[0]), h_tmpfile(".txt", bad[0]), h_tmpfile(".ply", bad[1])};
+    for (int i = 0; i < 3; i++) {
         dp_trilist l;
         dp_trilist_init(&l);
         dp_error err;
         dp_status st = dp_mesh_load(paths[i], 1.0f, &l, "mesh", &err);
         unlink(paths[i]);
-        CHECK(st == DP_ERR_INVALID && strstr(err.message, "end_header") && l.count == 0);
+        CHECK_MSG(st == DP_ERR_INVALID && strstr(err.message, why[i / 2]) && l.count == 0, "%s", err.message);
         dp_trilist_free(&l);
     }
     const char *good = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
