@@ -142,9 +142,13 @@ static dp_status flatten(const struct aiScene *scene, float alpha, dp_trilist *o
     return st;
 }
 
+/* mesh_assert.cpp: Assimp's failed assertions throw (a failed import) instead of aborting. */
+int mesh_assert_guard(void);
+
 /* Imports name through io (NULL: the real file system); on failure copies Assimp's reason to why. */
 static const struct aiScene *import(const char *name, struct aiFileIO *io, char *why, size_t why_size)
 {
+    (void)mesh_assert_guard();
     /* Points and lines are skipped in push_mesh, not removed by AI_CONFIG_PP_SBP_REMOVE, which
      * turns a lines-only file into "No meshes remaining" instead of our "contains no triangles".
      * Logging needs no property: Assimp's DefaultLogger is null until a stream is attached. */
