@@ -43,6 +43,7 @@ typedef struct occ_ctx {
     uint64_t duplicates;
 } occ_ctx;
 
+/* Embree's error callback: keeps the last message for bh_embree_new to report. */
 static void on_error(void *user, enum RTCError code, const char *msg)
 {
     bh_embree *e = user;
@@ -94,6 +95,7 @@ static void occ_filter(const struct RTCFilterFunctionNArguments *args)
     }
 }
 
+/* Camera rays: rtcIntersect1, converted to our hit (primID is our triangle index). */
 static int emb_nearest(void *ctx, const dp_ray *ray, dp_hit *hit)
 {
     bh_embree *e = ctx;
@@ -119,6 +121,7 @@ static int emb_nearest(void *ctx, const dp_ray *ray, dp_hit *hit)
     return 1;
 }
 
+/* Occlusion rays: rtcOccluded1 with occ_filter compositing; 0 if the filter ended the ray. */
 static float emb_transmittance(void *ctx, const dp_ray *ray, uint64_t key)
 {
     bh_embree *e = ctx;

@@ -20,12 +20,14 @@
 
 #define PI_F 3.14159265358979323846f
 
+/* Our nearest-hit query over the scene's BVH. */
 static int ours_nearest(void *ctx, const dp_ray *ray, dp_hit *hit)
 {
     const bh_ours *o = ctx;
     return dp_trace_nearest(&o->s->bvh, ray, hit, NULL);
 }
 
+/* Our transmittance: prefiltered when o->pf is set, else ordinary. */
 static float ours_transmittance(void *ctx, const dp_ray *ray, uint64_t key)
 {
     const bh_ours *o = ctx;
@@ -188,6 +190,7 @@ static float shade(const job *j, int px, int py, int s, uint64_t *nocc)
     return sum / (float)nrays;
 }
 
+/* A render thread: takes rows from the shared counter until none are left. */
 static void *worker(void *arg)
 {
     job *j = arg;

@@ -2,12 +2,13 @@
  * server benchmark (loopback only; no libcurl needed).
  *
  *   dapple_httpload --port P --path /v1/renders --body FILE.json --clients N
- *                   --requests R [--max-seconds S]
+ *                   --requests R [--max-seconds S] [--dump FILE]
  *
  * N threads each send R POSTs of the same JSON body over one keep-alive
  * connection (reconnecting if the server closes it), one at a time, and stop
  * early after S seconds. Prints one JSON line: requests, errors (non-2xx or
- * broken responses), requests per second, latency percentiles in ms. */
+ * broken responses), requests per second, latency percentiles in ms; --dump
+ * appends every successful request's latency (ms, one per line) to FILE. */
 #define _GNU_SOURCE
 #include <arpa/inet.h>
 #include <errno.h>
@@ -194,6 +195,7 @@ static int read_response(rd *r, int *status, size_t *bytes, int *close_after)
     return rd_skip(r, (size_t)clen);
 }
 
+/* One client: R requests in turn over a keep-alive connection; records latencies and errors. */
 static void *client_main(void *arg)
 {
     hl_client *cl = arg;
@@ -244,6 +246,7 @@ static void *client_main(void *arg)
     return NULL;
 }
 
+/* qsort order for doubles, ascending. */
 static int cmp_double(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
@@ -265,7 +268,7 @@ int main(int argc, char **argv)
     hl_conf c;
     memset(&c, 0, sizeof c);
     c.clients = 1, c.requests = 10, c.path = "/v1/renders";
-    const char *body_path = NULL;
+    const char *body_path = NULL, *dump = NULL;
     for (int i = 1; i + 1 < argc; i += 2) {
         if (!strcmp(argv[i], "--port")) c.port = atoi(argv[i + 1]);
         else if (!strcmp(argv[i], "--path")) c.path = argv[i + 1];
@@ -273,11 +276,12 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--clients")) c.clients = atoi(argv[i + 1]);
         else if (!strcmp(argv[i], "--requests")) c.requests = atoi(argv[i + 1]);
         else if (!strcmp(argv[i], "--max-seconds")) c.max_seconds = atof(argv[i + 1]);
+        else if (!strcmp(argv[i], "--dump")) dump = argv[i + 1];
     }
     if (c.port < 1 || c.port > 65535 || !body_path || c.clients < 1 || c.clients > HL_MAX_CLIENTS ||
         c.requests < 1 || c.requests > HL_MAX_REQUESTS || c.path[0] != '/') {
         fprintf(stderr, "usage: dapple_httpload --port P --body FILE.json [--path /v1/renders] [--clients N<=%d] "
-                        "[--requests R] [--max-seconds S]   (127.0.0.1 only)\n",
+                        "[--requests R] [--max-seconds S] [--dump FILE]   (127.0.0.1 only)\n",
                 HL_MAX_CLIENTS);
         return 2;
     }
@@ -320,6 +324,11 @@ int main(int argc, char **argv)
             all[k++] = cl[i].lat_ms[j];
             sum += cl[i].lat_ms[j];
         }
+    FILE *df = dump ? fopen(dump, "a") : NULL;
+    for (int i = 0; df && i < total; i++)
+        fprintf(df, "%.4f\n", all[i]);
+    if (df)
+        fclose(df);
     qsort(all, (size_t)total, sizeof *all, cmp_double);
     printf("{\"clients\":%d,\"requests\":%d,\"errors\":%d,\"last_error_status\":%d,\"seconds\":%.4f,"
            "\"requests_per_second\":%.2f,\"mean_ms\":%.3f,\"p50_ms\":%.3f,\"p90_ms\":%.3f,\"p99_ms\":%.3f,"

@@ -2,7 +2,7 @@
  * overhead measurement. Loads and prepares a scene as `dappled serve` does,
  * then times the same small render R times through dp_render and prints the
  * latency percentiles (ms) as one JSON line, to be set against the same
- * request through HTTP (dapple_httpload). */
+ * request through HTTP (dapple_httpload); --dump FILE appends each latency. */
 #include "bench.h"
 
 #include <math.h>
@@ -13,6 +13,7 @@
 
 #define LAT_MAX_REQUESTS 100000
 
+/* qsort order for doubles, ascending. */
 static int cmp_double(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
@@ -28,7 +29,7 @@ static double quantile(const double *v, int n, double q)
 
 int bh_cmd_latency(int argc, char **argv)
 {
-    const char *scene = NULL, *mode = "prefiltered", *effect = "ao";
+    const char *scene = NULL, *mode = "prefiltered", *effect = "ao", *dump = NULL;
     int w = 64, h = 64, spp = 1, rays = 4, threads = 2, requests = 50;
     for (int i = 0; i + 1 < argc; i += 2) {
         const char *k = argv[i], *v = argv[i + 1];
@@ -41,10 +42,11 @@ int bh_cmd_latency(int argc, char **argv)
         else if (!strcmp(k, "--rays")) rays = atoi(v);
         else if (!strcmp(k, "--threads")) threads = atoi(v);
         else if (!strcmp(k, "--requests")) requests = atoi(v);
+        else if (!strcmp(k, "--dump")) dump = v;
     }
     if (!scene || requests < 1 || requests > LAT_MAX_REQUESTS || dp_effect_from_name(effect) < 0) {
         fprintf(stderr, "usage: dapple_bench latency --scene FILE.json [--effect ao --mode prefiltered --width 64 "
-                        "--height 64 --spp 1 --rays 4 --threads 2 --requests 50]\n");
+                        "--height 64 --spp 1 --rays 4 --threads 2 --requests 50 --dump FILE]\n");
         return 2;
     }
     dp_error err;
@@ -73,6 +75,11 @@ int bh_cmd_latency(int argc, char **argv)
         ms[i] = 1e3 * (dp_now_seconds() - t0);
         sum += ms[i];
     }
+    FILE *df = dump ? fopen(dump, "a") : NULL;
+    for (int i = 0; df && i < requests; i++)
+        fprintf(df, "%.4f\n", ms[i]);
+    if (df)
+        fclose(df);
     qsort(ms, (size_t)requests, sizeof *ms, cmp_double);
     printf("{\"requests\":%d,\"mean_ms\":%.3f,\"p50_ms\":%.3f,\"p99_ms\":%.3f,\"triangles\":%u}\n", requests,
            sum / requests, quantile(ms, requests, 0.5), quantile(ms, requests, 0.99), s->bvh.ntris);

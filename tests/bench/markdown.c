@@ -15,17 +15,29 @@ static void num(FILE *f, double x)
         fprintf(f, "%.3g", x);
 }
 
-static void header(FILE *f, const cJSON *meta)
+/* Machine, command and the commit and date of each stage. */
+static void header(FILE *f, const cJSON *meta, const cJSON *arr)
 {
-    fprintf(f, "Machine: %s. Date: %s. Commit: `%s`. Command: `%s` (%s run, %s threads).\n\n",
-            rp_str(meta, "machine"), rp_str(meta, "date"), rp_str(meta, "commit"), rp_str(meta, "command"),
-            cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(meta, "quick")) ? "QUICK" : "full",
-            rp_str(meta, "threads"));
+    fprintf(f, "Machine: %s. Command: `%s` (%s run, %s threads, Embree %s).", rp_str(meta, "machine"),
+            rp_str(meta, "command"), cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(meta, "quick")) ? "QUICK" : "full",
+            rp_str(meta, "threads"), rp_str(meta, "embree"));
+    const cJSON *o;
+    int n = 0;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (!strcmp(rp_str(o, "kind"), "stage"))
+            fprintf(f, "%s %s: commit `%s`, %s", n++ ? ";" : " Stages:", rp_str(o, "stage"), rp_str(o, "commit"),
+                    rp_str(o, "date"));
+    }
+    if (n == 0)
+        fprintf(f, " Date: %s. Commit: `%s`.", rp_str(meta, "date"), rp_str(meta, "commit"));
+    fprintf(f, "\n\n");
     fprintf(f, "Times are CPU seconds of the rendering process (all threads), so other processes on a shared "
                "machine slow them less than wall time; quote the ratios. RMSE is against the converged "
                "reference, with the reference's own noise removed in quadrature.\n\n");
 }
 
+/* The equal-RMSE table (prefiltered at 9 rays against ordinary and Embree). */
 static void figure1_table(FILE *f, const cJSON *derived)
 {
     fprintf(f, "### Equal RMSE (the paper's Figure 1)\n\n");
@@ -135,6 +147,7 @@ static void bias_table(FILE *f, const cJSON *arr)
     fprintf(f, "\n");
 }
 
+/* Reference settings, cost and their own noise against the smallest RMSE measured. */
 static void reference_table(FILE *f, const cJSON *arr)
 {
     fprintf(f, "### References\n\nEach reference is the mean of two ordinary renders with the sweep's camera samples "
@@ -170,6 +183,7 @@ static void reference_table(FILE *f, const cJSON *arr)
     fprintf(f, "\n");
 }
 
+/* Embree against ours in ordinary mode: build, bytes, rays per CPU-second, agreement. */
 static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
 {
     fprintf(f, "### Embree 3 on the same rays (ordinary mode)\n\nSame triangles (primID = our index), same camera and "
@@ -230,6 +244,7 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
     fprintf(f, "\n");
 }
 
+/* Prefilter seconds, per node and bytes per node, per scene and variant. */
 static void prefilter_table(FILE *f, const cJSON *arr)
 {
     fprintf(f, "### Prefiltering cost\n\n| scene | basis | seconds | nodes | ns per node | bytes per node | "
@@ -253,6 +268,7 @@ static void prefilter_table(FILE *f, const cJSON *arr)
     fprintf(f, "\n");
 }
 
+/* The scaling table and the largest / smallest cost ratios. */
 static void scale_table(FILE *f, const cJSON *arr, const cJSON *derived)
 {
     fprintf(f, "### Scaling: the same canopy cut into more, smaller leaves\n\nCPU microseconds per occlusion ray "
@@ -322,6 +338,7 @@ static void scale_table(FILE *f, const cJSON *arr, const cJSON *derived)
     fprintf(f, "\n");
 }
 
+/* HTTP against in-process latency, and throughput under concurrent clients. */
 static void server_table(FILE *f, const cJSON *arr)
 {
     const cJSON *ov = rp_find(arr, "server_overhead", NULL, NULL);
@@ -333,17 +350,22 @@ static void server_table(FILE *f, const cJSON *arr)
     }
     fprintf(f, "### Server overhead (`dappled serve` on 127.0.0.1)\n\n");
     if (ov) {
-        fprintf(f, "A %s render, %.0f requests one after another: latency through HTTP against the same render in "
-                   "process (dp_render).\n\n| | p50 ms | p99 ms |\n|---|---|---|\n| in process | ",
-                rp_str(ov, "render"), rp_num(ov, "requests"));
+        fprintf(f, "A %s render, %.0f requests one after another, in 4 rounds interleaved with the same render "
+                   "in process (dp_render, the server's %.0f threads and 1 thread), latencies pooled.\n\n"
+                   "| | p50 ms | p99 ms |\n|---|---|---|\n| in process, %.0f threads | ",
+                rp_str(ov, "render"), rp_num(ov, "requests"), rp_num(ov, "threads"), rp_num(ov, "threads"));
         num(f, rp_num(ov, "inprocess_p50_ms"));
         fprintf(f, " | ");
         num(f, rp_num(ov, "inprocess_p99_ms"));
+        fprintf(f, " |\n| in process, 1 thread | ");
+        num(f, rp_num(ov, "inprocess1_p50_ms"));
+        fprintf(f, " | ");
+        num(f, rp_num(ov, "inprocess1_p99_ms"));
         fprintf(f, " |\n| HTTP | ");
         num(f, rp_num(ov, "http_p50_ms"));
         fprintf(f, " | ");
         num(f, rp_num(ov, "http_p99_ms"));
-        fprintf(f, " |\n| HTTP - in process | ");
+        fprintf(f, " |\n| HTTP - in process (%.0f threads) | ", rp_num(ov, "threads"));
         num(f, rp_num(ov, "http_p50_ms") - rp_num(ov, "inprocess_p50_ms"));
         fprintf(f, " | ");
         num(f, rp_num(ov, "http_p99_ms") - rp_num(ov, "inprocess_p99_ms"));
@@ -369,7 +391,7 @@ static void server_table(FILE *f, const cJSON *arr)
 
 void rp_markdown(FILE *f, const cJSON *meta, const cJSON *arr, const cJSON *derived, const char *img)
 {
-    header(f, meta);
+    header(f, meta, arr);
     figure1_table(f, derived);
     fprintf(f, "![RMSE against CPU seconds, log-log, per scene](%saccuracy.png)\n\n", img);
     sweep_tables(f, arr);

@@ -52,6 +52,7 @@ static void accuracy_panel(const char *dir, const cJSON *arr, const char *scene,
     fprintf(gp, "\n");
 }
 
+/* Writes DIR/scaling.dat and the scaling plot's commands (needs two sizes or more). */
 static void scaling_plot(const char *dir, const cJSON *arr, FILE *gp)
 {
     char path[BH_PATH];
@@ -81,7 +82,8 @@ static void scaling_plot(const char *dir, const cJSON *arr, FILE *gp)
     if (n < 2)
         return;
     fprintf(gp, "set terminal pngcairo size 640,420 font ',9'\nset output 'scaling.png'\n"
-                "set logscale xy\nset grid\nset key top left\nset xlabel 'triangles'\n"
+                "set logscale xy\nset grid\nset key top left\nset xlabel 'triangles'\nset format x '%%.0s%%c'\n"
+                "set autoscale xfix\nset offsets graph 0.05, graph 0.05, 0, 0\n"
                 "set ylabel 'CPU microseconds per occlusion ray'\n"
                 "set title 'Same canopy, more and smaller leaves: cost of a wide ray'\n"
                 "plot 'scaling.dat' using 1:2 with linespoints %s title 'AO ordinary', \\\n"

@@ -52,6 +52,11 @@ cat > "$out/meta.json" <<EOF
  "threads": "$threads", "embree": "$("$BENCH" embree 2>/dev/null || true)"}
 EOF
 say "machine: $model, $(nproc) cores; commit $commit; Embree: $("$BENCH" embree || true)"
+# Each stage's results carry the commit and date they came from (BENCH_ONLY can mix runs).
+stamp() {
+    printf '{"kind":"stage","stage":"%s","commit":"%s","date":"%s"}\n' "$1" "$commit" "$(date -u +%Y-%m-%dT%H:%MZ)" \
+        >> "$out/$1.jsonl"
+}
 
 # --- 1. accuracy against time ---
 # sweep NAME FILE EFFECT WIDTH HEIGHT RAYS REF_RAYS MODES
@@ -66,6 +71,7 @@ closed=ordinary,cube3,sh6,dc,cube3-translucent,embree
 if ! stage sweep; then
     say "sweep: kept from the last run"
 elif [ -n "$QUICK" ]; then
+    stamp sweep
     R=1,4,9,16
     sweep bush-200k bush-small.json shadow 32 24 $R 64 $all
     sweep grass grass.json ao 32 24 $R 64 $all
@@ -73,6 +79,7 @@ elif [ -n "$QUICK" ]; then
     sweep scopia-bush scopia.json shadow 32 24 $R 64 $closed
     sweep blob blob.json shadow 32 24 $R 64 $closed
 else
+    stamp sweep
     R=1,4,9,16,25,49,100
     sweep bush bush.json shadow 64 48 $R 576 $all
     sweep grass grass.json ao 64 48 $R 576 $all
@@ -86,10 +93,12 @@ fi
 if ! stage scale; then
     say "scaling: kept from the last run"
 elif [ -n "$QUICK" ]; then
+    stamp scale
     say "scaling: 100k, 316k, 1M triangles"
     "$BENCH" scale --out "$out/scale.jsonl" --leaves 50000,158114,500000 --width 32 --height 32 --spp 4 \
         --rays 16 --threads "$threads"
 else
+    stamp scale
     say "scaling: 100k .. 10M triangles"
     "$BENCH" scale --out "$out/scale.jsonl" --leaves 50000,158114,500000,1581139,5000000 --width 64 --height 64 \
         --spp 4 --rays 16 --threads "$threads"
@@ -129,15 +138,27 @@ EOF
         kill $pid; wait $pid 2>/dev/null || true; skip "posting the scene failed: ${posted//\"/\'}"; return
     fi
     "$HTTPLOAD" --port "$port" --body "$body" --clients 1 --requests 10 > /dev/null # warm-up
-    local http inproc
-    http=$("$HTTPLOAD" --port "$port" --body "$body" --clients 1 --requests $nlat --max-seconds 120)
-    inproc=$("$BENCH" latency --scene "$scene" --effect ao --mode prefiltered --width 64 --height 64 --spp 1 \
-        --rays 4 --threads "$threads" --requests $nlat)
+    # Interleaved rounds, so that load from other processes hits both sides alike:
+    # HTTP (1 client), in process with the server's thread count, in process on 1 thread.
+    local rounds=4 per=$((nlat / 4)) r
+    rm -f "$out"/lat-*.txt
+    for r in $(seq $rounds); do
+        "$HTTPLOAD" --port "$port" --body "$body" --clients 1 --requests $per --max-seconds 60 \
+            --dump "$out/lat-http.txt" > /dev/null
+        for t in "$threads" 1; do
+            "$BENCH" latency --scene "$scene" --effect ao --mode prefiltered --width 64 --height 64 --spp 1 \
+                --rays 4 --threads $t --requests $per --dump "$out/lat-inproc$t.txt" > /dev/null
+        done
+    done
+    pct() { sort -n "$1" | awk -v q="$2" '{v[NR] = $1} END {k = int(q * NR + 0.999999); if (k < 1) k = 1; printf "%.3f", v[k]}'; }
+    local h50 h99 i50 i99 s50 s99
+    h50=$(pct "$out/lat-http.txt" 0.5); h99=$(pct "$out/lat-http.txt" 0.99)
+    i50=$(pct "$out/lat-inproc$threads.txt" 0.5); i99=$(pct "$out/lat-inproc$threads.txt" 0.99)
+    s50=$(pct "$out/lat-inproc1.txt" 0.5); s99=$(pct "$out/lat-inproc1.txt" 0.99)
+    printf '{"kind":"server_overhead","render":"%s","requests":%s,"threads":%s,"http_p50_ms":%s,"http_p99_ms":%s,"inprocess_p50_ms":%s,"inprocess_p99_ms":%s,"inprocess1_p50_ms":%s,"inprocess1_p99_ms":%s}\n' \
+        "$render" $((rounds * per)) "$threads" "$h50" "$h99" "$i50" "$i99" "$s50" "$s99" >> "$out/server.jsonl"
+    say "latency p50: HTTP $h50 ms, in process $i50 ms ($threads threads), $s50 ms (1 thread)"
     field() { grep -oE "\"$1\":[0-9.e+-]+" <<<"$2" | head -1 | cut -d: -f2; }
-    printf '{"kind":"server_overhead","render":"%s","requests":%s,"http_p50_ms":%s,"http_p99_ms":%s,"inprocess_p50_ms":%s,"inprocess_p99_ms":%s,"http_errors":%s}\n' \
-        "$render" $nlat "$(field p50_ms "$http")" "$(field p99_ms "$http")" "$(field p50_ms "$inproc")" \
-        "$(field p99_ms "$inproc")" "$(field errors "$http")" >> "$out/server.jsonl"
-    say "latency p50: HTTP $(field p50_ms "$http") ms, in process $(field p50_ms "$inproc") ms"
     for c in 1 8 64; do
         local rpc=$rpc1
         [ $c = 8 ] && rpc=$rpc8
@@ -150,7 +171,7 @@ EOF
     kill $pid
     wait $pid 2>/dev/null || true
 }
-if stage server; then server; else say "server: kept from the last run"; fi
+if stage server; then stamp server; server; else say "server: kept from the last run"; fi
 
 # --- 4. report and plots ---
 "$BENCH" report "$out"

@@ -26,6 +26,7 @@ typedef struct scale_args {
     int embree;
 } scale_args;
 
+/* Parses the scaling flags into *a. Returns 0, or -1 after printing the usage. */
 static int parse_args(int argc, char **argv, scale_args *a)
 {
     memset(a, 0, sizeof *a);
@@ -75,6 +76,7 @@ static int scene_text(int leaves, char *buf, size_t n)
                     leaves, leaves);
 }
 
+/* A transmittance query that traces nothing (for the camera-only pass). */
 static float no_occlusion(void *ctx, const dp_ray *ray, uint64_t key)
 {
     (void)ctx, (void)ray, (void)key;
