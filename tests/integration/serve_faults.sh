@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # serve_faults.sh - server faults: malformed HTTP, a slow client trickling its
-# body, SIGTERM during a prefilter, mesh files that vanish or are truncated
+# body, 1000 rapid connections (memory bounded), SIGTERM during a prefilter, mesh files that vanish or are truncated
 # before their scene loads. The server keeps answering other requests.
 # Loopback only; every loop is bounded.
 . "$(dirname "$0")/lib.sh"
@@ -36,6 +36,19 @@ check "healthy_while_a_client_trickles" healthy
 ms=$((($(date +%s%N) - t0) / 1000000))
 check "healthz_fast_beside_slow_client" [ "$ms" -lt 1000 ]
 wait "$SLOW" 2>/dev/null
+
+# 1000 rapid connections (bounded: 10 parallel loops of 100 sequential curls).
+rss_kb() { awk '/VmRSS/ {print $2}' "/proc/$S_PID/status"; }
+rss0=$(rss_kb)
+loops=()
+for b in $(seq 1 10); do
+    (for i in $(seq 1 100); do curl -s -o /dev/null --max-time 5 "$S_URL/healthz"; done) &
+    loops+=($!)
+done
+wait "${loops[@]}" # not a bare wait: that would wait for the server too
+check "healthy_after_1000_connections" healthy
+rss1=$(rss_kb)
+check "memory_bounded_after_1000_connections" [ "$rss1" -lt $((rss0 + 65536)) ]
 
 # A mesh file that vanishes before its scene is loaded: a clear 400, nothing resident.
 printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' >"$ROOT/gone.obj"
