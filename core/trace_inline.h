@@ -51,28 +51,6 @@ static inline void ray_prepare(const dp_ray *r, ray_pre *p)
     p->sz = 1.0f / d[kz];
 }
 
-/* Slab test: entry distance in *tnear, or 0 if the box is missed within (0, tmax). */
-static inline int box_hit(const ray_pre *r, const float bmin[3], const float bmax[3], float tmax, float *tnear)
-{
-    const float o[3] = {r->o.x, r->o.y, r->o.z};
-    float t0 = 0.0f, t1 = tmax;
-    for (int i = 0; i < 3; i++) {
-        float lo = (bmin[i] - o[i]) * r->inv[i];
-        float hi = (bmax[i] - o[i]) * r->inv[i];
-        if (r->neg[i]) {
-            float t = lo;
-            lo = hi;
-            hi = t;
-        }
-        hi *= 1.0f + 2.0f * DP_GAMMA(3);
-        /* Written so that a NaN (0 * inf: origin on a slab plane) leaves the interval alone. */
-        t0 = lo > t0 ? lo : t0;
-        t1 = hi < t1 ? hi : t1;
-    }
-    *tnear = t0;
-    return t0 <= t1;
-}
-
 /* Does the edge p -> q (sheared 2D coordinates) belong to a triangle whose
  * determinant has the sign of det? Top-left rule on the oriented direction. */
 static inline int edge_owned(float det, float px, float py, float qx, float qy)
@@ -193,4 +171,15 @@ static inline int leaf_transmittance(const dp_bvh *bvh, const bvh_node *nd, cons
     return 0;
 }
 
+/* Slab test clamped to the ray's extent: entry distance in *tnear, or 0 if the
+ * box is missed within (0, tmax). */
+static inline int box_hit(const ray_pre *r, const float bmin[3], const float bmax[3], float tmax, float *tnear)
+{
+    float t0, t1;
+    int hit = box_interval(r, bmin, bmax, &t0, &t1);
+    t0 = t0 > 0.0f ? t0 : 0.0f;
+    t1 = t1 < tmax ? t1 : tmax;
+    *tnear = t0;
+    return hit && t0 <= t1;
+}
 #endif
