@@ -45,12 +45,13 @@ API_OBJ    := $(API_C:%.c=$(BUILD)/%.o)
 TEST_OBJ   := $(TEST_C:%.c=$(BUILD)/%.o)
 
 DAPPLED    := $(BUILD)/dappled
+IMGSTAT    := $(BUILD)/imgstat
 TESTBIN    := $(BUILD)/dapple_tests
 PORT       ?= 8080
 
 .PHONY: all deps run test bench bench-deps clean
 
-all: $(DAPPLED) $(TESTBIN)
+all: $(DAPPLED) $(TESTBIN) $(IMGSTAT)
 
 deps:
 	@missing=""; \
@@ -71,6 +72,9 @@ $(BUILD)/libdapple_core.a: $(CORE_OBJ)
 
 $(DAPPLED): $(SERVER_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+
+$(IMGSTAT): $(BUILD)/tests/bench/imgstat.o $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $< $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
 $(TESTBIN): $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
