@@ -50,8 +50,14 @@ static int replay_file(fz_fn fn, const char *path)
     return WIFEXITED(status) && WEXITSTATUS(status) == 0 ? 0 : (status ? status : -1);
 }
 
-/* Replays every regular file of tests/fuzz/<kind>/<target>; returns the count
- * replayed (-1 when a file breaks, with the test failed and the file named). */
+#define MAX_FILES 1024
+#define MAX_NAME 256
+
+/* strcmp for qsort over the name table. */
+static int by_name(const void *a, const void *b) { return strcmp(a, b); }
+
+/* Replays every file of tests/fuzz/<kind>/<target> in name order; returns the
+ * count replayed (-1 when a file breaks, with the test failed and the file named). */
 static int replay_dir(const char *kind, const char *target)
 {
     char rel[128], dir[4096];
@@ -65,25 +71,32 @@ static int replay_dir(const char *kind, const char *target)
     DIR *d = opendir(dir);
     if (!d)
         return 0; /* a target without regressions yet */
-    int count = 0;
-    struct dirent *e;
-    while ((e = readdir(d))) {
-        if (e->d_name[0] == '.')
-            continue;
+    /* Names first, then the directory closed: the forked replays must not inherit it. */
+    char(*names)[MAX_NAME] = malloc(MAX_FILES * sizeof *names);
+    int n = 0;
+    for (struct dirent *e; names && n < MAX_FILES && (e = readdir(d));)
+        if (e->d_name[0] != '.' && strlen(e->d_name) < MAX_NAME)
+            snprintf(names[n++], MAX_NAME, "%s", e->d_name);
+    closedir(d);
+    if (!names) {
+        t_fail(__FILE__, __LINE__, "out of memory");
+        return -1;
+    }
+    qsort(names, (size_t)n, sizeof *names, by_name);
+    for (int i = 0; i < n; i++) {
         char path[8192];
-        snprintf(path, sizeof path, "%s/%s", dir, e->d_name);
+        snprintf(path, sizeof path, "%s/%s", dir, names[i]);
         int st = replay_file(fn, path);
         if (st != 0) {
-            t_fail(__FILE__, __LINE__, "%s/%s/%s: %s %d", kind, target, e->d_name,
+            t_fail(__FILE__, __LINE__, "%s/%s/%s: %s %d", kind, target, names[i],
                    st < 0 ? "cannot replay" : WIFSIGNALED(st) ? "killed by signal" : "exit status",
                    st < 0 ? 0 : WIFSIGNALED(st) ? WTERMSIG(st) : WEXITSTATUS(st));
-            closedir(d);
+            free(names);
             return -1;
         }
-        count++;
     }
-    closedir(d);
-    return count;
+    free(names);
+    return n;
 }
 
 /* Replays a target's regressions and seeds; the seeds must exist. */
