@@ -3,7 +3,8 @@
 # FUZZ_SECONDS, one at a time, from its committed seeds (tests/fuzz/corpus/NAME)
 # plus a working corpus in build/fuzz/corpus/NAME; crashers land in
 # build/fuzz/artifacts/NAME/. Prints one "fuzz NAME: N execs ..." line per
-# target and exits non-zero if any target found something.
+# target and exits non-zero if any target found something. FUZZ_SEED fixes
+# libFuzzer's seed (the CI smoke), FUZZ_RSS_MB and FUZZ_TIMEOUT its limits.
 set -u
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
@@ -25,13 +26,15 @@ for t in "$@"; do
     scenefile) maxlen=65536 ;;
     *) maxlen=8192 ;;
     esac
+    seed=()
+    [ -n "${FUZZ_SEED:-}" ] && seed=(-seed="$FUZZ_SEED")
     dict=()
     [ -f "$here/$t.dict" ] && dict=(-dict="$here/$t.dict")
     log=build/fuzz/$t.log
     echo "fuzz $t: ${secs}s (rss ${rss} MB, timeout ${timeout}s per input, max_len $maxlen)"
     t0=$SECONDS
     "$bin" -max_total_time="$secs" -rss_limit_mb="$rss" -timeout="$timeout" -max_len="$maxlen" \
-        -artifact_prefix="$art/" -print_final_stats=1 "${dict[@]}" "$work" "$here/corpus/$t" >"$log" 2>&1
+        -artifact_prefix="$art/" -print_final_stats=1 "${seed[@]}" "${dict[@]}" "$work" "$here/corpus/$t" >"$log" 2>&1
     rc=$?
     took=$((SECONDS - t0))
     execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -1)
