@@ -384,8 +384,11 @@ dp_status dp_scene_parse_meta(const cJSON *root, dp_scene *s, dp_error *err)
     if (cam)
         TRY(dp_camera_parse(cam, "camera", &def, &s->camera, err));
     /* Coordinates up to 3e38 are accepted, so the default camera can overflow
-     * float (found fuzzing): such a scene must place its camera. */
-    if (!v3_finite(s->camera.eye) || !v3_finite(s->camera.look_at))
+     * float, or its view vector v3_len (beyond ~1e19), which every render checks
+     * (both found fuzzing): such a scene must place its camera itself. */
+    dp_vec3 view = v3_sub(s->camera.look_at, s->camera.eye);
+    if (!v3_finite(s->camera.eye) || !v3_finite(s->camera.look_at) || !(v3_len(view) > 0.0f) ||
+        !(v3_len(v3_cross(v3_norm(view), v3_norm(s->camera.up))) > 1e-6f))
         return dp_fail(err, DP_ERR_UNPROCESSABLE, "camera",
                        "the scene is too large for a default camera: give camera.eye and camera.look_at");
 
