@@ -24,18 +24,19 @@ cat >"$SCENE" <<'EOF'
  "effects": ["shadow", "ao"], "ao": {"distance": 0.5}}
 EOF
 VLOG="$T_TMP/valgrind.log"
-port=$((20000 + RANDOM % 40000))
-U="http://127.0.0.1:$port"
+# Port 0: the server picks a free port and prints it, so no other server is ever asked.
 valgrind --leak-check=full --errors-for-leak-kinds=definite,possible --error-exitcode=99 \
     --suppressions="$here/../valgrind.supp" --log-file="$VLOG" \
-    "$DAPPLED" serve --listen "127.0.0.1:$port" --no-default-scene --scene "$SCENE" --workers 1 \
-    --http-threads 1 --drain-seconds 2 --quiet >"$T_TMP/out.log" 2>"$T_TMP/err.log" &
+    "$DAPPLED" serve --listen 127.0.0.1:0 --no-default-scene --scene "$SCENE" --workers 1 \
+    --drain-seconds 2 --quiet >"$T_TMP/out.log" 2>"$T_TMP/err.log" &
 VPID=$!
 T_PIDS+=("$VPID")
 ready=0
+U=
 for _ in $(seq 1 600); do
     kill -0 "$VPID" 2>/dev/null || break
-    if [ "$(curl -s -o /dev/null -w '%{http_code}' --max-time 2 "$U/readyz")" = 200 ]; then
+    [ -n "$U" ] || U=$(sed -n 's|^dappled: listening on \(http://[0-9.:]*\).*|\1|p' "$T_TMP/out.log")
+    if [ -n "$U" ] && [ "$(curl -s -o /dev/null -w '%{http_code}' --max-time 2 "$U/readyz")" = 200 ]; then
         ready=1
         break
     fi
@@ -50,7 +51,7 @@ code() {
     curl -s -o "$T_TMP/body" -w '%{http_code}' --max-time 120 -X "$m" "$@" "$U$p"
 }
 J=(-H 'Content-Type: application/json')
-ok_all=1
+ok_all=$ready
 expect() { # expect STATUS METHOD PATH [args]: records a mismatch
     local want=$1 got
     shift
