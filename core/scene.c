@@ -261,7 +261,8 @@ dp_status dp_camera_parse(const cJSON *c, const char *pf, const dp_camera *def, 
     TRY(dp_json_vec3(c, "up", def->up, &out->up, pf, err));
     TRY(dp_json_num(c, "fov_deg", def->fov_deg, 0.0, 180.0, &fov, pf, err));
     char path[160];
-    if (fov <= 0.0 || fov >= 180.0)
+    /* Checked as the float renders use: 179.99999999 rounds to 180 (found reviewing a fuzz finding). */
+    if (!((float)fov > 0.0f && (float)fov < 180.0f))
         return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "fov_deg"),
                        "%s must be in (0, 180)", path);
     out->fov_deg = (float)fov;

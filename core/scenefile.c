@@ -57,7 +57,10 @@ static cJSON *vec_json(dp_vec3 v)
     return a;
 }
 
-/* The scene's non-geometry parts in the scene-description format, plus file facts. */
+/* The scene's non-geometry parts in the scene-description format, plus file facts.
+ * A float at the top of its range (1e30, 0.99) rounds to a double just above it,
+ * which the reader would refuse (found by the fuzzer): the bound itself is
+ * written instead, and it reads back as the same float. */
 static char *meta_json(const dp_scene *s)
 {
     cJSON *root = cJSON_CreateObject(), *sc = cJSON_AddObjectToObject(root, "scene");
@@ -74,7 +77,7 @@ static char *meta_json(const dp_scene *s)
             cJSON_AddItemToObject(o, "v", vec_json(l->v));
         } else if (l->type == DP_LIGHT_SPHERE) {
             cJSON_AddItemToObject(o, "center", vec_json(l->p));
-            cJSON_AddNumberToObject(o, "radius", l->radius);
+            cJSON_AddNumberToObject(o, "radius", fmin(l->radius, 1e30));
         } else if (l->type == DP_LIGHT_POINT) {
             cJSON_AddItemToObject(o, "position", vec_json(l->p));
         } else {
@@ -91,7 +94,7 @@ static char *meta_json(const dp_scene *s)
     cJSON *eff = cJSON_AddArrayToObject(sc, "effects");
     for (int i = 0; i < s->neffects; i++)
         cJSON_AddItemToArray(eff, cJSON_CreateString(dp_effect_name(s->effects[i])));
-    cJSON_AddNumberToObject(cJSON_AddObjectToObject(sc, "ao"), "distance", s->ao_distance);
+    cJSON_AddNumberToObject(cJSON_AddObjectToObject(sc, "ao"), "distance", fmin(s->ao_distance, 1e30));
     const dp_prefilter_params *pp = &s->prefilter;
     cJSON *pf = cJSON_AddObjectToObject(sc, "prefilter");
     cJSON_AddStringToObject(pf, "basis", pf_basis_name(pp->build.basis));
@@ -100,7 +103,7 @@ static char *meta_json(const dp_scene *s)
     cJSON_AddNumberToObject(pf, "hc", pp->build.hc);
     cJSON_AddNumberToObject(pf, "samples", pp->build.samples);
     cJSON_AddNumberToObject(pf, "lambda", pp->traverse.lambda);
-    cJSON_AddNumberToObject(pf, "band", pp->traverse.band);
+    cJSON_AddNumberToObject(pf, "band", fmin(pp->traverse.band, 0.99));
     cJSON_AddNumberToObject(pf, "min_height", pp->traverse.min_height);
     cJSON *f = cJSON_AddObjectToObject(root, "file");
     cJSON_AddNumberToObject(f, "degenerate_dropped", s->geom.degenerate);
@@ -309,9 +312,12 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
                                  : (sa->count != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ss->count != 0)))
         why = "the node opacities do not match the basis";
     const float *diag = (const float *)(p + sd->offset);
+    /* +inf is what the prefilter stores for a box whose diagonal overflows float
+     * (coordinates near 3e38, found by the fuzzer): such a scene's own file was
+     * refused. Nothing in a traversal reads these (it measures the box itself). */
     for (uint32_t i = 0; i < nn && !why; i++)
-        if (!(diag[i] >= 0.0f && isfinite(diag[i])))
-            why = "a node diagonal is not a finite length";
+        if (!(diag[i] >= 0.0f))
+            why = "a node diagonal is negative or NaN";
     if (why) {
         char msg[256];
         snprintf(msg, sizeof msg, "%s", why);

@@ -113,6 +113,21 @@ static void prepare_render(dp_scene *s)
     render_small(s);
 }
 
+/* A prepared scene survives its scene file: it encodes, and that decodes to the same sizes. */
+static void check_file_round_trip(const dp_scene *s, const char *id)
+{
+    unsigned char *buf;
+    size_t len;
+    dp_error err;
+    FZ_CHECK(dp_scenefile_encode(s, id, &buf, &len, &err) == DP_OK);
+    dp_scene *r = dp_scenefile_decode(buf, len, NULL, &err);
+    if (!r)
+        fprintf(stderr, "fuzz: a scene's own scene file does not decode: %s\n", err.message);
+    FZ_CHECK(r && r->bvh.nnodes == s->bvh.nnodes && r->geom.count == s->geom.count);
+    dp_scene_free(r);
+    free(buf);
+}
+
 /* Removes the scratch folder; registered with atexit, also called by the replay. */
 void fz_cleanup(void)
 {
@@ -154,8 +169,10 @@ int fz_scene(const uint8_t *data, size_t size)
         return 0;
     }
     check_scene(s, FZ_MAX_TRIANGLES);
-    if (s->geom.count <= FZ_RENDER_MAX_TRIS)
+    if (s->geom.count <= FZ_RENDER_MAX_TRIS) {
         prepare_render(s);
+        check_file_round_trip(s, "fz");
+    }
     dp_scene_free(s);
     return 0;
 }
@@ -379,16 +396,7 @@ int fz_scenefile(const uint8_t *data, size_t size)
     check_scene(s, DP_MAX_TRIANGLES);
     FZ_CHECK(s->bvh.nodes && s->bvh.nnodes >= 1 && s->bvh.ntris == s->geom.count && s->pf.nnodes == s->bvh.nnodes);
     render_small(s);
-    /* What decodes re-encodes, and decodes again. */
-    unsigned char *again;
-    size_t alen;
-    FZ_CHECK(dp_scenefile_encode(s, id, &again, &alen, &err) == DP_OK);
-    dp_scene *r = dp_scenefile_decode(again, alen, NULL, &err);
-    if (!r)
-        fprintf(stderr, "fuzz: a re-encoded scene file does not decode: %s\n", err.message);
-    FZ_CHECK(r && r->bvh.nnodes == s->bvh.nnodes && r->geom.count == s->geom.count);
-    dp_scene_free(r);
-    free(again);
+    check_file_round_trip(s, id); /* what decodes re-encodes, and decodes again */
     dp_scene_free(s);
     return 0;
 }

@@ -19,7 +19,7 @@
 #define FZ_RENDER_MAX_RAYS 4096u
 
 /* Scene JSON through dp_scene_parse (confined to a scratch folder that holds
- * tri.obj), then, if small, prepare and a 4x4 render. Returns 0. */
+ * tri.obj), then, if small, prepare, a 4x4 render and a scene-file round trip. Returns 0. */
 int fz_scene(const uint8_t *data, size_t size);
 
 /* A render request: byte 0 even, the rest is a POST /v1/renders JSON body;
