@@ -49,7 +49,7 @@ IMGSTAT    := $(BUILD)/imgstat
 TESTBIN    := $(BUILD)/dapple_tests
 PORT       ?= 8080
 
-.PHONY: all deps run test bench bench-deps clean
+.PHONY: all deps test-deps run test bench bench-deps clean
 
 all: $(DAPPLED) $(TESTBIN) $(IMGSTAT)
 
@@ -95,7 +95,18 @@ run: deps
 	@echo "  more:   bash clients/curl-examples.sh http://127.0.0.1:$(PORT)   (README.md, section Server)"
 	exec $(DAPPLED) serve --listen 127.0.0.1:$(PORT)
 
-test: deps
+# valgrind runs tests/integration/valgrind_server.sh (memcheck on a server run);
+# without it, and not root, that one script is skipped with a note.
+test-deps: deps
+	@command -v valgrind >/dev/null 2>&1 && exit 0; \
+	if [ "$$(id -u)" = 0 ]; then \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  apt-get update -qq && apt-get install -y -qq --no-install-recommends valgrind; \
+	else \
+	  echo "test-deps: valgrind missing: the memcheck server test is skipped (as root: apt-get install -y valgrind)"; \
+	fi
+
+test: test-deps
 	@$(MAKE) --no-print-directory all
 	DAPPLED=$(abspath $(DAPPLED)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
 
