@@ -349,13 +349,9 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     }
     if (c.oom)
         goto oom;
-    bvh->nodes = bvh_nodes_alloc(nv.n);
-    if (!bvh->nodes)
-        goto oom;
-    memcpy(bvh->nodes, nv.v, (size_t)nv.n * sizeof *nv.v);
-    free(nv.v);
     for (uint32_t i = 0; i < n; i++)
         bvh->tris[i] = tris[c.index[i]];
+    bvh->nodes = nv.v;
     bvh->nnodes = nv.n;
     bvh->ntris = n;
     bvh->depth = max_depth;
@@ -377,26 +373,9 @@ oom:
     return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory building the BVH over %u triangles", n);
 }
 
-/* 32-byte nodes from a 64-byte aligned block, shifted by one node: node 1 (the
- * first left child) and every odd node after it start a cache line. */
-bvh_node *bvh_nodes_alloc(uint32_t n)
-{
-    _Static_assert(sizeof(bvh_node) == 32, "two nodes per cache line");
-    size_t bytes = ((size_t)n + 2) * sizeof(bvh_node);
-    bytes = (bytes + 63) / 64 * 64; /* aligned_alloc wants a multiple of the alignment */
-    bvh_node *raw = aligned_alloc(64, bytes);
-    return raw ? raw + 1 : NULL;
-}
-
-void bvh_nodes_free(bvh_node *nodes)
-{
-    if (nodes)
-        free(nodes - 1);
-}
-
 void bvh_free(dp_bvh *bvh)
 {
-    bvh_nodes_free(bvh->nodes);
+    free(bvh->nodes);
     free(bvh->tris);
     memset(bvh, 0, sizeof *bvh);
 }

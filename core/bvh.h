@@ -38,13 +38,6 @@ typedef struct dp_bvh {
  * DP_ERR_NOMEM, in which case *bvh is zeroed. */
 dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp_error *err);
 
-/* A node array of n nodes placed so that every sibling pair (first, first + 1;
- * first is odd in a built tree) shares one 64-byte cache line: a traversal step
- * reads both children's boxes with one miss instead of two. Free it with
- * bvh_nodes_free. Returns NULL when out of memory. */
-bvh_node *bvh_nodes_alloc(uint32_t n);
-void bvh_nodes_free(bvh_node *nodes);
-
 /* Frees what bvh_build allocated and zeroes *bvh. */
 void bvh_free(dp_bvh *bvh);
 

@@ -341,7 +341,7 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     /* Copy the arrays out (the buffer belongs to the caller). */
     s->geom.tris = malloc((size_t)nt * sizeof(dp_tri));
     s->bvh.tris = malloc((size_t)nt * sizeof(dp_tri));
-    s->bvh.nodes = bvh_nodes_alloc(nn);
+    s->bvh.nodes = malloc((size_t)nn * sizeof(bvh_node));
     dp_prefilter *pf = &s->pf;
     pf->params = s->prefilter.build;
     pf->nnodes = nn;
