@@ -15,7 +15,19 @@ static const char *variant_style(const char *v)
     if (!strcmp(v, "sh6")) return "lc rgb '#2ca02c' pt 9 dt 1";
     if (!strcmp(v, "dc")) return "lc rgb '#ff7f0e' pt 11 dt 1";
     if (!strcmp(v, "cube3-translucent")) return "lc rgb '#d62728' pt 13 dt 3";
-    return "lc rgb '#9467bd' pt 1";
+    /* Settings variants (cube3-lambda=2, ...): the next of eight styles in order of first sight. */
+    static const char *const other[] = {
+        "lc rgb '#9467bd' pt 1 dt 4",  "lc rgb '#e377c2' pt 2 dt 4",  "lc rgb '#17becf' pt 3 dt 4",
+        "lc rgb '#bcbd22' pt 4 dt 4",  "lc rgb '#7f7f7f' pt 8 dt 4",  "lc rgb '#aec7e8' pt 10 dt 4",
+        "lc rgb '#ff9896' pt 12 dt 4", "lc rgb '#98df8a' pt 14 dt 4"};
+    static const char *seen[64];
+    static int nseen;
+    int i = 0;
+    while (i < nseen && strcmp(seen[i], v))
+        i++;
+    if (i == nseen && nseen < 64)
+        seen[nseen++] = v;
+    return other[i % 8];
 }
 
 /* Writes DIR/acc-SCENE.dat (an index block per variant: rays cpu rmse bias) and the panel's plot command. */

@@ -9,12 +9,14 @@
 #    (build/bench/ref/, shared by both runs, keyed by a fingerprint of the
 #    scene and of core's output). Ray counts and spp are squares, whose CMJ
 #    grids are full (best stratified; before c817bab other counts were biased);
+# 1b. prefilter settings (stage `settings`): the bush again, cube3 with lambda,
+#    band and h_c moved one at a time, against the bush's own reference;
 # 2. scaling over tree sizes (dapple_bench scale);
 # 3. server overhead and throughput through `dappled serve` on 127.0.0.1
 #    (dapple_httpload), skipped with a note if the server does not start;
 # 4. report: results.md, results.json, accuracy.png, scaling.png (gnuplot).
 # Never part of `make test`. Embree and gnuplot are optional: without them the
-# Embree columns and the plots are left out. BENCH_ONLY=sweep,scale,server
+# Embree columns and the plots are left out. BENCH_ONLY=sweep,settings,scale,server
 # reruns only those stages, keeping the other stages' results, then reports.
 set -euo pipefail
 
@@ -30,9 +32,9 @@ out=$base
 [ -n "$QUICK" ] && out=$base/quick
 ref=$base/ref
 mkdir -p "$out/img" "$ref"
-only=${BENCH_ONLY:-sweep,scale,server}
+only=${BENCH_ONLY:-sweep,settings,scale,server}
 stage() { [[ ",$only," == *",$1,"* ]]; }
-for st in sweep scale server; do stage $st && rm -f "$out/$st.jsonl"; done
+for st in sweep settings scale server; do stage $st && rm -f "$out/$st.jsonl"; done
 rm -f "$out"/*.dat "$out"/*.png
 exec > >(tee "$out/bench.log") 2>&1
 t_start=$(date +%s)
@@ -59,12 +61,12 @@ stamp() {
 }
 
 # --- 1. accuracy against time ---
-# sweep NAME FILE EFFECT WIDTH HEIGHT RAYS REF_RAYS MODES
+# sweep NAME FILE EFFECT WIDTH HEIGHT RAYS REF_RAYS MODES [REF_NAME [OUT]]
 sweep() {
     say "sweep $1 ($3, $4x$5, rays $6, reference 2 x $7)"
     "$BENCH" sweep --name "$1" --scene "tests/bench/scenes/$2" --effect "$3" --width "$4" --height "$5" \
-        --spp 25 --rays "$6" --ref-rays "$7" --modes "$8" --threads "$threads" --seed 1 \
-        --ref-dir "$ref" --images "$out/img" --out "$out/sweep.jsonl"
+        --spp 25 --rays "$6" --ref-rays "$7" --modes "$8" --threads "$threads" --seed 1 --ref-name "${9:-$1}" \
+        --ref-dir "$ref" --images "$out/img" --out "$out/${10:-sweep}.jsonl"
 }
 all=ordinary,cube3,sh6,dc,embree
 closed=ordinary,cube3,sh6,dc,cube3-translucent,embree
@@ -87,6 +89,18 @@ else
     sweep scopia-bush scopia.json shadow 64 48 $R 576 $closed
     sweep blob blob.json shadow 64 48 $R 576 $closed
     sweep buddha buddha.json shadow 64 48 $R 576 $closed
+fi
+
+# --- 1b. prefilter settings: each of lambda, band and h_c moved from its default ---
+settings=ordinary,cube3,cube3-lambda=0.5,cube3-lambda=2,cube3-band=0,cube3-band=0.9,cube3-hc=1,cube3-hc=4
+if ! stage settings; then
+    say "settings: kept from the last run"
+elif [ -n "$QUICK" ]; then
+    stamp settings
+    sweep bush-200k-settings bush-small.json shadow 32 24 4,9,16 64 $settings bush-200k settings
+else
+    stamp settings
+    sweep bush-settings bush.json shadow 64 48 4,9,16,25,49 576 $settings bush settings
 fi
 
 # --- 2. scaling: the same canopy in 100k .. 10M triangles ---

@@ -26,7 +26,7 @@
 #define REF_LIGHT_SEED 0x5eed0000u /* + 1, + 2: the two reference halves */
 
 typedef struct sweep_args {
-    const char *scene, *name, *out, *ref_dir, *img_dir;
+    const char *scene, *name, *ref_name, *out, *ref_dir, *img_dir;
     int effect, width, height, spp, threads, ref_rays, repeat, peer_rays;
     uint64_t seed;
     int rays[BH_MAX_LIST], nrays;
@@ -40,7 +40,44 @@ typedef struct variant {
     int kind; /* 0 ordinary, 1 prefiltered, 2 embree */
     dp_prefilter pf;
     pf_build_params bp;
+    pf_traverse_params tp;
 } variant;
+
+/* A prefiltered variant's name: BASIS[-OPTION]..., options translucent,
+ * measure, hc=N, samples=K, lambda=X, band=X, min_height=N over the scene's
+ * own settings (cube3-lambda=2-hc=3). Returns 0, or -1 for an unknown option. */
+static int variant_options(const char *name, pf_build_params *bp, pf_traverse_params *tp)
+{
+    const char *o = strchr(name, '-');
+    while (o) {
+        o++;
+        size_t n = strcspn(o, "-");
+        char opt[64];
+        snprintf(opt, sizeof opt, "%.*s", (int)(n < sizeof opt ? n : sizeof opt - 1), o);
+        char *eq = strchr(opt, '=');
+        double v = eq ? atof(eq + 1) : 0;
+        if (eq)
+            *eq = 0;
+        if (!strcmp(opt, "translucent") && !eq)
+            bp->classify = PF_CLASSIFY_TRANSLUCENT;
+        else if (!strcmp(opt, "measure") && !eq)
+            bp->method = PF_METHOD_MEASURE;
+        else if (!strcmp(opt, "hc") && eq)
+            bp->hc = (int)v;
+        else if (!strcmp(opt, "samples") && eq)
+            bp->samples = (int)v;
+        else if (!strcmp(opt, "lambda") && eq)
+            tp->lambda = (float)v;
+        else if (!strcmp(opt, "band") && eq)
+            tp->band = (float)v;
+        else if (!strcmp(opt, "min_height") && eq)
+            tp->min_height = (int)v;
+        else
+            return -1;
+        o = strchr(o, '-');
+    }
+    return 0;
+}
 
 /* Parses the sweep's flags into *a. Returns 0, or -1 after printing why. */
 static int parse_args(int argc, char **argv, sweep_args *a)
@@ -62,6 +99,7 @@ static int parse_args(int argc, char **argv, sweep_args *a)
         i++;
         if (!strcmp(k, "--scene")) a->scene = v;
         else if (!strcmp(k, "--name")) a->name = v;
+        else if (!strcmp(k, "--ref-name")) a->ref_name = v;
         else if (!strcmp(k, "--out")) a->out = v;
         else if (!strcmp(k, "--ref-dir")) a->ref_dir = v;
         else if (!strcmp(k, "--images")) a->img_dir = v;
@@ -82,10 +120,13 @@ static int parse_args(int argc, char **argv, sweep_args *a)
         }
     }
     a->nmodes = bh_split(a->modes_buf, a->modes, MAX_VARIANTS);
+    if (!a->ref_name)
+        a->ref_name = a->name;
     if (!a->scene || !a->name || !a->out || a->effect < 0 || a->nrays < 1 || a->width < 1 || a->height < 1 ||
         a->spp < 1 || a->ref_rays < 1 || a->repeat < 1 || a->nmodes < 1) {
         fprintf(stderr, "usage: dapple_bench sweep --scene FILE.json --name NAME --out FILE.jsonl [--effect shadow|ao]\n"
-                        "  [--width W --height H --spp S --rays 1,4,9 --modes ordinary,cube3,sh6,dc,cube3-translucent,embree]\n"
+                        "  [--ref-name NAME (the cached reference's name; default NAME)]\n"
+                        "  [--width W --height H --spp S --rays 1,4,9 --modes ordinary,cube3,sh6,dc,cube3-translucent,cube3-lambda=2-hc=3,embree]\n"
                         "  [--ref-rays R --ref-dir DIR --images DIR --threads N --seed S --repeat K --peer-rays R]\n");
         return -1;
     }
@@ -242,9 +283,8 @@ static int setup_variants(dp_scene *s, const sweep_args *a, variant *v, bh_embre
             x->kind = 1;
             x->bp = s->prefilter.build;
             x->bp.basis = pf_basis_from_name(base);
-            if (strstr(x->name, "-translucent"))
-                x->bp.classify = PF_CLASSIFY_TRANSLUCENT;
-            if (x->bp.basis < 0) {
+            x->tp = s->prefilter.traverse;
+            if (x->bp.basis < 0 || variant_options(x->name, &x->bp, &x->tp) != 0) {
                 fprintf(stderr, "sweep: unknown mode %s\n", x->name);
                 return -1;
             }
@@ -277,6 +317,8 @@ static int render_variant(dp_scene *s, const sweep_args *a, variant *v, bh_embre
 {
     dp_render_params p;
     params_for(s, a, v->kind == 1 ? DP_MODE_PREFILTERED : DP_MODE_ORDINARY, rays, &p);
+    if (v->kind == 1)
+        p.traverse = v->tp;
     dp_error err;
     best->cpu = INFINITY;
     for (int r = 0; r < a->repeat; r++) {
@@ -443,7 +485,7 @@ int bh_cmd_sweep(int argc, char **argv)
     double ref_seconds = 0;
     int cached[2];
     for (int i = 0; i < 2; i++) {
-        snprintf(path[i], sizeof path[i], "%s/%s-%s-%dx%d-spp%d-seed%llu-rays%d-half%d-%.12s.exr", a.ref_dir, a.name,
+        snprintf(path[i], sizeof path[i], "%s/%s-%s-%dx%d-spp%d-seed%llu-rays%d-half%d-%.12s.exr", a.ref_dir, a.ref_name,
                  dp_effect_name(a.effect), a.width, a.height, a.spp, (unsigned long long)a.seed, a.ref_rays, i + 1,
                  hex);
         if (reference_half(s, &a, path[i], REF_LIGHT_SEED + (uint64_t)i + 1, half[i], &ref_seconds, &cached[i]))
