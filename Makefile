@@ -6,8 +6,8 @@
 #   make test     build and run every test (SAN=1: with AddressSanitizer + UBSan)
 #   make fuzz     libFuzzer targets, FUZZ_SECONDS (60) each; make fuzz-smoke: ~10 s each (tests/fuzz/fuzz.mk)
 #   make bench    what accuracy costs in time: ordinary vs prefiltered vs Embree, scaling, server
-#                 overhead, into build/bench/ (QUICK=1: a small run; BENCH_ONLY=scale,server:
-#                 rerun those stages only; never part of `make test`)
+#                 overhead, into build/bench/ (QUICK=1: a small run; BENCH_ONLY=settings,scale:
+#                 rerun those of the stages sweep, settings, scale, server only; never part of `make test`)
 #   make clean
 
 PKGS       := OpenImageIO libmicrohttpd libcjson assimp
