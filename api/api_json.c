@@ -106,6 +106,7 @@ cJSON *api_scene_summary(const api_scene_view *v)
         cJSON_AddNumberToObject(pf, "seconds", secs(s->info.prefilter_seconds));
         cJSON_AddNumberToObject(pf, "translucent_nodes", s->info.translucent_nodes);
         cJSON_AddNumberToObject(pf, "opaque_nodes", s->info.opaque_nodes);
+        cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(s->prefilter.traverse.transmittance));
         cJSON_AddBoolToObject(o, "all_opaque", s->bvh.all_opaque);
     }
     cJSON_AddNumberToObject(o, "load_seconds", secs(v->load_seconds));

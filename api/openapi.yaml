@@ -320,6 +320,13 @@ components:
           properties:
             basis: {type: string, enum: [cube3, sh6, dc]}
             classify: {type: string, enum: [auto, translucent, opaque]}
+            method: {type: string, enum: [estimate, measure]}
+            hc: {type: integer, minimum: 0, maximum: 16}
+            samples: {type: integer, minimum: 1, maximum: 16}
+            lambda: {type: number, minimum: 0, maximum: 64}
+            band: {type: number, minimum: 0, maximum: 0.99}
+            min_height: {type: integer, minimum: 0, maximum: 255}
+            transmittance: {type: string, enum: [chord, flat], default: chord, description: "Extension: how a stop composites a node (README, Prefiltered occlusion)."}
     SceneSummary:
       type: object
       properties:
@@ -350,6 +357,7 @@ components:
             seconds: {type: number}
             translucent_nodes: {type: integer}
             opaque_nodes: {type: integer}
+            transmittance: {type: string, enum: [chord, flat]}
         all_opaque: {type: boolean}
         load_seconds: {type: number}
         build_seconds: {type: number, nullable: true}

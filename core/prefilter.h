@@ -74,14 +74,37 @@ static inline float pf_node_alpha(const dp_prefilter *pf, uint32_t n, const pf_l
     }
 }
 
-/* Traversal-time parameters: they change which nodes a ray stops at, not the data. */
+/* How a stop composites a node: PF_TRANSMIT_CHORD, T *= (1 - alpha)^(l / lbar)
+ * with l the ray's chord through the box and lbar = V / A_B(w) the mean chord
+ * (Cauchy), so a ray grazing a corner sees less of the node than one through its
+ * middle (the node as an exponential medium, as foliage is); PF_TRANSMIT_FLAT,
+ * T *= 1 - alpha, the paper's. Flat boxes (a zero extent) composite flat in
+ * either mode. */
+enum { PF_TRANSMIT_CHORD = 0, PF_TRANSMIT_FLAT = 1 };
+
+/* Traversal-time parameters: they change which nodes a ray stops at and how it
+ * composites them, not the data. */
 typedef struct pf_traverse_params {
-    float lambda;   /* stop at a node whose diagonal is <= lambda x the cone width at entry */
-    float band;     /* blend over r = diag / (lambda w) in (1 - band, 1): stop with probability (1 - r) / band */
-    int min_height; /* never stop below this node height (0: leaves may stop) */
+    float lambda;     /* stop at a node whose diagonal is <= lambda x the cone width at entry */
+    float band;       /* blend over r = diag / (lambda w) in (1 - band, 1): stop with probability (1 - r) / band */
+    int min_height;   /* never stop below this node height (0: leaves may stop) */
+    int transmittance; /* PF_TRANSMIT_CHORD or PF_TRANSMIT_FLAT */
 } pf_traverse_params;
 
-/* Defaults: lambda 1, band 0.5, min_height 0. */
+/* Parses "chord", "flat"; returns -1 otherwise. */
+int pf_transmittance_from_name(const char *name);
+const char *pf_transmittance_name(int t);
+
+/* Transmittance of a stop at a node of opacity alpha whose box has extents
+ * e[3], crossed by a ray of direction d over [t0, t1]: the rule above.
+ * Always in [0, 1]. */
+float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, float t0, float t1);
+
+/* The chord ratio l / lbar itself, capped to [0, 16]; NaN when it is undefined
+ * (a zero extent, a negative or NaN chord), where a stop composites flat. */
+float pf_chord_ratio(const float e[3], dp_vec3 d, float t0, float t1);
+
+/* Defaults: lambda 1, band 0.5, min_height 0, chord transmittance. */
 void pf_default_traverse(pf_traverse_params *t);
 
 /* Prefiltered transmittance (trace_pf.c): traverses like the ordinary query but

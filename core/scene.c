@@ -279,11 +279,11 @@ dp_status dp_camera_parse(const cJSON *c, const char *pf, const dp_camera *def, 
 static const char *const SCENE_KEYS[] = {"name", "geometry", "lights", "camera", "effects", "ao", "prefilter", NULL};
 static const char *const AO_KEYS[] = {"distance", NULL};
 static const char *const PF_KEYS[] = {"basis", "classify", "method", "hc", "samples", "lambda", "band",
-                                      "min_height", NULL};
+                                      "min_height", "transmittance", NULL};
 
 static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_error *err)
 {
-    char method[16];
+    char method[16], transmit[16];
     pf_default_params(&out->build);
     pf_default_traverse(&out->traverse);
     snprintf(out->basis, sizeof out->basis, "cube3");
@@ -296,6 +296,10 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
     TRY(dp_json_str(pf, "basis", "cube3", out->basis, sizeof out->basis, "prefilter", err));
     TRY(dp_json_str(pf, "classify", "auto", out->classify, sizeof out->classify, "prefilter", err));
     TRY(dp_json_str(pf, "method", "estimate", method, sizeof method, "prefilter", err));
+    TRY(dp_json_str(pf, "transmittance", "chord", transmit, sizeof transmit, "prefilter", err));
+    if ((out->traverse.transmittance = pf_transmittance_from_name(transmit)) < 0)
+        return dp_fail(err, DP_ERR_INVALID, "prefilter.transmittance",
+                       "prefilter.transmittance must be chord or flat");
     const char *k = out->classify;
     if ((out->build.basis = pf_basis_from_name(out->basis)) < 0)
         return dp_fail(err, DP_ERR_INVALID, "prefilter.basis", "prefilter.basis must be cube3, sh6 or dc");

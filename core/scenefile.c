@@ -105,6 +105,7 @@ static char *meta_json(const dp_scene *s)
     cJSON_AddNumberToObject(pf, "lambda", pp->traverse.lambda);
     cJSON_AddNumberToObject(pf, "band", fmin(pp->traverse.band, 0.99));
     cJSON_AddNumberToObject(pf, "min_height", pp->traverse.min_height);
+    cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));
     cJSON *f = cJSON_AddObjectToObject(root, "file");
     cJSON_AddNumberToObject(f, "degenerate_dropped", s->geom.degenerate);
     cJSON_AddNumberToObject(f, "bvh_depth", s->bvh.depth);

@@ -4,8 +4,10 @@
  * w(t) = width0 + spread * t: r <= 1 - band stops; r >= 1 descends; in between
  * the ray stops with probability (1 - r) / band, drawn from a hash of the ray's
  * key and the node index, so images do not pop as lambda, distance or the ray
- * count change, and stay deterministic. */
+ * count change, and stay deterministic. A stop composites the node by the
+ * length of the ray's chord through it (pf_stop_transmittance). */
 #include <math.h>
+#include <string.h>
 
 #include "prefilter.h"
 #include "sampling.h"
@@ -16,6 +18,46 @@ void pf_default_traverse(pf_traverse_params *t)
     t->lambda = 1.0f;
     t->band = 0.5f;
     t->min_height = 0;
+    t->transmittance = PF_TRANSMIT_CHORD;
+}
+
+int pf_transmittance_from_name(const char *name)
+{
+    if (!strcmp(name, "chord"))
+        return PF_TRANSMIT_CHORD;
+    if (!strcmp(name, "flat"))
+        return PF_TRANSMIT_FLAT;
+    return -1;
+}
+
+const char *pf_transmittance_name(int t) { return t == PF_TRANSMIT_FLAT ? "flat" : "chord"; }
+
+/* The chord ratio l / lbar = (t1 - t0) |d| A_B(d / |d|) / V = (t1 - t0) sum_i |d_i| / e_i
+ * (independent of |d|). A chord can be several mean chords long (a thin slab
+ * seen edge on), never unboundedly: the ratio is capped at 16, where
+ * (1 - alpha)^16 is already dark, which also bounds what rounding can do to a
+ * nearly flat box. */
+float pf_chord_ratio(const float e[3], dp_vec3 d, float t0, float t1)
+{
+    if (!(e[0] > 0.0f && e[1] > 0.0f && e[2] > 0.0f))
+        return NAN;
+    float x = (t1 - t0) * (fabsf(d.x) / e[0] + fabsf(d.y) / e[1] + fabsf(d.z) / e[2]);
+    if (!(x >= 0.0f))
+        return NAN;
+    return x < 16.0f ? x : 16.0f;
+}
+
+float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, float t0, float t1)
+{
+    if (!(alpha < 1.0f))
+        return 0.0f;
+    if (!(alpha > 0.0f))
+        return 1.0f;
+    float x = mode == PF_TRANSMIT_FLAT ? NAN : pf_chord_ratio(e, d, t0, t1);
+    if (!(x >= 0.0f)) /* flat mode, or undefined */
+        return 1.0f - alpha;
+    float T = exp2f(x * log2f(1.0f - alpha));
+    return T < 1.0f ? T : 1.0f;
 }
 
 typedef struct pf_entry {
@@ -64,7 +106,9 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
             }
             if (stop) {
                 stops++;
-                T *= 1.0f - pf_node_alpha(pf, e.node, &lk);
+                const float ext[3] = {dx, dy, dz};
+                T *= pf_stop_transmittance(tp->transmittance, pf_node_alpha(pf, e.node, &lk), ext, ray->d, e.t0,
+                                           e.t1);
                 if (T < DP_T_CUTOFF) {
                     T = 0.0f;
                     break;

@@ -40,7 +40,8 @@ static void render_usage(FILE *f)
             "  --pf-samples K    K x K rays or directions per texel, 1..16\n"
             "  --lambda L        stop at nodes smaller than L x the cone width, 0..64 (0: never)\n"
             "  --band B          blending band, 0..0.99\n"
-            "  --min-height N    lowest node height a ray may stop at\n");
+            "  --min-height N    lowest node height a ray may stop at\n"
+            "  --transmittance T chord | flat: a stop composites (1 - alpha)^(chord / mean chord), or 1 - alpha\n");
 }
 
 static int bad(const char *field, const char *msg)
@@ -127,7 +128,7 @@ int srv_cmd_render(int argc, char **argv)
     const char *opt_threads = NULL, *opt_light = NULL, *opt_aod = NULL, *opt_ts = NULL;
     const char *opt_eye = NULL, *opt_at = NULL, *opt_up = NULL, *opt_fov = NULL;
     const char *opt_basis = NULL, *opt_classify = NULL, *opt_method = NULL, *opt_hc = NULL, *opt_pfs = NULL;
-    const char *opt_lambda = NULL, *opt_band = NULL, *opt_minh = NULL;
+    const char *opt_lambda = NULL, *opt_band = NULL, *opt_minh = NULL, *opt_transmit = NULL;
     int force = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -165,6 +166,7 @@ int srv_cmd_render(int argc, char **argv)
         else if (!strcmp(a, "--lambda")) slot = &opt_lambda;
         else if (!strcmp(a, "--band")) slot = &opt_band;
         else if (!strcmp(a, "--min-height")) slot = &opt_minh;
+        else if (!strcmp(a, "--transmittance")) slot = &opt_transmit;
         else if (a[0] == '-' && a[1]) {
             render_usage(stderr);
             return bad(a, "unknown flag");
@@ -315,6 +317,10 @@ int srv_cmd_render(int argc, char **argv)
         rc = bad("prefilter.band", "must be a number in [0, 0.99]");
         goto out;
     }
+    if (opt_transmit && (p.traverse.transmittance = pf_transmittance_from_name(opt_transmit)) < 0) {
+        rc = bad("prefilter.transmittance", "must be chord or flat");
+        goto out;
+    }
     if (dp_render_validate(s, &p, force, &err) != DP_OK) {
         fprintf(stderr, "dappled render: %s: %s\n", err.field, err.message);
         goto out;
@@ -347,12 +353,12 @@ int srv_cmd_render(int argc, char **argv)
              "{\"scene\":\"%s\",\"effect\":\"%s\",\"mode\":\"%s\",\"width\":%d,\"height\":%d,\"spp\":%d,"
              "\"rays\":%d,\"light\":%d,\"seed\":%llu,\"output\":\"%s\",\"tile\":[%d,%d,%d,%d],"
              "\"prefilter\":{\"basis\":\"%s\",\"classify\":\"%s\",\"hc\":%d,\"samples\":%d,\"lambda\":%g,"
-             "\"band\":%g,\"min_height\":%d}}",
+             "\"band\":%g,\"min_height\":%d,\"transmittance\":\"%s\"}}",
              s->name, dp_effect_name(p.effect), p.mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", p.width,
              p.height, p.spp, p.rays, p.light, (unsigned long long)p.seed,
              p.output == DP_OUT_SHADED ? "shaded" : "visibility", wx, wy, ww, wh, pf_basis_name(bp->basis),
              s->prefilter.classify, bp->hc, bp->samples, (double)p.traverse.lambda, (double)p.traverse.band,
-             p.traverse.min_height);
+             p.traverse.min_height, pf_transmittance_name(p.traverse.transmittance));
     dp_kv meta[] = {{"dapple:settings", settings}, {"dapple:stats", stats}, {"Software", "dapple"}};
     if (dp_image_write(out_path, fmt, ww, wh, 1, px, meta, 3, &err) != DP_OK) {
         fprintf(stderr, "dappled render: %s\n", err.message);

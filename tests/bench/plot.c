@@ -15,6 +15,7 @@ static const char *variant_style(const char *v)
     if (!strcmp(v, "sh6")) return "lc rgb '#2ca02c' pt 9 dt 1";
     if (!strcmp(v, "dc")) return "lc rgb '#ff7f0e' pt 11 dt 1";
     if (!strcmp(v, "cube3-translucent")) return "lc rgb '#d62728' pt 13 dt 3";
+    if (!strcmp(v, "cube3-flat")) return "lc rgb '#6baed6' pt 4 dt 3";
     /* Settings variants (cube3-lambda=2, ...): the next of eight styles in order of first sight. */
     static const char *const other[] = {
         "lc rgb '#9467bd' pt 1 dt 4",  "lc rgb '#e377c2' pt 2 dt 4",  "lc rgb '#17becf' pt 3 dt 4",

@@ -68,8 +68,8 @@ sweep() {
         --spp 25 --rays "$6" --ref-rays "$7" --modes "$8" --threads "$threads" --seed 1 --ref-name "${9:-$1}" \
         --ref-dir "$ref" --images "$out/img" --out "$out/${10:-sweep}.jsonl"
 }
-all=ordinary,cube3,sh6,dc,embree
-closed=ordinary,cube3,sh6,dc,cube3-translucent,embree
+all=ordinary,cube3,cube3-flat,sh6,dc,embree
+closed=ordinary,cube3,cube3-flat,sh6,dc,cube3-translucent,embree
 if ! stage sweep; then
     say "sweep: kept from the last run"
 elif [ -n "$QUICK" ]; then

@@ -44,7 +44,8 @@ typedef struct variant {
 } variant;
 
 /* A prefiltered variant's name: BASIS[-OPTION]..., options translucent,
- * measure, hc=N, samples=K, lambda=X, band=X, min_height=N over the scene's
+ * measure, flat (the paper's T *= 1 - alpha at a stop), hc=N, samples=K,
+ * lambda=X, band=X, min_height=N over the scene's
  * own settings (cube3-lambda=2-hc=3). Returns 0, or -1 for an unknown option. */
 static int variant_options(const char *name, pf_build_params *bp, pf_traverse_params *tp)
 {
@@ -72,6 +73,8 @@ static int variant_options(const char *name, pf_build_params *bp, pf_traverse_pa
             tp->band = (float)v;
         else if (!strcmp(opt, "min_height") && eq)
             tp->min_height = (int)v;
+        else if (!strcmp(opt, "flat") && !eq)
+            tp->transmittance = PF_TRANSMIT_FLAT;
         else
             return -1;
         o = strchr(o, '-');
@@ -182,7 +185,7 @@ static int ref_fingerprint(const dp_scene *s, const sweep_args *a, const char *t
     params_for(s, a, DP_MODE_ORDINARY, 4, &p);
     p.width = 16, p.height = 12, p.spp = 4;
     float px[16 * 12];
-    bh_ours o = {s, NULL, {0, 0, 0}};
+    bh_ours o = {s, NULL, {0, 0, 0, PF_TRANSMIT_CHORD}};
     bh_tracer tr;
     bh_ours_tracer(&o, &tr);
     dp_error err;
@@ -217,7 +220,7 @@ static int reference_half(const dp_scene *s, const sweep_args *a, const char *pa
     }
     dp_render_params p;
     params_for(s, a, DP_MODE_ORDINARY, a->ref_rays, &p);
-    bh_ours o = {s, NULL, {0, 0, 0}};
+    bh_ours o = {s, NULL, {0, 0, 0, PF_TRANSMIT_CHORD}};
     bh_tracer tr;
     bh_ours_tracer(&o, &tr);
     bh_stats st;

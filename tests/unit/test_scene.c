@@ -78,6 +78,10 @@ TEST(loader_rejects_bad_scenes_naming_the_field)
                  "prefilter.basis");
     EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"classify\":\"maybe\"}}", DP_ERR_INVALID,
                  "prefilter.classify");
+    EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"transmittance\":\"linear\"}}", DP_ERR_INVALID,
+                 "prefilter.transmittance");
+    EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"transmittance\":1}}", DP_ERR_INVALID,
+                 "prefilter.transmittance");
     EXPECT_ERROR("{\"geometry\":[" QUAD "],\"name\":\"a b\"}", DP_ERR_INVALID, "name");
 }
 
