@@ -100,7 +100,7 @@ elif [ -n "$QUICK" ]; then
     sweep bush-200k-settings bush-small.json shadow 32 24 4,9,16 64 $settings bush-200k settings
 else
     stamp settings
-    sweep bush-settings bush.json shadow 64 48 4,9,16,25,49 576 $settings bush settings
+    sweep bush-settings bush.json shadow 64 48 4,9,16,25,49,100 576 $settings bush settings
 fi
 
 # --- 2. scaling: the same canopy in 100k .. 10M triangles ---
