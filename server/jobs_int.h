@@ -31,6 +31,7 @@ typedef struct srv_job {
     char scene_id[65];      /* kept after the scene is released */
     dp_render_stats stats;
     double worker_seconds;
+    uint64_t worker_mask;   /* bit (worker number % 64) of each worker that rendered a chunk */
     double t_submit, t_start, t_end;
     api_response result;    /* the answer once done (async: kept for /image) */
     dp_error err;
@@ -53,6 +54,7 @@ struct srv_jobs {
     int counts[JOB_NSTATES];
     int stop;
     int nworkers;
+    int worker_ids;         /* numbers handed to starting workers */
     pthread_t *tids;
 };
 

@@ -29,6 +29,7 @@ static void build_result(srv_job *job, double wall, api_response *res)
     const dp_render_params *p = &job->req.params;
     cJSON *st = api_stats_json(&job->stats, &job->plan, p, wall);
     cJSON_AddNumberToObject(st, "worker_seconds", round(job->worker_seconds * 1e6) / 1e6);
+    cJSON_AddNumberToObject(st, "workers", __builtin_popcountll(job->worker_mask));
     char *stats = api_json_compact(st);
     api_plan_text(&job->plan, p, plan, sizeof plan);
     snprintf(settings, sizeof settings,
@@ -195,6 +196,7 @@ void *srv_worker_main(void *arg)
     setpriority(PRIO_PROCESS, (id_t)gettid(), SRV_WORKER_NICE);
     float *buf = malloc(sizeof(float) * SRV_CHUNK_MAX_SIDE * SRV_CHUNK_MAX_SIDE);
     pthread_mutex_lock(&j->lock);
+    const uint64_t me = 1ull << (j->worker_ids++ % 64);
     for (;;) {
         while (!j->stop && !j->ring)
             pthread_cond_wait(&j->work, &j->lock);
@@ -212,10 +214,16 @@ void *srv_worker_main(void *arg)
         }
         int c = job->next_chunk++;
         job->in_flight++;
+        job->worker_mask |= me;
         if (job->next_chunk >= job->nchunks)
             srv_ring_remove(j, job);
         else
             j->ring = job->rnext; /* round robin: the next job gets the next chunk */
+        /* A submit wakes one worker; each worker that takes a chunk while more
+         * are left wakes the next, so one render spreads over every idle worker
+         * (before, a lone render ran on one worker however many were idle). */
+        if (j->ring && j->busy + 1 < j->nworkers)
+            pthread_cond_signal(&j->work);
         if (job->state == JOB_QUEUED) {
             srv_job_set_state(j, job, JOB_RUNNING);
             job->t_start = dp_now_seconds();

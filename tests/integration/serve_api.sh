@@ -57,6 +57,9 @@ post_json "$U/v1/renders" '{"scene":"small","effect":"shadow","width":32,"height
 check same_request_twice_byte_identical cmp -s "$BODY" "$T_TMP/a.png"
 req GET "$U/v1/render?scene=small&effect=shadow&width=32&height=24&spp=1&rays=4"
 check get_render_query_same_image cmp -s "$BODY" "$T_TMP/a.png"
+# One render alone spreads over both workers (361 chunks of 7x7 pixels).
+post_json "$U/v1/renders" '{"scene":"small","effect":"ao","width":128,"height":128,"spp":4,"rays":16}'
+check lone_render_uses_every_worker [ "$CODE" = 200 -a "$(header X-Dapple-Stats | grep -o '"workers":[0-9]*' | cut -d: -f2)" = 2 ]
 req GET "$U/v1/render?scene=$ID&effect=ao&width=16&height=16&spp=1&rays=2&camera.eye=0,3,7&camera.fov_deg=30&seed=9"
 check get_render_by_id_camera_query [ "$CODE" = 200 ] && is_png "$BODY"
 
