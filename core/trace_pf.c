@@ -121,17 +121,19 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
                 break;
             continue;
         }
-        pf_entry ch[2];
-        int nch = 0;
-        for (uint32_t c = nd->first; c < nd->first + 2; c++)
-            if (box_interval(&r, nodes[c].bmin, nodes[c].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
-                ch[nch++] = (pf_entry){c, t0, t1};
-        if (nch == 2 && ch[0].t0 < ch[1].t0) {
-            stack[sp++] = ch[1];
-            stack[sp++] = ch[0];
+        /* Both children, the nearer popped first (the right one on a tie). */
+        const uint32_t li = nd->first, ri = li + 1;
+        float l0, l1, r0, r1;
+        int hl = box_interval(&r, nodes[li].bmin, nodes[li].bmax, &l0, &l1) && l1 >= 0.0f && l0 <= tmax;
+        int hr = box_interval(&r, nodes[ri].bmin, nodes[ri].bmax, &r0, &r1) && r1 >= 0.0f && r0 <= tmax;
+        if (hl && hr && l0 < r0) {
+            stack[sp++] = (pf_entry){ri, r0, r1};
+            stack[sp++] = (pf_entry){li, l0, l1};
         } else {
-            for (int i = 0; i < nch; i++)
-                stack[sp++] = ch[i];
+            if (hl)
+                stack[sp++] = (pf_entry){li, l0, l1};
+            if (hr)
+                stack[sp++] = (pf_entry){ri, r0, r1};
         }
     }
     if (st) {
