@@ -145,6 +145,41 @@ static dp_status flatten(const struct aiScene *scene, float alpha, dp_trilist *o
 /* mesh_assert.cpp: Assimp's failed assertions throw (a failed import) instead of aborting. */
 int mesh_assert_guard(void);
 
+/* Checks what Assimp's post-processing trusts in a freshly read scene: every
+ * face has 1..2^16 indices, each naming a vertex of its mesh. Assimp 5.2's
+ * steps read a face of zero indices or an index past the vertices as they
+ * are (a PLY face line of garbage took the process down with SIGBUS, found
+ * by the fuzzer), so the raw scene is checked first and post-processed after.
+ * Returns 1, or 0 with the reason in why. */
+static int raw_scene_ok(const struct aiScene *sc, char *why, size_t why_size)
+{
+    if (sc->mNumMeshes && !sc->mMeshes) {
+        snprintf(why, why_size, "mesh table missing");
+        return 0;
+    }
+    for (unsigned m = 0; m < sc->mNumMeshes; m++) {
+        const struct aiMesh *me = sc->mMeshes[m];
+        if (!me || (me->mNumVertices && !me->mVertices) || (me->mNumFaces && !me->mFaces)) {
+            snprintf(why, why_size, "mesh %u is incomplete", m);
+            return 0;
+        }
+        for (unsigned f = 0; f < me->mNumFaces; f++) {
+            const struct aiFace *fc = &me->mFaces[f];
+            if (fc->mNumIndices == 0 || fc->mNumIndices > 65536u || !fc->mIndices) {
+                snprintf(why, why_size, "face %u of mesh %u has %u vertex indices", f, m, fc->mNumIndices);
+                return 0;
+            }
+            for (unsigned k = 0; k < fc->mNumIndices; k++)
+                if (fc->mIndices[k] >= me->mNumVertices) {
+                    snprintf(why, why_size, "face %u of mesh %u names vertex %u of %u", f, m, fc->mIndices[k],
+                             me->mNumVertices);
+                    return 0;
+                }
+        }
+    }
+    return 1;
+}
+
 /* Imports name through io (NULL: the real file system); on failure copies Assimp's reason to why. */
 static const struct aiScene *import(const char *name, struct aiFileIO *io, char *why, size_t why_size)
 {
@@ -156,10 +191,18 @@ static const struct aiScene *import(const char *name, struct aiFileIO *io, char 
     /* A skeleton-only file must not turn into visualisation geometry that casts shadows. */
     aiSetImportPropertyInteger(props, AI_CONFIG_IMPORT_NO_SKELETON_MESHES, 1);
     pthread_mutex_lock(&import_lock);
-    const struct aiScene *scene = aiImportFileExWithProperties(name, DP_MESH_FLAGS, io, props);
+    /* Validation at import (a failure there is released cleanly: Assimp 5.2's
+     * aiApplyPostProcessing frees a scene that fails validation and then reads
+     * it again), our own checks, then the steps that cannot fail. */
+    const struct aiScene *scene = aiImportFileExWithProperties(name, aiProcess_ValidateDataStructure, io, props);
     if (!scene) {
         const char *e = aiGetErrorString();
         snprintf(why, why_size, "%s", e && *e ? e : "unknown error");
+    } else if (!raw_scene_ok(scene, why, why_size)) {
+        aiReleaseImport(scene);
+        scene = NULL;
+    } else if (!(scene = aiApplyPostProcessing(scene, DP_MESH_FLAGS & ~aiProcess_ValidateDataStructure))) {
+        snprintf(why, why_size, "Assimp's post-processing failed");
     }
     pthread_mutex_unlock(&import_lock);
     /* Assimp quotes bytes of the file in some messages; keep ours printable ASCII. */

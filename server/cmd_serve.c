@@ -408,7 +408,12 @@ out:
     }
     srv_http_stop(s);
     srv_jobs_stop(s->jobs);
-    srv_registry_free(s->reg, 2.0);
+    /* Loads are cancelled; one still building (the BVH does not stop midway)
+     * gets the drain time to finish. One still running after that holds the
+     * server state (metrics, configuration), so that is left to the process
+     * exit too instead of freed under it (ASan caught that use after free). */
+    if (srv_registry_free(s->reg, s->cfg.drain_seconds > 2.0 ? s->cfg.drain_seconds : 2.0) > 0)
+        return rc;
     srv_watch_stop(s->watch);
     srv_metrics_destroy(&s->metrics);
     srv_log("info", NULL, "stopped");

@@ -21,10 +21,10 @@ srv_registry *srv_registry_new(srv *s)
     return r;
 }
 
-void srv_registry_free(srv_registry *r, double timeout_s)
+int srv_registry_free(srv_registry *r, double timeout_s)
 {
     if (!r)
-        return;
+        return 0;
     srv_registry_cancel_all(r);
     struct timespec ts;
     clock_gettime(CLOCK_REALTIME, &ts);
@@ -51,11 +51,12 @@ void srv_registry_free(srv_registry *r, double timeout_s)
         /* A loader still inside the mesh parser cannot be stopped; it holds the
          * registry, so leave it to the process exit rather than free under it. */
         srv_log("warn", NULL, "%d scene load(s) still running at exit", stuck);
-        return;
+        return stuck;
     }
     pthread_cond_destroy(&r->loads_done);
     pthread_mutex_destroy(&r->lock);
     free(r);
+    return 0;
 }
 
 /* The listed scene with this id, else with this name; caller holds the lock. */

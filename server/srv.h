@@ -168,8 +168,10 @@ typedef struct srv_load {
 } srv_load;
 
 srv_registry *srv_registry_new(srv *s);
-/* Waits up to timeout_s for load threads, then frees every scene nobody holds. */
-void srv_registry_free(srv_registry *r, double timeout_s);
+/* Waits up to timeout_s for load threads, then frees every scene nobody holds.
+ * Returns how many loads are still running: then the registry (and whatever
+ * else they use) must be left to the process exit. */
+int srv_registry_free(srv_registry *r, double timeout_s);
 /* Starts a load (json is taken over). Returns 0, or -1 with e filled (busy, out of memory). */
 int srv_registry_load(srv_registry *r, srv_load *ld, api_response *e);
 /* Finds a listed scene by id or unique name and retains it. NULL if none. */

@@ -66,7 +66,15 @@ post_json "$S_URL/v1/scenes" '{"name":"big","geometry":[{"procedural":"tree","le
 check "big_scene_accepted" [ "$CODE" = 202 ]
 sleep 0.3
 t0=$(date +%s%N)
-check "sigterm_during_prefilter_exit_0" stop_server "$S_PID" TERM
+# stop_logged PID SIGNAL LOG: stop_server, and on a non-zero exit the status and the log's tail.
+stop_logged() {
+    stop_server "$1" "$2" && return 0
+    local rc=$?
+    echo "# exit status $rc; the server's last log lines:"
+    tail -8 "$3" | sed 's/^/#   /'
+    return 1
+}
+check "sigterm_during_prefilter_exit_0" stop_logged "$S_PID" TERM "$S_LOG"
 ms=$((($(date +%s%N) - t0) / 1000000))
 check "sigterm_during_prefilter_within_15s" [ "$ms" -lt 15000 ]
 t_done
