@@ -198,8 +198,13 @@ static const section *find_section(const section *secs, uint32_t n, uint32_t tag
  * out of memory). */
 static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint32_t *depth_out)
 {
-    uint8_t *depth = calloc(nn, 1), *used = calloc(ntris ? ntris : 1, 1);
+    uint8_t *depth = calloc(nn ? nn : 1, 1), *used = calloc(ntris ? ntris : 1, 1);
     int ok = nn > 0 && depth && used;
+    if (!ok) {
+        free(depth);
+        free(used);
+        return 0;
+    }
     depth[0] = 1;
     uint32_t maxd = 1;
     for (uint32_t i = 0; i < nn && ok; i++) {
