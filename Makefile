@@ -30,12 +30,12 @@ PKG_LIBS    = $(shell pkg-config --libs $(PKGS) 2>/dev/null)
 # -ffp-contract=off: the watertight intersection relies on a*b - c*d being
 # exactly the negation of c*d - a*b; fused multiply-adds would break that.
 COMMON     := $(OPT) -g -Wall -Wextra -pthread -ffp-contract=off -MMD -MP $(SANFLAGS)
-CFLAGS_ALL  = -std=c11 -D_DEFAULT_SOURCE $(COMMON) $(PKG_CFLAGS) $(CFLAGS)
-CXXFLAGS_ALL = -std=c++17 $(COMMON) $(PKG_CFLAGS) $(CXXFLAGS)
+CFLAGS_ALL  = -std=c11 -D_DEFAULT_SOURCE -I. $(COMMON) $(PKG_CFLAGS) $(CFLAGS)
+CXXFLAGS_ALL = -std=c++17 -I. $(COMMON) $(PKG_CFLAGS) $(CXXFLAGS)
 LDLIBS_ALL  = $(PKG_LIBS) -lstdc++ -lm -pthread $(SANFLAGS) $(LDLIBS)
 
-CORE_C     := $(wildcard core/*.c)
-CORE_CXX   := $(wildcard core/*.cpp)
+CORE_C     := $(wildcard core/*.c core/*/*.c)
+CORE_CXX   := $(wildcard core/*.cpp core/*/*.cpp)
 SERVER_C   := $(wildcard server/*.c)
 API_C      := $(wildcard api/*.c)
 TEST_C     := $(wildcard tests/unit/*.c) tests/fuzz/fz_entry.c

@@ -7,7 +7,7 @@
 #include <string.h>
 #include <strings.h>
 
-#include "../core/jsonutil.h"
+#include "core/util/jsonutil.h"
 #include "api.h"
 
 static const char *const RENDER_KEYS[] = {"scene", "effect", "mode", "width", "height", "spp", "rays",

@@ -6,8 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "../core/default_scene.h"
-#include "../core/scenefile.h"
+#include "core/scene/default_scene.h"
+#include "core/io/scenefile.h"
 #include "cli.h"
 
 int srv_load_scene(const char *cmd, const char *path, dp_scene **out, int *prepared)

@@ -5,7 +5,7 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "../core/scenefile.h"
+#include "core/io/scenefile.h"
 #include "cli.h"
 
 static void usage(FILE *f)

@@ -7,9 +7,9 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "../core/image.h"
-#include "../core/render.h"
-#include "../core/scene.h"
+#include "core/io/image.h"
+#include "core/render/render.h"
+#include "core/scene/scene.h"
 #include "cli.h"
 
 static void render_usage(FILE *f)

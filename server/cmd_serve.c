@@ -11,8 +11,8 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "../core/clock.h"
-#include "../core/default_scene.h"
+#include "core/util/clock.h"
+#include "core/scene/default_scene.h"
 #include "cli.h"
 #include "srv.h"
 

@@ -14,8 +14,8 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
-#include "../core/clock.h"
-#include "../core/image.h"
+#include "core/util/clock.h"
+#include "core/io/image.h"
 #include "jobs_int.h"
 
 /* Workers yield to the HTTP threads: SCHED_BATCH and a higher nice value keep

@@ -6,8 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "../core/clock.h"
-#include "../core/scenefile.h"
+#include "core/util/clock.h"
+#include "core/io/scenefile.h"
 #include "srv.h"
 
 typedef struct file_job {

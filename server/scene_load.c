@@ -5,7 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "../core/clock.h"
+#include "core/util/clock.h"
 #include "srv.h"
 
 /* Bytes a prepared scene adds per triangle beyond the parsed ones (BVH copy of

@@ -10,8 +10,8 @@
 #include <stdint.h>
 
 #include "../api/api.h"
-#include "../core/dp_error.h"
-#include "../core/scene.h"
+#include "core/util/dp_error.h"
+#include "core/scene/scene.h"
 
 #ifndef DAPPLE_VERSION
 #define DAPPLE_VERSION "0.1.0"

@@ -2,7 +2,7 @@
  *
  * One process loads a scene once and renders it side by side: ours in ordinary
  * mode, ours prefiltered (each basis), and Embree 3 tracing the same camera and
- * occlusion rays through a copy of core/render.c's visibility integrator
+ * occlusion rays through a copy of core/render/render.c's visibility integrator
  * (bh_render). Results are JSON lines; `dapple_bench report` turns them into
  * Markdown tables, a JSON summary and gnuplot plots. Bench-only: nothing in
  * core/ or in `make test` depends on this code, Embree or gnuplot. */
@@ -13,8 +13,8 @@
 #include <stdint.h>
 #include <stdio.h>
 
-#include "../../core/render.h"
-#include "../../core/scene.h"
+#include "core/render/render.h"
+#include "core/scene/scene.h"
 
 #define BH_MAX_LIST 32   /* entries in a comma-separated list argument */
 #define BH_PATH 1024

@@ -19,7 +19,7 @@
 #include <stdatomic.h>
 #include <stdlib.h>
 
-#include "../../core/clock.h"
+#include "core/util/clock.h"
 
 #define SEEN_MAX 256 /* distinct triangles a ray remembers; more than enough above the cutoff */
 

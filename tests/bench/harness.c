@@ -1,4 +1,4 @@
-/* harness.c - core/render.c's visibility integrator over a pluggable tracer, so
+/* harness.c - core/render/render.c's visibility integrator over a pluggable tracer, so
  * Embree and our BVH trace exactly the same camera and occlusion rays.
  *
  * shade() mirrors render.c's shade_sample() line for line (camera ray, cone,
@@ -15,8 +15,8 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "../../core/clock.h"
-#include "../../core/sampling.h"
+#include "core/util/clock.h"
+#include "core/util/sampling.h"
 
 #define PI_F 3.14159265358979323846f
 

@@ -5,7 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-#include "../../core/image.h"
+#include "core/io/image.h"
 
 int main(int argc, char **argv)
 {

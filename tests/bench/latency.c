@@ -9,7 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "../../core/clock.h"
+#include "core/util/clock.h"
 
 #define LAT_MAX_REQUESTS 100000
 

@@ -1,7 +1,7 @@
 /* scale.c - `dapple_bench scale`: cost against triangle count, same canopy.
  *
  * Procedural trees of N leaves (2 triangles each) whose leaf size shrinks as N
- * grows, so the canopy's optical depth stays the same (core/procedural.c):
+ * grows, so the canopy's optical depth stays the same (core/scene/procedural.c):
  * what changes is only how finely the same occluder is cut. Per size: load
  * (generate), BVH build and prefilter seconds, resident bytes, Embree's build
  * seconds and bytes, and the CPU time per wide occlusion ray (AO with 16 rays:
@@ -14,7 +14,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "../../core/clock.h"
+#include "core/util/clock.h"
 
 #define SCALE_MAX_EFFECTS 2
 

@@ -18,9 +18,9 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "../../core/clock.h"
-#include "../../core/hash.h"
-#include "../../core/image.h"
+#include "core/util/clock.h"
+#include "core/util/hash.h"
+#include "core/io/image.h"
 
 #define MAX_VARIANTS 8
 #define REF_LIGHT_SEED 0x5eed0000u /* + 1, + 2: the two reference halves */

@@ -4,7 +4,7 @@
 #   make fuzz-smoke   the same for ~10 s each with a fixed seed (CI)
 #   make fuzz-build   only build them
 #
-# The core, api and fuzz sources are compiled with clang (core/image.cpp with
+# The core, api and fuzz sources are compiled with clang (core/io/image.cpp with
 # clang++: the render-request target needs its format names) into
 # build/fuzz/obj, apart from the gcc build in build/. Needs clang and
 # libclang-rt-14-dev (libFuzzer, ASan, UBSan runtimes): `make fuzz-deps`
@@ -21,8 +21,8 @@ FUZZ_SECONDS ?= 60
 # UB stops the run (a finding), as a memory error does.
 FZ_SAN       := -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
 FZ_COMMON    := -O1 -g -Wall -Wextra -pthread -ffp-contract=off -MMD -MP $(FZ_SAN) -fsanitize=fuzzer-no-link
-FZ_CFLAGS     = -std=c11 -D_DEFAULT_SOURCE $(FZ_COMMON) $(PKG_CFLAGS)
-FZ_CXXFLAGS   = -std=c++17 $(FZ_COMMON) $(PKG_CFLAGS)
+FZ_CFLAGS     = -std=c11 -D_DEFAULT_SOURCE -I. $(FZ_COMMON) $(PKG_CFLAGS)
+FZ_CXXFLAGS   = -std=c++17 -I. $(FZ_COMMON) $(PKG_CFLAGS)
 FZ_LIB_SRC   := $(CORE_C) $(CORE_CXX) $(API_C) tests/fuzz/fz_entry.c
 FZ_LIB_OBJ   := $(patsubst %.cpp,$(FZ_OBJDIR)/%.o,$(FZ_LIB_SRC:%.c=$(FZ_OBJDIR)/%.o))
 

@@ -10,11 +10,11 @@
 #include <unistd.h>
 
 #include "../../api/api.h"
-#include "../../core/hash.h"
-#include "../../core/mesh.h"
-#include "../../core/render.h"
-#include "../../core/scene.h"
-#include "../../core/scenefile.h"
+#include "core/util/hash.h"
+#include "core/scene/mesh.h"
+#include "core/render/render.h"
+#include "core/scene/scene.h"
+#include "core/io/scenefile.h"
 
 /* Never compiled out: a broken promise must stop the fuzzer (and fail the replay). */
 #define FZ_CHECK(c)                                                                              \
@@ -25,7 +25,7 @@
         }                                                                                        \
     } while (0)
 
-#define FZ_HEADER_BYTES 128 /* core/scenefile.c: checksum at 32..63 covers [128, len) */
+#define FZ_HEADER_BYTES 128 /* core/io/scenefile.c: checksum at 32..63 covers [128, len) */
 #define FZ_FILE_BYTES_AT 24
 #define FZ_CHECKSUM_AT 32
 

@@ -17,6 +17,20 @@ if ldd "$DAPPLED" 2>/dev/null | grep -q libasan; then
     exit 0
 fi
 
+# valgrind 3.19 cannot emulate the RDTSCP that libhwy's constructor runs on some
+# CPUs (tests/valgrind_rdtscp_shim.c); where it fails to start dappled at all for
+# that reason, the shim is built and preloaded (a note says so) and the run goes on.
+VG_ENV=()
+if ! (valgrind -q "$DAPPLED" --version >/dev/null 2>"$T_TMP/probe.log") 2>/dev/null; then
+    if grep -q 'TimerResolution' "$T_TMP/probe.log" &&
+        ${CC:-cc} -shared -fPIC -o "$T_TMP/rdtscp_shim.so" "$here/../valgrind_rdtscp_shim.c"; then
+        echo "# valgrind_server.sh: valgrind cannot emulate libhwy's RDTSCP here; preloading tests/valgrind_rdtscp_shim.c"
+        VG_ENV=(env LD_PRELOAD="$T_TMP/rdtscp_shim.so")
+    else
+        sed -n '1,20p' "$T_TMP/probe.log"
+    fi
+fi
+
 SCENE="$T_TMP/small.json"
 cat >"$SCENE" <<'EOF'
 {"name": "small", "geometry": [{"procedural": "tree", "leaves": 300, "seed": 3}, {"procedural": "ground", "size": 6}],
@@ -25,7 +39,7 @@ cat >"$SCENE" <<'EOF'
 EOF
 VLOG="$T_TMP/valgrind.log"
 # Port 0: the server picks a free port and prints it, so no other server is ever asked.
-valgrind --leak-check=full --errors-for-leak-kinds=definite,possible --error-exitcode=99 \
+"${VG_ENV[@]}" valgrind --leak-check=full --errors-for-leak-kinds=definite,possible --error-exitcode=99 \
     --suppressions="$here/../valgrind.supp" --log-file="$VLOG" \
     "$DAPPLED" serve --listen 127.0.0.1:0 --no-default-scene --scene "$SCENE" --workers 1 \
     --drain-seconds 2 --quiet >"$T_TMP/out.log" 2>"$T_TMP/err.log" &

@@ -2,9 +2,9 @@
 #ifndef DP_TEST_HELPERS_H
 #define DP_TEST_HELPERS_H
 
-#include "../../core/render.h"
-#include "../../core/scene.h"
-#include "../../core/trace.h"
+#include "core/render/render.h"
+#include "core/scene/scene.h"
+#include "core/accel/trace.h"
 
 /* Parses and builds a scene's BVH from JSON (no prefilter: its renders are
  * ordinary whatever the mode); aborts the test process on failure. */

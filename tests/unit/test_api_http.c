@@ -4,7 +4,7 @@
 #include <string.h>
 
 #include "../../api/api.h"
-#include "../../core/hash.h"
+#include "core/util/hash.h"
 #include "test.h"
 
 TEST(sha256_matches_fips_180_vectors)

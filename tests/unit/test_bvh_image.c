@@ -6,7 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "../../core/image.h"
+#include "core/io/image.h"
 #include "helpers.h"
 #include "test.h"
 

@@ -11,7 +11,7 @@
 #include <unistd.h>
 
 #include "../../api/api.h"
-#include "../../core/mesh.h"
+#include "core/scene/mesh.h"
 #include "../fuzz/fz_entry.h"
 #include "helpers.h"
 #include "test.h"

@@ -7,8 +7,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "../../core/prefilter.h"
-#include "../../core/sampling.h"
+#include "core/prefilter/prefilter.h"
+#include "core/util/sampling.h"
 #include "helpers.h"
 #include "test.h"
 

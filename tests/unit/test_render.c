@@ -3,7 +3,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "../../core/sampling.h"
+#include "core/util/sampling.h"
 #include "helpers.h"
 #include "test.h"
 

@@ -5,8 +5,8 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "../../core/hash.h"
-#include "../../core/scenefile.h"
+#include "core/util/hash.h"
+#include "core/io/scenefile.h"
 #include "helpers.h"
 #include "test.h"
 

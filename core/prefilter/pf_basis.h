@@ -10,7 +10,7 @@
 
 #include <stdint.h>
 
-#include "vec.h"
+#include "core/util/vec.h"
 
 #define PF_TEXELS 27
 

@@ -10,11 +10,11 @@
 
 #include <cjson/cJSON.h>
 
-#include "bvh.h"
-#include "prefilter.h"
-#include "dp_error.h"
+#include "core/accel/bvh.h"
+#include "core/prefilter/prefilter.h"
+#include "core/util/dp_error.h"
 #include "trilist.h"
-#include "vec.h"
+#include "core/util/vec.h"
 
 #define DP_MAX_LIGHTS 64
 

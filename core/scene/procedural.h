@@ -8,7 +8,7 @@
 
 #include <cjson/cJSON.h>
 
-#include "dp_error.h"
+#include "core/util/dp_error.h"
 #include "trilist.h"
 
 /* Appends the geometry of the generator named item["procedural"].

@@ -12,9 +12,9 @@
 #include <stdatomic.h>
 #include <stdint.h>
 
-#include "dp_error.h"
-#include "scene.h"
-#include "trace.h"
+#include "core/util/dp_error.h"
+#include "core/scene/scene.h"
+#include "core/accel/trace.h"
 
 /* Limits of API.md. */
 #define DP_MAX_IMAGE_SIDE 16384

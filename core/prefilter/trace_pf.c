@@ -10,8 +10,8 @@
 #include <string.h>
 
 #include "prefilter.h"
-#include "sampling.h"
-#include "trace_inline.h"
+#include "core/util/sampling.h"
+#include "core/accel/trace_inline.h"
 
 void pf_default_traverse(pf_traverse_params *t)
 {

@@ -9,8 +9,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "dp_error.h"
-#include "trilist.h"
+#include "core/util/dp_error.h"
+#include "core/scene/trilist.h"
 
 #define BVH_MAX_LEAF 8    /* triangles per leaf at most */
 #define BVH_BINS 32       /* SAH bins per axis */

@@ -11,7 +11,7 @@
 
 #include <stddef.h>
 
-#include "dp_error.h"
+#include "core/util/dp_error.h"
 #include "trilist.h"
 
 /* Loads the mesh file at path. Returns DP_OK; DP_ERR_IO if the file cannot be read;

@@ -4,7 +4,7 @@
  * appended in a fixed order, so the layout never depends on scheduling. */
 #include "bvh.h"
 
-#include "clock.h"
+#include "core/util/clock.h"
 
 #include <float.h>
 #include <pthread.h>

@@ -14,9 +14,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "clock.h"
-#include "sampling.h"
-#include "trace.h"
+#include "core/util/clock.h"
+#include "core/util/sampling.h"
+#include "core/accel/trace.h"
 
 #define CHUNK 64 /* nodes per work item */
 

@@ -9,8 +9,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "dp_error.h"
-#include "vec.h"
+#include "core/util/dp_error.h"
+#include "core/util/vec.h"
 
 /* Upper bound on triangles in one scene: keeps memory and index math sane. */
 #define DP_MAX_TRIANGLES (64u * 1024u * 1024u)

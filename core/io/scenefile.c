@@ -11,8 +11,8 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "fileio.h"
-#include "hash.h"
+#include "core/util/fileio.h"
+#include "core/util/hash.h"
 
 #define MAGIC "DAPPLSC\0"
 #define HEADER_BYTES 128

@@ -11,8 +11,8 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "clock.h"
-#include "sampling.h"
+#include "core/util/clock.h"
+#include "core/util/sampling.h"
 
 #define PI_F 3.14159265358979323846f
 #define SHADED_ALBEDO 0.8f

@@ -10,7 +10,7 @@
 
 #include <stddef.h>
 
-#include "dp_error.h"
+#include "core/util/dp_error.h"
 
 #ifdef __cplusplus
 extern "C" {

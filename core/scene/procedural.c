@@ -11,8 +11,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "jsonutil.h"
-#include "sampling.h"
+#include "core/util/jsonutil.h"
+#include "core/util/sampling.h"
 
 #define PI_F 3.14159265358979323846f
 #define GEN_MAX_COUNT (16 * 1024 * 1024) /* pieces per item; the triangle limit still applies */

@@ -12,8 +12,8 @@
 
 #include <stddef.h>
 
-#include "dp_error.h"
-#include "scene.h"
+#include "core/util/dp_error.h"
+#include "core/scene/scene.h"
 
 #define DP_SCENEFILE_VERSION 1
 #define DP_SCENEFILE_ID_LEN 64 /* hex digits */

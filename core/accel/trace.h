@@ -6,7 +6,7 @@
 #include <stdint.h>
 
 #include "bvh.h"
-#include "vec.h"
+#include "core/util/vec.h"
 
 /* Transmittance below which an occlusion ray stops and reports 0. */
 #define DP_T_CUTOFF 1e-4f

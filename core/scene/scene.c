@@ -12,9 +12,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "clock.h"
-#include "fileio.h"
-#include "jsonutil.h"
+#include "core/util/clock.h"
+#include "core/util/fileio.h"
+#include "core/util/jsonutil.h"
 #include "mesh.h"
 #include "procedural.h"
 

@@ -11,10 +11,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "bvh.h"
-#include "dp_error.h"
+#include "core/accel/bvh.h"
+#include "core/util/dp_error.h"
 #include "pf_basis.h"
-#include "trace.h"
+#include "core/accel/trace.h"
 
 enum { PF_CLASSIFY_AUTO = 0, PF_CLASSIFY_TRANSLUCENT = 1, PF_CLASSIFY_OPAQUE = 2 };
 enum { PF_METHOD_ESTIMATE = 0, PF_METHOD_MEASURE = 1 };
