@@ -26,6 +26,14 @@ run() {
 }
 run "$DAPPLE_TESTBIN" ${DAPPLE_TEST_FILTER:-}
 if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
+    # The hard cases and the traversal tests again on the portable path (the
+    # default run takes the best SIMD path): every ISA path keeps every property.
+    for f in test_hardcases.c test_trace.c; do
+        echo "# $f with DAPPLE_ISA=scalar"
+        DAPPLE_ISA=scalar run "$DAPPLE_TESTBIN" "$f"
+    done
+fi
+if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
     for t in "$here"/integration/*.sh; do
         [ -e "$t" ] || continue
         run bash "$t"

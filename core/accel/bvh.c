@@ -360,6 +360,13 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     free(c.tri_box);
     free(c.centroid);
     free(c.index);
+    dp_status ws = bvh4_build(bvh, err);
+    if (ws != DP_OK) {
+        free(bvh->nodes);
+        free(bvh->tris);
+        memset(bvh, 0, sizeof *bvh);
+        return ws;
+    }
     bvh->build_seconds = dp_now_seconds() - t0;
     return DP_OK;
 oom:
@@ -375,6 +382,8 @@ oom:
 
 void bvh_free(dp_bvh *bvh)
 {
+    free(bvh->wide.nodes);
+    free(bvh->wide.blocks);
     free(bvh->nodes);
     free(bvh->tris);
     memset(bvh, 0, sizeof *bvh);
@@ -382,5 +391,6 @@ void bvh_free(dp_bvh *bvh)
 
 size_t bvh_bytes(const dp_bvh *bvh)
 {
-    return (size_t)bvh->nnodes * sizeof(bvh_node) + (size_t)bvh->ntris * sizeof(dp_tri);
+    return (size_t)bvh->nnodes * sizeof(bvh_node) + (size_t)bvh->ntris * sizeof(dp_tri) +
+           (size_t)bvh->wide.nnodes * sizeof(bvh4_node) + (size_t)bvh->wide.nblocks * sizeof(bvh4_tris);
 }

@@ -11,7 +11,9 @@
 /* Transmittance below which an occlusion ray stops and reports 0. */
 #define DP_T_CUTOFF 1e-4f
 
+#ifndef DP_NO_TRI
 #define DP_NO_TRI 0xffffffffu
+#endif
 
 /* A ray cone: width at the origin and growth of the width per unit distance
  * (DESIGN.md, "Cones"). Ordinary traversal ignores it; prefiltering uses it. */
@@ -48,7 +50,14 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
  * when the tree is all opaque. */
 float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 
-/* Same, for the subtree under node `root` only (prefiltering measures nodes this way). */
+/* The same queries on the 4-wide tree (bvh->wide, trace4.c) on the active ISA
+ * path, and the nearest hit on the BVH2; dp_trace_nearest and
+ * dp_trace_transmittance take the wide tree whenever it is built. */
+int dp_trace4_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
+float dp_trace4_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
+int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
+
+/* Same, for the BVH2 subtree under node `root` only (prefiltering measures nodes this way). */
 float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray *ray, dp_trace_stats *st);
 
 /* The ray's parameter interval [*t0, *t1] inside the box, unclamped (t0 < 0 when

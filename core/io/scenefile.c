@@ -381,6 +381,10 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     s->bvh.all_opaque = 1;
     for (uint32_t i = 0; i < nt; i++)
         s->bvh.all_opaque &= tris[i].alpha == 1.0f;
+    if (bvh4_build(&s->bvh, err) != DP_OK) {
+        dp_scene_free(s);
+        return NULL;
+    }
     for (uint32_t i = 0; i < nn; i++) {
         pf->flags[i] &= PF_FLAG_OPAQUE | PF_FLAG_MEASURE;
         if (pf->flags[i] & PF_FLAG_OPAQUE)

@@ -11,7 +11,7 @@
 
 #include "prefilter.h"
 #include "core/util/sampling.h"
-#include "core/accel/trace_inline.h"
+#include "core/accel/trace4_kernels.h"
 
 void pf_default_traverse(pf_traverse_params *t)
 {
@@ -61,15 +61,20 @@ float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, 
 }
 
 typedef struct pf_entry {
-    uint32_t node;
+    uint32_t child; /* wide child word */
+    uint32_t ref;   /* the BVH2 node it stands for: opacities, flags, heights */
     float t0, t1;
 } pf_entry;
 
-float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
-                                const dp_ray *ray, uint64_t key, dp_trace_stats *st)
+/* The cone traversal over the wide tree (one body for every ISA path). A stop
+ * candidate is a child of a wide node, i.e. a BVH2 node that survived the
+ * collapse; the BVH2 levels folded into a wide node are descended through. */
+static inline __attribute__((always_inline)) float transmittance_pf4(int isa, const dp_bvh *bvh,
+                                                                     const dp_prefilter *pf,
+                                                                     const pf_traverse_params *tp, const dp_ray *ray,
+                                                                     uint64_t key, dp_trace_stats *st)
 {
-    if (bvh->ntris == 0)
-        return 1.0f;
+    const bvh4 *w = &bvh->wide;
     ray_pre r;
     ray_prepare(ray, &r);
     pf_lookup lk;
@@ -79,61 +84,63 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
     const float band = tp->band, stop_below = 1.0f - tp->band;
     float T = 1.0f;
     uint64_t visits = 0, tests = 0, stops = 0;
-    pf_entry stack[BVH_MAX_DEPTH * 2];
+    pf_entry stack[BVH4_STACK];
     int sp = 0;
     const bvh_node *nodes = bvh->nodes;
     float t0, t1;
     if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
-        stack[sp++] = (pf_entry){0, t0, t1};
+        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1};
     while (sp > 0) {
         pf_entry e = stack[--sp];
-        const bvh_node *nd = &nodes[e.node];
         visits++;
-        /* Cheapest tests first: the node is crossed whole, and its box (already in
-         * cache: it was just tested) is small enough against the cone; only then
-         * are the prefilter arrays touched. */
-        float w = ray->cone.width0 + ray->cone.spread * e.t0;
-        float reach = w * inv_lambda; /* diag / reach = r */
-        float dx = nd->bmax[0] - nd->bmin[0], dy = nd->bmax[1] - nd->bmin[1], dz = nd->bmax[2] - nd->bmin[2];
-        float d2 = dx * dx + dy * dy + dz * dz;
-        if (e.t0 > 0.0f && e.t1 < tmax && d2 < reach * reach && !(pf->flags[e.node] & PF_FLAG_OPAQUE) &&
-            (tp->min_height == 0 || pf->height[e.node] >= tp->min_height)) {
-            float rr = sqrtf(d2) / reach;
-            int stop = rr <= stop_below;
-            if (!stop) {
-                uint64_t h = dp_mix64(key ^ ((uint64_t)e.node * 0x9e3779b97f4a7c15ull));
-                stop = (float)(h >> 40) * 0x1.0p-24f * band < 1.0f - rr;
-            }
-            if (stop) {
-                stops++;
-                const float ext[3] = {dx, dy, dz};
-                T *= pf_stop_transmittance(tp->transmittance, pf_node_alpha(pf, e.node, &lk), ext, ray->d, e.t0,
-                                           e.t1);
-                if (T < DP_T_CUTOFF) {
-                    T = 0.0f;
-                    break;
+        /* Cheapest tests first: crossed whole, translucent, small enough against
+         * the cone; only then are the prefilter arrays and the box touched. */
+        if (e.t0 > 0.0f && e.t1 < tmax && !(pf->flags[e.ref] & PF_FLAG_OPAQUE) &&
+            (tp->min_height == 0 || pf->height[e.ref] >= tp->min_height)) {
+            const bvh_node *nd = &nodes[e.ref];
+            float w0 = ray->cone.width0 + ray->cone.spread * e.t0;
+            float reach = w0 * inv_lambda; /* diag / reach = r */
+            float dx = nd->bmax[0] - nd->bmin[0], dy = nd->bmax[1] - nd->bmin[1], dz = nd->bmax[2] - nd->bmin[2];
+            float d2 = dx * dx + dy * dy + dz * dz;
+            if (d2 < reach * reach) {
+                float rr = sqrtf(d2) / reach;
+                int stop = rr <= stop_below;
+                if (!stop) {
+                    uint64_t h = dp_mix64(key ^ ((uint64_t)e.ref * 0x9e3779b97f4a7c15ull));
+                    stop = (float)(h >> 40) * 0x1.0p-24f * band < 1.0f - rr;
                 }
-                continue;
+                if (stop) {
+                    stops++;
+                    const float ext[3] = {dx, dy, dz};
+                    T *= pf_stop_transmittance(tp->transmittance, pf_node_alpha(pf, e.ref, &lk), ext, ray->d,
+                                               e.t0, e.t1);
+                    if (T < DP_T_CUTOFF) {
+                        T = 0.0f;
+                        break;
+                    }
+                    continue;
+                }
             }
         }
-        if (bvh_is_leaf(nd)) {
-            if (leaf_transmittance(bvh, nd, &r, ray->skip, tmax, &T, &tests))
+        if (bvh4_is_leaf(e.child)) {
+            if (leaf4_transmittance(isa, w, e.child, &r, ray->skip, tmax, &T, &tests))
                 break;
             continue;
         }
-        /* Both children, the nearer popped first (the right one on a tie). */
-        const uint32_t li = nd->first, ri = li + 1;
-        float l0, l1, r0, r1;
-        int hl = box_interval(&r, nodes[li].bmin, nodes[li].bmax, &l0, &l1) && l1 >= 0.0f && l0 <= tmax;
-        int hr = box_interval(&r, nodes[ri].bmin, nodes[ri].bmax, &r0, &r1) && r1 >= 0.0f && r0 <= tmax;
-        if (hl && hr && l0 < r0) {
-            stack[sp++] = (pf_entry){ri, r0, r1};
-            stack[sp++] = (pf_entry){li, l0, l1};
-        } else {
-            if (hl)
-                stack[sp++] = (pf_entry){li, l0, l1};
-            if (hr)
-                stack[sp++] = (pf_entry){ri, r0, r1};
+        const bvh4_node *n = &w->nodes[e.child];
+        float c0[4], c1[4];
+        int m = node4_raw(isa, n, &r, tmax, c0, c1);
+        /* Push by descending entry distance, so the nearest is popped first. */
+        int base = sp;
+        while (m) {
+            int i = __builtin_ctz((unsigned)m);
+            m &= m - 1;
+            int j = sp++;
+            while (j > base && stack[j - 1].t0 < c0[i]) {
+                stack[j] = stack[j - 1];
+                j--;
+            }
+            stack[j] = (pf_entry){n->child[i], n->ref[i], c0[i], c1[i]};
         }
     }
     if (st) {
@@ -142,4 +149,29 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
         st->terminated_at_nodes += stops;
     }
     return T;
+}
+
+static float transmittance_pf4_scalar(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
+                                      const dp_ray *ray, uint64_t key, dp_trace_stats *st)
+{
+    return transmittance_pf4(DP_ISA_SCALAR, bvh, pf, tp, ray, key, st);
+}
+#if DP_HAVE_SSE2
+static float transmittance_pf4_sse2(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
+                                    const dp_ray *ray, uint64_t key, dp_trace_stats *st)
+{
+    return transmittance_pf4(DP_ISA_SSE2, bvh, pf, tp, ray, key, st);
+}
+#endif
+
+float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
+                                const dp_ray *ray, uint64_t key, dp_trace_stats *st)
+{
+    if (bvh->ntris == 0 || !bvh->wide.nblocks)
+        return 1.0f;
+#if DP_HAVE_SSE2
+    if (dp_isa_active() == DP_ISA_SSE2)
+        return transmittance_pf4_sse2(bvh, pf, tp, ray, key, st);
+#endif
+    return transmittance_pf4_scalar(bvh, pf, tp, ray, key, st);
 }

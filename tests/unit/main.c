@@ -1,5 +1,5 @@
 /* main.c - the test runner: runs every registered test (or those whose name
- * contains argv[1]) each in a forked child, prints one line per test and closes
+ * or source file contains argv[1]) each in a forked child, prints one line per test and closes
  * with "N passed, N failed". */
 #include <stdarg.h>
 #include <stdio.h>
@@ -50,7 +50,7 @@ int main(int argc, char **argv)
     int passed = 0, failed = 0;
     setvbuf(stdout, NULL, _IOLBF, 0);
     for (int i = 0; i < ntests; i++) {
-        if (filter && !strstr(tests[i].name, filter))
+        if (filter && !strstr(tests[i].name, filter) && !strstr(tests[i].file, filter))
             continue;
         struct timespec t0, t1;
         clock_gettime(CLOCK_MONOTONIC, &t0);

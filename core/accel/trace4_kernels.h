@@ -1,0 +1,339 @@
+/* trace4_kernels.h - the wide-BVH kernels: one slab test for a node's four
+ * children and one watertight test for a block of four triangles, on each ISA
+ * path (isa.h). Internal to core/accel and core/prefilter.
+ *
+ * Each SIMD lane performs exactly the scalar operations of trace_inline.h in
+ * the same order (no fused multiply-adds: the Makefile's -ffp-contract=off),
+ * so every path gives the same bits. _mm_max_ps(a, b) is (a > b ? a : b) and
+ * _mm_min_ps(a, b) is (a < b ? a : b), the NaN-safe selects of box_interval.
+ * A triangle lane whose edge function is exactly 0 (a crossing on an edge or a
+ * vertex) is finished by the scalar tri_hit, whose double-precision re-test and
+ * edge-ownership rule keep shared edges crossed exactly once. */
+#ifndef DP_TRACE4_KERNELS_H
+#define DP_TRACE4_KERNELS_H
+
+#include <math.h>
+
+#include "bvh.h"
+#include "isa.h"
+#include "trace_inline.h"
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#define DP_HAVE_SSE2 1
+#endif
+
+/* The far-plane scale of the robust slab test (Ize 2013). */
+#define BVH4_FAR_SCALE (1.0f + 2.0f * DP_GAMMA(3))
+
+/* ---- children slab tests ---- */
+
+/* Clamped to the ray's extent [0, tmax]: bit i set if child i is hit, with its
+ * entry distance in tn[i]. */
+static inline int node4_clamped_scalar(const bvh4_node *n, const ray_pre *r, float tmax, float tn[4])
+{
+    const float o[3] = {r->o.x, r->o.y, r->o.z};
+    int mask = 0;
+    for (int i = 0; i < 4; i++) {
+        float lo_t = 0.0f, hi_t = tmax;
+        for (int k = 0; k < 3; k++) {
+            float lo = ((r->neg[k] ? n->hi : n->lo)[k][i] - o[k]) * r->inv[k];
+            float hi = ((r->neg[k] ? n->lo : n->hi)[k][i] - o[k]) * r->inv[k];
+            hi *= BVH4_FAR_SCALE;
+            lo_t = lo > lo_t ? lo : lo_t;
+            hi_t = hi < hi_t ? hi : hi_t;
+        }
+        tn[i] = lo_t;
+        mask |= (lo_t <= hi_t) << i;
+    }
+    return mask;
+}
+
+/* Unclamped intervals [t0[i], t1[i]] (t0 < 0 with the origin inside); bit i set
+ * if the line meets child i within the ray's extent (t1 >= 0, t0 <= tmax). */
+static inline int node4_raw_scalar(const bvh4_node *n, const ray_pre *r, float tmax, float t0[4], float t1[4])
+{
+    const float o[3] = {r->o.x, r->o.y, r->o.z};
+    int mask = 0;
+    for (int i = 0; i < 4; i++) {
+        float lo_t = -INFINITY, hi_t = INFINITY;
+        for (int k = 0; k < 3; k++) {
+            float lo = ((r->neg[k] ? n->hi : n->lo)[k][i] - o[k]) * r->inv[k];
+            float hi = ((r->neg[k] ? n->lo : n->hi)[k][i] - o[k]) * r->inv[k];
+            hi *= BVH4_FAR_SCALE;
+            lo_t = lo > lo_t ? lo : lo_t;
+            hi_t = hi < hi_t ? hi : hi_t;
+        }
+        t0[i] = lo_t;
+        t1[i] = hi_t;
+        mask |= (lo_t <= hi_t && hi_t >= 0.0f && lo_t <= tmax) << i;
+    }
+    return mask;
+}
+
+#if DP_HAVE_SSE2
+static inline int node4_clamped_sse2(const bvh4_node *n, const ray_pre *r, float tmax, float tn[4])
+{
+    const float o[3] = {r->o.x, r->o.y, r->o.z};
+    __m128 lo_t = _mm_setzero_ps(), hi_t = _mm_set1_ps(tmax);
+    const __m128 scale = _mm_set1_ps(BVH4_FAR_SCALE);
+    for (int k = 0; k < 3; k++) {
+        __m128 ok = _mm_set1_ps(o[k]), ik = _mm_set1_ps(r->inv[k]);
+        __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps((r->neg[k] ? n->hi : n->lo)[k]), ok), ik);
+        __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_load_ps((r->neg[k] ? n->lo : n->hi)[k]), ok), ik);
+        hi = _mm_mul_ps(hi, scale);
+        lo_t = _mm_max_ps(lo, lo_t);
+        hi_t = _mm_min_ps(hi, hi_t);
+    }
+    _mm_storeu_ps(tn, lo_t);
+    return _mm_movemask_ps(_mm_cmple_ps(lo_t, hi_t));
+}
+
+static inline int node4_raw_sse2(const bvh4_node *n, const ray_pre *r, float tmax, float t0[4], float t1[4])
+{
+    const float o[3] = {r->o.x, r->o.y, r->o.z};
+    __m128 lo_t = _mm_set1_ps(-INFINITY), hi_t = _mm_set1_ps(INFINITY);
+    const __m128 scale = _mm_set1_ps(BVH4_FAR_SCALE);
+    for (int k = 0; k < 3; k++) {
+        __m128 ok = _mm_set1_ps(o[k]), ik = _mm_set1_ps(r->inv[k]);
+        __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps((r->neg[k] ? n->hi : n->lo)[k]), ok), ik);
+        __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_load_ps((r->neg[k] ? n->lo : n->hi)[k]), ok), ik);
+        hi = _mm_mul_ps(hi, scale);
+        lo_t = _mm_max_ps(lo, lo_t);
+        hi_t = _mm_min_ps(hi, hi_t);
+    }
+    _mm_storeu_ps(t0, lo_t);
+    _mm_storeu_ps(t1, hi_t);
+    __m128 m = _mm_and_ps(_mm_cmple_ps(lo_t, hi_t), _mm_cmpge_ps(hi_t, _mm_setzero_ps()));
+    m = _mm_and_ps(m, _mm_cmple_ps(lo_t, _mm_set1_ps(tmax)));
+    return _mm_movemask_ps(m);
+}
+#endif
+
+static inline __attribute__((always_inline)) int node4_clamped(int isa, const bvh4_node *n, const ray_pre *r,
+                                                               float tmax, float tn[4])
+{
+#if DP_HAVE_SSE2
+    if (isa == DP_ISA_SSE2)
+        return node4_clamped_sse2(n, r, tmax, tn);
+#endif
+    (void)isa;
+    return node4_clamped_scalar(n, r, tmax, tn);
+}
+
+static inline __attribute__((always_inline)) int node4_raw(int isa, const bvh4_node *n, const ray_pre *r, float tmax,
+                                                           float t0[4], float t1[4])
+{
+#if DP_HAVE_SSE2
+    if (isa == DP_ISA_SSE2)
+        return node4_raw_sse2(n, r, tmax, t0, t1);
+#endif
+    (void)isa;
+    return node4_raw_scalar(n, r, tmax, t0, t1);
+}
+
+/* ---- four triangles ---- */
+
+/* The hits of a block, every lane tested against the same tmax. */
+typedef struct tri4_hits {
+    float t[4], b0[4], b1[4], b2[4];
+} tri4_hits;
+
+/* Lane l of a block as a triangle. */
+static inline void tri4_lane(const bvh4_tris *b, int l, dp_tri *t)
+{
+    for (int k = 0; k < 3; k++)
+        t->v[k] = v3(b->v[k][0][l], b->v[k][1][l], b->v[k][2][l]);
+    t->alpha = b->alpha[l];
+}
+
+/* One lane by the scalar kernel. Returns 1 on a hit (filling lane l of h). */
+static inline int tri4_lane_scalar(const bvh4_tris *b, int l, const ray_pre *r, float tmax, tri4_hits *h)
+{
+    dp_tri t;
+    dp_hit hh;
+    tri4_lane(b, l, &t);
+    if (!tri_hit(r, &t, tmax, &hh))
+        return 0;
+    h->t[l] = hh.t;
+    h->b0[l] = hh.b0;
+    h->b1[l] = hh.b1;
+    h->b2[l] = hh.b2;
+    return 1;
+}
+
+static inline int tri4_scalar(const bvh4_tris *b, const ray_pre *r, float tmax, tri4_hits *h)
+{
+    int mask = 0;
+    for (int l = 0; l < 4; l++)
+        if (b->id[l] != DP_NO_TRI && tri4_lane_scalar(b, l, r, tmax, h))
+            mask |= 1 << l;
+    return mask;
+}
+
+#if DP_HAVE_SSE2
+static inline __m128 abs4(__m128 x) { return _mm_andnot_ps(_mm_set1_ps(-0.0f), x); }
+static inline __m128 max4(__m128 a, __m128 b) { return _mm_max_ps(a, b); }
+
+static inline int tri4_sse2(const bvh4_tris *b, const ray_pre *r, float tmax, tri4_hits *h)
+{
+    const int kx = r->kx, ky = r->ky, kz = r->kz;
+    const float o[3] = {r->o.x, r->o.y, r->o.z};
+    const __m128 ox = _mm_set1_ps(o[kx]), oy = _mm_set1_ps(o[ky]), oz = _mm_set1_ps(o[kz]);
+    const __m128 sx = _mm_set1_ps(r->sx), sy = _mm_set1_ps(r->sy), sz = _mm_set1_ps(r->sz);
+    const __m128 zero = _mm_setzero_ps();
+    __m128i ids = _mm_loadu_si128((const __m128i *)b->id);
+    __m128 valid = _mm_castsi128_ps(_mm_xor_si128(_mm_cmpeq_epi32(ids, _mm_set1_epi32(-1)), _mm_set1_epi32(-1)));
+    /* Vertices relative to the origin, in the ray's permuted axes. */
+    __m128 a_x = _mm_sub_ps(_mm_load_ps(b->v[0][kx]), ox), a_y = _mm_sub_ps(_mm_load_ps(b->v[0][ky]), oy),
+           a_z = _mm_sub_ps(_mm_load_ps(b->v[0][kz]), oz);
+    __m128 b_x = _mm_sub_ps(_mm_load_ps(b->v[1][kx]), ox), b_y = _mm_sub_ps(_mm_load_ps(b->v[1][ky]), oy),
+           b_z = _mm_sub_ps(_mm_load_ps(b->v[1][kz]), oz);
+    __m128 c_x = _mm_sub_ps(_mm_load_ps(b->v[2][kx]), ox), c_y = _mm_sub_ps(_mm_load_ps(b->v[2][ky]), oy),
+           c_z = _mm_sub_ps(_mm_load_ps(b->v[2][kz]), oz);
+    /* Shear. */
+    __m128 ax = _mm_sub_ps(a_x, _mm_mul_ps(sx, a_z)), ay = _mm_sub_ps(a_y, _mm_mul_ps(sy, a_z));
+    __m128 bx = _mm_sub_ps(b_x, _mm_mul_ps(sx, b_z)), by = _mm_sub_ps(b_y, _mm_mul_ps(sy, b_z));
+    __m128 cx = _mm_sub_ps(c_x, _mm_mul_ps(sx, c_z)), cy = _mm_sub_ps(c_y, _mm_mul_ps(sy, c_z));
+    __m128 u = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
+    __m128 v = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
+    __m128 w = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
+    /* Lanes on an edge or vertex go to the scalar kernel. */
+    __m128 onedge = _mm_or_ps(_mm_or_ps(_mm_cmpeq_ps(u, zero), _mm_cmpeq_ps(v, zero)), _mm_cmpeq_ps(w, zero));
+    int scalar_lanes = _mm_movemask_ps(_mm_and_ps(onedge, valid));
+    __m128 anyneg = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(u, zero), _mm_cmplt_ps(v, zero)), _mm_cmplt_ps(w, zero));
+    __m128 anypos = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(u, zero), _mm_cmpgt_ps(v, zero)), _mm_cmpgt_ps(w, zero));
+    __m128 ok = _mm_andnot_ps(_mm_or_ps(onedge, _mm_and_ps(anyneg, anypos)), valid);
+    __m128 det = _mm_add_ps(_mm_add_ps(u, v), w);
+    ok = _mm_and_ps(ok, _mm_cmpneq_ps(det, zero));
+    int mask = 0;
+    if (_mm_movemask_ps(ok)) {
+        __m128 az = _mm_mul_ps(sz, a_z), bz = _mm_mul_ps(sz, b_z), cz = _mm_mul_ps(sz, c_z);
+        __m128 t = _mm_add_ps(_mm_add_ps(_mm_mul_ps(u, az), _mm_mul_ps(v, bz)), _mm_mul_ps(w, cz));
+        __m128 sign = _mm_and_ps(det, _mm_set1_ps(-0.0f)); /* negate where det < 0 (det != 0 here) */
+        t = _mm_xor_ps(t, sign);
+        det = _mm_xor_ps(det, sign);
+        u = _mm_xor_ps(u, sign);
+        v = _mm_xor_ps(v, sign);
+        w = _mm_xor_ps(w, sign);
+        const __m128 tmax4 = _mm_set1_ps(tmax);
+        ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpgt_ps(t, zero), _mm_cmplt_ps(t, _mm_mul_ps(tmax4, det))));
+        if (_mm_movemask_ps(ok)) {
+            __m128 inv = _mm_div_ps(_mm_set1_ps(1.0f), det);
+            __m128 ht = _mm_mul_ps(t, inv);
+            /* The error bound of trace_inline.h's tri_hit, lane by lane. */
+            __m128 max_zt = max4(abs4(az), max4(abs4(bz), abs4(cz)));
+            __m128 max_xt = max4(abs4(ax), max4(abs4(bx), abs4(cx)));
+            __m128 max_yt = max4(abs4(ay), max4(abs4(by), abs4(cy)));
+            __m128 max_az = max4(abs4(a_z), max4(abs4(b_z), abs4(c_z)));
+            const __m128 g2 = _mm_set1_ps(DP_GAMMA(2)), g3 = _mm_set1_ps(DP_GAMMA(3)), g5 = _mm_set1_ps(DP_GAMMA(5));
+            const __m128 two = _mm_set1_ps(2.0f), three = _mm_set1_ps(3.0f);
+            __m128 dz = _mm_mul_ps(g3, max_zt);
+            __m128 dx = _mm_mul_ps(g5, _mm_add_ps(max_xt, _mm_mul_ps(_mm_mul_ps(two, abs4(sx)), max_az)));
+            __m128 dy = _mm_mul_ps(g5, _mm_add_ps(max_yt, _mm_mul_ps(_mm_mul_ps(two, abs4(sy)), max_az)));
+            __m128 de = _mm_mul_ps(two, _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(g2, max_xt), max_yt),
+                                                              _mm_mul_ps(dy, max_xt)),
+                                                   _mm_mul_ps(dx, max_yt)));
+            __m128 max_e = max4(abs4(u), max4(abs4(v), abs4(w)));
+            __m128 dt = _mm_mul_ps(
+                _mm_mul_ps(three, _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(g3, max_e), max_zt),
+                                                        _mm_mul_ps(de, max_zt)),
+                                             _mm_mul_ps(dz, max_e))),
+                inv);
+            ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpgt_ps(ht, dt), _mm_cmplt_ps(ht, tmax4)));
+            mask = _mm_movemask_ps(ok);
+            if (mask) {
+                _mm_storeu_ps(h->t, ht);
+                _mm_storeu_ps(h->b0, _mm_mul_ps(u, inv));
+                _mm_storeu_ps(h->b1, _mm_mul_ps(v, inv));
+                _mm_storeu_ps(h->b2, _mm_mul_ps(w, inv));
+            }
+        }
+    }
+    while (scalar_lanes) {
+        int l = __builtin_ctz((unsigned)scalar_lanes);
+        scalar_lanes &= scalar_lanes - 1;
+        if (tri4_lane_scalar(b, l, r, tmax, h))
+            mask |= 1 << l;
+    }
+    return mask;
+}
+#endif
+
+static inline __attribute__((always_inline)) int tri4(int isa, const bvh4_tris *b, const ray_pre *r, float tmax,
+                                                      tri4_hits *h)
+{
+#if DP_HAVE_SSE2
+    if (isa == DP_ISA_SSE2)
+        return tri4_sse2(b, r, tmax, h);
+#endif
+    (void)isa;
+    return tri4_scalar(b, r, tmax, h);
+}
+
+/* Number of real triangles in a block. */
+static inline int tri4_count(const bvh4_tris *b)
+{
+    return (b->id[0] != DP_NO_TRI) + (b->id[1] != DP_NO_TRI) + (b->id[2] != DP_NO_TRI) + (b->id[3] != DP_NO_TRI);
+}
+
+/* Composites a leaf's blocks into *T (all but `skip`), lanes in order. Returns 1
+ * when T fell below DP_T_CUTOFF (then *T = 0 and the ray is done). */
+static inline __attribute__((always_inline)) int leaf4_transmittance(int isa, const bvh4 *w, uint32_t leaf,
+                                                                     const ray_pre *r, uint32_t skip, float tmax,
+                                                                     float *T, uint64_t *tests)
+{
+    const bvh4_tris *b = &w->blocks[bvh4_leaf_first(leaf)];
+    for (uint32_t k = bvh4_leaf_count(leaf); k > 0; k--, b++) {
+        tri4_hits h;
+        *tests += (uint64_t)tri4_count(b);
+        int m = tri4(isa, b, r, tmax, &h);
+        while (m) {
+            int l = __builtin_ctz((unsigned)m);
+            m &= m - 1;
+            if (b->id[l] == skip)
+                continue;
+            *T *= 1.0f - b->alpha[l];
+            if (*T < DP_T_CUTOFF) {
+                *T = 0.0f;
+                return 1;
+            }
+        }
+    }
+    return 0;
+}
+
+/* Pushes the children of mask onto the stack so the nearest is popped first
+ * (ties: the higher slot first). */
+static inline int push_sorted(uint32_t *stack, float *stack_t, int sp, const bvh4_node *n, int mask,
+                              const float tn[4])
+{
+    uint32_t c[4];
+    float t[4];
+    int k = 0;
+    while (mask) {
+        int i = __builtin_ctz((unsigned)mask);
+        mask &= mask - 1;
+        /* insertion by descending distance: the farthest is pushed first */
+        int j = k++;
+        while (j > 0 && t[j - 1] < tn[i]) {
+            c[j] = c[j - 1];
+            t[j] = t[j - 1];
+            j--;
+        }
+        c[j] = n->child[i];
+        t[j] = tn[i];
+    }
+    for (int i = 0; i < k; i++) {
+        stack[sp] = c[i];
+        if (stack_t)
+            stack_t[sp] = t[i];
+        sp++;
+    }
+    return sp;
+}
+
+/* Wide traversal stacks: at most 3 entries a level above the one popped. */
+#define BVH4_STACK (3 * BVH_MAX_DEPTH + 4)
+
+#endif

@@ -1,0 +1,150 @@
+/* test_isa.c - the 4-wide BVH and its ISA paths: every path renders the same
+ * bits, and the wide traversals agree exactly with the BVH2 they were collapsed
+ * from where the answer does not depend on the order of crossings. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/accel/isa.h"
+#include "core/util/sampling.h"
+#include "helpers.h"
+#include "test.h"
+
+static const char *const scenes[] = {
+    "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":3000,\"seed\":4,\"opacity\":0.85},"
+    "{\"procedural\":\"ground\",\"size\":8}],"
+    "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,6,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+    "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":0.6}}",
+    "{\"geometry\":[{\"procedural\":\"hair\",\"strands\":300,\"seed\":2,\"opacity\":0.6},"
+    "{\"procedural\":\"ground\",\"size\":4}],"
+    "\"lights\":[{\"type\":\"sphere\",\"center\":[0,4,1],\"radius\":0.5}],"
+    "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":0.4}}",
+    "{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":12}],"
+    "\"lights\":[{\"type\":\"point\",\"position\":[1,3,2]}],\"effects\":[\"shadow\",\"ao\"]}",
+};
+
+TEST(every_isa_path_renders_identical_images)
+{
+    int paths = 0;
+    for (size_t si = 0; si < sizeof scenes / sizeof scenes[0]; si++) {
+        dp_scene *s = h_scene_pf(scenes[si]);
+        for (int effect = 0; effect < 2; effect++)
+            for (int mode = 0; mode < 2; mode++) {
+                dp_render_params p;
+                dp_render_defaults(s, &p);
+                p.effect = effect;
+                p.mode = mode ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
+                p.width = 24;
+                p.height = 18;
+                p.spp = 2;
+                p.rays = 9;
+                p.threads = 2;
+                float *ref = NULL;
+                dp_render_stats ref_st;
+                for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
+                    if (!dp_isa_available((dp_isa)isa))
+                        continue;
+                    CHECK(dp_isa_select(dp_isa_name((dp_isa)isa), NULL) == DP_OK);
+                    CHECK(dp_isa_active() == (dp_isa)isa);
+                    dp_render_stats st;
+                    float *img = h_render(s, &p, &st);
+                    if (!ref) {
+                        ref = img;
+                        ref_st = st;
+                        continue;
+                    }
+                    paths++;
+                    CHECK_MSG(!memcmp(ref, img, sizeof(float) * 24 * 18),
+                              "scene %zu effect %d mode %d: %s differs from %s", si, effect, mode,
+                              dp_isa_name((dp_isa)isa), dp_isa_name(DP_ISA_SCALAR));
+                    CHECK(st.node_visits == ref_st.node_visits && st.tri_tests == ref_st.tri_tests);
+                    free(img);
+                }
+                free(ref);
+            }
+        dp_scene_free(s);
+    }
+    printf("    %d renders compared across ISA paths (%s available)\n", paths,
+           dp_isa_available(DP_ISA_SSE2) ? "scalar, sse2" : "scalar only");
+}
+
+/* With every opacity 1/2 a product of (1 - alpha) is a power of two, exact in
+ * any order: the wide tree must give the BVH2's transmittance bit for bit, and
+ * the same nearest hit, on every path. */
+TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
+{
+    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":2000,\"seed\":9,\"opacity\":0.5},"
+                          "{\"procedural\":\"ground\",\"size\":6,\"divisions\":5,\"opacity\":0.5}],"
+                          "\"effects\":[\"ao\"]}");
+    CHECK(s->bvh.wide.nblocks > 0);
+    for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
+        if (!dp_isa_available((dp_isa)isa))
+            continue;
+        CHECK(dp_isa_select(dp_isa_name((dp_isa)isa), NULL) == DP_OK);
+        dp_rng g = dp_rng_make(7, (uint64_t)isa, 0);
+        int crossings = 0;
+        for (int i = 0; i < 20000; i++) {
+            dp_ray r;
+            memset(&r, 0, sizeof r);
+            r.o = v3(6.0f * dp_rng_float(&g) - 3.0f, 4.0f * dp_rng_float(&g) - 0.5f, 6.0f * dp_rng_float(&g) - 3.0f);
+            r.d = v3(dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f);
+            if (i % 7 == 0) /* axis-aligned rays, zero components */
+                r.d = v3(0.0f, i % 2 ? 1.0f : -1.0f, 0.0f);
+            r.tmax = 1e30f;
+            r.skip = DP_NO_TRI;
+            float t2 = dp_trace_transmittance_from(&s->bvh, 0, &r, NULL);
+            float t4 = dp_trace4_transmittance(&s->bvh, &r, NULL);
+            CHECK_MSG(t2 == t4, "%s ray %d: BVH2 %.9g, wide %.9g", dp_isa_name((dp_isa)isa), i, t2, t4);
+            crossings += t2 < 1.0f;
+            dp_hit h2, h4;
+            int f2 = dp_trace2_nearest(&s->bvh, &r, &h2, NULL);
+            int f4 = dp_trace4_nearest(&s->bvh, &r, &h4, NULL);
+            CHECK(f2 == f4);
+            if (f2)
+                CHECK_MSG(h2.t == h4.t && h2.tri == h4.tri, "%s ray %d: BVH2 t %.9g tri %u, wide t %.9g tri %u",
+                          dp_isa_name((dp_isa)isa), i, h2.t, h2.tri, h4.t, h4.tri);
+        }
+        CHECK(crossings > 1000);
+    }
+    dp_scene_free(s);
+}
+
+TEST(wide_tree_covers_every_triangle_once)
+{
+    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":1500,\"seed\":3}],\"effects\":[\"ao\"]}");
+    const bvh4 *w = &s->bvh.wide;
+    unsigned char *seen = calloc(s->bvh.ntris, 1);
+    uint32_t lanes = 0;
+    for (uint32_t b = 0; b < w->nblocks; b++)
+        for (int l = 0; l < 4; l++) {
+            uint32_t id = w->blocks[b].id[l];
+            if (id == DP_NO_TRI)
+                continue;
+            CHECK(id < s->bvh.ntris && !seen[id]);
+            seen[id] = 1;
+            lanes++;
+            CHECK(w->blocks[b].v[1][0][l] == s->bvh.tris[id].v[1].x && w->blocks[b].alpha[l] == s->bvh.tris[id].alpha);
+        }
+    CHECK(lanes == s->bvh.ntris);
+    /* Every child box of a wide node is the box of the BVH2 node it refers to. */
+    for (uint32_t n = 0; n < w->nnodes; n++)
+        for (int i = 0; i < 4; i++) {
+            if (w->nodes[n].child[i] == BVH4_EMPTY)
+                continue;
+            const bvh_node *b2 = &s->bvh.nodes[w->nodes[n].ref[i]];
+            for (int k = 0; k < 3; k++)
+                CHECK(w->nodes[n].lo[k][i] == b2->bmin[k] && w->nodes[n].hi[k][i] == b2->bmax[k]);
+        }
+    free(seen);
+    dp_scene_free(s);
+}
+
+TEST(unknown_isa_name_is_refused_and_changes_nothing)
+{
+    CHECK(dp_isa_select("scalar", NULL) == DP_OK);
+    dp_error e;
+    CHECK(dp_isa_select("avx9000", &e) == DP_ERR_INVALID);
+    CHECK(!strcmp(e.field, "isa"));
+    CHECK(dp_isa_active() == DP_ISA_SCALAR);
+    CHECK(dp_isa_select("auto", NULL) == DP_OK);
+    CHECK(dp_isa_active() == (dp_isa_available(DP_ISA_SSE2) ? DP_ISA_SSE2 : DP_ISA_SCALAR));
+}
