@@ -33,8 +33,12 @@ static inline __attribute__((always_inline)) float transmittance4(int isa, const
         const bvh4_node *n = &w->nodes[c];
         float t4[4];
         int m = node4_clamped(isa, n, &r, tmax, t4);
-        if (m)
+        if (m) {
+            int sp0 = sp;
             sp = push_sorted(stack, NULL, sp, n, m, t4);
+            for (int i = sp0; i < sp; i++)
+                bvh4_prefetch(w, stack[i]);
+        }
     }
     if (st) {
         st->node_visits += visits;
@@ -93,8 +97,12 @@ static inline __attribute__((always_inline)) int nearest4(int isa, const dp_bvh 
         const bvh4_node *n = &w->nodes[c];
         float t4[4];
         int m = node4_clamped(isa, n, &r, tmax, t4);
-        if (m)
+        if (m) {
+            int sp0 = sp;
             sp = push_sorted(stack, stack_t, sp, n, m, t4);
+            for (int i = sp0; i < sp; i++)
+                bvh4_prefetch(w, stack[i]);
+        }
     }
     if (st) {
         st->node_visits += visits;

@@ -333,6 +333,22 @@ static inline int push_sorted(uint32_t *stack, float *stack_t, int sp, const bvh
     return sp;
 }
 
+/* Starts loading what popping child word c will read: a wide node's two cache
+ * lines, or a leaf's first block. */
+static inline void bvh4_prefetch(const bvh4 *w, uint32_t c)
+{
+    if (bvh4_is_leaf(c)) {
+        const char *p = (const char *)&w->blocks[bvh4_leaf_first(c)];
+        __builtin_prefetch(p);
+        __builtin_prefetch(p + 64);
+        __builtin_prefetch(p + 128);
+    } else {
+        const char *p = (const char *)&w->nodes[c];
+        __builtin_prefetch(p);
+        __builtin_prefetch(p + 64);
+    }
+}
+
 /* Wide traversal stacks: at most 3 entries a level above the one popped. */
 #define BVH4_STACK (3 * BVH_MAX_DEPTH + 4)
 

@@ -64,7 +64,15 @@ typedef struct pf_entry {
     uint32_t child; /* wide child word */
     uint32_t ref;   /* the BVH2 node it stands for: opacities, flags, heights */
     float t0, t1;
+    float d2;       /* squared box diagonal */
 } pf_entry;
+
+/* Squared diagonal of child i's box. */
+static inline float child_d2(const bvh4_node *n, int i)
+{
+    float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
+    return dx * dx + dy * dy + dz * dz;
+}
 
 /* The cone traversal over the wide tree (one body for every ISA path). A stop
  * candidate is a child of a wide node, i.e. a BVH2 node that survived the
@@ -88,21 +96,23 @@ static inline __attribute__((always_inline)) float transmittance_pf4(int isa, co
     int sp = 0;
     const bvh_node *nodes = bvh->nodes;
     float t0, t1;
-    if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
-        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1};
+    if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax) {
+        float dx = nodes[0].bmax[0] - nodes[0].bmin[0], dy = nodes[0].bmax[1] - nodes[0].bmin[1],
+              dz = nodes[0].bmax[2] - nodes[0].bmin[2];
+        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, dx * dx + dy * dy + dz * dz};
+    }
     while (sp > 0) {
         pf_entry e = stack[--sp];
         visits++;
-        /* Cheapest tests first: crossed whole, translucent, small enough against
-         * the cone; only then are the prefilter arrays and the box touched. */
-        if (e.t0 > 0.0f && e.t1 < tmax && !(pf->flags[e.ref] & PF_FLAG_OPAQUE) &&
+        /* Cheapest tests first: crossed whole and small enough against the cone
+         * (all in the entry), then translucent; only then are the prefilter's
+         * opacities and the BVH2 box touched. */
+        float w0 = ray->cone.width0 + ray->cone.spread * e.t0;
+        float reach = w0 * inv_lambda; /* diag / reach = r */
+        float d2 = e.d2;
+        if (e.t0 > 0.0f && e.t1 < tmax && d2 < reach * reach && !(pf->flags[e.ref] & PF_FLAG_OPAQUE) &&
             (tp->min_height == 0 || pf->height[e.ref] >= tp->min_height)) {
-            const bvh_node *nd = &nodes[e.ref];
-            float w0 = ray->cone.width0 + ray->cone.spread * e.t0;
-            float reach = w0 * inv_lambda; /* diag / reach = r */
-            float dx = nd->bmax[0] - nd->bmin[0], dy = nd->bmax[1] - nd->bmin[1], dz = nd->bmax[2] - nd->bmin[2];
-            float d2 = dx * dx + dy * dy + dz * dz;
-            if (d2 < reach * reach) {
+            {
                 float rr = sqrtf(d2) / reach;
                 int stop = rr <= stop_below;
                 if (!stop) {
@@ -111,7 +121,9 @@ static inline __attribute__((always_inline)) float transmittance_pf4(int isa, co
                 }
                 if (stop) {
                     stops++;
-                    const float ext[3] = {dx, dy, dz};
+                    const bvh_node *nd = &nodes[e.ref];
+                    const float ext[3] = {nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1],
+                                          nd->bmax[2] - nd->bmin[2]};
                     T *= pf_stop_transmittance(tp->transmittance, pf_node_alpha(pf, e.ref, &lk), ext, ray->d,
                                                e.t0, e.t1);
                     if (T < DP_T_CUTOFF) {
@@ -140,8 +152,10 @@ static inline __attribute__((always_inline)) float transmittance_pf4(int isa, co
                 stack[j] = stack[j - 1];
                 j--;
             }
-            stack[j] = (pf_entry){n->child[i], n->ref[i], c0[i], c1[i]};
+            stack[j] = (pf_entry){n->child[i], n->ref[i], c0[i], c1[i], child_d2(n, i)};
         }
+        for (int i = base; i < sp; i++)
+            bvh4_prefetch(w, stack[i].child);
     }
     if (st) {
         st->node_visits += visits;
