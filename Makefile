@@ -79,9 +79,14 @@ $(IMGSTAT): $(BUILD)/tests/bench/imgstat.o $(BUILD)/libdapple_core.a
 $(TESTBIN): $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
+# The AVX2 path's translation units (core/*/..._avx2.c) are built with -mavx2 on
+# x86-64 and run only where the CPU has AVX2 (core/accel/isa.c): one binary, any x86-64.
+ISA_AVX2   := $(if $(filter x86_64,$(shell uname -m)),-mavx2)
+$(BUILD)/%_avx2.o: ISAFLAGS = $(ISA_AVX2)
+
 $(BUILD)/%.o: %.c
 	@mkdir -p $(@D)
-	$(CC) $(CFLAGS_ALL) -c $< -o $@
+	$(CC) $(CFLAGS_ALL) $(ISAFLAGS) -c $< -o $@
 
 $(BUILD)/%.o: %.cpp
 	@mkdir -p $(@D)

@@ -360,7 +360,7 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     free(c.tri_box);
     free(c.centroid);
     free(c.index);
-    dp_status ws = bvh4_build(bvh, err);
+    dp_status ws = bvhw_build(bvh, err);
     if (ws != DP_OK) {
         free(bvh->nodes);
         free(bvh->tris);
@@ -383,6 +383,7 @@ oom:
 void bvh_free(dp_bvh *bvh)
 {
     free(bvh->wide.nodes);
+    free(bvh->wide.folded);
     free(bvh->wide.blocks);
     free(bvh->nodes);
     free(bvh->tris);
@@ -392,5 +393,5 @@ void bvh_free(dp_bvh *bvh)
 size_t bvh_bytes(const dp_bvh *bvh)
 {
     return (size_t)bvh->nnodes * sizeof(bvh_node) + (size_t)bvh->ntris * sizeof(dp_tri) +
-           (size_t)bvh->wide.nnodes * sizeof(bvh4_node) + (size_t)bvh->wide.nblocks * sizeof(bvh4_tris);
+           (size_t)bvh->wide.nnodes * (sizeof(bvhw_node) + sizeof(bvhw_folded)) + (size_t)bvh->wide.nblocks * sizeof(tri4_block);
 }

@@ -11,7 +11,7 @@
 
 #include "core/util/dp_error.h"
 #include "core/scene/trilist.h"
-#include "bvh4.h"
+#include "bvhw.h"
 
 #define BVH_MAX_LEAF 8    /* triangles per leaf at most */
 #define BVH_BINS 32       /* SAH bins per axis */
@@ -31,7 +31,7 @@ typedef struct dp_bvh {
     uint32_t ntris;
     uint32_t depth;   /* longest root-to-leaf path, in nodes */
     int all_opaque;   /* every triangle has alpha == 1 */
-    bvh4 wide;        /* the 4-wide tree the traversals run on (bvh4.h) */
+    bvhw wide;        /* the 4-wide tree the traversals run on (bvhw.h) */
     double build_seconds;
 } dp_bvh;
 
@@ -44,7 +44,7 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
  * scene file read calls it after installing the arrays). Deterministic: the
  * same BVH2 gives the same wide tree. Returns DP_OK or DP_ERR_NOMEM (then
  * bvh->wide is zeroed and the BVH2 is left as it was). */
-dp_status bvh4_build(dp_bvh *bvh, dp_error *err);
+dp_status bvhw_build(dp_bvh *bvh, dp_error *err);
 
 /* Frees what bvh_build allocated and zeroes *bvh. */
 void bvh_free(dp_bvh *bvh);

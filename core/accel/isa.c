@@ -1,11 +1,12 @@
 /* isa.c - choosing the SIMD path (isa.h). */
 #include "isa.h"
+#include "tracew.h"
 
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 
-static const char *const isa_names[DP_ISA_COUNT] = {"scalar", "sse2"};
+static const char *const isa_names[DP_ISA_COUNT] = {"scalar", "sse2", "avx2"};
 
 /* -1 until chosen. */
 static atomic_int active_isa = -1;
@@ -21,6 +22,12 @@ int dp_isa_available(dp_isa isa)
 #else
         return 0;
 #endif
+    case DP_ISA_AVX2:
+#if defined(__x86_64__)
+        return dp_tracew_avx2_built && __builtin_cpu_supports("avx2");
+#else
+        return 0;
+#endif
     default:
         return 0;
     }
@@ -28,7 +35,13 @@ int dp_isa_available(dp_isa isa)
 
 const char *dp_isa_name(dp_isa isa) { return isa >= 0 && isa < DP_ISA_COUNT ? isa_names[isa] : "unknown"; }
 
-static dp_isa best_isa(void) { return dp_isa_available(DP_ISA_SSE2) ? DP_ISA_SSE2 : DP_ISA_SCALAR; }
+static dp_isa best_isa(void)
+{
+    for (int i = DP_ISA_COUNT - 1; i > 0; i--)
+        if (dp_isa_available((dp_isa)i))
+            return (dp_isa)i;
+    return DP_ISA_SCALAR;
+}
 
 /* The path a name asks for, or -1. */
 static int isa_from_name(const char *name)
@@ -45,8 +58,9 @@ dp_status dp_isa_select(const char *name, dp_error *err)
 {
     int i = name ? isa_from_name(name) : -1;
     if (i < 0)
-        return dp_fail(err, DP_ERR_INVALID, "isa", "unknown or unavailable ISA path '%s' (scalar, sse2%s, auto)",
-                       name ? name : "", dp_isa_available(DP_ISA_SSE2) ? "" : " not on this machine");
+        return dp_fail(err, DP_ERR_INVALID, "isa", "unknown or unavailable ISA path '%s' (here: scalar%s%s, auto)",
+                       name ? name : "", dp_isa_available(DP_ISA_SSE2) ? ", sse2" : "",
+                       dp_isa_available(DP_ISA_AVX2) ? ", avx2" : "");
     atomic_store(&active_isa, i);
     return DP_OK;
 }

@@ -11,7 +11,7 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
     if (bvh->ntris == 0)
         return 0;
     if (bvh->wide.nblocks)
-        return dp_trace4_nearest(bvh, ray, hit, st);
+        return dp_tracew_nearest(bvh, ray, hit, st);
     return dp_trace2_nearest(bvh, ray, hit, st);
 }
 
@@ -77,7 +77,7 @@ float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stat
     if (bvh->ntris == 0)
         return 1.0f;
     if (bvh->wide.nblocks)
-        return dp_trace4_transmittance(bvh, ray, st);
+        return dp_tracew_transmittance(bvh, ray, st);
     return dp_trace_transmittance_from(bvh, 0, ray, st);
 }
 

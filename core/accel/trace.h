@@ -50,11 +50,11 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
  * when the tree is all opaque. */
 float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 
-/* The same queries on the 4-wide tree (bvh->wide, trace4.c) on the active ISA
+/* The same queries on the 4-wide tree (bvh->wide, tracew.c) on the active ISA
  * path, and the nearest hit on the BVH2; dp_trace_nearest and
  * dp_trace_transmittance take the wide tree whenever it is built. */
-int dp_trace4_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
-float dp_trace4_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
+int dp_tracew_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
+float dp_tracew_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
 
 /* Same, for the BVH2 subtree under node `root` only (prefiltering measures nodes this way). */

@@ -381,7 +381,7 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     s->bvh.all_opaque = 1;
     for (uint32_t i = 0; i < nt; i++)
         s->bvh.all_opaque &= tris[i].alpha == 1.0f;
-    if (bvh4_build(&s->bvh, err) != DP_OK) {
+    if (bvhw_build(&s->bvh, err) != DP_OK) {
         dp_scene_free(s);
         return NULL;
     }

@@ -55,9 +55,11 @@ $(FZ_BUILD)/libfz.a: $(FZ_LIB_OBJ)
 $(FZ_BUILD)/fuzz_%: $(FZ_OBJDIR)/tests/fuzz/fuzz_%.o $(FZ_BUILD)/libfz.a
 	$(FZ_CXX) -fsanitize=fuzzer $(FZ_SAN) -o $@ $< $(FZ_BUILD)/libfz.a $(PKG_LIBS) -lm -pthread
 
+$(FZ_OBJDIR)/%_avx2.o: ISAFLAGS = $(ISA_AVX2)
+
 $(FZ_OBJDIR)/%.o: %.c
 	@mkdir -p $(@D)
-	$(FZ_CC) $(FZ_CFLAGS) -c $< -o $@
+	$(FZ_CC) $(FZ_CFLAGS) $(ISAFLAGS) -c $< -o $@
 
 $(FZ_OBJDIR)/%.o: %.cpp
 	@mkdir -p $(@D)

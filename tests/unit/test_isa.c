@@ -63,8 +63,8 @@ TEST(every_isa_path_renders_identical_images)
             }
         dp_scene_free(s);
     }
-    printf("    %d renders compared across ISA paths (%s available)\n", paths,
-           dp_isa_available(DP_ISA_SSE2) ? "scalar, sse2" : "scalar only");
+    printf("    %d renders compared across ISA paths (scalar%s%s available)\n", paths,
+           dp_isa_available(DP_ISA_SSE2) ? ", sse2" : "", dp_isa_available(DP_ISA_AVX2) ? ", avx2" : "");
 }
 
 /* With every opacity 1/2 a product of (1 - alpha) is a power of two, exact in
@@ -92,12 +92,12 @@ TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
             r.tmax = 1e30f;
             r.skip = DP_NO_TRI;
             float t2 = dp_trace_transmittance_from(&s->bvh, 0, &r, NULL);
-            float t4 = dp_trace4_transmittance(&s->bvh, &r, NULL);
+            float t4 = dp_tracew_transmittance(&s->bvh, &r, NULL);
             CHECK_MSG(t2 == t4, "%s ray %d: BVH2 %.9g, wide %.9g", dp_isa_name((dp_isa)isa), i, t2, t4);
             crossings += t2 < 1.0f;
             dp_hit h2, h4;
             int f2 = dp_trace2_nearest(&s->bvh, &r, &h2, NULL);
-            int f4 = dp_trace4_nearest(&s->bvh, &r, &h4, NULL);
+            int f4 = dp_tracew_nearest(&s->bvh, &r, &h4, NULL);
             CHECK(f2 == f4);
             if (f2)
                 CHECK_MSG(h2.t == h4.t && h2.tri == h4.tri, "%s ray %d: BVH2 t %.9g tri %u, wide t %.9g tri %u",
@@ -111,7 +111,7 @@ TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
 TEST(wide_tree_covers_every_triangle_once)
 {
     dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":1500,\"seed\":3}],\"effects\":[\"ao\"]}");
-    const bvh4 *w = &s->bvh.wide;
+    const bvhw *w = &s->bvh.wide;
     unsigned char *seen = calloc(s->bvh.ntris, 1);
     uint32_t lanes = 0;
     for (uint32_t b = 0; b < w->nblocks; b++)
@@ -128,7 +128,7 @@ TEST(wide_tree_covers_every_triangle_once)
     /* Every child box of a wide node is the box of the BVH2 node it refers to. */
     for (uint32_t n = 0; n < w->nnodes; n++)
         for (int i = 0; i < 4; i++) {
-            if (w->nodes[n].child[i] == BVH4_EMPTY)
+            if (w->nodes[n].child[i] == BVHW_EMPTY)
                 continue;
             const bvh_node *b2 = &s->bvh.nodes[w->nodes[n].ref[i]];
             for (int k = 0; k < 3; k++)
@@ -146,5 +146,9 @@ TEST(unknown_isa_name_is_refused_and_changes_nothing)
     CHECK(!strcmp(e.field, "isa"));
     CHECK(dp_isa_active() == DP_ISA_SCALAR);
     CHECK(dp_isa_select("auto", NULL) == DP_OK);
-    CHECK(dp_isa_active() == (dp_isa_available(DP_ISA_SSE2) ? DP_ISA_SSE2 : DP_ISA_SCALAR));
+    dp_isa best = DP_ISA_SCALAR;
+    for (int i = 0; i < DP_ISA_COUNT; i++)
+        if (dp_isa_available((dp_isa)i))
+            best = (dp_isa)i;
+    CHECK(dp_isa_active() == best);
 }

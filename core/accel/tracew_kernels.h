@@ -1,16 +1,19 @@
-/* trace4_kernels.h - the wide-BVH kernels: one slab test for a node's four
+/* tracew_kernels.h - the wide-BVH kernels: one slab test for all of a node's
  * children and one watertight test for a block of four triangles, on each ISA
- * path (isa.h). Internal to core/accel and core/prefilter.
+ * path (isa.h). Internal to core/accel and core/prefilter; a translation unit
+ * including it compiles one path, picked by the compiler flags it is built
+ * with (tracew_<isa>.c, trace_pf_<isa>.c: -mavx2 for the AVX2 ones).
  *
  * Each SIMD lane performs exactly the scalar operations of trace_inline.h in
  * the same order (no fused multiply-adds: the Makefile's -ffp-contract=off),
  * so every path gives the same bits. _mm_max_ps(a, b) is (a > b ? a : b) and
- * _mm_min_ps(a, b) is (a < b ? a : b), the NaN-safe selects of box_interval.
- * A triangle lane whose edge function is exactly 0 (a crossing on an edge or a
- * vertex) is finished by the scalar tri_hit, whose double-precision re-test and
- * edge-ownership rule keep shared edges crossed exactly once. */
-#ifndef DP_TRACE4_KERNELS_H
-#define DP_TRACE4_KERNELS_H
+ * _mm_min_ps(a, b) is (a < b ? a : b), the NaN-safe selects of box_interval
+ * (the AVX versions too). A triangle lane whose edge function is exactly 0 (a
+ * crossing on an edge or a vertex) is finished by the scalar tri_hit, whose
+ * double-precision re-test and edge-ownership rule keep shared edges crossed
+ * exactly once. */
+#ifndef DP_TRACEW_KERNELS_H
+#define DP_TRACEW_KERNELS_H
 
 #include <math.h>
 
@@ -18,118 +21,116 @@
 #include "isa.h"
 #include "trace_inline.h"
 
-#if defined(__SSE2__)
-#include <emmintrin.h>
+/* The path this translation unit compiles: TRACEW_SCALAR forces the portable one. */
+/* TRACEW_ISA is the dp_isa value, as a number the preprocessor can compare. */
+#if defined(TRACEW_SCALAR)
+#define TRACEW_ISA 0
+#elif defined(__AVX2__)
+#include <immintrin.h>
+#define TRACEW_ISA 2
 #define DP_HAVE_SSE2 1
+#elif defined(__SSE2__)
+#include <emmintrin.h>
+#define TRACEW_ISA 1
+#define DP_HAVE_SSE2 1
+#else
+#define TRACEW_ISA 0
 #endif
+_Static_assert(DP_ISA_SCALAR == 0 && DP_ISA_SSE2 == 1 && DP_ISA_AVX2 == 2, "TRACEW_ISA numbers");
+
+#define W BVHW_WIDTH
 
 /* The far-plane scale of the robust slab test (Ize 2013). */
-#define BVH4_FAR_SCALE (1.0f + 2.0f * DP_GAMMA(3))
+#define BVHW_FAR_SCALE (1.0f + 2.0f * DP_GAMMA(3))
 
 /* ---- children slab tests ---- */
 
 /* Clamped to the ray's extent [0, tmax]: bit i set if child i is hit, with its
- * entry distance in tn[i]. */
-static inline int node4_clamped_scalar(const bvh4_node *n, const ray_pre *r, float tmax, float tn[4])
+ * entry distance in tn[i]. Unclamped (raw): the intervals [t0[i], t1[i]]
+ * (t0 < 0 with the origin inside); bit i set if the line meets child i within
+ * the ray's extent (t1 >= 0, t0 <= tmax). */
+#if TRACEW_ISA == 0
+static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
     int mask = 0;
-    for (int i = 0; i < 4; i++) {
-        float lo_t = 0.0f, hi_t = tmax;
+    for (int i = 0; i < W; i++) {
+        float lo_t = raw ? -INFINITY : 0.0f, hi_t = raw ? INFINITY : tmax;
         for (int k = 0; k < 3; k++) {
             float lo = ((r->neg[k] ? n->hi : n->lo)[k][i] - o[k]) * r->inv[k];
             float hi = ((r->neg[k] ? n->lo : n->hi)[k][i] - o[k]) * r->inv[k];
-            hi *= BVH4_FAR_SCALE;
-            lo_t = lo > lo_t ? lo : lo_t;
-            hi_t = hi < hi_t ? hi : hi_t;
-        }
-        tn[i] = lo_t;
-        mask |= (lo_t <= hi_t) << i;
-    }
-    return mask;
-}
-
-/* Unclamped intervals [t0[i], t1[i]] (t0 < 0 with the origin inside); bit i set
- * if the line meets child i within the ray's extent (t1 >= 0, t0 <= tmax). */
-static inline int node4_raw_scalar(const bvh4_node *n, const ray_pre *r, float tmax, float t0[4], float t1[4])
-{
-    const float o[3] = {r->o.x, r->o.y, r->o.z};
-    int mask = 0;
-    for (int i = 0; i < 4; i++) {
-        float lo_t = -INFINITY, hi_t = INFINITY;
-        for (int k = 0; k < 3; k++) {
-            float lo = ((r->neg[k] ? n->hi : n->lo)[k][i] - o[k]) * r->inv[k];
-            float hi = ((r->neg[k] ? n->lo : n->hi)[k][i] - o[k]) * r->inv[k];
-            hi *= BVH4_FAR_SCALE;
+            hi *= BVHW_FAR_SCALE;
             lo_t = lo > lo_t ? lo : lo_t;
             hi_t = hi < hi_t ? hi : hi_t;
         }
         t0[i] = lo_t;
-        t1[i] = hi_t;
-        mask |= (lo_t <= hi_t && hi_t >= 0.0f && lo_t <= tmax) << i;
+        if (t1)
+            t1[i] = hi_t;
+        mask |= (lo_t <= hi_t && (!raw || (hi_t >= 0.0f && lo_t <= tmax))) << i;
     }
     return mask;
 }
-
-#if DP_HAVE_SSE2
-static inline int node4_clamped_sse2(const bvh4_node *n, const ray_pre *r, float tmax, float tn[4])
+#elif TRACEW_ISA == 1 || W == 4
+static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
-    __m128 lo_t = _mm_setzero_ps(), hi_t = _mm_set1_ps(tmax);
-    const __m128 scale = _mm_set1_ps(BVH4_FAR_SCALE);
-    for (int k = 0; k < 3; k++) {
-        __m128 ok = _mm_set1_ps(o[k]), ik = _mm_set1_ps(r->inv[k]);
-        __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps((r->neg[k] ? n->hi : n->lo)[k]), ok), ik);
-        __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_load_ps((r->neg[k] ? n->lo : n->hi)[k]), ok), ik);
-        hi = _mm_mul_ps(hi, scale);
-        lo_t = _mm_max_ps(lo, lo_t);
-        hi_t = _mm_min_ps(hi, hi_t);
+    const __m128 scale = _mm_set1_ps(BVHW_FAR_SCALE), zero = _mm_setzero_ps(), tmax4 = _mm_set1_ps(tmax);
+    int mask = 0;
+    for (int c = 0; c < W; c += 4) {
+        __m128 lo_t = raw ? _mm_set1_ps(-INFINITY) : zero, hi_t = raw ? _mm_set1_ps(INFINITY) : tmax4;
+        for (int k = 0; k < 3; k++) {
+            __m128 ok = _mm_set1_ps(o[k]), ik = _mm_set1_ps(r->inv[k]);
+            __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(&(r->neg[k] ? n->hi : n->lo)[k][c]), ok), ik);
+            __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(&(r->neg[k] ? n->lo : n->hi)[k][c]), ok), ik);
+            hi = _mm_mul_ps(hi, scale);
+            lo_t = _mm_max_ps(lo, lo_t);
+            hi_t = _mm_min_ps(hi, hi_t);
+        }
+        _mm_storeu_ps(t0 + c, lo_t);
+        if (t1)
+            _mm_storeu_ps(t1 + c, hi_t);
+        __m128 m = _mm_cmple_ps(lo_t, hi_t);
+        if (raw)
+            m = _mm_and_ps(m, _mm_and_ps(_mm_cmpge_ps(hi_t, zero), _mm_cmple_ps(lo_t, tmax4)));
+        mask |= _mm_movemask_ps(m) << c;
     }
-    _mm_storeu_ps(tn, lo_t);
-    return _mm_movemask_ps(_mm_cmple_ps(lo_t, hi_t));
+    return mask;
 }
-
-static inline int node4_raw_sse2(const bvh4_node *n, const ray_pre *r, float tmax, float t0[4], float t1[4])
+#else /* AVX2, eight children in one operation */
+static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
-    __m128 lo_t = _mm_set1_ps(-INFINITY), hi_t = _mm_set1_ps(INFINITY);
-    const __m128 scale = _mm_set1_ps(BVH4_FAR_SCALE);
+    const __m256 scale = _mm256_set1_ps(BVHW_FAR_SCALE), zero = _mm256_setzero_ps(), tmax8 = _mm256_set1_ps(tmax);
+    __m256 lo_t = raw ? _mm256_set1_ps(-INFINITY) : zero, hi_t = raw ? _mm256_set1_ps(INFINITY) : tmax8;
     for (int k = 0; k < 3; k++) {
-        __m128 ok = _mm_set1_ps(o[k]), ik = _mm_set1_ps(r->inv[k]);
-        __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps((r->neg[k] ? n->hi : n->lo)[k]), ok), ik);
-        __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_load_ps((r->neg[k] ? n->lo : n->hi)[k]), ok), ik);
-        hi = _mm_mul_ps(hi, scale);
-        lo_t = _mm_max_ps(lo, lo_t);
-        hi_t = _mm_min_ps(hi, hi_t);
+        __m256 ok = _mm256_set1_ps(o[k]), ik = _mm256_set1_ps(r->inv[k]);
+        __m256 lo = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps((r->neg[k] ? n->hi : n->lo)[k]), ok), ik);
+        __m256 hi = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps((r->neg[k] ? n->lo : n->hi)[k]), ok), ik);
+        hi = _mm256_mul_ps(hi, scale);
+        lo_t = _mm256_max_ps(lo, lo_t);
+        hi_t = _mm256_min_ps(hi, hi_t);
     }
-    _mm_storeu_ps(t0, lo_t);
-    _mm_storeu_ps(t1, hi_t);
-    __m128 m = _mm_and_ps(_mm_cmple_ps(lo_t, hi_t), _mm_cmpge_ps(hi_t, _mm_setzero_ps()));
-    m = _mm_and_ps(m, _mm_cmple_ps(lo_t, _mm_set1_ps(tmax)));
-    return _mm_movemask_ps(m);
+    _mm256_storeu_ps(t0, lo_t);
+    if (t1)
+        _mm256_storeu_ps(t1, hi_t);
+    __m256 m = _mm256_cmp_ps(lo_t, hi_t, _CMP_LE_OQ);
+    if (raw)
+        m = _mm256_and_ps(m, _mm256_and_ps(_mm256_cmp_ps(hi_t, zero, _CMP_GE_OQ),
+                                           _mm256_cmp_ps(lo_t, tmax8, _CMP_LE_OQ)));
+    return _mm256_movemask_ps(m);
 }
 #endif
 
-static inline __attribute__((always_inline)) int node4_clamped(int isa, const bvh4_node *n, const ray_pre *r,
-                                                               float tmax, float tn[4])
+static inline __attribute__((always_inline)) int nodew_clamped(const bvhw_node *n, const ray_pre *r, float tmax,
+                                                               float tn[W])
 {
-#if DP_HAVE_SSE2
-    if (isa == DP_ISA_SSE2)
-        return node4_clamped_sse2(n, r, tmax, tn);
-#endif
-    (void)isa;
-    return node4_clamped_scalar(n, r, tmax, tn);
+    return nodew_test(n, r, tmax, 0, tn, NULL);
 }
 
-static inline __attribute__((always_inline)) int node4_raw(int isa, const bvh4_node *n, const ray_pre *r, float tmax,
-                                                           float t0[4], float t1[4])
+static inline __attribute__((always_inline)) int nodew_raw(const bvhw_node *n, const ray_pre *r, float tmax,
+                                                           float t0[W], float t1[W])
 {
-#if DP_HAVE_SSE2
-    if (isa == DP_ISA_SSE2)
-        return node4_raw_sse2(n, r, tmax, t0, t1);
-#endif
-    (void)isa;
-    return node4_raw_scalar(n, r, tmax, t0, t1);
+    return nodew_test(n, r, tmax, 1, t0, t1);
 }
 
 /* ---- four triangles ---- */
@@ -140,7 +141,7 @@ typedef struct tri4_hits {
 } tri4_hits;
 
 /* Lane l of a block as a triangle. */
-static inline void tri4_lane(const bvh4_tris *b, int l, dp_tri *t)
+static inline void tri4_lane(const tri4_block *b, int l, dp_tri *t)
 {
     for (int k = 0; k < 3; k++)
         t->v[k] = v3(b->v[k][0][l], b->v[k][1][l], b->v[k][2][l]);
@@ -148,7 +149,7 @@ static inline void tri4_lane(const bvh4_tris *b, int l, dp_tri *t)
 }
 
 /* One lane by the scalar kernel. Returns 1 on a hit (filling lane l of h). */
-static inline int tri4_lane_scalar(const bvh4_tris *b, int l, const ray_pre *r, float tmax, tri4_hits *h)
+static inline int tri4_lane_scalar(const tri4_block *b, int l, const ray_pre *r, float tmax, tri4_hits *h)
 {
     dp_tri t;
     dp_hit hh;
@@ -162,7 +163,7 @@ static inline int tri4_lane_scalar(const bvh4_tris *b, int l, const ray_pre *r, 
     return 1;
 }
 
-static inline int tri4_scalar(const bvh4_tris *b, const ray_pre *r, float tmax, tri4_hits *h)
+static inline int tri4_scalar(const tri4_block *b, const ray_pre *r, float tmax, tri4_hits *h)
 {
     int mask = 0;
     for (int l = 0; l < 4; l++)
@@ -175,7 +176,7 @@ static inline int tri4_scalar(const bvh4_tris *b, const ray_pre *r, float tmax, 
 static inline __m128 abs4(__m128 x) { return _mm_andnot_ps(_mm_set1_ps(-0.0f), x); }
 static inline __m128 max4(__m128 a, __m128 b) { return _mm_max_ps(a, b); }
 
-static inline int tri4_sse2(const bvh4_tris *b, const ray_pre *r, float tmax, tri4_hits *h)
+static inline int tri4_sse2(const tri4_block *b, const ray_pre *r, float tmax, tri4_hits *h)
 {
     const int kx = r->kx, ky = r->ky, kz = r->kz;
     const float o[3] = {r->o.x, r->o.y, r->o.z};
@@ -260,34 +261,32 @@ static inline int tri4_sse2(const bvh4_tris *b, const ray_pre *r, float tmax, tr
 }
 #endif
 
-static inline __attribute__((always_inline)) int tri4(int isa, const bvh4_tris *b, const ray_pre *r, float tmax,
-                                                      tri4_hits *h)
+static inline __attribute__((always_inline)) int tri4(const tri4_block *b, const ray_pre *r, float tmax, tri4_hits *h)
 {
 #if DP_HAVE_SSE2
-    if (isa == DP_ISA_SSE2)
-        return tri4_sse2(b, r, tmax, h);
-#endif
-    (void)isa;
+    return tri4_sse2(b, r, tmax, h);
+#else
     return tri4_scalar(b, r, tmax, h);
+#endif
 }
 
 /* Number of real triangles in a block. */
-static inline int tri4_count(const bvh4_tris *b)
+static inline int tri4_count(const tri4_block *b)
 {
     return (b->id[0] != DP_NO_TRI) + (b->id[1] != DP_NO_TRI) + (b->id[2] != DP_NO_TRI) + (b->id[3] != DP_NO_TRI);
 }
 
 /* Composites a leaf's blocks into *T (all but `skip`), lanes in order. Returns 1
  * when T fell below DP_T_CUTOFF (then *T = 0 and the ray is done). */
-static inline __attribute__((always_inline)) int leaf4_transmittance(int isa, const bvh4 *w, uint32_t leaf,
+static inline __attribute__((always_inline)) int leafw_transmittance(const bvhw *w, uint32_t leaf,
                                                                      const ray_pre *r, uint32_t skip, float tmax,
                                                                      float *T, uint64_t *tests)
 {
-    const bvh4_tris *b = &w->blocks[bvh4_leaf_first(leaf)];
-    for (uint32_t k = bvh4_leaf_count(leaf); k > 0; k--, b++) {
+    const tri4_block *b = &w->blocks[bvhw_leaf_first(leaf)];
+    for (uint32_t k = bvhw_leaf_count(leaf); k > 0; k--, b++) {
         tri4_hits h;
         *tests += (uint64_t)tri4_count(b);
-        int m = tri4(isa, b, r, tmax, &h);
+        int m = tri4(b, r, tmax, &h);
         while (m) {
             int l = __builtin_ctz((unsigned)m);
             m &= m - 1;
@@ -305,11 +304,11 @@ static inline __attribute__((always_inline)) int leaf4_transmittance(int isa, co
 
 /* Pushes the children of mask onto the stack so the nearest is popped first
  * (ties: the higher slot first). */
-static inline int push_sorted(uint32_t *stack, float *stack_t, int sp, const bvh4_node *n, int mask,
-                              const float tn[4])
+static inline int push_sorted(uint32_t *stack, float *stack_t, int sp, const bvhw_node *n, int mask,
+                              const float tn[W])
 {
-    uint32_t c[4];
-    float t[4];
+    uint32_t c[W];
+    float t[W];
     int k = 0;
     while (mask) {
         int i = __builtin_ctz((unsigned)mask);
@@ -335,10 +334,10 @@ static inline int push_sorted(uint32_t *stack, float *stack_t, int sp, const bvh
 
 /* Starts loading what popping child word c will read: a wide node's two cache
  * lines, or a leaf's first block. */
-static inline void bvh4_prefetch(const bvh4 *w, uint32_t c)
+static inline void bvhw_prefetch(const bvhw *w, uint32_t c)
 {
-    if (bvh4_is_leaf(c)) {
-        const char *p = (const char *)&w->blocks[bvh4_leaf_first(c)];
+    if (bvhw_is_leaf(c)) {
+        const char *p = (const char *)&w->blocks[bvhw_leaf_first(c)];
         __builtin_prefetch(p);
         __builtin_prefetch(p + 64);
         __builtin_prefetch(p + 128);
@@ -349,7 +348,7 @@ static inline void bvh4_prefetch(const bvh4 *w, uint32_t c)
     }
 }
 
-/* Wide traversal stacks: at most 3 entries a level above the one popped. */
-#define BVH4_STACK (3 * BVH_MAX_DEPTH + 4)
+/* Wide traversal stacks: at most W - 1 entries a level above the one popped. */
+#define BVHW_STACK ((W - 1) * BVH_MAX_DEPTH + W)
 
 #endif

@@ -1,0 +1,76 @@
+/* bvhw.h - the wide BVH (BVHW_WIDTH children a node) that ordinary and
+ * prefiltered traversals run on.
+ *
+ * Built by collapsing the binned-SAH BVH2 (bvh.h): each wide node takes the
+ * BVH2 node's children and opens the largest of them (by surface area) until it
+ * has BVHW_WIDTH, the greedy SAH-aware collapse of Embree's BVH4/BVH8 and of
+ * Ylitie, Karras and Laine 2017. Child boxes are stored structure-of-arrays so
+ * one slab test covers all children (one AVX2 or two SSE2 operations); each child keeps the index of the BVH2 node it came from, so
+ * the prefilter's per-node opacities, flags and heights (indexed by BVH2 node)
+ * serve the wide tree unchanged. Leaves are runs of 4-triangle blocks laid out
+ * for the SIMD watertight test (Embree's Triangle4). Flat arrays and 32-bit
+ * indices: nothing here holds a pointer. */
+#ifndef DP_BVHW_H
+#define DP_BVHW_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "core/scene/trilist.h"
+
+#ifndef DP_NO_TRI
+#define DP_NO_TRI 0xffffffffu /* no triangle (also in trace.h) */
+#endif
+/* Children per wide node: 8 measured faster than 4 on the bench's bush (README). */
+#ifndef BVHW_WIDTH
+#define BVHW_WIDTH 8
+#endif
+_Static_assert(BVHW_WIDTH == 4 || BVHW_WIDTH == 8, "the kernels handle 4 and 8 children");
+
+#define BVHW_EMPTY 0xffffffffu /* an unused child slot */
+#define BVHW_LEAF 0x80000000u  /* child word: leaf flag | first block << 3 | block count */
+#define BVHW_LEAF_BLOCKS 7u    /* at most this many blocks per leaf (BVH2 leaves hold <= 8 triangles) */
+
+static inline int bvhw_is_leaf(uint32_t c) { return c != BVHW_EMPTY && (c & BVHW_LEAF); }
+static inline uint32_t bvhw_leaf_first(uint32_t c) { return (c & ~BVHW_LEAF) >> 3; }
+static inline uint32_t bvhw_leaf_count(uint32_t c) { return c & BVHW_LEAF_BLOCKS; }
+
+/* One wide node: 32 x BVHW_WIDTH bytes (two or four cache lines). An empty
+ * slot has lo = +inf and hi = -inf on every axis, which every slab test misses. */
+typedef struct bvhw_node {
+    float lo[3][BVHW_WIDTH], hi[3][BVHW_WIDTH]; /* [axis][child] */
+    uint32_t child[BVHW_WIDTH]; /* wide node index, a leaf word, or BVHW_EMPTY */
+    uint32_t ref[BVHW_WIDTH];   /* the BVH2 node the child stands for */
+} bvhw_node;
+
+/* The BVH2 nodes a wide node folded in (opened during the collapse), in the
+ * order they were opened, so an ancestor comes before its descendants: the
+ * prefiltered traversal may stop at one of them instead of at the children it
+ * covers (mask: bit i for child slot i). Read only by prefiltered rays, so kept
+ * beside the nodes, not in them. */
+#define BVHW_FOLDED (BVHW_WIDTH - 2)
+typedef struct bvhw_folded {
+    float d2[BVHW_FOLDED];     /* squared box diagonal */
+    uint32_t ref[BVHW_FOLDED]; /* the BVH2 node */
+    uint8_t mask[BVHW_FOLDED]; /* the child slots under it */
+    uint8_t n;
+} bvhw_folded;
+
+/* Four triangles, structure of arrays. Unused lanes have id DP_NO_TRI. */
+typedef struct tri4_block {
+    float v[3][3][4]; /* [vertex][axis][lane] */
+    float alpha[4];
+    uint32_t id[4];   /* index into the BVH2's leaf-ordered triangles */
+} tri4_block;
+
+typedef struct bvhw {
+    bvhw_node *nodes;
+    bvhw_folded *folded; /* per wide node */
+    uint32_t nnodes;
+    tri4_block *blocks;
+    uint32_t nblocks;
+    uint32_t root;    /* child word of the whole tree (a leaf word for a one-leaf tree) */
+    uint32_t root_ref;/* 0: the BVH2 root */
+} bvhw;
+
+#endif

@@ -1,0 +1,38 @@
+/* tracew.c - the wide traversals' entry points: each runs the function of the
+ * active ISA path (isa.h), compiled from tracew_body.h by tracew_<isa>.c. */
+#include "trace.h"
+#include "tracew.h"
+
+#include "isa.h"
+
+float dp_tracew_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st)
+{
+    switch (dp_isa_active()) {
+#if defined(__x86_64__)
+    case DP_ISA_AVX2: /* only chosen where dp_tracew_avx2_built */
+        return dp_tracew_transmittance_avx2(bvh, ray, st);
+#endif
+#if defined(__SSE2__)
+    case DP_ISA_SSE2:
+        return dp_tracew_transmittance_sse2(bvh, ray, st);
+#endif
+    default:
+        return dp_tracew_transmittance_scalar(bvh, ray, st);
+    }
+}
+
+int dp_tracew_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st)
+{
+    switch (dp_isa_active()) {
+#if defined(__x86_64__)
+    case DP_ISA_AVX2: /* only chosen where dp_tracew_avx2_built */
+        return dp_tracew_nearest_avx2(bvh, ray, hit, st);
+#endif
+#if defined(__SSE2__)
+    case DP_ISA_SSE2:
+        return dp_tracew_nearest_sse2(bvh, ray, hit, st);
+#endif
+    default:
+        return dp_tracew_nearest_scalar(bvh, ray, hit, st);
+    }
+}

@@ -1,0 +1,20 @@
+/* tracew.h - the per-ISA wide traversals (internal to core/accel; the public
+ * entry points are trace.h's dp_tracew_* and dp_trace_*). Each path's
+ * translation unit defines its functions; only those the build has exist. */
+#ifndef DP_TRACEW_H
+#define DP_TRACEW_H
+
+#include "trace.h"
+
+#define TRACEW_DECLARE(suffix)                                                                          \
+    float dp_tracew_transmittance_##suffix(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st); \
+    int dp_tracew_nearest_##suffix(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
+
+TRACEW_DECLARE(scalar)
+TRACEW_DECLARE(sse2)
+TRACEW_DECLARE(avx2)
+
+/* 1 if tracew_avx2.c was compiled with AVX2 (-mavx2), so its functions exist. */
+extern const int dp_tracew_avx2_built;
+
+#endif

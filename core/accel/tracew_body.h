@@ -1,0 +1,111 @@
+/* tracew_body.h - the ordinary traversals (nearest hit, transmittance) over
+ * the wide BVH, compiled once per ISA path by tracew_<isa>.c, which define
+ * TRACEW_FN(name) to name the functions of that path. Children are visited
+ * nearest first: for camera rays that shrinks tmax soonest, for occlusion rays
+ * through an opaque or dense canopy it reaches the blocking layers first (a
+ * transmittance product is the same in any order up to rounding, so one fixed
+ * order keeps images reproducible). */
+#include "trace.h"
+#include "tracew.h"
+#include "tracew_kernels.h"
+
+float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st)
+{
+    const bvhw *w = &bvh->wide;
+    ray_pre r;
+    ray_prepare(ray, &r);
+    const float tmax = ray->tmax;
+    float T = 1.0f, tn;
+    uint64_t visits = 0, tests = 0;
+    uint32_t stack[BVHW_STACK];
+    int sp = 0;
+    if (box_hit(&r, bvh->nodes[0].bmin, bvh->nodes[0].bmax, tmax, &tn))
+        stack[sp++] = w->root;
+    while (sp > 0) {
+        uint32_t c = stack[--sp];
+        visits++;
+        if (bvhw_is_leaf(c)) {
+            if (leafw_transmittance(w, c, &r, ray->skip, tmax, &T, &tests))
+                break;
+            continue;
+        }
+        const bvhw_node *n = &w->nodes[c];
+        float t4[W];
+        int m = nodew_clamped(n, &r, tmax, t4);
+        if (m) {
+            int sp0 = sp;
+            sp = push_sorted(stack, NULL, sp, n, m, t4);
+            for (int i = sp0; i < sp; i++)
+                bvhw_prefetch(w, stack[i]);
+        }
+    }
+    if (st) {
+        st->node_visits += visits;
+        st->tri_tests += tests;
+    }
+    return T;
+}
+
+int TRACEW_FN(nearest)(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st)
+{
+    const bvhw *w = &bvh->wide;
+    ray_pre r;
+    ray_prepare(ray, &r);
+    float tmax = ray->tmax, tn;
+    int found = 0;
+    uint64_t visits = 0, tests = 0;
+    uint32_t stack[BVHW_STACK];
+    float stack_t[BVHW_STACK];
+    int sp = 0;
+    if (box_hit(&r, bvh->nodes[0].bmin, bvh->nodes[0].bmax, tmax, &tn)) {
+        stack[sp] = w->root;
+        stack_t[sp++] = tn;
+    }
+    while (sp > 0) {
+        --sp;
+        if (stack_t[sp] > tmax) /* entered beyond the nearest hit so far */
+            continue;
+        uint32_t c = stack[sp];
+        visits++;
+        if (bvhw_is_leaf(c)) {
+            const tri4_block *b = &w->blocks[bvhw_leaf_first(c)];
+            for (uint32_t k = bvhw_leaf_count(c); k > 0; k--, b++) {
+                tri4_hits h;
+                tests += (uint64_t)tri4_count(b);
+                int m = tri4(b, &r, tmax, &h);
+                int best = -1;
+                while (m) { /* the nearest lane, the first on a tie */
+                    int l = __builtin_ctz((unsigned)m);
+                    m &= m - 1;
+                    if (b->id[l] != ray->skip && (best < 0 || h.t[l] < h.t[best]))
+                        best = l;
+                }
+                if (best >= 0) {
+                    tmax = h.t[best];
+                    hit->t = h.t[best];
+                    hit->b0 = h.b0[best];
+                    hit->b1 = h.b1[best];
+                    hit->b2 = h.b2[best];
+                    hit->tri = b->id[best];
+                    found = 1;
+                }
+            }
+            continue;
+        }
+        const bvhw_node *n = &w->nodes[c];
+        float t4[W];
+        int m = nodew_clamped(n, &r, tmax, t4);
+        if (m) {
+            int sp0 = sp;
+            sp = push_sorted(stack, stack_t, sp, n, m, t4);
+            for (int i = sp0; i < sp; i++)
+                bvhw_prefetch(w, stack[i]);
+        }
+    }
+    if (st) {
+        st->node_visits += visits;
+        st->tri_tests += tests;
+    }
+    return found;
+}
+

@@ -1,0 +1,160 @@
+/* trace_pf_body.h - the cone traversal over prefiltered nodes on the wide
+ * tree (trace_pf.c states the rule), compiled once per ISA path by
+ * trace_pf_<isa>.c, which define TRACE_PF_FN as that path's function name. */
+#include <math.h>
+
+#include "core/accel/tracew_kernels.h"
+#include "core/util/sampling.h"
+#include "prefilter.h"
+#include "trace_pf_isa.h"
+
+typedef struct pf_entry {
+    uint32_t child; /* wide child word */
+    uint32_t ref;   /* the BVH2 node it stands for: opacities, flags, heights */
+    float t0, t1;
+    float d2;       /* squared box diagonal */
+} pf_entry;
+
+/* Squared diagonal of child i's box. */
+static inline float child_d2(const bvhw_node *n, int i)
+{
+    float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
+    return dx * dx + dy * dy + dz * dz;
+}
+
+/* What the traversal of one ray carries. */
+typedef struct pf_ray {
+    const dp_prefilter *pf;
+    const pf_traverse_params *tp;
+    const dp_ray *ray;
+    const bvh_node *nodes;
+    pf_lookup lk;
+    uint64_t key;
+    float inv_lambda, band, stop_below;
+} pf_ray;
+
+/* The cone's reach (lambda x width) at distance t. */
+static inline float pf_reach(const pf_ray *q, float t)
+{
+    return (q->ray->cone.width0 + q->ray->cone.spread * t) * q->inv_lambda;
+}
+
+/* The stop rule at BVH2 node `ref` crossed over [t0, t1] with squared diagonal
+ * d2. Returns 0 if the ray descends; 1 if it stopped (*T composited), 2 if it
+ * stopped and T fell below DP_T_CUTOFF (then *T = 0). Cheapest tests first:
+ * crossed whole and small enough (no memory touched), then translucent; only
+ * then are the opacities and the BVH2 box read. */
+static inline int pf_stop_at(const pf_ray *q, uint32_t ref, float t0, float t1, float d2, float *T)
+{
+    float reach = pf_reach(q, t0); /* diag / reach = r */
+    if (!(t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach) || (q->pf->flags[ref] & PF_FLAG_OPAQUE) ||
+        (q->tp->min_height != 0 && q->pf->height[ref] < q->tp->min_height))
+        return 0;
+    float rr = sqrtf(d2) / reach;
+    if (rr > q->stop_below) {
+        uint64_t h = dp_mix64(q->key ^ ((uint64_t)ref * 0x9e3779b97f4a7c15ull));
+        if (!((float)(h >> 40) * 0x1.0p-24f * q->band < 1.0f - rr))
+            return 0;
+    }
+    const bvh_node *nd = &q->nodes[ref];
+    const float ext[3] = {nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]};
+    *T *= pf_stop_transmittance(q->tp->transmittance, pf_node_alpha(q->pf, ref, &q->lk), ext, q->ray->d, t0, t1);
+    if (*T < DP_T_CUTOFF) {
+        *T = 0.0f;
+        return 2;
+    }
+    return 1;
+}
+
+/* The cone traversal over the wide tree (one body for every ISA path). Stop
+ * candidates are the BVH2 nodes of the wide tree's children and those folded
+ * into each wide node (bvhw_folded), ancestors first, so a ray can stop at any
+ * BVH2 level, as on the binary tree. */
+float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp, const dp_ray *ray,
+                  uint64_t key, dp_trace_stats *st)
+{
+    const bvhw *w = &bvh->wide;
+    ray_pre r;
+    ray_prepare(ray, &r);
+    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes, .key = key,
+                .inv_lambda = tp->lambda > 0.0f ? 1.0f / tp->lambda : 0.0f, .band = tp->band,
+                .stop_below = 1.0f - tp->band};
+    pf_lookup_init(&q.lk, ray->d);
+    const float tmax = ray->tmax;
+    float T = 1.0f;
+    uint64_t visits = 0, tests = 0, stops = 0;
+    pf_entry stack[BVHW_STACK];
+    int sp = 0;
+    const bvh_node *nodes = bvh->nodes;
+    float t0, t1;
+    if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax) {
+        float dx = nodes[0].bmax[0] - nodes[0].bmin[0], dy = nodes[0].bmax[1] - nodes[0].bmin[1],
+              dz = nodes[0].bmax[2] - nodes[0].bmin[2];
+        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, dx * dx + dy * dy + dz * dz};
+    }
+    while (sp > 0) {
+        pf_entry e = stack[--sp];
+        visits++;
+        int s = pf_stop_at(&q, e.ref, e.t0, e.t1, e.d2, &T);
+        stops += s != 0;
+        if (s == 2)
+            break;
+        if (s == 1)
+            continue;
+        if (bvhw_is_leaf(e.child)) {
+            if (leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests))
+                break;
+            continue;
+        }
+        /* The folded levels: a node small enough somewhere in this one's span
+         * is tested exactly; where one stops, the children under it are done.
+         * This is part of the wide node's visit, as its children's box tests are. */
+        const bvhw_node *n = &w->nodes[e.child];
+        const bvhw_folded *fo = &w->folded[e.child];
+        int skip = 0, done = 0;
+        if (fo->n) {
+            float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
+            for (int j = 0; j < fo->n; j++) {
+                if ((fo->mask[j] & skip) || !(fo->d2[j] < far * far))
+                    continue;
+                const bvh_node *x = &nodes[fo->ref[j]];
+                float x0, x1;
+                if (!box_interval(&r, x->bmin, x->bmax, &x0, &x1))
+                    continue;
+                int fs = pf_stop_at(&q, fo->ref[j], x0, x1, fo->d2[j], &T);
+                if (fs) {
+                    stops++;
+                    skip |= fo->mask[j];
+                    if (fs == 2) {
+                        done = 1;
+                        break;
+                    }
+                }
+            }
+        }
+        if (done)
+            break;
+        float c0[W], c1[W];
+        int m = nodew_raw(n, &r, tmax, c0, c1) & ~skip;
+        /* Push by descending entry distance, so the nearest is popped first. */
+        int base = sp;
+        while (m) {
+            int i = __builtin_ctz((unsigned)m);
+            m &= m - 1;
+            int j = sp++;
+            while (j > base && stack[j - 1].t0 < c0[i]) {
+                stack[j] = stack[j - 1];
+                j--;
+            }
+            stack[j] = (pf_entry){n->child[i], n->ref[i], c0[i], c1[i], child_d2(n, i)};
+        }
+        for (int i = base; i < sp; i++)
+            bvhw_prefetch(w, stack[i].child);
+    }
+    if (st) {
+        st->node_visits += visits;
+        st->tri_tests += tests;
+        st->terminated_at_nodes += stops;
+    }
+    return T;
+}
