@@ -345,7 +345,6 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
         snprintf(s->name, sizeof s->name, "%s", nm->valuestring);
     cJSON_Delete(meta);
     /* Copy the arrays out (the buffer belongs to the caller). */
-    s->geom.tris = malloc((size_t)nt * sizeof(dp_tri));
     s->bvh.tris = malloc((size_t)nt * sizeof(dp_tri));
     s->bvh.nodes = malloc((size_t)nn * sizeof(bvh_node));
     dp_prefilter *pf = &s->pf;
@@ -358,13 +357,12 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     pf->flags = malloc(nn);
     pf->height = malloc(nn);
     pf->diag = malloc((size_t)nn * sizeof(float));
-    if (!s->geom.tris || !s->bvh.tris || !s->bvh.nodes || (!pf->sh && !pf->alpha8) || !pf->flags || !pf->height ||
+    if (!s->bvh.tris || !s->bvh.nodes || (!pf->sh && !pf->alpha8) || !pf->flags || !pf->height ||
         !pf->diag) {
         dp_scene_free(s);
         dp_fail(err, DP_ERR_NOMEM, "file", "out of memory loading a scene file of %zu bytes", len);
         return NULL;
     }
-    memcpy(s->geom.tris, tris, (size_t)nt * sizeof(dp_tri));
     memcpy(s->bvh.tris, tris, (size_t)nt * sizeof(dp_tri));
     memcpy(s->bvh.nodes, p + sn->offset, (size_t)nn * sizeof(bvh_node));
     if (pf->sh)
@@ -374,7 +372,7 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     memcpy(pf->flags, p + sf->offset, nn);
     memcpy(pf->height, p + sh->offset, nn);
     memcpy(pf->diag, diag, (size_t)nn * sizeof(float));
-    s->geom.count = s->geom.cap = nt;
+    s->geom.count = nt; /* a prepared scene keeps only the BVH's copy */
     s->bvh.ntris = nt;
     s->bvh.nnodes = nn;
     s->bvh.depth = depth;

@@ -496,6 +496,11 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
     s->info.prefilter_seconds = s->pf.seconds;
     s->info.translucent_nodes = s->pf.translucent_nodes;
     s->info.opaque_nodes = s->pf.opaque_nodes;
+    /* A prepared scene renders from the BVH's copy: the loaded order goes (its
+     * count stays, for the summary). */
+    free(s->geom.tris);
+    s->geom.tris = NULL;
+    s->geom.cap = 0;
     return DP_OK;
 }
 

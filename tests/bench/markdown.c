@@ -389,6 +389,35 @@ static void server_table(FILE *f, const cJSON *arr)
     fprintf(f, "\n");
 }
 
+/* One row per ISA path and mode: the same render on each (isa stage of run.sh). */
+static void isa_table(FILE *f, const cJSON *arr)
+{
+    if (!rp_find(arr, "isa", NULL, NULL))
+        return;
+    fprintf(f, "### ISA paths (one thread, shadow, 4 spp x 16 rays)\n\n"
+               "| scene | path | mode | rays/s | occlusion rays/s | node visits / ray | triangle tests / ray | "
+               "stops / ray |\n|---|---|---|---|---|---|---|---|\n");
+    const cJSON *o;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (strcmp(rp_str(o, "kind"), "isa"))
+            continue;
+        const cJSON *st = cJSON_GetObjectItemCaseSensitive(o, "stats");
+        fprintf(f, "| %s | %s | %s | ", rp_str(o, "scene"), rp_str(o, "isa"), rp_str(o, "mode"));
+        num(f, rp_num(st, "rays_per_second"));
+        fprintf(f, " | ");
+        num(f, rp_num(st, "occlusion_rays_per_second"));
+        fprintf(f, " | ");
+        num(f, rp_num(st, "node_visits_per_occlusion_ray"));
+        fprintf(f, " | ");
+        num(f, rp_num(st, "triangle_tests_per_occlusion_ray"));
+        fprintf(f, " | ");
+        num(f, rp_num(st, "terminations_per_occlusion_ray"));
+        fprintf(f, " |\n");
+    }
+    fprintf(f, "\n");
+}
+
 void rp_markdown(FILE *f, const cJSON *meta, const cJSON *arr, const cJSON *derived, const char *img)
 {
     header(f, meta, arr);
@@ -402,5 +431,6 @@ void rp_markdown(FILE *f, const cJSON *meta, const cJSON *arr, const cJSON *deri
     scale_table(f, arr, derived);
     if (rp_find(arr, "scale", NULL, NULL))
         fprintf(f, "![CPU time per wide ray against triangles](%sscaling.png)\n\n", img);
+    isa_table(f, arr);
     server_table(f, arr);
 }

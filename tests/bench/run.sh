@@ -12,6 +12,7 @@
 # 1b. prefilter settings (stage `settings`): the bush again, cube3 with lambda,
 #    band and h_c moved one at a time, against the bush's own reference;
 # 2. scaling over tree sizes (dapple_bench scale);
+# 2b. the same renders on every ISA path the machine runs (scalar, sse2, avx2);
 # 3. server overhead and throughput through `dappled serve` on 127.0.0.1
 #    (dapple_httpload), skipped with a note if the server does not start;
 # 4. report: results.md, results.json, accuracy.png, scaling.png (gnuplot).
@@ -32,9 +33,9 @@ out=$base
 [ -n "$QUICK" ] && out=$base/quick
 ref=$base/ref
 mkdir -p "$out/img" "$ref"
-only=${BENCH_ONLY:-sweep,settings,scale,server}
+only=${BENCH_ONLY:-sweep,settings,scale,isa,server}
 stage() { [[ ",$only," == *",$1,"* ]]; }
-for st in sweep settings scale server; do stage $st && rm -f "$out/$st.jsonl"; done
+for st in sweep settings scale isa server; do stage $st && rm -f "$out/$st.jsonl"; done
 rm -f "$out"/*.dat "$out"/*.png
 exec > >(tee "$out/bench.log") 2>&1
 t_start=$(date +%s)
@@ -117,6 +118,26 @@ else
     "$BENCH" scale --out "$out/scale.jsonl" --leaves 50000,158114,500000,1581139,5000000 --width 64 --height 64 \
         --spp 4 --rays 16 --threads "$threads"
 fi
+
+# --- 2b. ISA paths: the same renders on every SIMD path this machine runs (one thread) ---
+isa_stage() {
+    local scene=tests/bench/scenes/bush.json w=96 h=72
+    [ -n "$QUICK" ] && { scene=tests/bench/scenes/bush-small.json; w=48; h=36; }
+    local isa mode line
+    for isa in scalar sse2 avx2; do
+        for mode in ordinary prefiltered; do
+            if ! line=$(DAPPLE_ISA=$isa "$DAPPLED" render "$scene" --isa "$isa" -o "$out/isa.exr" --threads 1 \
+                --width $w --height $h --spp 4 --rays 16 --effect shadow --mode $mode --seed 1 2>/dev/null); then
+                say "isa: $isa not available here"
+                break
+            fi
+            printf '{"kind":"isa","isa":"%s","scene":"%s","mode":"%s","stats":%s}\n' "$isa" "$(basename "$scene" .json)" \
+                "$mode" "$line" >> "$out/isa.jsonl"
+            say "isa $isa $mode: $(grep -oE '"rays_per_second":[0-9.e+-]+' <<<"$line" | cut -d: -f2) rays/s"
+        done
+    done
+}
+if stage isa; then stamp isa; isa_stage; else say "isa: kept from the last run"; fi
 
 # --- 3. server overhead (loopback only, bounded loops) ---
 server() {

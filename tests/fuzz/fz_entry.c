@@ -52,7 +52,8 @@ static void check_tris(const dp_tri *t, uint32_t n)
 static void check_scene(const dp_scene *s, uint32_t limit)
 {
     FZ_CHECK(s->geom.count >= 1 && s->geom.count <= limit);
-    check_tris(s->geom.tris, s->geom.count);
+    /* A prepared scene (read from a scene file) keeps only the BVH's copy. */
+    check_tris(s->geom.tris ? s->geom.tris : s->bvh.tris, s->geom.count);
     FZ_CHECK(s->nlights >= 0 && s->nlights <= DP_MAX_LIGHTS);
     FZ_CHECK(s->neffects >= 1 && s->neffects <= 2);
     FZ_CHECK(s->ao_distance > 0.0f && isfinite(s->ao_distance));
