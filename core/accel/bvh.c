@@ -385,6 +385,7 @@ void bvh_free(dp_bvh *bvh)
     free(bvh->wide.nodes);
     free(bvh->wide.folded);
     free(bvh->wide.blocks);
+    free(bvh->wide.sub);
     free(bvh->nodes);
     free(bvh->tris);
     memset(bvh, 0, sizeof *bvh);
@@ -393,5 +394,5 @@ void bvh_free(dp_bvh *bvh)
 size_t bvh_bytes(const dp_bvh *bvh)
 {
     return (size_t)bvh->nnodes * sizeof(bvh_node) + (size_t)bvh->ntris * sizeof(dp_tri) +
-           (size_t)bvh->wide.nnodes * (sizeof(bvhw_node) + sizeof(bvhw_folded)) + (size_t)bvh->wide.nblocks * sizeof(tri4_block);
+           (size_t)bvh->wide.nnodes * (sizeof(bvhw_node) + sizeof(bvhw_folded)) + (size_t)bvh->wide.nblocks * (sizeof(tri4_block) + sizeof(bvhw_sub));
 }

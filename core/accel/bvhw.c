@@ -6,7 +6,10 @@
  * (opening the largest box first removes the most expected node visits, the
  * SAH argument of Wald et al. 2008 and Ylitie et al. 2017). Wide nodes are
  * numbered in depth-first order, children after their parent, so a subtree
- * is contiguous; the result depends only on the BVH2. */
+ * is contiguous; the result depends only on the BVH2. A BVH2 subtree of at
+ * most BVHW_PACK triangles becomes one block (the SAH's leaves are small, for
+ * the prefilter's sake, and a block tests four at once); the BVH2 nodes inside
+ * it stay stop candidates for prefiltered rays (bvhw_sub). */
 #include "bvh.h"
 
 #include <assert.h>
@@ -17,6 +20,7 @@
 typedef struct collapse_ctx {
     const dp_bvh *b2;
     bvhw *w;
+    uint32_t *sub_first, *sub_count; /* per BVH2 node: its subtree's triangle range */
 } collapse_ctx;
 
 static float half_area(const bvh_node *n)
@@ -25,39 +29,81 @@ static float half_area(const bvh_node *n)
     return x * y + y * z + z * x;
 }
 
-/* Appends the leaf's triangles as blocks of four. Returns its child word. */
-static uint32_t emit_leaf(collapse_ctx *c, const bvh_node *n)
+/* Copies triangles [first, first + n) of the BVH2 into block b, lanes in order. */
+static void fill_block(collapse_ctx *c, tri4_block *blk, uint32_t first, uint32_t n)
 {
-    uint32_t first = c->w->nblocks, nb = (n->count + 3) / 4;
+    memset(blk, 0, sizeof *blk);
+    for (uint32_t l = 0; l < 4; l++) {
+        if (l >= n) {
+            blk->id[l] = DP_NO_TRI;
+            continue;
+        }
+        const dp_tri *t = &c->b2->tris[first + l];
+        for (int k = 0; k < 3; k++) {
+            blk->v[k][0][l] = t->v[k].x;
+            blk->v[k][1][l] = t->v[k].y;
+            blk->v[k][2][l] = t->v[k].z;
+        }
+        blk->alpha[l] = t->alpha;
+        blk->id[l] = first + l;
+    }
+}
+
+static float node_d2(const bvh_node *o)
+{
+    float dx = o->bmax[0] - o->bmin[0], dy = o->bmax[1] - o->bmin[1], dz = o->bmax[2] - o->bmin[2];
+    return dx * dx + dy * dy + dz * dz;
+}
+
+/* Records the BVH2 nodes strictly under `top` (pre-order: ancestors first) as
+ * stop candidates of its packed block, each with the lanes it holds. */
+static void record_sub(collapse_ctx *c, bvhw_sub *sub, uint32_t top, uint32_t n2)
+{
+    const bvh_node *nodes = c->b2->nodes;
+    if (n2 != top) {
+        assert(sub->n < BVHW_SUB);
+        uint32_t lane0 = c->sub_first[n2] - c->sub_first[top];
+        sub->ref[sub->n] = n2;
+        sub->d2[sub->n] = node_d2(&nodes[n2]);
+        sub->mask[sub->n] = (uint8_t)(((1u << c->sub_count[n2]) - 1) << lane0);
+        sub->n++;
+    }
+    if (!bvh_is_leaf(&nodes[n2])) {
+        record_sub(c, sub, top, nodes[n2].first);
+        record_sub(c, sub, top, nodes[n2].first + 1);
+    }
+}
+
+/* Appends the subtree's triangles as blocks of four: one packed block, with the
+ * BVH2 nodes inside it as stop candidates, for a subtree of at most BVHW_PACK
+ * triangles; a larger BVH2 leaf takes ceil(count / 4) blocks. Returns the
+ * child word. */
+static uint32_t emit_leaf(collapse_ctx *c, uint32_t n2)
+{
+    uint32_t first = c->w->nblocks, count = c->sub_count[n2], nb = (count + 3) / 4;
     assert(nb >= 1 && nb <= BVHW_LEAF_BLOCKS);
     for (uint32_t b = 0; b < nb; b++) {
-        tri4_block *blk = &c->w->blocks[c->w->nblocks++];
-        memset(blk, 0, sizeof *blk);
-        for (int l = 0; l < 4; l++) {
-            uint32_t i = 4 * b + (uint32_t)l;
-            if (i >= n->count) {
-                blk->id[l] = DP_NO_TRI;
-                continue;
-            }
-            const dp_tri *t = &c->b2->tris[n->first + i];
-            for (int k = 0; k < 3; k++) {
-                blk->v[k][0][l] = t->v[k].x;
-                blk->v[k][1][l] = t->v[k].y;
-                blk->v[k][2][l] = t->v[k].z;
-            }
-            blk->alpha[l] = t->alpha;
-            blk->id[l] = n->first + i;
-        }
+        uint32_t k = c->w->nblocks++;
+        fill_block(c, &c->w->blocks[k], c->sub_first[n2] + 4 * b, count - 4 * b < 4 ? count - 4 * b : 4);
+        memset(&c->w->sub[k], 0, sizeof c->w->sub[k]);
     }
+    if (nb == 1)
+        record_sub(c, &c->w->sub[first], n2, n2);
     return BVHW_LEAF | (first << 3) | nb;
+}
+
+/* A BVH2 node the wide tree keeps whole as a leaf. */
+static int wide_leaf(const collapse_ctx *c, uint32_t n2)
+{
+    return bvh_is_leaf(&c->b2->nodes[n2]) || c->sub_count[n2] <= BVHW_PACK;
 }
 
 /* Collapses the subtree under BVH2 node n2. Returns its child word. */
 static uint32_t collapse(collapse_ctx *c, uint32_t n2)
 {
     const bvh_node *nodes = c->b2->nodes;
-    if (bvh_is_leaf(&nodes[n2]))
-        return emit_leaf(c, &nodes[n2]);
+    if (wide_leaf(c, n2))
+        return emit_leaf(c, n2);
     uint32_t kid[BVHW_WIDTH] = {nodes[n2].first, nodes[n2].first + 1};
     bvhw_folded fo;
     memset(&fo, 0, sizeof fo);
@@ -67,7 +113,7 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2)
         float best_area = -1.0f;
         for (int i = 0; i < nk; i++) {
             float a = half_area(&nodes[kid[i]]);
-            if (!bvh_is_leaf(&nodes[kid[i]]) && a > best_area) {
+            if (!wide_leaf(c, kid[i]) && a > best_area) {
                 best = i;
                 best_area = a;
             }
@@ -80,10 +126,8 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2)
         for (int j = 0; j < fo.n; j++)
             if (fo.mask[j] & (1u << best))
                 fo.mask[j] |= (uint8_t)(1u << nk);
-        const bvh_node *o = &nodes[open];
-        float dx = o->bmax[0] - o->bmin[0], dy = o->bmax[1] - o->bmin[1], dz = o->bmax[2] - o->bmin[2];
         fo.ref[fo.n] = open;
-        fo.d2[fo.n] = dx * dx + dy * dy + dz * dz;
+        fo.d2[fo.n] = node_d2(&nodes[open]);
         fo.mask[fo.n] = (uint8_t)((1u << best) | (1u << nk));
         fo.n++;
         kid[nk++] = nodes[open].first + 1;
@@ -106,12 +150,42 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2)
     return wi;
 }
 
+/* Fills sub_first and sub_count (the subtree's triangle range: a BVH2 subtree
+ * holds a contiguous run of the leaf-ordered triangles). */
+static void subtree_ranges(collapse_ctx *c, uint32_t n2)
+{
+    const bvh_node *nd = &c->b2->nodes[n2];
+    if (bvh_is_leaf(nd)) {
+        c->sub_first[n2] = nd->first;
+        c->sub_count[n2] = nd->count;
+        return;
+    }
+    subtree_ranges(c, nd->first);
+    subtree_ranges(c, nd->first + 1);
+    c->sub_first[n2] = c->sub_first[nd->first];
+    c->sub_count[n2] = c->sub_count[nd->first] + c->sub_count[nd->first + 1];
+    assert(c->sub_first[nd->first + 1] == c->sub_first[n2] + c->sub_count[nd->first]);
+}
+
+/* Allocates n elements of size sz, 64-byte aligned (aligned_alloc wants a size
+ * that is a multiple of the alignment). */
+static void *alloc64(size_t n, size_t sz)
+{
+    return aligned_alloc(64, ((n ? n : 1) * sz + 63) & ~(size_t)63);
+}
+
+static void bvhw_release(bvhw *w)
+{
+    free(w->nodes);
+    free(w->folded);
+    free(w->blocks);
+    free(w->sub);
+    memset(w, 0, sizeof *w);
+}
+
 dp_status bvhw_build(dp_bvh *bvh, dp_error *err)
 {
-    free(bvh->wide.nodes);
-    free(bvh->wide.folded);
-    free(bvh->wide.blocks);
-    memset(&bvh->wide, 0, sizeof bvh->wide);
+    bvhw_release(&bvh->wide);
     if (bvh->nnodes == 0 || bvh->ntris == 0)
         return DP_OK;
     /* Upper bounds: one wide node per BVH2 interior node, ceil(count / 4) blocks per leaf. */
@@ -126,23 +200,40 @@ dp_status bvhw_build(dp_bvh *bvh, dp_error *err)
         return dp_fail(err, DP_ERR_TOO_LARGE, "geometry", "%llu triangle blocks exceed the wide BVH's index range",
                        (unsigned long long)nblocks);
     bvhw w = {0};
-    /* aligned_alloc wants a size that is a multiple of the alignment. */
-    size_t nbytes = ((size_t)(ninterior ? ninterior : 1) * sizeof *w.nodes + 63) & ~(size_t)63;
-    size_t bbytes = ((size_t)nblocks * sizeof *w.blocks + 63) & ~(size_t)63;
-    w.nodes = aligned_alloc(64, nbytes);
-    w.blocks = aligned_alloc(64, bbytes);
+    collapse_ctx c = {bvh, &w, malloc((size_t)bvh->nnodes * sizeof(uint32_t)),
+                      malloc((size_t)bvh->nnodes * sizeof(uint32_t))};
+    w.nodes = alloc64(ninterior, sizeof *w.nodes);
+    w.blocks = alloc64(nblocks, sizeof *w.blocks);
     w.folded = malloc((size_t)(ninterior ? ninterior : 1) * sizeof *w.folded);
-    if (!w.nodes || !w.blocks || !w.folded) {
-        free(w.nodes);
-        free(w.blocks);
-        free(w.folded);
-        return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory building the wide BVH over %u triangles",
-                       bvh->ntris);
-    }
-    collapse_ctx c = {bvh, &w};
+    w.sub = malloc((size_t)nblocks * sizeof *w.sub);
+    if (!w.nodes || !w.blocks || !w.folded || !w.sub || !c.sub_first || !c.sub_count)
+        goto oom;
+    subtree_ranges(&c, 0);
     w.root = collapse(&c, 0);
     w.root_ref = 0;
-    assert(w.nnodes <= ninterior && w.nblocks == nblocks);
-    bvh->wide = w;
+    assert(w.nnodes <= ninterior && w.nblocks <= nblocks);
+    /* Packing left the bounds loose: keep arrays of the real sizes. */
+    bvhw t = w;
+    t.nodes = alloc64(w.nnodes, sizeof *w.nodes);
+    t.blocks = alloc64(w.nblocks, sizeof *w.blocks);
+    t.folded = malloc((size_t)(w.nnodes ? w.nnodes : 1) * sizeof *w.folded);
+    t.sub = malloc((size_t)w.nblocks * sizeof *w.sub);
+    if (!t.nodes || !t.blocks || !t.folded || !t.sub) {
+        bvhw_release(&t);
+        goto oom;
+    }
+    memcpy(t.nodes, w.nodes, (size_t)w.nnodes * sizeof *w.nodes);
+    memcpy(t.blocks, w.blocks, (size_t)w.nblocks * sizeof *w.blocks);
+    memcpy(t.folded, w.folded, (size_t)w.nnodes * sizeof *w.folded);
+    memcpy(t.sub, w.sub, (size_t)w.nblocks * sizeof *w.sub);
+    bvhw_release(&w);
+    free(c.sub_first);
+    free(c.sub_count);
+    bvh->wide = t;
     return DP_OK;
+oom:
+    bvhw_release(&w);
+    free(c.sub_first);
+    free(c.sub_count);
+    return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory building the wide BVH over %u triangles", bvh->ntris);
 }

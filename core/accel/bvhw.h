@@ -56,6 +56,18 @@ typedef struct bvhw_folded {
     uint8_t n;
 } bvhw_folded;
 
+/* The BVH2 nodes inside a packed block (bvhw.c), ancestors first, each with
+ * the lanes it holds: prefiltered rays may stop at them, as on the binary
+ * tree, and then test only the other lanes. Beside the blocks, not in them. */
+#define BVHW_PACK 4 /* a BVH2 subtree of at most this many triangles is one block */
+#define BVHW_SUB 6  /* nodes strictly inside a subtree of <= 4 triangles */
+typedef struct bvhw_sub {
+    float d2[BVHW_SUB];     /* squared box diagonal */
+    uint32_t ref[BVHW_SUB]; /* the BVH2 node */
+    uint8_t mask[BVHW_SUB]; /* its lanes */
+    uint8_t n;
+} bvhw_sub;
+
 /* Four triangles, structure of arrays. Unused lanes have id DP_NO_TRI. */
 typedef struct tri4_block {
     float v[3][3][4]; /* [vertex][axis][lane] */
@@ -68,6 +80,7 @@ typedef struct bvhw {
     bvhw_folded *folded; /* per wide node */
     uint32_t nnodes;
     tri4_block *blocks;
+    bvhw_sub *sub;       /* per block */
     uint32_t nblocks;
     uint32_t root;    /* child word of the whole tree (a leaf word for a one-leaf tree) */
     uint32_t root_ref;/* 0: the BVH2 root */

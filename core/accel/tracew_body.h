@@ -25,7 +25,7 @@ float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_st
         uint32_t c = stack[--sp];
         visits++;
         if (bvhw_is_leaf(c)) {
-            if (leafw_transmittance(w, c, &r, ray->skip, tmax, &T, &tests))
+            if (leafw_transmittance(w, c, &r, ray->skip, tmax, &T, &tests, 0))
                 break;
             continue;
         }

@@ -276,17 +276,21 @@ static inline int tri4_count(const tri4_block *b)
     return (b->id[0] != DP_NO_TRI) + (b->id[1] != DP_NO_TRI) + (b->id[2] != DP_NO_TRI) + (b->id[3] != DP_NO_TRI);
 }
 
-/* Composites a leaf's blocks into *T (all but `skip`), lanes in order. Returns 1
+/* Composites a leaf's blocks into *T (all but triangle `skip` and the first
+ * block's lanes in lane_skip), lanes in order. Returns 1
  * when T fell below DP_T_CUTOFF (then *T = 0 and the ray is done). */
 static inline __attribute__((always_inline)) int leafw_transmittance(const bvhw *w, uint32_t leaf,
                                                                      const ray_pre *r, uint32_t skip, float tmax,
-                                                                     float *T, uint64_t *tests)
+                                                                     float *T, uint64_t *tests, int lane_skip)
 {
     const tri4_block *b = &w->blocks[bvhw_leaf_first(leaf)];
-    for (uint32_t k = bvhw_leaf_count(leaf); k > 0; k--, b++) {
+    for (uint32_t k = bvhw_leaf_count(leaf); k > 0; k--, b++, lane_skip = 0) {
         tri4_hits h;
-        *tests += (uint64_t)tri4_count(b);
-        int m = tri4(b, r, tmax, &h);
+        int n = tri4_count(b) - __builtin_popcount((unsigned)lane_skip);
+        if (n <= 0) /* every lane already composited at a node (prefiltered rays only) */
+            continue;
+        *tests += (uint64_t)n;
+        int m = tri4(b, r, tmax, &h) & ~lane_skip;
         while (m) {
             int l = __builtin_ctz((unsigned)m);
             m &= m - 1;

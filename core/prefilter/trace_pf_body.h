@@ -102,7 +102,30 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (s == 1)
             continue;
         if (bvhw_is_leaf(e.child)) {
-            if (leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests))
+            /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
+            const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
+            int lane_skip = 0, done = 0;
+            if (sb->n) {
+                float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
+                for (int j = 0; j < sb->n; j++) {
+                    if ((sb->mask[j] & lane_skip) || !(sb->d2[j] < far * far))
+                        continue;
+                    const bvh_node *x = &nodes[sb->ref[j]];
+                    float x0, x1;
+                    if (!box_interval(&r, x->bmin, x->bmax, &x0, &x1))
+                        continue;
+                    int fs = pf_stop_at(&q, sb->ref[j], x0, x1, sb->d2[j], &T);
+                    if (fs) {
+                        stops++;
+                        lane_skip |= sb->mask[j];
+                        if (fs == 2) {
+                            done = 1;
+                            break;
+                        }
+                    }
+                }
+            }
+            if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
             continue;
         }
