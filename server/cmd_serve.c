@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "core/util/clock.h"
+#include "core/util/fileio.h"
 #include "core/scene/default_scene.h"
 #include "cli.h"
 #include "srv.h"
@@ -260,30 +261,11 @@ static int parse_flags(int argc, char **argv, srv_config *c)
 /* Reads a start-up scene file and queues its load (mesh paths relative to its folder). */
 static int load_file(srv *s, const char *path)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "dappled serve: --scene %s: %s\n", path, strerror(errno));
-        return -1;
-    }
     srv_load ld;
     memset(&ld, 0, sizeof ld);
-    size_t cap = 1 << 16;
-    ld.json = malloc(cap);
-    size_t r;
-    while (ld.json && (r = fread(ld.json + ld.len, 1, cap - ld.len, f)) > 0) {
-        ld.len += r;
-        if (ld.len == cap) {
-            char *nb = cap < SCENE_FILE_MAX ? realloc(ld.json, cap *= 2) : NULL;
-            if (!nb) {
-                free(ld.json);
-                ld.json = NULL;
-            }
-            ld.json = nb;
-        }
-    }
-    fclose(f);
-    if (!ld.json) {
-        fprintf(stderr, "dappled serve: --scene %s: too large or out of memory\n", path);
+    dp_error err;
+    if (dp_read_file(path, SCENE_FILE_MAX, "--scene", &ld.json, &ld.len, &err) != DP_OK) {
+        fprintf(stderr, "dappled serve: --scene %s: %s\n", path, err.message);
         return -1;
     }
     char full[PATH_MAX];

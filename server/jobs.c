@@ -8,6 +8,7 @@
 #include <time.h>
 
 #include "core/util/clock.h"
+#include "core/util/hash.h"
 #include "jobs_int.h"
 
 static const char *const JOB_STATE_NAMES[JOB_NSTATES] = {"queued", "running", "done", "failed", "cancelled"};
@@ -94,12 +95,7 @@ static void new_job_id(char id[33])
         snprintf(id, 33, "%016lx%016lx", (unsigned long)ts.tv_nsec ^ (unsigned long)ts.tv_sec << 30, c);
         return;
     }
-    static const char hex[] = "0123456789abcdef";
-    for (int i = 0; i < 16; i++) {
-        id[2 * i] = hex[b[i] >> 4];
-        id[2 * i + 1] = hex[b[i] & 15];
-    }
-    id[32] = '\0';
+    dp_hex_encode(b, sizeof b, id);
 }
 
 /* Drops finished async jobs past their time to live, and the oldest finished

@@ -4,17 +4,15 @@
  * one chunk at a time from the jobs in round-robin order, so a long render
  * shares the workers with every job behind it instead of blocking them, and one
  * job alone still uses every worker. */
-#define _GNU_SOURCE /* SCHED_BATCH, gettid */
 #include <math.h>
 #include <pthread.h>
-#include <sched.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/resource.h>
 #include <unistd.h>
 
 #include "core/util/clock.h"
+#include "core/util/parallel.h"
 #include "core/io/image.h"
 #include "jobs_int.h"
 
@@ -191,9 +189,7 @@ static void after_chunk(srv_jobs *j, srv_job *job)
 void *srv_worker_main(void *arg)
 {
     srv_jobs *j = arg;
-    struct sched_param sp = {0};
-    pthread_setschedparam(pthread_self(), SCHED_BATCH, &sp);
-    setpriority(PRIO_PROCESS, (id_t)gettid(), SRV_WORKER_NICE);
+    dp_thread_background(SRV_WORKER_NICE);
     float *buf = malloc(sizeof(float) * SRV_CHUNK_MAX_SIDE * SRV_CHUNK_MAX_SIDE);
     pthread_mutex_lock(&j->lock);
     const uint64_t me = 1ull << (j->worker_ids++ % 64);

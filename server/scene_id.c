@@ -2,7 +2,6 @@
  * canonical scene description and the bytes of every mesh file it names. Two
  * posts of the same scene (whatever their formatting or key order) get the same
  * id; editing a mesh file on disk gives a new one. */
-#include <errno.h>
 #include <fcntl.h>
 #include <limits.h>
 #include <stdio.h>
@@ -12,42 +11,8 @@
 #include <unistd.h>
 
 #include "core/util/hash.h"
+#include "core/util/path.h"
 #include "srv.h"
-
-/* Resolves rel like the core loader (confined: no absolute paths, no "..", no
- * symlink out of base). Returns 0 with the full path in out, -1 if refused. */
-static int resolve(const char *rel, const char *base_dir, int confine, char *out, size_t n)
-{
-    const char *base = base_dir && base_dir[0] ? base_dir : ".";
-    if (!rel[0])
-        return -1;
-    if (confine) {
-        if (rel[0] == '/')
-            return -1;
-        for (const char *p = rel; *p;) {
-            const char *e = strchr(p, '/');
-            size_t len = e ? (size_t)(e - p) : strlen(p);
-            if (len == 2 && p[0] == '.' && p[1] == '.')
-                return -1;
-            p += len + (e ? 1 : 0);
-        }
-    }
-    char joined[PATH_MAX];
-    int w = rel[0] == '/' ? snprintf(joined, sizeof joined, "%s", rel)
-                          : snprintf(joined, sizeof joined, "%s/%s", base, rel);
-    if (w < 0 || (size_t)w >= sizeof joined || !realpath(joined, out))
-        return -1;
-    (void)n;
-    if (confine) {
-        char rb[PATH_MAX];
-        if (!realpath(base, rb))
-            return -1;
-        size_t bl = strlen(rb);
-        if (strncmp(out, rb, bl) != 0 || (out[bl] != '/' && out[bl] != '\0'))
-            return -1;
-    }
-    return 0;
-}
 
 /* SHA-256 of a regular file's bytes as hex. Returns 0, or -1 (then nothing is written). */
 static int hash_file(const char *path, char hex[DP_SHA256_HEX])
@@ -94,7 +59,8 @@ int srv_scene_id(const cJSON *root, const char *base_dir, int confine, char out[
             continue;
         char full[PATH_MAX], hex[DP_SHA256_HEX], line[128];
         /* An unreadable or refused path hashes as such: the loader will reject the scene anyway. */
-        if (resolve(mesh->valuestring, base_dir, confine, full, sizeof full) || hash_file(full, hex))
+        if (dp_path_resolve(mesh->valuestring, base_dir, confine, "mesh", full, sizeof full, NULL) != DP_OK ||
+            hash_file(full, hex))
             snprintf(hex, sizeof hex, "unresolved");
         int n = snprintf(line, sizeof line, "\nmesh[%d]=%s", i, hex);
         dp_sha256_update(&c, line, (size_t)n);

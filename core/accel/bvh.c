@@ -5,10 +5,9 @@
 #include "bvh.h"
 
 #include "core/util/clock.h"
+#include "core/util/parallel.h"
 
 #include <float.h>
-#include <pthread.h>
-#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -254,33 +253,14 @@ static void build_top(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin, 
     build_top(c, nv, left + 1, mid, end, depth + 1, levels - 1, tasks, ntasks, max_depth);
 }
 
-typedef struct pool_arg {
-    subtree_task *tasks;
-    int ntasks;
-    atomic_int next;
-} pool_arg;
-
-static void *pool_worker(void *arg)
+/* Builds subtrees [begin, end) of the task list. Returns 0 (never stops early). */
+static int subtrees_run(void *ctx, int worker, uint32_t begin, uint32_t end)
 {
-    pool_arg *p = arg;
-    int i;
-    while ((i = atomic_fetch_add(&p->next, 1)) < p->ntasks)
-        subtree_main(&p->tasks[i]);
-    return NULL;
-}
-
-/* Builds the recorded subtrees on `threads` threads (this one included). */
-static void pool_run(subtree_task *tasks, int ntasks, int threads)
-{
-    pool_arg p = {tasks, ntasks, 0};
-    pthread_t tid[64];
-    int started = 0;
-    for (int i = 1; i < threads && i < 64 && i < ntasks; i++)
-        if (pthread_create(&tid[started], NULL, pool_worker, &p) == 0)
-            started++;
-    pool_worker(&p);
-    for (int i = 0; i < started; i++)
-        pthread_join(tid[i], NULL);
+    (void)worker;
+    subtree_task *tasks = ctx;
+    for (uint32_t i = begin; i < end; i++)
+        subtree_main(&tasks[i]);
+    return 0;
 }
 
 
@@ -321,7 +301,7 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     } else {
         int ntasks = 0;
         build_top(&c, &nv, 0, 0, n, 1, levels, tasks, &ntasks, &max_depth);
-        pool_run(tasks, ntasks, threads);
+        dp_parallel_for(threads, (uint32_t)ntasks, 1, subtrees_run, tasks);
         /* Append each subtree's nodes in task order, relocating child indices. */
         for (int i = 0; i < ntasks && !c.oom; i++) {
             subtree_task *t = &tasks[i];

@@ -10,11 +10,11 @@
 #include "prefilter.h"
 
 #include <math.h>
-#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "core/util/clock.h"
+#include "core/util/parallel.h"
 #include "core/util/sampling.h"
 #include "core/accel/trace.h"
 
@@ -55,8 +55,7 @@ typedef struct pf_ctx {
     uint32_t *tri_lo, *tri_hi; /* each subtree's contiguous triangle range */
     uint32_t *patch;           /* flat patch id per triangle (estimate method) */
     uint32_t *order;           /* node indices sorted by height */
-    uint32_t level_begin, level_end;
-    atomic_uint next;
+    uint32_t level_begin;      /* the current level's first slot in order */
     const atomic_int *cancel;
 } pf_ctx;
 
@@ -352,18 +351,17 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
     store(pf, n, alpha);
 }
 
-static void *level_worker(void *arg)
+/* Prefilters the nodes [begin, end) of the current level's slice of c->order.
+ * Returns 1 once the build is cancelled, else 0. */
+static int level_run(void *arg, int worker, uint32_t begin, uint32_t end)
 {
+    (void)worker;
     pf_ctx *c = arg;
-    unsigned i;
-    while ((i = atomic_fetch_add(&c->next, CHUNK)) < c->level_end - c->level_begin) {
-        if (c->cancel && atomic_load(c->cancel))
-            return NULL;
-        unsigned end = i + CHUNK < c->level_end - c->level_begin ? i + CHUNK : c->level_end - c->level_begin;
-        for (unsigned j = i; j < end; j++)
-            prefilter_node(c, c->order[c->level_begin + j]);
-    }
-    return NULL;
+    if (c->cancel && atomic_load(c->cancel))
+        return 1;
+    for (uint32_t j = begin; j < end; j++)
+        prefilter_node(c, c->order[c->level_begin + j]);
+    return 0;
 }
 
 dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p, int threads,
@@ -471,16 +469,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
         if (!counts[h])
             continue;
         c.level_begin = start[h];
-        c.level_end = start[h + 1];
-        atomic_store(&c.next, 0);
-        pthread_t tid[64];
-        int started = 0;
-        for (int i = 1; i < threads && i < 64 && (uint32_t)i * CHUNK < counts[h]; i++)
-            if (pthread_create(&tid[started], NULL, level_worker, &c) == 0)
-                started++;
-        level_worker(&c);
-        for (int i = 0; i < started; i++)
-            pthread_join(tid[i], NULL);
+        dp_parallel_for(threads, counts[h], CHUNK, level_run, &c);
         if (cancel && atomic_load(cancel)) {
             st = dp_fail(err, DP_ERR_CANCELLED, "", "prefilter cancelled");
             goto done;

@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "core/util/clock.h"
+#include "core/util/parallel.h"
 #include "core/util/sampling.h"
 
 #define PI_F 3.14159265358979323846f
@@ -30,7 +31,6 @@ typedef struct render_job {
     dp_plan plan;
     int wx, wy, ww, wh; /* window */
     int tile, tiles_x, ntiles;
-    atomic_int next;
     float *pixels;
     pthread_mutex_t lock;
     dp_render_stats total;
@@ -353,33 +353,35 @@ static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_st
     }
 }
 
-static void *render_worker(void *arg)
+/* Renders tiles [begin, end), adding their statistics to the job's. Returns 1 once
+ * the render is cancelled (the tile under way is not counted), else 0. */
+static int render_tiles(void *arg, int worker, uint32_t begin, uint32_t end)
 {
+    (void)worker;
     render_job *job = arg;
-    dp_render_stats st = {0};
-    dp_trace_stats cs = {0}, ts = {0}; /* camera rays, occlusion rays */
-    int t;
-    while ((t = atomic_fetch_add(&job->next, 1)) < job->ntiles) {
+    int stop = 0;
+    for (uint32_t t = begin; t < end && !stop; t++) {
+        dp_render_stats st = {0};
+        dp_trace_stats cs = {0}, ts = {0}; /* camera rays, occlusion rays */
         if (job->p->cancel && atomic_load(job->p->cancel))
-            break;
-        render_tile(job, t, &st, &cs, &ts);
+            return 1;
+        render_tile(job, (int)t, &st, &cs, &ts);
         if (job->p->cancel && atomic_load(job->p->cancel))
-            break;
-        st.tiles++;
-        if (job->p->tiles_done)
+            stop = 1;
+        else if (job->p->tiles_done)
             atomic_fetch_add(job->p->tiles_done, 1);
+        pthread_mutex_lock(&job->lock);
+        job->total.camera_rays += st.camera_rays;
+        job->total.occlusion_rays += st.occlusion_rays;
+        job->total.tiles += !stop;
+        job->total.node_visits += cs.node_visits + ts.node_visits;
+        job->total.tri_tests += cs.tri_tests + ts.tri_tests;
+        job->total.occlusion_node_visits += ts.node_visits;
+        job->total.occlusion_tri_tests += ts.tri_tests;
+        job->total.terminated_at_nodes += ts.terminated_at_nodes;
+        pthread_mutex_unlock(&job->lock);
     }
-    pthread_mutex_lock(&job->lock);
-    job->total.camera_rays += st.camera_rays;
-    job->total.occlusion_rays += st.occlusion_rays;
-    job->total.tiles += st.tiles;
-    job->total.node_visits += cs.node_visits + ts.node_visits;
-    job->total.tri_tests += cs.tri_tests + ts.tri_tests;
-    job->total.occlusion_node_visits += ts.node_visits;
-    job->total.occlusion_tri_tests += ts.tri_tests;
-    job->total.terminated_at_nodes += ts.terminated_at_nodes;
-    pthread_mutex_unlock(&job->lock);
-    return NULL;
+    return stop;
 }
 
 dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels, dp_render_stats *stats,
@@ -400,17 +402,8 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     job.tiles_x = (job.ww + job.tile - 1) / job.tile;
     job.ntiles = job.tiles_x * ((job.wh + job.tile - 1) / job.tile);
     job.pixels = pixels;
-    atomic_init(&job.next, 0);
     pthread_mutex_init(&job.lock, NULL);
-    int threads = p->threads > 0 ? p->threads : 1;
-    pthread_t tid[DP_MAX_THREADS];
-    int started = 0;
-    for (int i = 1; i < threads && i < job.ntiles; i++)
-        if (pthread_create(&tid[started], NULL, render_worker, &job) == 0)
-            started++;
-    render_worker(&job);
-    for (int i = 0; i < started; i++)
-        pthread_join(tid[i], NULL);
+    dp_parallel_for(p->threads, (uint32_t)job.ntiles, 1, render_tiles, &job);
     pthread_mutex_destroy(&job.lock);
     job.total.render_seconds = dp_now_seconds() - t0;
     if (stats)

@@ -15,13 +15,13 @@
 #include "core/util/dp_error.h"
 #include "core/scene/scene.h"
 #include "core/accel/trace.h"
+#include "core/util/parallel.h" /* DP_MAX_THREADS, the limit on threads */
 
 /* Limits of API.md. */
 #define DP_MAX_IMAGE_SIDE 16384
 #define DP_MAX_SPP 4096
 #define DP_MAX_RAYS 4096
 #define DP_MAX_TOTAL_RAYS (UINT64_C(1) << 34)
-#define DP_MAX_THREADS 256
 
 typedef enum dp_mode { DP_MODE_PREFILTERED = 0, DP_MODE_ORDINARY = 1 } dp_mode;
 typedef enum dp_output { DP_OUT_VISIBILITY = 0, DP_OUT_SHADED = 1 } dp_output;

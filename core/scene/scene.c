@@ -5,7 +5,6 @@
  * silently renders something else. */
 #include "scene.h"
 
-#include <errno.h>
 #include <limits.h>
 #include <math.h>
 #include <stdio.h>
@@ -15,6 +14,7 @@
 #include "core/util/clock.h"
 #include "core/util/fileio.h"
 #include "core/util/jsonutil.h"
+#include "core/util/path.h"
 #include "mesh.h"
 #include "procedural.h"
 
@@ -100,41 +100,6 @@ static void transform_range(dp_trilist *l, uint32_t from, const xform *x)
     l->count = w;
 }
 
-/* Resolves a mesh path against base_dir; with confine, refuses anything that
- * could leave base_dir (absolute paths, "..", symlinks pointing out). */
-static dp_status resolve_mesh_path(const char *rel, const dp_load_opts *o, const char *field, char *out, size_t n,
-                                   dp_error *err)
-{
-    const char *base = o && o->base_dir && o->base_dir[0] ? o->base_dir : ".";
-    if (rel[0] == '\0')
-        return dp_fail(err, DP_ERR_INVALID, field, "%s must not be empty", field);
-    if (o && o->confine) {
-        if (rel[0] == '/')
-            return dp_fail(err, DP_ERR_INVALID, field, "%s: absolute paths are not allowed", field);
-        for (const char *p = rel; *p;) {
-            const char *e = strchr(p, '/');
-            size_t len = e ? (size_t)(e - p) : strlen(p);
-            if (len == 2 && p[0] == '.' && p[1] == '.')
-                return dp_fail(err, DP_ERR_INVALID, field, "%s: '..' is not allowed", field);
-            p += len + (e ? 1 : 0);
-        }
-    }
-    int w = rel[0] == '/' ? snprintf(out, n, "%s", rel) : snprintf(out, n, "%s/%s", base, rel);
-    if (w < 0 || (size_t)w >= n)
-        return dp_fail(err, DP_ERR_INVALID, field, "%s is too long", field);
-    if (o && o->confine) {
-        char rb[PATH_MAX], rp[PATH_MAX];
-        if (!realpath(base, rb))
-            return dp_fail(err, DP_ERR_IO, field, "scene root %s is unreadable: %s", base, strerror(errno));
-        if (!realpath(out, rp))
-            return dp_fail(err, DP_ERR_INVALID, field, "%s: cannot open %s: %s", field, rel, strerror(errno));
-        size_t bl = strlen(rb);
-        if (strncmp(rp, rb, bl) != 0 || (rp[bl] != '/' && rp[bl] != '\0'))
-            return dp_fail(err, DP_ERR_INVALID, field, "%s: path leaves the scene root", field);
-    }
-    return DP_OK;
-}
-
 static const char *const ITEM_KEYS[] = {"mesh", "triangles", "opacity", "transform", NULL};
 
 static dp_status parse_geometry_item(const cJSON *it, int idx, const dp_load_opts *o, dp_trilist *out,
@@ -166,7 +131,7 @@ static dp_status parse_geometry_item(const cJSON *it, int idx, const dp_load_opt
             dp_json_path(path, sizeof path, pf, "mesh");
             if (!cJSON_IsString(mesh))
                 return dp_fail(err, DP_ERR_INVALID, path, "%s must be a string", path);
-            TRY(resolve_mesh_path(mesh->valuestring, o, path, full, sizeof full, err));
+            TRY(dp_path_resolve(mesh->valuestring, o ? o->base_dir : NULL, o && o->confine, path, full, sizeof full, err));
             st = dp_mesh_load(full, (float)opacity, out, path, err);
         } else {
             dp_json_path(path, sizeof path, pf, "triangles");
