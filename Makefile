@@ -29,6 +29,8 @@ PKG_CFLAGS  = $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS    = $(shell pkg-config --libs $(PKGS) 2>/dev/null)
 # -ffp-contract=off: the watertight intersection relies on a*b - c*d being
 # exactly the negation of c*d - a*b; fused multiply-adds would break that.
+# No -DNDEBUG, in any build: assert() checks the invariants (job-state counts,
+# thread caps, traversal stack depths) wherever the code runs, tests included.
 COMMON     := $(OPT) -g -Wall -Wextra -pthread -ffp-contract=off -MMD -MP $(SANFLAGS)
 CFLAGS_ALL  = -std=c11 -D_DEFAULT_SOURCE -I. $(COMMON) $(PKG_CFLAGS) $(CFLAGS)
 CXXFLAGS_ALL = -std=c++17 -I. $(COMMON) $(PKG_CFLAGS) $(CXXFLAGS)

@@ -133,8 +133,8 @@ dp_status api_render_parse(const cJSON *req, const dp_scene *s, api_render_req *
     const cJSON *cam = cJSON_GetObjectItemCaseSensitive(req, "camera");
     if (cam) {
         /* Keys first (dp_camera_parse refuses unknown ones), then duplicates: the
-         * other order was quadratic in a camera of 100k distinct keys (minutes
-         * for one 1 MB body; found reviewing the request fuzz target). */
+         * other order is quadratic in a camera of 100k distinct keys (minutes
+         * for one 1 MB body). */
         TRY(dp_camera_parse(cam, "camera", &s->camera, &p->camera, err));
         TRY(check_dups(cam, "camera", err));
     }

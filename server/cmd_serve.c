@@ -393,8 +393,7 @@ out:
     /* Loads are cancelled; one still building (the BVH does not stop midway)
      * gets the drain time to finish. One still running after that holds the
      * server state (metrics, configuration), so that is left to the process
-     * exit too instead of freed under it (a use after free, the likely cause
-     * of one failed SIGTERM-during-prefilter run under ASan). */
+     * exit too instead of freed under it, where the load would use it after free. */
     if (srv_registry_free(s->reg, s->cfg.drain_seconds > 2.0 ? s->cfg.drain_seconds : 2.0) > 0)
         return rc;
     srv_watch_stop(s->watch);

@@ -1,5 +1,6 @@
 /* jobs.c - the bounded render queue: accepting jobs (503 busy when full), the
  * async job table, status, image, cancel. The workers are in jobs_run.c. */
+#include <assert.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -13,17 +14,35 @@
 
 static const char *const JOB_STATE_NAMES[JOB_NSTATES] = {"queued", "running", "done", "failed", "cancelled"};
 
+void srv_jobs_check_locked(const srv_jobs *j)
+{
+    int live = 0;
+    for (int i = 0; i < JOB_NSTATES; i++) {
+        assert(j->counts[i] >= 0);
+        live += j->counts[i];
+    }
+    /* A queued or running job is unfinished; a finished one may still be referenced. */
+    assert(j->active >= 0 && j->counts[JOB_QUEUED] + j->counts[JOB_RUNNING] <= j->active && j->active <= live);
+    assert(j->busy >= 0 && j->busy <= j->nworkers);
+    (void)live;
+}
+
 void srv_job_set_state(srv_jobs *j, srv_job *job, srv_job_state st)
 {
+    assert(job->state < JOB_NSTATES && st < JOB_NSTATES && j->counts[job->state] > 0);
     j->counts[job->state]--;
     job->state = st;
     j->counts[st]++;
+    srv_jobs_check_locked(j);
 }
 
 void srv_job_unref_locked(srv_jobs *j, srv_job *job)
 {
+    assert(job->refs > 0);
     if (--job->refs > 0)
         return;
+    assert(job->finished); /* the scheduler lets go of its reference only in finish_locked */
+    assert(j->counts[job->state] > 0);
     j->counts[job->state]--;
     api_response_free(&job->result);
     free(job->pixels);
@@ -192,6 +211,7 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
     j->active++;
     j->pixel_bytes += px;
     ring_push_front(j, job);
+    srv_jobs_check_locked(j);
     pthread_cond_signal(&j->work);
     pthread_mutex_unlock(&j->lock);
     return 0;
@@ -360,6 +380,10 @@ void srv_jobs_stop(srv_jobs *j)
         j->table = job->tnext;
         srv_job_unref_locked(j, job);
     }
+    /* Every job finished with the workers, and every reference is gone. */
+    for (int i = 0; i < JOB_NSTATES; i++)
+        assert(j->counts[i] == 0);
+    assert(j->active == 0 && j->busy == 0 && !j->ring);
     pthread_mutex_unlock(&j->lock);
     pthread_cond_destroy(&j->work);
     pthread_cond_destroy(&j->idle);

@@ -58,6 +58,9 @@ struct srv_jobs {
     pthread_t *tids;
 };
 
+/* Asserts the scheduler's counts agree (per-state counts, active jobs, busy
+ * workers); caller holds the lock. */
+void srv_jobs_check_locked(const srv_jobs *j);
 /* Changes a job's visible state, keeping the per-state counts; caller holds the lock. */
 void srv_job_set_state(srv_jobs *j, srv_job *job, srv_job_state st);
 /* Drops a reference; the last one frees the job. Caller holds the lock. */

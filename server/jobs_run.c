@@ -4,6 +4,7 @@
  * one chunk at a time from the jobs in round-robin order, so a long render
  * shares the workers with every job behind it instead of blocking them, and one
  * job alone still uses every worker. */
+#include <assert.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -70,6 +71,7 @@ static void build_result(srv_job *job, double wall, api_response *res)
  * (moved). Caller holds the lock. */
 static void finish_locked(srv_jobs *j, srv_job *job, api_response *res)
 {
+    assert(!job->finished && !job->in_ring && job->in_flight == 0);
     job->finished = 1;
     job->t_end = dp_now_seconds();
     j->active--;
@@ -86,6 +88,7 @@ static void finish_locked(srv_jobs *j, srv_job *job, api_response *res)
         api_response_move(&job->result, res);
     }
     api_response_free(res);
+    srv_jobs_check_locked(j);
     pthread_cond_broadcast(&j->idle);
     srv_job_unref_locked(j, job); /* the scheduler's reference */
 }
@@ -208,6 +211,7 @@ void *srv_worker_main(void *arg)
             after_chunk(j, job);
             continue;
         }
+        assert(job->next_chunk < job->nchunks);
         int c = job->next_chunk++;
         job->in_flight++;
         job->worker_mask |= me;
@@ -216,8 +220,7 @@ void *srv_worker_main(void *arg)
         else
             j->ring = job->rnext; /* round robin: the next job gets the next chunk */
         /* A submit wakes one worker; each worker that takes a chunk while more
-         * are left wakes the next, so one render spreads over every idle worker
-         * (before, a lone render ran on one worker however many were idle). */
+         * are left wakes the next, so one render spreads over every idle worker. */
         if (j->ring && j->busy + 1 < j->nworkers)
             pthread_cond_signal(&j->work);
         if (job->state == JOB_QUEUED) {
@@ -238,6 +241,7 @@ void *srv_worker_main(void *arg)
         pthread_mutex_lock(&j->lock);
         j->busy--;
         job->in_flight--;
+        assert(j->busy >= 0 && job->in_flight >= 0 && job->done_chunks < job->nchunks);
         job->worker_seconds += dt;
         add_stats(&job->stats, &st);
         if (rc == DP_OK) {

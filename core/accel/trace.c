@@ -4,6 +4,7 @@
 
 #include "trace_inline.h"
 
+#include <assert.h>
 #include <math.h>
 
 int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st)
@@ -41,6 +42,7 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
         float tl, tr;
         int hl = box_hit(&r, l->bmin, l->bmax, tmax, &tl);
         int hr = box_hit(&r, rr->bmin, rr->bmax, tmax, &tr);
+        assert(sp + 2 <= (int)(sizeof stack / sizeof stack[0])); /* depth <= BVH_MAX_DEPTH bounds the stack */
         if (hl && hr) {
             /* Push the far child first so the near one is popped next. */
             if (tl <= tr) {
@@ -95,6 +97,7 @@ float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray
         float tl, tr;
         int hl = box_hit(&r, l->bmin, l->bmax, tmax, &tl);
         int hr = box_hit(&r, rr->bmin, rr->bmax, tmax, &tr);
+        assert(sp + 2 <= (int)(sizeof stack / sizeof stack[0])); /* depth <= BVH_MAX_DEPTH bounds the stack */
         if (hl && hr) {
             if (tl <= tr) {
                 stack[sp++] = nd->first + 1;

@@ -59,7 +59,7 @@ static cJSON *vec_json(dp_vec3 v)
 
 /* The scene's non-geometry parts in the scene-description format, plus file facts.
  * A float at the top of its range (1e30, 0.99) rounds to a double just above it,
- * which the reader would refuse (found by the fuzzer): the bound itself is
+ * which the reader would refuse: the bound itself is
  * written instead, and it reads back as the same float. */
 static char *meta_json(const dp_scene *s)
 {
@@ -304,7 +304,7 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
         }
     }
     /* Before the description: its camera and AO defaults derive from the bounds
-     * (a description without "camera" got eye == look_at; found by the fuzzer). */
+     * (a description without "camera" would get eye == look_at). */
     s->bmin = lo;
     s->bmax = hi;
     uint32_t depth = 0;
@@ -319,8 +319,8 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
         why = "the node opacities do not match the basis";
     const float *diag = (const float *)(p + sd->offset);
     /* +inf is what the prefilter stores for a box whose diagonal overflows float
-     * (coordinates near 3e38, found by the fuzzer): such a scene's own file was
-     * refused. Nothing in a traversal reads these (it measures the box itself). */
+     * (coordinates near 3e38), so refusing it would refuse a scene's own file.
+     * Nothing in a traversal reads these (it measures the box itself). */
     for (uint32_t i = 0; i < nn && !why; i++)
         if (!(diag[i] >= 0.0f))
             why = "a node diagonal is negative or NaN";

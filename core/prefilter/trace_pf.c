@@ -6,6 +6,7 @@
  * key and the node index, so images do not pop as lambda, distance or the ray
  * count change, and stay deterministic. A stop composites the node by the
  * length of the ray's chord through it (pf_stop_transmittance). */
+#include <assert.h>
 #include <math.h>
 #include <string.h>
 
@@ -126,6 +127,7 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
         float l0, l1, r0, r1;
         int hl = box_interval(&r, nodes[li].bmin, nodes[li].bmax, &l0, &l1) && l1 >= 0.0f && l0 <= tmax;
         int hr = box_interval(&r, nodes[ri].bmin, nodes[ri].bmax, &r0, &r1) && r1 >= 0.0f && r0 <= tmax;
+        assert(sp + 2 <= (int)(sizeof stack / sizeof stack[0])); /* depth <= BVH_MAX_DEPTH bounds the stack */
         if (hl && hr && l0 < r0) {
             stack[sp++] = (pf_entry){ri, r0, r1};
             stack[sp++] = (pf_entry){li, l0, l1};

@@ -148,8 +148,8 @@ int mesh_assert_guard(void);
 /* Checks what Assimp's post-processing trusts in a freshly read scene: every
  * face has 1..2^16 indices, each naming a vertex of its mesh. Assimp 5.2's
  * steps read a face of zero indices or an index past the vertices as they
- * are (a PLY face line of garbage took the process down with SIGBUS, found
- * by the fuzzer), so the raw scene is checked first and post-processed after.
+ * are (a PLY face line of garbage takes the process down with SIGBUS), so the
+ * raw scene is checked first and post-processed after.
  * Returns 1, or 0 with the reason in why. */
 static int raw_scene_ok(const struct aiScene *sc, char *why, size_t why_size)
 {
@@ -216,8 +216,8 @@ static const struct aiScene *import(const char *name, struct aiFileIO *io, char 
 /* Assimp 5.2 trusts a PLY header: without an end_header line its reader runs
  * past the end of the buffer (SEGV) or loops forever, and it allocates every
  * declared element up front ("element vertex 2222222224" in 300 bytes asks for
- * 28 GB). All found by the mesh fuzzer (tests/fuzz/regressions/mesh/). Such
- * files are refused before Assimp sees them: every element takes a byte at least. */
+ * 28 GB); tests/fuzz/regressions/mesh/ holds such files. They are refused
+ * before Assimp sees them: every element takes a byte at least. */
 #define DP_PLY_LINE 256
 
 typedef struct ply_header {
@@ -228,7 +228,7 @@ typedef struct ply_header {
 } ply_header;
 
 /* Nonzero if the bytes start (after whitespace) with "ply" in any case, whatever
- * follows: Assimp takes "plyterragen..." for PLY too (found by the fuzzer). */
+ * follows: Assimp takes "plyterragen..." for PLY too. */
 static int looks_like_ply(const unsigned char *d, size_t n)
 {
     size_t i = 0;

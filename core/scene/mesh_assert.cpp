@@ -3,8 +3,8 @@
  *
  * Debian 12's Assimp 5.2.5 is built with ASSIMP_BUILD_DEBUG, so its ai_assert
  * checks are live and their default handler aborts the process: a malformed
- * binary PLY (faces that disagree with their own count) aborted the whole
- * server in TriangulateProcess (found by the mesh fuzzer;
+ * binary PLY (faces that disagree with their own count) would abort the whole
+ * server in TriangulateProcess (the case is kept in
  * tests/fuzz/regressions/mesh/ply_faces_trip_assimp_assert). Defining
  * Assimp::aiAssertViolation here preempts the library's own (it is a default-
  * visibility symbol the library calls through its PLT), and throwing lets

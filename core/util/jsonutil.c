@@ -84,7 +84,7 @@ dp_status dp_json_vec3(const cJSON *obj, const char *key, dp_vec3 def, dp_vec3 *
         if (!cJSON_IsNumber(e))
             return dp_fail(err, DP_ERR_INVALID, path, "%s must be an array of 3 numbers", path);
         /* Bounded as the float it becomes: 3e38 rounds to a float just above
-         * 3e38, which a scene file would write and then refuse (found by the fuzzer). */
+         * 3e38, which a scene file would write and then refuse. */
         double v = e->valuedouble;
         if (!isfinite(v) || fabs(v) > 3.0e38 * 1.001 || fabsf((float)v) > 3.0e38f)
             return dp_fail(err, DP_ERR_INVALID, path, "%s must be finite", path);
