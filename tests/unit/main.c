@@ -1,6 +1,8 @@
 /* main.c - the test runner: runs every registered test (or those whose name
- * contains argv[1]) each in a forked child, prints one line per test and closes
- * with "N passed, N failed". */
+ * contains argv[1], else $DAPPLE_TEST_FILTER) each in a forked child, prints one
+ * line per test and closes with "N passed, N failed". A filter that matches no
+ * test, or a test that did not fit in the registry, fails the run: a typo or a
+ * full table must not pass for a green suite. */
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -18,16 +20,19 @@ static struct {
     t_fn fn;
 } tests[MAX_TESTS];
 static int ntests;
+static int nlost; /* registrations past MAX_TESTS */
 static int failed_here;
 
 void t_register(const char *name, const char *file, t_fn fn)
 {
-    if (ntests < MAX_TESTS) {
-        tests[ntests].name = name;
-        tests[ntests].file = file;
-        tests[ntests].fn = fn;
-        ntests++;
+    if (ntests == MAX_TESTS) {
+        nlost++;
+        return;
     }
+    tests[ntests].name = name;
+    tests[ntests].file = file;
+    tests[ntests].fn = fn;
+    ntests++;
 }
 
 void t_fail(const char *file, int line, const char *fmt, ...)
@@ -43,15 +48,24 @@ void t_fail(const char *file, int line, const char *fmt, ...)
 
 int t_failed(void) { return failed_here; }
 
+int t_lost(void) { return nlost; }
+
 
 int main(int argc, char **argv)
 {
-    const char *filter = argc > 1 ? argv[1] : NULL;
-    int passed = 0, failed = 0;
+    const char *filter = argc > 1 ? argv[1] : getenv("DAPPLE_TEST_FILTER");
+    if (filter && !filter[0])
+        filter = NULL;
+    int passed = 0, failed = 0, matched = 0;
     setvbuf(stdout, NULL, _IOLBF, 0);
+    if (nlost) {
+        printf("FAIL registry: %d tests past MAX_TESTS (%d) were not registered\n", nlost, MAX_TESTS);
+        failed++;
+    }
     for (int i = 0; i < ntests; i++) {
         if (filter && !strstr(tests[i].name, filter))
             continue;
+        matched++;
         struct timespec t0, t1;
         clock_gettime(CLOCK_MONOTONIC, &t0);
         fflush(stdout);
@@ -79,6 +93,10 @@ int main(int argc, char **argv)
             else
                 printf("FAIL %-60s\n", tests[i].name);
         }
+    }
+    if (filter && !matched) {
+        printf("FAIL no test matches the filter \"%s\"\n", filter);
+        failed++;
     }
     printf("%d passed, %d failed\n", passed, failed);
     return failed ? 1 : 0;

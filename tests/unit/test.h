@@ -10,6 +10,8 @@ typedef void (*t_fn)(void);
 void t_register(const char *name, const char *file, t_fn fn);
 void t_fail(const char *file, int line, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 int t_failed(void);
+/* Registrations refused because the registry was full (the run fails if any). */
+int t_lost(void);
 
 #define TEST(name)                                                           \
     static void test_##name(void);                                           \

@@ -3,6 +3,7 @@
  * is replayed through the same entry the fuzzer calls (tests/fuzz/fz_entry.c),
  * each in its own process, so the gcc build checks them on every `make test`. */
 #include <dirent.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -17,23 +18,31 @@
 #include "test.h"
 
 #define MAX_INPUT_BYTES (1u << 20)
+/* Far above any replay's time (tens of milliseconds; seconds under ASan), far
+ * below a hang's: a replay that never returns fails its test instead of stopping
+ * the suite. */
+#define REPLAY_TIMEOUT_S 60
 
-/* Runs fn on the file's bytes in a child. Returns 0 if it returned, else the
- * wait status (a signal from abort() or a crash). -1 if unreadable. */
-static int replay_file(fz_fn fn, const char *path)
+/* Runs fn on the file's bytes in a child killed after timeout_s seconds. Returns
+ * 0 if it returned, else the wait status (a signal from abort(), a crash, or
+ * SIGALRM for the timeout); -1 if unreadable or larger than MAX_INPUT_BYTES. */
+static int replay_file(fz_fn fn, const char *path, unsigned timeout_s)
 {
     FILE *f = fopen(path, "rb");
     if (!f)
         return -1;
-    unsigned char *buf = malloc(MAX_INPUT_BYTES);
-    size_t n = buf ? fread(buf, 1, MAX_INPUT_BYTES, f) : 0;
+    unsigned char *buf = malloc(MAX_INPUT_BYTES + 1);
+    size_t n = buf ? fread(buf, 1, MAX_INPUT_BYTES + 1, f) : 0;
     fclose(f);
-    if (!buf)
+    if (!buf || n > MAX_INPUT_BYTES) {
+        free(buf);
         return -1;
+    }
     fflush(stdout);
     fflush(stderr);
     pid_t pid = fork();
     if (pid == 0) {
+        alarm(timeout_s);
         /* The exact size, in a buffer of its own: ASan sees reads past the end. */
         unsigned char *exact = malloc(n ? n : 1);
         memcpy(exact, buf, n);
@@ -74,23 +83,39 @@ static int replay_dir(const char *kind, const char *target)
     /* Names first, then the directory closed: the forked replays must not inherit it. */
     char(*names)[MAX_NAME] = malloc(MAX_FILES * sizeof *names);
     int n = 0;
-    for (struct dirent *e; names && n < MAX_FILES && (e = readdir(d));)
-        if (e->d_name[0] != '.' && strlen(e->d_name) < MAX_NAME)
+    int skipped = 0; /* files past MAX_FILES or with names past MAX_NAME */
+    for (struct dirent *e; names && (e = readdir(d));) {
+        if (e->d_name[0] == '.')
+            continue;
+        if (n < MAX_FILES && strlen(e->d_name) < MAX_NAME)
             snprintf(names[n++], MAX_NAME, "%s", e->d_name);
+        else
+            skipped++;
+    }
     closedir(d);
     if (!names) {
         t_fail(__FILE__, __LINE__, "out of memory");
+        return -1;
+    }
+    if (skipped) {
+        t_fail(__FILE__, __LINE__, "%s/%s: %d files past the %d-file or %d-byte-name limits would not be replayed",
+               kind, target, skipped, MAX_FILES, MAX_NAME - 1);
+        free(names);
         return -1;
     }
     qsort(names, (size_t)n, sizeof *names, by_name);
     for (int i = 0; i < n; i++) {
         char path[8192];
         snprintf(path, sizeof path, "%s/%s", dir, names[i]);
-        int st = replay_file(fn, path);
+        int st = replay_file(fn, path, REPLAY_TIMEOUT_S);
         if (st != 0) {
             t_fail(__FILE__, __LINE__, "%s/%s/%s: %s %d", kind, target, names[i],
-                   st < 0 ? "cannot replay" : WIFSIGNALED(st) ? "killed by signal" : "exit status",
-                   st < 0 ? 0 : WIFSIGNALED(st) ? WTERMSIG(st) : WEXITSTATUS(st));
+                   st < 0                                     ? "unreadable or too large to replay"
+                   : WIFSIGNALED(st) && WTERMSIG(st) == SIGALRM ? "timed out, seconds:"
+                   : WIFSIGNALED(st)                          ? "killed by signal"
+                                                              : "exit status",
+                   st < 0 ? 0 : WIFSIGNALED(st) ? (WTERMSIG(st) == SIGALRM ? REPLAY_TIMEOUT_S : WTERMSIG(st))
+                                                : WEXITSTATUS(st));
             free(names);
             return -1;
         }
@@ -121,6 +146,29 @@ TEST(fuzz_inputs_of_render_request_parsers_replay_without_crash_or_broken_invari
 TEST(fuzz_inputs_of_mesh_loader_replay_without_crash_or_broken_invariant) { replay_target("mesh"); }
 
 TEST(fuzz_inputs_of_scene_file_reader_replay_without_crash_or_broken_invariant) { replay_target("scenefile"); }
+
+/* An entry that never returns, standing in for a replay that hangs. */
+static int hang_forever(const uint8_t *data, size_t size)
+{
+    (void)data;
+    (void)size;
+    for (;;)
+        pause();
+    return 0;
+}
+
+TEST(fuzz_replay_that_hangs_fails_at_its_timeout)
+{
+    const char *path = h_tmpfile(".bin", "x");
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    int st = replay_file(hang_forever, path, 1);
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    unlink(path);
+    double secs = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+    CHECK_MSG(st > 0 && WIFSIGNALED(st) && WTERMSIG(st) == SIGALRM, "status %d", st);
+    CHECK_MSG(secs >= 0.9 && secs < 10.0, "took %.2f s", secs);
+}
 
 /* The mesh fuzzer's crashes in Assimp 5.2's PLY reader: a header without
  * end_header (SEGV, or a hang for this text one) and a header declaring more
@@ -155,9 +203,8 @@ TEST(ply_file_with_unterminated_or_oversized_header_is_refused_before_assimp)
     dp_trilist_free(&l);
 }
 
-/* Found reviewing the request target: duplicate keys were looked for before
- * unknown ones, so a 1 MB body whose camera held 100k distinct keys took
- * minutes (quadratic). Now the unknown key is refused at once. */
+/* Unknown keys are refused before duplicates are looked for: the other order is
+ * quadratic, minutes for a 1 MB body whose camera holds 100k distinct keys. */
 TEST(render_request_camera_of_many_keys_is_refused_in_linear_time)
 {
     enum { KEYS = 50000 };

@@ -118,10 +118,13 @@ TEST(opacity_exactly_zero_and_one)
 
 TEST(single_triangle_scene_renders_in_both_modes)
 {
+    const float a = 0.7f;
     dp_scene *s = h_scene_pf("{\"geometry\":[{\"triangles\":[-1,0,-1, 1,0,-1, 0,0,1],\"opacity\":0.7}],"
                              "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,3,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
                              "\"effects\":[\"shadow\",\"ao\"]}");
     CHECK(s->bvh.nnodes == 1);
+    /* Occlusion rays leave from the one triangle and skip it, and nothing else is
+     * there: every visibility is exactly 1, hit or miss, in either mode. */
     for (int m = 0; m < 2; m++)
         for (int e = 0; e < 2; e++) {
             dp_render_params p;
@@ -130,9 +133,28 @@ TEST(single_triangle_scene_renders_in_both_modes)
             p.effect = e;
             p.width = p.height = 16;
             float *px = h_render(s, &p, NULL);
-            CHECK(finite_unit(px, 256));
+            for (int i = 0; i < 256; i++)
+                CHECK_MSG(px[i] == 1.0f, "mode %d effect %d pixel %d: %.9g", m, e, i, px[i]);
             free(px);
         }
+    /* A ray through it keeps exactly 1 - a; a zero-width cone never stops at the
+     * node, so the prefiltered answer is the same float. */
+    dp_ray r;
+    memset(&r, 0, sizeof r);
+    r.o = v3(0.0f, -1.0f, 0.0f);
+    r.d = v3(0, 1, 0);
+    r.tmax = INFINITY;
+    r.skip = DP_NO_TRI;
+    CHECK(dp_trace_transmittance(&s->bvh, &r, NULL) == 1.0f - a);
+    CHECK(dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &r, 1, NULL) == 1.0f - a);
+    /* An enormous cone stops at the root, crossed whole: its box is flat, so the
+     * chord rule is undefined and the stop keeps 1 - alpha(node, d) exactly. */
+    r.cone.width0 = 1e30f;
+    pf_lookup lk;
+    pf_lookup_init(&lk, r.d);
+    float alpha = pf_node_alpha(&s->pf, 0, &lk);
+    CHECK(alpha > 0.0f && alpha < 1.0f);
+    CHECK(dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &r, 1, NULL) == 1.0f - alpha);
     dp_scene_free(s);
 }
 
@@ -156,12 +178,16 @@ TEST(light_inside_closed_geometry_casts_full_shadow_outside)
     dp_scene_free(s);
 }
 
-TEST(tiny_and_huge_ao_distances_stay_finite)
+TEST(tiny_and_huge_ao_distances_give_exact_images)
 {
     dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":2000},"
                              "{\"procedural\":\"ground\",\"size\":10}],\"effects\":[\"ao\"]}");
-    const float dists[] = {1e-30f, 1e-6f, 1e6f, 1e30f, FLT_MAX};
-    for (int m = 0; m < 2; m++)
+    /* 100 is past every chord of the scene (ground 10 wide, tree 3 high): every
+     * longer AO ray meets the same triangles and crosses the same nodes whole,
+     * so the image is the same float for float. 1e-30 reaches nothing. */
+    const float dists[] = {1e-30f, 100.0f, 1e6f, 1e30f, FLT_MAX};
+    for (int m = 0; m < 2; m++) {
+        float *far = NULL;
         for (int i = 0; i < 5; i++) {
             dp_render_params p;
             dp_render_defaults(s, &p);
@@ -170,32 +196,58 @@ TEST(tiny_and_huge_ao_distances_stay_finite)
             p.ao_distance = dists[i];
             float *px = h_render(s, &p, NULL);
             CHECK(finite_unit(px, 256));
-            if (i == 0)
+            if (i == 0) {
                 for (int k = 0; k < 256; k++)
                     CHECK(px[k] == 1.0f);
+            } else if (i == 1) {
+                int dark = 0;
+                for (int k = 0; k < 256; k++)
+                    dark += px[k] < 1.0f;
+                CHECK(dark > 0); /* the comparison below means something */
+                far = px;
+                continue;
+            } else {
+                CHECK_MSG(memcmp(px, far, 256 * sizeof(float)) == 0, "mode %d: ao_distance %g differs from 100", m,
+                          (double)dists[i]);
+            }
             free(px);
         }
+        free(far);
+    }
     dp_scene_free(s);
 }
 
-TEST(zero_and_enormous_ray_cones_give_transmittance_in_unit_interval)
+TEST(zero_and_enormous_ray_cones_give_exact_transmittance)
 {
     dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":5000},"
                              "{\"procedural\":\"ground\",\"size\":10}],\"effects\":[\"ao\"]}");
     dp_rng r = dp_rng_make(4, 4, 4);
-    const float widths[][2] = {{0, 0}, {1e30f, 1e30f}, {FLT_MAX, 0}, {0, FLT_MAX}, {1e-30f, 1e-30f}};
-    for (int c = 0; c < 5; c++)
-        for (int i = 0; i < 2000; i++) {
-            dp_ray ray;
-            memset(&ray, 0, sizeof ray);
-            ray.o = v3(dp_rng_float(&r) * 6 - 3, dp_rng_float(&r) * 0.1f + 0.01f, dp_rng_float(&r) * 6 - 3);
-            ray.d = v3_norm(v3(dp_rng_float(&r) - 0.5f, 1.0f, dp_rng_float(&r) - 0.5f));
-            ray.tmax = i % 2 ? 20.0f : INFINITY;
-            ray.skip = DP_NO_TRI;
+    /* A zero cone and one whose width squared underflows to 0 never stop at a node:
+     * the ordinary transmittance, bit for bit. Enormous cones stop at the first
+     * translucent node crossed whole, with certainty (r = 0, no random draw): all
+     * three give the same float, and it differs from the ordinary one somewhere. */
+    const float widths[][2] = {{0, 0}, {1e-30f, 1e-30f}, {1e30f, 1e30f}, {FLT_MAX, 0}, {0, FLT_MAX}};
+    int differs = 0;
+    for (int i = 0; i < 2000; i++) {
+        dp_ray ray;
+        memset(&ray, 0, sizeof ray);
+        ray.o = v3(dp_rng_float(&r) * 6 - 3, dp_rng_float(&r) * 0.1f + 0.01f, dp_rng_float(&r) * 6 - 3);
+        ray.d = v3_norm(v3(dp_rng_float(&r) - 0.5f, 1.0f, dp_rng_float(&r) - 0.5f));
+        ray.tmax = i % 2 ? 20.0f : INFINITY;
+        ray.skip = DP_NO_TRI;
+        const float ordinary = dp_trace_transmittance(&s->bvh, &ray, NULL);
+        float t[5];
+        for (int c = 0; c < 5; c++) {
             ray.cone.width0 = widths[c][0];
             ray.cone.spread = widths[c][1];
-            float t = dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &ray, (uint64_t)i, NULL);
-            CHECK_MSG(t >= 0.0f && t <= 1.0f, "cone %d ray %d: T %g", c, i, t);
+            t[c] = dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &ray, (uint64_t)i, NULL);
+            CHECK_MSG(t[c] >= 0.0f && t[c] <= 1.0f, "cone %d ray %d: T %g", c, i, t[c]);
         }
+        CHECK_MSG(t[0] == ordinary && t[1] == ordinary, "ray %d: T %.9g, %.9g, ordinary %.9g", i, t[0], t[1],
+                  ordinary);
+        CHECK_MSG(t[2] == t[3] && t[2] == t[4], "ray %d: enormous cones give %.9g, %.9g, %.9g", i, t[2], t[3], t[4]);
+        differs += t[2] != ordinary;
+    }
+    CHECK(differs > 0);
     dp_scene_free(s);
 }
