@@ -236,60 +236,70 @@ static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint3
     return ok;
 }
 
-dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *err)
+/* The sections a scene file must have, each checked to lie inside the file; the
+ * pointers point into secs, the table copied from the file. */
+typedef struct file_sections {
+    section secs[MAX_SECTIONS];
+    const section *meta, *tris, *nodes, *pfa8, *pfsh, *flags, *height, *diag;
+} file_sections;
+
+#define BAD_RC(...) (dp_fail(err, DP_ERR_INVALID, "file", __VA_ARGS__), -1)
+
+/* Checks the fingerprint (magic, byte order, version, sizes, checksum) and finds
+ * every section, with the counts they must agree on. Returns 0 with *h and *fs
+ * filled, or -1 with err filled (DP_ERR_INVALID, field "file"). */
+static int locate_sections(const unsigned char *p, size_t len, file_header *h, file_sections *fs, dp_error *err)
 {
-    const unsigned char *p = data;
-    file_header h;
-    if (len < HEADER_BYTES || !dp_scenefile_sniff(data, len))
-        return BAD("not a dapple scene file (bad magic)");
-    memcpy(&h, p, sizeof h);
-    if (h.endian != ENDIAN_MARK)
-        return BAD("scene file has the wrong byte order");
-    if (h.version != DP_SCENEFILE_VERSION)
-        return BAD("scene file version %u is not supported (this build reads %d)", h.version, DP_SCENEFILE_VERSION);
-    if (h.header_bytes != HEADER_BYTES || h.file_bytes != len || h.nsections == 0 || h.nsections > MAX_SECTIONS ||
-        HEADER_BYTES + (size_t)h.nsections * sizeof(section) > len)
-        return BAD("scene file is truncated or its sizes are inconsistent (%zu bytes, header says %llu)", len,
-                   (unsigned long long)h.file_bytes);
+    if (len < HEADER_BYTES || !dp_scenefile_sniff(p, len))
+        return BAD_RC("not a dapple scene file (bad magic)");
+    memcpy(h, p, sizeof *h);
+    if (h->endian != ENDIAN_MARK)
+        return BAD_RC("scene file has the wrong byte order");
+    if (h->version != DP_SCENEFILE_VERSION)
+        return BAD_RC("scene file version %u is not supported (this build reads %d)", h->version,
+                      DP_SCENEFILE_VERSION);
+    if (h->header_bytes != HEADER_BYTES || h->file_bytes != len || h->nsections == 0 || h->nsections > MAX_SECTIONS ||
+        HEADER_BYTES + (size_t)h->nsections * sizeof(section) > len)
+        return BAD_RC("scene file is truncated or its sizes are inconsistent (%zu bytes, header says %llu)", len,
+                      (unsigned long long)h->file_bytes);
     unsigned char sum[32];
     dp_sha256 c;
     dp_sha256_init(&c);
     dp_sha256_update(&c, p + HEADER_BYTES, len - HEADER_BYTES);
     dp_sha256_final(&c, sum);
-    if (memcmp(sum, h.checksum, 32) != 0)
-        return BAD("scene file checksum mismatch: the file is corrupted");
-    section secs[MAX_SECTIONS];
-    memcpy(secs, p + HEADER_BYTES, h.nsections * sizeof(section));
-    const section *sm = find_section(secs, h.nsections, SEC_META, 1, len);
-    const section *st = find_section(secs, h.nsections, SEC_TRIS, sizeof(dp_tri), len);
-    const section *sn = find_section(secs, h.nsections, SEC_NODE, sizeof(bvh_node), len);
-    const section *sa = find_section(secs, h.nsections, SEC_PFA8, 1, len);
-    const section *ss = find_section(secs, h.nsections, SEC_PFSH, sizeof(int16_t), len);
-    const section *sf = find_section(secs, h.nsections, SEC_PFFL, 1, len);
-    const section *sh = find_section(secs, h.nsections, SEC_PFHT, 1, len);
-    const section *sd = find_section(secs, h.nsections, SEC_PFDG, sizeof(float), len);
-    if (!sm || !st || !sn || !sa || !ss || !sf || !sh || !sd)
-        return BAD("scene file lacks a section or a section lies outside the file");
-    if (st->count == 0 || st->count > DP_MAX_TRIANGLES || sn->count == 0 || sn->count > 2 * st->count)
-        return BAD("scene file holds %llu triangles and %llu nodes", (unsigned long long)st->count,
-                   (unsigned long long)sn->count);
-    uint32_t nt = (uint32_t)st->count, nn = (uint32_t)sn->count;
-    if (sf->count != nn || sh->count != nn || sd->count != nn)
-        return BAD("scene file's node arrays disagree in length");
-    cJSON *meta = cJSON_ParseWithLength((const char *)p + sm->offset, sm->count);
-    const cJSON *scj = meta ? cJSON_GetObjectItemCaseSensitive(meta, "scene") : NULL;
-    if (!cJSON_IsObject(scj)) {
-        cJSON_Delete(meta);
-        return BAD("scene file's description is not valid JSON");
-    }
-    dp_scene *s = calloc(1, sizeof *s);
-    if (!s) {
-        cJSON_Delete(meta);
-        dp_fail(err, DP_ERR_NOMEM, "file", "out of memory");
-        return NULL;
-    }
-    dp_trilist_init(&s->geom);
-    const dp_tri *tris = (const dp_tri *)(p + st->offset);
+    if (memcmp(sum, h->checksum, 32) != 0)
+        return BAD_RC("scene file checksum mismatch: the file is corrupted");
+    const section *secs = fs->secs;
+    memcpy(fs->secs, p + HEADER_BYTES, h->nsections * sizeof(section));
+    fs->meta = find_section(secs, h->nsections, SEC_META, 1, len);
+    fs->tris = find_section(secs, h->nsections, SEC_TRIS, sizeof(dp_tri), len);
+    fs->nodes = find_section(secs, h->nsections, SEC_NODE, sizeof(bvh_node), len);
+    fs->pfa8 = find_section(secs, h->nsections, SEC_PFA8, 1, len);
+    fs->pfsh = find_section(secs, h->nsections, SEC_PFSH, sizeof(int16_t), len);
+    fs->flags = find_section(secs, h->nsections, SEC_PFFL, 1, len);
+    fs->height = find_section(secs, h->nsections, SEC_PFHT, 1, len);
+    fs->diag = find_section(secs, h->nsections, SEC_PFDG, sizeof(float), len);
+    if (!fs->meta || !fs->tris || !fs->nodes || !fs->pfa8 || !fs->pfsh || !fs->flags || !fs->height || !fs->diag)
+        return BAD_RC("scene file lacks a section or a section lies outside the file");
+    if (fs->tris->count == 0 || fs->tris->count > DP_MAX_TRIANGLES || fs->nodes->count == 0 ||
+        fs->nodes->count > 2 * fs->tris->count)
+        return BAD_RC("scene file holds %llu triangles and %llu nodes", (unsigned long long)fs->tris->count,
+                      (unsigned long long)fs->nodes->count);
+    uint64_t nn = fs->nodes->count;
+    if (fs->flags->count != nn || fs->height->count != nn || fs->diag->count != nn)
+        return BAD_RC("scene file's node arrays disagree in length");
+    return 0;
+}
+
+/* Checks what the file holds against what traversal and rendering trust:
+ * triangles, the tree, the description (parsed into s, after its bounds) and the
+ * prefilter arrays. Returns NULL if all is sound, else why not (which may point
+ * into merr). Sets *depth to the tree's depth. */
+static const char *check_contents(dp_scene *s, const unsigned char *p, const file_sections *fs, const cJSON *scj,
+                                  uint32_t *depth, dp_error *merr)
+{
+    uint32_t nt = (uint32_t)fs->tris->count, nn = (uint32_t)fs->nodes->count;
+    const dp_tri *tris = (const dp_tri *)(p + fs->tris->offset);
     const char *why = NULL;
     dp_vec3 lo = tris[0].v[0], hi = lo;
     for (uint32_t i = 0; i < nt && !why; i++) {
@@ -307,30 +317,29 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
      * (a description without "camera" would get eye == look_at). */
     s->bmin = lo;
     s->bmax = hi;
-    uint32_t depth = 0;
-    if (!why && !nodes_valid((const bvh_node *)(p + sn->offset), nn, nt, &depth))
+    if (!why && !nodes_valid((const bvh_node *)(p + fs->nodes->offset), nn, nt, depth))
         why = "the BVH's node indices, ranges or boxes are invalid";
-    dp_error merr;
-    if (!why && dp_scene_parse_meta(scj, s, &merr) != DP_OK)
-        why = merr.message;
+    if (!why && dp_scene_parse_meta(scj, s, merr) != DP_OK)
+        why = merr->message;
     int basis = s->prefilter.build.basis;
-    if (!why && (basis == PF_SH6 ? (ss->count != (uint64_t)nn * PF_SH6_COEFFS || sa->count != 0)
-                                 : (sa->count != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ss->count != 0)))
+    const uint64_t na = fs->pfa8->count, ns = fs->pfsh->count;
+    if (!why && (basis == PF_SH6 ? (ns != (uint64_t)nn * PF_SH6_COEFFS || na != 0)
+                                 : (na != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ns != 0)))
         why = "the node opacities do not match the basis";
-    const float *diag = (const float *)(p + sd->offset);
+    const float *diag = (const float *)(p + fs->diag->offset);
     /* +inf is what the prefilter stores for a box whose diagonal overflows float
      * (coordinates near 3e38), so refusing it would refuse a scene's own file.
      * Nothing in a traversal reads these (it measures the box itself). */
     for (uint32_t i = 0; i < nn && !why; i++)
         if (!(diag[i] >= 0.0f))
             why = "a node diagonal is negative or NaN";
-    if (why) {
-        char msg[256];
-        snprintf(msg, sizeof msg, "%s", why);
-        cJSON_Delete(meta);
-        dp_scene_free(s);
-        return BAD("scene file rejected: %s", msg);
-    }
+    return why;
+}
+
+/* Takes the file facts (dropped degenerates, solid components) and the scene's
+ * name, where sound, from the metadata into s. */
+static void read_file_facts(dp_scene *s, const cJSON *meta, const cJSON *scj)
+{
     const cJSON *fi = cJSON_GetObjectItemCaseSensitive(meta, "file");
     const cJSON *dd = cJSON_GetObjectItemCaseSensitive(fi, "degenerate_dropped");
     const cJSON *sc = cJSON_GetObjectItemCaseSensitive(fi, "solid_components");
@@ -343,37 +352,41 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
         strspn(nm->valuestring, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.") ==
             strlen(nm->valuestring))
         snprintf(s->name, sizeof s->name, "%s", nm->valuestring);
-    cJSON_Delete(meta);
-    /* Copy the arrays out (the buffer belongs to the caller). */
+}
+
+/* Copies the checked arrays out of the file (the buffer belongs to the caller)
+ * into s and derives the counts. Returns DP_OK or DP_ERR_NOMEM (nothing reported;
+ * s keeps what was allocated, for dp_scene_free). */
+static dp_status copy_arrays(dp_scene *s, const unsigned char *p, const file_sections *fs, uint32_t depth)
+{
+    uint32_t nt = (uint32_t)fs->tris->count, nn = (uint32_t)fs->nodes->count;
+    const dp_tri *tris = (const dp_tri *)(p + fs->tris->offset);
     s->geom.tris = malloc((size_t)nt * sizeof(dp_tri));
     s->bvh.tris = malloc((size_t)nt * sizeof(dp_tri));
     s->bvh.nodes = malloc((size_t)nn * sizeof(bvh_node));
     dp_prefilter *pf = &s->pf;
     pf->params = s->prefilter.build;
     pf->nnodes = nn;
-    if (basis == PF_SH6)
-        pf->sh = malloc(ss->count * sizeof(int16_t));
+    if (pf->params.basis == PF_SH6)
+        pf->sh = malloc(fs->pfsh->count * sizeof(int16_t));
     else
-        pf->alpha8 = malloc(sa->count);
+        pf->alpha8 = malloc(fs->pfa8->count);
     pf->flags = malloc(nn);
     pf->height = malloc(nn);
     pf->diag = malloc((size_t)nn * sizeof(float));
     if (!s->geom.tris || !s->bvh.tris || !s->bvh.nodes || (!pf->sh && !pf->alpha8) || !pf->flags || !pf->height ||
-        !pf->diag) {
-        dp_scene_free(s);
-        dp_fail(err, DP_ERR_NOMEM, "file", "out of memory loading a scene file of %zu bytes", len);
-        return NULL;
-    }
+        !pf->diag)
+        return DP_ERR_NOMEM;
     memcpy(s->geom.tris, tris, (size_t)nt * sizeof(dp_tri));
     memcpy(s->bvh.tris, tris, (size_t)nt * sizeof(dp_tri));
-    memcpy(s->bvh.nodes, p + sn->offset, (size_t)nn * sizeof(bvh_node));
+    memcpy(s->bvh.nodes, p + fs->nodes->offset, (size_t)nn * sizeof(bvh_node));
     if (pf->sh)
-        memcpy(pf->sh, p + ss->offset, ss->count * sizeof(int16_t));
+        memcpy(pf->sh, p + fs->pfsh->offset, fs->pfsh->count * sizeof(int16_t));
     else
-        memcpy(pf->alpha8, p + sa->offset, sa->count);
-    memcpy(pf->flags, p + sf->offset, nn);
-    memcpy(pf->height, p + sh->offset, nn);
-    memcpy(pf->diag, diag, (size_t)nn * sizeof(float));
+        memcpy(pf->alpha8, p + fs->pfa8->offset, fs->pfa8->count);
+    memcpy(pf->flags, p + fs->flags->offset, nn);
+    memcpy(pf->height, p + fs->height->offset, nn);
+    memcpy(pf->diag, p + fs->diag->offset, (size_t)nn * sizeof(float));
     s->geom.count = s->geom.cap = nt;
     s->bvh.ntris = nt;
     s->bvh.nnodes = nn;
@@ -390,6 +403,46 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
     }
     s->info.translucent_nodes = pf->translucent_nodes;
     s->info.opaque_nodes = pf->opaque_nodes;
+    return DP_OK;
+}
+
+dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *err)
+{
+    const unsigned char *p = data;
+    file_header h;
+    file_sections fs;
+    if (locate_sections(p, len, &h, &fs, err) != 0)
+        return NULL;
+    cJSON *meta = cJSON_ParseWithLength((const char *)p + fs.meta->offset, fs.meta->count);
+    const cJSON *scj = meta ? cJSON_GetObjectItemCaseSensitive(meta, "scene") : NULL;
+    if (!cJSON_IsObject(scj)) {
+        cJSON_Delete(meta);
+        return BAD("scene file's description is not valid JSON");
+    }
+    dp_scene *s = calloc(1, sizeof *s);
+    if (!s) {
+        cJSON_Delete(meta);
+        dp_fail(err, DP_ERR_NOMEM, "file", "out of memory");
+        return NULL;
+    }
+    dp_trilist_init(&s->geom);
+    uint32_t depth = 0;
+    dp_error merr;
+    const char *why = check_contents(s, p, &fs, scj, &depth, &merr);
+    if (why) {
+        char msg[256];
+        snprintf(msg, sizeof msg, "%s", why);
+        cJSON_Delete(meta);
+        dp_scene_free(s);
+        return BAD("scene file rejected: %s", msg);
+    }
+    read_file_facts(s, meta, scj);
+    cJSON_Delete(meta);
+    if (copy_arrays(s, p, &fs, depth) != DP_OK) {
+        dp_scene_free(s);
+        dp_fail(err, DP_ERR_NOMEM, "file", "out of memory loading a scene file of %zu bytes", len);
+        return NULL;
+    }
     if (id) {
         memcpy(id, h.id, DP_SCENEFILE_ID_LEN);
         id[DP_SCENEFILE_ID_LEN] = '\0';

@@ -83,24 +83,14 @@ static int same_patch(const dp_tri *a, const dp_tri *b)
     return fabsf(v3_dot(na, nb)) > 0.9999f;
 }
 
-long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
+/* Welds vertices by exact position and walks every triangle edge once: triangles
+ * sharing an edge join one component (parent) and, when coplanar with the same
+ * opacity, one flat patch (pparent). Counts how many triangles share each edge
+ * in et. vt and et are zeroed tables of vs and es slots (powers of two). */
+static void join_by_shared_edges(const dp_bvh *bvh, vslot *vt, size_t vs, eslot *et, size_t es, uint32_t *parent,
+                                 uint32_t *pparent)
 {
-    uint32_t n = bvh->ntris;
-    if (n == 0)
-        return 0;
-    size_t vs = table_size((size_t)n * 3), es = table_size((size_t)n * 3);
-    vslot *vt = calloc(vs, sizeof *vt);
-    eslot *et = calloc(es, sizeof *et);
-    uint32_t *parent = malloc((size_t)n * sizeof *parent);
-    uint32_t *pparent = patch ? patch : malloc((size_t)n * sizeof *pparent);
-    uint32_t *comp_edges = calloc(n, sizeof *comp_edges), *comp_two = calloc(n, sizeof *comp_two);
-    uint32_t *comp_tris = calloc(n, sizeof *comp_tris);
-    double *comp_vol = calloc(n, sizeof *comp_vol), *comp_area = calloc(n, sizeof *comp_area);
-    long closed = -1;
-    if (!vt || !et || !parent || !pparent || !comp_edges || !comp_two || !comp_tris || !comp_vol ||
-        !comp_area)
-        goto out;
-    uint32_t nverts = 0;
+    uint32_t n = bvh->ntris, nverts = 0;
     for (uint32_t t = 0; t < n; t++) {
         parent[t] = t;
         pparent[t] = t;
@@ -135,9 +125,24 @@ long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
             et[h].count++;
         }
     }
+}
+
+/* Per-component sums, indexed by the component's root triangle (zeroed by the caller). */
+typedef struct comp_sums {
+    uint32_t *edges, *two, *tris; /* edges, edges shared by exactly two triangles, triangles */
+    double *vol, *area;
+} comp_sums;
+
+/* Sums each component's triangles, signed volume, area and edges, resolves each
+ * triangle's patch to its root, and leaves cs->two[c] = 1 for a closed solid
+ * component, else 0. Returns the number of closed components. */
+static long find_closed_components(const dp_bvh *bvh, const eslot *et, size_t es, uint32_t *parent, uint32_t *pparent,
+                                   comp_sums *cs)
+{
+    uint32_t n = bvh->ntris;
     for (uint32_t t = 0; t < n; t++) {
         uint32_t c = find(parent, t);
-        comp_tris[c]++;
+        cs->tris[c]++;
         pparent[t] = find(pparent, t);
         /* Signed volume by the divergence theorem, from a point on the component
          * (its root triangle's first vertex), so it does not depend on where the
@@ -145,132 +150,155 @@ long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
         const dp_tri *tr = &bvh->tris[t];
         dp_vec3 ref = bvh->tris[c].v[0];
         dp_vec3 a = v3_sub(tr->v[0], ref), b = v3_sub(tr->v[1], ref), d = v3_sub(tr->v[2], ref);
-        comp_vol[c] += (double)v3_dot(a, v3_cross(b, d)) / 6.0;
-        comp_area[c] += 0.5 * (double)v3_len(v3_cross(v3_sub(b, a), v3_sub(d, a)));
+        cs->vol[c] += (double)v3_dot(a, v3_cross(b, d)) / 6.0;
+        cs->area[c] += 0.5 * (double)v3_len(v3_cross(v3_sub(b, a), v3_sub(d, a)));
     }
     for (size_t h = 0; h < es; h++) {
         if (!et[h].key)
             continue;
         uint32_t c = find(parent, et[h].tri);
-        comp_edges[c]++;
-        comp_two[c] += et[h].count == 2;
+        cs->edges[c]++;
+        cs->two[c] += et[h].count == 2;
     }
-    closed = 0;
+    long closed = 0;
     for (uint32_t c = 0; c < n; c++) {
-        int is_closed = comp_tris[c] >= CLOSED_MIN_TRIS && comp_edges[c] > 0 &&
-                        (double)comp_two[c] >= CLOSED_EDGE_SHARE * (double)comp_edges[c] &&
-                        fabs(comp_vol[c]) > SOLID_MIN_VOLUME_RATIO * pow(comp_area[c], 1.5);
-        comp_two[c] = (uint32_t)is_closed; /* reuse: component is closed */
+        int is_closed = cs->tris[c] >= CLOSED_MIN_TRIS && cs->edges[c] > 0 &&
+                        (double)cs->two[c] >= CLOSED_EDGE_SHARE * (double)cs->edges[c] &&
+                        fabs(cs->vol[c]) > SOLID_MIN_VOLUME_RATIO * pow(cs->area[c], 1.5);
+        cs->two[c] = (uint32_t)is_closed; /* reuse: component is closed */
         closed += is_closed;
     }
-    /* Triangles of a subtree form a contiguous range [lo, hi) in leaf order, so a
-     * node holds all of a component exactly when the component's first and last
-     * triangle fall inside its range. Per node, bottom-up: span = the smallest
-     * first and largest last triangle of the closed components it touches, and
-     * the largest diagonal of those components. A node touching a solid larger
-     * than itself holds part of a surface: opaque (rays descend to the real
-     * triangles). A node holding only pieces smaller than itself (whole small
-     * solids, or a few cut ones such as the closed leaves of a bush) stays
-     * translucent; if a child cuts a solid it is measured directly rather than
-     * composed, which keeps that correlation. */
-    if (flags) {
-        uint32_t *cmin = comp_edges, *cmax = comp_tris; /* reused per component */
-        float *cdiag = malloc((size_t)n * 7 * sizeof *cdiag); /* box (6) then diagonal */
-        if (!cdiag) {
-            closed = -1;
-            goto out;
-        }
-        for (uint32_t c = 0; c < n; c++) {
-            cmin[c] = UINT32_MAX;
-            cmax[c] = 0;
-            float *b = cdiag + (size_t)c * 7;
-            b[0] = b[1] = b[2] = INFINITY;
-            b[3] = b[4] = b[5] = -INFINITY;
-        }
-        for (uint32_t t = 0; t < n; t++) {
-            uint32_t c = find(parent, t);
-            if (!comp_two[c])
-                continue;
-            cmin[c] = t < cmin[c] ? t : cmin[c];
-            cmax[c] = t > cmax[c] ? t : cmax[c];
-            float *b = cdiag + (size_t)c * 7;
-            for (int k = 0; k < 3; k++)
-                for (int a = 0; a < 3; a++) {
-                    float x = v3_get(bvh->tris[t].v[k], a);
-                    b[a] = fminf(b[a], x);
-                    b[3 + a] = fmaxf(b[3 + a], x);
-                }
-        }
-        for (uint32_t c = 0; c < n; c++) {
-            float *b = cdiag + (size_t)c * 7;
-            b[6] = comp_two[c] ? v3_len(v3(b[3] - b[0], b[4] - b[1], b[5] - b[2])) : 0.0f;
-        }
-        uint32_t nn = bvh->nnodes;
-        uint32_t *slo = malloc((size_t)nn * sizeof *slo), *shi = malloc((size_t)nn * sizeof *shi);
-        uint32_t *rlo = malloc((size_t)nn * sizeof *rlo), *rhi = malloc((size_t)nn * sizeof *rhi);
-        float *sd = malloc((size_t)nn * sizeof *sd);
-        if (!slo || !shi || !rlo || !rhi || !sd) {
-            free(slo);
-            free(shi);
-            free(rlo);
-            free(rhi);
-            free(sd);
-            free(cdiag);
-            closed = -1;
-            goto out;
-        }
-        for (uint32_t i = nn; i-- > 0;) {
-            const bvh_node *nd = &bvh->nodes[i];
-            slo[i] = UINT32_MAX;
-            shi[i] = 0;
-            sd[i] = 0.0f;
-            if (bvh_is_leaf(nd) || nd->first == 0) {
-                rlo[i] = nd->first;
-                rhi[i] = nd->first + nd->count;
-                for (uint32_t t = nd->first; t < nd->first + nd->count; t++) {
-                    uint32_t c = find(parent, t);
-                    if (comp_two[c]) {
-                        slo[i] = cmin[c] < slo[i] ? cmin[c] : slo[i];
-                        shi[i] = cmax[c] + 1 > shi[i] ? cmax[c] + 1 : shi[i];
-                        sd[i] = fmaxf(sd[i], cdiag[(size_t)c * 7 + 6]);
-                    }
-                }
-            } else {
-                uint32_t l = nd->first, r = l + 1;
-                rlo[i] = rlo[l] < rlo[r] ? rlo[l] : rlo[r];
-                rhi[i] = rhi[l] > rhi[r] ? rhi[l] : rhi[r];
-                slo[i] = slo[l] < slo[r] ? slo[l] : slo[r];
-                shi[i] = shi[l] > shi[r] ? shi[l] : shi[r];
-                sd[i] = fmaxf(sd[l], sd[r]);
-            }
-            float diag = v3_len(v3(nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]));
-            if (sd[i] > diag)
-                flags[i] |= PF_FLAG_OPAQUE;
-            else if (!bvh_is_leaf(nd) && nd->first != 0) {
-                uint32_t l = nd->first, r = l + 1;
-                int cut = (slo[l] != UINT32_MAX && (slo[l] < rlo[l] || shi[l] > rhi[l])) ||
-                          (slo[r] != UINT32_MAX && (slo[r] < rlo[r] || shi[r] > rhi[r]));
-                if (cut)
-                    flags[i] |= PF_FLAG_MEASURE;
-            }
-        }
-        free(sd);
-        free(cdiag);
-        free(slo);
-        free(shi);
-        free(rlo);
-        free(rhi);
+    return closed;
+}
+
+/* Triangles of a subtree form a contiguous range [lo, hi) in leaf order, so a
+ * node holds all of a component exactly when the component's first and last
+ * triangle fall inside its range. Per node, bottom-up: span = the smallest
+ * first and largest last triangle of the closed components it touches, and
+ * the largest diagonal of those components. A node touching a solid larger
+ * than itself holds part of a surface: opaque (rays descend to the real
+ * triangles). A node holding only pieces smaller than itself (whole small
+ * solids, or a few cut ones such as the closed leaves of a bush) stays
+ * translucent; if a child cuts a solid it is measured directly rather than
+ * composed, which keeps that correlation. is_closed[c] says if component c (by
+ * root triangle) is a closed solid; cmin and cmax are scratch of ntris entries.
+ * Returns 0, or -1 when out of memory (flags untouched). */
+static int flag_nodes_holding_solids(const dp_bvh *bvh, uint32_t *parent, const uint32_t *is_closed, uint32_t *cmin,
+                                     uint32_t *cmax, uint8_t *flags)
+{
+    uint32_t n = bvh->ntris;
+    float *cdiag = malloc((size_t)n * 7 * sizeof *cdiag); /* box (6) then diagonal */
+    if (!cdiag)
+        return -1;
+    for (uint32_t c = 0; c < n; c++) {
+        cmin[c] = UINT32_MAX;
+        cmax[c] = 0;
+        float *b = cdiag + (size_t)c * 7;
+        b[0] = b[1] = b[2] = INFINITY;
+        b[3] = b[4] = b[5] = -INFINITY;
     }
+    for (uint32_t t = 0; t < n; t++) {
+        uint32_t c = find(parent, t);
+        if (!is_closed[c])
+            continue;
+        cmin[c] = t < cmin[c] ? t : cmin[c];
+        cmax[c] = t > cmax[c] ? t : cmax[c];
+        float *b = cdiag + (size_t)c * 7;
+        for (int k = 0; k < 3; k++)
+            for (int a = 0; a < 3; a++) {
+                float x = v3_get(bvh->tris[t].v[k], a);
+                b[a] = fminf(b[a], x);
+                b[3 + a] = fmaxf(b[3 + a], x);
+            }
+    }
+    for (uint32_t c = 0; c < n; c++) {
+        float *b = cdiag + (size_t)c * 7;
+        b[6] = is_closed[c] ? v3_len(v3(b[3] - b[0], b[4] - b[1], b[5] - b[2])) : 0.0f;
+    }
+    uint32_t nn = bvh->nnodes;
+    uint32_t *slo = malloc((size_t)nn * sizeof *slo), *shi = malloc((size_t)nn * sizeof *shi);
+    uint32_t *rlo = malloc((size_t)nn * sizeof *rlo), *rhi = malloc((size_t)nn * sizeof *rhi);
+    float *sd = malloc((size_t)nn * sizeof *sd);
+    int rc = -1;
+    if (!slo || !shi || !rlo || !rhi || !sd)
+        goto out;
+    for (uint32_t i = nn; i-- > 0;) {
+        const bvh_node *nd = &bvh->nodes[i];
+        slo[i] = UINT32_MAX;
+        shi[i] = 0;
+        sd[i] = 0.0f;
+        if (bvh_is_leaf(nd) || nd->first == 0) {
+            rlo[i] = nd->first;
+            rhi[i] = nd->first + nd->count;
+            for (uint32_t t = nd->first; t < nd->first + nd->count; t++) {
+                uint32_t c = find(parent, t);
+                if (is_closed[c]) {
+                    slo[i] = cmin[c] < slo[i] ? cmin[c] : slo[i];
+                    shi[i] = cmax[c] + 1 > shi[i] ? cmax[c] + 1 : shi[i];
+                    sd[i] = fmaxf(sd[i], cdiag[(size_t)c * 7 + 6]);
+                }
+            }
+        } else {
+            uint32_t l = nd->first, r = l + 1;
+            rlo[i] = rlo[l] < rlo[r] ? rlo[l] : rlo[r];
+            rhi[i] = rhi[l] > rhi[r] ? rhi[l] : rhi[r];
+            slo[i] = slo[l] < slo[r] ? slo[l] : slo[r];
+            shi[i] = shi[l] > shi[r] ? shi[l] : shi[r];
+            sd[i] = fmaxf(sd[l], sd[r]);
+        }
+        float diag = v3_len(v3(nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]));
+        if (sd[i] > diag)
+            flags[i] |= PF_FLAG_OPAQUE;
+        else if (!bvh_is_leaf(nd) && nd->first != 0) {
+            uint32_t l = nd->first, r = l + 1;
+            int cut = (slo[l] != UINT32_MAX && (slo[l] < rlo[l] || shi[l] > rhi[l])) ||
+                      (slo[r] != UINT32_MAX && (slo[r] < rlo[r] || shi[r] > rhi[r]));
+            if (cut)
+                flags[i] |= PF_FLAG_MEASURE;
+        }
+    }
+    rc = 0;
+out:
+    free(sd);
+    free(cdiag);
+    free(slo);
+    free(shi);
+    free(rlo);
+    free(rhi);
+    return rc;
+}
+
+long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
+{
+    uint32_t n = bvh->ntris;
+    if (n == 0)
+        return 0;
+    size_t vs = table_size((size_t)n * 3), es = table_size((size_t)n * 3);
+    vslot *vt = calloc(vs, sizeof *vt);
+    eslot *et = calloc(es, sizeof *et);
+    uint32_t *parent = malloc((size_t)n * sizeof *parent);
+    uint32_t *pparent = patch ? patch : malloc((size_t)n * sizeof *pparent);
+    comp_sums cs = {calloc(n, sizeof *cs.edges), calloc(n, sizeof *cs.two), calloc(n, sizeof *cs.tris),
+                    calloc(n, sizeof *cs.vol), calloc(n, sizeof *cs.area)};
+    long closed = -1;
+    if (!vt || !et || !parent || !pparent || !cs.edges || !cs.two || !cs.tris || !cs.vol || !cs.area)
+        goto out;
+    join_by_shared_edges(bvh, vt, vs, et, es, parent, pparent);
+    closed = find_closed_components(bvh, et, es, parent, pparent, &cs);
+    /* The edge and triangle counts are spent: their arrays hold each component's
+     * first and last triangle from here. */
+    if (flags && flag_nodes_holding_solids(bvh, parent, cs.two, cs.edges, cs.tris, flags) != 0)
+        closed = -1;
 out:
     free(vt);
     free(et);
     free(parent);
     if (!patch)
         free(pparent);
-    free(comp_edges);
-    free(comp_two);
-    free(comp_tris);
-    free(comp_vol);
-    free(comp_area);
+    free(cs.edges);
+    free(cs.two);
+    free(cs.tris);
+    free(cs.vol);
+    free(cs.area);
     return closed;
 }

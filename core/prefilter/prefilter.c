@@ -364,6 +364,68 @@ static int level_run(void *arg, int worker, uint32_t begin, uint32_t end)
     return 0;
 }
 
+/* Fills c->dirs with k x k stratified directions inside each texel (fixed for
+ * the whole build: the same seed every time) and c->centre with each texel's
+ * centre direction. */
+static void setup_dirs(pf_ctx *c, int k)
+{
+    dp_rng rng = dp_rng_make(0x646972ull, 0, 0);
+    for (int tx = 0; tx < PF_TEXELS; tx++)
+        for (int s = 0; s < k * k; s++) {
+            pf_dir *d = &c->dirs[tx * k * k + s];
+            d->w = pf_texel_dir(tx, ((float)(s % k) + dp_rng_float(&rng)) / (float)k,
+                                ((float)(s / k) + dp_rng_float(&rng)) / (float)k);
+            v3_basis(d->w, &d->t, &d->b);
+            d->at = v3_abs(d->t);
+            d->ab = v3_abs(d->b);
+            d->inv[0] = 1.0f / d->w.x;
+            d->inv[1] = 1.0f / d->w.y;
+            d->inv[2] = 1.0f / d->w.z;
+            pf_lookup_init(&d->lk, d->w);
+        }
+    for (int tx = 0; tx < PF_TEXELS; tx++) {
+        pf_dir *d = &c->centre[tx];
+        d->w = pf_texel_dir(tx, 0.5f, 0.5f);
+        v3_basis(d->w, &d->t, &d->b);
+        outline_setup(d);
+        pf_lookup_init(&d->lk, d->w);
+    }
+}
+
+/* Sets every node's height (0 for leaves, capped at 255), diagonal and triangle
+ * range, counts the nodes of each height and lists them in c->order by height
+ * (index order within one): level h is c->order[start[h] .. start[h + 1]). */
+static void sort_by_height(const dp_bvh *bvh, dp_prefilter *pf, pf_ctx *c, uint32_t counts[256], uint32_t start[257])
+{
+    uint32_t nn = bvh->nnodes;
+    /* Children have larger indices than parents, so a reverse sweep is bottom-up. */
+    for (uint32_t i = nn; i-- > 0;) {
+        const bvh_node *nd = &bvh->nodes[i];
+        dp_vec3 lo, hi;
+        node_box(nd, &lo, &hi);
+        pf->diag[i] = v3_len(v3_sub(hi, lo));
+        if (bvh_is_leaf(nd) || (nd->count == 0 && nd->first == 0)) { /* leaf, or the empty tree */
+            pf->height[i] = 0;
+            c->tri_lo[i] = nd->first;
+            c->tri_hi[i] = nd->first + nd->count;
+        } else {
+            uint32_t l = nd->first, r = nd->first + 1;
+            int h = 1 + (pf->height[l] > pf->height[r] ? pf->height[l] : pf->height[r]);
+            pf->height[i] = (uint8_t)(h > 255 ? 255 : h);
+            c->tri_lo[i] = c->tri_lo[l] < c->tri_lo[r] ? c->tri_lo[l] : c->tri_lo[r];
+            c->tri_hi[i] = c->tri_hi[l] > c->tri_hi[r] ? c->tri_hi[l] : c->tri_hi[r];
+        }
+        counts[pf->height[i]]++;
+    }
+    start[0] = 0;
+    for (int h = 0; h < 256; h++)
+        start[h + 1] = start[h] + counts[h];
+    uint32_t fill[256];
+    memcpy(fill, start, sizeof fill);
+    for (uint32_t i = 0; i < nn; i++)
+        c->order[fill[pf->height[i]]++] = i;
+}
+
 dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p, int threads,
                    const atomic_int *cancel, dp_error *err)
 {
@@ -389,31 +451,8 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     c.tri_hi = malloc(((size_t)nn + 1) * sizeof *c.tri_hi);
     c.order = malloc(((size_t)nn + 1) * sizeof *c.order);
     c.dirs = malloc((size_t)PF_TEXELS * (size_t)(p->samples * p->samples) * sizeof *c.dirs);
-    if (c.dirs) {
-        /* k x k stratified directions inside each texel, fixed for the whole build. */
-        dp_rng rng = dp_rng_make(0x646972ull, 0, 0);
-        int k = p->samples;
-        for (int tx = 0; tx < PF_TEXELS; tx++)
-            for (int s = 0; s < k * k; s++) {
-                pf_dir *d = &c.dirs[tx * k * k + s];
-                d->w = pf_texel_dir(tx, ((float)(s % k) + dp_rng_float(&rng)) / (float)k,
-                                    ((float)(s / k) + dp_rng_float(&rng)) / (float)k);
-                v3_basis(d->w, &d->t, &d->b);
-                d->at = v3_abs(d->t);
-                d->ab = v3_abs(d->b);
-                d->inv[0] = 1.0f / d->w.x;
-                d->inv[1] = 1.0f / d->w.y;
-                d->inv[2] = 1.0f / d->w.z;
-                pf_lookup_init(&d->lk, d->w);
-            }
-        for (int tx = 0; tx < PF_TEXELS; tx++) {
-            pf_dir *d = &c.centre[tx];
-            d->w = pf_texel_dir(tx, 0.5f, 0.5f);
-            v3_basis(d->w, &d->t, &d->b);
-            outline_setup(d);
-            pf_lookup_init(&d->lk, d->w);
-        }
-    }
+    if (c.dirs)
+        setup_dirs(&c, p->samples);
     uint32_t counts[256] = {0};
     dp_status st = DP_OK;
     if ((!pf->sh && !pf->alpha8) || !pf->flags || !pf->height || !pf->diag || !c.tri_lo || !c.tri_hi || !c.order ||
@@ -421,35 +460,8 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
         st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory prefiltering %u nodes", nn);
         goto done;
     }
-    /* Children have larger indices than parents, so a reverse sweep is bottom-up. */
-    for (uint32_t i = nn; i-- > 0;) {
-        const bvh_node *nd = &bvh->nodes[i];
-        dp_vec3 lo, hi;
-        node_box(nd, &lo, &hi);
-        pf->diag[i] = v3_len(v3_sub(hi, lo));
-        if (bvh_is_leaf(nd) || (nd->count == 0 && nd->first == 0)) { /* leaf, or the empty tree */
-            pf->height[i] = 0;
-            c.tri_lo[i] = nd->first;
-            c.tri_hi[i] = nd->first + nd->count;
-        } else {
-            uint32_t l = nd->first, r = nd->first + 1;
-            int h = 1 + (pf->height[l] > pf->height[r] ? pf->height[l] : pf->height[r]);
-            pf->height[i] = (uint8_t)(h > 255 ? 255 : h);
-            c.tri_lo[i] = c.tri_lo[l] < c.tri_lo[r] ? c.tri_lo[l] : c.tri_lo[r];
-            c.tri_hi[i] = c.tri_hi[l] > c.tri_hi[r] ? c.tri_hi[l] : c.tri_hi[r];
-        }
-        counts[pf->height[i]]++;
-    }
     uint32_t start[257];
-    start[0] = 0;
-    for (int h = 0; h < 256; h++)
-        start[h + 1] = start[h] + counts[h];
-    {
-        uint32_t fill[256];
-        memcpy(fill, start, sizeof fill);
-        for (uint32_t i = 0; i < nn; i++)
-            c.order[fill[pf->height[i]]++] = i;
-    }
+    sort_by_height(bvh, pf, &c, counts, start);
     if (p->method == PF_METHOD_ESTIMATE && !(c.patch = malloc(((size_t)bvh->ntris + 1) * sizeof *c.patch))) {
         st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory prefiltering %u nodes", nn);
         goto done;
