@@ -4,17 +4,16 @@
  * one chunk at a time from the jobs in round-robin order, so a long render
  * shares the workers with every job behind it instead of blocking them, and one
  * job alone still uses every worker. */
-#define _GNU_SOURCE /* SCHED_BATCH, gettid */
+#include <assert.h>
 #include <math.h>
 #include <pthread.h>
-#include <sched.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/resource.h>
 #include <unistd.h>
 
 #include "core/util/clock.h"
+#include "core/util/parallel.h"
 #include "core/io/image.h"
 #include "jobs_int.h"
 
@@ -72,6 +71,7 @@ static void build_result(srv_job *job, double wall, api_response *res)
  * (moved). Caller holds the lock. */
 static void finish_locked(srv_jobs *j, srv_job *job, api_response *res)
 {
+    assert(!job->finished && !job->in_ring && job->in_flight == 0);
     job->finished = 1;
     job->t_end = dp_now_seconds();
     j->active--;
@@ -88,6 +88,7 @@ static void finish_locked(srv_jobs *j, srv_job *job, api_response *res)
         api_response_move(&job->result, res);
     }
     api_response_free(res);
+    srv_jobs_check_locked(j);
     pthread_cond_broadcast(&j->idle);
     srv_job_unref_locked(j, job); /* the scheduler's reference */
 }
@@ -191,9 +192,7 @@ static void after_chunk(srv_jobs *j, srv_job *job)
 void *srv_worker_main(void *arg)
 {
     srv_jobs *j = arg;
-    struct sched_param sp = {0};
-    pthread_setschedparam(pthread_self(), SCHED_BATCH, &sp);
-    setpriority(PRIO_PROCESS, (id_t)gettid(), SRV_WORKER_NICE);
+    dp_thread_background(SRV_WORKER_NICE);
     float *buf = malloc(sizeof(float) * SRV_CHUNK_MAX_SIDE * SRV_CHUNK_MAX_SIDE);
     pthread_mutex_lock(&j->lock);
     const uint64_t me = 1ull << (j->worker_ids++ % 64);
@@ -212,6 +211,7 @@ void *srv_worker_main(void *arg)
             after_chunk(j, job);
             continue;
         }
+        assert(job->next_chunk < job->nchunks);
         int c = job->next_chunk++;
         job->in_flight++;
         job->worker_mask |= me;
@@ -220,8 +220,7 @@ void *srv_worker_main(void *arg)
         else
             j->ring = job->rnext; /* round robin: the next job gets the next chunk */
         /* A submit wakes one worker; each worker that takes a chunk while more
-         * are left wakes the next, so one render spreads over every idle worker
-         * (before, a lone render ran on one worker however many were idle). */
+         * are left wakes the next, so one render spreads over every idle worker. */
         if (j->ring && j->busy + 1 < j->nworkers)
             pthread_cond_signal(&j->work);
         if (job->state == JOB_QUEUED) {
@@ -242,6 +241,7 @@ void *srv_worker_main(void *arg)
         pthread_mutex_lock(&j->lock);
         j->busy--;
         job->in_flight--;
+        assert(j->busy >= 0 && job->in_flight >= 0 && job->done_chunks < job->nchunks);
         job->worker_seconds += dt;
         add_stats(&job->stats, &st);
         if (rc == DP_OK) {

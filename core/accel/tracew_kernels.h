@@ -15,6 +15,7 @@
 #ifndef DP_TRACEW_KERNELS_H
 #define DP_TRACEW_KERNELS_H
 
+#include <assert.h>
 #include <math.h>
 
 #include "bvh.h"
@@ -39,6 +40,9 @@
 _Static_assert(DP_ISA_SCALAR == 0 && DP_ISA_SSE2 == 1 && DP_ISA_AVX2 == 2, "TRACEW_ISA numbers");
 
 #define W BVHW_WIDTH
+
+/* Wide traversal stacks: at most W - 1 entries a level above the one popped. */
+#define BVHW_STACK ((W - 1) * BVH_MAX_DEPTH + W)
 
 /* The far-plane scale of the robust slab test (Ize 2013). */
 #define BVHW_FAR_SCALE (1.0f + 2.0f * DP_GAMMA(3))
@@ -327,6 +331,7 @@ static inline int push_sorted(uint32_t *stack, float *stack_t, int sp, const bvh
         c[j] = n->child[i];
         t[j] = tn[i];
     }
+    assert(sp + k <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds the stack */
     for (int i = 0; i < k; i++) {
         stack[sp] = c[i];
         if (stack_t)
@@ -352,7 +357,5 @@ static inline void bvhw_prefetch(const bvhw *w, uint32_t c)
     }
 }
 
-/* Wide traversal stacks: at most W - 1 entries a level above the one popped. */
-#define BVHW_STACK ((W - 1) * BVH_MAX_DEPTH + W)
 
 #endif

@@ -1,6 +1,7 @@
 /* trace_pf_body.h - the cone traversal over prefiltered nodes on the wide
  * tree (trace_pf.c states the rule), compiled once per ISA path by
  * trace_pf_<isa>.c, which define TRACE_PF_FN as that path's function name. */
+#include <assert.h>
 #include <math.h>
 
 #include "core/accel/tracew_kernels.h"
@@ -161,6 +162,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         int m = nodew_raw(n, &r, tmax, c0, c1) & ~skip;
         /* Push by descending entry distance, so the nearest is popped first. */
         int base = sp;
+        assert(sp + __builtin_popcount((unsigned)m) <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds it */
         while (m) {
             int i = __builtin_ctz((unsigned)m);
             m &= m - 1;
