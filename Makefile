@@ -36,7 +36,7 @@ LDLIBS_ALL  = $(PKG_LIBS) -lstdc++ -lm -pthread $(SANFLAGS) $(LDLIBS)
 
 CORE_C     := $(wildcard core/*.c core/*/*.c)
 CORE_CXX   := $(wildcard core/*.cpp core/*/*.cpp)
-SERVER_C   := $(wildcard server/*.c)
+SERVER_C   := $(wildcard server/*.c server/*/*.c)
 API_C      := $(wildcard api/*.c)
 TEST_C     := $(wildcard tests/unit/*.c) tests/fuzz/fz_entry.c
 CORE_OBJ   := $(CORE_C:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o)

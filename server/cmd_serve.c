@@ -3,6 +3,7 @@
  * --drain-seconds, free everything, exit 0). */
 #include <arpa/inet.h>
 #include <errno.h>
+#include <getopt.h>
 #include <limits.h>
 #include <signal.h>
 #include <stdio.h>
@@ -13,7 +14,7 @@
 
 #include "core/util/clock.h"
 #include "core/scene/default_scene.h"
-#include "cli.h"
+#include "server/cli/cli.h"
 #include "srv.h"
 
 #define SCENE_FILE_MAX (256u << 20)
@@ -167,27 +168,59 @@ static int bad(const char *flag, const char *msg)
     return 2;
 }
 
-/* Parses argv into c. Returns -1 to go on, or an exit status. */
+/* The flags of `dappled serve`; those with a value share one case, told apart by name. */
+enum { O_NO_DEFAULT_SCENE = 1, O_INSECURE_NO_AUTH, O_QUIET, O_VALUE };
+static const struct option SERVE_OPTS[] = {
+    {"help", no_argument, NULL, 'h'},
+    {"no-default-scene", no_argument, NULL, O_NO_DEFAULT_SCENE},
+    {"insecure-no-auth", no_argument, NULL, O_INSECURE_NO_AUTH},
+    {"quiet", no_argument, NULL, O_QUIET},
+    {"listen", required_argument, NULL, O_VALUE},
+    {"token", required_argument, NULL, O_VALUE},
+    {"scene-root", required_argument, NULL, O_VALUE},
+    {"scene", required_argument, NULL, O_VALUE},
+    {"workers", required_argument, NULL, O_VALUE},
+    {"http-threads", required_argument, NULL, O_VALUE},
+    {"queue", required_argument, NULL, O_VALUE},
+    {"max-loads", required_argument, NULL, O_VALUE},
+    {"max-scene-bytes", required_argument, NULL, O_VALUE},
+    {"max-render-bytes", required_argument, NULL, O_VALUE},
+    {"max-json-bytes", required_argument, NULL, O_VALUE},
+    {"max-file-bytes", required_argument, NULL, O_VALUE},
+    {"max-connections", required_argument, NULL, O_VALUE},
+    {"max-connections-per-ip", required_argument, NULL, O_VALUE},
+    {"timeout", required_argument, NULL, O_VALUE},
+    {"drain-seconds", required_argument, NULL, O_VALUE},
+    {"job-ttl", required_argument, NULL, O_VALUE},
+    {"max-jobs", required_argument, NULL, O_VALUE},
+    {"retry-after", required_argument, NULL, O_VALUE},
+    {NULL, 0, NULL, 0},
+};
+
+/* Parses argv into c (getopt_long: "--flag value" or "--flag=value"). Returns -1
+ * to go on, or an exit status. */
 static int parse_flags(int argc, char **argv, srv_config *c)
 {
-    for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+    int opt, li;
+    opterr = 0;
+    while ((opt = getopt_long(argc, argv, ":h", SERVE_OPTS, &li)) != -1) {
+        char a[48];
+        const char *v = optarg;
         long n;
         size_t z;
-        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+        if (opt == 'h') {
             serve_usage(stdout);
             return 0;
         }
-        if (!strcmp(a, "--no-default-scene")) { c->no_default_scene = 1; continue; }
-        if (!strcmp(a, "--insecure-no-auth")) { c->insecure_no_auth = 1; continue; }
-        if (!strcmp(a, "--quiet")) { c->quiet = 1; continue; }
-        if (a[0] != '-' || !a[1]) {
-            serve_usage(stderr);
-            return bad(a, "unexpected argument");
+        if (opt == O_NO_DEFAULT_SCENE) { c->no_default_scene = 1; continue; }
+        if (opt == O_INSECURE_NO_AUTH) { c->insecure_no_auth = 1; continue; }
+        if (opt == O_QUIET) { c->quiet = 1; continue; }
+        if (opt != O_VALUE) {
+            if (opt == '?')
+                serve_usage(stderr);
+            return srv_opt_fail("serve", opt, argv);
         }
-        if (!v)
-            return bad(a, "needs a value (see --help)");
-        i++;
+        snprintf(a, sizeof a, "--%s", SERVE_OPTS[li].name);
         struct { const char *flag; int *dst; long lo, hi; } ints[] = {
             {"--workers", &c->workers, 1, 256},          {"--http-threads", &c->http_threads, 1, 64},
             {"--queue", &c->queue, 1, 100000},           {"--max-loads", &c->max_loads, 1, 1024},
@@ -247,10 +280,11 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             if (end == v || *end || !(d >= 0 && d <= 3600))
                 return bad(a, "must be a number of seconds in 0..3600");
             c->drain_seconds = d;
-        } else {
-            serve_usage(stderr);
-            return bad(a, "unknown flag");
         }
+    }
+    if (optind < argc) {
+        serve_usage(stderr);
+        return bad(argv[optind], "unexpected argument");
     }
     if (!is_loopback(c->host) && !c->token && !c->insecure_no_auth)
         return bad("--listen", "a non-loopback address needs --token TOKEN (or --insecure-no-auth)");

@@ -2,7 +2,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "cli.h"
+#include "server/cli/cli.h"
 
 #ifndef DAPPLE_VERSION
 #define DAPPLE_VERSION "0.1.0"

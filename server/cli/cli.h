@@ -1,4 +1,4 @@
-/* cli.h - the subcommands of the one `dappled` binary. */
+/* cli.h - the subcommands of the one `dappled` binary and what they share. */
 #ifndef SRV_CLI_H
 #define SRV_CLI_H
 
@@ -25,5 +25,10 @@ int srv_load_scene(const char *cmd, const char *path, dp_scene **out, int *prepa
  * --pf-samples) to pp. Returns 1 if applied, 0 if flag is not one of them, -1
  * (message printed) on a bad value. */
 int srv_build_flag(const char *cmd, dp_prefilter_params *pp, const char *flag, const char *value);
+
+/* Prints why getopt_long refused a flag (c is '?' for an unknown flag, ':' for a
+ * missing value; the optstring must start with ':' and opterr be 0), as
+ * "dappled CMD: FLAG: unknown flag". Returns 2, the usage exit status. */
+int srv_opt_fail(const char *cmd, int c, char **argv);
 
 #endif

@@ -1,7 +1,8 @@
-/* cli_common.c - what `dappled render` and `dappled prefilter` share: loading a
- * scene (JSON, "default", or a prefiltered .dapple file) and the prefilter
- * build flags. */
+/* cli_common.c - what the subcommands share: loading a scene (JSON, "default",
+ * or a prefiltered .dapple file), the prefilter build flags, and the message for
+ * a flag getopt_long refused. */
 #include <errno.h>
+#include <getopt.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -38,6 +39,21 @@ int srv_load_scene(const char *cmd, const char *path, dp_scene **out, int *prepa
     }
     *out = s;
     return 0;
+}
+
+int srv_opt_fail(const char *cmd, int c, char **argv)
+{
+    /* getopt_long has just stepped past the offending word, which may carry
+     * "=VALUE"; an unknown short flag is also in optopt. */
+    const char *word = optind > 0 ? argv[optind - 1] : "";
+    if (c == '?' && optopt && strncmp(word, "--", 2) != 0)
+        fprintf(stderr, "dappled %s: -%c: unknown flag\n", cmd, optopt);
+    else
+        fprintf(stderr, "dappled %s: %.*s: %s\n", cmd, (int)strcspn(word, "="), word,
+                c == ':'              ? "needs a value"
+                : strchr(word, '=') ? "unknown flag, or one that takes no value"
+                                      : "unknown flag");
+    return 2;
 }
 
 static int parse_small_int(const char *v, int lo, int hi, int *out)

@@ -1,5 +1,6 @@
 /* cmd_prefilter.c - `dappled prefilter SCENE.json -o FILE.dapple`: loads, builds
  * and prefilters a scene and writes the scene file farm nodes share. */
+#include <getopt.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -17,48 +18,52 @@ static void usage(FILE *f)
                "  --basis B --classify C --pf-method M --hc N --pf-samples K   as for `dappled render`\n");
 }
 
+/* The prefilter build flags, as srv_build_flag names them. */
+static const char *const BUILD_FLAGS[] = {"--basis", "--classify", "--pf-method", "--hc", "--pf-samples"};
+#define NBUILD ((int)(sizeof BUILD_FLAGS / sizeof BUILD_FLAGS[0]))
+
 int srv_cmd_prefilter(int argc, char **argv)
 {
+    enum { O_ID = NBUILD, O_THREADS };
+    static const struct option opts[] = {
+        {"basis", required_argument, NULL, 0},   {"classify", required_argument, NULL, 1},
+        {"pf-method", required_argument, NULL, 2}, {"hc", required_argument, NULL, 3},
+        {"pf-samples", required_argument, NULL, 4}, {"id", required_argument, NULL, O_ID},
+        {"threads", required_argument, NULL, O_THREADS}, {"help", no_argument, NULL, 'h'},
+        {NULL, 0, NULL, 0},
+    };
     const char *scene_path = NULL, *out = NULL, *id = "";
+    const char *build[NBUILD] = {NULL};
     int threads = (int)sysconf(_SC_NPROCESSORS_ONLN);
-    const char *flags[8], *values[8];
-    int nflags = 0;
-    for (int i = 1; i < argc; i++) {
-        const char *a = argv[i];
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+    opterr = 0;
+    int c;
+    while ((c = getopt_long(argc, argv, ":ho:", opts, NULL)) != -1) {
+        if (c == 'h') {
             usage(stdout);
             return 0;
-        }
-        if (a[0] != '-') {
-            if (scene_path) {
-                fprintf(stderr, "dappled prefilter: %s: unexpected argument\n", a);
-                return 2;
-            }
-            scene_path = a;
-            continue;
-        }
-        if (i + 1 >= argc) {
-            fprintf(stderr, "dappled prefilter: %s: needs a value\n", a);
-            return 2;
-        }
-        const char *v = argv[++i];
-        if (!strcmp(a, "-o"))
-            out = v;
-        else if (!strcmp(a, "--id"))
-            id = v;
-        else if (!strcmp(a, "--threads")) {
-            threads = atoi(v);
-            if (threads < 1 || threads > 256) {
+        } else if (c == 'o') {
+            out = optarg;
+        } else if (c == O_ID) {
+            id = optarg;
+        } else if (c == O_THREADS) {
+            char *end;
+            long t = strtol(optarg, &end, 10);
+            if (end == optarg || *end || t < 1 || t > 256) {
                 fprintf(stderr, "dappled prefilter: threads: must be in 1..256\n");
                 return 2;
             }
-        } else if (nflags < 8) {
-            flags[nflags] = a;
-            values[nflags++] = v;
+            threads = (int)t;
+        } else if (c >= 0 && c < NBUILD) {
+            build[c] = optarg;
         } else {
-            fprintf(stderr, "dappled prefilter: too many flags\n");
-            return 2;
+            return srv_opt_fail("prefilter", c, argv);
         }
+    }
+    if (optind < argc)
+        scene_path = argv[optind++];
+    if (optind < argc) {
+        fprintf(stderr, "dappled prefilter: %s: unexpected argument\n", argv[optind]);
+        return 2;
     }
     if (!scene_path || !out) {
         usage(stderr);
@@ -72,15 +77,9 @@ int srv_cmd_prefilter(int argc, char **argv)
     int prepared, rc = srv_load_scene("prefilter", scene_path, &s, &prepared);
     if (rc)
         return rc;
-    for (int i = 0; i < nflags && rc == 0; i++) {
-        int r = srv_build_flag("prefilter", &s->prefilter, flags[i], values[i]);
-        if (r == 0) {
-            fprintf(stderr, "dappled prefilter: %s: unknown flag\n", flags[i]);
+    for (int i = 0; i < NBUILD && rc == 0; i++)
+        if (build[i] && srv_build_flag("prefilter", &s->prefilter, BUILD_FLAGS[i], build[i]) < 0)
             rc = 2;
-        } else if (r < 0) {
-            rc = 2;
-        }
-    }
     dp_error err;
     if (rc == 0 && !prepared && dp_scene_prepare(s, threads, NULL, &err) != DP_OK) {
         fprintf(stderr, "dappled prefilter: %s\n", err.message);

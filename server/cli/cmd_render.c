@@ -1,0 +1,432 @@
+/* cmd_render.c - `dappled render`: the flags become the render request of
+ * API.md (POST /v1/renders), validated by api_render_parse exactly as an HTTP
+ * client's is, so a bad value fails with the same field; then load, render,
+ * write the image, print the statistics. Flags that are no part of a request
+ * (threads, scheduling tile, prefilter settings) are checked here. */
+#include <errno.h>
+#include <getopt.h>
+#include <limits.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "api/api.h"
+#include "core/io/image.h"
+#include "core/render/render.h"
+#include "core/scene/scene.h"
+#include "cli.h"
+
+static void render_usage(FILE *f)
+{
+    fprintf(f,
+            "usage: dappled render SCENE.json|default -o OUT.{png,exr,tiff,pfm} [flags]\n\n"
+            "  -o, --output-file F  image to write; the extension picks the format\n"
+            "  --effect E        shadow | ao (default: the scene's first effect)\n"
+            "  --force           render an effect the scene does not declare\n"
+            "  --mode M          prefiltered | ordinary (default prefiltered)\n"
+            "  --width W         1..16384 (default 256)\n"
+            "  --height H        1..16384 (default 256)\n"
+            "  --spp N           camera samples per pixel, 1..4096 (default 4)\n"
+            "  --rays N          occlusion rays per camera sample, 1..4096 (default 16)\n"
+            "  --light I         light index for shadow (default 0)\n"
+            "  --ao-distance D   AO ray length (default: the scene's ao.distance)\n"
+            "  --output O        visibility | shaded (default visibility)\n"
+            "  --seed S          random seed (default 1)\n"
+            "  --threads N       render and build threads (default: online cores)\n"
+            "  --tile X,Y,W,H    render only that window of the image\n"
+            "  --tile-size N     scheduling tile side in pixels (default 32)\n"
+            "  --camera-eye X,Y,Z --camera-look-at X,Y,Z --camera-up X,Y,Z --camera-fov DEG\n"
+            "prefiltering (override the scene's prefilter block):\n"
+            "  --basis B         cube3 | sh6 | dc\n"
+            "  --classify C      auto | translucent | opaque\n"
+            "  --pf-method M     estimate | measure (how nodes below h_c get their opacity)\n"
+            "  --hc N            correlation height, 0..16\n"
+            "  --pf-samples K    K x K rays or directions per texel, 1..16\n"
+            "  --lambda L        stop at nodes smaller than L x the cone width, 0..64 (0: never)\n"
+            "  --band B          blending band, 0..0.99\n"
+            "  --min-height N    lowest node height a ray may stop at\n"
+            "  --transmittance T chord | flat: a stop composites (1 - alpha)^(chord / mean chord), or 1 - alpha\n");
+}
+
+/* The flags that take a value. Those before F_NREQUEST are fields of the render
+ * request, named as in GET /v1/render's flat query; the rest are the command's own. */
+enum {
+    F_EFFECT,
+    F_MODE,
+    F_OUTPUT,
+    F_WIDTH,
+    F_HEIGHT,
+    F_SPP,
+    F_RAYS,
+    F_LIGHT,
+    F_AO_DISTANCE,
+    F_SEED,
+    F_TILE,
+    F_EYE,
+    F_LOOK_AT,
+    F_UP,
+    F_FOV,
+    F_NREQUEST,
+    F_THREADS = F_NREQUEST,
+    F_TILE_SIZE,
+    F_BASIS,
+    F_CLASSIFY,
+    F_PF_METHOD,
+    F_HC,
+    F_PF_SAMPLES,
+    F_LAMBDA,
+    F_BAND,
+    F_MIN_HEIGHT,
+    F_TRANSMITTANCE,
+    F_NVALUES,
+    F_FORCE = F_NVALUES,
+    F_OUTPUT_FILE,
+    F_HELP
+};
+
+static const struct {
+    const char *flag;  /* without the leading "--" */
+    const char *query; /* the request field, NULL for the command's own flags */
+} FLAGS[F_NVALUES] = {
+    [F_EFFECT] = {"effect", "effect"},
+    [F_MODE] = {"mode", "mode"},
+    [F_OUTPUT] = {"output", "output"},
+    [F_WIDTH] = {"width", "width"},
+    [F_HEIGHT] = {"height", "height"},
+    [F_SPP] = {"spp", "spp"},
+    [F_RAYS] = {"rays", "rays"},
+    [F_LIGHT] = {"light", "light"},
+    [F_AO_DISTANCE] = {"ao-distance", "ao_distance"},
+    [F_SEED] = {"seed", "seed"},
+    [F_TILE] = {"tile", "tile"},
+    [F_EYE] = {"camera-eye", "camera.eye"},
+    [F_LOOK_AT] = {"camera-look-at", "camera.look_at"},
+    [F_UP] = {"camera-up", "camera.up"},
+    [F_FOV] = {"camera-fov", "camera.fov_deg"},
+    [F_THREADS] = {"threads", NULL},
+    [F_TILE_SIZE] = {"tile-size", NULL},
+    [F_BASIS] = {"basis", NULL},
+    [F_CLASSIFY] = {"classify", NULL},
+    [F_PF_METHOD] = {"pf-method", NULL},
+    [F_HC] = {"hc", NULL},
+    [F_PF_SAMPLES] = {"pf-samples", NULL},
+    [F_LAMBDA] = {"lambda", NULL},
+    [F_BAND] = {"band", NULL},
+    [F_MIN_HEIGHT] = {"min-height", NULL},
+    [F_TRANSMITTANCE] = {"transmittance", NULL},
+};
+
+/* What the command line asked for. */
+typedef struct render_args {
+    const char *scene_path, *out_path;
+    const char *value[F_NVALUES]; /* the last value given for each flag, NULL if absent */
+    int force;
+    dp_image_format fmt; /* from out_path's extension */
+    int threads;
+} render_args;
+
+static int bad(const char *field, const char *msg)
+{
+    fprintf(stderr, "dappled render: %s: %s\n", field, msg);
+    return 2;
+}
+
+/* Parses a whole-string integer in [lo, hi]. Returns 0 on success. */
+static int parse_int(const char *s, long lo, long hi, long *out)
+{
+    char *end;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (errno || end == s || *end || v < lo || v > hi)
+        return -1;
+    *out = v;
+    return 0;
+}
+
+static int parse_float(const char *s, float *out)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || end == s || *end || !isfinite(v) || fabs(v) > 3e38)
+        return -1;
+    *out = (float)v;
+    return 0;
+}
+
+/* Parses argv (getopt_long: "--flag value" or "--flag=value") into a. Returns -1
+ * to go on, or the exit status (0 after --help, 2 on a usage error, printed). */
+static int render_parse_flags(int argc, char **argv, render_args *a)
+{
+    struct option opts[F_HELP + 2];
+    for (int i = 0; i < F_NVALUES; i++)
+        opts[i] = (struct option){FLAGS[i].flag, required_argument, NULL, i};
+    opts[F_FORCE] = (struct option){"force", no_argument, NULL, F_FORCE};
+    opts[F_OUTPUT_FILE] = (struct option){"output-file", required_argument, NULL, 'o'};
+    opts[F_HELP] = (struct option){"help", no_argument, NULL, 'h'};
+    opts[F_HELP + 1] = (struct option){NULL, 0, NULL, 0};
+    memset(a, 0, sizeof *a);
+    opterr = 0;
+    int c;
+    while ((c = getopt_long(argc, argv, ":ho:", opts, NULL)) != -1) {
+        if (c == 'h') {
+            render_usage(stdout);
+            return 0;
+        } else if (c == 'o') {
+            a->out_path = optarg;
+        } else if (c == F_FORCE) {
+            a->force = 1;
+        } else if (c >= 0 && c < F_NVALUES) {
+            a->value[c] = optarg;
+        } else {
+            if (c == '?')
+                render_usage(stderr);
+            return srv_opt_fail("render", c, argv);
+        }
+    }
+    if (optind < argc)
+        a->scene_path = argv[optind++];
+    if (optind < argc)
+        return bad(argv[optind], "unexpected argument");
+    if (!a->scene_path) {
+        render_usage(stderr);
+        return bad("scene", "a scene file (or \"default\") is required");
+    }
+    if (!a->out_path)
+        return bad("-o", "an output image path is required");
+    a->fmt = dp_image_format_from_path(a->out_path);
+    if (a->fmt == DP_IMG_UNKNOWN)
+        return bad("-o", "the output extension must be .png, .exr, .tif/.tiff or .pfm");
+    long threads = sysconf(_SC_NPROCESSORS_ONLN);
+    if (threads < 1)
+        threads = 1;
+    if (threads > DP_MAX_THREADS)
+        threads = DP_MAX_THREADS;
+    if (a->value[F_THREADS] && parse_int(a->value[F_THREADS], 1, DP_MAX_THREADS, &threads))
+        return bad("threads", "must be an integer in 1..256");
+    a->threads = (int)threads;
+    return -1;
+}
+
+/* The render request of API.md that a's flags describe, in the JSON an HTTP
+ * client would POST (the scene is the loaded file, so "scene" is left out).
+ * Returns a new object, or NULL with err naming the field. */
+static cJSON *render_request(const render_args *a, dp_error *err)
+{
+    static const char *const formats[] = {[DP_IMG_PNG] = "png", [DP_IMG_EXR] = "exr", [DP_IMG_TIFF] = "tiff",
+                                          [DP_IMG_PFM] = "pfm"};
+    api_kv q[F_NREQUEST + 2];
+    int n = 0;
+    for (int i = 0; i < F_NREQUEST; i++)
+        if (a->value[i])
+            q[n++] = (api_kv){FLAGS[i].query, a->value[i]};
+    if (a->force)
+        q[n++] = (api_kv){"force", "true"};
+    q[n++] = (api_kv){"format", formats[a->fmt]};
+    return api_render_query_to_json(q, n, err);
+}
+
+/* Applies the flags that are no part of a render request to p and to the
+ * scene's prefilter settings. Returns 0, or 2 with the message printed. */
+static int render_own_settings(const render_args *a, dp_scene *s, int prepared, dp_render_params *p)
+{
+    static const int build[] = {F_BASIS, F_CLASSIFY, F_PF_METHOD, F_HC, F_PF_SAMPLES};
+    long v;
+    p->threads = a->threads;
+    if (a->value[F_TILE_SIZE]) {
+        if (parse_int(a->value[F_TILE_SIZE], 1, 4096, &v)) {
+            fprintf(stderr, "dappled render: tile-size: must be an integer in 1..4096\n");
+            return 2;
+        }
+        p->tile_size = (int)v;
+    }
+    for (size_t i = 0; i < sizeof build / sizeof build[0]; i++) {
+        const char *val = a->value[build[i]];
+        char flag[32];
+        snprintf(flag, sizeof flag, "--%s", FLAGS[build[i]].flag);
+        if (!val)
+            continue;
+        if (prepared) {
+            fprintf(stderr, "dappled render: %s: a prefiltered scene file's build settings are fixed\n", flag);
+            return 2;
+        }
+        if (srv_build_flag("render", &s->prefilter, flag, val) < 0)
+            return 2;
+    }
+    if (a->value[F_MIN_HEIGHT]) {
+        if (parse_int(a->value[F_MIN_HEIGHT], 0, 255, &v))
+            return bad("prefilter.min_height", "must be an integer in 0..255");
+        p->traverse.min_height = (int)v;
+    }
+    const char *lambda = a->value[F_LAMBDA], *band = a->value[F_BAND], *tr = a->value[F_TRANSMITTANCE];
+    if (lambda && (parse_float(lambda, &p->traverse.lambda) || p->traverse.lambda < 0 || p->traverse.lambda > 64))
+        return bad("prefilter.lambda", "must be a number in [0, 64]");
+    if (band && (parse_float(band, &p->traverse.band) || p->traverse.band < 0 || p->traverse.band > 0.99f))
+        return bad("prefilter.band", "must be a number in [0, 0.99]");
+    if (tr && (p->traverse.transmittance = pf_transmittance_from_name(tr)) < 0)
+        return bad("prefilter.transmittance", "must be chord or flat");
+    return 0;
+}
+
+/* The render parameters of a over the loaded scene: the request validated by
+ * api_render_parse, then the command's own settings, then core's check of the
+ * whole. Returns 0, or 2 with the message naming the field printed. */
+static int render_params(const render_args *a, const cJSON *req, dp_scene *s, int prepared, dp_render_params *p)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    api_render_req r;
+    if (api_render_parse(req, s, &r, &err) != DP_OK) {
+        fprintf(stderr, "dappled render: %s: %s\n", err.field, err.message);
+        return 2;
+    }
+    *p = r.params;
+    int rc = render_own_settings(a, s, prepared, p);
+    if (rc)
+        return rc;
+    if (dp_render_validate(s, p, r.force, &err) != DP_OK) {
+        fprintf(stderr, "dappled render: %s: %s\n", err.field, err.message);
+        return 2;
+    }
+    return 0;
+}
+
+/* Builds the scene (and prefilters it, for a prefiltered render) unless it came
+ * prepared, then renders p's window into *px (malloc'ed, caller frees).
+ * Returns 0, or 1 with the message printed. */
+static int render_run(dp_scene *s, const dp_render_params *p, int prepared, float **px, dp_render_stats *st,
+                      dp_plan *plan)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    /* Ordinary renders need no node opacities: skip the prefilter. */
+    if (!prepared && (p->mode == DP_MODE_ORDINARY ? dp_scene_build(s, p->threads, &err)
+                                                  : dp_scene_prepare(s, p->threads, NULL, &err)) != DP_OK) {
+        fprintf(stderr, "dappled render: %s\n", err.message);
+        return 1;
+    }
+    int wx, wy, ww, wh;
+    dp_render_window(p, &wx, &wy, &ww, &wh);
+    *px = malloc((size_t)ww * (size_t)wh * sizeof **px);
+    if (!*px) {
+        fprintf(stderr, "dappled render: out of memory for a %dx%d image\n", ww, wh);
+        return 1;
+    }
+    dp_render_plan(s, p, plan);
+    if (dp_render(s, p, *px, st, &err) != DP_OK) {
+        fprintf(stderr, "dappled render: %s\n", err.message);
+        free(*px);
+        *px = NULL;
+        return 1;
+    }
+    return 0;
+}
+
+static double per_ray(uint64_t n, uint64_t rays) { return rays ? (double)n / (double)rays : 0.0; }
+
+/* Writes the statistics line (also stored in the image as "dapple:stats"). */
+static void format_stats(char *buf, size_t n, const dp_scene *s, const dp_render_params *p, const dp_plan *plan,
+                         const dp_render_stats *st)
+{
+    double rps = st->render_seconds > 0 ? (double)(st->camera_rays + st->occlusion_rays) / st->render_seconds : 0;
+    snprintf(buf, n,
+             "{\"render_seconds\":%.6f,\"camera_rays\":%llu,\"occlusion_rays\":%llu,\"rays_per_second\":%.0f,"
+             "\"occlusion_rays_per_second\":%.0f,\"node_visits\":%llu,\"triangle_tests\":%llu,"
+             "\"occlusion_node_visits\":%llu,\"occlusion_triangle_tests\":%llu,\"terminated_at_nodes\":%llu,\"triangles\":%u,\"degenerate_dropped\":%u,\"bvh_nodes\":%u,"
+             "\"bvh_bytes\":%zu,\"build_seconds\":%.6f,\"load_seconds\":%.6f,\"threads\":%d,"
+             "\"prefilter_seconds\":%.6f,\"prefilter_bytes\":%zu,\"translucent_nodes\":%u,\"opaque_nodes\":%u,"
+             "\"prefilter_nodes_per_second\":%.0f,\"node_visits_per_occlusion_ray\":%.2f,"
+             "\"triangle_tests_per_occlusion_ray\":%.2f,\"terminations_per_occlusion_ray\":%.3f,"
+             "\"prefiltered\":%s,\"effect\":\"%s\",\"rays_per_sample\":%d,\"plan\":\"%s\"}",
+             st->render_seconds, (unsigned long long)st->camera_rays, (unsigned long long)st->occlusion_rays, rps,
+             st->render_seconds > 0 ? (double)st->occlusion_rays / st->render_seconds : 0,
+             (unsigned long long)st->node_visits, (unsigned long long)st->tri_tests,
+             (unsigned long long)st->occlusion_node_visits, (unsigned long long)st->occlusion_tri_tests,
+             (unsigned long long)st->terminated_at_nodes, s->geom.count, s->geom.degenerate, s->bvh.nnodes,
+             bvh_bytes(&s->bvh), s->bvh.build_seconds, s->load_seconds, p->threads, s->info.prefilter_seconds,
+             pf_bytes(&s->pf), s->pf.translucent_nodes, s->pf.opaque_nodes,
+             s->info.prefilter_seconds > 0 ? s->pf.nnodes / s->info.prefilter_seconds : 0.0,
+             per_ray(st->occlusion_node_visits, st->occlusion_rays), per_ray(st->occlusion_tri_tests, st->occlusion_rays),
+             per_ray(st->terminated_at_nodes, st->occlusion_rays), plan->prefiltered ? "true" : "false",
+             dp_effect_name(p->effect),
+             plan->rays_per_sample, plan->notes);
+}
+
+/* Writes the settings a render ran with (stored in the image as "dapple:settings"). */
+static void format_settings(char *buf, size_t n, const dp_scene *s, const dp_render_params *p)
+{
+    const pf_build_params *bp = &s->prefilter.build;
+    int wx, wy, ww, wh;
+    dp_render_window(p, &wx, &wy, &ww, &wh);
+    snprintf(buf, n,
+             "{\"scene\":\"%s\",\"effect\":\"%s\",\"mode\":\"%s\",\"width\":%d,\"height\":%d,\"spp\":%d,"
+             "\"rays\":%d,\"light\":%d,\"seed\":%llu,\"output\":\"%s\",\"tile\":[%d,%d,%d,%d],"
+             "\"prefilter\":{\"basis\":\"%s\",\"classify\":\"%s\",\"hc\":%d,\"samples\":%d,\"lambda\":%g,"
+             "\"band\":%g,\"min_height\":%d,\"transmittance\":\"%s\"}}",
+             s->name, dp_effect_name(p->effect), p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", p->width,
+             p->height, p->spp, p->rays, p->light, (unsigned long long)p->seed,
+             p->output == DP_OUT_SHADED ? "shaded" : "visibility", wx, wy, ww, wh, pf_basis_name(bp->basis),
+             s->prefilter.classify, bp->hc, bp->samples, (double)p->traverse.lambda, (double)p->traverse.band,
+             p->traverse.min_height, pf_transmittance_name(p->traverse.transmittance));
+}
+
+/* Writes the rendered window to a's output file with the settings and
+ * statistics as metadata. Returns 0, or 1 with the message printed. */
+static int render_write(const render_args *a, const dp_scene *s, const dp_render_params *p, const char *stats,
+                        const float *px)
+{
+    char settings[1024];
+    format_settings(settings, sizeof settings, s, p);
+    int wx, wy, ww, wh;
+    dp_render_window(p, &wx, &wy, &ww, &wh);
+    dp_kv meta[] = {{"dapple:settings", settings}, {"dapple:stats", stats}, {"Software", "dapple"}};
+    dp_error err;
+    dp_error_clear(&err);
+    if (dp_image_write(a->out_path, a->fmt, ww, wh, 1, px, meta, 3, &err) != DP_OK) {
+        fprintf(stderr, "dappled render: %s\n", err.message);
+        return 1;
+    }
+    return 0;
+}
+
+int srv_cmd_render(int argc, char **argv)
+{
+    render_args a;
+    int rc = render_parse_flags(argc, argv, &a);
+    if (rc >= 0)
+        return rc;
+    dp_error err;
+    dp_error_clear(&err);
+    cJSON *req = render_request(&a, &err);
+    if (!req) {
+        fprintf(stderr, "dappled render: %s: %s\n", err.field, err.message);
+        return err.code == DP_ERR_NOMEM ? 1 : 2;
+    }
+    dp_scene *s;
+    int prepared;
+    rc = srv_load_scene("render", a.scene_path, &s, &prepared);
+    if (rc) {
+        cJSON_Delete(req);
+        return rc;
+    }
+    dp_render_params p;
+    float *px = NULL;
+    dp_render_stats st;
+    dp_plan plan;
+    rc = render_params(&a, req, s, prepared, &p);
+    cJSON_Delete(req);
+    if (rc == 0)
+        rc = render_run(s, &p, prepared, &px, &st, &plan);
+    if (rc == 0) {
+        char stats[2048];
+        format_stats(stats, sizeof stats, s, &p, &plan, &st);
+        rc = render_write(&a, s, &p, stats, px);
+        if (rc == 0)
+            printf("%s\n", stats);
+    }
+    free(px);
+    dp_scene_free(s);
+    return rc;
+}
