@@ -207,6 +207,10 @@ const char *api_plan_text(const dp_plan *plan, const dp_render_params *p, char *
 /* The /healthz body. */
 cJSON *api_health_json(const char *version, double uptime_s);
 
+/* v as printf's "%.*f" with `decimals` places prints it (NaN and infinities
+ * unchanged), so that a cJSON number carries the value a fixed-point field had. */
+double api_json_fixed(double v, int decimals);
+
 /* Prints obj compactly into a malloc'ed string with every byte a header may
  * carry (control characters escaped by JSON already). Returns NULL out of memory. */
 char *api_json_compact(const cJSON *obj);

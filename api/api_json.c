@@ -180,3 +180,12 @@ char *api_json_compact(const cJSON *obj)
             *c = '?'; /* header values stay ASCII */
     return s;
 }
+
+double api_json_fixed(double v, int decimals)
+{
+    char buf[512];
+    if (!isfinite(v) || fabs(v) > 1e300)
+        return v;
+    snprintf(buf, sizeof buf, "%.*f", decimals, v);
+    return strtod(buf, NULL);
+}

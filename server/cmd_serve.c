@@ -414,11 +414,15 @@ int srv_cmd_serve(int argc, char **argv)
         fprintf(stderr, "dappled serve: %s\n", why);
         goto out;
     }
-    char extra[512];
-    snprintf(extra, sizeof extra,
-             "\"listen\":\"%s:%d\",\"workers\":%d,\"http_threads\":%d,\"queue\":%d,\"auth\":%s,\"scene_root\":\"%s\"",
-             s->cfg.host, s->port, s->cfg.workers, s->cfg.http_threads, s->cfg.queue, s->cfg.token ? "true" : "false",
-             s->cfg.scene_root);
+    char listen[96];
+    snprintf(listen, sizeof listen, "%s:%d", s->cfg.host, s->port);
+    cJSON *extra = cJSON_CreateObject();
+    cJSON_AddStringToObject(extra, "listen", listen);
+    cJSON_AddNumberToObject(extra, "workers", s->cfg.workers);
+    cJSON_AddNumberToObject(extra, "http_threads", s->cfg.http_threads);
+    cJSON_AddNumberToObject(extra, "queue", s->cfg.queue);
+    cJSON_AddBoolToObject(extra, "auth", s->cfg.token != NULL);
+    cJSON_AddStringToObject(extra, "scene_root", s->cfg.scene_root);
     srv_log("info", extra, "dappled %s serving", DAPPLE_VERSION);
     int v6 = strchr(s->cfg.host, ':') != NULL;
     printf("dappled: listening on http://%s%s%s:%d\n", v6 ? "[" : "", s->cfg.host, v6 ? "]" : "", s->port);

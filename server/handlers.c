@@ -12,34 +12,42 @@
 
 double srv_uptime(const srv *s) { return dp_now_seconds() - s->t_start; }
 
-void srv_log(const char *level, const char *extra, const char *fmt, ...)
+void srv_log(const char *level, cJSON *extra, const char *fmt, ...)
 {
-    char msg[512], esc[1100], ts[40], line[2048];
+    char msg[512], ts[40];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
-    size_t w = 0;
-    for (const unsigned char *c = (const unsigned char *)msg; *c && w + 7 < sizeof esc; c++) {
-        if (*c == '"' || *c == '\\') {
-            esc[w++] = '\\';
-            esc[w++] = (char)*c;
-        } else if (*c < 0x20) {
-            w += (size_t)snprintf(esc + w, sizeof esc - w, "\\u%04x", *c);
-        } else {
-            esc[w++] = (char)*c;
-        }
-    }
-    esc[w] = '\0';
     struct timespec now;
     clock_gettime(CLOCK_REALTIME, &now);
     struct tm tm;
     gmtime_r(&now.tv_sec, &tm);
     size_t tl = strftime(ts, sizeof ts, "%Y-%m-%dT%H:%M:%S", &tm);
     snprintf(ts + tl, sizeof ts - tl, ".%03ldZ", now.tv_nsec / 1000000L);
-    snprintf(line, sizeof line, "{\"ts\":\"%s\",\"level\":\"%s\",\"msg\":\"%s\"%s%s}\n", ts, level, esc,
-             extra && extra[0] ? "," : "", extra ? extra : "");
-    fputs(line, stderr); /* one write per line: lines from many threads never interleave */
+    cJSON *line = cJSON_CreateObject();
+    int ok = line && cJSON_AddStringToObject(line, "ts", ts) && cJSON_AddStringToObject(line, "level", level) &&
+             cJSON_AddStringToObject(line, "msg", msg);
+    /* extra's members move over in order: key order is part of what a log reader sees. */
+    for (cJSON *it = extra ? extra->child : NULL, *next; ok && it; it = next) {
+        next = it->next;
+        char *key = it->string ? strdup(it->string) : NULL;
+        cJSON_DetachItemViaPointer(extra, it);
+        ok = key && cJSON_AddItemToObject(line, key, it);
+        if (!ok)
+            cJSON_Delete(it);
+        free(key);
+    }
+    cJSON_Delete(extra);
+    char *text = ok ? cJSON_PrintUnformatted(line) : NULL;
+    cJSON_Delete(line);
+    /* One call per line: lines from many threads never interleave. */
+    if (text)
+        fprintf(stderr, "%s\n", text);
+    else
+        fprintf(stderr, "{\"ts\":\"%s\",\"level\":\"%s\",\"msg\":\"(out of memory for a log line)\"}\n", ts,
+                level);
+    free(text);
 }
 
 /* Value of query parameter key, or NULL. */

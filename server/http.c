@@ -210,19 +210,19 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     return send_response(c, rq, &r);
 }
 
-/* Appends s to buf as a JSON string body (no quotes). */
-static void json_escape(char *buf, size_t n, const char *s)
+/* The first n - 1 bytes at most of a request path, each byte read as one code
+ * point (Latin-1) and written as UTF-8, into buf: a path of any bytes logs as
+ * valid UTF-8, and cJSON escapes the rest. */
+static void path_text(char *buf, size_t n, const char *s)
 {
     size_t w = 0;
-    for (; s && *s && w + 7 < n; s++) {
+    for (; s && *s && w + 3 < n; s++) {
         unsigned char ch = (unsigned char)*s;
-        if (ch == '"' || ch == '\\') {
-            buf[w++] = '\\';
+        if (ch < 0x80) {
             buf[w++] = (char)ch;
-        } else if (ch < 0x20 || ch >= 0x7f) {
-            w += (size_t)snprintf(buf + w, n - w, "\\u%04x", ch);
         } else {
-            buf[w++] = (char)ch;
+            buf[w++] = (char)(0xc0 | (ch >> 6));
+            buf[w++] = (char)(0x80 | (ch & 0x3f));
         }
     }
     buf[w] = '\0';
@@ -240,11 +240,16 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
     if (rq->responded)
         srv_metrics_request(&s->metrics, rq->route.name, rq->status);
     if (!s->cfg.quiet) {
-        char path[512], extra[768];
-        json_escape(path, sizeof path, rq->path);
-        snprintf(extra, sizeof extra, "\"method\":\"%s\",\"path\":\"%s\",\"status\":%d,\"ms\":%.3f,\"bytes\":%zu%s",
-                 rq->method, path, rq->responded ? rq->status : 0, ms, rq->bytes,
-                 toe == MHD_REQUEST_TERMINATED_COMPLETED_OK ? "" : ",\"aborted\":true");
+        char path[512];
+        path_text(path, sizeof path, rq->path);
+        cJSON *extra = cJSON_CreateObject();
+        cJSON_AddStringToObject(extra, "method", rq->method);
+        cJSON_AddStringToObject(extra, "path", path);
+        cJSON_AddNumberToObject(extra, "status", rq->responded ? rq->status : 0);
+        cJSON_AddNumberToObject(extra, "ms", api_json_fixed(ms, 3));
+        cJSON_AddNumberToObject(extra, "bytes", (double)rq->bytes);
+        if (toe != MHD_REQUEST_TERMINATED_COMPLETED_OK)
+            cJSON_AddTrueToObject(extra, "aborted");
         srv_log("info", extra, "request");
     }
     if (rq->defer)
@@ -263,7 +268,9 @@ static void mhd_log(void *cls, const char *fmt, va_list ap)
     size_t n = strlen(msg);
     while (n && (msg[n - 1] == '\n' || msg[n - 1] == '\r'))
         msg[--n] = '\0';
-    srv_log("warn", "\"source\":\"libmicrohttpd\"", "%s", msg);
+    cJSON *extra = cJSON_CreateObject();
+    cJSON_AddStringToObject(extra, "source", "libmicrohttpd");
+    srv_log("warn", extra, "%s", msg);
 }
 
 int srv_http_start(srv *s, char *why, size_t n)

@@ -22,33 +22,57 @@
  * /healthz answering in milliseconds while every core renders. */
 #define SRV_WORKER_NICE 5
 
+/* The settings a job rendered with: the "settings" of a JSON answer and the
+ * "dapple:settings" of an image (deterministic, so the same request gives the
+ * same bytes). Returns a new object, or NULL out of memory. */
+static cJSON *settings_json(const srv_job *job)
+{
+    const dp_render_params *p = &job->req.params;
+    int win[4] = {job->wx, job->wy, job->ww, job->wh};
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "scene", job->sc->id);
+    cJSON_AddStringToObject(o, "effect", dp_effect_name(p->effect));
+    cJSON_AddStringToObject(o, "mode", p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered");
+    cJSON_AddNumberToObject(o, "width", p->width);
+    cJSON_AddNumberToObject(o, "height", p->height);
+    cJSON_AddNumberToObject(o, "spp", p->spp);
+    cJSON_AddNumberToObject(o, "rays", p->rays);
+    cJSON_AddNumberToObject(o, "light", p->light);
+    cJSON_AddNumberToObject(o, "seed", (double)p->seed);
+    cJSON_AddStringToObject(o, "output", p->output == DP_OUT_SHADED ? "shaded" : "visibility");
+    if (!cJSON_AddItemToObject(o, "tile", cJSON_CreateIntArray(win, 4))) {
+        cJSON_Delete(o);
+        return NULL;
+    }
+    return o;
+}
+
 /* Builds the image (or statistics) response of a finished job. Runs without the lock. */
 static void build_result(srv_job *job, double wall, api_response *res)
 {
-    char plan[640], settings[768];
+    char plan[640];
     const dp_render_params *p = &job->req.params;
     cJSON *st = api_stats_json(&job->stats, &job->plan, p, wall);
     cJSON_AddNumberToObject(st, "worker_seconds", round(job->worker_seconds * 1e6) / 1e6);
     cJSON_AddNumberToObject(st, "workers", __builtin_popcountll(job->worker_mask));
     char *stats = api_json_compact(st);
     api_plan_text(&job->plan, p, plan, sizeof plan);
-    snprintf(settings, sizeof settings,
-             "{\"scene\":\"%s\",\"effect\":\"%s\",\"mode\":\"%s\",\"width\":%d,\"height\":%d,\"spp\":%d,"
-             "\"rays\":%d,\"light\":%d,\"seed\":%llu,\"output\":\"%s\",\"tile\":[%d,%d,%d,%d]}",
-             job->sc->id, dp_effect_name(p->effect), p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered",
-             p->width, p->height, p->spp, p->rays, p->light, (unsigned long long)p->seed,
-             p->output == DP_OUT_SHADED ? "shaded" : "visibility", job->wx, job->wy, job->ww, job->wh);
-    if (job->req.format == API_FMT_JSON) {
+    cJSON *settings = settings_json(job);
+    char *settings_text = job->req.format == API_FMT_JSON || !settings ? NULL : cJSON_PrintUnformatted(settings);
+    if (!settings || (job->req.format != API_FMT_JSON && !settings_text)) {
+        api_error(res, API_INTERNAL, NULL, "out of memory for the answer");
+    } else if (job->req.format == API_FMT_JSON) {
         cJSON *o = cJSON_CreateObject();
         cJSON_AddItemToObject(o, "stats", st);
         st = NULL;
-        cJSON_AddItemToObject(o, "settings", cJSON_Parse(settings));
+        cJSON_AddItemToObject(o, "settings", settings);
+        settings = NULL;
         cJSON_AddStringToObject(o, "plan", plan);
         api_response_json(res, 200, o);
     } else {
         /* Only deterministic metadata goes into the file (timings would break "same
          * request, same bytes"); the statistics travel in X-Dapple-Stats. */
-        dp_kv meta[] = {{"dapple:settings", settings}, {"Software", "dapple " DAPPLE_VERSION}};
+        dp_kv meta[] = {{"dapple:settings", settings_text}, {"Software", "dapple " DAPPLE_VERSION}};
         unsigned char *buf = NULL;
         size_t len = 0;
         dp_error err;
@@ -59,6 +83,8 @@ static void build_result(srv_job *job, double wall, api_response *res)
             api_error(res, API_INTERNAL, "format", "encoding the image failed: %s", err.message);
     }
     cJSON_Delete(st);
+    cJSON_Delete(settings);
+    free(settings_text);
     if (stats)
         api_response_header(res, "X-Dapple-Stats", "%s", stats);
     api_response_header(res, "X-Dapple-Plan", "%s", plan);

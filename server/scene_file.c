@@ -139,8 +139,9 @@ static void install(file_job *j, api_response *resp)
     pthread_mutex_unlock(&r->lock);
     api_response_json(resp, 201, o);
     api_response_header(resp, "Location", "/v1/scenes/%s", sc->id);
-    char extra[160];
-    snprintf(extra, sizeof extra, "\"scene\":\"%s\",\"triangles\":%u", sc->id, sc->triangles);
+    cJSON *extra = cJSON_CreateObject();
+    cJSON_AddStringToObject(extra, "scene", sc->id);
+    cJSON_AddNumberToObject(extra, "triangles", sc->triangles);
     srv_log("info", extra, "scene installed from a prefiltered file");
 }
 

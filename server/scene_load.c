@@ -252,9 +252,12 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     pthread_mutex_unlock(&r->lock);
     if (st == DP_OK) {
         srv_metrics_prepare(&r->srv->metrics, s->info.prefilter_seconds, t_prep);
-        char extra[256];
-        snprintf(extra, sizeof extra, "\"scene\":\"%s\",\"name\":\"%s\",\"triangles\":%u,\"load_s\":%.3f,\"prepare_s\":%.3f",
-                 sc->id, sc->name, s->geom.count, t_load, t_prep);
+        cJSON *extra = cJSON_CreateObject();
+        cJSON_AddStringToObject(extra, "scene", sc->id);
+        cJSON_AddStringToObject(extra, "name", sc->name);
+        cJSON_AddNumberToObject(extra, "triangles", s->geom.count);
+        cJSON_AddNumberToObject(extra, "load_s", api_json_fixed(t_load, 3));
+        cJSON_AddNumberToObject(extra, "prepare_s", api_json_fixed(t_prep, 3));
         srv_log("info", extra, "scene ready (%s)", ld->label);
     } else {
         srv_log("warn", NULL, "scene preparation failed (%s): %s", ld->label, err.message);

@@ -276,7 +276,9 @@ void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response
 /* Seconds since the server started. */
 double srv_uptime(const srv *s);
 
-/* One JSON log line on stderr: {"ts":..,"level":..,"msg":..} plus extra (a JSON fragment or NULL). */
-void srv_log(const char *level, const char *extra_json, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+/* One JSON log line on stderr, {"ts":..,"level":..,"msg":..} and then the members
+ * of extra (an object, taken over and deleted; may be NULL), printed by cJSON.
+ * Out of memory, the line carries the message alone. */
+void srv_log(const char *level, cJSON *extra, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 
 #endif

@@ -6,6 +6,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "api/api.h"
 #include "core/io/scenefile.h"
 #include "cli.h"
 
@@ -89,11 +90,25 @@ int srv_cmd_prefilter(int argc, char **argv)
         fprintf(stderr, "dappled prefilter: %s\n", err.message);
         rc = 1;
     }
-    if (rc == 0)
-        printf("{\"triangles\":%u,\"bvh_nodes\":%u,\"build_seconds\":%.6f,\"prefilter_seconds\":%.6f,"
-               "\"translucent_nodes\":%u,\"opaque_nodes\":%u,\"bytes\":%zu,\"file\":\"%s\"}\n",
-               s->bvh.ntris, s->bvh.nnodes, s->info.build_seconds, s->info.prefilter_seconds,
-               s->pf.translucent_nodes, s->pf.opaque_nodes, dp_scene_bytes(s), out);
+    if (rc == 0) {
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddNumberToObject(o, "triangles", s->bvh.ntris);
+        cJSON_AddNumberToObject(o, "bvh_nodes", s->bvh.nnodes);
+        cJSON_AddNumberToObject(o, "build_seconds", api_json_fixed(s->info.build_seconds, 6));
+        cJSON_AddNumberToObject(o, "prefilter_seconds", api_json_fixed(s->info.prefilter_seconds, 6));
+        cJSON_AddNumberToObject(o, "translucent_nodes", s->pf.translucent_nodes);
+        cJSON_AddNumberToObject(o, "opaque_nodes", s->pf.opaque_nodes);
+        cJSON_AddNumberToObject(o, "bytes", (double)dp_scene_bytes(s));
+        cJSON_AddStringToObject(o, "file", out);
+        char *text = o ? cJSON_PrintUnformatted(o) : NULL;
+        cJSON_Delete(o);
+        if (text)
+            printf("%s\n", text);
+        else
+            fprintf(stderr, "dappled prefilter: out of memory\n");
+        rc = text ? 0 : 1;
+        free(text);
+    }
     dp_scene_free(s);
     return rc;
 }

@@ -326,50 +326,92 @@ static int render_run(dp_scene *s, const dp_render_params *p, int prepared, floa
 
 static double per_ray(uint64_t n, uint64_t rays) { return rays ? (double)n / (double)rays : 0.0; }
 
-/* Writes the statistics line (also stored in the image as "dapple:stats"). */
-static void format_stats(char *buf, size_t n, const dp_scene *s, const dp_render_params *p, const dp_plan *plan,
-                         const dp_render_stats *st)
+/* v as printf's %g prints it: a float setting shows as the decimal it was given as. */
+static double as_g(double v)
 {
-    double rps = st->render_seconds > 0 ? (double)(st->camera_rays + st->occlusion_rays) / st->render_seconds : 0;
-    snprintf(buf, n,
-             "{\"render_seconds\":%.6f,\"camera_rays\":%llu,\"occlusion_rays\":%llu,\"rays_per_second\":%.0f,"
-             "\"occlusion_rays_per_second\":%.0f,\"node_visits\":%llu,\"triangle_tests\":%llu,"
-             "\"occlusion_node_visits\":%llu,\"occlusion_triangle_tests\":%llu,\"terminated_at_nodes\":%llu,\"triangles\":%u,\"degenerate_dropped\":%u,\"bvh_nodes\":%u,"
-             "\"bvh_bytes\":%zu,\"build_seconds\":%.6f,\"load_seconds\":%.6f,\"threads\":%d,"
-             "\"prefilter_seconds\":%.6f,\"prefilter_bytes\":%zu,\"translucent_nodes\":%u,\"opaque_nodes\":%u,"
-             "\"prefilter_nodes_per_second\":%.0f,\"node_visits_per_occlusion_ray\":%.2f,"
-             "\"triangle_tests_per_occlusion_ray\":%.2f,\"terminations_per_occlusion_ray\":%.3f,"
-             "\"prefiltered\":%s,\"effect\":\"%s\",\"rays_per_sample\":%d,\"plan\":\"%s\"}",
-             st->render_seconds, (unsigned long long)st->camera_rays, (unsigned long long)st->occlusion_rays, rps,
-             st->render_seconds > 0 ? (double)st->occlusion_rays / st->render_seconds : 0,
-             (unsigned long long)st->node_visits, (unsigned long long)st->tri_tests,
-             (unsigned long long)st->occlusion_node_visits, (unsigned long long)st->occlusion_tri_tests,
-             (unsigned long long)st->terminated_at_nodes, s->geom.count, s->geom.degenerate, s->bvh.nnodes,
-             bvh_bytes(&s->bvh), s->bvh.build_seconds, s->load_seconds, p->threads, s->info.prefilter_seconds,
-             pf_bytes(&s->pf), s->pf.translucent_nodes, s->pf.opaque_nodes,
-             s->info.prefilter_seconds > 0 ? s->pf.nnodes / s->info.prefilter_seconds : 0.0,
-             per_ray(st->occlusion_node_visits, st->occlusion_rays), per_ray(st->occlusion_tri_tests, st->occlusion_rays),
-             per_ray(st->terminated_at_nodes, st->occlusion_rays), plan->prefiltered ? "true" : "false",
-             dp_effect_name(p->effect),
-             plan->rays_per_sample, plan->notes);
+    char buf[64];
+    snprintf(buf, sizeof buf, "%g", v);
+    return strtod(buf, NULL);
 }
 
-/* Writes the settings a render ran with (stored in the image as "dapple:settings"). */
-static void format_settings(char *buf, size_t n, const dp_scene *s, const dp_render_params *p)
+/* The statistics line (also stored in the image as "dapple:stats"): seconds to
+ * the microsecond, rates to the unit, averages per occlusion ray to 2 or 3 places.
+ * Returns its compact text (malloc'ed), or NULL out of memory. */
+static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_plan *plan, const dp_render_stats *st)
+{
+    double secs = st->render_seconds;
+    double pfs = s->info.prefilter_seconds;
+    uint64_t orays = st->occlusion_rays;
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddNumberToObject(o, "render_seconds", api_json_fixed(secs, 6));
+    cJSON_AddNumberToObject(o, "camera_rays", (double)st->camera_rays);
+    cJSON_AddNumberToObject(o, "occlusion_rays", (double)orays);
+    cJSON_AddNumberToObject(o, "rays_per_second",
+                            api_json_fixed(secs > 0 ? (double)(st->camera_rays + orays) / secs : 0, 0));
+    cJSON_AddNumberToObject(o, "occlusion_rays_per_second", api_json_fixed(secs > 0 ? (double)orays / secs : 0, 0));
+    cJSON_AddNumberToObject(o, "node_visits", (double)st->node_visits);
+    cJSON_AddNumberToObject(o, "triangle_tests", (double)st->tri_tests);
+    cJSON_AddNumberToObject(o, "occlusion_node_visits", (double)st->occlusion_node_visits);
+    cJSON_AddNumberToObject(o, "occlusion_triangle_tests", (double)st->occlusion_tri_tests);
+    cJSON_AddNumberToObject(o, "terminated_at_nodes", (double)st->terminated_at_nodes);
+    cJSON_AddNumberToObject(o, "triangles", s->geom.count);
+    cJSON_AddNumberToObject(o, "degenerate_dropped", s->geom.degenerate);
+    cJSON_AddNumberToObject(o, "bvh_nodes", s->bvh.nnodes);
+    cJSON_AddNumberToObject(o, "bvh_bytes", (double)bvh_bytes(&s->bvh));
+    cJSON_AddNumberToObject(o, "build_seconds", api_json_fixed(s->bvh.build_seconds, 6));
+    cJSON_AddNumberToObject(o, "load_seconds", api_json_fixed(s->load_seconds, 6));
+    cJSON_AddNumberToObject(o, "threads", p->threads);
+    cJSON_AddNumberToObject(o, "prefilter_seconds", api_json_fixed(pfs, 6));
+    cJSON_AddNumberToObject(o, "prefilter_bytes", (double)pf_bytes(&s->pf));
+    cJSON_AddNumberToObject(o, "translucent_nodes", s->pf.translucent_nodes);
+    cJSON_AddNumberToObject(o, "opaque_nodes", s->pf.opaque_nodes);
+    cJSON_AddNumberToObject(o, "prefilter_nodes_per_second", api_json_fixed(pfs > 0 ? s->pf.nnodes / pfs : 0.0, 0));
+    cJSON_AddNumberToObject(o, "node_visits_per_occlusion_ray",
+                            api_json_fixed(per_ray(st->occlusion_node_visits, orays), 2));
+    cJSON_AddNumberToObject(o, "triangle_tests_per_occlusion_ray",
+                            api_json_fixed(per_ray(st->occlusion_tri_tests, orays), 2));
+    cJSON_AddNumberToObject(o, "terminations_per_occlusion_ray",
+                            api_json_fixed(per_ray(st->terminated_at_nodes, orays), 3));
+    cJSON_AddBoolToObject(o, "prefiltered", plan->prefiltered);
+    cJSON_AddStringToObject(o, "effect", dp_effect_name(p->effect));
+    cJSON_AddNumberToObject(o, "rays_per_sample", plan->rays_per_sample);
+    cJSON_AddStringToObject(o, "plan", plan->notes);
+    char *text = o ? cJSON_PrintUnformatted(o) : NULL;
+    cJSON_Delete(o);
+    return text;
+}
+
+/* The settings a render ran with (stored in the image as "dapple:settings").
+ * Returns its compact text (malloc'ed), or NULL out of memory. */
+static char *settings_text(const dp_scene *s, const dp_render_params *p)
 {
     const pf_build_params *bp = &s->prefilter.build;
-    int wx, wy, ww, wh;
-    dp_render_window(p, &wx, &wy, &ww, &wh);
-    snprintf(buf, n,
-             "{\"scene\":\"%s\",\"effect\":\"%s\",\"mode\":\"%s\",\"width\":%d,\"height\":%d,\"spp\":%d,"
-             "\"rays\":%d,\"light\":%d,\"seed\":%llu,\"output\":\"%s\",\"tile\":[%d,%d,%d,%d],"
-             "\"prefilter\":{\"basis\":\"%s\",\"classify\":\"%s\",\"hc\":%d,\"samples\":%d,\"lambda\":%g,"
-             "\"band\":%g,\"min_height\":%d,\"transmittance\":\"%s\"}}",
-             s->name, dp_effect_name(p->effect), p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", p->width,
-             p->height, p->spp, p->rays, p->light, (unsigned long long)p->seed,
-             p->output == DP_OUT_SHADED ? "shaded" : "visibility", wx, wy, ww, wh, pf_basis_name(bp->basis),
-             s->prefilter.classify, bp->hc, bp->samples, (double)p->traverse.lambda, (double)p->traverse.band,
-             p->traverse.min_height, pf_transmittance_name(p->traverse.transmittance));
+    int win[4];
+    dp_render_window(p, &win[0], &win[1], &win[2], &win[3]);
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "scene", s->name);
+    cJSON_AddStringToObject(o, "effect", dp_effect_name(p->effect));
+    cJSON_AddStringToObject(o, "mode", p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered");
+    cJSON_AddNumberToObject(o, "width", p->width);
+    cJSON_AddNumberToObject(o, "height", p->height);
+    cJSON_AddNumberToObject(o, "spp", p->spp);
+    cJSON_AddNumberToObject(o, "rays", p->rays);
+    cJSON_AddNumberToObject(o, "light", p->light);
+    cJSON_AddNumberToObject(o, "seed", (double)p->seed);
+    cJSON_AddStringToObject(o, "output", p->output == DP_OUT_SHADED ? "shaded" : "visibility");
+    cJSON_AddItemToObject(o, "tile", cJSON_CreateIntArray(win, 4));
+    cJSON *pf = cJSON_AddObjectToObject(o, "prefilter");
+    cJSON_AddStringToObject(pf, "basis", pf_basis_name(bp->basis));
+    cJSON_AddStringToObject(pf, "classify", s->prefilter.classify);
+    cJSON_AddNumberToObject(pf, "hc", bp->hc);
+    cJSON_AddNumberToObject(pf, "samples", bp->samples);
+    cJSON_AddNumberToObject(pf, "lambda", as_g(p->traverse.lambda));
+    cJSON_AddNumberToObject(pf, "band", as_g(p->traverse.band));
+    cJSON_AddNumberToObject(pf, "min_height", p->traverse.min_height);
+    cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(p->traverse.transmittance));
+    char *text = o && pf ? cJSON_PrintUnformatted(o) : NULL;
+    cJSON_Delete(o);
+    return text;
 }
 
 /* Writes the rendered window to a's output file with the settings and
@@ -377,14 +419,19 @@ static void format_settings(char *buf, size_t n, const dp_scene *s, const dp_ren
 static int render_write(const render_args *a, const dp_scene *s, const dp_render_params *p, const char *stats,
                         const float *px)
 {
-    char settings[1024];
-    format_settings(settings, sizeof settings, s, p);
+    char *settings = settings_text(s, p);
+    if (!settings) {
+        fprintf(stderr, "dappled render: out of memory\n");
+        return 1;
+    }
     int wx, wy, ww, wh;
     dp_render_window(p, &wx, &wy, &ww, &wh);
     dp_kv meta[] = {{"dapple:settings", settings}, {"dapple:stats", stats}, {"Software", "dapple"}};
     dp_error err;
     dp_error_clear(&err);
-    if (dp_image_write(a->out_path, a->fmt, ww, wh, 1, px, meta, 3, &err) != DP_OK) {
+    dp_status st = dp_image_write(a->out_path, a->fmt, ww, wh, 1, px, meta, 3, &err);
+    free(settings);
+    if (st != DP_OK) {
         fprintf(stderr, "dappled render: %s\n", err.message);
         return 1;
     }
@@ -420,11 +467,13 @@ int srv_cmd_render(int argc, char **argv)
     if (rc == 0)
         rc = render_run(s, &p, prepared, &px, &st, &plan);
     if (rc == 0) {
-        char stats[2048];
-        format_stats(stats, sizeof stats, s, &p, &plan, &st);
-        rc = render_write(&a, s, &p, stats, px);
-        if (rc == 0)
+        char *stats = stats_text(s, &p, &plan, &st);
+        rc = stats ? render_write(&a, s, &p, stats, px) : 1;
+        if (!stats)
+            fprintf(stderr, "dappled render: out of memory\n");
+        else if (rc == 0)
             printf("%s\n", stats);
+        free(stats);
     }
     free(px);
     dp_scene_free(s);
