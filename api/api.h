@@ -10,10 +10,7 @@
 
 #include <cjson/cJSON.h>
 
-#include "core/util/dp_error.h"
-#include "core/io/image.h"
-#include "core/render/render.h"
-#include "core/scene/scene.h"
+#include "core/dapple.h"
 
 /* Limits of API.md (defaults; the server's flags may change the body limits). */
 #define API_MAX_JSON_BODY (1u << 20)

@@ -76,10 +76,13 @@ cJSON *api_scene_summary(const api_scene_view *v)
     } else {
         cJSON_AddNullToObject(o, "error");
     }
-    cJSON_AddNumberToObject(o, "triangles", s ? s->geom.count : v->triangles);
+    dp_scene_stats ss;
+    if (s)
+        dp_scene_get_stats(s, &ss);
+    cJSON_AddNumberToObject(o, "triangles", s ? ss.triangles : v->triangles);
     if (s) {
-        cJSON_AddNumberToObject(o, "degenerate_dropped", s->geom.degenerate);
-        cJSON_AddNumberToObject(o, "bvh_nodes", s->bvh.nnodes);
+        cJSON_AddNumberToObject(o, "degenerate_dropped", ss.degenerate);
+        cJSON_AddNumberToObject(o, "bvh_nodes", ss.bvh_nodes);
     } else {
         cJSON_AddNullToObject(o, "bvh_nodes");
     }
@@ -89,29 +92,32 @@ cJSON *api_scene_summary(const api_scene_view *v)
         for (size_t i = 0; i < sizeof nulls / sizeof nulls[0]; i++)
             cJSON_AddNullToObject(o, nulls[i]);
     } else {
+        dp_vec3 bmin, bmax;
+        dp_scene_bounds(s, &bmin, &bmax);
         cJSON *b = cJSON_AddObjectToObject(o, "bounds");
-        cJSON_AddItemToObject(b, "min", vec3_json(s->bmin));
-        cJSON_AddItemToObject(b, "max", vec3_json(s->bmax));
+        cJSON_AddItemToObject(b, "min", vec3_json(bmin));
+        cJSON_AddItemToObject(b, "max", vec3_json(bmax));
         cJSON *eff = cJSON_AddArrayToObject(o, "effects");
-        for (int i = 0; i < s->neffects; i++)
-            cJSON_AddItemToArray(eff, cJSON_CreateString(dp_effect_name(s->effects[i])));
+        for (int i = 0; i < dp_scene_effect_count(s); i++)
+            cJSON_AddItemToArray(eff, cJSON_CreateString(dp_effect_name(dp_scene_effect(s, i))));
         cJSON *ls = cJSON_AddArrayToObject(o, "lights");
-        for (int i = 0; i < s->nlights; i++)
-            cJSON_AddItemToArray(ls, light_json(&s->lights[i]));
-        cJSON_AddItemToObject(o, "camera", camera_json(&s->camera));
-        cJSON_AddNumberToObject(o, "ao_distance", s->ao_distance);
+        for (int i = 0; i < dp_scene_light_count(s); i++)
+            cJSON_AddItemToArray(ls, light_json(dp_scene_light(s, i)));
+        cJSON_AddItemToObject(o, "camera", camera_json(dp_scene_camera(s)));
+        cJSON_AddNumberToObject(o, "ao_distance", dp_scene_ao_distance(s));
+        const dp_prefilter_params *pp = dp_scene_prefilter(s);
         cJSON *pf = cJSON_AddObjectToObject(o, "prefilter");
-        cJSON_AddStringToObject(pf, "basis", s->prefilter.basis);
-        cJSON_AddStringToObject(pf, "classify", s->prefilter.classify);
-        cJSON_AddNumberToObject(pf, "seconds", secs(s->info.prefilter_seconds));
-        cJSON_AddNumberToObject(pf, "translucent_nodes", s->info.translucent_nodes);
-        cJSON_AddNumberToObject(pf, "opaque_nodes", s->info.opaque_nodes);
-        cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(s->prefilter.traverse.transmittance));
-        cJSON_AddBoolToObject(o, "all_opaque", s->bvh.all_opaque);
+        cJSON_AddStringToObject(pf, "basis", pp->basis);
+        cJSON_AddStringToObject(pf, "classify", pp->classify);
+        cJSON_AddNumberToObject(pf, "seconds", secs(ss.prepare.prefilter_seconds));
+        cJSON_AddNumberToObject(pf, "translucent_nodes", ss.prepare.translucent_nodes);
+        cJSON_AddNumberToObject(pf, "opaque_nodes", ss.prepare.opaque_nodes);
+        cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));
+        cJSON_AddBoolToObject(o, "all_opaque", ss.all_opaque);
     }
     cJSON_AddNumberToObject(o, "load_seconds", secs(v->load_seconds));
     if (s)
-        cJSON_AddNumberToObject(o, "build_seconds", secs(s->info.build_seconds));
+        cJSON_AddNumberToObject(o, "build_seconds", secs(ss.prepare.build_seconds));
     else
         cJSON_AddNullToObject(o, "build_seconds");
     cJSON_AddNumberToObject(o, "prepare_seconds", secs(v->prepare_seconds));

@@ -7,7 +7,7 @@
 #include <string.h>
 #include <strings.h>
 
-#include "core/util/jsonutil.h"
+#include "core/dapple.h"
 #include "api.h"
 
 static const char *const RENDER_KEYS[] = {"scene", "effect", "mode", "width", "height", "spp", "rays",
@@ -135,7 +135,7 @@ dp_status api_render_parse(const cJSON *req, const dp_scene *s, api_render_req *
         /* Keys first (dp_camera_parse refuses unknown ones), then duplicates: the
          * other order was quadratic in a camera of 100k distinct keys (minutes
          * for one 1 MB body; found reviewing the request fuzz target). */
-        TRY(dp_camera_parse(cam, "camera", &s->camera, &p->camera, err));
+        TRY(dp_camera_parse(cam, "camera", dp_scene_camera(s), &p->camera, err));
         TRY(check_dups(cam, "camera", err));
     }
     const cJSON *tile = cJSON_GetObjectItemCaseSensitive(req, "tile");

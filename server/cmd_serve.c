@@ -12,8 +12,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "core/util/clock.h"
-#include "core/scene/default_scene.h"
+#include "core/dapple.h"
 #include "server/cli/cli.h"
 #include "srv.h"
 

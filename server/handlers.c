@@ -7,7 +7,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "core/util/clock.h"
+#include "core/dapple.h"
 #include "srv.h"
 
 double srv_uptime(const srv *s) { return dp_now_seconds() - s->t_start; }

@@ -14,7 +14,7 @@
 
 #include <microhttpd.h>
 
-#include "core/util/clock.h"
+#include "core/dapple.h"
 #include "srv.h"
 
 #define SRV_CONN_MEMORY (256u * 1024u) /* per connection: headers, long query strings */

@@ -7,7 +7,7 @@
 #include <sys/random.h>
 #include <time.h>
 
-#include "core/util/clock.h"
+#include "core/dapple.h"
 #include "jobs_int.h"
 
 static const char *const JOB_STATE_NAMES[JOB_NSTATES] = {"queued", "running", "done", "failed", "cancelled"};

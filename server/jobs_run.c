@@ -14,8 +14,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
-#include "core/util/clock.h"
-#include "core/io/image.h"
+#include "core/dapple.h"
 #include "jobs_int.h"
 
 /* Workers yield to the HTTP threads: SCHED_BATCH and a higher nice value keep

@@ -88,7 +88,7 @@ void srv_scene_release(srv_scene *sc)
             break;
         }
     pthread_mutex_unlock(&r->lock);
-    dp_scene_free(sc->scene);
+    dp_scene_release(sc->scene);
     free(sc);
 }
 

@@ -6,8 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "core/util/clock.h"
-#include "core/io/scenefile.h"
+#include "core/dapple.h"
 #include "srv.h"
 
 typedef struct file_job {
@@ -78,7 +77,7 @@ static void install(file_job *j, api_response *resp)
         return;
     }
     if (strcmp(fid, j->id) != 0) {
-        dp_scene_free(s);
+        dp_scene_release(s);
         api_error(resp, API_BAD_REQUEST, "id", "the file holds scene \"%s\", not \"%s\"", fid, j->id);
         return;
     }
@@ -88,14 +87,14 @@ static void install(file_job *j, api_response *resp)
     for (srv_scene *sc = r->list; sc; sc = sc->next) {
         if (sc->listed && strcmp(sc->id, j->id) == 0)
             old = sc;
-        else if (sc->listed && s->name[0] && strcmp(sc->name, s->name) == 0)
+        else if (sc->listed && dp_scene_name(s)[0] && strcmp(sc->name, dp_scene_name(s)) == 0)
             clash = sc;
     }
     size_t max = r->srv->cfg.max_scene_bytes;
     if (old && old->state != SC_FAILED) {
         cJSON *o = srv_scene_summary_locked(old);
         pthread_mutex_unlock(&r->lock);
-        dp_scene_free(s);
+        dp_scene_release(s);
         api_response_json(resp, 200, o);
         return;
     }
@@ -104,29 +103,31 @@ static void install(file_job *j, api_response *resp)
             api_error(resp, API_CONFLICT, "id", "scene %s failed to load here; delete it before installing it",
                       j->id);
         else if (clash)
-            api_error(resp, API_CONFLICT, "name", "a different scene named \"%s\" is resident (id %s)", s->name,
+            api_error(resp, API_CONFLICT, "name", "a different scene named \"%s\" is resident (id %s)", dp_scene_name(s),
                       clash->id);
         else
             api_error(resp, API_TOO_LARGE, "body", "the scene needs %.1f MiB; the budget (--max-scene-bytes) is "
                       "%.1f MiB and %.1f MiB are resident", bytes / 1048576.0, max / 1048576.0, r->bytes / 1048576.0);
         pthread_mutex_unlock(&r->lock);
-        dp_scene_free(s);
+        dp_scene_release(s);
         return;
     }
     srv_scene *sc = calloc(1, sizeof *sc);
     if (!sc) {
         pthread_mutex_unlock(&r->lock);
-        dp_scene_free(s);
+        dp_scene_release(s);
         api_error(resp, API_INTERNAL, NULL, "out of memory");
         return;
     }
     snprintf(sc->id, sizeof sc->id, "%s", j->id);
-    snprintf(sc->name, sizeof sc->name, "%s", s->name);
+    snprintf(sc->name, sizeof sc->name, "%s", dp_scene_name(s));
     atomic_init(&sc->refs, 1); /* the registry's */
     atomic_init(&sc->cancel, 0);
     sc->reg = r;
     sc->scene = s;
-    sc->triangles = s->geom.count;
+    dp_scene_stats ss;
+    dp_scene_get_stats(s, &ss);
+    sc->triangles = ss.triangles;
     sc->bytes = bytes;
     sc->load_seconds = dp_now_seconds() - t0;
     sc->state = SC_READY;

@@ -11,7 +11,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "core/util/hash.h"
+#include "core/dapple.h"
 #include "srv.h"
 
 /* Resolves rel like the core loader (confined: no absolute paths, no "..", no

@@ -5,7 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "core/util/clock.h"
+#include "core/dapple.h"
 #include "srv.h"
 
 /* Bytes a prepared scene adds per triangle beyond the parsed ones (BVH copy of
@@ -94,7 +94,7 @@ static void fail_locked(srv_scene *sc, const dp_error *err, int unlist)
     if (unlist)
         unlist_locked(sc);
     if (sc->scene) {
-        dp_scene_free(sc->scene);
+        dp_scene_release(sc->scene);
         sc->scene = NULL;
         sc->reg->bytes -= sc->bytes;
         sc->bytes = 0;
@@ -191,7 +191,10 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     pthread_mutex_lock(&r->lock);
     if (s && !sc->listed)
         dp_fail(&err, DP_ERR_CANCELLED, "", "scene %s was deleted while it loaded", sc->id);
-    size_t est = s ? dp_scene_bytes(s) + (size_t)s->geom.count * SRV_PREPARED_BYTES_PER_TRI : 0;
+    dp_scene_stats ss = {0};
+    if (s)
+        dp_scene_get_stats(s, &ss);
+    size_t est = s ? dp_scene_bytes(s) + (size_t)ss.triangles * SRV_PREPARED_BYTES_PER_TRI : 0;
     size_t max = r->srv->cfg.max_scene_bytes;
     if (s && err.code == DP_OK && max && r->bytes + est > max)
         dp_fail(&err, DP_ERR_TOO_LARGE, "", "scene %s needs about %.1f MiB; the budget (--max-scene-bytes) is "
@@ -200,7 +203,7 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     if (err.code != DP_OK) {
         fail_locked(sc, &err, 1);
         pthread_mutex_unlock(&r->lock);
-        dp_scene_free(s);
+        dp_scene_release(s);
         if (!ld->wait)
             answer_error(ld->defer, &err);
         srv_log("warn", NULL, "scene load failed (%s): %s%s%s", ld->label, err.field, err.field[0] ? ": " : "",
@@ -208,7 +211,7 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
         return;
     }
     sc->scene = s;
-    sc->triangles = s->geom.count;
+    sc->triangles = ss.triangles;
     sc->bytes = est;
     r->bytes += est;
     sc->load_seconds = t_load;
@@ -251,11 +254,12 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     }
     pthread_mutex_unlock(&r->lock);
     if (st == DP_OK) {
-        srv_metrics_prepare(&r->srv->metrics, s->info.prefilter_seconds, t_prep);
+        dp_scene_get_stats(s, &ss);
+        srv_metrics_prepare(&r->srv->metrics, ss.prepare.prefilter_seconds, t_prep);
         cJSON *extra = cJSON_CreateObject();
         cJSON_AddStringToObject(extra, "scene", sc->id);
         cJSON_AddStringToObject(extra, "name", sc->name);
-        cJSON_AddNumberToObject(extra, "triangles", s->geom.count);
+        cJSON_AddNumberToObject(extra, "triangles", ss.triangles);
         cJSON_AddNumberToObject(extra, "load_s", api_json_fixed(t_load, 3));
         cJSON_AddNumberToObject(extra, "prepare_s", api_json_fixed(t_prep, 3));
         srv_log("info", extra, "scene ready (%s)", ld->label);

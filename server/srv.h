@@ -10,8 +10,7 @@
 #include <stdint.h>
 
 #include "../api/api.h"
-#include "core/util/dp_error.h"
-#include "core/scene/scene.h"
+#include "core/dapple.h"
 
 #ifndef DAPPLE_VERSION
 #define DAPPLE_VERSION "0.1.0"
@@ -125,12 +124,12 @@ typedef struct srv_waiter {
 typedef struct srv_scene {
     char id[65];
     char name[64];
-    atomic_int refs;
+    atomic_int refs;     /* holders of the entry (registry, loader, jobs): its id, state and budget share */
     srv_registry *reg;
     /* Under the registry lock: */
     srv_scene_state state;
     dp_error err;
-    dp_scene *scene;     /* immutable once READY */
+    dp_scene *scene;     /* the entry's reference (released with the entry); immutable once READY */
     uint32_t triangles;
     size_t bytes;        /* resident, or the reservation while loading */
     double load_seconds, prepare_seconds;

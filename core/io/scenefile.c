@@ -13,6 +13,7 @@
 
 #include "core/util/fileio.h"
 #include "core/util/hash.h"
+#include "core/scene/scene_impl.h"
 
 #define MAGIC "DAPPLSC\0"
 #define HEADER_BYTES 128
@@ -288,6 +289,7 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
         dp_fail(err, DP_ERR_NOMEM, "file", "out of memory");
         return NULL;
     }
+    atomic_init(&s->refs, 1);
     dp_trilist_init(&s->geom);
     const dp_tri *tris = (const dp_tri *)(p + st->offset);
     const char *why = NULL;

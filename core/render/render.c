@@ -13,6 +13,7 @@
 
 #include "core/util/clock.h"
 #include "core/util/sampling.h"
+#include "core/scene/scene_impl.h"
 
 #define PI_F 3.14159265358979323846f
 #define SHADED_ALBEDO 0.8f

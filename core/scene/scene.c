@@ -3,7 +3,7 @@
  * Validation is strict: unknown fields, wrong types, NaN/Inf and out-of-range
  * values fail with the field named (e.g. "geometry[1].opacity"), so a typo never
  * silently renders something else. */
-#include "scene.h"
+#include "scene_impl.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -445,6 +445,7 @@ dp_scene *dp_scene_parse(const char *json, size_t len, const dp_load_opts *opts,
         dp_fail(err, DP_ERR_NOMEM, "", "out of memory");
         return NULL;
     }
+    atomic_init(&s->refs, 1);
     dp_trilist_init(&s->geom);
     dp_status st = parse_scene(root, opts, s, err);
     cJSON_Delete(root);
@@ -504,7 +505,7 @@ size_t dp_scene_bytes(const dp_scene *s)
     return sizeof *s + (size_t)s->geom.cap * sizeof(dp_tri) + bvh_bytes(&s->bvh) + pf_bytes(&s->pf);
 }
 
-void dp_scene_free(dp_scene *s)
+void dp_scene_destroy(dp_scene *s)
 {
     if (!s)
         return;

@@ -10,10 +10,8 @@
 
 #include <cjson/cJSON.h>
 
-#include "core/accel/bvh.h"
 #include "core/prefilter/prefilter.h"
 #include "core/util/dp_error.h"
-#include "trilist.h"
 #include "core/util/vec.h"
 
 #define DP_MAX_LIGHTS 64
@@ -52,22 +50,12 @@ typedef struct dp_prepare_info {
     uint32_t opaque_nodes;
 } dp_prepare_info;
 
-typedef struct dp_scene {
-    char name[64];
-    dp_trilist geom;         /* as loaded; the BVH holds a reordered copy */
-    dp_light lights[DP_MAX_LIGHTS];
-    int nlights;
-    dp_camera camera;
-    int effects[2];          /* declared effects in order */
-    int neffects;
-    float ao_distance;
-    dp_prefilter_params prefilter;
-    dp_vec3 bmin, bmax;
-    dp_bvh bvh;
-    dp_prefilter pf;         /* node opacities, once prepared */
-    double load_seconds;
-    dp_prepare_info info;
-} dp_scene;
+/* A scene: an opaque handle, reference counted. It is created with one
+ * reference (dp_scene_parse, dp_scene_load_file, dp_scenefile_read); whoever
+ * shares it takes another with dp_scene_retain and gives it back with
+ * dp_scene_release. Once prepared it is immutable, so holders on many threads
+ * may read and render it at once. Its inside (scene_impl.h) is core's own. */
+typedef struct dp_scene dp_scene;
 
 typedef struct dp_load_opts {
     const char *base_dir;  /* mesh paths are relative to this ("" or NULL: cwd) */
@@ -99,8 +87,59 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
 /* Resident bytes of the scene: triangles, BVH, node opacities. */
 size_t dp_scene_bytes(const dp_scene *s);
 
-/* Frees the scene and everything it owns; NULL is allowed. */
+/* Takes another reference to s. Returns s. */
+dp_scene *dp_scene_retain(dp_scene *s);
+
+/* Gives back one reference; the last frees the scene and everything it owns.
+ * NULL is allowed. */
+void dp_scene_release(dp_scene *s);
+
+/* Gives back the caller's reference, as dp_scene_release (the name that code
+ * owning a scene alone uses); NULL is allowed. */
 void dp_scene_free(dp_scene *s);
+
+/* ---- handle.c: what api/ and server/ may read of a scene ---- */
+
+/* What a scene holds and what loading and building it measured. */
+typedef struct dp_scene_stats {
+    uint32_t triangles;       /* as loaded */
+    uint32_t degenerate;      /* degenerate triangles dropped while loading */
+    uint32_t bvh_nodes, bvh_triangles;
+    size_t bvh_bytes;
+    double load_seconds, bvh_build_seconds;
+    dp_prepare_info prepare;  /* of the last dp_scene_prepare, or as a scene file recorded it */
+    uint32_t pf_nodes, pf_translucent_nodes, pf_opaque_nodes; /* of the node opacities held */
+    size_t pf_bytes;
+    int all_opaque;           /* every triangle opaque: occlusion is any-hit */
+} dp_scene_stats;
+
+/* Fills *out from s. */
+void dp_scene_get_stats(const dp_scene *s, dp_scene_stats *out);
+
+/* The scene's name ("" if it has none). */
+const char *dp_scene_name(const dp_scene *s);
+
+/* The bounds of the scene's triangles. */
+void dp_scene_bounds(const dp_scene *s, dp_vec3 *min, dp_vec3 *max);
+
+/* The default camera (the description's, or one framing the bounds). */
+const dp_camera *dp_scene_camera(const dp_scene *s);
+
+/* The lights: their count, and light i (0 <= i < count). */
+int dp_scene_light_count(const dp_scene *s);
+const dp_light *dp_scene_light(const dp_scene *s, int i);
+
+/* The declared effects in order: their count, and effect i (DP_SHADOW or DP_AO). */
+int dp_scene_effect_count(const dp_scene *s);
+int dp_scene_effect(const dp_scene *s, int i);
+
+/* The default AO ray length. */
+float dp_scene_ao_distance(const dp_scene *s);
+
+/* The prefilter settings: to read, and to change on a scene not yet prepared
+ * (a prepared scene's node opacities were built with the settings it has). */
+const dp_prefilter_params *dp_scene_prefilter(const dp_scene *s);
+dp_prefilter_params *dp_scene_prefilter_settings(dp_scene *s);
 
 /* Parses a camera object over the defaults def (API.md: eye, look_at, up, fov_deg). */
 dp_status dp_camera_parse(const cJSON *c, const char *prefix, const dp_camera *def, dp_camera *out, dp_error *err);

@@ -2,7 +2,7 @@
 #ifndef SRV_CLI_H
 #define SRV_CLI_H
 
-#include "core/scene/scene.h"
+#include "core/dapple.h"
 
 /* `dappled render SCENE.json -o OUT [flags]`: renders locally, prints statistics
  * as one JSON line. Returns the process exit status (0 ok, 1 runtime error, 2 usage). */

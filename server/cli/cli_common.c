@@ -7,8 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "core/scene/default_scene.h"
-#include "core/io/scenefile.h"
+#include "core/dapple.h"
 #include "cli.h"
 
 int srv_load_scene(const char *cmd, const char *path, dp_scene **out, int *prepared)

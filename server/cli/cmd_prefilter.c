@@ -7,7 +7,7 @@
 #include <unistd.h>
 
 #include "api/api.h"
-#include "core/io/scenefile.h"
+#include "core/dapple.h"
 #include "cli.h"
 
 static void usage(FILE *f)
@@ -79,7 +79,7 @@ int srv_cmd_prefilter(int argc, char **argv)
     if (rc)
         return rc;
     for (int i = 0; i < NBUILD && rc == 0; i++)
-        if (build[i] && srv_build_flag("prefilter", &s->prefilter, BUILD_FLAGS[i], build[i]) < 0)
+        if (build[i] && srv_build_flag("prefilter", dp_scene_prefilter_settings(s), BUILD_FLAGS[i], build[i]) < 0)
             rc = 2;
     dp_error err;
     if (rc == 0 && !prepared && dp_scene_prepare(s, threads, NULL, &err) != DP_OK) {
@@ -91,13 +91,15 @@ int srv_cmd_prefilter(int argc, char **argv)
         rc = 1;
     }
     if (rc == 0) {
+        dp_scene_stats ss;
+        dp_scene_get_stats(s, &ss);
         cJSON *o = cJSON_CreateObject();
-        cJSON_AddNumberToObject(o, "triangles", s->bvh.ntris);
-        cJSON_AddNumberToObject(o, "bvh_nodes", s->bvh.nnodes);
-        cJSON_AddNumberToObject(o, "build_seconds", api_json_fixed(s->info.build_seconds, 6));
-        cJSON_AddNumberToObject(o, "prefilter_seconds", api_json_fixed(s->info.prefilter_seconds, 6));
-        cJSON_AddNumberToObject(o, "translucent_nodes", s->pf.translucent_nodes);
-        cJSON_AddNumberToObject(o, "opaque_nodes", s->pf.opaque_nodes);
+        cJSON_AddNumberToObject(o, "triangles", ss.bvh_triangles);
+        cJSON_AddNumberToObject(o, "bvh_nodes", ss.bvh_nodes);
+        cJSON_AddNumberToObject(o, "build_seconds", api_json_fixed(ss.prepare.build_seconds, 6));
+        cJSON_AddNumberToObject(o, "prefilter_seconds", api_json_fixed(ss.prepare.prefilter_seconds, 6));
+        cJSON_AddNumberToObject(o, "translucent_nodes", ss.pf_translucent_nodes);
+        cJSON_AddNumberToObject(o, "opaque_nodes", ss.pf_opaque_nodes);
         cJSON_AddNumberToObject(o, "bytes", (double)dp_scene_bytes(s));
         cJSON_AddStringToObject(o, "file", out);
         char *text = o ? cJSON_PrintUnformatted(o) : NULL;
@@ -109,6 +111,6 @@ int srv_cmd_prefilter(int argc, char **argv)
         rc = text ? 0 : 1;
         free(text);
     }
-    dp_scene_free(s);
+    dp_scene_release(s);
     return rc;
 }

@@ -13,9 +13,7 @@
 #include <unistd.h>
 
 #include "api/api.h"
-#include "core/io/image.h"
-#include "core/render/render.h"
-#include "core/scene/scene.h"
+#include "core/dapple.h"
 #include "cli.h"
 
 static void render_usage(FILE *f)
@@ -252,7 +250,7 @@ static int render_own_settings(const render_args *a, dp_scene *s, int prepared, 
             fprintf(stderr, "dappled render: %s: a prefiltered scene file's build settings are fixed\n", flag);
             return 2;
         }
-        if (srv_build_flag("render", &s->prefilter, flag, val) < 0)
+        if (srv_build_flag("render", dp_scene_prefilter_settings(s), flag, val) < 0)
             return 2;
     }
     if (a->value[F_MIN_HEIGHT]) {
@@ -340,7 +338,9 @@ static double as_g(double v)
 static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_plan *plan, const dp_render_stats *st)
 {
     double secs = st->render_seconds;
-    double pfs = s->info.prefilter_seconds;
+    dp_scene_stats ss;
+    dp_scene_get_stats(s, &ss);
+    double pfs = ss.prepare.prefilter_seconds;
     uint64_t orays = st->occlusion_rays;
     cJSON *o = cJSON_CreateObject();
     cJSON_AddNumberToObject(o, "render_seconds", api_json_fixed(secs, 6));
@@ -354,18 +354,18 @@ static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_p
     cJSON_AddNumberToObject(o, "occlusion_node_visits", (double)st->occlusion_node_visits);
     cJSON_AddNumberToObject(o, "occlusion_triangle_tests", (double)st->occlusion_tri_tests);
     cJSON_AddNumberToObject(o, "terminated_at_nodes", (double)st->terminated_at_nodes);
-    cJSON_AddNumberToObject(o, "triangles", s->geom.count);
-    cJSON_AddNumberToObject(o, "degenerate_dropped", s->geom.degenerate);
-    cJSON_AddNumberToObject(o, "bvh_nodes", s->bvh.nnodes);
-    cJSON_AddNumberToObject(o, "bvh_bytes", (double)bvh_bytes(&s->bvh));
-    cJSON_AddNumberToObject(o, "build_seconds", api_json_fixed(s->bvh.build_seconds, 6));
-    cJSON_AddNumberToObject(o, "load_seconds", api_json_fixed(s->load_seconds, 6));
+    cJSON_AddNumberToObject(o, "triangles", ss.triangles);
+    cJSON_AddNumberToObject(o, "degenerate_dropped", ss.degenerate);
+    cJSON_AddNumberToObject(o, "bvh_nodes", ss.bvh_nodes);
+    cJSON_AddNumberToObject(o, "bvh_bytes", (double)ss.bvh_bytes);
+    cJSON_AddNumberToObject(o, "build_seconds", api_json_fixed(ss.bvh_build_seconds, 6));
+    cJSON_AddNumberToObject(o, "load_seconds", api_json_fixed(ss.load_seconds, 6));
     cJSON_AddNumberToObject(o, "threads", p->threads);
     cJSON_AddNumberToObject(o, "prefilter_seconds", api_json_fixed(pfs, 6));
-    cJSON_AddNumberToObject(o, "prefilter_bytes", (double)pf_bytes(&s->pf));
-    cJSON_AddNumberToObject(o, "translucent_nodes", s->pf.translucent_nodes);
-    cJSON_AddNumberToObject(o, "opaque_nodes", s->pf.opaque_nodes);
-    cJSON_AddNumberToObject(o, "prefilter_nodes_per_second", api_json_fixed(pfs > 0 ? s->pf.nnodes / pfs : 0.0, 0));
+    cJSON_AddNumberToObject(o, "prefilter_bytes", (double)ss.pf_bytes);
+    cJSON_AddNumberToObject(o, "translucent_nodes", ss.pf_translucent_nodes);
+    cJSON_AddNumberToObject(o, "opaque_nodes", ss.pf_opaque_nodes);
+    cJSON_AddNumberToObject(o, "prefilter_nodes_per_second", api_json_fixed(pfs > 0 ? ss.pf_nodes / pfs : 0.0, 0));
     cJSON_AddNumberToObject(o, "node_visits_per_occlusion_ray",
                             api_json_fixed(per_ray(st->occlusion_node_visits, orays), 2));
     cJSON_AddNumberToObject(o, "triangle_tests_per_occlusion_ray",
@@ -385,11 +385,12 @@ static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_p
  * Returns its compact text (malloc'ed), or NULL out of memory. */
 static char *settings_text(const dp_scene *s, const dp_render_params *p)
 {
-    const pf_build_params *bp = &s->prefilter.build;
+    const dp_prefilter_params *pp = dp_scene_prefilter(s);
+    const pf_build_params *bp = &pp->build;
     int win[4];
     dp_render_window(p, &win[0], &win[1], &win[2], &win[3]);
     cJSON *o = cJSON_CreateObject();
-    cJSON_AddStringToObject(o, "scene", s->name);
+    cJSON_AddStringToObject(o, "scene", dp_scene_name(s));
     cJSON_AddStringToObject(o, "effect", dp_effect_name(p->effect));
     cJSON_AddStringToObject(o, "mode", p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered");
     cJSON_AddNumberToObject(o, "width", p->width);
@@ -402,7 +403,7 @@ static char *settings_text(const dp_scene *s, const dp_render_params *p)
     cJSON_AddItemToObject(o, "tile", cJSON_CreateIntArray(win, 4));
     cJSON *pf = cJSON_AddObjectToObject(o, "prefilter");
     cJSON_AddStringToObject(pf, "basis", pf_basis_name(bp->basis));
-    cJSON_AddStringToObject(pf, "classify", s->prefilter.classify);
+    cJSON_AddStringToObject(pf, "classify", pp->classify);
     cJSON_AddNumberToObject(pf, "hc", bp->hc);
     cJSON_AddNumberToObject(pf, "samples", bp->samples);
     cJSON_AddNumberToObject(pf, "lambda", as_g(p->traverse.lambda));
@@ -476,6 +477,6 @@ int srv_cmd_render(int argc, char **argv)
         free(stats);
     }
     free(px);
-    dp_scene_free(s);
+    dp_scene_release(s);
     return rc;
 }

@@ -15,6 +15,7 @@
 
 #include "core/render/render.h"
 #include "core/scene/scene.h"
+#include "core/scene/scene_impl.h" /* tests read a scene's inside */
 
 #define BH_MAX_LIST 32   /* entries in a comma-separated list argument */
 #define BH_PATH 1024

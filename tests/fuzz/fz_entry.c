@@ -13,6 +13,7 @@
 #include "core/util/hash.h"
 #include "core/scene/mesh.h"
 #include "core/render/render.h"
+#include "core/scene/scene_impl.h" /* the fuzz targets read a scene's inside */
 #include "core/scene/scene.h"
 #include "core/io/scenefile.h"
 
@@ -312,6 +313,7 @@ static dp_scene *scene_from_list(dp_trilist *l)
 {
     dp_scene *s = calloc(1, sizeof *s);
     FZ_CHECK(s);
+    atomic_init(&s->refs, 1);
     s->geom = *l;
     dp_trilist_init(l);
     s->bmin = s->bmax = s->geom.tris[0].v[0];

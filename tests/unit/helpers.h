@@ -4,6 +4,7 @@
 
 #include "core/render/render.h"
 #include "core/scene/scene.h"
+#include "core/scene/scene_impl.h" /* tests read a scene's inside */
 #include "core/accel/trace.h"
 
 /* Parses and builds a scene's BVH from JSON (no prefilter: its renders are
