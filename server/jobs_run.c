@@ -21,11 +21,14 @@
  * /healthz answering in milliseconds while every core renders. */
 #define SRV_WORKER_NICE 5
 
-/* The settings a job rendered with: the "settings" of a JSON answer and the
- * "dapple:settings" of an image (deterministic, so the same request gives the
- * same bytes). Returns a new object, or NULL out of memory. */
-static cJSON *settings_json(const srv_job *job)
+/* The settings a job rendered with: the "settings" of a JSON answer and, with
+ * exact_seed, the "dapple:settings" of an image (deterministic, so the same
+ * request gives the same bytes; the seed as its exact decimal digits, which a
+ * cJSON number loses past 15). Returns a new object, or NULL out of memory. */
+static cJSON *settings_json(const srv_job *job, int exact_seed)
 {
+    char seed[24];
+    snprintf(seed, sizeof seed, "%llu", (unsigned long long)job->req.params.seed);
     const dp_render_params *p = &job->req.params;
     int win[4] = {job->wx, job->wy, job->ww, job->wh};
     cJSON *o = cJSON_CreateObject();
@@ -37,7 +40,10 @@ static cJSON *settings_json(const srv_job *job)
     cJSON_AddNumberToObject(o, "spp", p->spp);
     cJSON_AddNumberToObject(o, "rays", p->rays);
     cJSON_AddNumberToObject(o, "light", p->light);
-    cJSON_AddNumberToObject(o, "seed", (double)p->seed);
+    if (exact_seed)
+        cJSON_AddRawToObject(o, "seed", seed);
+    else
+        cJSON_AddNumberToObject(o, "seed", (double)p->seed);
     cJSON_AddStringToObject(o, "output", p->output == DP_OUT_SHADED ? "shaded" : "visibility");
     if (!cJSON_AddItemToObject(o, "tile", cJSON_CreateIntArray(win, 4))) {
         cJSON_Delete(o);
@@ -56,7 +62,7 @@ static void build_result(srv_job *job, double wall, api_response *res)
     cJSON_AddNumberToObject(st, "workers", __builtin_popcountll(job->worker_mask));
     char *stats = api_json_compact(st);
     api_plan_text(&job->plan, p, plan, sizeof plan);
-    cJSON *settings = settings_json(job);
+    cJSON *settings = settings_json(job, job->req.format != API_FMT_JSON);
     char *settings_text = job->req.format == API_FMT_JSON || !settings ? NULL : cJSON_PrintUnformatted(settings);
     if (!settings || (job->req.format != API_FMT_JSON && !settings_text)) {
         api_error(res, API_INTERNAL, NULL, "out of memory for the answer");

@@ -55,6 +55,7 @@ int srv_opt_fail(const char *cmd, int c, char **argv)
     return 2;
 }
 
+/* Parses a whole-string integer in [lo, hi] into *out. Returns 0, or -1. */
 static int parse_small_int(const char *v, int lo, int hi, int *out)
 {
     char *end;

@@ -10,6 +10,7 @@
 #include "core/dapple.h"
 #include "cli.h"
 
+/* Prints the flags of `dappled prefilter` to f. */
 static void usage(FILE *f)
 {
     fprintf(f, "usage: dappled prefilter SCENE.json|default -o FILE.dapple [flags]\n\n"

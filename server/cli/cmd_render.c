@@ -5,7 +5,6 @@
  * (threads, scheduling tile, prefilter settings) are checked here. */
 #include <errno.h>
 #include <getopt.h>
-#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,10 +15,12 @@
 #include "core/dapple.h"
 #include "cli.h"
 
+/* Prints the flags of `dappled render` to f. */
 static void render_usage(FILE *f)
 {
     fprintf(f,
-            "usage: dappled render SCENE.json|default -o OUT.{png,exr,tiff,pfm} [flags]\n\n"
+            "usage: dappled render SCENE.json|default -o OUT.{png,exr,tiff,pfm} [flags]\n"
+            "(every flag takes its value as --flag VALUE or --flag=VALUE)\n\n"
             "  -o, --output-file F  image to write; the extension picks the format\n"
             "  --effect E        shadow | ao (default: the scene's first effect)\n"
             "  --force           render an effect the scene does not declare\n"
@@ -125,6 +126,7 @@ typedef struct render_args {
     int threads;
 } render_args;
 
+/* Prints "dappled render: FIELD: MSG". Returns 2, the exit status of bad input. */
 static int bad(const char *field, const char *msg)
 {
     fprintf(stderr, "dappled render: %s: %s\n", field, msg);
@@ -143,6 +145,7 @@ static int parse_int(const char *s, long lo, long hi, long *out)
     return 0;
 }
 
+/* Parses a whole-string finite number that fits a float. Returns 0 on success. */
 static int parse_float(const char *s, float *out)
 {
     char *end;
@@ -322,6 +325,7 @@ static int render_run(dp_scene *s, const dp_render_params *p, int prepared, floa
     return 0;
 }
 
+/* n per ray, 0 for no rays. */
 static double per_ray(uint64_t n, uint64_t rays) { return rays ? (double)n / (double)rays : 0.0; }
 
 /* v as printf's %g prints it: a float setting shows as the decimal it was given as. */
@@ -398,7 +402,9 @@ static char *settings_text(const dp_scene *s, const dp_render_params *p)
     cJSON_AddNumberToObject(o, "spp", p->spp);
     cJSON_AddNumberToObject(o, "rays", p->rays);
     cJSON_AddNumberToObject(o, "light", p->light);
-    cJSON_AddNumberToObject(o, "seed", (double)p->seed);
+    char seed[24]; /* its exact digits: a cJSON number keeps 15 */
+    snprintf(seed, sizeof seed, "%llu", (unsigned long long)p->seed);
+    cJSON_AddRawToObject(o, "seed", seed);
     cJSON_AddStringToObject(o, "output", p->output == DP_OUT_SHADED ? "shaded" : "visibility");
     cJSON_AddItemToObject(o, "tile", cJSON_CreateIntArray(win, 4));
     cJSON *pf = cJSON_AddObjectToObject(o, "prefilter");

@@ -80,6 +80,15 @@ CODE=$(curl -s -o "$T_TMP/ao-http.pfm" -w '%{http_code}' -H 'Content-Type: appli
 check "http_ao_tile_200" [ "$CODE" = 200 ]
 check "cli_ao_tile_equals_http_bit_for_bit" cmp -s "$T_TMP/ao.pfm" "$T_TMP/ao-http.pfm"
 
+# Image metadata keeps a seed of 16 digits exactly (a JSON number printer keeps 15).
+SEED=9007199254740991
+"$DAPPLED" render "$SCENE" -o "$T_TMP/seed.png" --width=8 --height=8 --spp=1 --rays=1 --seed=$SEED >/dev/null \
+    2>>"$T_TMP/cli.err"
+check "cli_image_settings_keep_the_exact_seed" grep -aq "\"seed\":$SEED," "$T_TMP/seed.png"
+CODE=$(curl -s -o "$T_TMP/seed-http.png" -w '%{http_code}' -H 'Content-Type: application/json' \
+    --data-binary "{\"scene\":\"small\",\"width\":8,\"height\":8,\"spp\":1,\"rays\":1,\"seed\":$SEED}" "$S_URL/v1/renders")
+check "http_image_settings_keep_the_exact_seed" grep -aq "\"seed\":$SEED," "$T_TMP/seed-http.png"
+
 # prefilter parses --flag=value; its file renders like the JSON it came from.
 "$DAPPLED" prefilter "$SCENE" --threads=2 --basis=cube3 -o "$T_TMP/small.dapple" >/dev/null 2>>"$T_TMP/cli.err"
 "$DAPPLED" render "$T_TMP/small.dapple" -o "$T_TMP/file.pfm" --effect=shadow --width=40 --height=30 \

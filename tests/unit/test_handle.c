@@ -24,6 +24,7 @@ typedef struct holder {
     float *px;
 } holder;
 
+/* A holder's thread: renders through its own reference, then gives it back. */
 static void *hold_and_render(void *arg)
 {
     holder *h = arg;
