@@ -10,10 +10,7 @@
 
 #include <cjson/cJSON.h>
 
-#include "core/util/dp_error.h"
-#include "core/io/image.h"
-#include "core/render/render.h"
-#include "core/scene/scene.h"
+#include "core/dapple.h"
 
 /* Limits of API.md (defaults; the server's flags may change the body limits). */
 #define API_MAX_JSON_BODY (1u << 20)
@@ -206,6 +203,10 @@ const char *api_plan_text(const dp_plan *plan, const dp_render_params *p, char *
 
 /* The /healthz body. */
 cJSON *api_health_json(const char *version, double uptime_s);
+
+/* v as printf's "%.*f" with `decimals` places prints it (NaN and infinities
+ * unchanged), so that a cJSON number carries the value a fixed-point field had. */
+double api_json_fixed(double v, int decimals);
 
 /* Prints obj compactly into a malloc'ed string with every byte a header may
  * carry (control characters escaped by JSON already). Returns NULL out of memory. */

@@ -10,8 +10,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "core/util/hash.h"
-#include "core/util/path.h"
+#include "core/dapple.h"
 #include "srv.h"
 
 /* SHA-256 of a regular file's bytes as hex. Returns 0, or -1 (then nothing is written). */

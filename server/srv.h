@@ -10,8 +10,7 @@
 #include <stdint.h>
 
 #include "../api/api.h"
-#include "core/util/dp_error.h"
-#include "core/scene/scene.h"
+#include "core/dapple.h"
 
 #ifndef DAPPLE_VERSION
 #define DAPPLE_VERSION "0.1.0"
@@ -125,12 +124,12 @@ typedef struct srv_waiter {
 typedef struct srv_scene {
     char id[65];
     char name[64];
-    atomic_int refs;
+    atomic_int refs;     /* holders of the entry (registry, loader, jobs): its id, state and budget share */
     srv_registry *reg;
     /* Under the registry lock: */
     srv_scene_state state;
     dp_error err;
-    dp_scene *scene;     /* immutable once READY */
+    dp_scene *scene;     /* the entry's reference (released with the entry); immutable once READY */
     uint32_t triangles;
     size_t bytes;        /* resident, or the reservation while loading */
     double load_seconds, prepare_seconds;
@@ -276,7 +275,9 @@ void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response
 /* Seconds since the server started. */
 double srv_uptime(const srv *s);
 
-/* One JSON log line on stderr: {"ts":..,"level":..,"msg":..} plus extra (a JSON fragment or NULL). */
-void srv_log(const char *level, const char *extra_json, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+/* One JSON log line on stderr, {"ts":..,"level":..,"msg":..} and then the members
+ * of extra (an object, taken over and deleted; may be NULL), printed by cJSON.
+ * Out of memory, the line carries the message alone. */
+void srv_log(const char *level, cJSON *extra, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 
 #endif
