@@ -138,6 +138,7 @@ cJSON *api_stats_json(const dp_render_stats *st, const dp_plan *plan, const dp_r
     cJSON_AddNumberToObject(o, "occlusion_rays", (double)st->occlusion_rays);
     cJSON_AddNumberToObject(o, "node_visits", (double)st->node_visits);
     cJSON_AddNumberToObject(o, "triangle_tests", (double)st->tri_tests);
+    cJSON_AddStringToObject(o, "isa", dp_isa_name(dp_isa_active()));
     cJSON_AddNumberToObject(o, "terminated_at_nodes", (double)st->terminated_at_nodes);
     double rays = (double)(st->camera_rays + st->occlusion_rays);
     cJSON_AddNumberToObject(o, "rays_per_second", wall_s > 0 ? round(rays / wall_s) : 0.0);

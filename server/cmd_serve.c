@@ -35,6 +35,8 @@ static void serve_usage(FILE *f)
         "                              file); /readyz answers 503 until every start-up scene is ready\n"
         "  --no-default-scene          do not load the built-in `default` scene (a ~500k-triangle tree)\n"
         "  --workers N                 render worker threads (default: one per online core)\n"
+        "  --isa PATH                  scalar | sse2 | avx2 | auto: the traversal kernels' SIMD path\n"
+        "                              (default: $DAPPLE_ISA, else the best this CPU runs)\n"
         "  --http-threads N            libmicrohttpd polling threads (default 2)\n"
         "  --queue N                   render jobs queued or running at most; beyond: 503 busy (default 64)\n"
         "  --max-loads N               scene loads in progress at most; beyond: 503 busy (default 4)\n"
@@ -193,6 +195,7 @@ static const struct option SERVE_OPTS[] = {
     {"job-ttl", required_argument, NULL, O_VALUE},
     {"max-jobs", required_argument, NULL, O_VALUE},
     {"retry-after", required_argument, NULL, O_VALUE},
+    {"isa", required_argument, NULL, O_VALUE},
     {NULL, 0, NULL, 0},
 };
 
@@ -240,7 +243,11 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             }
         if (done)
             continue;
-        if (!strcmp(a, "--listen")) {
+        if (!strcmp(a, "--isa")) {
+            dp_error e;
+            if (dp_isa_select(v, &e) != DP_OK)
+                return bad(a, e.message);
+        } else if (!strcmp(a, "--listen")) {
             if (parse_listen(v, c))
                 return bad(a, "must be HOST:PORT with a numeric address, [IPv6]:PORT or localhost:PORT");
         } else if (!strcmp(a, "--token")) {
@@ -399,6 +406,7 @@ int srv_cmd_serve(int argc, char **argv)
     cJSON *extra = cJSON_CreateObject();
     cJSON_AddStringToObject(extra, "listen", listen);
     cJSON_AddNumberToObject(extra, "workers", s->cfg.workers);
+    cJSON_AddStringToObject(extra, "isa", dp_isa_name(dp_isa_active()));
     cJSON_AddNumberToObject(extra, "http_threads", s->cfg.http_threads);
     cJSON_AddNumberToObject(extra, "queue", s->cfg.queue);
     cJSON_AddBoolToObject(extra, "auth", s->cfg.token != NULL);

@@ -67,6 +67,7 @@ static void h_health(srv *s, api_response *resp)
     int counts[5], busy;
     srv_jobs_counts(s->jobs, counts, &busy);
     cJSON_AddNumberToObject(o, "workers", s->cfg.workers);
+    cJSON_AddStringToObject(o, "isa", dp_isa_name(dp_isa_active()));
     cJSON_AddNumberToObject(o, "workers_busy", busy);
     cJSON_AddNumberToObject(o, "jobs_queued", counts[0]);
     cJSON_AddNumberToObject(o, "jobs_running", counts[1]);

@@ -34,6 +34,8 @@ static void render_usage(FILE *f)
             "  --output O        visibility | shaded (default visibility)\n"
             "  --seed S          random seed (default 1)\n"
             "  --threads N       render and build threads (default: online cores)\n"
+            "  --isa PATH        scalar | sse2 | avx2 | auto: the traversal kernels' SIMD path (default:\n"
+            "                    $DAPPLE_ISA, else the best this CPU runs; every path gives the same image)\n"
             "  --tile X,Y,W,H    render only that window of the image\n"
             "  --tile-size N     scheduling tile side in pixels (default 32)\n"
             "  --camera-eye X,Y,Z --camera-look-at X,Y,Z --camera-up X,Y,Z --camera-fov DEG\n"
@@ -79,6 +81,7 @@ enum {
     F_BAND,
     F_MIN_HEIGHT,
     F_TRANSMITTANCE,
+    F_ISA,
     F_NVALUES,
     F_FORCE = F_NVALUES,
     F_OUTPUT_FILE,
@@ -115,6 +118,7 @@ static const struct {
     [F_BAND] = {"band", NULL},
     [F_MIN_HEIGHT] = {"min-height", NULL},
     [F_TRANSMITTANCE] = {"transmittance", NULL},
+    [F_ISA] = {"isa", NULL},
 };
 
 /* What the command line asked for. */
@@ -208,6 +212,9 @@ static int render_parse_flags(int argc, char **argv, render_args *a)
     if (a->value[F_THREADS] && parse_int(a->value[F_THREADS], 1, DP_MAX_THREADS, &threads))
         return bad("threads", "must be an integer in 1..256");
     a->threads = (int)threads;
+    dp_error e;
+    if (a->value[F_ISA] && dp_isa_select(a->value[F_ISA], &e) != DP_OK)
+        return bad("isa", e.message);
     return -1;
 }
 
@@ -365,6 +372,7 @@ static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_p
     cJSON_AddNumberToObject(o, "build_seconds", api_json_fixed(ss.bvh_build_seconds, 6));
     cJSON_AddNumberToObject(o, "load_seconds", api_json_fixed(ss.load_seconds, 6));
     cJSON_AddNumberToObject(o, "threads", p->threads);
+    cJSON_AddStringToObject(o, "isa", dp_isa_name(dp_isa_active()));
     cJSON_AddNumberToObject(o, "prefilter_seconds", api_json_fixed(pfs, 6));
     cJSON_AddNumberToObject(o, "prefilter_bytes", (double)ss.pf_bytes);
     cJSON_AddNumberToObject(o, "translucent_nodes", ss.pf_translucent_nodes);
