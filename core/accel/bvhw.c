@@ -212,24 +212,12 @@ dp_status bvhw_build(dp_bvh *bvh, dp_error *err)
     w.root = collapse(&c, 0);
     w.root_ref = 0;
     assert(w.nnodes <= ninterior && w.nblocks <= nblocks);
-    /* Packing left the bounds loose: keep arrays of the real sizes. */
-    bvhw t = w;
-    t.nodes = alloc64(w.nnodes, sizeof *w.nodes);
-    t.blocks = alloc64(w.nblocks, sizeof *w.blocks);
-    t.folded = malloc((size_t)(w.nnodes ? w.nnodes : 1) * sizeof *w.folded);
-    t.sub = malloc((size_t)w.nblocks * sizeof *w.sub);
-    if (!t.nodes || !t.blocks || !t.folded || !t.sub) {
-        bvhw_release(&t);
-        goto oom;
-    }
-    memcpy(t.nodes, w.nodes, (size_t)w.nnodes * sizeof *w.nodes);
-    memcpy(t.blocks, w.blocks, (size_t)w.nblocks * sizeof *w.blocks);
-    memcpy(t.folded, w.folded, (size_t)w.nnodes * sizeof *w.folded);
-    memcpy(t.sub, w.sub, (size_t)w.nblocks * sizeof *w.sub);
-    bvhw_release(&w);
+    /* Packing leaves the arrays' ends unused: pages never touched are never
+     * resident, so they are not copied to tighter arrays (bvh_bytes counts
+     * what is used). */
     free(c.sub_first);
     free(c.sub_count);
-    bvh->wide = t;
+    bvh->wide = w;
     return DP_OK;
 oom:
     bvhw_release(&w);

@@ -173,8 +173,13 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             }
             stack[j] = (pf_entry){n->child[i], n->ref[i], c0[i], c1[i], child_d2(n, i)};
         }
-        for (int i = base; i < sp; i++)
-            bvhw_prefetch(w, stack[i].child);
+        for (int i = base; i < sp; i++) {
+            uint32_t c = stack[i].child;
+            bvhw_prefetch(w, c);
+            /* and the BVH2 nodes it may stop at inside (folded or packed) */
+            __builtin_prefetch(bvhw_is_leaf(c) ? (const void *)&w->sub[bvhw_leaf_first(c)]
+                                               : (const void *)&w->folded[c]);
+        }
     }
     if (st) {
         st->node_visits += visits;
