@@ -32,12 +32,8 @@ float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_st
         const bvhw_node *n = &w->nodes[c];
         float t4[W];
         int m = nodew_clamped(n, &r, tmax, t4);
-        if (m) {
-            int sp0 = sp;
-            sp = push_sorted(stack, NULL, sp, n, m, t4);
-            for (int i = sp0; i < sp; i++)
-                bvhw_prefetch(w, stack[i]);
-        }
+        if (m)
+            sp = push_sorted(w, stack, NULL, sp, n, m, t4);
     }
     if (st) {
         st->node_visits += visits;
@@ -95,12 +91,8 @@ int TRACEW_FN(nearest)(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_tra
         const bvhw_node *n = &w->nodes[c];
         float t4[W];
         int m = nodew_clamped(n, &r, tmax, t4);
-        if (m) {
-            int sp0 = sp;
-            sp = push_sorted(stack, stack_t, sp, n, m, t4);
-            for (int i = sp0; i < sp; i++)
-                bvhw_prefetch(w, stack[i]);
-        }
+        if (m)
+            sp = push_sorted(w, stack, stack_t, sp, n, m, t4);
     }
     if (st) {
         st->node_visits += visits;

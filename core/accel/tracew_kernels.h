@@ -310,9 +310,11 @@ static inline __attribute__((always_inline)) int leafw_transmittance(const bvhw 
     return 0;
 }
 
+static inline void bvhw_prefetch(const bvhw *w, uint32_t c);
+
 /* Pushes the children of mask onto the stack so the nearest is popped first
- * (ties: the higher slot first). */
-static inline int push_sorted(uint32_t *stack, float *stack_t, int sp, const bvhw_node *n, int mask,
+ * (ties: the higher slot first), and starts loading what each will read. */
+static inline int push_sorted(const bvhw *w, uint32_t *stack, float *stack_t, int sp, const bvhw_node *n, int mask,
                               const float tn[W])
 {
     uint32_t c[W];
@@ -336,6 +338,7 @@ static inline int push_sorted(uint32_t *stack, float *stack_t, int sp, const bvh
         stack[sp] = c[i];
         if (stack_t)
             stack_t[sp] = t[i];
+        bvhw_prefetch(w, c[i]);
         sp++;
     }
     return sp;

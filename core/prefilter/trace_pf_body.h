@@ -67,6 +67,36 @@ static inline int pf_stop_at(const pf_ray *q, uint32_t ref, float t0, float t1, 
     return 1;
 }
 
+/* The stop rule at the BVH2 nodes inside entry e (folded into its wide node,
+ * or packed into its leaf block), ancestors first: a node small enough for
+ * the cone somewhere in e's span is tested exactly, and where one stops, the
+ * child slots or lanes under it (its mask) are done. Returns the union of the
+ * masks stopped at; *done = 1 when T fell below DP_T_CUTOFF. */
+static inline int pf_stop_inside(const pf_ray *q, const ray_pre *r, const pf_entry *e, const uint32_t *ref,
+                                 const float *d2, const uint8_t *mask, int n, float *T, uint64_t *stops, int *done)
+{
+    float far = pf_reach(q, e->t1 < q->ray->tmax ? e->t1 : q->ray->tmax);
+    int skip = 0;
+    for (int j = 0; j < n; j++) {
+        if ((mask[j] & skip) || !(d2[j] < far * far))
+            continue;
+        const bvh_node *x = &q->nodes[ref[j]];
+        float x0, x1;
+        if (!box_interval(r, x->bmin, x->bmax, &x0, &x1))
+            continue;
+        int fs = pf_stop_at(q, ref[j], x0, x1, d2[j], T);
+        if (fs) {
+            (*stops)++;
+            skip |= mask[j];
+            if (fs == 2) {
+                *done = 1;
+                break;
+            }
+        }
+    }
+    return skip;
+}
+
 /* The cone traversal over the wide tree (one body for every ISA path). Stop
  * candidates are the BVH2 nodes of the wide tree's children and those folded
  * into each wide node (bvhw_folded), ancestors first, so a ray can stop at any
@@ -105,27 +135,9 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
-            int lane_skip = 0, done = 0;
-            if (sb->n) {
-                float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
-                for (int j = 0; j < sb->n; j++) {
-                    if ((sb->mask[j] & lane_skip) || !(sb->d2[j] < far * far))
-                        continue;
-                    const bvh_node *x = &nodes[sb->ref[j]];
-                    float x0, x1;
-                    if (!box_interval(&r, x->bmin, x->bmax, &x0, &x1))
-                        continue;
-                    int fs = pf_stop_at(&q, sb->ref[j], x0, x1, sb->d2[j], &T);
-                    if (fs) {
-                        stops++;
-                        lane_skip |= sb->mask[j];
-                        if (fs == 2) {
-                            done = 1;
-                            break;
-                        }
-                    }
-                }
-            }
+            int done = 0, lane_skip = sb->n ? pf_stop_inside(&q, &r, &e, sb->ref, sb->d2, sb->mask, sb->n, &T,
+                                                             &stops, &done)
+                                            : 0;
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
             continue;
@@ -135,27 +147,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
          * This is part of the wide node's visit, as its children's box tests are. */
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
-        int skip = 0, done = 0;
-        if (fo->n) {
-            float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
-            for (int j = 0; j < fo->n; j++) {
-                if ((fo->mask[j] & skip) || !(fo->d2[j] < far * far))
-                    continue;
-                const bvh_node *x = &nodes[fo->ref[j]];
-                float x0, x1;
-                if (!box_interval(&r, x->bmin, x->bmax, &x0, &x1))
-                    continue;
-                int fs = pf_stop_at(&q, fo->ref[j], x0, x1, fo->d2[j], &T);
-                if (fs) {
-                    stops++;
-                    skip |= fo->mask[j];
-                    if (fs == 2) {
-                        done = 1;
-                        break;
-                    }
-                }
-            }
-        }
+        int done = 0, skip = fo->n ? pf_stop_inside(&q, &r, &e, fo->ref, fo->d2, fo->mask, fo->n, &T, &stops, &done)
+                                   : 0;
         if (done)
             break;
         float c0[W], c1[W];
