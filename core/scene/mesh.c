@@ -277,6 +277,66 @@ static int ply_refused(const ply_header *h, uint64_t size, char *why, size_t n)
     return !h->done || h->elements > size;
 }
 
+/* Assimp 5.2 trusts a binary glTF's chunk lengths: it allocates what the
+ * header declares before reading, so a 600-byte upload that declares a 1.9 GB
+ * chunk takes the memory of the process (found by the mesh fuzzer). A GLB is
+ * refused unless its declared length and every chunk fit in the file. read(off,
+ * buf, n, ctx) reads n bytes at off, returning 1 if they are all there. */
+typedef int (*glb_reader)(uint64_t off, unsigned char *buf, size_t n, void *ctx);
+
+static uint32_t le32(const unsigned char *b) { return b[0] | b[1] << 8 | b[2] << 16 | (uint32_t)b[3] << 24; }
+
+/* Nonzero (reason in why) if the bytes are a binary glTF whose lengths do not fit in size. */
+static int glb_refused(glb_reader rd, void *ctx, uint64_t size, char *why, size_t n)
+{
+    unsigned char h[12];
+    if (size < 4 || !rd(0, h, 4, ctx) || memcmp(h, "glTF", 4) != 0)
+        return 0;
+    if (size < 12 || !rd(0, h, 12, ctx)) {
+        snprintf(why, n, "binary glTF shorter than its 12-byte header");
+        return 1;
+    }
+    uint64_t total = le32(h + 8);
+    if (total > size) {
+        snprintf(why, n, "binary glTF declares %llu bytes in %llu", (unsigned long long)total,
+                 (unsigned long long)size);
+        return 1;
+    }
+    for (uint64_t off = 12; off + 8 <= total;) {
+        unsigned char c[8];
+        if (!rd(off, c, 8, ctx))
+            break;
+        uint64_t len = le32(c);
+        if (len > total - off - 8) {
+            snprintf(why, n, "binary glTF chunk at byte %llu declares %llu bytes past the file's end",
+                     (unsigned long long)off, (unsigned long long)len);
+            return 1;
+        }
+        off += 8 + len;
+    }
+    return 0;
+}
+
+typedef struct mem_span {
+    const unsigned char *d;
+    size_t n;
+} mem_span;
+
+static int span_read(uint64_t off, unsigned char *buf, size_t n, void *ctx)
+{
+    const mem_span *m = ctx;
+    if (off > m->n || n > m->n - off)
+        return 0;
+    memcpy(buf, m->d + off, n);
+    return 1;
+}
+
+static int file_read(uint64_t off, unsigned char *buf, size_t n, void *ctx)
+{
+    FILE *f = ctx;
+    return fseeko(f, (off_t)off, SEEK_SET) == 0 && fread(buf, 1, n, f) == n;
+}
+
 /* Nonzero (reason in why) if the open file f is a PLY file with a header Assimp must not see. */
 static int ply_file_refused(FILE *f, char *why, size_t whyn)
 {
@@ -310,6 +370,9 @@ dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const cha
     char why[200];
     rewind(f);
     int bad_ply = ply_file_refused(f, why, sizeof why);
+    struct stat sb;
+    if (!bad_ply && fstat(fileno(f), &sb) == 0)
+        bad_ply = glb_refused(file_read, f, (uint64_t)sb.st_size, why, sizeof why);
     fclose(f);
     if (bad_ply)
         return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", path, why);
@@ -422,6 +485,9 @@ dp_status dp_mesh_load_memory(const void *data, size_t size, const char *hint, f
     char why[200];
     ply_header ph = {{0}, 0, 0, 0};
     if (data && looks_like_ply(data, size) && (ply_feed(&ph, data, size), ply_refused(&ph, size, why, sizeof why)))
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse %s mesh data: %s", hint, why);
+    mem_span span = {data, data ? size : 0};
+    if (glb_refused(span_read, &span, span.n, why, sizeof why))
         return dp_fail(err, DP_ERR_INVALID, field, "cannot parse %s mesh data: %s", hint, why);
     char name[32];
     snprintf(name, sizeof name, "dapple-upload.%s", hint);

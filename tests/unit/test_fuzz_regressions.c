@@ -3,6 +3,7 @@
  * is replayed through the same entry the fuzzer calls (tests/fuzz/fz_entry.c),
  * each in its own process, so the gcc build checks them on every `make test`. */
 #include <dirent.h>
+#include <fcntl.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -200,6 +201,40 @@ TEST(ply_file_with_unterminated_or_oversized_header_is_refused_before_assimp)
     dp_status st = dp_mesh_load(path, 1.0f, &l, "mesh", &err);
     unlink(path);
     CHECK_MSG(st == DP_OK && l.count == 1, "%s", err.message);
+    dp_trilist_free(&l);
+}
+
+/* The mesh fuzzer's out-of-memory in Assimp 5.2's binary glTF reader: a chunk
+ * length is allocated before it is read, so 600 bytes declaring a 1.9 GB chunk
+ * took the process's memory. A GLB whose declared lengths pass its size is
+ * refused first, from memory and from a file; lengths that fit reach Assimp. */
+TEST(binary_gltf_with_chunks_past_its_end_is_refused_before_assimp)
+{
+    /* header: magic, version 2, total length; chunk: length, type "JSON" */
+    unsigned char glb[40] = {'g', 'l', 'T', 'F', 2, 0, 0, 0, 40, 0, 0, 0, 0x74, 0x65, 0x72, 0x72, 'J', 'S', 'O', 'N'};
+    memset(glb + 20, ' ', 20);
+    dp_trilist l;
+    dp_trilist_init(&l);
+    dp_error err;
+    dp_status st = dp_mesh_load_memory(glb, sizeof glb, "glb", 1.0f, &l, "mesh", &err);
+    CHECK_MSG(st == DP_ERR_INVALID && strstr(err.message, "past the file's end") && l.count == 0, "%s", err.message);
+    glb[8] = 200; /* total length past the buffer */
+    st = dp_mesh_load_memory(glb, sizeof glb, "glb", 1.0f, &l, "mesh", &err);
+    CHECK_MSG(st == DP_ERR_INVALID && strstr(err.message, "declares 200 bytes in 40"), "%s", err.message);
+    char path[] = "/tmp/dapple-glb-XXXXXX";
+    int fd = mkstemp(path);
+    glb[8] = 40;
+    CHECK(fd >= 0 && write(fd, glb, sizeof glb) == (ssize_t)sizeof glb && close(fd) == 0);
+    st = dp_mesh_load(path, 1.0f, &l, "mesh", &err);
+    CHECK_MSG(st == DP_ERR_INVALID && strstr(err.message, "past the file's end"), "%s", err.message);
+    /* A chunk that fits (20 bytes of blank JSON) passes the screen; Assimp refuses its content. */
+    glb[12] = 20;
+    glb[13] = glb[14] = glb[15] = 0;
+    CHECK((fd = open(path, O_WRONLY | O_TRUNC)) >= 0 && write(fd, glb, sizeof glb) == (ssize_t)sizeof glb &&
+          close(fd) == 0);
+    st = dp_mesh_load(path, 1.0f, &l, "mesh", &err);
+    unlink(path);
+    CHECK_MSG(st == DP_ERR_INVALID && !strstr(err.message, "declares") && l.count == 0, "%s", err.message);
     dp_trilist_free(&l);
 }
 
