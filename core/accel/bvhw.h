@@ -50,6 +50,7 @@ typedef struct bvhw_node {
  * beside the nodes, not in them. */
 #define BVHW_FOLDED (BVHW_WIDTH - 2)
 typedef struct bvhw_folded {
+    float box[BVHW_FOLDED][6]; /* its box: lo x y z, hi x y z (read with the record, not from the BVH2) */
     float d2[BVHW_FOLDED];     /* squared box diagonal */
     uint32_t ref[BVHW_FOLDED]; /* the BVH2 node */
     uint8_t mask[BVHW_FOLDED]; /* the child slots under it */

@@ -73,16 +73,17 @@ static inline int pf_stop_at(const pf_ray *q, uint32_t ref, float t0, float t1, 
  * child slots or lanes under it (its mask) are done. Returns the union of the
  * masks stopped at; *done = 1 when T fell below DP_T_CUTOFF. */
 static inline int pf_stop_inside(const pf_ray *q, const ray_pre *r, const pf_entry *e, const uint32_t *ref,
-                                 const float *d2, const uint8_t *mask, int n, float *T, uint64_t *stops, int *done)
+                                 const float (*box)[6], const float *d2, const uint8_t *mask, int n, float *T,
+                                 uint64_t *stops, int *done)
 {
     float far = pf_reach(q, e->t1 < q->ray->tmax ? e->t1 : q->ray->tmax);
     int skip = 0;
     for (int j = 0; j < n; j++) {
         if ((mask[j] & skip) || !(d2[j] < far * far))
             continue;
-        const bvh_node *x = &q->nodes[ref[j]];
         float x0, x1;
-        if (!box_interval(r, x->bmin, x->bmax, &x0, &x1))
+        if (box ? !box_interval(r, box[j], box[j] + 3, &x0, &x1)
+                : !box_interval(r, q->nodes[ref[j]].bmin, q->nodes[ref[j]].bmax, &x0, &x1))
             continue;
         int fs = pf_stop_at(q, ref[j], x0, x1, d2[j], T);
         if (fs) {
@@ -135,7 +136,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
-            int done = 0, lane_skip = sb->n ? pf_stop_inside(&q, &r, &e, sb->ref, sb->d2, sb->mask, sb->n, &T,
+            int done = 0, lane_skip = sb->n ? pf_stop_inside(&q, &r, &e, sb->ref, NULL, sb->d2, sb->mask, sb->n, &T,
                                                              &stops, &done)
                                             : 0;
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
@@ -147,7 +148,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
          * This is part of the wide node's visit, as its children's box tests are. */
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
-        int done = 0, skip = fo->n ? pf_stop_inside(&q, &r, &e, fo->ref, fo->d2, fo->mask, fo->n, &T, &stops, &done)
+        int done = 0, skip = fo->n ? pf_stop_inside(&q, &r, &e, fo->ref, fo->box, fo->d2, fo->mask, fo->n, &T, &stops, &done)
                                    : 0;
         if (done)
             break;
@@ -170,8 +171,14 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             uint32_t c = stack[i].child;
             bvhw_prefetch(w, c);
             /* and the BVH2 nodes it may stop at inside (folded or packed) */
-            __builtin_prefetch(bvhw_is_leaf(c) ? (const void *)&w->sub[bvhw_leaf_first(c)]
-                                               : (const void *)&w->folded[c]);
+            if (bvhw_is_leaf(c)) {
+                __builtin_prefetch(&w->sub[bvhw_leaf_first(c)]);
+            } else {
+                const char *f = (const char *)&w->folded[c];
+                __builtin_prefetch(f);
+                __builtin_prefetch(f + 64);
+                __builtin_prefetch(f + 128);
+            }
         }
     }
     if (st) {
