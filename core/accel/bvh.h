@@ -54,4 +54,11 @@ size_t bvh_bytes(const dp_bvh *bvh);
 
 static inline int bvh_is_leaf(const bvh_node *n) { return n->count != 0; }
 
+/* Squared diagonal of the node's box (the prefiltered stop test's size). */
+static inline float bvh_node_d2(const bvh_node *n)
+{
+    float dx = n->bmax[0] - n->bmin[0], dy = n->bmax[1] - n->bmin[1], dz = n->bmax[2] - n->bmin[2];
+    return dx * dx + dy * dy + dz * dz;
+}
+
 #endif

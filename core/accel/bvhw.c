@@ -49,12 +49,6 @@ static void fill_block(collapse_ctx *c, tri4_block *blk, uint32_t first, uint32_
     }
 }
 
-static float node_d2(const bvh_node *o)
-{
-    float dx = o->bmax[0] - o->bmin[0], dy = o->bmax[1] - o->bmin[1], dz = o->bmax[2] - o->bmin[2];
-    return dx * dx + dy * dy + dz * dz;
-}
-
 /* Records the BVH2 nodes strictly under `top` (pre-order: ancestors first) as
  * stop candidates of its packed block, each with the lanes it holds. */
 static void record_sub(collapse_ctx *c, bvhw_sub *sub, uint32_t top, uint32_t n2)
@@ -64,7 +58,7 @@ static void record_sub(collapse_ctx *c, bvhw_sub *sub, uint32_t top, uint32_t n2
         assert(sub->n < BVHW_SUB);
         uint32_t lane0 = c->sub_first[n2] - c->sub_first[top];
         sub->ref[sub->n] = n2;
-        sub->d2[sub->n] = node_d2(&nodes[n2]);
+        sub->d2[sub->n] = bvh_node_d2(&nodes[n2]);
         sub->mask[sub->n] = (uint8_t)(((1u << c->sub_count[n2]) - 1) << lane0);
         sub->n++;
     }
@@ -131,7 +125,7 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2)
             fo.box[fo.n][3 + k] = nodes[open].bmax[k];
         }
         fo.ref[fo.n] = open;
-        fo.d2[fo.n] = node_d2(&nodes[open]);
+        fo.d2[fo.n] = bvh_node_d2(&nodes[open]);
         fo.mask[fo.n] = (uint8_t)((1u << best) | (1u << nk));
         fo.n++;
         kid[nk++] = nodes[open].first + 1;

@@ -11,9 +11,8 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
 {
     if (bvh->ntris == 0)
         return 0;
-    if (bvh->wide.nblocks)
-        return dp_tracew_nearest(bvh, ray, hit, st);
-    return dp_trace2_nearest(bvh, ray, hit, st);
+    assert(bvh->wide.nblocks); /* bvh_build and the scene-file reader always build it */
+    return dp_tracew_nearest(bvh, ray, hit, st);
 }
 
 int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st)
@@ -78,9 +77,8 @@ float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stat
 {
     if (bvh->ntris == 0)
         return 1.0f;
-    if (bvh->wide.nblocks)
-        return dp_tracew_transmittance(bvh, ray, st);
-    return dp_trace_transmittance_from(bvh, 0, ray, st);
+    assert(bvh->wide.nblocks); /* bvh_build and the scene-file reader always build it */
+    return dp_tracew_transmittance(bvh, ray, st);
 }
 
 float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray *ray, dp_trace_stats *st)

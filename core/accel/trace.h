@@ -50,9 +50,10 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
  * when the tree is all opaque. */
 float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 
-/* The same queries on the 4-wide tree (bvh->wide, tracew.c) on the active ISA
- * path, and the nearest hit on the BVH2; dp_trace_nearest and
- * dp_trace_transmittance take the wide tree whenever it is built. */
+/* The same queries on the wide tree (bvh->wide, tracew.c) on the active ISA
+ * path, which dp_trace_nearest and dp_trace_transmittance call (a non-empty
+ * tree always has its wide tree), and the nearest hit on the BVH2, which
+ * tests hold the wide traversal to. */
 int dp_tracew_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
 float dp_tracew_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);

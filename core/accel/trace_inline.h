@@ -15,6 +15,9 @@
 /* pbrt's gamma(n) = n u / (1 - n u), u = 2^-24. */
 #define DP_GAMMA(n) (((float)(n) * 0x1.0p-24f) / (1.0f - (float)(n) * 0x1.0p-24f))
 
+/* The far-plane scale of the robust slab test (Ize 2013), for every box kernel. */
+#define DP_SLAB_FAR_SCALE (1.0f + 2.0f * DP_GAMMA(3))
+
 typedef struct ray_pre {
     dp_vec3 o;
     float inv[3];
@@ -143,7 +146,7 @@ static inline int box_interval(const ray_pre *r, const float bmin[3], const floa
             lo = hi;
             hi = t;
         }
-        hi *= 1.0f + 2.0f * DP_GAMMA(3);
+        hi *= DP_SLAB_FAR_SCALE;
         lo_t = lo > lo_t ? lo : lo_t;
         hi_t = hi < hi_t ? hi : hi_t;
     }

@@ -44,8 +44,6 @@ _Static_assert(DP_ISA_SCALAR == 0 && DP_ISA_SSE2 == 1 && DP_ISA_AVX2 == 2, "TRAC
 /* Wide traversal stacks: at most W - 1 entries a level above the one popped. */
 #define BVHW_STACK ((W - 1) * BVH_MAX_DEPTH + W)
 
-/* The far-plane scale of the robust slab test (Ize 2013). */
-#define BVHW_FAR_SCALE (1.0f + 2.0f * DP_GAMMA(3))
 
 /* ---- children slab tests ---- */
 
@@ -63,7 +61,7 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
         for (int k = 0; k < 3; k++) {
             float lo = ((r->neg[k] ? n->hi : n->lo)[k][i] - o[k]) * r->inv[k];
             float hi = ((r->neg[k] ? n->lo : n->hi)[k][i] - o[k]) * r->inv[k];
-            hi *= BVHW_FAR_SCALE;
+            hi *= DP_SLAB_FAR_SCALE;
             lo_t = lo > lo_t ? lo : lo_t;
             hi_t = hi < hi_t ? hi : hi_t;
         }
@@ -78,7 +76,7 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
 static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
-    const __m128 scale = _mm_set1_ps(BVHW_FAR_SCALE), zero = _mm_setzero_ps(), tmax4 = _mm_set1_ps(tmax);
+    const __m128 scale = _mm_set1_ps(DP_SLAB_FAR_SCALE), zero = _mm_setzero_ps(), tmax4 = _mm_set1_ps(tmax);
     int mask = 0;
     for (int c = 0; c < W; c += 4) {
         __m128 lo_t = raw ? _mm_set1_ps(-INFINITY) : zero, hi_t = raw ? _mm_set1_ps(INFINITY) : tmax4;
@@ -104,7 +102,7 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
 static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
-    const __m256 scale = _mm256_set1_ps(BVHW_FAR_SCALE), zero = _mm256_setzero_ps(), tmax8 = _mm256_set1_ps(tmax);
+    const __m256 scale = _mm256_set1_ps(DP_SLAB_FAR_SCALE), zero = _mm256_setzero_ps(), tmax8 = _mm256_set1_ps(tmax);
     __m256 lo_t = raw ? _mm256_set1_ps(-INFINITY) : zero, hi_t = raw ? _mm256_set1_ps(INFINITY) : tmax8;
     for (int k = 0; k < 3; k++) {
         __m256 ok = _mm256_set1_ps(o[k]), ik = _mm256_set1_ps(r->inv[k]);

@@ -6,6 +6,7 @@
  * key and the node index, so images do not pop as lambda, distance or the ray
  * count change, and stay deterministic. A stop composites the node by the
  * length of the ray's chord through it (pf_stop_transmittance). */
+#include <assert.h>
 #include <math.h>
 #include <string.h>
 
@@ -65,8 +66,9 @@ float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, 
 float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
                                 const dp_ray *ray, uint64_t key, dp_trace_stats *st)
 {
-    if (bvh->ntris == 0 || !bvh->wide.nblocks)
+    if (bvh->ntris == 0)
         return 1.0f;
+    assert(bvh->wide.nblocks); /* bvh_build and the scene-file reader always build it */
     switch (dp_isa_active()) {
 #if defined(__x86_64__)
     case DP_ISA_AVX2:

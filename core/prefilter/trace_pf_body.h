@@ -119,11 +119,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     int sp = 0;
     const bvh_node *nodes = bvh->nodes;
     float t0, t1;
-    if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax) {
-        float dx = nodes[0].bmax[0] - nodes[0].bmin[0], dy = nodes[0].bmax[1] - nodes[0].bmin[1],
-              dz = nodes[0].bmax[2] - nodes[0].bmin[2];
-        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, dx * dx + dy * dy + dz * dz};
-    }
+    if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
+        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, bvh_node_d2(&nodes[0])};
     while (sp > 0) {
         pf_entry e = stack[--sp];
         visits++;
