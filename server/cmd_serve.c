@@ -82,17 +82,6 @@ static int parse_size(const char *s, size_t *out)
     return 0;
 }
 
-static int parse_long(const char *s, long lo, long hi, long *out)
-{
-    char *end;
-    errno = 0;
-    long v = strtol(s, &end, 10);
-    if (errno || end == s || *end || v < lo || v > hi)
-        return -1;
-    *out = v;
-    return 0;
-}
-
 /* Splits HOST:PORT ([v6]:PORT, localhost:PORT) into cfg. Returns 0 or -1. */
 static int parse_listen(const char *arg, srv_config *cfg)
 {
@@ -113,7 +102,7 @@ static int parse_listen(const char *arg, srv_config *cfg)
         host[colon - arg] = '\0';
     }
     long port;
-    if (parse_long(colon + 1, 0, 65535, &port))
+    if (srv_parse_long(colon + 1, 0, 65535, &port))
         return -1;
     if (!host[0] || !strcmp(host, "localhost"))
         snprintf(host, sizeof host, "127.0.0.1");
@@ -234,7 +223,7 @@ static int parse_flags(int argc, char **argv, srv_config *c)
         int done = 0;
         for (size_t k = 0; k < sizeof ints / sizeof ints[0] && !done; k++)
             if (!strcmp(a, ints[k].flag)) {
-                if (parse_long(v, ints[k].lo, ints[k].hi, &n)) {
+                if (srv_parse_long(v, ints[k].lo, ints[k].hi, &n)) {
                     fprintf(stderr, "dappled serve: %s: must be an integer in %ld..%ld\n", a, ints[k].lo, ints[k].hi);
                     return 2;
                 }

@@ -31,4 +31,8 @@ int srv_build_flag(const char *cmd, dp_prefilter_params *pp, const char *flag, c
  * "dappled CMD: FLAG: unknown flag". Returns 2, the usage exit status. */
 int srv_opt_fail(const char *cmd, int c, char **argv);
 
+/* Parses a whole-string decimal integer in [lo, hi] into *out (flag values of
+ * every subcommand). Returns 0, or -1 with *out unchanged. */
+int srv_parse_long(const char *s, long lo, long hi, long *out);
+
 #endif

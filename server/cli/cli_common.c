@@ -55,22 +55,21 @@ int srv_opt_fail(const char *cmd, int c, char **argv)
     return 2;
 }
 
-/* Parses a whole-string integer in [lo, hi] into *out. Returns 0, or -1. */
-static int parse_small_int(const char *v, int lo, int hi, int *out)
+int srv_parse_long(const char *s, long lo, long hi, long *out)
 {
     char *end;
     errno = 0;
-    long x = strtol(v, &end, 10);
-    if (errno || end == v || *end || x < lo || x > hi)
+    long v = strtol(s, &end, 10);
+    if (errno || end == s || *end || v < lo || v > hi)
         return -1;
-    *out = (int)x;
+    *out = v;
     return 0;
 }
 
 int srv_build_flag(const char *cmd, dp_prefilter_params *pp, const char *flag, const char *value)
 {
     pf_build_params *bp = &pp->build;
-    int v;
+    long v;
     if (!strcmp(flag, "--basis")) {
         if ((bp->basis = pf_basis_from_name(value)) < 0)
             goto bad;
@@ -93,13 +92,13 @@ int srv_build_flag(const char *cmd, dp_prefilter_params *pp, const char *flag, c
         else
             goto bad;
     } else if (!strcmp(flag, "--hc")) {
-        if (parse_small_int(value, 0, PF_MAX_HC, &v))
+        if (srv_parse_long(value, 0, PF_MAX_HC, &v))
             goto bad;
-        bp->hc = v;
+        bp->hc = (int)v;
     } else if (!strcmp(flag, "--pf-samples")) {
-        if (parse_small_int(value, 1, PF_MAX_SAMPLES, &v))
+        if (srv_parse_long(value, 1, PF_MAX_SAMPLES, &v))
             goto bad;
-        bp->samples = v;
+        bp->samples = (int)v;
     } else {
         return 0;
     }

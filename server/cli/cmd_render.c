@@ -137,18 +137,6 @@ static int bad(const char *field, const char *msg)
     return 2;
 }
 
-/* Parses a whole-string integer in [lo, hi]. Returns 0 on success. */
-static int parse_int(const char *s, long lo, long hi, long *out)
-{
-    char *end;
-    errno = 0;
-    long v = strtol(s, &end, 10);
-    if (errno || end == s || *end || v < lo || v > hi)
-        return -1;
-    *out = v;
-    return 0;
-}
-
 /* Parses a whole-string finite number that fits a float. Returns 0 on success. */
 static int parse_float(const char *s, float *out)
 {
@@ -209,7 +197,7 @@ static int render_parse_flags(int argc, char **argv, render_args *a)
         threads = 1;
     if (threads > DP_MAX_THREADS)
         threads = DP_MAX_THREADS;
-    if (a->value[F_THREADS] && parse_int(a->value[F_THREADS], 1, DP_MAX_THREADS, &threads))
+    if (a->value[F_THREADS] && srv_parse_long(a->value[F_THREADS], 1, DP_MAX_THREADS, &threads))
         return bad("threads", "must be an integer in 1..256");
     a->threads = (int)threads;
     dp_error e;
@@ -244,7 +232,7 @@ static int render_own_settings(const render_args *a, dp_scene *s, int prepared, 
     long v;
     p->threads = a->threads;
     if (a->value[F_TILE_SIZE]) {
-        if (parse_int(a->value[F_TILE_SIZE], 1, 4096, &v)) {
+        if (srv_parse_long(a->value[F_TILE_SIZE], 1, 4096, &v)) {
             fprintf(stderr, "dappled render: tile-size: must be an integer in 1..4096\n");
             return 2;
         }
@@ -264,7 +252,7 @@ static int render_own_settings(const render_args *a, dp_scene *s, int prepared, 
             return 2;
     }
     if (a->value[F_MIN_HEIGHT]) {
-        if (parse_int(a->value[F_MIN_HEIGHT], 0, 255, &v))
+        if (srv_parse_long(a->value[F_MIN_HEIGHT], 0, 255, &v))
             return bad("prefilter.min_height", "must be an integer in 0..255");
         p->traverse.min_height = (int)v;
     }

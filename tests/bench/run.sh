@@ -126,7 +126,7 @@ isa_stage() {
     local isa mode line
     for isa in scalar sse2 avx2; do
         for mode in ordinary prefiltered; do
-            if ! line=$(DAPPLE_ISA=$isa "$DAPPLED" render "$scene" --isa "$isa" -o "$out/isa.exr" --threads 1 \
+            if ! line=$("$DAPPLED" render "$scene" --isa "$isa" -o "$out/isa.exr" --threads 1 \
                 --width $w --height $h --spp 4 --rays 16 --effect shadow --mode $mode --seed 1 2>/dev/null); then
                 say "isa: $isa not available here"
                 break
