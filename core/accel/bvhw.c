@@ -148,8 +148,11 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2)
     return wi;
 }
 
-/* Fills sub_first and sub_count (the subtree's triangle range: a BVH2 subtree
- * holds a contiguous run of the leaf-ordered triangles). */
+/* Fills sub_first and sub_count: the subtree's triangle range. The builder
+ * lays a subtree's triangles out as one contiguous run, but a scene file's
+ * tree need only cover every triangle once, so a subtree whose children's
+ * runs do not follow each other gets BVHW_NOT_RUN and is never packed. */
+#define BVHW_NOT_RUN UINT32_MAX
 static void subtree_ranges(collapse_ctx *c, uint32_t n2)
 {
     const bvh_node *nd = &c->b2->nodes[n2];
@@ -158,11 +161,15 @@ static void subtree_ranges(collapse_ctx *c, uint32_t n2)
         c->sub_count[n2] = nd->count;
         return;
     }
-    subtree_ranges(c, nd->first);
-    subtree_ranges(c, nd->first + 1);
-    c->sub_first[n2] = c->sub_first[nd->first];
-    c->sub_count[n2] = c->sub_count[nd->first] + c->sub_count[nd->first + 1];
-    assert(c->sub_first[nd->first + 1] == c->sub_first[n2] + c->sub_count[nd->first]);
+    uint32_t l = nd->first, r = nd->first + 1;
+    subtree_ranges(c, l);
+    subtree_ranges(c, r);
+    c->sub_first[n2] = c->sub_first[l];
+    if (c->sub_count[l] == BVHW_NOT_RUN || c->sub_count[r] == BVHW_NOT_RUN ||
+        c->sub_first[r] != c->sub_first[l] + c->sub_count[l])
+        c->sub_count[n2] = BVHW_NOT_RUN;
+    else
+        c->sub_count[n2] = c->sub_count[l] + c->sub_count[r];
 }
 
 /* Allocates n elements of size sz, 64-byte aligned (aligned_alloc wants a size
