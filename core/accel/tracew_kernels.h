@@ -311,33 +311,31 @@ static inline __attribute__((always_inline)) int leafw_transmittance(const bvhw 
 static inline void bvhw_prefetch(const bvhw *w, uint32_t c);
 
 /* Pushes the children of mask onto the stack so the nearest is popped first
- * (ties: the higher slot first), and starts loading what each will read. */
+ * (ties: the higher slot first), and starts loading what each will read. The
+ * children are sorted in place on the stack (insertion by descending distance,
+ * the farthest lowest): a sorted copy pushed afterwards became a memcpy (rep
+ * movs) that cost a sixth of an occlusion ray. */
 static inline int push_sorted(const bvhw *w, uint32_t *stack, float *stack_t, int sp, const bvhw_node *n, int mask,
                               const float tn[W])
 {
-    uint32_t c[W];
-    float t[W];
-    int k = 0;
+    float local[W];
+    const int base = sp;
+    float *t = stack_t ? stack_t + base : local; /* distances of stack[base..sp) */
+    assert(sp + __builtin_popcount((unsigned)mask) <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds the stack */
     while (mask) {
         int i = __builtin_ctz((unsigned)mask);
         mask &= mask - 1;
-        /* insertion by descending distance: the farthest is pushed first */
-        int j = k++;
-        while (j > 0 && t[j - 1] < tn[i]) {
-            c[j] = c[j - 1];
-            t[j] = t[j - 1];
+        uint32_t ci = n->child[i];
+        float ti = tn[i];
+        bvhw_prefetch(w, ci);
+        int j = sp++;
+        while (j > base && t[j - 1 - base] < ti) {
+            stack[j] = stack[j - 1];
+            t[j - base] = t[j - 1 - base];
             j--;
         }
-        c[j] = n->child[i];
-        t[j] = tn[i];
-    }
-    assert(sp + k <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds the stack */
-    for (int i = 0; i < k; i++) {
-        stack[sp] = c[i];
-        if (stack_t)
-            stack_t[sp] = t[i];
-        bvhw_prefetch(w, c[i]);
-        sp++;
+        stack[j] = ci;
+        t[j - base] = ti;
     }
     return sp;
 }
