@@ -8,26 +8,90 @@
 #include "core/util/parallel.h"
 
 #include <float.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #include <stdlib.h>
 #include <string.h>
 
+/* Boxes and points of the build as four floats (the fourth unused), so that on
+ * x86-64 a merge is one minps and one maxps. _mm_min_ps(a, b) is (a < b ? a : b)
+ * and _mm_max_ps(a, b) is (a > b ? a : b) lane by lane, exactly v3_min and
+ * v3_max (vec.h), so both versions build the same tree bit for bit. */
 typedef struct aabb {
-    dp_vec3 lo, hi;
+    _Alignas(16) float lo[4];
+    _Alignas(16) float hi[4];
 } aabb;
+typedef struct pt4 {
+    _Alignas(16) float v[4];
+} pt4;
 
 static inline aabb aabb_empty(void)
 {
-    aabb b = {v3(FLT_MAX, FLT_MAX, FLT_MAX), v3(-FLT_MAX, -FLT_MAX, -FLT_MAX)};
+    aabb b = {{FLT_MAX, FLT_MAX, FLT_MAX, FLT_MAX}, {-FLT_MAX, -FLT_MAX, -FLT_MAX, -FLT_MAX}};
     return b;
 }
-static inline void aabb_grow(aabb *b, dp_vec3 p) { b->lo = v3_min(b->lo, p); b->hi = v3_max(b->hi, p); }
-static inline void aabb_merge(aabb *b, const aabb *o) { b->lo = v3_min(b->lo, o->lo); b->hi = v3_max(b->hi, o->hi); }
+#if defined(__SSE2__)
+static inline void aabb_grow(aabb *b, const pt4 *p)
+{
+    __m128 v = _mm_load_ps(p->v);
+    _mm_store_ps(b->lo, _mm_min_ps(_mm_load_ps(b->lo), v));
+    _mm_store_ps(b->hi, _mm_max_ps(_mm_load_ps(b->hi), v));
+}
+static inline void aabb_merge(aabb *b, const aabb *o)
+{
+    _mm_store_ps(b->lo, _mm_min_ps(_mm_load_ps(b->lo), _mm_load_ps(o->lo)));
+    _mm_store_ps(b->hi, _mm_max_ps(_mm_load_ps(b->hi), _mm_load_ps(o->hi)));
+}
+static inline pt4 aabb_center(const aabb *b)
+{
+    pt4 c;
+    _mm_store_ps(c.v, _mm_mul_ps(_mm_add_ps(_mm_load_ps(b->lo), _mm_load_ps(b->hi)), _mm_set1_ps(0.5f)));
+    return c;
+}
+/* (p - lo) * scale lane by lane */
+static inline pt4 pt4_offset_scale(const pt4 *p, const pt4 *lo, const pt4 *scale)
+{
+    pt4 r;
+    _mm_store_ps(r.v, _mm_mul_ps(_mm_sub_ps(_mm_load_ps(p->v), _mm_load_ps(lo->v)), _mm_load_ps(scale->v)));
+    return r;
+}
+#else
+static inline void aabb_grow(aabb *b, const pt4 *p)
+{
+    for (int k = 0; k < 4; k++) {
+        b->lo[k] = b->lo[k] < p->v[k] ? b->lo[k] : p->v[k];
+        b->hi[k] = b->hi[k] > p->v[k] ? b->hi[k] : p->v[k];
+    }
+}
+static inline void aabb_merge(aabb *b, const aabb *o)
+{
+    for (int k = 0; k < 4; k++) {
+        b->lo[k] = b->lo[k] < o->lo[k] ? b->lo[k] : o->lo[k];
+        b->hi[k] = b->hi[k] > o->hi[k] ? b->hi[k] : o->hi[k];
+    }
+}
+static inline pt4 aabb_center(const aabb *b)
+{
+    pt4 c;
+    for (int k = 0; k < 4; k++)
+        c.v[k] = (b->lo[k] + b->hi[k]) * 0.5f;
+    return c;
+}
+static inline pt4 pt4_offset_scale(const pt4 *p, const pt4 *lo, const pt4 *scale)
+{
+    pt4 r;
+    for (int k = 0; k < 4; k++)
+        r.v[k] = (p->v[k] - lo->v[k]) * scale->v[k];
+    return r;
+}
+#endif
 static inline float aabb_half_area(const aabb *b)
 {
-    dp_vec3 e = v3_sub(b->hi, b->lo);
-    if (e.x < 0.0f)
+    float ex = b->hi[0] - b->lo[0], ey = b->hi[1] - b->lo[1], ez = b->hi[2] - b->lo[2];
+    if (ex < 0.0f)
         return 0.0f;
-    return e.x * e.y + e.y * e.z + e.z * e.x;
+    return ex * ey + ey * ez + ez * ex;
 }
 
 /* A growable node array private to one builder. */
@@ -53,8 +117,11 @@ static int nodevec_reserve(nodevec *nv, uint32_t extra)
 
 typedef struct build_ctx {
     aabb *tri_box;     /* per original triangle */
-    dp_vec3 *centroid; /* per original triangle */
+    pt4 *centroid;     /* per original triangle */
     uint32_t *index;   /* permutation being partitioned */
+    const dp_tri *tris; /* the input */
+    dp_tri *out;       /* the triangles in leaf order (bvh->tris) */
+    int threads;
     int oom;
 } build_ctx;
 
@@ -62,6 +129,7 @@ typedef struct subtree_task {
     uint32_t node;   /* global node index the subtree root goes to */
     uint32_t begin, end;
     uint32_t depth;  /* depth of the root */
+    aabb box, cb;    /* its triangle box and centroid bounds */
     nodevec local;
     uint32_t max_depth;
     build_ctx *ctx;
@@ -69,8 +137,10 @@ typedef struct subtree_task {
 
 static void set_box(bvh_node *nd, const aabb *b)
 {
-    nd->bmin[0] = b->lo.x; nd->bmin[1] = b->lo.y; nd->bmin[2] = b->lo.z;
-    nd->bmax[0] = b->hi.x; nd->bmax[1] = b->hi.y; nd->bmax[2] = b->hi.z;
+    for (int k = 0; k < 3; k++) {
+        nd->bmin[k] = b->lo[k];
+        nd->bmax[k] = b->hi[k];
+    }
 }
 
 /* Bin of a centroid offset times the axis scale, clamped to the bins. Near
@@ -81,59 +151,209 @@ static inline int bin_index(float f)
     return f > 0.0f ? (f < (float)BVH_BINS ? (int)f : BVH_BINS - 1) : 0;
 }
 
-/* Chooses a split of index[begin, end) and partitions it. Returns the split
- * point, or 0 if a leaf is cheaper (or unavoidable). */
-static uint32_t split_range(build_ctx *c, uint32_t begin, uint32_t end, const aabb *box)
+/* bin_index((p - lo) * scale) of every lane. */
+static inline void bin_index4(const pt4 *p, const pt4 *lo, const pt4 *scale, int out[4])
+{
+    pt4 f = pt4_offset_scale(p, lo, scale);
+#if defined(__SSE2__)
+    __m128 v = _mm_load_ps(f.v);
+    __m128i i = _mm_cvttps_epi32(v); /* (int)f where 0 < f < BVH_BINS */
+    __m128i pos = _mm_castps_si128(_mm_cmpgt_ps(v, _mm_setzero_ps())); /* false for NaN */
+    __m128i in = _mm_castps_si128(_mm_cmplt_ps(v, _mm_set1_ps((float)BVH_BINS)));
+    i = _mm_or_si128(_mm_and_si128(in, i), _mm_andnot_si128(in, _mm_set1_epi32(BVH_BINS - 1)));
+    _mm_storeu_si128((__m128i *)out, _mm_and_si128(pos, i));
+#else
+    for (int k = 0; k < 4; k++)
+        out[k] = bin_index(f.v[k]);
+#endif
+}
+
+/* The bins of one axis. Only occupied bins are initialised and visited (bit b
+ * of `used`): near the leaves a range holds a few triangles, and sweeping all
+ * BVH_BINS bins of three axes at every node cost more than the binning itself.
+ * A split after an empty bin costs exactly what the split after the occupied
+ * bin before it costs (same triangles on each side, same boxes), and ties keep
+ * the first candidate, so visiting occupied bins only chooses the same split. */
+typedef struct axis_bins {
+    aabb box[BVH_BINS];
+    uint32_t count[BVH_BINS];
+    uint32_t used;
+    float lo, scale;
+    int valid;
+} axis_bins;
+_Static_assert(BVH_BINS <= 32, "one bit per bin in axis_bins.used");
+
+/* Bins index[begin, end) into ab (set up by bins_setup) on its valid axes. */
+static void bin_chunk(const build_ctx *c, uint32_t begin, uint32_t end, const pt4 *lo4, const pt4 *scale4,
+                      axis_bins ab[3])
+{
+    const int valid[3] = {ab[0].valid, ab[1].valid, ab[2].valid};
+    for (uint32_t i = begin; i < end; i++) {
+        uint32_t t = c->index[i];
+        int bins[4];
+        bin_index4(&c->centroid[t], lo4, scale4, bins);
+        for (int axis = 0; axis < 3; axis++) {
+            axis_bins *a = &ab[axis];
+            if (!valid[axis])
+                continue;
+            int b = bins[axis];
+            if (!(a->used & (1u << b))) {
+                a->used |= 1u << b;
+                a->box[b] = aabb_empty();
+                a->count[b] = 0;
+            }
+            a->count[b]++;
+            aabb_merge(&a->box[b], &c->tri_box[t]);
+        }
+    }
+}
+
+/* Empty bins for centroid bounds *cb; the per-axis offset and scale as vectors. */
+static void bins_setup(const aabb *cb, axis_bins ab[3], pt4 *lo4, pt4 *scale4)
+{
+    *lo4 = (pt4){{0, 0, 0, 0}};
+    *scale4 = (pt4){{0, 0, 0, 0}};
+    for (int axis = 0; axis < 3; axis++) {
+        float lo = cb->lo[axis], hi = cb->hi[axis];
+        ab[axis].valid = hi > lo;
+        ab[axis].lo = lo;
+        ab[axis].scale = ab[axis].valid ? (float)BVH_BINS / (hi - lo) : 0.0f;
+        ab[axis].used = 0;
+        lo4->v[axis] = lo;
+        scale4->v[axis] = ab[axis].scale;
+    }
+}
+
+/* Adds the bins of src (binned after dst's triangles) to dst. A box merge keeps
+ * the later of equal values, as the one-pass binning does, so binning in chunks
+ * and adding them in order gives the same bits. */
+static void bins_add(axis_bins dst[3], const axis_bins src[3])
+{
+    for (int axis = 0; axis < 3; axis++)
+        for (uint32_t m = src[axis].used; m; m &= m - 1) {
+            int b = __builtin_ctz(m);
+            if (!(dst[axis].used & (1u << b))) {
+                dst[axis].used |= 1u << b;
+                dst[axis].box[b] = aabb_empty();
+                dst[axis].count[b] = 0;
+            }
+            dst[axis].count[b] += src[axis].count[b];
+            aabb_merge(&dst[axis].box[b], &src[axis].box[b]);
+        }
+}
+
+/* Ranges at least this long are binned in chunks on the build's threads. */
+#define BIN_PARALLEL_MIN 65536u
+#define BIN_CHUNK 16384u
+
+typedef struct bin_job {
+    const build_ctx *c;
+    uint32_t begin, end;
+    pt4 lo4, scale4;
+    axis_bins (*part)[3]; /* per chunk */
+} bin_job;
+
+static int bin_job_run(void *ctx, int worker, uint32_t begin, uint32_t end)
+{
+    (void)worker;
+    bin_job *j = ctx;
+    for (uint32_t k = begin; k < end; k++) {
+        uint32_t b = j->begin + k * BIN_CHUNK, e = b + BIN_CHUNK < j->end ? b + BIN_CHUNK : j->end;
+        bin_chunk(j->c, b, e, &j->lo4, &j->scale4, j->part[k]);
+    }
+    return 0;
+}
+
+/* Bins index[begin, end) on every axis whose centroid extent is positive. */
+static void bin_range(const build_ctx *c, uint32_t begin, uint32_t end, const aabb *cb, int threads,
+                      axis_bins ab[3])
+{
+    pt4 lo4, scale4;
+    bins_setup(cb, ab, &lo4, &scale4);
+    uint32_t n = end - begin, nchunks = (n + BIN_CHUNK - 1) / BIN_CHUNK;
+    bin_job j = {c, begin, end, lo4, scale4, NULL};
+    if (threads > 1 && n >= BIN_PARALLEL_MIN)
+        j.part = malloc((size_t)nchunks * sizeof *j.part);
+    if (!j.part) { /* one thread, a short range, or no memory for the chunks: one pass */
+        bin_chunk(c, begin, end, &lo4, &scale4, ab);
+        return;
+    }
+    for (uint32_t k = 0; k < nchunks; k++)
+        memcpy(j.part[k], ab, sizeof j.part[k]);
+    dp_parallel_for(threads, nchunks, 1, bin_job_run, &j);
+    for (uint32_t k = 0; k < nchunks; k++)
+        bins_add(ab, j.part[k]);
+    free(j.part);
+}
+
+/* The cheapest split of one axis's bins: the SAH cost of splitting after bin
+ * *bin (left: bins <= *bin). Candidates in increasing bin order; a lower cost
+ * than *best replaces it (strictly, so the first of equal costs stays). */
+static void best_split(const axis_bins *a, int axis, float *best, int *best_axis, int *best_bin)
+{
+    float right_area[BVH_BINS];
+    uint32_t right_count[BVH_BINS];
+    aabb acc = aabb_empty();
+    uint32_t cnt = 0;
+    /* right_*[q]: what lies in the bins above occupied bin q */
+    for (uint32_t m = a->used; m; m &= ~(1u << (31 - __builtin_clz(m)))) {
+        int q = 31 - __builtin_clz(m);
+        right_area[q] = aabb_half_area(&acc);
+        right_count[q] = cnt;
+        aabb_merge(&acc, &a->box[q]);
+        cnt += a->count[q];
+    }
+    acc = aabb_empty();
+    cnt = 0;
+    for (uint32_t m = a->used; m; m &= m - 1) {
+        int q = __builtin_ctz(m);
+        aabb_merge(&acc, &a->box[q]);
+        cnt += a->count[q];
+        if (right_count[q] == 0)
+            continue;
+        float cost = aabb_half_area(&acc) * (float)cnt + right_area[q] * (float)right_count[q];
+        if (cost < *best) {
+            *best = cost;
+            *best_axis = axis;
+            *best_bin = q;
+        }
+    }
+}
+
+/* Bounds of index[begin, end): triangle boxes and centroids. */
+static void range_bounds(const build_ctx *c, uint32_t begin, uint32_t end, aabb *box, aabb *cb)
+{
+    *box = aabb_empty();
+    *cb = aabb_empty();
+    for (uint32_t i = begin; i < end; i++) {
+        aabb_merge(box, &c->tri_box[c->index[i]]);
+        aabb_grow(cb, &c->centroid[c->index[i]]);
+    }
+}
+
+/* The two halves of a split: their triangle boxes and centroid bounds. */
+typedef struct split_out {
+    aabb box[2], cb[2];
+} split_out;
+
+/* Chooses a split of index[begin, end) (triangle box *box, centroid bounds
+ * *cb) and partitions it, filling *out with the halves' bounds (the merges of
+ * their bins and of their centroids: min and max, so the same as a pass over
+ * each half). Returns the split point, or 0 if a leaf is cheaper (or
+ * unavoidable). */
+static uint32_t split_range(build_ctx *c, uint32_t begin, uint32_t end, const aabb *box, const aabb *cb,
+                            int threads, split_out *out)
 {
     uint32_t n = end - begin;
     if (n <= 1)
         return 0;
-    aabb cb = aabb_empty();
-    for (uint32_t i = begin; i < end; i++)
-        aabb_grow(&cb, c->centroid[c->index[i]]);
-
+    axis_bins ab[3];
+    bin_range(c, begin, end, cb, threads, ab);
     float best_cost = FLT_MAX;
     int best_axis = -1, best_bin = 0;
-    for (int axis = 0; axis < 3; axis++) {
-        float lo = v3_get(cb.lo, axis), hi = v3_get(cb.hi, axis);
-        if (!(hi > lo))
-            continue;
-        float scale = (float)BVH_BINS / (hi - lo);
-        aabb bins[BVH_BINS];
-        uint32_t counts[BVH_BINS] = {0};
-        for (int b = 0; b < BVH_BINS; b++)
-            bins[b] = aabb_empty();
-        for (uint32_t i = begin; i < end; i++) {
-            uint32_t t = c->index[i];
-            int b = bin_index((v3_get(c->centroid[t], axis) - lo) * scale);
-            counts[b]++;
-            aabb_merge(&bins[b], &c->tri_box[t]);
-        }
-        float right_area[BVH_BINS];
-        uint32_t right_count[BVH_BINS];
-        aabb acc = aabb_empty();
-        uint32_t cnt = 0;
-        for (int b = BVH_BINS - 1; b > 0; b--) {
-            aabb_merge(&acc, &bins[b]);
-            cnt += counts[b];
-            right_area[b] = aabb_half_area(&acc);
-            right_count[b] = cnt;
-        }
-        acc = aabb_empty();
-        cnt = 0;
-        for (int b = 0; b < BVH_BINS - 1; b++) {
-            aabb_merge(&acc, &bins[b]);
-            cnt += counts[b];
-            if (cnt == 0 || right_count[b + 1] == 0)
-                continue;
-            float cost = aabb_half_area(&acc) * (float)cnt + right_area[b + 1] * (float)right_count[b + 1];
-            if (cost < best_cost) {
-                best_cost = cost;
-                best_axis = axis;
-                best_bin = b;
-            }
-        }
-    }
+    for (int axis = 0; axis < 3; axis++)
+        if (ab[axis].valid)
+            best_split(&ab[axis], axis, &best_cost, &best_axis, &best_bin);
 
     /* SAH with traversal cost 1 and intersection cost 1 (relative to the parent's area). */
     float leaf_cost = (float)n;
@@ -142,48 +362,56 @@ static uint32_t split_range(build_ctx *c, uint32_t begin, uint32_t end, const aa
         1.0f + best_cost / parent_area >= leaf_cost)
         return 0;
 
+    uint32_t mid;
     if (best_axis < 0) {
         /* All centroids coincide: split by position in the list to bound leaf size. */
         if (n <= BVH_MAX_LEAF)
             return 0;
-        return begin + n / 2;
-    }
-    float lo = v3_get(cb.lo, best_axis);
-    float scale = (float)BVH_BINS / (v3_get(cb.hi, best_axis) - lo);
-    uint32_t i = begin, j = end;
-    while (i < j) {
-        uint32_t t = c->index[i];
-        int b = bin_index((v3_get(c->centroid[t], best_axis) - lo) * scale);
-        if (b <= best_bin) {
-            i++;
-        } else {
-            j--;
-            c->index[i] = c->index[j];
-            c->index[j] = t;
+        mid = begin + n / 2;
+    } else {
+        const axis_bins *a = &ab[best_axis];
+        const float lo = a->lo, scale = a->scale;
+        aabb lcb = aabb_empty(), rcb = aabb_empty();
+        uint32_t i = begin, j = end;
+        while (i < j) {
+            uint32_t t = c->index[i];
+            int b = bin_index((c->centroid[t].v[best_axis] - lo) * scale);
+            if (b <= best_bin) {
+                aabb_grow(&lcb, &c->centroid[t]);
+                i++;
+            } else {
+                aabb_grow(&rcb, &c->centroid[t]);
+                j--;
+                c->index[i] = c->index[j];
+                c->index[j] = t;
+            }
         }
+        if (i != begin && i != end) {
+            out->box[0] = out->box[1] = aabb_empty();
+            for (uint32_t m = a->used; m; m &= m - 1) {
+                int q = __builtin_ctz(m);
+                aabb_merge(&out->box[q > best_bin], &a->box[q]);
+            }
+            out->cb[0] = lcb;
+            out->cb[1] = rcb;
+            return i;
+        }
+        mid = begin + n / 2;
     }
-    if (i == begin || i == end)
-        return begin + n / 2;
-    return i;
+    range_bounds(c, begin, mid, &out->box[0], &out->cb[0]);
+    range_bounds(c, mid, end, &out->box[1], &out->cb[1]);
+    return mid;
 }
 
-static aabb range_box(const build_ctx *c, uint32_t begin, uint32_t end)
-{
-    aabb b = aabb_empty();
-    for (uint32_t i = begin; i < end; i++)
-        aabb_merge(&b, &c->tri_box[c->index[i]]);
-    return b;
-}
-
-/* Builds the subtree of index[begin, end) with its root at nv->v[node]. */
+/* Builds the subtree of index[begin, end) (bounds *box, *cb) with its root at nv->v[node]. */
 static void build_local(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin, uint32_t end, uint32_t depth,
-                        uint32_t *max_depth)
+                        const aabb *box, const aabb *cb, uint32_t *max_depth)
 {
-    aabb box = range_box(c, begin, end);
-    set_box(&nv->v[node], &box);
+    set_box(&nv->v[node], box);
     if (depth > *max_depth)
         *max_depth = depth;
-    uint32_t mid = depth + 1 < BVH_MAX_DEPTH ? split_range(c, begin, end, &box) : 0;
+    split_out so;
+    uint32_t mid = depth + 1 < BVH_MAX_DEPTH ? split_range(c, begin, end, box, cb, 1, &so) : 0;
     if (mid == 0) {
         nv->v[node].first = begin;
         nv->v[node].count = end - begin;
@@ -199,8 +427,8 @@ static void build_local(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin
     nv->n += 2;
     nv->v[node].first = left;
     nv->v[node].count = 0;
-    build_local(c, nv, left, begin, mid, depth + 1, max_depth);
-    build_local(c, nv, left + 1, mid, end, depth + 1, max_depth);
+    build_local(c, nv, left, begin, mid, depth + 1, &so.box[0], &so.cb[0], max_depth);
+    build_local(c, nv, left + 1, mid, end, depth + 1, &so.box[1], &so.cb[1], max_depth);
 }
 
 static void *subtree_main(void *arg)
@@ -208,7 +436,7 @@ static void *subtree_main(void *arg)
     subtree_task *t = arg;
     if (nodevec_reserve(&t->local, 1)) {
         t->local.n = 1;
-        build_local(t->ctx, &t->local, 0, t->begin, t->end, t->depth, &t->max_depth);
+        build_local(t->ctx, &t->local, 0, t->begin, t->end, t->depth, &t->box, &t->cb, &t->max_depth);
     } else {
         t->ctx->oom = 1;
     }
@@ -217,7 +445,8 @@ static void *subtree_main(void *arg)
 
 /* Splits serially down to `levels` levels, recording subtrees to build in parallel. */
 static void build_top(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin, uint32_t end, uint32_t depth,
-                      int levels, subtree_task *tasks, int *ntasks, uint32_t *max_depth)
+                      const aabb *box, const aabb *cb, int levels, subtree_task *tasks, int *ntasks,
+                      uint32_t *max_depth)
 {
     if (levels == 0 || end - begin < 4096) {
         subtree_task *t = &tasks[(*ntasks)++];
@@ -226,14 +455,16 @@ static void build_top(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin, 
         t->begin = begin;
         t->end = end;
         t->depth = depth;
+        t->box = *box;
+        t->cb = *cb;
         t->ctx = c;
         return;
     }
-    aabb box = range_box(c, begin, end);
-    set_box(&nv->v[node], &box);
+    set_box(&nv->v[node], box);
     if (depth > *max_depth)
         *max_depth = depth;
-    uint32_t mid = split_range(c, begin, end, &box);
+    split_out so;
+    uint32_t mid = split_range(c, begin, end, box, cb, c->threads, &so);
     if (mid == 0) {
         nv->v[node].first = begin;
         nv->v[node].count = end - begin;
@@ -249,8 +480,8 @@ static void build_top(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin, 
     nv->n += 2;
     nv->v[node].first = left;
     nv->v[node].count = 0;
-    build_top(c, nv, left, begin, mid, depth + 1, levels - 1, tasks, ntasks, max_depth);
-    build_top(c, nv, left + 1, mid, end, depth + 1, levels - 1, tasks, ntasks, max_depth);
+    build_top(c, nv, left, begin, mid, depth + 1, &so.box[0], &so.cb[0], levels - 1, tasks, ntasks, max_depth);
+    build_top(c, nv, left + 1, mid, end, depth + 1, &so.box[1], &so.cb[1], levels - 1, tasks, ntasks, max_depth);
 }
 
 /* Builds subtrees [begin, end) of the task list. Returns 0 (never stops early). */
@@ -263,6 +494,34 @@ static int subtrees_run(void *ctx, int worker, uint32_t begin, uint32_t end)
     return 0;
 }
 
+
+/* Triangle boxes, centroids and the identity permutation of [begin, end). */
+static int prelude_run(void *ctx, int worker, uint32_t begin, uint32_t end)
+{
+    (void)worker;
+    build_ctx *c = ctx;
+    for (uint32_t i = begin; i < end; i++) {
+        aabb b = aabb_empty();
+        for (int k = 0; k < 3; k++) {
+            pt4 p = {{c->tris[i].v[k].x, c->tris[i].v[k].y, c->tris[i].v[k].z, 0.0f}};
+            aabb_grow(&b, &p);
+        }
+        c->tri_box[i] = b;
+        c->centroid[i] = aabb_center(&b);
+        c->index[i] = i;
+    }
+    return 0;
+}
+
+/* The triangles of leaf positions [begin, end) in leaf order. */
+static int reorder_run(void *ctx, int worker, uint32_t begin, uint32_t end)
+{
+    (void)worker;
+    build_ctx *c = ctx;
+    for (uint32_t i = begin; i < end; i++)
+        c->out[i] = c->tris[c->index[i]];
+    return 0;
+}
 
 dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp_error *err)
 {
@@ -280,27 +539,25 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     bvh->tris = malloc((size_t)(n ? n : 1) * sizeof *bvh->tris);
     if (!tasks || !c.tri_box || !c.centroid || !c.index || !bvh->tris || !nodevec_reserve(&nv, 1))
         goto oom;
+    c.tris = tris;
+    c.out = bvh->tris;
+    c.threads = threads;
+    dp_parallel_for(threads, n, 65536, prelude_run, &c);
     int all_opaque = 1;
-    for (uint32_t i = 0; i < n; i++) {
-        aabb b = aabb_empty();
-        for (int k = 0; k < 3; k++)
-            aabb_grow(&b, tris[i].v[k]);
-        c.tri_box[i] = b;
-        c.centroid[i] = v3_mul(v3_add(b.lo, b.hi), 0.5f);
-        c.index[i] = i;
-        if (tris[i].alpha != 1.0f)
-            all_opaque = 0;
-    }
+    for (uint32_t i = 0; i < n && all_opaque; i++)
+        all_opaque = tris[i].alpha == 1.0f;
     nv.n = 1;
     uint32_t max_depth = 1;
     if (n == 0) {
-        aabb e = {v3(0, 0, 0), v3(0, 0, 0)};
+        aabb e = {{0, 0, 0, 0}, {0, 0, 0, 0}};
         set_box(&nv.v[0], &e);
         nv.v[0].first = 0;
         nv.v[0].count = 0;
     } else {
         int ntasks = 0;
-        build_top(&c, &nv, 0, 0, n, 1, levels, tasks, &ntasks, &max_depth);
+        aabb box, cb;
+        range_bounds(&c, 0, n, &box, &cb);
+        build_top(&c, &nv, 0, 0, n, 1, &box, &cb, levels, tasks, &ntasks, &max_depth);
         dp_parallel_for(threads, (uint32_t)ntasks, 1, subtrees_run, tasks);
         /* Append each subtree's nodes in task order, relocating child indices. */
         for (int i = 0; i < ntasks && !c.oom; i++) {
@@ -329,8 +586,7 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     }
     if (c.oom)
         goto oom;
-    for (uint32_t i = 0; i < n; i++)
-        bvh->tris[i] = tris[c.index[i]];
+    dp_parallel_for(threads, n, 65536, reorder_run, &c);
     bvh->nodes = nv.v;
     bvh->nnodes = nv.n;
     bvh->ntris = n;

@@ -18,7 +18,7 @@ static int box_contains(const bvh_node *n, dp_vec3 p)
 
 TEST(bvh_covers_every_triangle_once_and_boxes_nest)
 {
-    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":20000},"
+    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":40000},"
                           "{\"procedural\":\"grass\",\"blades\":5000}],\"effects\":[\"ao\"]}");
     const dp_bvh *b = &s->bvh;
     CHECK(b->ntris == s->geom.count);
@@ -50,7 +50,9 @@ TEST(bvh_covers_every_triangle_once_and_boxes_nest)
     CHECK(leaves_tris == b->ntris);
     CHECK(b->depth <= BVH_MAX_DEPTH);
     free(seen);
-    /* The same tree, byte for byte, with 1 thread and with 3. */
+    /* The same tree, byte for byte, with 1 thread and with 3: over 65536
+     * triangles the top levels are binned in chunks on several threads. */
+    CHECK(b->ntris > 65536);
     dp_bvh one, three;
     dp_error err;
     CHECK(bvh_build(&one, s->geom.tris, s->geom.count, 1, &err) == DP_OK);
@@ -58,6 +60,9 @@ TEST(bvh_covers_every_triangle_once_and_boxes_nest)
     CHECK(one.nnodes == three.nnodes);
     CHECK(memcmp(one.nodes, three.nodes, one.nnodes * sizeof(bvh_node)) == 0);
     CHECK(memcmp(one.tris, three.tris, one.ntris * sizeof(dp_tri)) == 0);
+    CHECK(one.wide.nnodes == three.wide.nnodes && one.wide.nblocks == three.wide.nblocks);
+    CHECK(memcmp(one.wide.nodes, three.wide.nodes, one.wide.nnodes * sizeof(bvhw_node)) == 0);
+    CHECK(memcmp(one.wide.blocks, three.wide.blocks, one.wide.nblocks * sizeof(tri4_block)) == 0);
     bvh_free(&one);
     bvh_free(&three);
     dp_scene_free(s);
