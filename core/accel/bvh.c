@@ -116,8 +116,7 @@ static int nodevec_reserve(nodevec *nv, uint32_t extra)
 }
 
 typedef struct build_ctx {
-    aabb *tri_box;     /* per original triangle */
-    pt4 *centroid;     /* per original triangle */
+    aabb *box;         /* triangle boxes, permuted with index[] so a range's boxes are contiguous */
     uint32_t *index;   /* permutation being partitioned */
     const dp_tri *tris; /* the input */
     dp_tri *out;       /* the triangles in leaf order (bvh->tris) */
@@ -189,9 +188,10 @@ static void bin_chunk(const build_ctx *c, uint32_t begin, uint32_t end, const pt
 {
     const int valid[3] = {ab[0].valid, ab[1].valid, ab[2].valid};
     for (uint32_t i = begin; i < end; i++) {
-        uint32_t t = c->index[i];
+        const aabb *tb = &c->box[i];
+        pt4 cen = aabb_center(tb);
         int bins[4];
-        bin_index4(&c->centroid[t], lo4, scale4, bins);
+        bin_index4(&cen, lo4, scale4, bins);
         for (int axis = 0; axis < 3; axis++) {
             axis_bins *a = &ab[axis];
             if (!valid[axis])
@@ -203,7 +203,7 @@ static void bin_chunk(const build_ctx *c, uint32_t begin, uint32_t end, const pt
                 a->count[b] = 0;
             }
             a->count[b]++;
-            aabb_merge(&a->box[b], &c->tri_box[t]);
+            aabb_merge(&a->box[b], tb);
         }
     }
 }
@@ -326,8 +326,9 @@ static void range_bounds(const build_ctx *c, uint32_t begin, uint32_t end, aabb 
     *box = aabb_empty();
     *cb = aabb_empty();
     for (uint32_t i = begin; i < end; i++) {
-        aabb_merge(box, &c->tri_box[c->index[i]]);
-        aabb_grow(cb, &c->centroid[c->index[i]]);
+        pt4 cen = aabb_center(&c->box[i]);
+        aabb_merge(box, &c->box[i]);
+        aabb_grow(cb, &cen);
     }
 }
 
@@ -374,16 +375,20 @@ static uint32_t split_range(build_ctx *c, uint32_t begin, uint32_t end, const aa
         aabb lcb = aabb_empty(), rcb = aabb_empty();
         uint32_t i = begin, j = end;
         while (i < j) {
-            uint32_t t = c->index[i];
-            int b = bin_index((c->centroid[t].v[best_axis] - lo) * scale);
+            pt4 cen = aabb_center(&c->box[i]);
+            int b = bin_index((cen.v[best_axis] - lo) * scale);
             if (b <= best_bin) {
-                aabb_grow(&lcb, &c->centroid[t]);
+                aabb_grow(&lcb, &cen);
                 i++;
             } else {
-                aabb_grow(&rcb, &c->centroid[t]);
+                aabb_grow(&rcb, &cen);
                 j--;
+                uint32_t t = c->index[i];
                 c->index[i] = c->index[j];
                 c->index[j] = t;
+                aabb tb = c->box[i];
+                c->box[i] = c->box[j];
+                c->box[j] = tb;
             }
         }
         if (i != begin && i != end) {
@@ -495,7 +500,7 @@ static int subtrees_run(void *ctx, int worker, uint32_t begin, uint32_t end)
 }
 
 
-/* Triangle boxes, centroids and the identity permutation of [begin, end). */
+/* Triangle boxes and the identity permutation of [begin, end). */
 static int prelude_run(void *ctx, int worker, uint32_t begin, uint32_t end)
 {
     (void)worker;
@@ -506,8 +511,7 @@ static int prelude_run(void *ctx, int worker, uint32_t begin, uint32_t end)
             pt4 p = {{c->tris[i].v[k].x, c->tris[i].v[k].y, c->tris[i].v[k].z, 0.0f}};
             aabb_grow(&b, &p);
         }
-        c->tri_box[i] = b;
-        c->centroid[i] = aabb_center(&b);
+        c->box[i] = b;
         c->index[i] = i;
     }
     return 0;
@@ -533,11 +537,10 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
      * the layout never depends on it); 32 subtrees balance uneven halves on a few cores. */
     const int levels = 5;
     subtree_task *tasks = calloc((size_t)1 << levels, sizeof *tasks);
-    c.tri_box = malloc((size_t)(n ? n : 1) * sizeof *c.tri_box);
-    c.centroid = malloc((size_t)(n ? n : 1) * sizeof *c.centroid);
+    c.box = malloc((size_t)(n ? n : 1) * sizeof *c.box);
     c.index = malloc((size_t)(n ? n : 1) * sizeof *c.index);
     bvh->tris = malloc((size_t)(n ? n : 1) * sizeof *bvh->tris);
-    if (!tasks || !c.tri_box || !c.centroid || !c.index || !bvh->tris || !nodevec_reserve(&nv, 1))
+    if (!tasks || !c.box || !c.index || !bvh->tris || !nodevec_reserve(&nv, 1))
         goto oom;
     c.tris = tris;
     c.out = bvh->tris;
@@ -593,8 +596,7 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     bvh->depth = max_depth;
     bvh->all_opaque = all_opaque;
     free(tasks);
-    free(c.tri_box);
-    free(c.centroid);
+    free(c.box);
     free(c.index);
     dp_status ws = bvhw_build(bvh, err);
     if (ws != DP_OK) {
@@ -607,8 +609,7 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     return DP_OK;
 oom:
     free(tasks);
-    free(c.tri_box);
-    free(c.centroid);
+    free(c.box);
     free(c.index);
     free(nv.v);
     free(bvh->tris);
