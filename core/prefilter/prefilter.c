@@ -10,6 +10,9 @@
 #include "prefilter.h"
 
 #include <math.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #include <stdlib.h>
 #include <string.h>
 
@@ -43,12 +46,21 @@ typedef struct pf_dir {
     dp_vec3 at, ab;   /* |t|, |b|: box half-extent projections are dot(half, at), dot(half, ab) */
     float inv[3];     /* 1 / w for slab tests */
     float axis_t[3], axis_b[3]; /* t and b by component: where each box axis projects */
-    float hex[6][3];  /* outline corners as +-1 per axis, counter-clockwise */
+    /* Composition (centre directions only): an outline is the zonogon of the
+     * projected box axes u_a = (axis_t[a], axis_b[a]), the intersection of the
+     * slabs |m_k . (x - c)| <= sum_a h_a |m_k . u_a| with m_k normal to u_k. */
+    double m[3][2];   /* m_k */
+    double g[3][3];   /* |m_k . u_a| */
+    int sp, sq, sr;   /* two slabs spanning the plane, the third (-1: none) */
+    double minv[2][2];/* inverse of the rows m_sp, m_sq */
     pf_lookup lk;
 } pf_dir;
 
 typedef struct pf_ctx {
     pf_dir *dirs;              /* PF_TEXELS x k^2, texel-major */
+    float *dw;                 /* their w by component, structure of arrays: x at dw[0], y at
+                                * dw[npad], z at dw[2 npad]; zero past PF_TEXELS k^2 */
+    int npad;                  /* PF_TEXELS k^2 rounded up to a multiple of 4 */
     pf_dir centre[PF_TEXELS];  /* each texel's centre direction (composition) */
     dp_prefilter *pf;
     const dp_bvh *bvh;
@@ -78,20 +90,63 @@ static void store(dp_prefilter *pf, uint32_t n, const float alpha[PF_TEXELS])
 /* Per-triangle estimate for all k^2 directions of every texel at once:
  * alpha(w) = 1 - prod_i (1 - a_i min(1, A_i |n_i.w| / A_B(w))) (DESIGN.md). Each
  * triangle's area vector is computed once per node, not once per direction. */
+/* T[d] *= 1 - alpha min(1, |area . w_d| inv_area[d]) for every direction d
+ * (four at a time on x86-64: the same operations in the same order per lane). */
+static void estimate_apply(const pf_ctx *c, dp_vec3 area, float alpha, const float *inv_area, float *T)
+{
+    const float *wx = c->dw, *wy = c->dw + c->npad, *wz = c->dw + 2 * c->npad;
+#if defined(__SSE2__)
+    const __m128 ax = _mm_set1_ps(area.x), ay = _mm_set1_ps(area.y), az = _mm_set1_ps(area.z);
+    const __m128 al = _mm_set1_ps(alpha), one = _mm_set1_ps(1.0f), sign = _mm_set1_ps(-0.0f);
+    for (int d = 0; d < c->npad; d += 4) {
+        __m128 dot = _mm_add_ps(_mm_add_ps(_mm_mul_ps(ax, _mm_load_ps(wx + d)), _mm_mul_ps(ay, _mm_load_ps(wy + d))),
+                                _mm_mul_ps(az, _mm_load_ps(wz + d)));
+        __m128 cov = _mm_mul_ps(_mm_andnot_ps(sign, dot), _mm_load_ps(inv_area + d));
+        cov = _mm_min_ps(cov, one); /* cov < 1 ? cov : 1 */
+        _mm_store_ps(T + d, _mm_mul_ps(_mm_load_ps(T + d), _mm_sub_ps(one, _mm_mul_ps(al, cov))));
+    }
+#else
+    for (int d = 0; d < c->npad; d++) {
+        float cov = fabsf(area.x * wx[d] + area.y * wy[d] + area.z * wz[d]) * inv_area[d];
+        T[d] *= 1.0f - alpha * (cov < 1.0f ? cov : 1.0f);
+    }
+#endif
+}
+
+/* Per-triangle estimate for all k^2 directions of every texel at once:
+ * alpha(w) = 1 - prod_i (1 - a_i min(1, A_i |n_i.w| / A_B(w))) (DESIGN.md). Each
+ * triangle's area vector is computed once per node, not once per direction. */
 static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
 {
     const bvh_node *nd = &c->bvh->nodes[n];
-    const int kk = c->pf->params.samples * c->pf->params.samples, nd_dirs = PF_TEXELS * kk;
+    const int kk = c->pf->params.samples * c->pf->params.samples;
     dp_vec3 lo, hi;
     node_box(nd, &lo, &hi);
     dp_vec3 e = v3_sub(hi, lo);
-    float T[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES], inv_area[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
-    for (int d = 0; d < nd_dirs; d++) {
-        dp_vec3 aw = v3_abs(c->dirs[d].w);
+    _Alignas(16) float T[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    _Alignas(16) float inv_area[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    const float *wx = c->dw, *wy = c->dw + c->npad, *wz = c->dw + 2 * c->npad;
+#if defined(__SSE2__)
+    const __m128 ex = _mm_set1_ps(e.x), ey = _mm_set1_ps(e.y), ez = _mm_set1_ps(e.z), sign = _mm_set1_ps(-0.0f);
+    const __m128 one = _mm_set1_ps(1.0f), zero = _mm_setzero_ps();
+    for (int d = 0; d < c->npad; d += 4) {
+        __m128 awx = _mm_andnot_ps(sign, _mm_load_ps(wx + d)), awy = _mm_andnot_ps(sign, _mm_load_ps(wy + d)),
+               awz = _mm_andnot_ps(sign, _mm_load_ps(wz + d));
+        __m128 box_area = _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(awx, ey), ez), _mm_mul_ps(_mm_mul_ps(awy, ex), ez)),
+                                     _mm_mul_ps(_mm_mul_ps(awz, ex), ey));
+        __m128 pos = _mm_cmpgt_ps(box_area, zero);
+        /* 1 / 0 is inf in a lane the mask then clears (floating-point exceptions stay masked) */
+        _mm_store_ps(inv_area + d, _mm_and_ps(pos, _mm_div_ps(one, box_area)));
+        _mm_store_ps(T + d, one);
+    }
+#else
+    for (int d = 0; d < c->npad; d++) {
+        dp_vec3 aw = v3_abs(v3(wx[d], wy[d], wz[d]));
         float box_area = aw.x * e.y * e.z + aw.y * e.x * e.z + aw.z * e.x * e.y;
         inv_area[d] = box_area > 0.0f ? 1.0f / box_area : 0.0f;
         T[d] = 1.0f;
     }
+#endif
     /* Triangles of one flat patch (the two halves of a leaf quad) never overlap:
      * their areas add before the independence product, else a quad that fills
      * its box would read as 1 - (1 - a/2)^2 instead of a. */
@@ -119,10 +174,7 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
         }
         if (np == MAX_PATCHES) { /* flush: apply what is gathered */
             for (int q = 0; q < np; q++)
-                for (int d = 0; d < nd_dirs; d++) {
-                    float cov = fabsf(v3_dot(pt[q].area, c->dirs[d].w)) * inv_area[d];
-                    T[d] *= 1.0f - pt[q].alpha * (cov < 1.0f ? cov : 1.0f);
-                }
+                estimate_apply(c, pt[q].area, pt[q].alpha, inv_area, T);
             np = 0;
         }
         pt[np].id = merge ? c->patch[i] : i;
@@ -131,10 +183,7 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
         np++;
     }
     for (int q = 0; q < np; q++)
-        for (int d = 0; d < nd_dirs; d++) {
-            float cov = fabsf(v3_dot(pt[q].area, c->dirs[d].w)) * inv_area[d];
-            T[d] *= 1.0f - pt[q].alpha * (cov < 1.0f ? cov : 1.0f);
-        }
+        estimate_apply(c, pt[q].area, pt[q].alpha, inv_area, T);
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         double s = 0.0;
         for (int k = 0; k < kk; k++)
@@ -143,109 +192,135 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     }
 }
 
-/* The outline of a box seen along w, counter-clockwise on (t, b): the six corners
- * other than the nearest and the farthest, in the fixed cyclic order stored in
- * d->hex (a rectangle with repeated vertices when w lies in an axis plane). */
-static int box_outline(const bvh_node *n, const pf_dir *d, float hx[8], float hy[8])
+/* The area of a box's outline along unit w: its faces' areas weighted by
+ * |cos| (the projected area of the box; the hexagon's area in closed form). */
+static inline double box_proj_area(const bvh_node *n, dp_vec3 w)
 {
-    float h[3], cx = 0.0f, cy = 0.0f;
-    for (int a = 0; a < 3; a++) {
-        float c = 0.5f * (n->bmin[a] + n->bmax[a]);
-        h[a] = 0.5f * (n->bmax[a] - n->bmin[a]);
-        cx += c * d->axis_t[a];
-        cy += c * d->axis_b[a];
-    }
-    for (int v = 0; v < 6; v++) {
-        float x = cx, y = cy;
-        for (int a = 0; a < 3; a++) {
-            float s = d->hex[v][a] * h[a];
-            x += s * d->axis_t[a];
-            y += s * d->axis_b[a];
-        }
-        hx[v] = x;
-        hy[v] = y;
-    }
-    return 6;
+    double ex = (double)n->bmax[0] - n->bmin[0], ey = (double)n->bmax[1] - n->bmin[1],
+           ez = (double)n->bmax[2] - n->bmin[2];
+    return fabs((double)w.x) * ey * ez + fabs((double)w.y) * ex * ez + fabs((double)w.z) * ex * ey;
 }
 
-/* Fills d->hex and d->axis_* for direction d->w (see box_outline). */
+/* Fills d->axis_t and d->axis_b: where each box axis projects on (t, b). */
 static void outline_setup(pf_dir *d)
 {
-    const float w[3] = {d->w.x, d->w.y, d->w.z};
-    const int flips[6][3] = {{1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0, 1, 1}, {0, 0, 1}, {1, 0, 1}};
     for (int a = 0; a < 3; a++) {
         d->axis_t[a] = v3_get(d->t, a);
         d->axis_b[a] = v3_get(d->b, a);
     }
-    for (int v = 0; v < 6; v++)
-        for (int a = 0; a < 3; a++) {
-            float m = w[a] >= 0.0f ? -1.0f : 1.0f; /* the nearest corner */
-            d->hex[v][a] = flips[v][a] ? -m : m;
-        }
-    /* Orient counter-clockwise: reverse if the unit cube's outline comes out clockwise. */
-    double area = 0.0;
-    float x[6], y[6];
-    for (int v = 0; v < 6; v++) {
-        x[v] = y[v] = 0.0f;
-        for (int a = 0; a < 3; a++) {
-            x[v] += d->hex[v][a] * d->axis_t[a];
-            y[v] += d->hex[v][a] * d->axis_b[a];
-        }
-    }
-    for (int v = 0; v < 6; v++)
-        area += (double)x[v] * y[(v + 1) % 6] - (double)x[(v + 1) % 6] * y[v];
-    if (area < 0.0)
-        for (int v = 0; v < 3; v++)
-            for (int a = 0; a < 3; a++) {
-                float t = d->hex[v][a];
-                d->hex[v][a] = d->hex[5 - v][a];
-                d->hex[5 - v][a] = t;
-            }
 }
 
-static double poly_area(const float *x, const float *y, int n)
+/* Fills the slab description of d (pf_dir) from d->axis_t and d->axis_b. */
+static void slab_setup(pf_dir *d)
 {
+    double len[3];
+    for (int k = 0; k < 3; k++) {
+        d->m[k][0] = -(double)d->axis_b[k];
+        d->m[k][1] = (double)d->axis_t[k];
+        len[k] = sqrt(d->m[k][0] * d->m[k][0] + d->m[k][1] * d->m[k][1]);
+    }
+    for (int k = 0; k < 3; k++)
+        for (int a = 0; a < 3; a++)
+            d->g[k][a] = fabs(d->m[k][0] * d->axis_t[a] + d->m[k][1] * d->axis_b[a]);
+    /* the pair of axes whose normals are least parallel; the third slab only if
+     * its axis projects to a direction of its own */
+    double best = -1.0;
+    d->sp = 0;
+    d->sq = 1;
+    for (int p = 0; p < 3; p++)
+        for (int q = p + 1; q < 3; q++) {
+            double x = fabs(d->m[p][0] * d->m[q][1] - d->m[p][1] * d->m[q][0]);
+            if (x > best) {
+                best = x;
+                d->sp = p;
+                d->sq = q;
+            }
+        }
+    int r = 3 - d->sp - d->sq;
+    double xr_p = fabs(d->m[r][0] * d->m[d->sp][1] - d->m[r][1] * d->m[d->sp][0]);
+    double xr_q = fabs(d->m[r][0] * d->m[d->sq][1] - d->m[r][1] * d->m[d->sq][0]);
+    d->sr = len[r] > 1e-6 && xr_p > 1e-6 * len[r] && xr_q > 1e-6 * len[r] ? r : -1;
+    double a = d->m[d->sp][0], b = d->m[d->sp][1], c = d->m[d->sq][0], e = d->m[d->sq][1], det = a * e - b * c;
+    d->minv[0][0] = e / det;
+    d->minv[0][1] = -b / det;
+    d->minv[1][0] = -c / det;
+    d->minv[1][1] = a / det;
+}
+
+/* Slab k of a box's outline along d: [lo, hi] of m_k . x. */
+static inline void box_slab(const bvh_node *n, const pf_dir *d, int k, double *lo, double *hi)
+{
+    double s = 0.0, rho = 0.0;
+    for (int a = 0; a < 3; a++) {
+        double c = 0.5 * ((double)n->bmin[a] + n->bmax[a]), h = 0.5 * ((double)n->bmax[a] - n->bmin[a]);
+        s += c * (d->m[k][0] * d->axis_t[a] + d->m[k][1] * d->axis_b[a]);
+        rho += h * d->g[k][a];
+    }
+    *lo = s - rho;
+    *hi = s + rho;
+}
+
+/* Area of the overlap of two boxes' outlines along d. The outlines share their
+ * edge directions, so their intersection is the intersection of three slabs
+ * (each the overlap of the two boxes' slabs): the parallelogram of two of
+ * them, clipped by the third. Zero as soon as one slab pair is apart (exact
+ * separation). */
+static double outline_overlap(const bvh_node *b1, const bvh_node *b2, const pf_dir *d)
+{
+    double lo[3], hi[3];
+    const int ks[3] = {d->sp, d->sq, d->sr};
+    for (int i = 0; i < 3; i++) {
+        if (ks[i] < 0)
+            continue;
+        double l1, h1, l2, h2;
+        box_slab(b1, d, ks[i], &l1, &h1);
+        box_slab(b2, d, ks[i], &l2, &h2);
+        lo[i] = l1 > l2 ? l1 : l2;
+        hi[i] = h1 < h2 ? h1 : h2;
+        if (!(lo[i] < hi[i]))
+            return 0.0;
+    }
+    /* the parallelogram m_sp . x in [lo0, hi0], m_sq . x in [lo1, hi1], in cyclic order */
+    double x[2][8], y[2][8];
+    const double u[4] = {lo[0], hi[0], hi[0], lo[0]}, v[4] = {lo[1], lo[1], hi[1], hi[1]};
+    for (int i = 0; i < 4; i++) {
+        x[0][i] = d->minv[0][0] * u[i] + d->minv[0][1] * v[i];
+        y[0][i] = d->minv[1][0] * u[i] + d->minv[1][1] * v[i];
+    }
+    int n = 4, cur = 0;
+    if (d->sr >= 0) { /* clip by lo2 <= m_sr . x <= hi2 */
+        const double mx = d->m[d->sr][0], my = d->m[d->sr][1];
+        for (int side = 0; side < 2 && n > 0; side++) {
+            const double sgn = side ? -1.0 : 1.0, lim = side ? -hi[2] : lo[2];
+            int m = 0, nxt = cur ^ 1;
+            for (int i = 0; i < n; i++) {
+                int j = i + 1 == n ? 0 : i + 1;
+                double sp = sgn * (mx * x[cur][i] + my * y[cur][i]) - lim;
+                double sq = sgn * (mx * x[cur][j] + my * y[cur][j]) - lim;
+                if (sp >= 0.0) {
+                    x[nxt][m] = x[cur][i];
+                    y[nxt][m] = y[cur][i];
+                    m++;
+                }
+                if ((sp >= 0.0) != (sq >= 0.0)) {
+                    double f = sp / (sp - sq);
+                    x[nxt][m] = x[cur][i] + f * (x[cur][j] - x[cur][i]);
+                    y[nxt][m] = y[cur][i] + f * (y[cur][j] - y[cur][i]);
+                    m++;
+                }
+            }
+            n = m;
+            cur = nxt;
+        }
+    }
+    if (n < 3)
+        return 0.0;
     double a = 0.0;
     for (int i = 0; i < n; i++) {
-        int j = (i + 1) % n;
-        a += (double)x[i] * y[j] - (double)x[j] * y[i];
+        int j = i + 1 == n ? 0 : i + 1;
+        a += x[cur][i] * y[cur][j] - x[cur][j] * y[cur][i];
     }
     return 0.5 * fabs(a);
-}
-
-/* Area of the intersection of two convex counter-clockwise polygons
- * (Sutherland-Hodgman: clip a by each edge of b). */
-static double overlap_area(const float *ax, const float *ay, int na, const float *bx, const float *by, int nb)
-{
-    float x[2][24], y[2][24];
-    int n = na, cur = 0;
-    for (int i = 0; i < na; i++) {
-        x[0][i] = ax[i];
-        y[0][i] = ay[i];
-    }
-    for (int e = 0; e < nb && n > 0; e++) {
-        float ex0 = bx[e], ey0 = by[e], ex1 = bx[(e + 1) % nb], ey1 = by[(e + 1) % nb];
-        int m = 0, nxt = cur ^ 1;
-        for (int i = 0; i < n && m < 22; i++) {
-            float px = x[cur][i], py = y[cur][i], qx = x[cur][(i + 1) % n], qy = y[cur][(i + 1) % n];
-            float sp = (ex1 - ex0) * (py - ey0) - (ey1 - ey0) * (px - ex0);
-            float sq = (ex1 - ex0) * (qy - ey0) - (ey1 - ey0) * (qx - ex0);
-            if (sp >= 0.0f) {
-                x[nxt][m] = px;
-                y[nxt][m] = py;
-                m++;
-            }
-            if ((sp >= 0.0f) != (sq >= 0.0f)) {
-                float f = sp / (sp - sq);
-                x[nxt][m] = px + f * (qx - px);
-                y[nxt][m] = py + f * (qy - py);
-                m++;
-            }
-        }
-        n = m;
-        cur = nxt;
-    }
-    return n >= 3 ? poly_area(x[cur], y[cur], n) : 0.0;
 }
 
 /* Composition under independence, exactly: a line through the parent crosses
@@ -257,15 +332,16 @@ static void compose_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     const bvh_node *nd = &c->bvh->nodes[n], *c1 = &c->bvh->nodes[nd->first], *c2 = c1 + 1;
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         const pf_dir *d = &c->centre[tx];
-        float px[8], py[8], ax[8], ay[8], bx[8], by[8];
-        int np = box_outline(nd, d, px, py), na = box_outline(c1, d, ax, ay), nb = box_outline(c2, d, bx, by);
-        double ap = np >= 3 ? poly_area(px, py, np) : 0.0;
+        double ap = box_proj_area(nd, d->w);
         if (!(ap > 0.0)) {
             alpha[tx] = 0.0f;
             continue;
         }
-        double a1 = na >= 3 ? poly_area(ax, ay, na) : 0.0, a2 = nb >= 3 ? poly_area(bx, by, nb) : 0.0;
-        double a12 = na >= 3 && nb >= 3 ? overlap_area(ax, ay, na, bx, by, nb) : 0.0;
+        double a1 = box_proj_area(c1, d->w), a2 = box_proj_area(c2, d->w);
+        double a12 = outline_overlap(c1, c2, d);
+        /* the overlap is at most each outline (rounding aside) */
+        a12 = a12 < a1 ? a12 : a1;
+        a12 = a12 < a2 ? a12 : a2;
         double o1 = pf_node_alpha(c->pf, nd->first, &d->lk), o2 = pf_node_alpha(c->pf, nd->first + 1, &d->lk);
         double a = (a1 * o1 + a2 * o2 - a12 * o1 * o2) / ap;
         alpha[tx] = (float)(a < 0.0 ? 0.0 : (a > 1.0 ? 1.0 : a));
@@ -383,11 +459,18 @@ static void setup_dirs(pf_ctx *c, int k)
             d->inv[2] = 1.0f / d->w.z;
             pf_lookup_init(&d->lk, d->w);
         }
+    for (int i = 0; i < c->npad; i++) {
+        dp_vec3 w = i < PF_TEXELS * k * k ? c->dirs[i].w : v3(0.0f, 0.0f, 0.0f);
+        c->dw[i] = w.x;
+        c->dw[c->npad + i] = w.y;
+        c->dw[2 * c->npad + i] = w.z;
+    }
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         pf_dir *d = &c->centre[tx];
         d->w = pf_texel_dir(tx, 0.5f, 0.5f);
         v3_basis(d->w, &d->t, &d->b);
         outline_setup(d);
+        slab_setup(d);
         pf_lookup_init(&d->lk, d->w);
     }
 }
@@ -451,12 +534,14 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     c.tri_hi = malloc(((size_t)nn + 1) * sizeof *c.tri_hi);
     c.order = malloc(((size_t)nn + 1) * sizeof *c.order);
     c.dirs = malloc((size_t)PF_TEXELS * (size_t)(p->samples * p->samples) * sizeof *c.dirs);
-    if (c.dirs)
+    c.npad = (PF_TEXELS * p->samples * p->samples + 3) & ~3;
+    c.dw = aligned_alloc(16, 3 * (size_t)c.npad * sizeof *c.dw);
+    if (c.dirs && c.dw)
         setup_dirs(&c, p->samples);
     uint32_t counts[256] = {0};
     dp_status st = DP_OK;
     if ((!pf->sh && !pf->alpha8) || !pf->flags || !pf->height || !pf->diag || !c.tri_lo || !c.tri_hi || !c.order ||
-        !c.dirs) {
+        !c.dirs || !c.dw) {
         st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory prefiltering %u nodes", nn);
         goto done;
     }
@@ -498,6 +583,7 @@ done:
     free(c.tri_hi);
     free(c.order);
     free(c.dirs);
+    free(c.dw);
     free(c.patch);
     if (st != DP_OK) {
         pf_free(pf);
