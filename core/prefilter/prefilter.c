@@ -50,6 +50,7 @@ typedef struct pf_dir {
      * projected box axes u_a = (axis_t[a], axis_b[a]), the intersection of the
      * slabs |m_k . (x - c)| <= sum_a h_a |m_k . u_a| with m_k normal to u_k. */
     double m[3][2];   /* m_k */
+    double mu[3][3];  /* m_k . u_a */
     double g[3][3];   /* |m_k . u_a| */
     int sp, sq, sr;   /* two slabs spanning the plane, the third (-1: none) */
     double minv[2][2];/* inverse of the rows m_sp, m_sq */
@@ -220,8 +221,10 @@ static void slab_setup(pf_dir *d)
         len[k] = sqrt(d->m[k][0] * d->m[k][0] + d->m[k][1] * d->m[k][1]);
     }
     for (int k = 0; k < 3; k++)
-        for (int a = 0; a < 3; a++)
-            d->g[k][a] = fabs(d->m[k][0] * d->axis_t[a] + d->m[k][1] * d->axis_b[a]);
+        for (int a = 0; a < 3; a++) {
+            d->mu[k][a] = d->m[k][0] * d->axis_t[a] + d->m[k][1] * d->axis_b[a];
+            d->g[k][a] = fabs(d->mu[k][a]);
+        }
     /* the pair of axes whose normals are least parallel; the third slab only if
      * its axis projects to a direction of its own */
     double best = -1.0;
@@ -253,7 +256,7 @@ static inline void box_slab(const bvh_node *n, const pf_dir *d, int k, double *l
     double s = 0.0, rho = 0.0;
     for (int a = 0; a < 3; a++) {
         double c = 0.5 * ((double)n->bmin[a] + n->bmax[a]), h = 0.5 * ((double)n->bmax[a] - n->bmin[a]);
-        s += c * (d->m[k][0] * d->axis_t[a] + d->m[k][1] * d->axis_b[a]);
+        s += c * d->mu[k][a];
         rho += h * d->g[k][a];
     }
     *lo = s - rho;
