@@ -85,6 +85,9 @@ $(TESTBIN): $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
 # x86-64 and run only where the CPU has AVX2 (core/accel/isa.c): one binary, any x86-64.
 ISA_AVX2   := $(if $(filter x86_64,$(shell uname -m)),-mavx2)
 $(BUILD)/%_avx2.o: ISAFLAGS = $(ISA_AVX2)
+# ... and the AVX-512 ones (..._avx512.c) with AVX-512 F and VL, where the CPU has both.
+ISA_AVX512 := $(if $(filter x86_64,$(shell uname -m)),-mavx512f -mavx512vl)
+$(BUILD)/%_avx512.o: ISAFLAGS = $(ISA_AVX512)
 
 $(BUILD)/%.o: %.c
 	@mkdir -p $(@D)

@@ -33,7 +33,7 @@ paths:
                   version: {type: string}
                   uptime_s: {type: number}
                   workers: {type: integer}
-                  isa: {type: string, enum: [scalar, sse2, avx2], description: the SIMD path the traversals run on}
+                  isa: {type: string, enum: [scalar, sse2, avx2, avx512], description: the SIMD path the traversals run on}
                   workers_busy: {type: integer}
                   jobs_queued: {type: integer}
                   jobs_running: {type: integer}
@@ -402,7 +402,7 @@ components:
         occlusion_rays: {type: integer}
         node_visits: {type: integer}
         triangle_tests: {type: integer}
-        isa: {type: string, enum: [scalar, sse2, avx2], description: the SIMD path the render ran on}
+        isa: {type: string, enum: [scalar, sse2, avx2, avx512], description: the SIMD path the render ran on}
         terminated_at_nodes: {type: integer}
         rays_per_second: {type: number}
         tiles: {type: integer}

@@ -35,7 +35,7 @@ static void serve_usage(FILE *f)
         "                              file); /readyz answers 503 until every start-up scene is ready\n"
         "  --no-default-scene          do not load the built-in `default` scene (a ~500k-triangle tree)\n"
         "  --workers N                 render worker threads (default: one per online core)\n"
-        "  --isa PATH                  scalar | sse2 | avx2 | auto: the traversal kernels' SIMD path\n"
+        "  --isa PATH                  scalar | sse2 | avx2 | avx512 | auto: the traversal kernels' SIMD path\n"
         "                              (default: $DAPPLE_ISA, else the best this CPU runs)\n"
         "  --http-threads N            libmicrohttpd polling threads (default 2)\n"
         "  --queue N                   render jobs queued or running at most; beyond: 503 busy (default 64)\n"

@@ -26,11 +26,21 @@ run() {
 }
 run "$DAPPLE_TESTBIN" ${DAPPLE_TEST_FILTER:-}
 if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
-    # The hard cases and the traversal tests again on the portable path (the
-    # default run takes the best SIMD path): every ISA path keeps every property.
-    for f in test_hardcases.c test_trace.c; do
-        echo "# $f with DAPPLE_ISA=scalar"
-        DAPPLE_ISA=scalar run "$DAPPLE_TESTBIN" "$f"
+    # The hard cases and the traversal tests again on every path this machine
+    # runs, each forced by DAPPLE_ISA (the run above took the best one by
+    # default): every ISA path keeps every property.
+    for isa in scalar sse2 avx2 avx512; do
+        # `dappled render --isa` refuses (exit 2) a path this build or CPU cannot run
+        rc=0
+        "$DAPPLED" render /nonexistent.json --isa "$isa" -o /dev/null >/dev/null 2>&1 || rc=$?
+        if [ "$rc" -eq 2 ]; then
+            echo "# $isa: not available here"
+            continue
+        fi
+        for f in test_hardcases.c test_trace.c; do
+            echo "# $f with DAPPLE_ISA=$isa"
+            DAPPLE_ISA=$isa run "$DAPPLE_TESTBIN" "$f"
+        done
     done
 fi
 if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then

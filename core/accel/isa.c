@@ -6,7 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const char *const isa_names[DP_ISA_COUNT] = {"scalar", "sse2", "avx2"};
+static const char *const isa_names[DP_ISA_COUNT] = {"scalar", "sse2", "avx2", "avx512"};
 
 /* -1 until chosen. */
 static atomic_int active_isa = -1;
@@ -25,6 +25,12 @@ int dp_isa_available(dp_isa isa)
     case DP_ISA_AVX2:
 #if defined(__x86_64__)
         return dp_tracew_avx2_built && __builtin_cpu_supports("avx2");
+#else
+        return 0;
+#endif
+    case DP_ISA_AVX512:
+#if defined(__x86_64__)
+        return dp_tracew_avx512_built && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl");
 #else
         return 0;
 #endif
@@ -57,10 +63,16 @@ static int isa_from_name(const char *name)
 dp_status dp_isa_select(const char *name, dp_error *err)
 {
     int i = name ? isa_from_name(name) : -1;
-    if (i < 0)
-        return dp_fail(err, DP_ERR_INVALID, "isa", "unknown or unavailable ISA path '%s' (here: scalar%s%s, auto)",
-                       name ? name : "", dp_isa_available(DP_ISA_SSE2) ? ", sse2" : "",
-                       dp_isa_available(DP_ISA_AVX2) ? ", avx2" : "");
+    if (i < 0) {
+        char here[64] = "";
+        for (int k = 0; k < DP_ISA_COUNT; k++)
+            if (dp_isa_available((dp_isa)k)) {
+                strcat(here, isa_names[k]);
+                strcat(here, ", ");
+            }
+        return dp_fail(err, DP_ERR_INVALID, "isa", "unknown or unavailable ISA path '%s' (here: %sauto)",
+                       name ? name : "", here);
+    }
     atomic_store(&active_isa, i);
     return DP_OK;
 }

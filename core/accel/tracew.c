@@ -9,6 +9,8 @@ float dp_tracew_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_sta
 {
     switch (dp_isa_active()) {
 #if defined(__x86_64__)
+    case DP_ISA_AVX512: /* only chosen where dp_tracew_avx512_built */
+        return dp_tracew_transmittance_avx512(bvh, ray, st);
     case DP_ISA_AVX2: /* only chosen where dp_tracew_avx2_built */
         return dp_tracew_transmittance_avx2(bvh, ray, st);
 #endif
@@ -25,6 +27,8 @@ int dp_tracew_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trac
 {
     switch (dp_isa_active()) {
 #if defined(__x86_64__)
+    case DP_ISA_AVX512: /* only chosen where dp_tracew_avx512_built */
+        return dp_tracew_nearest_avx512(bvh, ray, hit, st);
     case DP_ISA_AVX2: /* only chosen where dp_tracew_avx2_built */
         return dp_tracew_nearest_avx2(bvh, ray, hit, st);
 #endif

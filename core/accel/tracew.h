@@ -13,8 +13,11 @@
 TRACEW_DECLARE(scalar)
 TRACEW_DECLARE(sse2)
 TRACEW_DECLARE(avx2)
+TRACEW_DECLARE(avx512)
 
 /* 1 if tracew_avx2.c was compiled with AVX2 (-mavx2), so its functions exist. */
 extern const int dp_tracew_avx2_built;
+/* 1 if tracew_avx512.c was compiled with AVX-512 F and VL. */
+extern const int dp_tracew_avx512_built;
 
 #endif

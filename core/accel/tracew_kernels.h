@@ -26,6 +26,10 @@
 /* TRACEW_ISA is the dp_isa value, as a number the preprocessor can compare. */
 #if defined(TRACEW_SCALAR)
 #define TRACEW_ISA 0
+#elif defined(__AVX512F__) && defined(__AVX512VL__)
+#include <immintrin.h>
+#define TRACEW_ISA 3
+#define DP_HAVE_SSE2 1
 #elif defined(__AVX2__)
 #include <immintrin.h>
 #define TRACEW_ISA 2
@@ -37,7 +41,7 @@
 #else
 #define TRACEW_ISA 0
 #endif
-_Static_assert(DP_ISA_SCALAR == 0 && DP_ISA_SSE2 == 1 && DP_ISA_AVX2 == 2, "TRACEW_ISA numbers");
+_Static_assert(DP_ISA_SCALAR == 0 && DP_ISA_SSE2 == 1 && DP_ISA_AVX2 == 2 && DP_ISA_AVX512 == 3, "TRACEW_ISA numbers");
 
 #define W BVHW_WIDTH
 
@@ -98,7 +102,7 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
     }
     return mask;
 }
-#else /* AVX2, eight children in one operation */
+#else /* AVX2 and AVX-512 (256-bit, VL), eight children in one operation */
 static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
@@ -115,6 +119,12 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
     _mm256_storeu_ps(t0, lo_t);
     if (t1)
         _mm256_storeu_ps(t1, hi_t);
+#if TRACEW_ISA == 3 /* compares straight into a mask register */
+    __mmask8 mk = _mm256_cmp_ps_mask(lo_t, hi_t, _CMP_LE_OQ);
+    if (raw)
+        mk &= _mm256_cmp_ps_mask(hi_t, zero, _CMP_GE_OQ) & _mm256_cmp_ps_mask(lo_t, tmax8, _CMP_LE_OQ);
+    return (int)mk;
+#endif
     __m256 m = _mm256_cmp_ps(lo_t, hi_t, _CMP_LE_OQ);
     if (raw)
         m = _mm256_and_ps(m, _mm256_and_ps(_mm256_cmp_ps(hi_t, zero, _CMP_GE_OQ),
@@ -322,11 +332,23 @@ static inline int push_sorted(const bvhw *w, uint32_t *stack, float *stack_t, in
     const int base = sp;
     float *t = stack_t ? stack_t + base : local; /* distances of stack[base..sp) */
     assert(sp + __builtin_popcount((unsigned)mask) <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds the stack */
+#if TRACEW_ISA == 3 && W == 8
+    /* the hit children and their distances packed to the front, in slot order */
+    uint32_t cs[W];
+    float ts[W];
+    _mm256_storeu_si256((__m256i *)cs,
+                        _mm256_maskz_compress_epi32((__mmask8)mask, _mm256_loadu_si256((const __m256i *)n->child)));
+    _mm256_storeu_ps(ts, _mm256_maskz_compress_ps((__mmask8)mask, _mm256_loadu_ps(tn)));
+    for (int q = 0, nq = __builtin_popcount((unsigned)mask); q < nq; q++) {
+        uint32_t ci = cs[q];
+        float ti = ts[q];
+#else
     while (mask) {
         int i = __builtin_ctz((unsigned)mask);
         mask &= mask - 1;
         uint32_t ci = n->child[i];
         float ti = tn[i];
+#endif
         bvhw_prefetch(w, ci);
         int j = sp++;
         while (j > base && t[j - 1 - base] < ti) {

@@ -71,6 +71,8 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
     assert(bvh->wide.nblocks); /* bvh_build and the scene-file reader always build it */
     switch (dp_isa_active()) {
 #if defined(__x86_64__)
+    case DP_ISA_AVX512:
+        return pf_transmittance_avx512(bvh, pf, tp, ray, key, st);
     case DP_ISA_AVX2:
         return pf_transmittance_avx2(bvh, pf, tp, ray, key, st);
 #endif

@@ -34,7 +34,7 @@ static void render_usage(FILE *f)
             "  --output O        visibility | shaded (default visibility)\n"
             "  --seed S          random seed (default 1)\n"
             "  --threads N       render and build threads (default: online cores)\n"
-            "  --isa PATH        scalar | sse2 | avx2 | auto: the traversal kernels' SIMD path (default:\n"
+            "  --isa PATH        scalar | sse2 | avx2 | avx512 | auto: the traversal kernels' SIMD path (default:\n"
             "                    $DAPPLE_ISA, else the best this CPU runs; every path gives the same image)\n"
             "  --tile X,Y,W,H    render only that window of the image\n"
             "  --tile-size N     scheduling tile side in pixels (default 32)\n"

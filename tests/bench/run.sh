@@ -12,7 +12,7 @@
 # 1b. prefilter settings (stage `settings`): the bush again, cube3 with lambda,
 #    band and h_c moved one at a time, against the bush's own reference;
 # 2. scaling over tree sizes (dapple_bench scale);
-# 2b. the same renders on every ISA path the machine runs (scalar, sse2, avx2);
+# 2b. the same renders on every ISA path the machine runs (scalar, sse2, avx2, avx512);
 # 3. server overhead and throughput through `dappled serve` on 127.0.0.1
 #    (dapple_httpload), skipped with a note if the server does not start;
 # 4. report: results.md, results.json, accuracy.png, scaling.png (gnuplot).
@@ -124,7 +124,7 @@ isa_stage() {
     local scene=tests/bench/scenes/bush.json w=96 h=72
     [ -n "$QUICK" ] && { scene=tests/bench/scenes/bush-small.json; w=48; h=36; }
     local isa mode line
-    for isa in scalar sse2 avx2; do
+    for isa in scalar sse2 avx2 avx512; do
         for mode in ordinary prefiltered; do
             if ! line=$("$DAPPLED" render "$scene" --isa "$isa" -o "$out/isa.exr" --threads 1 \
                 --width $w --height $h --spp 4 --rays 16 --effect shadow --mode $mode --seed 1 2>/dev/null); then

@@ -56,6 +56,7 @@ $(FZ_BUILD)/fuzz_%: $(FZ_OBJDIR)/tests/fuzz/fuzz_%.o $(FZ_BUILD)/libfz.a
 	$(FZ_CXX) -fsanitize=fuzzer $(FZ_SAN) -o $@ $< $(FZ_BUILD)/libfz.a $(PKG_LIBS) -lm -pthread
 
 $(FZ_OBJDIR)/%_avx2.o: ISAFLAGS = $(ISA_AVX2)
+$(FZ_OBJDIR)/%_avx512.o: ISAFLAGS = $(ISA_AVX512)
 
 $(FZ_OBJDIR)/%.o: %.c
 	@mkdir -p $(@D)

@@ -9,7 +9,7 @@
 SCENE="$T_TMP/small.json"
 printf '%s\n' "$SCENE_SMALL" >"$SCENE"
 paths=()
-for isa in scalar sse2 avx2; do
+for isa in scalar sse2 avx2 avx512; do
     "$DAPPLED" render "$SCENE" --isa "$isa" -o "$T_TMP/probe.pfm" --width 4 --height 4 >/dev/null 2>&1 &&
         paths+=("$isa")
 done

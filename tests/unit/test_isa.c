@@ -63,8 +63,9 @@ TEST(every_isa_path_renders_identical_images)
             }
         dp_scene_free(s);
     }
-    printf("    %d renders compared across ISA paths (scalar%s%s available)\n", paths,
-           dp_isa_available(DP_ISA_SSE2) ? ", sse2" : "", dp_isa_available(DP_ISA_AVX2) ? ", avx2" : "");
+    printf("    %d renders compared across ISA paths (scalar%s%s%s available)\n", paths,
+           dp_isa_available(DP_ISA_SSE2) ? ", sse2" : "", dp_isa_available(DP_ISA_AVX2) ? ", avx2" : "",
+           dp_isa_available(DP_ISA_AVX512) ? ", avx512" : "");
 }
 
 /* With every opacity 1/2 a product of (1 - alpha) is a power of two, exact in
