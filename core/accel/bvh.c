@@ -7,6 +7,7 @@
 #include "core/util/clock.h"
 #include "core/util/parallel.h"
 
+#include <assert.h>
 #include <float.h>
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -628,8 +629,39 @@ void bvh_free(dp_bvh *bvh)
     memset(bvh, 0, sizeof *bvh);
 }
 
+void bvh_triangles(const dp_bvh *bvh, dp_tri *out)
+{
+    const bvhw *w = &bvh->wide;
+    for (uint32_t b = 0; b < w->nblocks; b++)
+        for (int l = 0; l < 4; l++) {
+            uint32_t id = w->blocks[b].id[l];
+            if (id == DP_NO_TRI)
+                continue;
+            assert(id < bvh->ntris);
+            bvhw_block_triangle(w->blocks, bvhw_lane_ref(b, l), &out[id]);
+        }
+}
+
+void bvh_drop_triangles(dp_bvh *bvh)
+{
+    assert(bvh->ntris == 0 || bvh->wide.nblocks > 0);
+    free(bvh->tris);
+    bvh->tris = NULL;
+}
+
+dp_status bvh_restore_triangles(dp_bvh *bvh, dp_error *err)
+{
+    if (bvh->tris || bvh->ntris == 0)
+        return DP_OK;
+    bvh->tris = malloc((size_t)bvh->ntris * sizeof *bvh->tris);
+    if (!bvh->tris)
+        return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory for %u triangles", bvh->ntris);
+    bvh_triangles(bvh, bvh->tris);
+    return DP_OK;
+}
+
 size_t bvh_bytes(const dp_bvh *bvh)
 {
-    return (size_t)bvh->nnodes * sizeof(bvh_node) + (size_t)bvh->ntris * sizeof(dp_tri) +
+    return (size_t)bvh->nnodes * sizeof(bvh_node) + (bvh->tris ? (size_t)bvh->ntris * sizeof(dp_tri) : 0) +
            (size_t)bvh->wide.nnodes * (sizeof(bvhw_node) + sizeof(bvhw_folded)) + (size_t)bvh->wide.nblocks * (sizeof(tri4_block) + sizeof(bvhw_sub));
 }

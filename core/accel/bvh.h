@@ -46,6 +46,20 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
  * bvh->wide is zeroed and the BVH2 is left as it was). */
 dp_status bvhw_build(dp_bvh *bvh, dp_error *err);
 
+/* The triangles in leaf order (bvh->tris's order), rebuilt from the wide
+ * tree's blocks into out[0 .. ntris): the copy a prepared scene keeps. */
+void bvh_triangles(const dp_bvh *bvh, dp_tri *out);
+
+/* Frees bvh->tris once the wide tree is built and the prefilter has read it:
+ * renders read the blocks only (a hit names its lane, dp_hit.lane), and a
+ * scene file is written from bvh_triangles. The BVH2 traversals of trace.h
+ * and pf_build need it back (bvh_restore_triangles). */
+void bvh_drop_triangles(dp_bvh *bvh);
+
+/* Rebuilds bvh->tris from the blocks (a no-op if it is there). Returns DP_OK
+ * or DP_ERR_NOMEM. */
+dp_status bvh_restore_triangles(dp_bvh *bvh, dp_error *err);
+
 /* Frees what bvh_build allocated and zeroes *bvh. */
 void bvh_free(dp_bvh *bvh);
 

@@ -76,6 +76,23 @@ typedef struct tri4_block {
     uint32_t id[4];   /* index into the BVH2's leaf-ordered triangles */
 } tri4_block;
 
+/* A triangle's place in the wide tree: block << 2 | lane (dp_hit.lane). */
+static inline uint32_t bvhw_lane_ref(uint32_t block, int lane) { return block << 2 | (uint32_t)lane; }
+
+/* The triangle at lane_ref of blocks[] (its vertices and opacity, bit for bit
+ * those it was built from). */
+static inline void bvhw_block_triangle(const tri4_block *blocks, uint32_t lane_ref, dp_tri *t)
+{
+    const tri4_block *b = &blocks[lane_ref >> 2];
+    const unsigned l = lane_ref & 3u;
+    for (int k = 0; k < 3; k++) {
+        t->v[k].x = b->v[k][0][l];
+        t->v[k].y = b->v[k][1][l];
+        t->v[k].z = b->v[k][2][l];
+    }
+    t->alpha = b->alpha[l];
+}
+
 typedef struct bvhw {
     bvhw_node *nodes;
     bvhw_folded *folded; /* per wide node */

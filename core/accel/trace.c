@@ -40,6 +40,7 @@ int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trac
                 if (i != ray->skip && tri_hit(&r, &bvh->tris[i], tmax, &h)) {
                     tmax = h.t;
                     h.tri = i;
+                    h.lane = DP_NO_TRI;
                     *hit = h;
                     found = 1;
                 }

@@ -32,7 +32,9 @@ typedef struct dp_ray {
 typedef struct dp_hit {
     float t;
     float b0, b1, b2; /* barycentrics of v[0], v[1], v[2] */
-    uint32_t tri;     /* index into bvh->tris */
+    uint32_t tri;     /* the triangle's index in leaf order (bvh->tris, the blocks' id) */
+    uint32_t lane;    /* where its vertices are: bvhw_lane_ref(block, lane) (wide traversals;
+                       * DP_NO_TRI from the BVH2's) */
 } dp_hit;
 
 typedef struct dp_trace_stats {

@@ -83,6 +83,7 @@ int TRACEW_FN(nearest)(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_tra
                     hit->b1 = h.b1[best];
                     hit->b2 = h.b2[best];
                     hit->tri = b->id[best];
+                    hit->lane = bvhw_lane_ref((uint32_t)(b - w->blocks), best);
                     found = 1;
                 }
             }

@@ -122,16 +122,24 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     const dp_prefilter *pf = &s->pf;
     if (!b->nodes || !pf->flags || pf->nnodes != b->nnodes)
         return dp_fail(err, DP_ERR_INVALID, "scene", "the scene is not prefiltered yet");
-    char *meta = meta_json(s);
-    if (!meta)
+    /* a prepared scene keeps its triangles in the wide tree's blocks only */
+    dp_tri *tris = b->tris ? NULL : malloc(((size_t)b->ntris + 1) * sizeof *tris);
+    if (!b->tris && !tris)
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
+    if (tris)
+        bvh_triangles(b, tris);
+    char *meta = meta_json(s);
+    if (!meta) {
+        free(tris);
+        return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
+    }
     uint32_t nn = b->nnodes;
     struct {
         uint32_t tag, elem;
         const void *data;
         uint64_t count;
     } parts[] = {{SEC_META, 1, meta, strlen(meta)},
-                 {SEC_TRIS, sizeof(dp_tri), b->tris, b->ntris},
+                 {SEC_TRIS, sizeof(dp_tri), b->tris ? b->tris : tris, b->ntris},
                  {SEC_NODE, sizeof(bvh_node), b->nodes, nn},
                  {SEC_PFA8, 1, pf->alpha8, pf->alpha8 ? (uint64_t)nn * (pf->params.basis == PF_CUBE3 ? 27 : 1) : 0},
                  {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},
@@ -148,6 +156,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     unsigned char *buf = calloc(1, off);
     if (!buf) {
         free(meta);
+        free(tris);
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory for a %zu-byte scene file", off);
     }
     file_header h;
@@ -170,6 +179,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     dp_sha256_final(&c, h.checksum);
     memcpy(buf, &h, sizeof h);
     free(meta);
+    free(tris);
     *out = buf;
     *len = off;
     return DP_OK;
@@ -194,7 +204,8 @@ static const section *find_section(const section *secs, uint32_t n, uint32_t tag
 }
 
 /* Checks every node: children after their parent (so no cycles) and of no other
- * parent (a tree, not a DAG), leaf ranges inside the triangles and disjoint,
+ * parent (a tree, not a DAG), leaf ranges inside the triangles, disjoint and
+ * covering them all,
  * finite boxes, depth within the traversal stacks. Returns 1 if valid (0 also
  * out of memory). */
 static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint32_t *depth_out)
@@ -231,6 +242,10 @@ static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint3
     }
     for (uint32_t i = 0; i < nn && ok; i++)
         ok &= depth[i] > 0; /* every node reached from the root */
+    /* ... and every triangle in a leaf: a prepared scene keeps its triangles in
+     * the wide tree's blocks only, which hold what the leaves hold. */
+    for (uint32_t t = 0; t < ntris && ok; t++)
+        ok &= used[t] == 1;
     free(depth);
     free(used);
     *depth_out = maxd;
@@ -447,6 +462,7 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
         dp_scene_free(s);
         return NULL;
     }
+    bvh_drop_triangles(&s->bvh); /* as a prepared scene: the blocks hold them */
     if (id) {
         memcpy(id, h.id, DP_SCENEFILE_ID_LEN);
         id[DP_SCENEFILE_ID_LEN] = '\0';

@@ -269,9 +269,10 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     dp_hit hit;
     if (!dp_trace_nearest(&sc->bvh, &ray, &hit, cs))
         return 1.0f;
-    const dp_tri *tri = &sc->bvh.tris[hit.tri];
-    dp_vec3 x, xerr, n = dp_tri_normal(tri);
-    dp_hit_point(tri, &hit, &x, &xerr);
+    dp_tri tri; /* the prepared scene's only copy is in the blocks */
+    bvhw_block_triangle(sc->bvh.wide.blocks, hit.lane, &tri);
+    dp_vec3 x, xerr, n = dp_tri_normal(&tri);
+    dp_hit_point(&tri, &hit, &x, &xerr);
     if (v3_dot(n, ray.d) > 0.0f)
         n = v3_mul(n, -1.0f);
     float w0 = hit.t * ray.cone.spread; /* camera footprint at the hit (DESIGN.md "Cones") */

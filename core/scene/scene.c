@@ -462,8 +462,9 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
     s->info.prefilter_seconds = s->pf.seconds;
     s->info.translucent_nodes = s->pf.translucent_nodes;
     s->info.opaque_nodes = s->pf.opaque_nodes;
-    /* A prepared scene renders from the BVH's copy: the loaded order goes (its
-     * count stays, for the summary). */
+    /* A prepared scene renders from the wide tree's blocks: the loaded order and
+     * the BVH's leaf-order copy go (the count stays, for the summary). */
+    bvh_drop_triangles(&s->bvh);
     free(s->geom.tris);
     s->geom.tris = NULL;
     s->geom.cap = 0;

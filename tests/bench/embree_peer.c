@@ -186,9 +186,20 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, 
         bh_embree_free(e);
         return NULL;
     }
-    /* One vertex triple per triangle: the same floats we trace, unshared. */
+    /* One vertex triple per triangle: the same floats we trace, unshared (a
+     * prepared scene keeps them in the wide tree's blocks only). */
+    dp_tri *own = bvh->tris ? NULL : malloc(((size_t)bvh->ntris + 1) * sizeof *own);
+    if (!bvh->tris && !own) {
+        snprintf(why, whylen, "out of memory");
+        rtcReleaseGeometry(g);
+        bh_embree_free(e);
+        return NULL;
+    }
+    if (own)
+        bvh_triangles(bvh, own);
+    const dp_tri *tris = own ? own : bvh->tris;
     for (uint32_t t = 0; t < bvh->ntris; t++) {
-        const dp_tri *tr = &bvh->tris[t];
+        const dp_tri *tr = &tris[t];
         for (int k = 0; k < 3; k++) {
             v[9 * (size_t)t + 3 * k + 0] = tr->v[k].x;
             v[9 * (size_t)t + 3 * k + 1] = tr->v[k].y;
@@ -197,6 +208,7 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, 
         }
         e->alpha[t] = tr->alpha;
     }
+    free(own);
     rtcSetGeometryOccludedFilterFunction(g, occ_filter);
     rtcCommitGeometry(g);
     e->scene = rtcNewScene(e->dev);

@@ -46,6 +46,7 @@ void bh_ours_tracer(bh_ours *o, bh_tracer *tr)
 
 typedef struct job {
     const dp_scene *s;
+    const dp_tri *tris; /* in leaf order: a hit's primID or tri indexes it */
     const dp_render_params *p;
     const bh_tracer *tr;
     uint64_t light_seed;
@@ -135,7 +136,7 @@ static float shade(const job *j, int px, int py, int s, uint64_t *nocc)
     dp_hit hit;
     if (!tr->nearest(tr->ctx, &ray, &hit))
         return 1.0f;
-    const dp_tri *tri = &j->s->bvh.tris[hit.tri];
+    const dp_tri *tri = &j->tris[hit.tri];
     dp_vec3 x, xerr, n = dp_tri_normal(tri);
     dp_hit_point(tri, &hit, &x, &xerr);
     if (v3_dot(n, ray.d) > 0.0f)
@@ -219,12 +220,21 @@ dp_status bh_render(const dp_scene *s, const dp_render_params *p, uint64_t light
         return rc;
     if (p->output != DP_OUT_VISIBILITY || p->tile_w != 0)
         return dp_fail(err, DP_ERR_INVALID, "output", "the bench integrator renders whole visibility images only");
+    /* A prepared scene keeps its triangles in the wide tree's blocks; the
+     * integrator shades Embree's hits by primID, so it wants them by index
+     * (copied out before the clock starts). */
+    dp_tri *own = s->bvh.tris ? NULL : malloc(((size_t)s->bvh.ntris + 1) * sizeof *own);
+    if (!s->bvh.tris && !own)
+        return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory for the triangles");
+    if (own)
+        bvh_triangles(&s->bvh, own);
     double t0 = dp_now_seconds(), c0 = bh_cpu_seconds();
     dp_plan plan;
     dp_render_plan(s, p, &plan);
     job j;
     memset(&j, 0, sizeof j);
     j.s = s;
+    j.tris = own ? own : s->bvh.tris;
     j.p = p;
     j.tr = tr;
     j.light_seed = light_seed;
@@ -255,6 +265,7 @@ dp_status bh_render(const dp_scene *s, const dp_render_params *p, uint64_t light
         st->camera_rays = atomic_load(&j.camera_rays);
         st->occlusion_rays = atomic_load(&j.occlusion_rays);
     }
+    free(own);
     return DP_OK;
 }
 

@@ -53,8 +53,17 @@ static void check_tris(const dp_tri *t, uint32_t n)
 static void check_scene(const dp_scene *s, uint32_t limit)
 {
     FZ_CHECK(s->geom.count >= 1 && s->geom.count <= limit);
-    /* A prepared scene (read from a scene file) keeps only the BVH's copy. */
-    check_tris(s->geom.tris ? s->geom.tris : s->bvh.tris, s->geom.count);
+    /* A prepared scene (read from a scene file) keeps them in the wide tree's blocks only. */
+    if (s->geom.tris) {
+        check_tris(s->geom.tris, s->geom.count);
+    } else {
+        FZ_CHECK(s->bvh.ntris == s->geom.count);
+        dp_tri *t = malloc(((size_t)s->bvh.ntris + 1) * sizeof *t);
+        FZ_CHECK(t != NULL);
+        bvh_triangles(&s->bvh, t);
+        check_tris(t, s->bvh.ntris);
+        free(t);
+    }
     FZ_CHECK(s->nlights >= 0 && s->nlights <= DP_MAX_LIGHTS);
     FZ_CHECK(s->neffects >= 1 && s->neffects <= 2);
     FZ_CHECK(s->ao_distance > 0.0f && isfinite(s->ao_distance));

@@ -20,6 +20,7 @@ TEST(bvh_covers_every_triangle_once_and_boxes_nest)
 {
     dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":40000},"
                           "{\"procedural\":\"grass\",\"blades\":5000}],\"effects\":[\"ao\"]}");
+    CHECK(bvh_restore_triangles(&s->bvh, NULL) == DP_OK);
     const dp_bvh *b = &s->bvh;
     CHECK(b->ntris == s->geom.count);
     unsigned char *seen = calloc(b->ntris, 1);

@@ -81,11 +81,16 @@ TEST(scene_accessors_read_what_the_description_says)
     CHECK(dp_scene_prefilter_settings(s) == dp_scene_prefilter(s));
     dp_vec3 lo, hi;
     dp_scene_bounds(s, &lo, &hi);
-    for (uint32_t i = 0; i < s->bvh.ntris; i++) /* a prepared scene keeps the BVH's copy only */
+    /* a prepared scene keeps its triangles in the wide tree's blocks only */
+    CHECK(s->geom.tris == NULL && s->bvh.tris == NULL);
+    dp_tri *tris = malloc(s->bvh.ntris * sizeof *tris);
+    bvh_triangles(&s->bvh, tris);
+    for (uint32_t i = 0; i < s->bvh.ntris; i++)
         for (int k = 0; k < 3; k++) {
-            dp_vec3 v = s->bvh.tris[i].v[k];
+            dp_vec3 v = tris[i].v[k];
             CHECK(v.x >= lo.x && v.y >= lo.y && v.z >= lo.z && v.x <= hi.x && v.y <= hi.y && v.z <= hi.z);
         }
+    free(tris);
     dp_scene_stats st;
     dp_scene_get_stats(s, &st);
     CHECK(st.triangles == s->geom.count && st.triangles > 0);

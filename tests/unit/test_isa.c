@@ -77,6 +77,7 @@ TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
                           "{\"procedural\":\"ground\",\"size\":6,\"divisions\":5,\"opacity\":0.5}],"
                           "\"effects\":[\"ao\"]}");
     CHECK(s->bvh.wide.nblocks > 0);
+    CHECK(bvh_restore_triangles(&s->bvh, NULL) == DP_OK); /* the BVH2 traversals read them */
     for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
         if (!dp_isa_available((dp_isa)isa))
             continue;
@@ -109,9 +110,51 @@ TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
     dp_scene_free(s);
 }
 
+/* A scene file's tree need only partition the triangles: where a subtree's
+ * children hold their runs in reverse order, the wide build must not pack it
+ * as one run (it would test the wrong triangles). Swapping the children of
+ * small subtrees makes such a tree; the wide traversal must still equal the
+ * BVH2's exactly (opacity 1/2: every product is exact in any order). */
+TEST(wide_build_keeps_subtrees_whose_triangles_are_out_of_order)
+{
+    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":600,\"seed\":5,\"opacity\":0.5}],"
+                          "\"effects\":[\"ao\"]}");
+    CHECK(bvh_restore_triangles(&s->bvh, NULL) == DP_OK);
+    dp_bvh *b = &s->bvh;
+    int swapped = 0;
+    for (uint32_t i = 0; i < b->nnodes; i++) {
+        bvh_node *n = &b->nodes[i];
+        if (n->count || !b->nodes[n->first].count || !b->nodes[n->first + 1].count ||
+            b->nodes[n->first].count + b->nodes[n->first + 1].count > BVHW_PACK)
+            continue;
+        bvh_node t = b->nodes[n->first]; /* two leaves: swap them, ranges and boxes */
+        b->nodes[n->first] = b->nodes[n->first + 1];
+        b->nodes[n->first + 1] = t;
+        swapped++;
+    }
+    CHECK(swapped > 10);
+    CHECK(bvhw_build(b, NULL) == DP_OK);
+    dp_rng g = dp_rng_make(11, 0, 0);
+    int crossings = 0;
+    for (int i = 0; i < 5000; i++) {
+        dp_ray r;
+        memset(&r, 0, sizeof r);
+        r.o = v3(4.0f * dp_rng_float(&g) - 2.0f, 4.0f * dp_rng_float(&g) - 0.5f, 4.0f * dp_rng_float(&g) - 2.0f);
+        r.d = v3(dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f);
+        r.tmax = 1e30f;
+        r.skip = DP_NO_TRI;
+        float t2 = dp_trace_transmittance_from(b, 0, &r, NULL), tw = dp_tracew_transmittance(b, &r, NULL);
+        CHECK_MSG(t2 == tw, "ray %d: BVH2 %.9g, wide %.9g", i, t2, tw);
+        crossings += t2 < 1.0f;
+    }
+    CHECK(crossings > 500);
+    dp_scene_free(s);
+}
+
 TEST(wide_tree_covers_every_triangle_once)
 {
     dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":1500,\"seed\":3}],\"effects\":[\"ao\"]}");
+    CHECK(bvh_restore_triangles(&s->bvh, NULL) == DP_OK);
     const bvhw *w = &s->bvh.wide;
     unsigned char *seen = calloc(s->bvh.ntris, 1);
     uint32_t lanes = 0;

@@ -161,7 +161,9 @@ TEST(nearest_hit_is_the_closest_layer)
     CHECK(dp_trace_nearest(&s->bvh, &r, &h, NULL));
     CHECK_NEAR(h.t, 7.0, 1e-5);
     dp_vec3 p, e;
-    dp_hit_point(&s->bvh.tris[h.tri], &h, &p, &e);
+    dp_tri t;
+    bvhw_block_triangle(s->bvh.wide.blocks, h.lane, &t);
+    dp_hit_point(&t, &h, &p, &e);
     CHECK_NEAR(p.y, 3.0, 1e-6);
     CHECK(e.y >= 0.0f && e.y < 1e-5f);
     dp_scene_free(s);
