@@ -15,7 +15,12 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <fcntl.h>
+#include <limits.h>
 #include <sys/stat.h>
+#include <unistd.h>
+
+#include "core/util/path.h"
 
 #define DP_MESH_FLAGS \
     (aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType | aiProcess_ValidateDataStructure)
@@ -331,57 +336,202 @@ static int span_read(uint64_t off, unsigned char *buf, size_t n, void *ctx)
     return 1;
 }
 
-static int file_read(uint64_t off, unsigned char *buf, size_t n, void *ctx)
+static int fd_read(uint64_t off, unsigned char *buf, size_t n, void *ctx)
 {
-    FILE *f = ctx;
-    return fseeko(f, (off_t)off, SEEK_SET) == 0 && fread(buf, 1, n, f) == n;
+    int fd = *(const int *)ctx;
+    size_t got = 0;
+    while (got < n) {
+        ssize_t r = pread(fd, buf + got, n - got, (off_t)(off + got));
+        if (r <= 0)
+            return 0;
+        got += (size_t)r;
+    }
+    return 1;
 }
 
-/* Nonzero (reason in why) if the open file f is a PLY file with a header Assimp must not see. */
-static int ply_file_refused(FILE *f, char *why, size_t whyn)
+/* Nonzero (reason in why) if the open file fd of size bytes is a PLY file with a header Assimp must not see. */
+static int ply_fd_refused(int fd, uint64_t size, char *why, size_t whyn)
 {
     unsigned char buf[4096];
-    size_t n = fread(buf, 1, sizeof buf, f);
-    struct stat sb;
-    if (!looks_like_ply(buf, n) || fstat(fileno(f), &sb) != 0)
+    ssize_t n = pread(fd, buf, sizeof buf, 0);
+    if (n <= 0 || !looks_like_ply(buf, (size_t)n))
         return 0;
     ply_header h = {{0}, 0, 0, 0};
-    for (; n > 0 && !ply_feed(&h, buf, n); n = fread(buf, 1, sizeof buf, f))
-        ;
-    return ply_refused(&h, (uint64_t)sb.st_size, why, whyn);
+    for (off_t off = 0; n > 0 && !ply_feed(&h, buf, (size_t)n);) {
+        off += n;
+        n = pread(fd, buf, sizeof buf, off);
+    }
+    return ply_refused(&h, size, why, whyn);
 }
 
-/* Loads the file at path; see mesh.h. */
-dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const char *field, dp_error *err)
+/* The file system Assimp sees for a mesh on disk: the mesh itself (its open
+ * descriptor, under the name it was opened by) and every other file Assimp
+ * asks for (OBJ mtllib, glTF buffers and images), each opened with
+ * dp_path_open_beneath under the mesh's root, so a mesh can name only regular
+ * files beneath its root. Assimp builds those names from the mesh's folder, so
+ * they are resolved relative to it. A refused name fails the whole load (a
+ * missing one is left to Assimp, which goes on without an OBJ's materials). */
+typedef struct rootfs {
+    const char *root, *name; /* the mesh: name, relative to root */
+    int fd;
+    char refused[256];       /* the first refusal, empty if none */
+} rootfs;
+
+typedef struct fdfile {
+    struct aiFile file; /* first: Assimp hands back this pointer */
+    int fd, own;        /* own: close on close (a secondary file) */
+    uint64_t size, pos;
+} fdfile;
+
+/* Reads whole items, as fread does. */
+static size_t fd_fread(struct aiFile *file, char *buf, size_t size, size_t count)
+{
+    fdfile *f = (fdfile *)file;
+    if (size == 0 || f->pos >= f->size)
+        return 0;
+    size_t n = (size_t)((f->size - f->pos) / size);
+    if (n > count)
+        n = count;
+    if (n == 0 || !fd_read(f->pos, (unsigned char *)buf, n * size, &f->fd))
+        return 0;
+    f->pos += n * size;
+    return n;
+}
+
+static size_t fd_fwrite(struct aiFile *file, const char *buf, size_t size, size_t count)
+{
+    (void)file, (void)buf, (void)size, (void)count;
+    return 0;
+}
+
+static size_t fd_tell(struct aiFile *file) { return (size_t)((fdfile *)file)->pos; }
+
+static size_t fd_size(struct aiFile *file) { return (size_t)((fdfile *)file)->size; }
+
+static void fd_flush(struct aiFile *file) { (void)file; }
+
+/* Seeks as Assimp's DefaultIOStream does (fseek semantics; not past the end). */
+static enum aiReturn fd_seek(struct aiFile *file, size_t offset, enum aiOrigin origin)
+{
+    fdfile *f = (fdfile *)file;
+    uint64_t pos;
+    switch (origin) {
+    case aiOrigin_SET: pos = offset; break;
+    case aiOrigin_CUR: pos = offset > f->size - f->pos ? UINT64_MAX : f->pos + offset; break;
+    case aiOrigin_END: pos = offset > f->size ? UINT64_MAX : f->size - offset; break;
+    default: return aiReturn_FAILURE;
+    }
+    if (pos > f->size)
+        return aiReturn_FAILURE;
+    f->pos = pos;
+    return aiReturn_SUCCESS;
+}
+
+/* Opens the mesh (its descriptor) or a file beneath the root; writes always fail. */
+static struct aiFile *rootfs_open(struct aiFileIO *io, const char *name, const char *mode)
+{
+    rootfs *fs = (rootfs *)io->UserData;
+    if (!name || !mode || strpbrk(mode, "wa+"))
+        return NULL;
+    const char *rel = name;
+    while (rel[0] == '.' && rel[1] == '/')
+        rel += 2;
+    int fd = fs->fd, own = 0;
+    if (strcmp(rel, fs->name) != 0) {
+        dp_error e;
+        if (dp_path_open_beneath(fs->root, rel, "file", &fd, &e) != DP_OK) {
+            if (e.code == DP_ERR_INVALID && !fs->refused[0])
+                snprintf(fs->refused, sizeof fs->refused, "%.200s", e.message + (strncmp(e.message, "file: ", 6) ? 0 : 6));
+            return NULL;
+        }
+        own = 1;
+    }
+    struct stat sb;
+    fdfile *f = fstat(fd, &sb) == 0 ? calloc(1, sizeof *f) : NULL;
+    if (!f) {
+        if (own)
+            close(fd);
+        return NULL;
+    }
+    f->file = (struct aiFile){fd_fread, fd_fwrite, fd_tell, fd_size, fd_seek, fd_flush, NULL};
+    f->fd = fd;
+    f->own = own;
+    f->size = (uint64_t)sb.st_size;
+    return &f->file;
+}
+
+static void rootfs_close(struct aiFileIO *io, struct aiFile *file)
+{
+    (void)io;
+    fdfile *f = (fdfile *)file;
+    if (f->own)
+        close(f->fd);
+    free(f);
+}
+
+/* Loads rel beneath root; see mesh.h. */
+dp_status dp_mesh_load_at(const char *root, const char *rel, float alpha, dp_trilist *out, const char *field,
+                          dp_error *err)
 {
     if (!isfinite(alpha))
         return dp_fail(err, DP_ERR_INTERNAL, field, "mesh opacity is not finite");
-    if (!path || !*path)
+    if (!rel || !*rel)
         return dp_fail(err, DP_ERR_INVALID, field, "mesh path is empty");
-    /* Tell "cannot read" from "cannot parse": Assimp reports both alike. A
-     * directory opens fine on Linux and only fails on read, hence the getc. */
-    FILE *f = fopen(path, "rb");
-    if (!f || (getc(f) == EOF && ferror(f))) {
-        int e = errno;
-        if (f)
-            fclose(f);
-        return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", path, strerror(e));
-    }
-    char why[200];
-    rewind(f);
-    int bad_ply = ply_file_refused(f, why, sizeof why);
+    while (rel[0] == '.' && rel[1] == '/')
+        rel += 2;
+    int fd;
+    dp_error oe;
+    dp_status st = dp_path_open_beneath(root, rel, field, &fd, &oe);
+    const char *reason = oe.message;
+    size_t fl = strlen(field);
+    if (st != DP_OK && strncmp(reason, field, fl) == 0 && reason[fl] == ':')
+        reason += fl + 2;
+    if (st == DP_ERR_IO)
+        return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", rel, reason);
+    if (st != DP_OK)
+        return dp_fail(err, st, field, "mesh file refused: %s", reason);
+    /* Tell "cannot read" from "cannot parse": Assimp reports both alike. */
     struct stat sb;
-    if (!bad_ply && fstat(fileno(f), &sb) == 0)
-        bad_ply = glb_refused(file_read, f, (uint64_t)sb.st_size, why, sizeof why);
-    fclose(f);
-    if (bad_ply)
-        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", path, why);
-    const struct aiScene *scene = import(path, NULL, why, sizeof why);
+    unsigned char probe;
+    if (fstat(fd, &sb) != 0 || (sb.st_size > 0 && pread(fd, &probe, 1, 0) != 1)) {
+        int e = errno;
+        close(fd);
+        return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", rel, strerror(e));
+    }
+    char why[300];
+    uint64_t size = (uint64_t)sb.st_size;
+    if (ply_fd_refused(fd, size, why, sizeof why) || glb_refused(fd_read, &fd, size, why, sizeof why)) {
+        close(fd);
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", rel, why);
+    }
+    rootfs fs = {root && root[0] ? root : ".", rel, fd, ""};
+    struct aiFileIO io = {rootfs_open, rootfs_close, (aiUserData)(void *)&fs};
+    const struct aiScene *scene = import(rel, &io, why, sizeof why);
+    close(fd);
+    if (fs.refused[0]) {
+        if (scene)
+            aiReleaseImport(scene);
+        return dp_fail(err, DP_ERR_INVALID, field, "mesh file '%s' names a file that is refused: %s", rel,
+                       fs.refused);
+    }
     if (!scene)
-        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", path, why);
-    dp_status st = flatten(scene, alpha, out, field, err);
+        return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", rel, why);
+    st = flatten(scene, alpha, out, field, err);
     aiReleaseImport(scene);
     return st;
+}
+
+/* Loads the file at path, its other files confined to its folder; see mesh.h. */
+dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const char *field, dp_error *err)
+{
+    if (!path || !*path)
+        return dp_fail(err, DP_ERR_INVALID, field, "mesh path is empty");
+    char real[PATH_MAX];
+    if (!realpath(path, real))
+        return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", path, strerror(errno));
+    char *slash = strrchr(real, '/');
+    *slash = '\0';
+    return dp_mesh_load_at(real[0] ? real : "/", slash + 1, alpha, out, field, err);
 }
 
 /* A read-only file system holding exactly one file: the buffer. Assimp's own

@@ -15,4 +15,15 @@
 dp_status dp_path_resolve(const char *rel, const char *base_dir, int confine, const char *field, char *out, size_t n,
                           dp_error *err);
 
+/* Opens the file rel beneath the folder root ("" or NULL: the current
+ * directory) for reading, with the confinement rules of dp_path_resolve applied
+ * to the open itself, so nothing can change between a check and the open: an
+ * empty or absolute rel or a ".." component is refused, symlinks are followed
+ * only while they stay beneath root (openat2 RESOLVE_BENEATH, or a walk of the
+ * real path with O_NOFOLLOW), and only a regular file is accepted (a FIFO or
+ * device never blocks: it is opened non-blocking and refused). Returns DP_OK
+ * with *fd (the caller closes it); DP_ERR_INVALID if refused, DP_ERR_IO if
+ * missing or unreadable; the message names `field` and rel, never root. */
+dp_status dp_path_open_beneath(const char *root, const char *rel, const char *field, int *fd, dp_error *err);
+
 #endif
