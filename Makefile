@@ -78,8 +78,11 @@ $(DAPPLED): $(SERVER_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
 $(IMGSTAT): $(BUILD)/tests/bench/imgstat.o $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $< $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
-$(TESTBIN): $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
-	$(CC) -o $@ $(TEST_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+# Server code that is a pure function of its arguments is unit-tested alone (tests/unit/test_guard.c).
+SERVER_UNIT_OBJ := $(BUILD)/server/guard.o
+
+$(TESTBIN): $(TEST_OBJ) $(API_OBJ) $(SERVER_UNIT_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(TEST_OBJ) $(API_OBJ) $(SERVER_UNIT_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
 # The AVX2 path's translation units (core/*/..._avx2.c) are built with -mavx2 on
 # x86-64 and run only where the CPU has AVX2 (core/accel/isa.c): one binary, any x86-64.

@@ -19,7 +19,8 @@
 #define API_MAX_QUERY 64
 #define API_MAX_ID 128
 
-/* Error codes of API.md, plus method_not_allowed (405). */
+/* Error codes of API.md, plus method_not_allowed (405), forbidden (403) and
+ * misdirected_request (421). */
 typedef enum api_code {
     API_BAD_REQUEST = 0,
     API_UNAUTHORIZED,
@@ -31,6 +32,8 @@ typedef enum api_code {
     API_UNPROCESSABLE,
     API_INTERNAL,
     API_BUSY,
+    API_FORBIDDEN,  /* 403: a cross-origin page may not change state (extension) */
+    API_MISDIRECTED,/* 421: the Host header names another server (extension) */
     API_NCODES
 } api_code;
 
@@ -139,12 +142,14 @@ int api_method_mutates(const char *method);
  * Returns 1 if it is exactly "Bearer TOKEN". */
 int api_auth_ok(const char *authorization, const char *token);
 
-/* Checks a request Content-Type for a scene-file body: absent or
- * application/octet-stream. Returns 0, or -1 with a 415 in e. */
+/* Checks a request Content-Type for a scene-file body: application/octet-stream
+ * (parameters ignored). Returns 0, or -1 with a 415 naming Content-Type in e. */
 int api_check_file_type(const char *content_type, api_response *e);
 
-/* Checks a request Content-Type for a JSON body: absent, application/json,
- * +json, text/plain and curl's default form type pass. Returns 0, or -1 with a 415 in e. */
+/* Checks a request Content-Type for a JSON body: application/json or
+ * application/...+json (parameters ignored). Absent, text/plain and form types
+ * are refused, since a web page can send those cross-site without asking.
+ * Returns 0, or -1 with a 415 naming Content-Type in e. */
 int api_check_json_type(const char *content_type, api_response *e);
 
 /* ---- api_render.c: render requests ---- */

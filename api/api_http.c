@@ -22,6 +22,8 @@ static const struct {
     [API_UNPROCESSABLE] = {"unprocessable", 422},
     [API_INTERNAL] = {"internal", 500},
     [API_BUSY] = {"busy", 503},
+    [API_FORBIDDEN] = {"forbidden", 403},
+    [API_MISDIRECTED] = {"misdirected_request", 421},
 };
 
 int api_code_status(api_code code) { return code < API_NCODES ? CODES[code].status : 500; }

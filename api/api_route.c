@@ -136,36 +136,46 @@ int api_auth_ok(const char *authorization, const char *token)
     return diff == 0 && tl > 0;
 }
 
+/* The media type of a Content-Type value (parameters and spaces cut) into base[n]. */
+static void media_type(const char *ct, char *base, size_t n)
+{
+    size_t len = strcspn(ct, ";");
+    if (len >= n)
+        len = n - 1;
+    memcpy(base, ct, len);
+    base[len] = '\0';
+    while (len > 0 && (base[len - 1] == ' ' || base[len - 1] == '\t'))
+        base[--len] = '\0';
+}
+
 int api_check_file_type(const char *ct, api_response *e)
 {
-    if (!ct || !ct[0])
+    char base[128];
+    media_type(ct ? ct : "", base, sizeof base);
+    if (strcasecmp(base, "application/octet-stream") == 0)
         return 0;
-    size_t n = strcspn(ct, "; ");
-    if (n == strlen("application/octet-stream") && strncasecmp(ct, "application/octet-stream", n) == 0)
-        return 0;
-    api_error(e, API_UNSUPPORTED_MEDIA_TYPE, "Content-Type",
-              "a prefiltered scene file is sent as application/octet-stream, not %.100s", ct);
+    if (!base[0])
+        api_error(e, API_UNSUPPORTED_MEDIA_TYPE, "Content-Type",
+                  "a prefiltered scene file is sent with Content-Type: application/octet-stream");
+    else
+        api_error(e, API_UNSUPPORTED_MEDIA_TYPE, "Content-Type",
+                  "a prefiltered scene file is sent as application/octet-stream, not %.100s", base);
     return -1;
 }
 
 int api_check_json_type(const char *ct, api_response *e)
 {
-    if (!ct || !ct[0])
-        return 0;
     char base[128];
-    size_t n = strcspn(ct, ";");
-    if (n >= sizeof base)
-        n = sizeof base - 1;
-    memcpy(base, ct, n);
-    base[n] = '\0';
-    while (n > 0 && base[n - 1] == ' ')
-        base[--n] = '\0';
-    static const char *ok[] = {"application/json", "text/json", "text/plain", "application/x-www-form-urlencoded"};
-    for (size_t i = 0; i < sizeof ok / sizeof ok[0]; i++)
-        if (strcasecmp(base, ok[i]) == 0)
-            return 0;
-    if (n > 5 && strcasecmp(base + n - 5, "+json") == 0)
+    media_type(ct ? ct : "", base, sizeof base);
+    size_t n = strlen(base);
+    if (strcasecmp(base, "application/json") == 0 ||
+        (n > 17 && strncasecmp(base, "application/", 12) == 0 && strcasecmp(base + n - 5, "+json") == 0))
         return 0;
-    api_error(e, API_UNSUPPORTED_MEDIA_TYPE, "Content-Type", "this endpoint takes application/json, not %s", base);
+    if (!base[0])
+        api_error(e, API_UNSUPPORTED_MEDIA_TYPE, "Content-Type",
+                  "this endpoint takes a JSON body with Content-Type: application/json");
+    else
+        api_error(e, API_UNSUPPORTED_MEDIA_TYPE, "Content-Type", "this endpoint takes application/json, not %.100s",
+                  base);
     return -1;
 }

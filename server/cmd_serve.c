@@ -26,8 +26,13 @@ static void serve_usage(FILE *f)
         "  --listen HOST:PORT          address to listen on (default 127.0.0.1:8080; numeric IPv4, [IPv6],\n"
         "                              or localhost; port 0 picks a free port). A non-loopback address needs\n"
         "                              --token or --insecure-no-auth\n"
-        "  --token TOKEN               require \"Authorization: Bearer TOKEN\" on POST, PUT and DELETE\n"
-        "                              (also read from $DAPPLE_TOKEN)\n"
+        "  --token TOKEN               require \"Authorization: Bearer TOKEN\" on POST, PUT and DELETE and on\n"
+        "                              every route of an async job (also read from $DAPPLE_TOKEN)\n"
+        "  --token-file FILE           read the token from FILE's first line (it does not show in ps)\n"
+        "  --allowed-host NAME         a Host name requests may use besides the listening address (and\n"
+        "                              localhost on loopback); repeatable; '*' allows any. Else 421\n"
+        "  --allowed-origin ORIGIN     a web page origin (http://host:port) that may POST, PUT and DELETE;\n"
+        "                              repeatable; '*' allows any. Other cross-origin requests: 403\n"
         "  --insecure-no-auth          allow a non-loopback --listen without a token\n"
         "  --scene-root DIR            mesh paths of posted scenes are relative to DIR and may not leave it\n"
         "                              (default: the working directory)\n"
@@ -45,6 +50,10 @@ static void serve_usage(FILE *f)
         "  --max-render-bytes N        pixel memory of the renders in flight (default 2G)\n"
         "  --max-json-bytes N          largest JSON request body (default 1M)\n"
         "  --max-file-bytes N          largest prefiltered scene file a PUT may send (default 256M)\n"
+        "  --max-request-rays N        camera plus occlusion rays one render may trace (default 1e9)\n"
+        "  --max-render-seconds S      a render running longer is stopped with an error; 0: no limit\n"
+        "                              (default 300)\n"
+        "  --max-result-bytes N        bytes of finished async images kept; the oldest go first (default 256M)\n"
         "  --max-connections N         connections at once (default 1024)\n"
         "  --max-connections-per-ip N  connections at once from one address (default 256)\n"
         "  --timeout S                 idle connection timeout in seconds (default 60)\n"
@@ -56,30 +65,6 @@ static void serve_usage(FILE *f)
         "  --quiet                     no request log lines (start-up and errors are still logged)\n"
         "  -h, --help                  this text\n\n"
         "Logs are JSON lines on stderr, one per request: method, path, status, ms, bytes.\n");
-}
-
-/* Parses a non-negative size with an optional K/M/G/T suffix (powers of 1024). */
-static int parse_size(const char *s, size_t *out)
-{
-    char *end;
-    errno = 0;
-    unsigned long long v = strtoull(s, &end, 10);
-    if (errno || end == s || s[0] == '-')
-        return -1;
-    int shift = 0;
-    switch (*end) {
-    case 'k': case 'K': shift = 10; end++; break;
-    case 'm': case 'M': shift = 20; end++; break;
-    case 'g': case 'G': shift = 30; end++; break;
-    case 't': case 'T': shift = 40; end++; break;
-    default: break;
-    }
-    if (*end == 'i' || *end == 'B')
-        end += *end == 'i' && end[1] == 'B' ? 2 : 1;
-    if (*end || (shift && v > (ULLONG_MAX >> shift)))
-        return -1;
-    *out = (size_t)(v << shift);
-    return 0;
 }
 
 /* Splits HOST:PORT ([v6]:PORT, localhost:PORT) into cfg. Returns 0 or -1. */
@@ -149,6 +134,9 @@ static void config_defaults(srv_config *c)
     c->job_ttl_s = 600;
     c->max_jobs = 1000;
     c->retry_after_s = 1;
+    c->max_request_rays = SRV_MAX_REQUEST_RAYS;
+    c->max_render_seconds = SRV_MAX_RENDER_SECONDS;
+    c->max_result_bytes = SRV_MAX_RESULT_BYTES;
     c->token = getenv("DAPPLE_TOKEN") && getenv("DAPPLE_TOKEN")[0] ? getenv("DAPPLE_TOKEN") : NULL;
 }
 
@@ -156,6 +144,31 @@ static int bad(const char *flag, const char *msg)
 {
     fprintf(stderr, "dappled serve: %s: %s\n", flag, msg);
     return 2;
+}
+
+/* --token-file: the token is the file's first line, trailing white space cut.
+ * Returns -1 to go on, or an exit status. */
+static int read_token_file(const char *path, srv_config *c)
+{
+    char *text;
+    size_t len;
+    dp_error err;
+    if (dp_read_file(path, 4096, "--token-file", &text, &len, &err) != DP_OK) {
+        fprintf(stderr, "dappled serve: --token-file %s: %s\n", path, err.message);
+        return 2;
+    }
+    text[strcspn(text, "\r\n")] = '\0';
+    len = strlen(text);
+    while (len > 0 && (text[len - 1] == ' ' || text[len - 1] == '\t'))
+        text[--len] = '\0';
+    if (!len) {
+        free(text);
+        return bad("--token-file", "the file's first line is empty");
+    }
+    free(c->token_owned);
+    c->token_owned = text;
+    c->token = text;
+    return -1;
 }
 
 /* The flags of `dappled serve`; those with a value share one case, told apart by name. */
@@ -185,6 +198,12 @@ static const struct option SERVE_OPTS[] = {
     {"max-jobs", required_argument, NULL, O_VALUE},
     {"retry-after", required_argument, NULL, O_VALUE},
     {"isa", required_argument, NULL, O_VALUE},
+    {"token-file", required_argument, NULL, O_VALUE},
+    {"allowed-host", required_argument, NULL, O_VALUE},
+    {"allowed-origin", required_argument, NULL, O_VALUE},
+    {"max-request-rays", required_argument, NULL, O_VALUE},
+    {"max-render-seconds", required_argument, NULL, O_VALUE},
+    {"max-result-bytes", required_argument, NULL, O_VALUE},
     {NULL, 0, NULL, 0},
 };
 
@@ -243,6 +262,30 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             if (!v[0])
                 return bad(a, "must not be empty");
             c->token = v;
+        } else if (!strcmp(a, "--token-file")) {
+            int rc = read_token_file(v, c);
+            if (rc >= 0)
+                return rc;
+        } else if (!strcmp(a, "--allowed-host") || !strcmp(a, "--allowed-origin")) {
+            int host = !strcmp(a, "--allowed-host");
+            int *n = host ? &c->nallowed_hosts : &c->nallowed_origins;
+            if (!v[0] || strlen(v) > 255)
+                return bad(a, "must be a name of 1..255 characters");
+            if (*n >= SRV_MAX_ALLOWED)
+                return bad(a, "given too many times");
+            (host ? c->allowed_hosts : c->allowed_origins)[(*n)++] = v;
+        } else if (!strcmp(a, "--max-request-rays") || !strcmp(a, "--max-render-seconds")) {
+            int rays = !strcmp(a, "--max-request-rays");
+            char *end;
+            errno = 0;
+            double d = strtod(v, &end);
+            if (end == v || *end || errno || !(rays ? d >= 1 && d <= 0x1p62 : d >= 0 && d <= 7 * 86400.0))
+                return bad(a, rays ? "must be a number of rays in 1..2^62 (e.g. 1e9)"
+                                   : "must be a number of seconds in 0..604800 (0: no limit)");
+            if (rays)
+                c->max_request_rays = (uint64_t)d;
+            else
+                c->max_render_seconds = d;
         } else if (!strcmp(a, "--scene-root")) {
             if (access(v, R_OK | X_OK) != 0)
                 return bad(a, "is not a readable directory");
@@ -256,13 +299,18 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             }
             c->scenes[c->nscenes++] = v;
         } else if (!strcmp(a, "--max-scene-bytes") || !strcmp(a, "--max-render-bytes") ||
-                   !strcmp(a, "--max-json-bytes") || !strcmp(a, "--max-file-bytes")) {
-            if (parse_size(v, &z))
-                return bad(a, "must be a size in bytes, e.g. 512M or 4G");
-            if (!strcmp(a, "--max-scene-bytes"))
+                   !strcmp(a, "--max-json-bytes") || !strcmp(a, "--max-file-bytes") ||
+                   !strcmp(a, "--max-result-bytes")) {
+            if (srv_parse_size(v, SRV_SIZE_CEILING, &z))
+                return bad(a, "must be a size in bytes up to 1024T, e.g. 512M or 4G");
+            if (!strcmp(a, "--max-result-bytes")) {
+                if (z < 1024)
+                    return bad(a, "must be at least 1K");
+                c->max_result_bytes = z;
+            } else if (!strcmp(a, "--max-scene-bytes"))
                 c->max_scene_bytes = z;
             else if (!strcmp(a, "--max-render-bytes"))
-                c->max_render_bytes = z ? z : SIZE_MAX;
+                c->max_render_bytes = z ? z : SRV_SIZE_CEILING;
             else if (!strcmp(a, "--max-file-bytes"))
                 c->max_file_bytes = z < 1024 ? 1024 : z;
             else if (z < 1024)
@@ -281,7 +329,8 @@ static int parse_flags(int argc, char **argv, srv_config *c)
         serve_usage(stderr);
         return bad(argv[optind], "unexpected argument");
     }
-    if (!is_loopback(c->host) && !c->token && !c->insecure_no_auth)
+    c->loopback = is_loopback(c->host);
+    if (!c->loopback && !c->token && !c->insecure_no_auth)
         return bad("--listen", "a non-loopback address needs --token TOKEN (or --insecure-no-auth)");
     return -1;
 }
@@ -368,6 +417,7 @@ int srv_cmd_serve(int argc, char **argv)
     config_defaults(&s->cfg);
     int rc = parse_flags(argc, argv, &s->cfg);
     if (rc >= 0) {
+        free(s->cfg.token_owned);
         free(s);
         return rc;
     }
@@ -382,11 +432,12 @@ int srv_cmd_serve(int argc, char **argv)
     s->t_start = dp_now_seconds();
     srv_metrics_init(&s->metrics);
     s->watch = srv_watch_start();
+    s->drain = srv_drain_start();
     s->reg = srv_registry_new(s);
     s->jobs = s->reg ? srv_jobs_start(s, s->cfg.workers) : NULL;
     char why[256] = "out of memory or threads";
     rc = 1;
-    if (!s->watch || !s->reg || !s->jobs || srv_http_start(s, why, sizeof why) != 0) {
+    if (!s->watch || !s->drain || !s->reg || !s->jobs || srv_http_start(s, why, sizeof why) != 0) {
         fprintf(stderr, "dappled serve: %s\n", why);
         goto out;
     }
@@ -430,7 +481,9 @@ out:
     if (srv_registry_free(s->reg, s->cfg.drain_seconds > 2.0 ? s->cfg.drain_seconds : 2.0) > 0)
         return rc;
     srv_watch_stop(s->watch);
+    srv_drain_stop(s->drain);
     srv_metrics_destroy(&s->metrics);
+    free(s->cfg.token_owned);
     srv_log("info", NULL, "stopped");
     free(s);
     return rc;

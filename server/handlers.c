@@ -107,16 +107,14 @@ static void h_scene_post(srv *s, const srv_request *rq, api_response *resp, srv_
     }
     srv_load ld;
     memset(&ld, 0, sizeof ld);
-    ld.json = malloc(rq->body_len + 1);
     srv_defer *d = srv_defer_new(NULL);
-    if (!ld.json || !d) {
-        free(ld.json);
-        srv_defer_release(d);
+    if (!d) {
         api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
         return;
     }
-    memcpy(ld.json, rq->body, rq->body_len);
-    ld.json[rq->body_len] = '\0';
+    /* The loader takes the request's buffer (NUL-terminated), not a copy. */
+    ld.json = *rq->body_owner;
+    *rq->body_owner = NULL;
     ld.len = rq->body_len;
     snprintf(ld.base_dir, sizeof ld.base_dir, "%s", s->cfg.scene_root);
     ld.confine = 1;
@@ -133,7 +131,7 @@ static void h_scene_post(srv *s, const srv_request *rq, api_response *resp, srv_
 }
 
 /* Checks the scene, parses and validates the request, queues the job. */
-static void do_render(srv *s, const cJSON *root, api_response *resp, srv_defer **defer)
+static void do_render(srv *s, const srv_request *rq, const cJSON *root, api_response *resp, srv_defer **defer)
 {
     dp_error err;
     dp_error_clear(&err);
@@ -152,6 +150,21 @@ static void do_render(srv *s, const cJSON *root, api_response *resp, srv_defer *
         return;
     }
     char id[33];
+    /* An async job outlives its request: creating one is a change of state,
+     * even by GET (the POST route was checked before its body was read). */
+    if (req.async && !rq->origin_ok) {
+        srv_scene_unacquire(sc);
+        api_error(resp, API_FORBIDDEN, "Origin", "an async render from a cross-origin page is refused; start the "
+                  "server with --allowed-origin to allow it");
+        return;
+    }
+    if (req.async && !rq->authorized) {
+        srv_scene_unacquire(sc);
+        api_error(resp, API_UNAUTHORIZED, "Authorization",
+                  "an async render needs the header \"Authorization: Bearer TOKEN\"");
+        api_response_header(resp, "WWW-Authenticate", "Bearer realm=\"dapple\"");
+        return;
+    }
     if (req.async) {
         if (srv_jobs_submit(s->jobs, sc, &req, NULL, id, resp) != 0)
             return;
@@ -187,7 +200,7 @@ static void h_render_post(srv *s, const srv_request *rq, api_response *resp, srv
         api_error_from_dp(resp, &err);
         return;
     }
-    do_render(s, root, resp, defer);
+    do_render(s, rq, root, resp, defer);
     cJSON_Delete(root);
 }
 
@@ -200,7 +213,7 @@ static void h_render_get(srv *s, const srv_request *rq, api_response *resp, srv_
         api_error_from_dp(resp, &err);
         return;
     }
-    do_render(s, root, resp, defer);
+    do_render(s, rq, root, resp, defer);
     cJSON_Delete(root);
 }
 
@@ -238,7 +251,7 @@ void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response
     case API_R_JOB_IMAGE: srv_jobs_image(s->jobs, rt->arg, resp); break;
     case API_R_SCENE_FILE:
         if (strcmp(rq->method, "PUT") == 0)
-            srv_scene_file_put(s, rt->arg, rq->body, rq->body_len, resp, defer);
+            srv_scene_file_put(s, rt->arg, rq->body_owner, rq->body_len, resp, defer);
         else
             srv_scene_file_get(s, rt->arg, resp, defer);
         break;

@@ -18,7 +18,8 @@
 #include "srv.h"
 
 #define SRV_CONN_MEMORY (256u * 1024u) /* per connection: headers, long query strings */
-#define SRV_DISCARD_FACTOR 4           /* an over-long body is drained up to this many limits, then cut */
+#define SRV_DISCARD_FACTOR 4           /* a body over its limit that MHD will not let us answer early is
+                                          drained up to this many limits, then cut */
 
 typedef struct conn_req {
     srv *s;
@@ -30,6 +31,9 @@ typedef struct conn_req {
     char *body;
     size_t len, cap, limit, discarded;
     int too_large;
+    int has_body;     /* the request declares a body (Content-Length > 0, or chunked) */
+    int drain;        /* answered before its body was read: close gracefully (drain.c) */
+    int authorized, origin_ok;
     srv_defer *defer;
     int responded;
     int status;
@@ -56,12 +60,14 @@ static enum MHD_Result send_response(struct MHD_Connection *c, conn_req *rq, api
     for (int i = 0; i < r->nheaders; i++)
         MHD_add_response_header(mr, r->headers[i].name, r->headers[i].value);
     MHD_add_response_header(mr, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
-    if (atomic_load(&rq->s->stopping))
+    if (atomic_load(&rq->s->stopping) || rq->drain)
         MHD_add_response_header(mr, MHD_HTTP_HEADER_CONNECTION, "close");
-    rq->status = r->status;
-    rq->bytes = r->body_len;
-    rq->responded = 1;
     enum MHD_Result ok = MHD_queue_response(c, (unsigned)r->status, mr);
+    if (ok == MHD_YES) {
+        rq->status = r->status;
+        rq->bytes = r->body_len;
+        rq->responded = 1;
+    }
     MHD_destroy_response(mr);
     api_response_free(r);
     return ok;
@@ -86,47 +92,83 @@ static enum MHD_Result collect_arg(void *cls, enum MHD_ValueKind kind, const cha
     return MHD_YES;
 }
 
-/* Checks done as soon as the headers are in: shutdown, route, token, body type and size.
- * Returns 1 and fills e when the request is answered already. */
+static const char *header(struct MHD_Connection *c, const char *name)
+{
+    return MHD_lookup_connection_value(c, MHD_HEADER_KIND, name);
+}
+
+/* The 413 of a body over the limit of its route. */
+static void too_large(conn_req *rq, const char *declared, api_response *e)
+{
+    if (!rq->route.body && !rq->route.file_body)
+        api_error(e, API_TOO_LARGE, "body", "%s %s takes no body", rq->method, rq->route.name);
+    else if (declared)
+        api_error(e, API_TOO_LARGE, "body", "the body is %.30s bytes; the limit for %s is %zu (%s)", declared,
+                  rq->route.file_body ? "scene files" : "JSON bodies", rq->limit,
+                  rq->route.file_body ? "--max-file-bytes" : "--max-json-bytes");
+    else
+        api_error(e, API_TOO_LARGE, "body", "the body is over the limit of %zu bytes for %s (%s)", rq->limit,
+                  rq->route.file_body ? "scene files" : "JSON", rq->route.file_body ? "--max-file-bytes" : "--max-json-bytes");
+}
+
+/* Checks done as soon as the headers are in: shutdown, Host, route, Origin,
+ * token, body type and size. Returns 1 and fills e when the request is answered already. */
 static int early_checks(srv *s, struct MHD_Connection *c, conn_req *rq, const char *url, api_response *e)
 {
+    const srv_config *cfg = &s->cfg;
     if (atomic_load(&s->stopping)) {
-        api_error_busy(e, s->cfg.retry_after_s, "the server is shutting down");
+        api_error_busy(e, cfg->retry_after_s, "the server is shutting down");
+        return 1;
+    }
+    const char *host = header(c, MHD_HTTP_HEADER_HOST);
+    if (!srv_host_allowed(host, cfg->host, cfg->loopback, cfg->allowed_hosts, cfg->nallowed_hosts)) {
+        api_error(e, API_MISDIRECTED, "Host",
+                  "Host \"%.100s\" does not name this server; name it by its address (or localhost), or start it "
+                  "with --allowed-host NAME", host);
         return 1;
     }
     if (api_route_match(rq->method, url, &rq->route, e) != 0)
         return 1;
     rq->routed = 1;
-    if (s->cfg.token && api_method_mutates(rq->method) &&
-        !api_auth_ok(MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_AUTHORIZATION), s->cfg.token)) {
-        api_error(e, API_UNAUTHORIZED, "Authorization", "%s needs the header \"Authorization: Bearer TOKEN\"",
-                  rq->method);
+    rq->authorized = !cfg->token || api_auth_ok(header(c, MHD_HTTP_HEADER_AUTHORIZATION), cfg->token);
+    const char *origin = header(c, "Origin");
+    rq->origin_ok = srv_origin_allowed(origin, host, cfg->allowed_origins, cfg->nallowed_origins);
+    int mutates = api_method_mutates(rq->method);
+    if (mutates && !rq->origin_ok) {
+        api_error(e, API_FORBIDDEN, "Origin",
+                  "%s from a page of origin \"%.100s\" is refused; start the server with --allowed-origin to allow it",
+                  rq->method, origin);
+        return 1;
+    }
+    /* An async job's id is its only key: with a token, every route of a job needs it. */
+    int needs_token = mutates || rq->route.id == API_R_JOB || rq->route.id == API_R_JOB_IMAGE;
+    if (needs_token && !rq->authorized) {
+        api_error(e, API_UNAUTHORIZED, "Authorization", "%s %s needs the header \"Authorization: Bearer TOKEN\"",
+                  rq->method, rq->route.name);
         api_response_header(e, "WWW-Authenticate", "Bearer realm=\"dapple\"");
         return 1;
     }
-    rq->limit = rq->route.file_body ? s->cfg.max_file_bytes : s->cfg.max_json_bytes;
-    const char *ct = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_TYPE);
+    rq->limit = rq->route.file_body ? cfg->max_file_bytes : rq->route.body ? cfg->max_json_bytes : 0;
+    const char *ct = header(c, MHD_HTTP_HEADER_CONTENT_TYPE);
     if (rq->route.body && api_check_json_type(ct, e))
         return 1;
     if (rq->route.file_body && api_check_file_type(ct, e))
         return 1;
-    const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, MHD_HTTP_HEADER_CONTENT_LENGTH);
+    const char *cl = header(c, MHD_HTTP_HEADER_CONTENT_LENGTH);
     if (cl && strtoull(cl, NULL, 10) > rq->limit) {
-        api_error(e, API_TOO_LARGE, "body", "the body is %s bytes; the limit for %s is %zu (%s)", cl,
-                  rq->route.file_body ? "scene files" : "JSON bodies", rq->limit,
-                  rq->route.file_body ? "--max-file-bytes" : "--max-json-bytes");
+        too_large(rq, cl, e);
         return 1;
     }
     return 0;
 }
 
-/* Appends upload data, or counts it as discarded once over the limit. Returns 0, or -1 to cut the connection. */
+/* Appends upload data; past the limit it sets too_large and keeps nothing.
+ * Returns 0, or -1 out of memory. */
 static int take_body(conn_req *rq, const char *data, size_t n)
 {
-    if (rq->responded || rq->too_large || rq->len + n > rq->limit) {
-        rq->too_large = !rq->responded;
-        rq->discarded += n;
-        return rq->discarded > SRV_DISCARD_FACTOR * (rq->limit + 1) ? -1 : 0;
+    if (rq->too_large || n > rq->limit - rq->len) {
+        rq->too_large = 1;
+        return 0;
     }
     if (rq->len + n + 1 > rq->cap) {
         size_t cap = rq->cap ? rq->cap : 4096;
@@ -164,14 +206,38 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
         rq->route.name = API_ROUTE_UNMATCHED;
         *con_cls = rq;
         atomic_fetch_add(&s->active_requests, 1);
-        if (early_checks(s, c, rq, url, &r))
+        const char *cl = header(c, MHD_HTTP_HEADER_CONTENT_LENGTH);
+        rq->has_body = (cl && strtoull(cl, NULL, 10) > 0) || header(c, MHD_HTTP_HEADER_TRANSFER_ENCODING);
+        if (!rq->path || early_checks(s, c, rq, url, &r)) {
+            if (!rq->path)
+                api_error_busy(&r, s->cfg.retry_after_s, "out of memory");
+            /* The body is never read: answer, then close gracefully so a client still sending sees it. */
+            rq->drain = rq->has_body;
             return send_response(c, rq, &r);
+        }
         return MHD_YES;
     }
     if (*upload_data_size) {
-        int rc = take_body(rq, upload_data, *upload_data_size);
+        size_t n = *upload_data_size;
         *upload_data_size = 0;
-        return rc ? MHD_NO : MHD_YES;
+        if (rq->responded || rq->too_large) {
+            /* Answered already, or to be answered at the end: what still comes is discarded, up to a bound. */
+            rq->discarded += n;
+            return rq->discarded > SRV_DISCARD_FACTOR * (rq->limit + 1) ? MHD_NO : MHD_YES;
+        }
+        if (take_body(rq, upload_data, n) != 0)
+            return MHD_NO;
+        if (rq->too_large) {
+            /* Answer at once (a chunked body has no Content-Length to refuse it by). */
+            rq->drain = 1;
+            too_large(rq, NULL, &r);
+            free(rq->body);
+            rq->body = NULL;
+            rq->len = rq->cap = 0;
+            if (send_response(c, rq, &r) != MHD_YES)
+                rq->drain = 0; /* MHD wants the body first: it is discarded, and answered at its end */
+        }
+        return MHD_YES;
     }
     if (rq->responded)
         return MHD_YES;
@@ -186,8 +252,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
         return send_response(c, rq, &r);
     }
     if (rq->too_large) {
-        api_error(&r, API_TOO_LARGE, "body", "the body is over the limit of %zu bytes for %s (%s)", rq->limit,
-                  rq->route.file_body ? "scene files" : "JSON", rq->route.file_body ? "--max-file-bytes" : "--max-json-bytes");
+        too_large(rq, NULL, &r);
         return send_response(c, rq, &r);
     }
     query_ctx q = {.n = 0};
@@ -196,7 +261,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
         api_error(&r, API_BAD_REQUEST, "query", "more than %d query parameters", API_MAX_QUERY);
         return send_response(c, rq, &r);
     }
-    srv_request req = {rq->method, rq->path, q.kv, q.n, rq->body, rq->len};
+    srv_request req = {rq->method, rq->path, q.kv, q.n, rq->body, rq->len, &rq->body, rq->authorized, rq->origin_ok};
     srv_defer *d = NULL;
     srv_handle(s, &rq->route, &req, &r, &d);
     if (!d)
@@ -230,12 +295,16 @@ static void path_text(char *buf, size_t n, const char *s)
 
 static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, enum MHD_RequestTerminationCode toe)
 {
-    (void)c;
     srv *s = cls;
     conn_req *rq = *con_cls;
     if (!rq)
         return;
     *con_cls = NULL;
+    if (rq->drain && s->drain) {
+        const union MHD_ConnectionInfo *ci = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
+        if (ci)
+            srv_drain_add(s->drain, ci->connect_fd);
+    }
     double ms = (dp_now_seconds() - rq->t0) * 1e3;
     if (rq->responded)
         srv_metrics_request(&s->metrics, rq->route.name, rq->status);

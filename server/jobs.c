@@ -116,21 +116,26 @@ static void new_job_id(char id[33])
     dp_hex_encode(b, sizeof b, id);
 }
 
-/* Drops finished async jobs past their time to live, and the oldest finished
- * ones beyond --max-jobs. Caller holds the lock. */
+/* Drops finished async jobs past their time to live, the oldest finished
+ * ones beyond --max-jobs, and the oldest finished ones whose results would
+ * take the kept bytes past --max-result-bytes. Caller holds the lock. */
 static void sweep_table(srv_jobs *j)
 {
     double now = dp_now_seconds(), ttl = j->srv->cfg.job_ttl_s;
     int keep = j->srv->cfg.max_jobs, seen = 0;
+    size_t bytes = 0, max_bytes = j->srv->cfg.max_result_bytes;
+    /* The table is newest first: what is over a limit is the oldest. */
     for (srv_job **pp = &j->table; *pp;) {
         srv_job *job = *pp;
         seen++;
-        if (job->finished && (now - job->t_end > ttl || seen > keep)) {
+        size_t rb = job->finished ? job->result.body_len : 0;
+        if (job->finished && (now - job->t_end > ttl || seen > keep || rb > max_bytes - bytes)) {
             *pp = job->tnext;
             j->ntable--;
             seen--;
             srv_job_unref_locked(j, job);
         } else {
+            bytes += rb;
             pp = &job->tnext;
         }
     }
@@ -143,6 +148,18 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
     int wx, wy, ww, wh;
     dp_render_window(&req->params, &wx, &wy, &ww, &wh);
     size_t px = (size_t)ww * (size_t)wh * sizeof(float);
+    /* What the request may cost: every camera ray and every occlusion ray it plans. */
+    dp_plan plan;
+    dp_render_plan(sc->scene, &req->params, &plan);
+    uint64_t rays = (uint64_t)ww * (uint64_t)wh * (uint64_t)req->params.spp * (uint64_t)(1 + plan.rays_per_sample);
+    if (rays > cfg->max_request_rays) {
+        srv_scene_unacquire(sc);
+        api_error(e, API_TOO_LARGE, "rays",
+                  "the render traces up to %llu camera and occlusion rays (%dx%d pixels x %d spp x (1 + %d)); the "
+                  "limit per request (--max-request-rays) is %llu", (unsigned long long)rays, ww, wh,
+                  req->params.spp, plan.rays_per_sample, (unsigned long long)cfg->max_request_rays);
+        return -1;
+    }
     pthread_mutex_lock(&j->lock);
     const char *busy = NULL;
     if (atomic_load(&j->srv->stopping) || j->stop)

@@ -204,12 +204,21 @@ static void after_chunk(srv_jobs *j, srv_job *job)
     build_result(job, wall, &res);
     pthread_mutex_lock(&j->lock);
     job->encoding = 0;
+    size_t max_result = j->srv->cfg.max_result_bytes;
+    if (job->async && res.status == 200 && res.body_len > max_result) {
+        /* It could never be kept: say so instead of dropping it unseen. */
+        size_t n = res.body_len;
+        api_response_free(&res);
+        dp_fail(&job->err, DP_ERR_TOO_LARGE, "width", "the image is %zu bytes; finished async results are kept up to "
+                "%zu bytes (--max-result-bytes)", n, max_result);
+        api_error_from_dp(&res, &job->err);
+    }
     if (job->state == JOB_CANCELLED) {
         api_response_free(&res);
         srv_job_finish_cancelled(j, job);
     } else {
         srv_job_set_state(j, job, res.status == 200 ? JOB_DONE : JOB_FAILED);
-        if (res.status != 200)
+        if (res.status != 200 && job->err.code == DP_OK)
             dp_fail(&job->err, DP_ERR_INTERNAL, "format", "encoding the image failed");
         srv_metrics_render(&j->srv->metrics, wall, job->stats.camera_rays, job->stats.occlusion_rays,
                            job->req.params.effect);
@@ -232,6 +241,17 @@ void *srv_worker_main(void *arg)
         if (!j->ring)
             break;
         srv_job *job = j->ring;
+        double limit = j->srv->cfg.max_render_seconds;
+        if (limit > 0 && job->t_start > 0 && dp_now_seconds() - job->t_start > limit && !atomic_load(&job->cancel)) {
+            /* Over its time: the chunks in flight stop (within a row), no new one starts. */
+            dp_fail(&job->err, DP_ERR_TOO_LARGE, "", "the render ran longer than %g s (--max-render-seconds) and was "
+                    "stopped after %d of %d chunks", limit, job->done_chunks, job->nchunks);
+            atomic_store(&job->cancel, 1);
+            srv_job_set_state(j, job, JOB_FAILED);
+            srv_ring_remove(j, job);
+            after_chunk(j, job);
+            continue;
+        }
         if (atomic_load(&job->cancel) || !buf) {
             if (!buf) {
                 dp_fail(&job->err, DP_ERR_NOMEM, "", "out of memory for a worker buffer");

@@ -203,24 +203,24 @@ void srv_scene_file_get(srv *s, const char *key, api_response *resp, srv_defer *
     *defer = d;
 }
 
-void srv_scene_file_put(srv *s, const char *id, const char *body, size_t len, api_response *resp, srv_defer **defer)
+void srv_scene_file_put(srv *s, const char *id, char **body, size_t len, api_response *resp, srv_defer **defer)
 {
-    if (!body || len == 0) {
+    if (!*body || len == 0) {
         api_error(resp, API_BAD_REQUEST, "body", "PUT /v1/scenes/{id}/prefiltered needs a prefiltered scene file");
         return;
     }
     file_job *j = calloc(1, sizeof *j);
-    char *copy = malloc(len);
     srv_defer *d = srv_defer_new(NULL);
-    if (!j || !copy || !d || begin_job(s->reg, resp) != 0) {
-        if (!j || !copy || !d)
+    if (!j || !d || begin_job(s->reg, resp) != 0) {
+        if (!j || !d)
             api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
         free(j);
-        free(copy);
         srv_defer_release(d);
         return;
     }
-    memcpy(copy, body, len);
+    /* The request's buffer moves to the installer: one copy of the file in memory. */
+    char *copy = *body;
+    *body = NULL;
     j->reg = s->reg;
     snprintf(j->id, sizeof j->id, "%s", id);
     j->body = copy;

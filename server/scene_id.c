@@ -13,12 +13,10 @@
 #include "core/dapple.h"
 #include "srv.h"
 
-/* SHA-256 of a regular file's bytes as hex. Returns 0, or -1 (then nothing is written). */
-static int hash_file(const char *path, char hex[DP_SHA256_HEX])
+/* SHA-256 of the bytes of the open regular file fd as hex; fd is closed.
+ * Returns 0, or -1 (then nothing is written). */
+static int hash_fd(int fd, char hex[DP_SHA256_HEX])
 {
-    int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-    if (fd < 0)
-        return -1;
     struct stat st;
     if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
         close(fd);
@@ -39,6 +37,19 @@ static int hash_file(const char *path, char hex[DP_SHA256_HEX])
     return 0;
 }
 
+/* Opens a mesh as the loader does (confined: beneath base_dir, regular files
+ * only, never blocking). Returns a descriptor or -1. */
+static int open_mesh(const char *rel, const char *base_dir, int confine)
+{
+    int fd = -1;
+    if (confine)
+        return dp_path_open_beneath(base_dir, rel, "mesh", &fd, NULL) == DP_OK ? fd : -1;
+    char full[PATH_MAX];
+    if (dp_path_resolve(rel, base_dir, 0, "mesh", full, sizeof full, NULL) != DP_OK)
+        return -1;
+    return open(full, O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
+}
+
 int srv_scene_id(const cJSON *root, const char *base_dir, int confine, char out[65])
 {
     size_t clen;
@@ -56,10 +67,10 @@ int srv_scene_id(const cJSON *root, const char *base_dir, int confine, char out[
         const cJSON *mesh = cJSON_GetObjectItemCaseSensitive(it, "mesh");
         if (!cJSON_IsString(mesh))
             continue;
-        char full[PATH_MAX], hex[DP_SHA256_HEX], line[128];
+        char hex[DP_SHA256_HEX], line[128];
         /* An unreadable or refused path hashes as such: the loader will reject the scene anyway. */
-        if (dp_path_resolve(mesh->valuestring, base_dir, confine, "mesh", full, sizeof full, NULL) != DP_OK ||
-            hash_file(full, hex))
+        int fd = open_mesh(mesh->valuestring, base_dir, confine);
+        if (fd < 0 || hash_fd(fd, hex))
             snprintf(hex, sizeof hex, "unresolved");
         int n = snprintf(line, sizeof line, "\nmesh[%d]=%s", i, hex);
         dp_sha256_update(&c, line, (size_t)n);

@@ -17,12 +17,17 @@
 #endif
 
 #define SRV_MAX_STARTUP_SCENES 64
+#define SRV_MAX_ALLOWED 32            /* --allowed-host, --allowed-origin: times each may be given */
+#define SRV_MAX_REQUEST_RAYS 1000000000ull /* --max-request-rays default */
+#define SRV_MAX_RENDER_SECONDS 300.0  /* --max-render-seconds default */
+#define SRV_MAX_RESULT_BYTES ((size_t)256 << 20) /* --max-result-bytes default */
 
 typedef struct srv_config {
     char host[64];          /* numeric IPv4 or IPv6 address */
     int port;               /* 0: any free port */
     const char *token;      /* bearer token for POST/PUT/DELETE, or NULL */
     int insecure_no_auth;
+    int loopback;           /* host is a loopback address */
     const char *scene_root; /* mesh paths of posted scenes are confined here */
     int workers;            /* render threads */
     int http_threads;       /* libmicrohttpd polling threads */
@@ -40,6 +45,16 @@ typedef struct srv_config {
     int job_ttl_s, max_jobs;
     int quiet;              /* no request log lines */
     int retry_after_s;
+    /* Who may send what (guard.c): */
+    const char *allowed_hosts[SRV_MAX_ALLOWED];   /* --allowed-host: Host names beyond the listening address */
+    int nallowed_hosts;
+    const char *allowed_origins[SRV_MAX_ALLOWED]; /* --allowed-origin: cross-origin pages that may change state */
+    int nallowed_origins;
+    char *token_owned;      /* --token-file: the token read from the file (token points here) */
+    /* What one request may cost: */
+    uint64_t max_request_rays;  /* camera plus occlusion rays of one render */
+    double max_render_seconds;  /* a render running longer is stopped; 0: no limit */
+    size_t max_result_bytes;    /* finished async images kept, in bytes */
 } srv_config;
 
 typedef struct srv srv;
@@ -80,6 +95,22 @@ srv_watch *srv_watch_start(void);
 void srv_watch_stop(srv_watch *w);
 /* Number of connections suspended now. */
 int srv_watch_count(srv_watch *w);
+
+/* ---- drain.c: a graceful close for connections answered before their body was read ---- */
+
+#define SRV_DRAIN_MAX 64          /* sockets draining at once; beyond, one is closed at once */
+#define SRV_DRAIN_SECONDS 2.0     /* how long a closing socket is read and discarded at most */
+#define SRV_DRAIN_BYTES ((size_t)64 << 20) /* and how many bytes */
+
+typedef struct srv_drain srv_drain;
+/* Starts the drain thread. NULL on failure. */
+srv_drain *srv_drain_start(void);
+/* Takes a dup of the connection socket fd (whose answer is written): shuts its
+ * write side down and reads and discards until the client closes, up to
+ * SRV_DRAIN_SECONDS and SRV_DRAIN_BYTES, then closes it. */
+void srv_drain_add(srv_drain *d, int fd);
+/* Closes whatever is still draining and frees d. */
+void srv_drain_stop(srv_drain *d);
 
 /* ---- metrics.c ---- */
 
@@ -199,9 +230,10 @@ void srv_registry_cancel_all(srv_registry *r);
 
 /* GET /v1/scenes/{id}/prefiltered: the ready scene as a scene file, encoded on its own thread. */
 void srv_scene_file_get(srv *s, const char *key, api_response *resp, srv_defer **defer);
-/* PUT /v1/scenes/{id}/prefiltered: verifies (magic, version, checksum, structure, id) and lists
+/* PUT /v1/scenes/{id}/prefiltered: takes the malloc'ed *body (set to NULL) and
+ * verifies it (magic, version, checksum, structure, id) and lists
  * the scene ready: 201 (200 if that id is resident already); a bad file is a 400 and changes nothing. */
-void srv_scene_file_put(srv *s, const char *id, const char *body, size_t len, api_response *resp,
+void srv_scene_file_put(srv *s, const char *id, char **body, size_t len, api_response *resp,
                         srv_defer **defer);
 
 /* The content-hash id (64 hex) of a scene description: canonical JSON, the bytes of
@@ -243,10 +275,35 @@ struct srv {
     srv_registry *reg;
     srv_jobs *jobs;
     srv_watch *watch;
+    srv_drain *drain;
     srv_metrics metrics;
     atomic_int stopping;
     atomic_int active_requests;
 };
+
+/* ---- guard.c: Host, Origin and size checks (pure functions) ---- */
+
+/* The largest value a size flag takes: far above any real limit, and small
+ * enough that sums and small multiples of a limit never overflow a size_t. */
+#define SRV_SIZE_CEILING ((size_t)1 << 50)
+
+/* 1 if listen_host (numeric) is 0.0.0.0 or ::. */
+int srv_host_is_wildcard(const char *listen_host);
+/* 1 if a request whose Host header is host_header (NULL: none, as HTTP/1.0 may
+ * send) may reach a server listening on listen_host: the listening address
+ * itself, any address literal on a wildcard listener, "localhost" on a
+ * loopback or wildcard one, or a name in allowed[] ("*": any). Port ignored,
+ * one trailing dot ignored, names case-insensitive. Else 0 (a 421). */
+int srv_host_allowed(const char *host_header, const char *listen_host, int loopback, const char *const *allowed,
+                     int nallowed);
+/* 1 if a state-changing request may proceed given its Origin header (NULL:
+ * none): no Origin, the server's own origin (http:// or https:// plus the Host
+ * header), or one of allowed[] exactly, case-insensitive ("*": any). Else 0 (a 403). */
+int srv_origin_allowed(const char *origin, const char *host_header, const char *const *allowed, int nallowed);
+/* Parses a size: decimal digits with an optional K/M/G/T suffix (powers of
+ * 1024; "KiB", "KB", "K" alike) into *out. Returns 0, or -1 if malformed or
+ * above max (so that no later arithmetic on it overflows). */
+int srv_parse_size(const char *s, size_t max, size_t *out);
 
 /* ---- http.c ---- */
 
@@ -266,6 +323,9 @@ typedef struct srv_request {
     int nquery;
     const char *body;
     size_t body_len;
+    char **body_owner;  /* where body's malloc'ed buffer is owned: a handler may take it (and NULL it) */
+    int authorized;     /* no token is configured, or the request carries it */
+    int origin_ok;      /* no Origin, the server's own, or an --allowed-origin */
 } srv_request;
 
 /* Answers one routed request: fills resp now, or returns a deferral (*defer,

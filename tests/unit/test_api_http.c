@@ -140,13 +140,33 @@ TEST(json_content_types_pass_others_are_415)
 {
     api_response e;
     api_response_init(&e);
-    const char *pass[] = {NULL, "", "application/json", "application/json; charset=utf-8", "Application/JSON",
-                          "application/problem+json", "application/x-www-form-urlencoded", "text/plain"};
+    const char *pass[] = {"application/json", "application/json; charset=utf-8", "Application/JSON",
+                          "application/problem+json", "application/json ;charset=utf-8"};
     for (size_t i = 0; i < sizeof pass / sizeof pass[0]; i++)
-        CHECK_MSG(api_check_json_type(pass[i], &e) == 0, "%s", pass[i] ? pass[i] : "(null)");
-    CHECK(api_check_json_type("image/png", &e) == -1);
-    CHECK(e.status == 415 && strstr(e.body, "\"code\":\"unsupported_media_type\""));
+        CHECK_MSG(api_check_json_type(pass[i], &e) == 0, "%s", pass[i]);
+    /* What a web page may send cross-site without a preflight, and no type at all, are refused. */
+    const char *refuse[] = {NULL, "", "text/plain", "application/x-www-form-urlencoded", "multipart/form-data; b=x",
+                            "image/png", "text/json", "application/jsonp", "+json"};
+    for (size_t i = 0; i < sizeof refuse / sizeof refuse[0]; i++) {
+        CHECK_MSG(api_check_json_type(refuse[i], &e) == -1, "%s", refuse[i] ? refuse[i] : "(null)");
+        CHECK(e.status == 415 && strstr(e.body, "\"code\":\"unsupported_media_type\"") &&
+              strstr(e.body, "\"field\":\"Content-Type\""));
+        api_response_free(&e);
+    }
+    CHECK(api_check_file_type("application/octet-stream", &e) == 0);
+    CHECK(api_check_file_type("Application/Octet-Stream; x=1", &e) == 0);
+    CHECK(api_check_file_type(NULL, &e) == -1 && e.status == 415);
     api_response_free(&e);
+    CHECK(api_check_file_type("application/x-www-form-urlencoded", &e) == -1 && e.status == 415);
+    api_response_free(&e);
+}
+
+TEST(forbidden_and_misdirected_have_their_codes)
+{
+    CHECK(api_code_status(API_FORBIDDEN) == 403 && !strcmp(api_code_name(API_FORBIDDEN), "forbidden"));
+    CHECK(api_code_status(API_MISDIRECTED) == 421 && !strcmp(api_code_name(API_MISDIRECTED), "misdirected_request"));
+    for (int c = 0; c < API_NCODES; c++)
+        CHECK(api_code_status((api_code)c) >= 400 && api_code_name((api_code)c)[0]);
 }
 
 TEST(error_body_has_code_message_and_field)
