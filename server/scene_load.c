@@ -1,6 +1,7 @@
 /* scene_load.c - loading a scene in the background: content-hash id, dedup
  * against resident scenes, parse (geometry), budget check, prepare (BVH and
  * prefilter), with the states loading -> prefiltering -> ready | failed. */
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -12,6 +13,8 @@
  * the triangles, nodes, node opacities): measured ~74 on the default tree
  * without prefilter; rounded up so the budget check errs on the safe side. */
 #define SRV_PREPARED_BYTES_PER_TRI 120
+/* Bytes of one loaded triangle (dp_tri: nine floats and an opacity). */
+#define SRV_LOADED_BYTES_PER_TRI 40
 
 typedef struct load_job {
     srv_registry *reg;
@@ -185,8 +188,23 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     dp_error err;
     dp_error_clear(&err);
     double t0 = dp_now_seconds();
-    dp_load_opts opts = {ld->base_dir[0] ? ld->base_dir : NULL, ld->confine, 0};
+    /* The budget bounds the load itself: it may not allocate more triangles
+     * than the budget has room for now (checked again once parsed, for loads
+     * running side by side). */
+    size_t max = r->srv->cfg.max_scene_bytes;
+    pthread_mutex_lock(&r->lock);
+    size_t room = max ? (max > r->bytes ? max - r->bytes : 0) : 0, resident = r->bytes;
+    pthread_mutex_unlock(&r->lock);
+    size_t room_tris = room / (SRV_LOADED_BYTES_PER_TRI + SRV_PREPARED_BYTES_PER_TRI);
+    uint32_t limit = !max ? 0 : room_tris >= UINT32_MAX ? UINT32_MAX : room_tris ? (uint32_t)room_tris : 1;
+    dp_load_opts opts = {ld->base_dir[0] ? ld->base_dir : NULL, ld->confine, limit};
     dp_scene *s = dp_scene_parse(ld->json, ld->len, &opts, &err);
+    if (!s && err.code == DP_ERR_TOO_LARGE && max && limit < DP_MAX_TRIANGLES) {
+        dp_error was = err;
+        dp_fail(&err, DP_ERR_TOO_LARGE, was.field, "%.200s: the budget (--max-scene-bytes, %.1f MiB, %.1f MiB "
+                "resident) has room for %u triangles", was.message, max / 1048576.0, resident / 1048576.0,
+                (unsigned)room_tris);
+    }
     double t_load = dp_now_seconds() - t0;
     pthread_mutex_lock(&r->lock);
     if (s && !sc->listed)
@@ -195,7 +213,6 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     if (s)
         dp_scene_get_stats(s, &ss);
     size_t est = s ? dp_scene_bytes(s) + (size_t)ss.triangles * SRV_PREPARED_BYTES_PER_TRI : 0;
-    size_t max = r->srv->cfg.max_scene_bytes;
     if (s && err.code == DP_OK && max && r->bytes + est > max)
         dp_fail(&err, DP_ERR_TOO_LARGE, "", "scene %s needs about %.1f MiB; the budget (--max-scene-bytes) is "
                 "%.1f MiB and %.1f MiB are resident", sc->id, est / 1048576.0, max / 1048576.0,
