@@ -36,7 +36,7 @@ curl -s "${AUTH[@]}" -H 'Content-Type: application/json' "$U/v1/scenes?wait=1" -
 }' | head -c 300; echo
 
 say "render it (POST): a PNG, with X-Dapple-Stats and X-Dapple-Plan headers"
-curl -s -D "$OUT/headers.txt" -o "$OUT/bush-shadow.png" -H 'Content-Type: application/json' "$U/v1/renders" \
+curl -s "${AUTH[@]}" -D "$OUT/headers.txt" -o "$OUT/bush-shadow.png" -H 'Content-Type: application/json' "$U/v1/renders" \
   --data-binary '{"scene": "bush", "effect": "shadow", "output": "shaded", "width": 320, "height": 240, "spp": 4, "rays": 16}'
 grep -i '^x-dapple' "$OUT/headers.txt"
 
@@ -53,14 +53,14 @@ say "an async job: 202, poll its progress, fetch the image"
 JOB=$(curl -s "${AUTH[@]}" -H 'Content-Type: application/json' "$U/v1/renders" \
   --data-binary '{"scene": "bush", "width": 640, "height": 480, "spp": 8, "rays": 32, "async": true}' |
   sed -n 's/.*"job":"\([0-9a-f]*\)".*/\1/p')
-until curl -s "$U/v1/jobs/$JOB" | tee "$OUT/job.json" | grep -qE '"state":"(done|failed|cancelled)"'; do
+until curl -s "${AUTH[@]}" "$U/v1/jobs/$JOB" | tee "$OUT/job.json" | grep -qE '"state":"(done|failed|cancelled)"'; do
   sed -n 's/.*"progress":\([0-9.]*\).*/progress \1/p' "$OUT/job.json"; sleep 0.5
 done
-curl -s -o "$OUT/bush-big.png" "$U/v1/jobs/$JOB/image"
+curl -s "${AUTH[@]}" -o "$OUT/bush-big.png" "$U/v1/jobs/$JOB/image"
 
 say "cancel a job (workers stop within 100 ms)"
 JOB=$(curl -s "${AUTH[@]}" -H 'Content-Type: application/json' "$U/v1/renders" \
-  --data-binary '{"scene": "bush", "width": 2048, "height": 2048, "spp": 16, "rays": 64, "async": true}' |
+  --data-binary '{"scene": "bush", "width": 2048, "height": 2048, "spp": 4, "rays": 32, "async": true}' |
   sed -n 's/.*"job":"\([0-9a-f]*\)".*/\1/p')
 curl -s "${AUTH[@]}" -X DELETE "$U/v1/jobs/$JOB"
 

@@ -58,7 +58,7 @@ if call render_async 202 POST /v1/renders -H 'Content-Type: application/json' \
     job=$(get job)
     state=
     for _ in $(seq 1 600); do
-        curl -s -o "$TMP/b" --max-time 10 "$U/v1/jobs/$job"
+        curl -s -o "$TMP/b" --max-time 10 "${AUTH[@]}" "$U/v1/jobs/$job"
         state=$(get state)
         [ "$state" = done ] || [ "$state" = failed ] || [ "$state" = cancelled ] && break
         sleep 0.05
