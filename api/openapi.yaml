@@ -10,9 +10,26 @@ info:
     Soft shadows and ambient occlusion through aggregate geometry, rendered by a
     resident-scene server. Scenes are loaded and prefiltered once, addressed by a
     content-hash id or a unique name, and rendered by worker threads.
-    State-changing requests (POST, PUT, DELETE) need `Authorization: Bearer TOKEN`
-    when the server was started with --token (required for non-loopback addresses).
+    State-changing requests (POST, PUT, DELETE) and every route of an async job
+    (GET /v1/render with async=true, GET /v1/jobs/{job}, GET /v1/jobs/{job}/image)
+    need `Authorization: Bearer TOKEN` when the server was started with --token or
+    --token-file (required for non-loopback addresses).
     Every error is a non-2xx status with the Error body.
+
+    Extensions to API.md (README "Security"), on every route:
+    - The Host header must name the server (its listening address, localhost on a
+      loopback address, or an --allowed-host name): else 421 misdirected_request,
+      field Host.
+    - A POST, PUT or DELETE (or an async render) with an Origin other than the
+      server's own is a 403 forbidden, field Origin, unless --allowed-origin names it.
+    - A JSON body needs Content-Type application/json (or application/...+json), a
+      scene file application/octet-stream; anything else, or none: 415, field
+      Content-Type. A body on a route that takes none is a 413, field body.
+    - Limits beyond API.md's: --max-request-rays (1e9 camera plus occlusion rays per
+      render, 413 field rays), --max-render-seconds (300; the render is stopped: 413,
+      or job state failed), --max-result-bytes (256M of finished async images kept,
+      oldest dropped first). An over-long body is answered 413 as soon as its
+      Content-Length is read, and the connection closed gracefully.
 servers:
   - url: http://127.0.0.1:8080
 security: [{}, {bearer: []}]
@@ -129,6 +146,7 @@ paths:
               schema: {$ref: "#/components/schemas/SceneSummary"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "409": {$ref: "#/components/responses/Conflict"}
         "413": {$ref: "#/components/responses/TooLarge"}
         "415": {$ref: "#/components/responses/UnsupportedMediaType"}
@@ -151,6 +169,7 @@ paths:
       responses:
         "204": {description: Deleted.}
         "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "404": {$ref: "#/components/responses/NotFound"}
   /v1/renders:
     post:
@@ -165,6 +184,7 @@ paths:
         "202": {$ref: "#/components/responses/JobAccepted"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "404": {$ref: "#/components/responses/NotFound"}
         "409": {$ref: "#/components/responses/Conflict"}
         "413": {$ref: "#/components/responses/TooLarge"}
@@ -197,11 +217,13 @@ paths:
         - {name: output, in: query, schema: {type: string, enum: [visibility, shaded]}}
         - {name: format, in: query, schema: {type: string, enum: [png, exr, tiff, pfm, json]}}
         - {name: force, in: query, schema: {type: boolean}}
-        - {name: async, in: query, schema: {type: boolean}}
+        - {name: async, in: query, schema: {type: boolean}, description: with --token, needs the token; from a cross-origin page, a 403}
       responses:
         "200": {$ref: "#/components/responses/Image"}
         "202": {$ref: "#/components/responses/JobAccepted"}
         "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "404": {$ref: "#/components/responses/NotFound"}
         "409": {$ref: "#/components/responses/Conflict"}
         "413": {$ref: "#/components/responses/TooLarge"}
@@ -217,6 +239,7 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/JobStatus"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
     delete:
       summary: Cancel a queued or running job (workers stop within 100 ms); a finished job is unchanged
@@ -227,6 +250,7 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/JobStatus"}
         "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "404": {$ref: "#/components/responses/NotFound"}
   /v1/scenes/{id}/prefiltered:
     parameters:
@@ -260,6 +284,7 @@ paths:
         "200": {description: that id is resident already, content: {application/json: {schema: {$ref: "#/components/schemas/SceneSummary"}}}}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
+        "403": {$ref: "#/components/responses/Forbidden"}
         "409": {$ref: "#/components/responses/Conflict"}
         "413": {$ref: "#/components/responses/TooLarge"}
         "415": {$ref: "#/components/responses/UnsupportedMediaType"}
@@ -268,9 +293,10 @@ paths:
     parameters:
       - {name: job, in: path, required: true, schema: {type: string}}
     get:
-      summary: The image of a finished job (kept for --job-ttl seconds)
+      summary: The image of a finished job (kept for --job-ttl seconds, --max-jobs jobs and --max-result-bytes bytes)
       responses:
         "200": {$ref: "#/components/responses/Image"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
         "409": {$ref: "#/components/responses/Conflict"}
 components:
@@ -288,8 +314,8 @@ components:
           properties:
             code:
               type: string
-              enum: [bad_request, unauthorized, not_found, method_not_allowed, conflict, too_large,
-                     unsupported_media_type, unprocessable, internal, busy]
+              enum: [bad_request, unauthorized, forbidden, not_found, method_not_allowed, conflict,
+                     misdirected_request, too_large, unsupported_media_type, unprocessable, internal, busy]
             message: {type: string}
             field: {type: string, nullable: true, example: camera.fov_deg}
     Camera:
@@ -464,8 +490,10 @@ components:
     Unauthorized: {description: unauthorized (WWW-Authenticate Bearer), content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
     NotFound: {description: not_found, content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
     Conflict: {description: "conflict: name taken, scene not ready, job not done or cancelled", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
-    TooLarge: {description: "too_large: body, total rays (2^34), pixel memory or scene budget", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
-    UnsupportedMediaType: {description: unsupported_media_type, content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    TooLarge: {description: "too_large: body, total rays (2^34, --max-request-rays), render time (--max-render-seconds), pixel memory or scene budget", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    UnsupportedMediaType: {description: "unsupported_media_type: a JSON body without Content-Type application/json, a scene file without application/octet-stream", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    Forbidden: {description: "forbidden: a state-changing request from a cross-origin page (Origin not the server's own nor an --allowed-origin)", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
+    Misdirected: {description: "misdirected_request: the Host header names another server (DNS rebinding); see --allowed-host", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
     Unprocessable: {description: "unprocessable: valid JSON, impossible scene", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
     Busy:
       description: "busy: queue full, shutting down, or not ready"
