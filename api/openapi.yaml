@@ -28,7 +28,8 @@ info:
     - Limits beyond API.md's: --max-request-rays (1e9 camera plus occlusion rays per
       render, 413 field rays), --max-render-seconds (300; the render is stopped: 413,
       or job state failed), --max-result-bytes (256M of finished async images kept,
-      oldest dropped first). An over-long body is answered 413 as soon as its
+      oldest dropped first), --max-transfers (4 scene files sent or received at once,
+      503 beyond). An over-long body is answered 413 as soon as its
       Content-Length is read, and the connection closed gracefully.
 servers:
   - url: http://127.0.0.1:8080

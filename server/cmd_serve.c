@@ -54,6 +54,8 @@ static void serve_usage(FILE *f)
         "  --max-render-seconds S      a render running longer is stopped with an error; 0: no limit\n"
         "                              (default 300)\n"
         "  --max-result-bytes N        bytes of finished async images kept; the oldest go first (default 256M)\n"
+        "  --max-transfers N           prefiltered scene files sent (GET) or received (PUT) at once, each\n"
+        "                              held until its last byte is through; beyond: 503 busy (default 4)\n"
         "  --max-connections N         connections at once (default 1024)\n"
         "  --max-connections-per-ip N  connections at once from one address (default 256)\n"
         "  --timeout S                 idle connection timeout in seconds (default 60)\n"
@@ -137,6 +139,7 @@ static void config_defaults(srv_config *c)
     c->max_request_rays = SRV_MAX_REQUEST_RAYS;
     c->max_render_seconds = SRV_MAX_RENDER_SECONDS;
     c->max_result_bytes = SRV_MAX_RESULT_BYTES;
+    c->max_transfers = SRV_MAX_TRANSFERS;
     c->token = getenv("DAPPLE_TOKEN") && getenv("DAPPLE_TOKEN")[0] ? getenv("DAPPLE_TOKEN") : NULL;
 }
 
@@ -204,6 +207,7 @@ static const struct option SERVE_OPTS[] = {
     {"max-request-rays", required_argument, NULL, O_VALUE},
     {"max-render-seconds", required_argument, NULL, O_VALUE},
     {"max-result-bytes", required_argument, NULL, O_VALUE},
+    {"max-transfers", required_argument, NULL, O_VALUE},
     {NULL, 0, NULL, 0},
 };
 
@@ -238,6 +242,7 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             {"--max-connections-per-ip", &c->max_per_ip, 1, 100000},
             {"--timeout", &c->timeout_s, 1, 86400},      {"--job-ttl", &c->job_ttl_s, 1, 7 * 86400},
             {"--max-jobs", &c->max_jobs, 1, 1000000},    {"--retry-after", &c->retry_after_s, 1, 3600},
+            {"--max-transfers", &c->max_transfers, 1, 1024},
         };
         int done = 0;
         for (size_t k = 0; k < sizeof ints / sizeof ints[0] && !done; k++)

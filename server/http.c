@@ -34,6 +34,7 @@ typedef struct conn_req {
     int has_body;     /* the request declares a body (Content-Length > 0, or chunked) */
     int drain;        /* answered before its body was read: close gracefully (drain.c) */
     int authorized, origin_ok;
+    int transfer;     /* holds one of --max-transfers until completed */
     srv_defer *defer;
     int responded;
     int status;
@@ -158,6 +159,17 @@ static int early_checks(srv *s, struct MHD_Connection *c, conn_req *rq, const ch
     if (cl && strtoull(cl, NULL, 10) > rq->limit) {
         too_large(rq, cl, e);
         return 1;
+    }
+    /* A scene file in either direction is up to --max-file-bytes in memory for as
+     * long as its client takes to send or read it: a few at a time. */
+    if (rq->route.id == API_R_SCENE_FILE) {
+        if (atomic_fetch_add(&s->transfers, 1) >= cfg->max_transfers) {
+            atomic_fetch_sub(&s->transfers, 1);
+            api_error_busy(e, cfg->retry_after_s, "%d scene-file transfers are in progress (--max-transfers); retry "
+                           "later", cfg->max_transfers);
+            return 1;
+        }
+        rq->transfer = 1;
     }
     return 0;
 }
@@ -321,6 +333,8 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
             cJSON_AddTrueToObject(extra, "aborted");
         srv_log("info", extra, "request");
     }
+    if (rq->transfer)
+        atomic_fetch_sub(&s->transfers, 1);
     if (rq->defer)
         srv_defer_release(rq->defer);
     free(rq->body);

@@ -21,6 +21,7 @@
 #define SRV_MAX_REQUEST_RAYS 1000000000ull /* --max-request-rays default */
 #define SRV_MAX_RENDER_SECONDS 300.0  /* --max-render-seconds default */
 #define SRV_MAX_RESULT_BYTES ((size_t)256 << 20) /* --max-result-bytes default */
+#define SRV_MAX_TRANSFERS 4           /* --max-transfers default */
 
 typedef struct srv_config {
     char host[64];          /* numeric IPv4 or IPv6 address */
@@ -55,6 +56,7 @@ typedef struct srv_config {
     uint64_t max_request_rays;  /* camera plus occlusion rays of one render */
     double max_render_seconds;  /* a render running longer is stopped; 0: no limit */
     size_t max_result_bytes;    /* finished async images kept, in bytes */
+    int max_transfers;          /* scene-file uploads (PUT) and exports (GET) in progress at most */
 } srv_config;
 
 typedef struct srv srv;
@@ -279,6 +281,7 @@ struct srv {
     srv_metrics metrics;
     atomic_int stopping;
     atomic_int active_requests;
+    atomic_int transfers; /* scene-file requests from their headers to their last byte sent */
 };
 
 /* ---- guard.c: Host, Origin and size checks (pure functions) ---- */

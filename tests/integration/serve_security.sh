@@ -202,6 +202,29 @@ check empty_token_file_is_refused bash -c "[ $? = 2 ] && grep -q token-file '$T_
 "$DAPPLED" serve --max-request-rays 0 2>"$T_TMP/f.err"
 check max_request_rays_0_is_refused bash -c "[ $? = 2 ] && grep -q max-request-rays '$T_TMP/f.err'"
 
+# 6. Scene files travel a few at a time, each holding its slot until its last
+# byte: a reader taking minutes over a 35 MB export holds the only one.
+start_server X --no-default-scene --workers 2 --max-transfers 1 || exit 1
+post_json "$X_URL/v1/scenes?wait=1" '{"name":"big","geometry":[{"procedural":"tree","leaves":100000}]}'
+check setup_big_scene_ready [ "$CODE" = 201 ]
+BIG=$(jget id)
+curl -s -o /dev/null --limit-rate 100K --max-time 120 "$X_URL/v1/scenes/big/prefiltered" &
+SLOW=$!
+sleep 1
+req GET "$X_URL/v1/scenes/big/prefiltered" -o /dev/null
+check export_while_a_slow_reader_holds_the_slot_is_503 [ "$CODE" = 503 ]
+req PUT "$X_URL/v1/scenes/$BIG/prefiltered" -H 'Content-Type: application/octet-stream' --data-binary 'x'
+check upload_while_the_slot_is_held_is_503 is_error 503 busy
+kill "$SLOW" 2>/dev/null
+wait "$SLOW" 2>/dev/null
+for _ in $(seq 1 60); do
+    CODE=$(curl -s -o /dev/null -w '%{http_code}' --max-time 30 "$X_URL/v1/scenes/big/prefiltered")
+    [ "$CODE" = 200 ] && break
+    sleep 0.1
+done
+check slot_is_free_once_the_reader_is_gone [ "$CODE" = 200 ]
+stop_server "$X_PID"
+
 # --allowed-host and --allowed-origin open what they name, and nothing else.
 start_server H --no-default-scene --workers 1 --allowed-host render.example --allowed-origin http://tools.example:3000 || exit 1
 req GET "$H_URL/healthz" -H 'Host: render.example:8080'

@@ -25,10 +25,10 @@ check shutdown_logged grep -q '"msg":"stopped"' "$S_LOG"
 start_server D --no-default-scene --workers 1 --drain-seconds 0.3 || exit 1
 U=$D_URL
 post_json "$U/v1/scenes?wait=1" "$SCENE_SMALL"
-post_json "$U/v1/renders" '{"scene":"small","width":1024,"height":1024,"spp":64,"rays":64,"async":true}'
+post_json "$U/v1/renders" '{"scene":"small","width":1024,"height":1024,"spp":16,"rays":32,"async":true}'
 J=$(jget job)
 curl -s -o "$T_TMP/l.json" -w '%{http_code}' --max-time 60 -H 'Content-Type: application/json' \
-    --data-binary '{"scene":"small","width":1024,"height":1024,"spp":64,"rays":64}' "$U/v1/renders" >"$T_TMP/l.code" &
+    --data-binary '{"scene":"small","width":1024,"height":1024,"spp":16,"rays":32}' "$U/v1/renders" >"$T_TMP/l.code" &
 BG=$!
 sleep 0.3
 t0=$(date +%s%3N)
