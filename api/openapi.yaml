@@ -266,6 +266,8 @@ paths:
       responses:
         "200":
           description: the scene file
+          headers:
+            X-Dapple-Content-Id: {schema: {type: string}, description: the id a peer installs this file under (PUT)}
           content: {application/octet-stream: {schema: {type: string, format: binary}}}
         "404": {$ref: "#/components/responses/NotFound"}
         "409": {$ref: "#/components/responses/Conflict"}
@@ -274,8 +276,11 @@ paths:
       summary: Install a scene file received from a peer
       description: >
         Verified before use (magic, version, byte order, sizes, checksum, every index and value the
-        traversal relies on, and the id in the file equal to the id in the URL); a bad file is a 400
-        naming the field (file or id) and changes nothing. Limited by --max-file-bytes (256 MiB).
+        traversal relies on), and the id in the URL must be the file's content id, re-derived from the
+        file (SHA-256 over "dapple-scenefile-content/1\n" and everything after its 128-byte header;
+        the GET names it in X-Dapple-Content-Id); the id written in the file is not trusted. The scene
+        is listed under that content id. A bad file is a 400 naming the field (file or id) and changes
+        nothing. Limited by --max-file-bytes (256 MiB) and --max-transfers.
       security: [{bearer: []}]
       requestBody:
         required: true

@@ -41,6 +41,18 @@ static void end_job(srv_registry *r)
     pthread_mutex_unlock(&r->lock);
 }
 
+void srv_scene_file_content_id(const void *file, size_t len, char out[65])
+{
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, SRV_CONTENT_ID_VERSION "\n", sizeof SRV_CONTENT_ID_VERSION);
+    if (len > SRV_SCENEFILE_HEADER)
+        dp_sha256_update(&c, (const unsigned char *)file + SRV_SCENEFILE_HEADER, len - SRV_SCENEFILE_HEADER);
+    unsigned char d[DP_SHA256_BYTES];
+    dp_sha256_final(&c, d);
+    dp_hex_encode(d, sizeof d, out);
+}
+
 static void *export_main(void *arg)
 {
     file_job *j = arg;
@@ -50,8 +62,15 @@ static void *export_main(void *arg)
     size_t len;
     dp_error err;
     if (dp_scenefile_encode(j->sc->scene, j->sc->id, &buf, &len, &err) == DP_OK) {
+        /* A peer installs it under its content id (PUT /v1/scenes/{content id}/prefiltered). */
+        char cid[65];
+        srv_scene_file_content_id(buf, len, cid);
+        pthread_mutex_lock(&j->reg->lock);
+        snprintf(j->sc->content_id, sizeof j->sc->content_id, "%s", cid);
+        pthread_mutex_unlock(&j->reg->lock);
         api_response_take(&resp, 200, "application/octet-stream", buf, len);
         api_response_header(&resp, "Content-Disposition", "attachment; filename=\"%s.dapple\"", j->sc->id);
+        api_response_header(&resp, "X-Dapple-Content-Id", "%s", cid);
     } else {
         api_error_from_dp(&resp, &err);
     }
@@ -76,16 +95,21 @@ static void install(file_job *j, api_response *resp)
         api_error_from_dp(resp, &err);
         return;
     }
-    if (strcmp(fid, j->id) != 0) {
+    /* The id written in the file is its sender's word; the id it is listed
+     * under is the one its content hashes to. */
+    char cid[65];
+    srv_scene_file_content_id(j->body, j->len, cid);
+    if (strcmp(cid, j->id) != 0) {
         dp_scene_release(s);
-        api_error(resp, API_BAD_REQUEST, "id", "the file holds scene \"%s\", not \"%s\"", fid, j->id);
+        api_error(resp, API_BAD_REQUEST, "id", "the file's content id is %s, not \"%.64s\" (it was exported as "
+                  "scene \"%.64s\"); PUT it to /v1/scenes/%s/prefiltered", cid, j->id, fid, cid);
         return;
     }
     size_t bytes = dp_scene_bytes(s);
     pthread_mutex_lock(&r->lock);
     srv_scene *old = NULL, *clash = NULL;
     for (srv_scene *sc = r->list; sc; sc = sc->next) {
-        if (sc->listed && strcmp(sc->id, j->id) == 0)
+        if (sc->listed && (strcmp(sc->id, j->id) == 0 || strcmp(sc->content_id, j->id) == 0))
             old = sc;
         else if (sc->listed && dp_scene_name(s)[0] && strcmp(sc->name, dp_scene_name(s)) == 0)
             clash = sc;
@@ -120,6 +144,7 @@ static void install(file_job *j, api_response *resp)
         return;
     }
     snprintf(sc->id, sizeof sc->id, "%s", j->id);
+    snprintf(sc->content_id, sizeof sc->content_id, "%s", j->id);
     snprintf(sc->name, sizeof sc->name, "%s", dp_scene_name(s));
     atomic_init(&sc->refs, 1); /* the registry's */
     atomic_init(&sc->cancel, 0);

@@ -3,7 +3,9 @@
 # /v1/scenes/{id}/prefiltered from one server, PUT it into another, and the
 # second renders byte-identical images without loading or prefiltering again;
 # corrupted, truncated, mislabelled, oversized and wrongly typed files are
-# refused with the documented errors and change nothing.
+# refused with the documented errors and change nothing. A file is installed
+# under the content id re-derived from it (X-Dapple-Content-Id of the GET),
+# never under the id its sender wrote in it.
 . "$(dirname "$0")/lib.sh"
 
 start_server A --no-default-scene --workers 2 || exit 1
@@ -18,6 +20,8 @@ FILE="$T_TMP/small.dapple"
 CODE=$(curl -s -o "$FILE" -D "$HDRS" -w '%{http_code}' "$A_URL/v1/scenes/$ID/prefiltered")
 check "get_prefiltered_is_octet_stream" [ "$CODE" = 200 ]
 check "get_prefiltered_content_type" grep -qi '^content-type: application/octet-stream' "$HDRS"
+CID=$(header X-Dapple-Content-Id)
+check "get_prefiltered_names_its_content_id" bash -c "[ ${#CID} = 64 ] && [ '$CID' != '$ID' ]"
 check "get_prefiltered_by_name_too" [ "$(curl -s -o /dev/null -w '%{http_code}' "$A_URL/v1/scenes/small/prefiltered")" = 200 ]
 req GET "$A_URL/v1/scenes/nosuchscene/prefiltered"
 check "get_prefiltered_unknown_scene_404" is_error 404 not_found scene
@@ -38,6 +42,11 @@ check "put_corrupted_file_names_the_checksum" grep -q checksum "$BODY"
 check "put_corrupted_file_is_bad_request" is_error 400 bad_request file
 put_file "$B_URL/v1/scenes/0123456789abcdef/prefiltered" "$FILE"
 check "put_file_under_another_id_400" is_error 400 bad_request id
+# The id written in the file is the sender's word: a peer could label any
+# triangles with the id of a description this node will be sent later.
+put_file "$B_URL/v1/scenes/$ID/prefiltered" "$FILE"
+check "put_under_the_id_written_in_the_file_is_400" is_error 400 bad_request id
+check "put_under_the_written_id_names_the_content_id" grep -q "$CID" "$BODY"
 req PUT "$B_URL/v1/scenes/$ID/prefiltered" -H 'Content-Type: application/json' --data-binary "@$FILE"
 check "put_wrong_content_type_415" is_error 415 unsupported_media_type Content-Type
 head -c 1100000 /dev/zero >"$T_TMP/big"
@@ -46,21 +55,26 @@ check "put_over_max_file_bytes_413" is_error 413 too_large body
 req GET "$B_URL/v1/scenes"
 check "refused_files_changed_nothing" grep -q '"scenes":\[\]' "$BODY"
 
-put_file "$B_URL/v1/scenes/$ID/prefiltered" "$FILE"
+put_file "$B_URL/v1/scenes/$CID/prefiltered" "$FILE"
 check "put_valid_file_201" [ "$CODE" = 201 ]
 check "installed_scene_is_ready" grep -q '"state":"ready"' "$BODY"
-put_file "$B_URL/v1/scenes/$ID/prefiltered" "$FILE"
+check "installed_scene_is_listed_under_its_content_id" [ "$(jget id)" = "$CID" ]
+put_file "$B_URL/v1/scenes/$CID/prefiltered" "$FILE"
 check "put_same_file_again_200" [ "$CODE" = 200 ]
+put_file "$A_URL/v1/scenes/$CID/prefiltered" "$FILE"
+check "put_back_to_the_exporting_node_200" [ "$CODE" = 200 -a "$(jget id)" = "$ID" ]
 
-R='{"scene":"'$ID'","effect":"shadow","width":48,"height":40,"spp":2,"rays":8,"format":"pfm"}'
-post_json "$A_URL/v1/renders" "$R"
+R='"effect":"shadow","width":48,"height":40,"spp":2,"rays":8,"format":"pfm"}'
+post_json "$A_URL/v1/renders" '{"scene":"'$ID'",'"$R"
 cp "$BODY" "$T_TMP/a.pfm"
-post_json "$B_URL/v1/renders" "$R"
+post_json "$B_URL/v1/renders" '{"scene":"'$CID'",'"$R"
 check "installed_scene_renders_byte_identical" cmp -s "$BODY" "$T_TMP/a.pfm"
+post_json "$B_URL/v1/renders" '{"scene":"small",'"$R"
+check "installed_scene_renders_by_name_too" cmp -s "$BODY" "$T_TMP/a.pfm"
 
-put_file "$C_URL/v1/scenes/$ID/prefiltered" "$FILE"
+put_file "$C_URL/v1/scenes/$CID/prefiltered" "$FILE"
 check "put_without_token_401" is_error 401 unauthorized Authorization
-put_file "$C_URL/v1/scenes/$ID/prefiltered" "$FILE" -H 'Authorization: Bearer secret'
+put_file "$C_URL/v1/scenes/$CID/prefiltered" "$FILE" -H 'Authorization: Bearer secret'
 check "put_with_token_201" [ "$CODE" = 201 ]
 
 check "servers_exit_cleanly" stop_server "$A_PID"

@@ -93,7 +93,9 @@ if [ "$ready" = 1 ]; then
     expect 200 GET "/v1/jobs/$job/image"
     expect 200 GET /v1/scenes/small/prefiltered
     cp "$T_TMP/body" "$T_TMP/small.dapple"
-    id=$(curl -s "$U/v1/scenes/small" | sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p')
+    # A scene file is installed under the content id its export names.
+    id=$(curl -s -D - -o /dev/null "$U/v1/scenes/small/prefiltered" | tr -d '\r' |
+        sed -n 's/^[Xx]-[Dd]apple-[Cc]ontent-[Ii]d: *\([0-9a-f]*\)$/\1/p')
     O=(-H 'Content-Type: application/octet-stream')
     expect 200 PUT "/v1/scenes/$id/prefiltered" "${O[@]}" --data-binary "@$T_TMP/small.dapple"
     head -c 3000 "$T_TMP/small.dapple" >"$T_TMP/truncated.dapple"
