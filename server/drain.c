@@ -26,6 +26,7 @@ typedef struct drain_fd {
 
 struct srv_drain {
     pthread_mutex_t lock;
+    pthread_cond_t added; /* a socket to drain, or stop */
     pthread_t tid;
     int stop;
     drain_fd fds[SRV_DRAIN_MAX];
@@ -39,17 +40,20 @@ static void *drain_main(void *arg)
     for (;;) {
         struct pollfd p[SRV_DRAIN_MAX];
         pthread_mutex_lock(&d->lock);
-        int stop = d->stop, n = d->n;
-        for (int i = 0; i < n; i++)
+        while (!d->stop && d->n == 0)
+            pthread_cond_wait(&d->added, &d->lock);
+        int stop = d->stop;
+        nfds_t n = d->n > 0 && d->n <= SRV_DRAIN_MAX ? (nfds_t)d->n : 0;
+        for (nfds_t i = 0; i < n; i++)
             p[i] = (struct pollfd){d->fds[i].fd, POLLIN, 0};
         pthread_mutex_unlock(&d->lock);
         if (stop)
             break;
-        /* New sockets are picked up within a poll timeout; the kernel holds their data meanwhile. */
-        poll(p, (nfds_t)n, 20);
+        /* Sockets added meanwhile are picked up within a poll timeout; the kernel holds their data. */
+        poll(p, n, 20);
         double now = dp_now_seconds();
         pthread_mutex_lock(&d->lock);
-        for (int i = 0; i < n; i++) {
+        for (nfds_t i = 0; i < n; i++) {
             drain_fd *f = &d->fds[i];
             int done = now >= f->deadline || (p[i].revents & (POLLERR | POLLNVAL));
             while (!done && (p[i].revents & (POLLIN | POLLHUP))) {
@@ -88,7 +92,9 @@ srv_drain *srv_drain_start(void)
     if (!d)
         return NULL;
     pthread_mutex_init(&d->lock, NULL);
+    pthread_cond_init(&d->added, NULL);
     if (pthread_create(&d->tid, NULL, drain_main, d) != 0) {
+        pthread_cond_destroy(&d->added);
         pthread_mutex_destroy(&d->lock);
         free(d);
         return NULL;
@@ -107,6 +113,7 @@ void srv_drain_add(srv_drain *d, int fd)
     if (d->n < SRV_DRAIN_MAX && !d->stop) {
         d->fds[d->n++] = (drain_fd){nfd, dp_now_seconds() + SRV_DRAIN_SECONDS, 0};
         nfd = -1;
+        pthread_cond_signal(&d->added);
     }
     pthread_mutex_unlock(&d->lock);
     if (nfd >= 0)
@@ -119,8 +126,10 @@ void srv_drain_stop(srv_drain *d)
         return;
     pthread_mutex_lock(&d->lock);
     d->stop = 1;
+    pthread_cond_signal(&d->added);
     pthread_mutex_unlock(&d->lock);
     pthread_join(d->tid, NULL);
+    pthread_cond_destroy(&d->added);
     pthread_mutex_destroy(&d->lock);
     free(d);
 }

@@ -312,7 +312,8 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
     if (!rq)
         return;
     *con_cls = NULL;
-    if (rq->drain && s->drain) {
+    /* Only after a complete answer: then MHD has not closed the socket yet, and is about to. */
+    if (rq->drain && s->drain && toe == MHD_REQUEST_TERMINATED_COMPLETED_OK) {
         const union MHD_ConnectionInfo *ci = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
         if (ci)
             srv_drain_add(s->drain, ci->connect_fd);
