@@ -223,7 +223,7 @@ for _ in $(seq 1 60); do
     sleep 0.1
 done
 check slot_is_free_once_the_reader_is_gone [ "$CODE" = 200 ]
-stop_server "$X_PID"
+check transfer_server_sigterm_exit_0 stop_server "$X_PID"
 
 # --allowed-host and --allowed-origin open what they name, and nothing else.
 start_server H --no-default-scene --workers 1 --allowed-host render.example --allowed-origin http://tools.example:3000 || exit 1
@@ -235,5 +235,5 @@ post_json "$H_URL/v1/renders" '{"scene":"nosuch"}' -H 'Origin: http://tools.exam
 check allowed_origin_may_post is_error 404 not_found scene
 post_json "$H_URL/v1/renders" '{"scene":"nosuch"}' -H 'Origin: http://tools.example:3001'
 check other_origin_still_403 is_error 403 forbidden Origin
-stop_server "$H_PID"
+check allow_server_sigterm_exit_0 stop_server "$H_PID"
 t_done
