@@ -32,7 +32,7 @@ if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
     for isa in scalar sse2 avx2 avx512; do
         # `dappled render --isa` refuses (exit 2) a path this build or CPU cannot run
         rc=0
-        "$DAPPLED" render /nonexistent.json --isa "$isa" -o /dev/null >/dev/null 2>&1 || rc=$?
+        "$DAPPLED" render /nonexistent.json --isa "$isa" -o /nonexistent/probe.pfm >/dev/null 2>&1 || rc=$?
         if [ "$rc" -eq 2 ]; then
             echo "# $isa: not available here"
             continue
