@@ -39,7 +39,7 @@ TEST(every_isa_path_renders_identical_images)
                 p.rays = 9;
                 p.threads = 2;
                 float *ref = NULL;
-                dp_render_stats ref_st;
+                dp_render_stats ref_st = {0};
                 for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
                     if (!dp_isa_available((dp_isa)isa))
                         continue;
