@@ -5,6 +5,7 @@
 #include "bvh.h"
 
 #include "core/util/clock.h"
+#include "core/util/mem.h"
 #include "core/util/parallel.h"
 
 #include <assert.h>
@@ -541,7 +542,11 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     c.box = malloc((size_t)(n ? n : 1) * sizeof *c.box);
     c.index = malloc((size_t)(n ? n : 1) * sizeof *c.index);
     bvh->tris = malloc((size_t)(n ? n : 1) * sizeof *bvh->tris);
-    if (!tasks || !c.box || !c.index || !bvh->tris || !nodevec_reserve(&nv, 1))
+    /* The tree's nodes: at most 2n - 1, allocated once (huge pages, core/util/mem.h;
+     * the unused end is never touched, so never resident). */
+    nv.cap = n ? 2 * n - 1 : 1;
+    nv.v = dp_alloc_big((size_t)nv.cap * sizeof *nv.v);
+    if (!tasks || !c.box || !c.index || !bvh->tris || !nv.v)
         goto oom;
     c.tris = tris;
     c.out = bvh->tris;

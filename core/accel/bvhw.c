@@ -12,6 +12,8 @@
  * it stay stop candidates for prefiltered rays (bvhw_sub). */
 #include "bvh.h"
 
+#include "core/util/mem.h"
+
 #include <assert.h>
 #include <math.h>
 #include <stdlib.h>
@@ -172,12 +174,6 @@ static void subtree_ranges(collapse_ctx *c, uint32_t n2)
         c->sub_count[n2] = c->sub_count[l] + c->sub_count[r];
 }
 
-/* Allocates n elements of size sz, 64-byte aligned (aligned_alloc wants a size
- * that is a multiple of the alignment). */
-static void *alloc64(size_t n, size_t sz)
-{
-    return aligned_alloc(64, ((n ? n : 1) * sz + 63) & ~(size_t)63);
-}
 
 static void bvhw_release(bvhw *w)
 {
@@ -207,10 +203,11 @@ dp_status bvhw_build(dp_bvh *bvh, dp_error *err)
     bvhw w = {0};
     collapse_ctx c = {bvh, &w, malloc((size_t)bvh->nnodes * sizeof(uint32_t)),
                       malloc((size_t)bvh->nnodes * sizeof(uint32_t))};
-    w.nodes = alloc64(ninterior, sizeof *w.nodes);
-    w.blocks = alloc64(nblocks, sizeof *w.blocks);
-    w.folded = malloc((size_t)(ninterior ? ninterior : 1) * sizeof *w.folded);
-    w.sub = malloc((size_t)nblocks * sizeof *w.sub);
+    /* 64-byte aligned, large ones in huge pages (core/util/mem.h) */
+    w.nodes = dp_alloc_big((size_t)ninterior * sizeof *w.nodes);
+    w.blocks = dp_alloc_big((size_t)nblocks * sizeof *w.blocks);
+    w.folded = dp_alloc_big((size_t)ninterior * sizeof *w.folded);
+    w.sub = dp_alloc_big((size_t)nblocks * sizeof *w.sub);
     if (!w.nodes || !w.blocks || !w.folded || !w.sub || !c.sub_first || !c.sub_count)
         goto oom;
     subtree_ranges(&c, 0);

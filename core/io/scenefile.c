@@ -13,6 +13,7 @@
 
 #include "core/util/fileio.h"
 #include "core/util/hash.h"
+#include "core/util/mem.h"
 #include "core/scene/scene_impl.h"
 
 #define MAGIC "DAPPLSC\0"
@@ -378,16 +379,16 @@ static dp_status copy_arrays(dp_scene *s, const unsigned char *p, const file_sec
     uint32_t nt = (uint32_t)fs->tris->count, nn = (uint32_t)fs->nodes->count;
     const dp_tri *tris = (const dp_tri *)(p + fs->tris->offset);
     s->bvh.tris = malloc((size_t)nt * sizeof(dp_tri));
-    s->bvh.nodes = malloc((size_t)nn * sizeof(bvh_node));
+    s->bvh.nodes = dp_alloc_big((size_t)nn * sizeof(bvh_node));
     dp_prefilter *pf = &s->pf;
     pf->params = s->prefilter.build;
     pf->nnodes = nn;
     if (pf->params.basis == PF_SH6)
-        pf->sh = malloc(fs->pfsh->count * sizeof(int16_t));
+        pf->sh = dp_alloc_big(fs->pfsh->count * sizeof(int16_t));
     else
-        pf->alpha8 = malloc(fs->pfa8->count);
-    pf->flags = malloc(nn);
-    pf->height = malloc(nn);
+        pf->alpha8 = dp_alloc_big(fs->pfa8->count); /* as pf_build allocates them */
+    pf->flags = dp_alloc_big(nn);
+    pf->height = dp_alloc_big(nn);
     pf->diag = malloc((size_t)nn * sizeof(float));
     if (!s->bvh.tris || !s->bvh.nodes || (!pf->sh && !pf->alpha8) || !pf->flags || !pf->height ||
         !pf->diag)

@@ -17,6 +17,7 @@
 #include <string.h>
 
 #include "core/util/clock.h"
+#include "core/util/mem.h"
 #include "core/util/parallel.h"
 #include "core/util/sampling.h"
 #include "core/accel/trace.h"
@@ -527,11 +528,11 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     c.bvh = bvh;
     c.cancel = cancel;
     if (p->basis == PF_SH6)
-        pf->sh = malloc((size_t)nn * PF_SH6_COEFFS * sizeof *pf->sh + 1);
+        pf->sh = dp_alloc_big((size_t)nn * PF_SH6_COEFFS * sizeof *pf->sh + 1);
     else
-        pf->alpha8 = malloc((size_t)nn * per + 1);
-    pf->flags = calloc((size_t)nn + 1, 1);
-    pf->height = malloc((size_t)nn + 1);
+        pf->alpha8 = dp_alloc_big((size_t)nn * per + 1); /* read at random by prefiltered rays: huge pages */
+    pf->flags = dp_calloc_big((size_t)nn + 1, 1);
+    pf->height = dp_alloc_big((size_t)nn + 1);
     pf->diag = malloc(((size_t)nn + 1) * sizeof *pf->diag);
     c.tri_lo = malloc(((size_t)nn + 1) * sizeof *c.tri_lo);
     c.tri_hi = malloc(((size_t)nn + 1) * sizeof *c.tri_hi);
