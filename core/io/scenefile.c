@@ -418,7 +418,7 @@ static dp_status copy_arrays(dp_scene *s, const unsigned char *p, const file_sec
     }
     s->info.translucent_nodes = pf->translucent_nodes;
     s->info.opaque_nodes = pf->opaque_nodes;
-    return DP_OK;
+    return pf_stop_bounds(pf, &s->bvh, NULL);
 }
 
 dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *err)

@@ -36,7 +36,7 @@ void pf_default_params(pf_build_params *p)
 size_t pf_bytes_per_node(int basis)
 {
     size_t b = basis == PF_SH6 ? PF_SH6_COEFFS * sizeof(int16_t) : basis == PF_DC ? 1 : PF_CUBE3_BYTES;
-    return b + 2 * sizeof(uint8_t) + sizeof(float);
+    return b + 2 * sizeof(uint8_t) + 2 * sizeof(float);
 }
 
 size_t pf_bytes(const dp_prefilter *pf) { return (size_t)pf->nnodes * pf_bytes_per_node(pf->params.basis); }
@@ -582,6 +582,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
         else
             pf->translucent_nodes++;
     }
+    st = pf_stop_bounds(pf, bvh, err);
 done:
     free(c.tri_lo);
     free(c.tri_hi);
@@ -604,5 +605,26 @@ void pf_free(dp_prefilter *pf)
     free(pf->flags);
     free(pf->height);
     free(pf->diag);
+    free(pf->stop_d2);
     memset(pf, 0, sizeof *pf);
+}
+
+dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *err)
+{
+    free(pf->stop_d2);
+    pf->stop_d2 = dp_alloc_big(((size_t)bvh->nnodes + 1) * sizeof *pf->stop_d2);
+    if (!pf->stop_d2)
+        return dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory for %u node bounds", bvh->nnodes);
+    /* Children have larger indices than parents: a reverse sweep is bottom-up. */
+    for (uint32_t i = bvh->nnodes; i-- > 0;) {
+        const bvh_node *nd = &bvh->nodes[i];
+        float m = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
+        if (!bvh_is_leaf(nd) && !(nd->count == 0 && nd->first == 0)) { /* not a leaf, not the empty tree */
+            float l = pf->stop_d2[nd->first], r = pf->stop_d2[nd->first + 1];
+            m = l < m ? l : m;
+            m = r < m ? r : m;
+        }
+        pf->stop_d2[i] = m;
+    }
+    return DP_OK;
 }

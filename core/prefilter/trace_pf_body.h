@@ -29,7 +29,8 @@ typedef struct pf_ray {
     const pf_traverse_params *tp;
     const dp_ray *ray;
     const bvh_node *nodes;
-    pf_lookup lk;
+    pf_lookup lk;     /* set at the first stop (lk_ready) */
+    int lk_ready;
     uint64_t key;
     float inv_lambda, band, stop_below;
 } pf_ray;
@@ -45,7 +46,7 @@ static inline float pf_reach(const pf_ray *q, float t)
  * stopped and T fell below DP_T_CUTOFF (then *T = 0). Cheapest tests first:
  * crossed whole and small enough (no memory touched), then translucent; only
  * then are the opacities and the BVH2 box read. */
-static inline int pf_stop_at(const pf_ray *q, uint32_t ref, float t0, float t1, float d2, float *T)
+static inline int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float d2, float *T)
 {
     float reach = pf_reach(q, t0); /* diag / reach = r */
     if (!(t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach) || (q->pf->flags[ref] & PF_FLAG_OPAQUE) ||
@@ -59,6 +60,10 @@ static inline int pf_stop_at(const pf_ray *q, uint32_t ref, float t0, float t1, 
     }
     const bvh_node *nd = &q->nodes[ref];
     const float ext[3] = {nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]};
+    if (!q->lk_ready) { /* the direction's texel weights, at the ray's first stop only */
+        pf_lookup_init(&q->lk, q->ray->d);
+        q->lk_ready = 1;
+    }
     *T *= pf_stop_transmittance(q->tp->transmittance, pf_node_alpha(q->pf, ref, &q->lk), ext, q->ray->d, t0, t1);
     if (*T < DP_T_CUTOFF) {
         *T = 0.0f;
@@ -72,7 +77,7 @@ static inline int pf_stop_at(const pf_ray *q, uint32_t ref, float t0, float t1, 
  * the cone somewhere in e's span is tested exactly, and where one stops, the
  * child slots or lanes under it (its mask) are done. Returns the union of the
  * masks stopped at; *done = 1 when T fell below DP_T_CUTOFF. */
-static inline int pf_stop_inside(const pf_ray *q, const ray_pre *r, const pf_entry *e, const uint32_t *ref,
+static inline int pf_stop_inside(pf_ray *q, const ray_pre *r, const pf_entry *e, const uint32_t *ref,
                                  const float (*box)[6], const float *d2, const uint8_t *mask, int n, float *T,
                                  uint64_t *stops, int *done)
 {
@@ -98,6 +103,32 @@ static inline int pf_stop_inside(const pf_ray *q, const ray_pre *r, const pf_ent
     return skip;
 }
 
+/* The subtree under child word c traced as an ordinary ray traces it (every
+ * crossing composited, children nearest first, no stop tests), into *T.
+ * Returns 1 when T fell below DP_T_CUTOFF (then *T = 0). */
+static int pf_ordinary_subtree(const bvhw *w, uint32_t c, const ray_pre *r, uint32_t skip, float tmax, float *T,
+                               uint64_t *visits, uint64_t *tests)
+{
+    uint32_t stack[BVHW_STACK];
+    int sp = 0;
+    stack[sp++] = c;
+    while (sp > 0) {
+        uint32_t e = stack[--sp];
+        (*visits)++;
+        if (bvhw_is_leaf(e)) {
+            if (leafw_transmittance(w, e, r, skip, tmax, T, tests, 0))
+                return 1;
+            continue;
+        }
+        const bvhw_node *n = &w->nodes[e];
+        float tn[W];
+        int m = nodew_clamped(n, r, tmax, tn);
+        if (m)
+            sp = push_sorted(w, stack, NULL, sp, n, m, tn);
+    }
+    return 0;
+}
+
 /* The cone traversal over the wide tree (one body for every ISA path). Stop
  * candidates are the BVH2 nodes of the wide tree's children and those folded
  * into each wide node (bvhw_folded), ancestors first, so a ray can stop at any
@@ -111,7 +142,6 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes, .key = key,
                 .inv_lambda = tp->lambda > 0.0f ? 1.0f / tp->lambda : 0.0f, .band = tp->band,
                 .stop_below = 1.0f - tp->band};
-    pf_lookup_init(&q.lk, ray->d);
     const float tmax = ray->tmax;
     float T = 1.0f;
     uint64_t visits = 0, tests = 0, stops = 0;
@@ -130,6 +160,16 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             break;
         if (s == 1)
             continue;
+        /* No node below is translucent and small enough for the cone anywhere in
+         * this entry's span (opaque solids, narrow cones near the origin): the
+         * subtree costs what an ordinary ray costs. */
+        float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
+        if (!(pf->stop_d2[e.ref] < far * far)) {
+            visits--; /* counted again as the subtree's root */
+            if (pf_ordinary_subtree(w, e.child, &r, ray->skip, tmax, &T, &visits, &tests))
+                break;
+            continue;
+        }
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];

@@ -524,3 +524,50 @@ TEST(chord_transmittance_removes_most_of_the_dark_bias_of_wide_rays_through_hair
         dp_scene_free(s);
     }
 }
+
+/* Where no ray can stop (a closed mesh classified opaque, so every node below
+ * its top is opaque), a prefiltered ray does exactly an ordinary ray's work:
+ * the same node visits, triangle tests and image, bit for bit. And the stop
+ * bound of every node is the smallest squared diagonal among the translucent
+ * nodes of its subtree. */
+TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
+{
+    dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":14}],"
+                             "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,3,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+                             "\"effects\":[\"shadow\",\"ao\"]}");
+    const dp_bvh *b = &s->bvh;
+    const dp_prefilter *pf = &s->pf;
+    CHECK(pf->opaque_nodes > pf->translucent_nodes);
+    for (uint32_t i = b->nnodes; i-- > 0;) {
+        const bvh_node *nd = &b->nodes[i];
+        float self = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
+        float want = self;
+        if (!bvh_is_leaf(nd)) {
+            want = fminf(want, pf->stop_d2[nd->first]);
+            want = fminf(want, pf->stop_d2[nd->first + 1]);
+        }
+        CHECK(pf->stop_d2[i] == want);
+    }
+    for (int effect = 0; effect < 2; effect++) {
+        dp_render_params p;
+        dp_render_defaults(s, &p);
+        p.effect = effect;
+        p.width = 32;
+        p.height = 24;
+        p.spp = 2;
+        p.rays = 9;
+        p.threads = 2;
+        dp_render_stats so, sp;
+        p.mode = DP_MODE_ORDINARY;
+        float *o = h_render(s, &p, &so);
+        p.mode = DP_MODE_PREFILTERED;
+        float *q = h_render(s, &p, &sp);
+        CHECK(sp.terminated_at_nodes == 0);
+        CHECK(sp.occlusion_node_visits == so.occlusion_node_visits);
+        CHECK(sp.occlusion_tri_tests == so.occlusion_tri_tests);
+        CHECK(!memcmp(o, q, sizeof(float) * 32 * 24));
+        free(o);
+        free(q);
+    }
+    dp_scene_free(s);
+}
