@@ -196,11 +196,26 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
 
 /* The area of a box's outline along unit w: its faces' areas weighted by
  * |cos| (the projected area of the box; the hexagon's area in closed form). */
-static inline double box_proj_area(const bvh_node *n, dp_vec3 w)
+/* A box in double precision, as composition reads it (once per node, not per texel). */
+typedef struct box_d {
+    double c[3], h[3], e[3]; /* centre, half extent, extent */
+} box_d;
+
+static inline box_d box_of(const bvh_node *n)
 {
-    double ex = (double)n->bmax[0] - n->bmin[0], ey = (double)n->bmax[1] - n->bmin[1],
-           ez = (double)n->bmax[2] - n->bmin[2];
-    return fabs((double)w.x) * ey * ez + fabs((double)w.y) * ex * ez + fabs((double)w.z) * ex * ey;
+    box_d b;
+    for (int a = 0; a < 3; a++) {
+        b.c[a] = 0.5 * ((double)n->bmin[a] + n->bmax[a]);
+        b.h[a] = 0.5 * ((double)n->bmax[a] - n->bmin[a]);
+        b.e[a] = (double)n->bmax[a] - n->bmin[a];
+    }
+    return b;
+}
+
+static inline double box_proj_area(const box_d *b, dp_vec3 w)
+{
+    return fabs((double)w.x) * b->e[1] * b->e[2] + fabs((double)w.y) * b->e[0] * b->e[2] +
+           fabs((double)w.z) * b->e[0] * b->e[1];
 }
 
 /* Fills d->axis_t and d->axis_b: where each box axis projects on (t, b). */
@@ -252,13 +267,12 @@ static void slab_setup(pf_dir *d)
 }
 
 /* Slab k of a box's outline along d: [lo, hi] of m_k . x. */
-static inline void box_slab(const bvh_node *n, const pf_dir *d, int k, double *lo, double *hi)
+static inline void box_slab(const box_d *b, const pf_dir *d, int k, double *lo, double *hi)
 {
     double s = 0.0, rho = 0.0;
     for (int a = 0; a < 3; a++) {
-        double c = 0.5 * ((double)n->bmin[a] + n->bmax[a]), h = 0.5 * ((double)n->bmax[a] - n->bmin[a]);
-        s += c * d->mu[k][a];
-        rho += h * d->g[k][a];
+        s += b->c[a] * d->mu[k][a];
+        rho += b->h[a] * d->g[k][a];
     }
     *lo = s - rho;
     *hi = s + rho;
@@ -269,7 +283,7 @@ static inline void box_slab(const bvh_node *n, const pf_dir *d, int k, double *l
  * (each the overlap of the two boxes' slabs): the parallelogram of two of
  * them, clipped by the third. Zero as soon as one slab pair is apart (exact
  * separation). */
-static double outline_overlap(const bvh_node *b1, const bvh_node *b2, const pf_dir *d)
+static double outline_overlap(const box_d *b1, const box_d *b2, const pf_dir *d)
 {
     double lo[3], hi[3];
     const int ks[3] = {d->sp, d->sq, d->sr};
@@ -333,16 +347,17 @@ static double outline_overlap(const bvh_node *b1, const bvh_node *b2, const pf_d
  * alpha_p = P_1 a_1 + P_2 a_2 - P_12 a_1 a_2. No sampling noise, 27 directions. */
 static void compose_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
 {
-    const bvh_node *nd = &c->bvh->nodes[n], *c1 = &c->bvh->nodes[nd->first], *c2 = c1 + 1;
+    const bvh_node *nd = &c->bvh->nodes[n];
+    const box_d bp = box_of(nd), b1 = box_of(&c->bvh->nodes[nd->first]), b2 = box_of(&c->bvh->nodes[nd->first + 1]);
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         const pf_dir *d = &c->centre[tx];
-        double ap = box_proj_area(nd, d->w);
+        double ap = box_proj_area(&bp, d->w);
         if (!(ap > 0.0)) {
             alpha[tx] = 0.0f;
             continue;
         }
-        double a1 = box_proj_area(c1, d->w), a2 = box_proj_area(c2, d->w);
-        double a12 = outline_overlap(c1, c2, d);
+        double a1 = box_proj_area(&b1, d->w), a2 = box_proj_area(&b2, d->w);
+        double a12 = outline_overlap(&b1, &b2, d);
         /* the overlap is at most each outline (rounding aside) */
         a12 = a12 < a1 ? a12 : a1;
         a12 = a12 < a2 ? a12 : a2;
