@@ -1,7 +1,11 @@
 /* bvh.c - binned SAH build (Wald 2007, "On fast Construction of SAH-based
- * Bounding Volume Hierarchies"), with the top of the tree split serially and
- * the subtrees below built in parallel into private arrays that are then
- * appended in a fixed order, so the layout never depends on scheduling. */
+ * Bounding Volume Hierarchies"), with the top of the tree split serially (its
+ * binning in chunks on the build's threads) and the subtrees below built in
+ * parallel into private arrays that are then appended in a fixed order, so
+ * the layout never depends on scheduling. One pass bins all three axes; the
+ * triangle boxes are partitioned along with the index, so a range is read
+ * sequentially; a split hands its children their boxes and centroid bounds,
+ * so no range is scanned twice. */
 #include "bvh.h"
 
 #include "core/util/clock.h"
