@@ -1,7 +1,7 @@
 # dapple - build, test, run. `make run` and `make test` bootstrap through `deps`.
 #
 #   make deps     check the Debian packages with pkg-config; as root, apt-get install what is missing
-#   make all      build build/dappled and the test runner
+#   make all      build build/dappled, the `dapple` client (build/dapple) and the test runner
 #   make run      build and start dappled with the built-in default scene
 #   make test     build and run every test (SAN=1: with AddressSanitizer + UBSan)
 #   make fuzz     libFuzzer targets, FUZZ_SECONDS (60) each; make fuzz-smoke: ~10 s each (tests/fuzz/fuzz.mk)
@@ -11,7 +11,10 @@
 #   make clean
 
 PKGS       := OpenImageIO libmicrohttpd libcjson assimp
-DEB_PKGS   := pkg-config g++ make libopenimageio-dev libmicrohttpd-dev libcjson-dev libassimp-dev curl
+# The client's own: libcurl, only for build/dapple (dappled does not link it).
+CLIENT_PKGS := libcurl
+DEB_PKGS   := pkg-config g++ make libopenimageio-dev libmicrohttpd-dev libcjson-dev libassimp-dev curl \
+              libcurl4-openssl-dev
 CC         ?= gcc
 CXX        ?= g++
 
@@ -46,20 +49,28 @@ SERVER_OBJ := $(SERVER_C:%.c=$(BUILD)/%.o)
 API_OBJ    := $(API_C:%.c=$(BUILD)/%.o)
 TEST_OBJ   := $(TEST_C:%.c=$(BUILD)/%.o)
 
+CLIENT_C   := $(wildcard clients/dapple/*.c)
+CLIENT_OBJ := $(CLIENT_C:%.c=$(BUILD)/%.o)
+CLIENT_CFLAGS = $(shell pkg-config --cflags $(CLIENT_PKGS) 2>/dev/null)
+CLIENT_LIBS   = $(shell pkg-config --libs $(CLIENT_PKGS) 2>/dev/null)
+WEB_FILES  := $(wildcard clients/web/*.html clients/web/*.css clients/web/*.js)
+WEB_OBJ    := $(BUILD)/gen/web_page.o
+
 DAPPLED    := $(BUILD)/dappled
+DAPPLE     := $(BUILD)/dapple
 IMGSTAT    := $(BUILD)/imgstat
 TESTBIN    := $(BUILD)/dapple_tests
 PORT       ?= 8080
 
 .PHONY: all deps test-deps run test bench bench-deps clean
 
-all: $(DAPPLED) $(TESTBIN) $(IMGSTAT)
+all: $(DAPPLED) $(DAPPLE) $(TESTBIN) $(IMGSTAT)
 
 deps:
 	@missing=""; \
-	for p in $(PKGS); do pkg-config --exists $$p 2>/dev/null || missing="$$missing $$p"; done; \
+	for p in $(PKGS) $(CLIENT_PKGS); do pkg-config --exists $$p 2>/dev/null || missing="$$missing $$p"; done; \
 	command -v $(CXX) >/dev/null 2>&1 || missing="$$missing $(CXX)"; \
-	if [ -z "$$missing" ]; then echo "deps: all present ($(PKGS))"; exit 0; fi; \
+	if [ -z "$$missing" ]; then echo "deps: all present ($(PKGS) $(CLIENT_PKGS))"; exit 0; fi; \
 	echo "deps: missing:$$missing"; \
 	if [ "$$(id -u)" = 0 ]; then \
 	  export DEBIAN_FRONTEND=noninteractive; \
@@ -72,8 +83,26 @@ $(BUILD)/libdapple_core.a: $(CORE_OBJ)
 	@mkdir -p $(@D)
 	ar rcs $@ $^
 
-$(DAPPLED): $(SERVER_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a
-	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+$(DAPPLED): $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+
+# The page of GET / is clients/web/index.html with its stylesheet and script
+# inlined, compiled into dappled as the C string api_index_html (api/api.h).
+$(BUILD)/gen/web_page.c: $(WEB_FILES) clients/web/embed.sh
+	@mkdir -p $(@D)
+	sh clients/web/embed.sh clients/web/index.html $@
+
+# The `dapple` client: libcurl, cJSON, and core's image reader for `dapple compare`
+# and its scene-file reader for `dapple scene push` (from libdapple_core.a).
+$(WEB_OBJ): $(BUILD)/gen/web_page.c
+	$(CC) $(CFLAGS_ALL) -c $< -o $@
+
+$(DAPPLE): $(CLIENT_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(CLIENT_OBJ) $(BUILD)/libdapple_core.a $(CLIENT_LIBS) $(LDLIBS_ALL)
+
+$(BUILD)/clients/%.o: clients/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_ALL) $(CLIENT_CFLAGS) -c $< -o $@
 
 $(IMGSTAT): $(BUILD)/tests/bench/imgstat.o $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $< $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
@@ -102,20 +131,35 @@ run: deps
 	@echo "  more:   bash clients/curl-examples.sh http://127.0.0.1:$(PORT)   (README.md, section Server)"
 	exec $(DAPPLED) serve --listen 127.0.0.1:$(PORT)
 
-# valgrind runs tests/integration/valgrind_server.sh (memcheck on a server run);
-# without it, and not root, that one script is skipped with a note.
+# What only `make test` needs, installed as root where missing: valgrind (the memcheck
+# server test), util-linux's `script` (the client's progress bar on a pseudo-terminal),
+# Chromium, Node.js and npm (the page's browser test), then playwright-core from
+# tests/browser/package-lock.json into tests/browser/node_modules. Not root, or an install
+# that fails: the scripts that need them print SKIP lines, and the summary counts those.
 test-deps: deps
-	@command -v valgrind >/dev/null 2>&1 && exit 0; \
-	if [ "$$(id -u)" = 0 ]; then \
-	  export DEBIAN_FRONTEND=noninteractive; \
-	  apt-get update -qq && apt-get install -y -qq --no-install-recommends valgrind; \
-	else \
-	  echo "test-deps: valgrind missing: the memcheck server test is skipped (as root: apt-get install -y valgrind)"; \
+	@missing=""; \
+	command -v valgrind >/dev/null 2>&1 || missing="$$missing valgrind"; \
+	command -v script >/dev/null 2>&1 || missing="$$missing bsdutils"; \
+	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
+	command -v node >/dev/null 2>&1 || missing="$$missing nodejs"; \
+	command -v npm >/dev/null 2>&1 || missing="$$missing npm"; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    export DEBIAN_FRONTEND=noninteractive; \
+	    apt-get update -qq && apt-get install -y -qq --no-install-recommends $$missing || \
+	      echo "test-deps: apt-get install$$missing failed: the tests that need them report SKIP"; \
+	  else \
+	    echo "test-deps: missing:$$missing (as root: apt-get install -y$$missing); the tests that need them report SKIP"; \
+	  fi; \
+	fi; \
+	if command -v npm >/dev/null 2>&1 && ! cmp -s tests/browser/package-lock.json tests/browser/node_modules/.package-lock.json; then \
+	  (cd tests/browser && npm ci --no-audit --no-fund --loglevel=error) || \
+	    echo "test-deps: npm ci in tests/browser failed: the browser test reports SKIP"; \
 	fi
 
 test: test-deps
 	@$(MAKE) --no-print-directory all
-	DAPPLED=$(abspath $(DAPPLED)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
+	DAPPLED=$(abspath $(DAPPLED)) DAPPLE=$(abspath $(DAPPLE)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
 
 # ---- make bench: bench-only packages (gnuplot, Embree 3) and binaries; `make test` never needs them ----
 BENCH_C     := bench_main harness sweep scale latency embree_peer report markdown plot
@@ -171,4 +215,4 @@ clean:
 
 include tests/fuzz/fuzz.mk
 
--include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)
+-include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(CLIENT_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)

@@ -219,9 +219,9 @@ char *api_json_compact(const cJSON *obj);
  * string (*len bytes) or NULL out of memory. */
 char *api_canonical_json(const cJSON *v, size_t *len);
 
-/* ---- api_page.c: the web page ---- */
+/* ---- the web page (clients/web/, embedded by clients/web/embed.sh) ---- */
 
-/* The HTML page served at GET /. */
+/* The HTML page served at GET / (NUL-terminated), built from clients/web/index.html. */
 extern const char api_index_html[];
 
 #endif
