@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # run_all.sh - runs the unit-test runner and every tests/integration/*.sh script,
-# streams their output, and closes with one summary line "N passed, N failed".
-# Each runner prints "ok NAME" / "FAIL NAME" lines; a runner that exits non-zero
-# without printing a FAIL line counts as one failure.
+# streams their output, and closes with one summary line "N passed, N failed"
+# (", N skipped: NAME ..." appended when a check could not run here, e.g. the
+# browser test without Chromium). Each runner prints "ok NAME" / "FAIL NAME" /
+# "SKIP NAME: why" lines; a runner that exits non-zero without printing a FAIL
+# line counts as one failure.
 set -u
 here=$(cd "$(dirname "$0")" && pwd)
 : "${DAPPLED:?set DAPPLED to the dappled binary}"
@@ -10,13 +12,18 @@ here=$(cd "$(dirname "$0")" && pwd)
 export DAPPLED DAPPLE_TESTDATA="${DAPPLE_TESTDATA:-$here/data}"
 pass=0
 fail=0
+skip=0
+skipped=""
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 run() {
-    "$@" 2>&1 | grep -Ev '^[0-9]+ passed, [0-9]+ failed$' | tee "$log"
-    local rc=${PIPESTATUS[0]} p f
+    "$@" 2>&1 | grep -Ev '^[0-9]+ passed, [0-9]+ failed(, [0-9]+ skipped.*)?$' | tee "$log"
+    local rc=${PIPESTATUS[0]} p f s
     p=$(grep -c '^ok ' "$log" || true)
     f=$(grep -c '^FAIL ' "$log" || true)
+    s=$(grep -c '^SKIP ' "$log" || true)
+    skip=$((skip + s))
+    [ "$s" -gt 0 ] && skipped="$skipped $(sed -n 's/^SKIP \([^:]*\).*/\1/p' "$log" | tr '\n' ' ')"
     if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then
         echo "FAIL $* (exit $rc)"
         f=1
@@ -39,5 +46,9 @@ if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
         run bash "$t"
     done
 fi
-echo "$pass passed, $fail failed"
+if [ "$skip" -gt 0 ]; then
+    echo "$pass passed, $fail failed, $skip skipped:${skipped% }"
+else
+    echo "$pass passed, $fail failed"
+fi
 [ "$fail" -eq 0 ]

@@ -270,10 +270,11 @@ static void print_summary(const dpc_opts *o, const char *job, const char *out, c
     cJSON_Delete(stats);
 }
 
-/* Polls the job to an end. Returns DPC_EXIT_OK once done, else an exit status (message printed). */
-static int follow_job(const dpc_opts *o, const char *path, double pixels, int tty)
+/* Polls the job to an end; rate and time left count from t0, the submission
+ * (the job's own start is not in its status). Returns DPC_EXIT_OK once done, else an
+ * exit status (message printed). */
+static int follow_job(const dpc_opts *o, const char *path, double pixels, double t0, int tty)
 {
-    double t_run = 0;
     for (;;) {
         if (dpc_interrupted)
             return cancel_job(o, path, tty);
@@ -287,10 +288,8 @@ static int follow_job(const dpc_opts *o, const char *path, double pixels, int tt
             return rc;
         const char *state = str(j, "state");
         double p = num(j, "progress");
-        if (!strcmp(state, "running") && t_run == 0)
-            t_run = dp_now_seconds();
         if (tty)
-            draw_bar(p, pixels, t_run > 0 ? dp_now_seconds() - t_run : 0, state);
+            draw_bar(p, pixels, dp_now_seconds() - t0, state);
         if (!strcmp(state, "done")) {
             if (tty)
                 fputc('\n', stderr);
@@ -402,6 +401,7 @@ int dpc_cmd_render(dpc_opts *o, int argc, char **argv)
     int tty = !o->quiet && isatty(STDERR_FILENO);
     dpc_resp r;
     cJSON *ans;
+    double t0 = dp_now_seconds();
     rc = dpc_request_json(o, "POST", "/v1/renders", a.body, &ans, &r);
     dpc_resp_free(&r);
     if (rc != DPC_EXIT_OK)
@@ -417,7 +417,7 @@ int dpc_cmd_render(dpc_opts *o, int argc, char **argv)
     }
     snprintf(job_path, sizeof job_path, "/v1/jobs/%s", esc);
     double pixels = a.has_tile ? (double)a.tile[2] * (double)a.tile[3] : (double)a.width * (double)a.height;
-    rc = follow_job(o, job_path, pixels, tty);
+    rc = follow_job(o, job_path, pixels, t0, tty);
     if (rc != DPC_EXIT_OK)
         goto done;
     size_t bytes = 0;

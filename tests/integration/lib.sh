@@ -1,6 +1,6 @@
 # lib.sh - shared helpers for the integration scripts: start a real
 # `$DAPPLED serve` on a free loopback port, drive it with curl, print one
-# "ok NAME" / "FAIL NAME" line per check. Sourced, never run.
+# "ok NAME" / "FAIL NAME" (or "SKIP NAME: why") line per check. Sourced, never run.
 set -u
 : "${DAPPLED:?set DAPPLED to the dappled binary}"
 DAPPLE_TESTDATA=${DAPPLE_TESTDATA:-$(cd "$(dirname "${BASH_SOURCE[0]}")/../data" && pwd)}
@@ -22,6 +22,9 @@ fail() {
     echo "FAIL $1${2:+: $2}"
     T_FAILS=$((T_FAILS + 1))
 }
+# skip NAME WHY: a check that could not run here (a tool missing); run_all.sh
+# counts it in the summary, neither passed nor failed.
+skip() { echo "SKIP $1${2:+: $2}"; }
 # check NAME CMD...: ok if CMD succeeds.
 check() {
     local name=$1
