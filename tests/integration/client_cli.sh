@@ -218,6 +218,7 @@ s.serve_forever()
 PY
     python3 "$T_TMP/rec.py" "$T_TMP/rec.port" "$T_TMP/rec.log" &
     T_PIDS+=($!)
+    disown $! # no "Killed" line when t_cleanup ends it
     for i in $(seq 1 100); do [ -s "$T_TMP/rec.port" ] && break; sleep 0.05; done
     RP=$(cat "$T_TMP/rec.port")
     export DAPPLE_SERVER=http://127.0.0.1:$RP DAPPLE_TOKEN=tok
