@@ -152,8 +152,8 @@ test-deps: deps
 	    echo "test-deps: missing:$$missing (as root: apt-get install -y$$missing); the tests that need them report SKIP"; \
 	  fi; \
 	fi; \
-	if command -v npm >/dev/null 2>&1 && ! cmp -s tests/browser/package-lock.json tests/browser/node_modules/.package-lock.json; then \
-	  (cd tests/browser && npm ci --no-audit --no-fund --loglevel=error) || \
+	if command -v npm >/dev/null 2>&1 && ! cmp -s tests/browser/package-lock.json tests/browser/node_modules/.dapple-lock; then \
+	  (cd tests/browser && npm ci --no-audit --no-fund --loglevel=error && cp package-lock.json node_modules/.dapple-lock) || \
 	    echo "test-deps: npm ci in tests/browser failed: the browser test reports SKIP"; \
 	fi
 

@@ -54,7 +54,6 @@ typedef struct render_args {
     const char *out, *format, *scene;
     long width, height, tile[4];
     int has_tile;
-    const char *bad; /* the flag whose value did not parse */
 } render_args;
 
 /* Parses "a,b,c" (n numbers) into v. Returns 0, or -1. */
@@ -156,11 +155,7 @@ static int on_render_opt(int c, const char *arg, void *ud)
     case O_FORCE: cJSON_AddBoolToObject(a->body, "force", 1); break;
     default: return -1;
     }
-    if (rc != 0) {
-        a->bad = arg;
-        return -1;
-    }
-    return 0;
+    return rc;
 }
 
 /* Sleeps s seconds, or less when a signal comes. */
@@ -361,10 +356,6 @@ int dpc_cmd_render(dpc_opts *o, int argc, char **argv)
     int rc = DPC_EXIT_OK;
     if (pr) {
         rc = pr - 1;
-        goto done;
-    }
-    if (a.bad) {
-        rc = dpc_usage_error("render", "bad value '%s'", a.bad);
         goto done;
     }
     if (optind < argc) {

@@ -123,7 +123,8 @@ int dpc_parse_opts(dpc_opts *o, const char *cmd, const char *help, int argc, cha
     memset(&all[k], 0, sizeof all[k]);
     int c;
     opterr = 0;
-    while ((c = getopt_long(argc, argv, shortopts, all, NULL)) != -1) {
+    int idx = -1;
+    while ((c = getopt_long(argc, argv, shortopts, all, &idx)) != -1) {
         if (c == DPC_OPT_HELP || c == 'h') {
             fputs(help, stdout);
             return 1 + DPC_EXIT_OK;
@@ -131,11 +132,19 @@ int dpc_parse_opts(dpc_opts *o, const char *cmd, const char *help, int argc, cha
         int r = dpc_common_option(o, c, optarg);
         if (r < 0)
             return 1 + DPC_EXIT_USAGE;
-        if (r > 0)
+        if (r > 0) {
+            idx = -1;
             continue;
-        if (c != '?' && c != ':' && on && on(c, optarg, ud) == 0)
+        }
+        if (c != '?' && c != ':' && on && on(c, optarg, ud) == 0) {
+            idx = -1;
             continue;
-        dpc_usage_error(cmd, "unknown option, or one without its value: '%s'", argv[optind - 1]);
+        }
+        if (c != '?' && c != ':' && optarg)
+            dpc_usage_error(cmd, "bad value '%s' for %s%s", optarg, idx >= 0 ? "--" : "-",
+                            idx >= 0 ? all[idx].name : (char[]){(char)c, 0});
+        else
+            dpc_usage_error(cmd, "unknown option, or one without its value: '%s'", argv[optind - 1]);
         return 1 + DPC_EXIT_USAGE;
     }
     return 0;
