@@ -209,7 +209,7 @@ static int scene_add(dpc_opts *o, int argc, char **argv)
     if (o->json)
         print_json(j);
     else if (!o->quiet)
-        printf("%s %s %s\n", id, str(j, "state"), str(j, "name"));
+        printf("%s %s%s%s\n", id, str(j, "state"), str(j, "name")[0] ? " " : "", str(j, "name"));
     if (!strcmp(str(j, "state"), "failed")) {
         fprintf(stderr, "dapple: scene %s failed: %s\n", id, str(j, "error"));
         rc = DPC_EXIT_REFUSED;

@@ -77,7 +77,7 @@ d scene add "$T_TMP/opaque.json" --json
 check scene_add_again_same_id bash -c "[ $RC = 0 ] && grep -q '\"id\":[[:space:]]*\"$OID\"' $OUT"
 echo "$SCENE_AO" >"$T_TMP/ao.json"
 d scene add "$T_TMP/ao.json"
-check scene_add_without_wait_answers_at_once bash -c "[ $RC = 0 ] && grep -Eq '^[0-9a-f]{64} (loading|prefiltering|ready) ' $OUT"
+check scene_add_without_wait_answers_at_once bash -c "[ $RC = 0 ] && grep -Eq '^[0-9a-f]{64} (loading|prefiltering|ready)( aoonly)?$' $OUT"
 echo '{"name":"bad","geometry":[{"procedural":"ground","opacity":1.5}]}' >"$T_TMP/bad.json"
 d scene add "$T_TMP/bad.json" --wait
 check bad_scene_is_exit_1_naming_field bash -c "[ $RC = 1 ] && grep -q 'bad_request' $ERR && grep -q 'geometry\[0\].opacity' $ERR"
