@@ -92,11 +92,11 @@ $(BUILD)/gen/web_page.c: $(WEB_FILES) clients/web/embed.sh
 	@mkdir -p $(@D)
 	sh clients/web/embed.sh clients/web/index.html $@
 
-# The `dapple` client: libcurl, cJSON, and core's image reader for `dapple compare`
-# and its scene-file reader for `dapple scene push` (from libdapple_core.a).
 $(WEB_OBJ): $(BUILD)/gen/web_page.c
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
+# The `dapple` client: libcurl, cJSON, and core's image reader for `dapple compare`
+# and its scene-file reader for `dapple scene push` (from libdapple_core.a).
 $(DAPPLE): $(CLIENT_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $(CLIENT_OBJ) $(BUILD)/libdapple_core.a $(CLIENT_LIBS) $(LDLIBS_ALL)
 
@@ -215,4 +215,4 @@ clean:
 
 include tests/fuzz/fuzz.mk
 
--include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(CLIENT_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)
+-include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(CLIENT_OBJ:.o=.d) $(WEB_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)
