@@ -49,8 +49,12 @@ SERVER_OBJ := $(SERVER_C:%.c=$(BUILD)/%.o)
 API_OBJ    := $(API_C:%.c=$(BUILD)/%.o)
 TEST_OBJ   := $(TEST_C:%.c=$(BUILD)/%.o)
 
-CLIENT_C   := $(wildcard clients/dapple/*.c)
+# dapple-compare (behind `dapple compare`) is the one client program that links
+# OpenImageIO: ~220 shared libraries, 0.2 s of start-up that no other command pays.
+COMPARE_C  := clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/common.c
+CLIENT_C   := $(filter-out clients/dapple/compare_main.c clients/dapple/cmd_compare.c,$(wildcard clients/dapple/*.c))
 CLIENT_OBJ := $(CLIENT_C:%.c=$(BUILD)/%.o)
+COMPARE_OBJ := $(COMPARE_C:%.c=$(BUILD)/%.o)
 CLIENT_CFLAGS = $(shell pkg-config --cflags $(CLIENT_PKGS) 2>/dev/null)
 CLIENT_LIBS   = $(shell pkg-config --libs $(CLIENT_PKGS) 2>/dev/null)
 WEB_FILES  := $(wildcard clients/web/*.html clients/web/*.css clients/web/*.js)
@@ -58,13 +62,14 @@ WEB_OBJ    := $(BUILD)/gen/web_page.o
 
 DAPPLED    := $(BUILD)/dappled
 DAPPLE     := $(BUILD)/dapple
+DAPPLE_CMP := $(BUILD)/dapple-compare
 IMGSTAT    := $(BUILD)/imgstat
 TESTBIN    := $(BUILD)/dapple_tests
 PORT       ?= 8080
 
 .PHONY: all deps test-deps run test bench bench-deps clean
 
-all: $(DAPPLED) $(DAPPLE) $(TESTBIN) $(IMGSTAT)
+all: $(DAPPLED) $(DAPPLE) $(DAPPLE_CMP) $(TESTBIN) $(IMGSTAT)
 
 deps:
 	@missing=""; \
@@ -95,10 +100,15 @@ $(BUILD)/gen/web_page.c: $(WEB_FILES) clients/web/embed.sh
 $(WEB_OBJ): $(BUILD)/gen/web_page.c
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
-# The `dapple` client: libcurl, cJSON, and core's image reader for `dapple compare`
-# and its scene-file reader for `dapple scene push` (from libdapple_core.a).
+# The `dapple` client: libcurl, cJSON, and core's scene-file reader for `dapple
+# scene push` (from libdapple_core.a). --as-needed: none of the server's libraries
+# it does not call (OpenImageIO, libmicrohttpd) is loaded at its start.
 $(DAPPLE): $(CLIENT_OBJ) $(BUILD)/libdapple_core.a
-	$(CC) -o $@ $(CLIENT_OBJ) $(BUILD)/libdapple_core.a $(CLIENT_LIBS) $(LDLIBS_ALL)
+	$(CC) -o $@ -Wl,--as-needed $(CLIENT_OBJ) $(BUILD)/libdapple_core.a $(CLIENT_LIBS) $(LDLIBS_ALL)
+
+# dapple-compare: core's image reader (OpenImageIO).
+$(DAPPLE_CMP): $(COMPARE_OBJ) $(BUILD)/libdapple_core.a
+	$(CC) -o $@ $(COMPARE_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
 $(BUILD)/clients/%.o: clients/%.c
 	@mkdir -p $(@D)
@@ -215,4 +225,4 @@ clean:
 
 include tests/fuzz/fuzz.mk
 
--include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(CLIENT_OBJ:.o=.d) $(WEB_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)
+-include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(CLIENT_OBJ:.o=.d) $(COMPARE_OBJ:.o=.d) $(WEB_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)

@@ -8,6 +8,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -55,6 +56,24 @@ typedef struct render_args {
     long width, height, tile[4];
     int has_tile;
 } render_args;
+
+/* The image format a name ("exr") or, with is_path, a path's extension names
+ * (png, exr, tiff or tif, pfm; any case), as the server spells it; NULL if none. */
+static const char *format_named(const char *s, int is_path)
+{
+    if (is_path) {
+        const char *dot = strrchr(s, '.');
+        if (!dot || strchr(dot, '/'))
+            return NULL;
+        s = dot + 1;
+    }
+    static const char *const names[][2] = {{"png", "png"}, {"exr", "exr"}, {"tiff", "tiff"}, {"tif", "tiff"},
+                                           {"pfm", "pfm"}};
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
+        if (strcasecmp(s, names[i][0]) == 0)
+            return names[i][1];
+    return NULL;
+}
 
 /* Parses "a,b,c" (n numbers) into v. Returns 0, or -1. */
 static int parse_numbers(const char *s, double *v, int n)
@@ -366,14 +385,12 @@ int dpc_cmd_render(dpc_opts *o, int argc, char **argv)
         rc = dpc_usage_error("render", "--scene ID and -o FILE are required");
         goto done;
     }
-    dp_image_format fmt = a.format ? dp_image_format_from_name(a.format) : dp_image_format_from_path(a.out);
-    if (fmt == DP_IMG_UNKNOWN) {
+    const char *format = a.format ? format_named(a.format, 0) : format_named(a.out, 1);
+    if (!format) {
         rc = dpc_usage_error("render", "cannot tell the format of '%s': use .png, .exr, .tiff or .pfm, or --format",
                              a.format ? a.format : a.out);
         goto done;
     }
-    static const char *const FORMAT_NAMES[] = {"png", "exr", "tiff", "pfm"};
-    const char *format = FORMAT_NAMES[fmt];
     cJSON_AddStringToObject(a.body, "scene", a.scene);
     if (!cJSON_GetObjectItemCaseSensitive(a.body, "width"))
         cJSON_AddNumberToObject(a.body, "width", (double)a.width);

@@ -10,8 +10,6 @@
 
 #include "dapple.h"
 
-volatile sig_atomic_t dpc_interrupted = 0;
-
 #define DPC_CONNECT_TIMEOUT_S 10L
 
 typedef struct xfer {
@@ -24,24 +22,6 @@ typedef struct xfer {
 int dpc_http_init(void) { return curl_global_init(CURL_GLOBAL_DEFAULT) == CURLE_OK ? 0 : -1; }
 
 void dpc_http_cleanup(void) { curl_global_cleanup(); }
-
-int dpc_buf_append(dpc_buf *b, const void *p, size_t n)
-{
-    if (b->len + n + 1 > b->cap) {
-        size_t cap = b->cap ? b->cap : 4096;
-        while (cap < b->len + n + 1)
-            cap *= 2;
-        char *d = realloc(b->data, cap);
-        if (!d)
-            return -1;
-        b->data = d;
-        b->cap = cap;
-    }
-    memcpy(b->data + b->len, p, n);
-    b->len += n;
-    b->data[b->len] = '\0';
-    return 0;
-}
 
 void dpc_resp_free(dpc_resp *r)
 {

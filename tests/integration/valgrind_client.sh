@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# valgrind_client.sh - the `dapple` client under valgrind memcheck: a render
-# (its async job, polling, image and summary), a compare (OpenImageIO) and a
-# scene-file push (the local scene-file check, the PUT). Each must end with its
+# valgrind_client.sh - the `dapple` client under valgrind memcheck: a scene
+# posted and waited for, a listing, a server error, a usage error, an
+# unreachable server, a scene file pulled, a render (its async job, polling,
+# image and summary), a compare (dapple-compare, OpenImageIO) and a scene-file
+# push (the local scene-file check, the PUT). Each must end with its
 # documented exit status, no memory
 # error and nothing definitely or possibly lost (tests/valgrind.supp). Skipped
 # (no ok/FAIL lines) where valgrind is missing and for ASan builds, as
@@ -37,7 +39,7 @@ vg() {
     local name=$1 want=$2 rc=0
     shift 2
     n=$((n + 1))
-    "${VG_ENV[@]}" valgrind -q --leak-check=full --errors-for-leak-kinds=definite,possible --error-exitcode=99 \
+    "${VG_ENV[@]}" valgrind -q --trace-children=yes --leak-check=full --errors-for-leak-kinds=definite,possible --error-exitcode=99 \
         --suppressions="$here/../valgrind.supp" --log-file="$T_TMP/vg.$n.log" "$DAPPLE" "$@" \
         >"$T_TMP/vg.$n.out" 2>"$T_TMP/vg.$n.err" || rc=$?
     if [ "$rc" = "$want" ] && ! grep -q 'ERROR SUMMARY: [1-9]\|definitely lost\|possibly lost' "$T_TMP/vg.$n.log"; then
@@ -46,9 +48,14 @@ vg() {
         fail "$name" "exit $rc (wanted $want); $(head -c 600 "$T_TMP/vg.$n.log") $(head -c 200 "$T_TMP/vg.$n.err")"
     fi
 }
-# Three runs (each ~7 s: valgrind loads OpenImageIO's libraries) that cover
-# http.c, cmd_render.c, cmd_compare.c and cmd_scene.c; the other paths are
-# checked for leaks by LeakSanitizer under make test SAN=1 (client_cli.sh).
+# dapple starts in milliseconds under valgrind too; `compare` execs dapple-compare,
+# which loads OpenImageIO (valgrind follows the exec: --trace-children).
+vg memcheck_client_scene_add_wait 0 scene add "$SCN" --wait
+vg memcheck_client_scenes_table 0 scenes
+vg memcheck_client_server_error 1 scene show no-such-scene
+vg memcheck_client_usage_error 2 render --scene small --width nine -o "$T_TMP/c.png"
+vg memcheck_client_unreachable 3 --server http://127.0.0.1:9 scenes
+vg memcheck_client_scene_pull 0 scene pull small -o "$T_TMP/pulled.dapple"
 vg memcheck_client_render_json 0 render --scene small --width 32 --height 24 --spp 1 --rays 2 -o "$T_TMP/a.png" --json
 curl -s -o "$T_TMP/b.png" "$S_URL/v1/render?scene=small&width=32&height=24&spp=1&rays=2&mode=ordinary"
 vg memcheck_client_compare 0 compare "$T_TMP/a.png" "$T_TMP/b.png"
