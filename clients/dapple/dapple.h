@@ -1,8 +1,8 @@
 /* dapple.h - the `dapple` command-line client's shared declarations: options
  * every command takes, exit statuses, the HTTP layer (http.c, on libcurl), and
  * the commands (cmd_*.c). The client speaks only the HTTP API of API.md; it
- * links core for two local file readers (images for `compare`, scene files for
- * `scene push`), never to render. */
+ * links core for two local file readers, never to render: scene files (dapple,
+ * for `scene push`) and images (dapple-compare, the program behind `compare`). */
 #ifndef DAPPLE_CLIENT_H
 #define DAPPLE_CLIENT_H
 

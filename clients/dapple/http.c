@@ -133,6 +133,10 @@ int dpc_request(const dpc_opts *o, const char *method, const char *path, const c
     memset(r, 0, sizeof *r);
     if (dpc_interrupted && !ignore_interrupt)
         return DPC_EXIT_INTERRUPTED;
+    if (o->token && strpbrk(o->token, "\r\n")) {
+        fprintf(stderr, "dapple: the token holds a line break\n");
+        return DPC_EXIT_USAGE;
+    }
     char url[DPC_MAX_URL];
     size_t sl = strlen(o->server);
     while (sl > 0 && o->server[sl - 1] == '/')
