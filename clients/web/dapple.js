@@ -211,15 +211,19 @@ function cancelJob() {
   $('cancel').disabled = true;
 }
 
-function showImage(blob) {
+// Shows an image at the full render's size w x h (a preview is stretched to it).
+function showImage(blob, w, h) {
   const img = $('view');
   const old = img.src;
   img.src = URL.createObjectURL(blob);
+  img.style.width = w + 'px';
+  img.style.height = h + 'px';
   if (old.startsWith('blob:')) URL.revokeObjectURL(old);
 }
 
 async function renderFull() {
   if (!st.scene) return;
+  clearTimeout(st.restTimer); // a click on Render replaces the render the camera's rest would start
   cancelJob();
   const handle = { id: null, cancelled: false };
   st.job = handle;
@@ -235,10 +239,8 @@ async function renderFull() {
       say('status', state + ' ' + Math.round(100 * p) + '%');
     }, handle);
     if (st.job !== handle) return;
-    showImage(res.blob);
+    showImage(res.blob, body.width, body.height);
     $('progress').value = 1;
-    $('view').style.width = body.width + 'px';
-    $('view').style.height = body.height + 'px';
     say('status', body.width + 'x' + body.height + ' ' + body.mode + ': ' +
       res.stats.render_seconds.toFixed(3) + ' s render, ' + Math.round(performance.now() - t0) + ' ms in all');
     $('stats').textContent = JSON.stringify(res.stats, null, 1);
@@ -268,9 +270,7 @@ async function preview() {
     rays: Math.min(p.rays, PREVIEW_RAYS), format: 'png' });
   try {
     const r = await api('POST', '/v1/renders', JSON.stringify(body));
-    showImage(await r.blob());
-    $('view').style.width = p.width + 'px';
-    $('view').style.height = p.height + 'px';
+    showImage(await r.blob(), p.width, p.height);
   } catch (e) {
     say('status', 'preview: ' + e.message, true);
   } finally {
@@ -361,6 +361,7 @@ function drawFloat(canvas, im) {
 
 async function compareModes() {
   if (!st.scene) return;
+  clearTimeout(st.restTimer);
   cancelJob();
   const handle = { id: null, cancelled: false };
   st.job = handle;
