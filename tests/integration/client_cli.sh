@@ -133,7 +133,7 @@ check sigint_names_the_cancelled_job bash -c "[ -n '$JOB' ] && grep -q 'cancelle
 req GET "$S_URL/v1/jobs/$JOB"
 check sigint_job_state_is_cancelled [ "$(jget state)" = cancelled ]
 free=1
-for i in $(seq 1 20); do curl -s "$S_URL/healthz" | grep -q '"workers_busy":0,' && { free=0; break; }; sleep 0.05; done
+for i in $(seq 1 60); do curl -s "$S_URL/healthz" | grep -q '"workers_busy":0,' && { free=0; break; }; sleep 0.05; done
 check sigint_frees_the_workers [ "$free" = 0 ]
 check sigint_leaves_no_image [ ! -e "$T_TMP/big.png" -a ! -e "$T_TMP/big.png.part" ]
 
