@@ -121,7 +121,8 @@ fi
 check no_progress_bar_on_a_pipe bash -c "[ ! -s $T_TMP/pipe.err ]"
 
 # SIGINT during a render cancels the job on the server and frees the workers; exit 130.
-"$DAPPLE" render --scene small --width 1600 --height 1200 --spp 64 --rays 64 -o "$T_TMP/big.png" >"$OUT" 2>"$ERR" &
+# (4e8 rays: long enough to be running, under a server's per-request ray limit)
+"$DAPPLE" render --scene small --width 1024 --height 768 --spp 16 --rays 32 -o "$T_TMP/big.png" >"$OUT" 2>"$ERR" &
 DP=$!
 for i in $(seq 1 100); do curl -s "$S_URL/healthz" | grep -q '"jobs_running":1' && break; sleep 0.05; done
 kill -INT "$DP"
