@@ -348,10 +348,14 @@ static int scene_push(dpc_opts *o, int argc, char **argv)
     int rc = dpc_request(o, "PUT", path, "application/octet-stream", data, len, NULL, 0, &r);
     free(data);
     if (rc == DPC_EXIT_OK) {
+        /* The id the server lists it under is its answer's, not necessarily the URL's. */
+        cJSON *j = r.body.data ? cJSON_ParseWithLength(r.body.data, r.body.len) : NULL;
         if (o->json)
-            fwrite(r.body.data ? r.body.data : "{}\n", 1, r.body.data ? r.body.len : 3, stdout);
+            print_json(j);
         else if (!o->quiet)
-            printf("%s %s (%s)\n", esc, r.status == 201 ? "installed" : "already resident", file);
+            printf("%s %s (%s)\n", str(j, "id")[0] ? str(j, "id") : esc,
+                   r.status == 201 ? "installed" : "already resident", file);
+        cJSON_Delete(j);
     }
     dpc_resp_free(&r);
     return rc;

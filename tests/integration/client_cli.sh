@@ -171,10 +171,10 @@ check scene_rm bash -c "[ $RC = 0 ] && grep -q '^deleted small' $OUT"
 d scene show "$ID"
 check scene_rm_then_show_is_exit_1 [ "$RC" = 1 ]
 d scene push "$T_TMP/small.dapple"
-check scene_push_installs bash -c "[ $RC = 0 ] && grep -q '^$ID installed' $OUT"
+check scene_push_installs bash -c "[ $RC = 0 ] && grep -Eq '^[0-9a-f]{64} installed \($T_TMP/small.dapple\)$' $OUT"
 d scene push "$T_TMP/small.dapple"
-check scene_push_again_already_resident bash -c "[ $RC = 0 ] && grep -q '^$ID already resident' $OUT"
-d render --scene "$ID" --effect shadow --width 40 --height 30 --spp 2 --rays 4 --seed 3 -o "$T_TMP/r2.png" --quiet
+check scene_push_again_already_resident bash -c "[ $RC = 0 ] && grep -Eq '^[0-9a-f]{64} already resident' $OUT"
+d render --scene small --effect shadow --width 40 --height 30 --spp 2 --rays 4 --seed 3 -o "$T_TMP/r2.png" --quiet
 check pushed_scene_renders_same_bytes cmp -s "$T_TMP/r.png" "$T_TMP/r2.png"
 cp "$T_TMP/small.dapple" "$T_TMP/broken.dapple"
 printf 'XXXX' | dd of="$T_TMP/broken.dapple" bs=1 seek=1000 conv=notrunc 2>/dev/null
@@ -228,7 +228,7 @@ PY
     check client_sends_plain_host_and_token bash -c "grep -qi '^Host: 127.0.0.1:$RP$' $T_TMP/rec.log && grep -qi '^Authorization: Bearer tok$' $T_TMP/rec.log && ! grep -qi '^Origin:' $T_TMP/rec.log"
     : >"$T_TMP/rec.log"
     d scene push "$T_TMP/small.dapple"
-    check client_puts_scene_file_as_octet_stream bash -c "grep -q '^PUT /v1/scenes/$ID/prefiltered' $T_TMP/rec.log && grep -qi '^Content-Type: application/octet-stream$' $T_TMP/rec.log"
+    check client_puts_scene_file_as_octet_stream bash -c "grep -Eq '^PUT /v1/scenes/[0-9a-f]{64}/prefiltered' $T_TMP/rec.log && grep -qi '^Content-Type: application/octet-stream$' $T_TMP/rec.log"
     : >"$T_TMP/rec.log"
     d render --scene small -o "$T_TMP/rec.png"
     check client_render_posts_json bash -c "grep -q '^POST /v1/renders' $T_TMP/rec.log && grep -qi '^Content-Type: application/json$' $T_TMP/rec.log"
