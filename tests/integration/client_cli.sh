@@ -160,6 +160,7 @@ d compare "$T_TMP/o.exr" "$T_TMP/nothing.exr"
 check compare_unreadable_is_exit_1 [ "$RC" = 1 ]
 
 # Scene files: pull, remove, push back; the pushed scene renders the same bytes.
+d render --scene small --effect shadow --width 40 --height 30 --spp 2 --rays 4 --seed 3 -o "$T_TMP/r1.pfm" --quiet
 d scene pull small -o "$T_TMP/small.dapple"
 check scene_pull_writes_file bash -c "[ $RC = 0 ] && [ -s $T_TMP/small.dapple ] && grep -q '^wrote $T_TMP/small.dapple ([1-9][0-9]* bytes)' $OUT"
 curl -s -o "$T_TMP/small-curl.dapple" "$S_URL/v1/scenes/small/prefiltered"
@@ -174,8 +175,9 @@ d scene push "$T_TMP/small.dapple"
 check scene_push_installs bash -c "[ $RC = 0 ] && grep -Eq '^[0-9a-f]{64} installed \($T_TMP/small.dapple\)$' $OUT"
 d scene push "$T_TMP/small.dapple"
 check scene_push_again_already_resident bash -c "[ $RC = 0 ] && grep -Eq '^[0-9a-f]{64} already resident' $OUT"
-d render --scene small --effect shadow --width 40 --height 30 --spp 2 --rays 4 --seed 3 -o "$T_TMP/r2.png" --quiet
-check pushed_scene_renders_same_bytes cmp -s "$T_TMP/r.png" "$T_TMP/r2.png"
+# PFM: raw floats, no metadata naming the scene's id.
+d render --scene small --effect shadow --width 40 --height 30 --spp 2 --rays 4 --seed 3 -o "$T_TMP/r2.pfm" --quiet
+check pushed_scene_renders_same_pixels cmp -s "$T_TMP/r1.pfm" "$T_TMP/r2.pfm"
 cp "$T_TMP/small.dapple" "$T_TMP/broken.dapple"
 printf 'XXXX' | dd of="$T_TMP/broken.dapple" bs=1 seek=1000 conv=notrunc 2>/dev/null
 d scene push "$T_TMP/broken.dapple"
