@@ -41,18 +41,6 @@ static void end_job(srv_registry *r)
     pthread_mutex_unlock(&r->lock);
 }
 
-void srv_scene_file_content_id(const void *file, size_t len, char out[65])
-{
-    dp_sha256 c;
-    dp_sha256_init(&c);
-    dp_sha256_update(&c, SRV_CONTENT_ID_VERSION "\n", sizeof SRV_CONTENT_ID_VERSION);
-    if (len > SRV_SCENEFILE_HEADER)
-        dp_sha256_update(&c, (const unsigned char *)file + SRV_SCENEFILE_HEADER, len - SRV_SCENEFILE_HEADER);
-    unsigned char d[DP_SHA256_BYTES];
-    dp_sha256_final(&c, d);
-    dp_hex_encode(d, sizeof d, out);
-}
-
 static void *export_main(void *arg)
 {
     file_job *j = arg;
@@ -64,7 +52,7 @@ static void *export_main(void *arg)
     if (dp_scenefile_encode(j->sc->scene, j->sc->id, &buf, &len, &err) == DP_OK) {
         /* A peer installs it under its content id (PUT /v1/scenes/{content id}/prefiltered). */
         char cid[65];
-        srv_scene_file_content_id(buf, len, cid);
+        dp_scenefile_content_id(buf, len, cid);
         pthread_mutex_lock(&j->reg->lock);
         snprintf(j->sc->content_id, sizeof j->sc->content_id, "%s", cid);
         pthread_mutex_unlock(&j->reg->lock);
@@ -98,7 +86,7 @@ static void install(file_job *j, api_response *resp)
     /* The id written in the file is its sender's word; the id it is listed
      * under is the one its content hashes to. */
     char cid[65];
-    srv_scene_file_content_id(j->body, j->len, cid);
+    dp_scenefile_content_id(j->body, j->len, cid);
     if (strcmp(cid, j->id) != 0) {
         dp_scene_release(s);
         api_error(resp, API_BAD_REQUEST, "id", "the file's content id is %s, not \"%.64s\" (it was exported as "

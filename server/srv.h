@@ -235,20 +235,11 @@ void srv_registry_cancel_all(srv_registry *r);
 void srv_scene_file_get(srv *s, const char *key, api_response *resp, srv_defer **defer);
 /* PUT /v1/scenes/{id}/prefiltered: takes the malloc'ed *body (set to NULL) and
  * verifies it (magic, version, checksum, structure, and {id} equal to the
- * content id re-derived from the file, srv_scene_file_content_id) and lists
+ * content id re-derived from the file, dp_scenefile_content_id) and lists
  * the scene ready: 201 (200 if that id is resident already); a bad file is a 400 and changes nothing. */
 void srv_scene_file_put(srv *s, const char *id, char **body, size_t len, api_response *resp,
                         srv_defer **defer);
 
-/* The content id (64 hex) of a prefiltered scene file: SHA-256 over a version
- * line and everything after its SRV_SCENEFILE_HEADER-byte header (what the
- * header's checksum covers: the section table, the arrays, the scene's JSON).
- * It is a function of the file's own description and triangle bytes, never of
- * the id written in its header, and lives in another domain than description
- * ids (srv_scene_id), so an installed file never stands in for a posted scene. */
-void srv_scene_file_content_id(const void *file, size_t len, char out[65]);
-#define SRV_SCENEFILE_HEADER 128
-#define SRV_CONTENT_ID_VERSION "dapple-scenefile-content/1"
 
 /* The content-hash id (64 hex) of a scene description: canonical JSON, the bytes of
  * every mesh it names (resolved like the loader does), and the id version. */

@@ -32,7 +32,8 @@ static const char SCENE_HELP[] =
     "rm    deletes a scene (renders already running on it finish first).\n"
     "pull  downloads a ready scene as a prefiltered scene file.\n"
     "push  installs a prefiltered scene file (from `pull` or `dappled prefilter`); the file is\n"
-    "      verified here first, and its id (or --id) names it.\n"
+    "      verified here first and PUT under its content id (dp_scenefile_content_id: what the\n"
+    "      server lists it under), or under --id.\n"
     "ID is a scene id or a unique name. Common options: dapple --help.\n";
 
 static double num(const cJSON *o, const char *k)
@@ -338,6 +339,9 @@ static int scene_push(dpc_opts *o, int argc, char **argv)
         return DPC_EXIT_REFUSED;
     }
     dp_scene_release(s);
+    /* The server lists a pushed file under the id re-derived from its content
+     * (API.md: the id must match the content), not the one written in it. */
+    dp_scenefile_content_id(data, len, id);
     char esc[512], path[640];
     if (dpc_escape(given_id ? given_id : id, esc, sizeof esc) != 0) {
         free(data);

@@ -421,6 +421,18 @@ static dp_status copy_arrays(dp_scene *s, const unsigned char *p, const file_sec
     return pf_stop_bounds(pf, &s->bvh, NULL);
 }
 
+void dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1])
+{
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, DP_SCENEFILE_CONTENT_VERSION "\n", sizeof DP_SCENEFILE_CONTENT_VERSION);
+    if (len > HEADER_BYTES)
+        dp_sha256_update(&c, (const unsigned char *)data + HEADER_BYTES, len - HEADER_BYTES);
+    unsigned char d[DP_SHA256_BYTES];
+    dp_sha256_final(&c, d);
+    dp_hex_encode(d, sizeof d, out);
+}
+
 dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *err)
 {
     const unsigned char *p = data;

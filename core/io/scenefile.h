@@ -23,6 +23,16 @@
  * or DP_ERR_INVALID if the scene is not prepared. */
 dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char **out, size_t *len, dp_error *err);
 
+/* The content id (64 hex digits and a NUL) of a scene file's bytes: SHA-256
+ * over the line DP_SCENEFILE_CONTENT_VERSION and everything after the file's
+ * 128-byte header (what its checksum covers: the section table, the arrays,
+ * the scene's JSON). A function of the file's own description and triangles,
+ * never of the id written in its header, in another domain than the server's
+ * description ids, so an installed file never stands in for a posted scene.
+ * `dappled serve` lists a PUT file under it; `dapple scene push` PUTs to it. */
+#define DP_SCENEFILE_CONTENT_VERSION "dapple-scenefile-content/1"
+void dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1]);
+
 /* Decodes and verifies a scene file: magic, version, endianness, sizes,
  * checksum, then every index and value a traversal relies on (child and
  * triangle ranges, depth, finite coordinates, opacities in [0, 1]), so a
