@@ -82,7 +82,7 @@ paths:
             text/plain: {schema: {type: string}}
   /:
     get:
-      summary: A small web page to pick a scene, set parameters, render and view
+      summary: The web page (clients/web/, compiled into dappled) - scene list, parameters, orbit camera, async renders with progress and cancel, ordinary and prefiltered side by side
       responses:
         "200":
           description: HTML.
