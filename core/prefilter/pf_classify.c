@@ -26,6 +26,12 @@
 /* ... and when it encloses volume: |V| / A^1.5 (0.094 for a sphere, 0.054 for a
  * 4x2x1 brick) above this. A double-sided card is closed but encloses nothing. */
 #define SOLID_MIN_VOLUME_RATIO 1e-3
+/* A node makes part of a solid's surface only up to this many times the
+ * solid's thickness 4|V|/A (2r for a tube of radius r, 4R/3 for a ball): a
+ * node larger than that holds pieces of thin solids (strands, needles, twigs)
+ * as an aggregate. Measured diagonal / thickness: blob 2.7, bunny 4.7, Buddha
+ * 9.4 (so they stay exactly as opaque as before), tube hair about 125. */
+#define SOLID_THICKNESS_SPAN 16.0
 
 static inline uint64_t mix(uint64_t z)
 {
@@ -183,8 +189,9 @@ static long find_closed_components(const dp_bvh *bvh, const eslot *et, size_t es
  * composed, which keeps that correlation. is_closed[c] says if component c (by
  * root triangle) is a closed solid; cmin and cmax are scratch of ntris entries.
  * Returns 0, or -1 when out of memory (flags untouched). */
-static int flag_nodes_holding_solids(const dp_bvh *bvh, uint32_t *parent, const uint32_t *is_closed, uint32_t *cmin,
-                                     uint32_t *cmax, uint8_t *flags)
+static int flag_nodes_holding_solids(const dp_bvh *bvh, uint32_t *parent, const uint32_t *is_closed,
+                                     const double *vol, const double *area, uint32_t *cmin, uint32_t *cmax,
+                                     int hc, uint8_t *flags)
 {
     uint32_t n = bvh->ntris;
     float *cdiag = malloc((size_t)n * 7 * sizeof *cdiag); /* box (6) then diagonal */
@@ -213,20 +220,30 @@ static int flag_nodes_holding_solids(const dp_bvh *bvh, uint32_t *parent, const 
     }
     for (uint32_t c = 0; c < n; c++) {
         float *b = cdiag + (size_t)c * 7;
-        b[6] = is_closed[c] ? v3_len(v3(b[3] - b[0], b[4] - b[1], b[5] - b[2])) : 0.0f;
+        if (!is_closed[c]) {
+            b[6] = 0.0f;
+            continue;
+        }
+        /* the largest node the solid makes opaque: its own size, or SOLID_THICKNESS_SPAN
+         * times its thickness where it is thin */
+        double diag = v3_len(v3(b[3] - b[0], b[4] - b[1], b[5] - b[2]));
+        double span = area[c] > 0.0 ? SOLID_THICKNESS_SPAN * 4.0 * fabs(vol[c]) / area[c] : diag;
+        b[6] = (float)(span < diag ? span : diag);
     }
     uint32_t nn = bvh->nnodes;
     uint32_t *slo = malloc((size_t)nn * sizeof *slo), *shi = malloc((size_t)nn * sizeof *shi);
     uint32_t *rlo = malloc((size_t)nn * sizeof *rlo), *rhi = malloc((size_t)nn * sizeof *rhi);
     float *sd = malloc((size_t)nn * sizeof *sd);
+    uint8_t *height = malloc((size_t)nn);
     int rc = -1;
-    if (!slo || !shi || !rlo || !rhi || !sd)
+    if (!slo || !shi || !rlo || !rhi || !sd || !height)
         goto out;
     for (uint32_t i = nn; i-- > 0;) {
         const bvh_node *nd = &bvh->nodes[i];
         slo[i] = UINT32_MAX;
         shi[i] = 0;
         sd[i] = 0.0f;
+        height[i] = 0;
         if (bvh_is_leaf(nd) || nd->first == 0) {
             rlo[i] = nd->first;
             rhi[i] = nd->first + nd->count;
@@ -245,6 +262,8 @@ static int flag_nodes_holding_solids(const dp_bvh *bvh, uint32_t *parent, const 
             slo[i] = slo[l] < slo[r] ? slo[l] : slo[r];
             shi[i] = shi[l] > shi[r] ? shi[l] : shi[r];
             sd[i] = fmaxf(sd[l], sd[r]);
+            int h = 1 + (height[l] > height[r] ? height[l] : height[r]);
+            height[i] = (uint8_t)(h > 255 ? 255 : h);
         }
         float diag = v3_len(v3(nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]));
         if (sd[i] > diag)
@@ -256,10 +275,16 @@ static int flag_nodes_holding_solids(const dp_bvh *bvh, uint32_t *parent, const 
             if (cut)
                 flags[i] |= PF_FLAG_MEASURE;
         }
+        /* Below h_c a node's opacity comes from its triangles: where they are pieces
+         * of a closed surface (a thin solid's, held as an aggregate), measure them by
+         * rays, as the per-triangle estimate counts both crossings of each line. */
+        if (!(flags[i] & PF_FLAG_OPAQUE) && slo[i] != UINT32_MAX && height[i] < hc)
+            flags[i] |= PF_FLAG_MEASURE;
     }
     rc = 0;
 out:
     free(sd);
+    free(height);
     free(cdiag);
     free(slo);
     free(shi);
@@ -268,7 +293,7 @@ out:
     return rc;
 }
 
-long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
+long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch, int hc)
 {
     uint32_t n = bvh->ntris;
     if (n == 0)
@@ -287,7 +312,7 @@ long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch)
     closed = find_closed_components(bvh, et, es, parent, pparent, &cs);
     /* The edge and triangle counts are spent: their arrays hold each component's
      * first and last triangle from here. */
-    if (flags && flag_nodes_holding_solids(bvh, parent, cs.two, cs.edges, cs.tris, flags) != 0)
+    if (flags && flag_nodes_holding_solids(bvh, parent, cs.two, cs.vol, cs.area, cs.edges, cs.tris, hc, flags) != 0)
         closed = -1;
 out:
     free(vt);

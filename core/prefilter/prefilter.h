@@ -126,11 +126,16 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
 /* Connectivity analysis (pf_classify.c), linear in triangles and nodes.
  * Classification: if flags is non-NULL, finds closed connected components that
  * enclose volume (every edge shared by two triangles: the blob, a scanned
- * statue, a brick), marks PF_FLAG_OPAQUE on every node holding part of one and
- * PF_FLAG_MEASURE on nodes that hold them whole while a child does not. Patches: if patch is non-NULL (ntris entries), patch[t] names the
+ * statue, a brick, a tube strand), marks PF_FLAG_OPAQUE on every node holding
+ * part of one at the scale of its surface (up to SOLID_THICKNESS_SPAN times
+ * its thickness: a node larger than that holds thin solids as an aggregate),
+ * and PF_FLAG_MEASURE on nodes that hold them whole while a child does not, and
+ * on nodes below height hc that hold any piece of one (a line through a closed
+ * surface crosses it twice: the per-triangle estimate would count both).
+ * Patches: if patch is non-NULL (ntris entries), patch[t] names the
  * flat patch of triangle t (edge-adjacent, coplanar, equal opacity: a leaf quad),
  * which the per-triangle estimate treats as one piece. Returns the number of
  * closed components, or -1 out of memory. */
-long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch);
+long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch, int hc);
 
 #endif

@@ -199,13 +199,39 @@ static dp_status gen_grass(const cJSON *it, const char *pf, dp_trilist *out, dp_
 }
 
 static const char *const HAIR_KEYS[] = {"procedural", "transform", "seed", "opacity", "strands", "segments",
-                                        "radius", "length", "width", "curl", NULL};
+                                        "radius", "length", "width", "curl", "profile", "sides", NULL};
 
-/* A hairball: ribbon strands rooted on a sphere, wandering outward. */
+/* One ring of a tube strand: `sides` vertices around p in the plane of u and v
+ * (unit, normal to the strand), at distance rad. */
+static void tube_ring(dp_vec3 p, dp_vec3 u, dp_vec3 v, float rad, int sides, dp_vec3 *ring)
+{
+    for (int j = 0; j < sides; j++) {
+        float a = 2.0f * PI_F * (float)j / (float)sides;
+        ring[j] = v3_add(p, v3_add(v3_mul(u, rad * cosf(a)), v3_mul(v, rad * sinf(a))));
+    }
+}
+
+/* An end cap: a fan over the ring (sides - 2 triangles), facing `out`. */
+static dp_status tube_cap(dp_trilist *out, const dp_vec3 *ring, int sides, int reverse, float opacity, dp_error *err)
+{
+    for (int j = 1; j + 1 < sides; j++) {
+        if (reverse)
+            TRY(dp_trilist_push(out, ring[0], ring[j + 1], ring[j], opacity, err));
+        else
+            TRY(dp_trilist_push(out, ring[0], ring[j], ring[j + 1], opacity, err));
+    }
+    return DP_OK;
+}
+
+/* A hairball: strands rooted on a sphere, wandering outward. Each strand is a
+ * ribbon (two triangles a segment, facing along a fixed direction) or, with
+ * "profile": "tube", a closed tube of `sides` sides and diameter `width` with
+ * end caps, its rings' vertices shared so the tube is watertight (the way fur
+ * reaches a triangle renderer). Both follow the same paths for a seed. */
 static dp_status gen_hair(const cJSON *it, const char *pf, dp_trilist *out, dp_error *err)
 {
     double opacity, radius, length, width, curl;
-    int64_t strands, segs, seed;
+    int64_t strands, segs, seed, sides;
     TRY(dp_json_check_keys(it, HAIR_KEYS, pf, err));
     TRY(dp_json_int(it, "strands", 5000, 1, GEN_MAX_COUNT, &strands, pf, err));
     TRY(dp_json_int(it, "segments", 8, 1, 256, &segs, pf, err));
@@ -215,9 +241,17 @@ static dp_status gen_hair(const cJSON *it, const char *pf, dp_trilist *out, dp_e
     TRY(dp_json_num(it, "length", 0.8 * radius, 1e-30, 1e30, &length, pf, err));
     TRY(dp_json_num(it, "width", 0.006 * radius, 1e-30, 1e30, &width, pf, err));
     TRY(dp_json_num(it, "curl", 0.6, 0.0, 10.0, &curl, pf, err));
-    TRY(check_budget(out, 2u * (uint64_t)strands * (uint64_t)segs, pf, err));
+    char profile[16];
+    TRY(dp_json_str(it, "profile", "ribbon", profile, sizeof profile, pf, err));
+    const int tube = !strcmp(profile, "tube");
+    if (!tube && strcmp(profile, "ribbon"))
+        return dp_fail(err, DP_ERR_INVALID, pf, "profile: \"ribbon\" or \"tube\", not \"%s\"", profile);
+    TRY(dp_json_int(it, "sides", 3, 3, 32, &sides, pf, err));
+    uint64_t per_strand = tube ? 2u * (uint64_t)segs * (uint64_t)sides + 2u * (uint64_t)(sides - 2) : 2u * (uint64_t)segs;
+    TRY(check_budget(out, (uint64_t)strands * per_strand, pf, err));
     dp_rng r = dp_rng_make((uint64_t)seed, 0x68616972ull, 0);
     float step = (float)length / (float)segs, hw = 0.5f * (float)width;
+    dp_vec3 ring[2][32];
     for (int64_t i = 0; i < strands; i++) {
         dp_vec3 n = rng_unit(&r);
         dp_vec3 p = v3_mul(n, (float)radius * rng_range(&r, 0.5f, 1.0f));
@@ -225,6 +259,11 @@ static dp_status gen_hair(const cJSON *it, const char *pf, dp_trilist *out, dp_e
         dp_vec3 fixed = rng_unit(&r);
         dp_vec3 w = v3_mul(v3_norm(v3_cross(d, fixed)), hw);
         dp_vec3 l = v3_sub(p, w), rr = v3_add(p, w);
+        int cur = 0;
+        if (tube) {
+            tube_ring(p, v3_norm(w), v3_norm(v3_cross(d, w)), hw, (int)sides, ring[cur]);
+            TRY(tube_cap(out, ring[cur], (int)sides, 1, (float)opacity, err));
+        }
         for (int64_t k = 0; k < segs; k++) {
             d = v3_norm(v3_add(d, v3_mul(rng_unit(&r), (float)curl)));
             p = v3_add(p, v3_mul(d, step));
@@ -232,11 +271,24 @@ static dp_status gen_hair(const cJSON *it, const char *pf, dp_trilist *out, dp_e
             if (v3_len(wn) < 1e-3f)
                 wn = v3_cross(d, v3(0.0f, 1.0f, 0.0f));
             w = v3_mul(v3_norm(wn), hw);
+            if (tube) { /* the next ring, and the quads between the two */
+                int nxt = cur ^ 1;
+                tube_ring(p, v3_norm(w), v3_norm(v3_cross(d, w)), hw, (int)sides, ring[nxt]);
+                for (int j = 0; j < (int)sides; j++) {
+                    int j1 = j + 1 == (int)sides ? 0 : j + 1;
+                    TRY(dp_trilist_push_quad(out, ring[cur][j], ring[cur][j1], ring[nxt][j1], ring[nxt][j],
+                                             (float)opacity, err));
+                }
+                cur = nxt;
+                continue;
+            }
             dp_vec3 l2 = v3_sub(p, w), r2 = v3_add(p, w);
             TRY(dp_trilist_push_quad(out, l, rr, r2, l2, (float)opacity, err));
             l = l2;
             rr = r2;
         }
+        if (tube)
+            TRY(tube_cap(out, ring[cur], (int)sides, 0, (float)opacity, err));
     }
     return DP_OK;
 }

@@ -81,6 +81,7 @@ elif [ -n "$QUICK" ]; then
     sweep hairball hair.json ao 32 24 $R 64 $all
     sweep scopia-bush scopia.json shadow 32 24 $R 64 $closed
     sweep blob blob.json shadow 32 24 $R 64 $closed
+    sweep tube-hair tube-hair.json shadow 32 24 $R 64 $closed
 else
     stamp sweep
     R=1,4,9,16,25,49,100
@@ -90,6 +91,7 @@ else
     sweep scopia-bush scopia.json shadow 64 48 $R 576 $closed
     sweep blob blob.json shadow 64 48 $R 576 $closed
     sweep buddha buddha.json shadow 64 48 $R 576 $closed
+    sweep tube-hair tube-hair.json shadow 64 48 $R 576 $closed
 fi
 
 # --- 1b. prefilter settings: each of lambda, band and h_c moved from its default ---

@@ -571,3 +571,77 @@ TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
     }
     dp_scene_free(s);
 }
+
+/* Classification by thickness: a closed solid makes nodes opaque only up to
+ * SOLID_THICKNESS_SPAN times its thickness. Tube strands (closed, watertight,
+ * 2r thick) are held as an aggregate above that scale; a thick solid (the blob)
+ * keeps every node it cuts opaque, as before; in a mixture each keeps its own
+ * rule. Nodes below h_c holding pieces of a solid are measured, not estimated. */
+static void count_flags(const dp_scene *s, uint32_t lo, uint32_t hi, uint32_t *opaque, uint32_t *measured,
+                        uint32_t *nodes)
+{
+    *opaque = *measured = *nodes = 0;
+    for (uint32_t i = 0; i < s->bvh.nnodes; i++) {
+        const bvh_node *nd = &s->bvh.nodes[i];
+        if (!bvh_is_leaf(nd))
+            continue;
+        if (nd->first < lo || nd->first >= hi) /* leaves of one item only */
+            continue;
+        (*nodes)++;
+        *opaque += (s->pf.flags[i] & PF_FLAG_OPAQUE) != 0;
+        *measured += (s->pf.flags[i] & PF_FLAG_MEASURE) != 0;
+    }
+}
+
+TEST(thin_closed_solids_are_aggregates_thick_ones_stay_opaque)
+{
+    const char *tubes = "{\"geometry\":[{\"procedural\":\"hair\",\"profile\":\"tube\",\"sides\":3,\"strands\":1500,"
+                        "\"segments\":8,\"radius\":0.8,\"seed\":3,\"opacity\":1}],\"effects\":[\"ao\"]}";
+    dp_scene *s = h_scene_pf(tubes);
+    CHECK(s->pf.solid_components == 1500); /* every strand a closed tube */
+    uint32_t opaque, measured, nodes;
+    count_flags(s, 0, s->bvh.ntris, &opaque, &measured, &nodes);
+    /* The leaves are at the strands' scale: a few are opaque pieces of surface,
+     * most hold tube pieces of a node far larger than 2r: translucent, measured. */
+    uint32_t interior_opaque = 0, interior = 0;
+    for (uint32_t i = 0; i < s->bvh.nnodes; i++)
+        if (!bvh_is_leaf(&s->bvh.nodes[i])) {
+            interior++;
+            interior_opaque += (s->pf.flags[i] & PF_FLAG_OPAQUE) != 0;
+        }
+    printf("    tubes: %u of %u interior nodes opaque, %u of %u leaves measured\n", interior_opaque, interior,
+           measured, nodes);
+    CHECK(interior_opaque * 4 < interior);
+    CHECK(measured * 2 > nodes);
+    dp_scene_free(s);
+
+    s = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":48}],\"effects\":[\"ao\"]}");
+    CHECK(s->pf.solid_components == 1);
+    CHECK(s->pf.opaque_nodes > 0 && s->pf.translucent_nodes * 50 < s->pf.opaque_nodes);
+    dp_scene_free(s);
+
+    /* Both in one scene: the blob's leaves stay opaque, the strands' do not. */
+    s = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":48,\"transform\":{\"translate\":[4,0,0]}},"
+                   "{\"procedural\":\"hair\",\"profile\":\"tube\",\"sides\":4,\"strands\":1000,\"segments\":6,"
+                   "\"radius\":0.8,\"seed\":5,\"opacity\":1}],\"effects\":[\"ao\"]}");
+    CHECK(s->pf.solid_components == 1001);
+    uint32_t blob_opaque = 0, blob_leaves = 0, hair_opaque = 0, hair_leaves = 0;
+    for (uint32_t i = 0; i < s->bvh.nnodes; i++) {
+        const bvh_node *nd = &s->bvh.nodes[i];
+        if (!bvh_is_leaf(nd))
+            continue;
+        int op = (s->pf.flags[i] & PF_FLAG_OPAQUE) != 0;
+        if (nd->bmin[0] > 2.0f) { /* the blob sits at x = 4, the hairball at the origin */
+            blob_leaves++;
+            blob_opaque += op;
+        } else {
+            hair_leaves++;
+            hair_opaque += op;
+        }
+    }
+    printf("    mixture: blob leaves opaque %u of %u, strand leaves opaque %u of %u\n", blob_opaque, blob_leaves,
+           hair_opaque, hair_leaves);
+    CHECK(blob_leaves > 0 && blob_opaque == blob_leaves);
+    CHECK(hair_leaves > 0 && hair_opaque * 2 < hair_leaves);
+    dp_scene_free(s);
+}
