@@ -244,8 +244,11 @@ static dp_status gen_hair(const cJSON *it, const char *pf, dp_trilist *out, dp_e
     char profile[16];
     TRY(dp_json_str(it, "profile", "ribbon", profile, sizeof profile, pf, err));
     const int tube = !strcmp(profile, "tube");
-    if (!tube && strcmp(profile, "ribbon"))
-        return dp_fail(err, DP_ERR_INVALID, pf, "profile: \"ribbon\" or \"tube\", not \"%s\"", profile);
+    if (!tube && strcmp(profile, "ribbon")) {
+        char field[96];
+        snprintf(field, sizeof field, "%s.profile", pf);
+        return dp_fail(err, DP_ERR_INVALID, field, "%s must be \"ribbon\" or \"tube\", not \"%s\"", field, profile);
+    }
     TRY(dp_json_int(it, "sides", 3, 3, 32, &sides, pf, err));
     uint64_t per_strand = tube ? 2u * (uint64_t)segs * (uint64_t)sides + 2u * (uint64_t)(sides - 2) : 2u * (uint64_t)segs;
     TRY(check_budget(out, (uint64_t)strands * per_strand, pf, err));

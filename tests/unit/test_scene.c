@@ -38,6 +38,10 @@ TEST(loader_rejects_bad_scenes_naming_the_field)
                  "geometry[0].opacity");
     EXPECT_ERROR("{\"geometry\":[{\"procedural\":\"forest\"}]}", DP_ERR_INVALID, "geometry[0].procedural");
     EXPECT_ERROR("{\"geometry\":[{\"procedural\":\"tree\",\"leafs\":10}]}", DP_ERR_INVALID, "geometry[0].leafs");
+    EXPECT_ERROR("{\"geometry\":[{\"procedural\":\"hair\",\"profile\":\"cylinder\"}]}", DP_ERR_INVALID,
+                 "geometry[0].profile");
+    EXPECT_ERROR("{\"geometry\":[{\"procedural\":\"hair\",\"profile\":\"tube\",\"sides\":2}]}", DP_ERR_INVALID,
+                 "geometry[0].sides");
     EXPECT_ERROR("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":0}]}", DP_ERR_INVALID, "geometry[0].leaves");
     EXPECT_ERROR("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":2.5}]}", DP_ERR_INVALID, "geometry[0].leaves");
     EXPECT_ERROR("{\"geometry\":[{\"procedural\":\"grass\",\"blades\":1e12}]}", DP_ERR_INVALID,
