@@ -251,6 +251,13 @@ static void ply_line(ply_header *h)
         h->done = 1;
     } else if (strncmp(p, "element", 7) == 0 && (p[7] == ' ' || p[7] == '\t')) {
         p += 7 + strspn(p + 7, " \t");
+        /* Assimp reads the count where the name starts when the name is none it
+         * knows, so a name of digits ("element 2222...2vertex 4") is a count too
+         * (found by the mesh fuzzer: 350 bytes asked for 57 GB). */
+        if (*p >= '0' && *p <= '9') {
+            unsigned long long d = strtoull(p, NULL, 10);
+            h->elements = d > UINT64_MAX - h->elements ? UINT64_MAX : h->elements + d;
+        }
         p += strcspn(p, " \t"); /* the element's name */
         unsigned long long n = strtoull(p, NULL, 10); /* ULLONG_MAX on overflow; "-1" wraps: huge */
         h->elements = n > UINT64_MAX - h->elements ? UINT64_MAX : h->elements + n;

@@ -179,16 +179,20 @@ TEST(fuzz_replay_that_hangs_fails_at_its_timeout)
 TEST(ply_file_with_unterminated_or_oversized_header_is_refused_before_assimp)
 {
     const char *bad[] = {"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n",
-                         "ply\nformat ascii 1.0\nelement vertex 2222222224\nproperty float x\nend_header\n0\n"};
-    const char *why[] = {"end_header", "declares 2222222224 elements"};
-    const char *paths[] = {h_tmpfile(".ply", bad[0]), h_tmpfile(".txt", bad[0]), h_tmpfile(".ply", bad[1])};
-    for (int i = 0; i < 3; i++) {
+                         "ply\nformat ascii 1.0\nelement vertex 2222222224\nproperty float x\nend_header\n0\n",
+                         /* a name of digits: Assimp takes it for the count */
+                         "ply\nformat ascii 1.0\nelement 2222222224vertex 3\nproperty float x\nend_header\n0\n1\n2\n"};
+    const char *why[] = {"end_header", "declares 2222222224 elements", "declares 2222222227 elements"};
+    const char *paths[] = {h_tmpfile(".ply", bad[0]), h_tmpfile(".txt", bad[0]), h_tmpfile(".ply", bad[1]),
+                           h_tmpfile(".ply", bad[2])};
+    for (int i = 0; i < 4; i++) {
         dp_trilist l;
         dp_trilist_init(&l);
         dp_error err;
         dp_status st = dp_mesh_load(paths[i], 1.0f, &l, "mesh", &err);
         unlink(paths[i]);
-        CHECK_MSG(st == DP_ERR_INVALID && strstr(err.message, why[i / 2]) && l.count == 0, "%s", err.message);
+        CHECK_MSG(st == DP_ERR_INVALID && strstr(err.message, why[i < 2 ? 0 : i - 1]) && l.count == 0, "%s",
+                  err.message);
         dp_trilist_free(&l);
     }
     const char *good = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
