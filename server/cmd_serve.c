@@ -64,6 +64,9 @@ static void serve_usage(FILE *f)
         "  --job-ttl S                 seconds a finished async job (and its image) is kept (default 600)\n"
         "  --max-jobs N                finished async jobs kept at most (default 1000)\n"
         "  --retry-after S             Retry-After of 503 answers (default 1)\n"
+        "  --queue-wait S              a render (not async) finding the queue full waits up to S seconds,\n"
+        "                              suspended, for a slot before its 503; the client with the fewest\n"
+        "                              jobs queued gets the next slot; 0: 503 at once (default 2)\n"
         "  --quiet                     no request log lines (start-up and errors are still logged)\n"
         "  -h, --help                  this text\n\n"
         "Logs are JSON lines on stderr, one per request: method, path, status, ms, bytes.\n");
@@ -136,6 +139,7 @@ static void config_defaults(srv_config *c)
     c->job_ttl_s = 600;
     c->max_jobs = 1000;
     c->retry_after_s = 1;
+    c->queue_wait_s = SRV_QUEUE_WAIT_S;
     c->max_request_rays = SRV_MAX_REQUEST_RAYS;
     c->max_render_seconds = SRV_MAX_RENDER_SECONDS;
     c->max_result_bytes = SRV_MAX_RESULT_BYTES;
@@ -200,6 +204,7 @@ static const struct option SERVE_OPTS[] = {
     {"job-ttl", required_argument, NULL, O_VALUE},
     {"max-jobs", required_argument, NULL, O_VALUE},
     {"retry-after", required_argument, NULL, O_VALUE},
+    {"queue-wait", required_argument, NULL, O_VALUE},
     {"isa", required_argument, NULL, O_VALUE},
     {"token-file", required_argument, NULL, O_VALUE},
     {"allowed-host", required_argument, NULL, O_VALUE},
@@ -322,6 +327,13 @@ static int parse_flags(int argc, char **argv, srv_config *c)
                 return bad(a, "must be at least 1K");
             else
                 c->max_json_bytes = z;
+        } else if (!strcmp(a, "--queue-wait")) {
+            char *end;
+            errno = 0;
+            double d = strtod(v, &end);
+            if (end == v || *end || errno || !(d >= 0 && d <= 600))
+                return bad(a, "must be a number of seconds in 0..600 (0: answer 503 at once)");
+            c->queue_wait_s = d;
         } else if (!strcmp(a, "--drain-seconds")) {
             char *end;
             double d = strtod(v, &end);
@@ -454,6 +466,7 @@ int srv_cmd_serve(int argc, char **argv)
     cJSON_AddStringToObject(extra, "isa", dp_isa_name(dp_isa_active()));
     cJSON_AddNumberToObject(extra, "http_threads", s->cfg.http_threads);
     cJSON_AddNumberToObject(extra, "queue", s->cfg.queue);
+    cJSON_AddNumberToObject(extra, "queue_wait_s", s->cfg.queue_wait_s);
     cJSON_AddBoolToObject(extra, "auth", s->cfg.token != NULL);
     cJSON_AddStringToObject(extra, "scene_root", s->cfg.scene_root);
     srv_log("info", extra, "dappled %s serving", DAPPLE_VERSION);

@@ -166,7 +166,7 @@ static void do_render(srv *s, const srv_request *rq, const cJSON *root, api_resp
         return;
     }
     if (req.async) {
-        if (srv_jobs_submit(s->jobs, sc, &req, NULL, id, resp) != 0)
+        if (srv_jobs_submit(s->jobs, sc, &req, NULL, rq->client, id, resp) != 0)
             return;
         char url[96];
         snprintf(url, sizeof url, "/v1/jobs/%s", id);
@@ -184,7 +184,7 @@ static void do_render(srv *s, const srv_request *rq, const cJSON *root, api_resp
         api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
         return;
     }
-    if (srv_jobs_submit(s->jobs, sc, &req, d, id, resp) != 0) {
+    if (srv_jobs_submit(s->jobs, sc, &req, d, rq->client, id, resp) != 0) {
         srv_defer_release(d);
         return;
     }

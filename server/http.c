@@ -93,6 +93,30 @@ static enum MHD_Result collect_arg(void *cls, enum MHD_ValueKind kind, const cha
     return MHD_YES;
 }
 
+/* A key of the client's address (FNV-1a of its bytes; 0 if unknown): requests
+ * from one address share one fair share of the queue and the workers. */
+static uint64_t client_key(struct MHD_Connection *c)
+{
+    const union MHD_ConnectionInfo *ci = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CLIENT_ADDRESS);
+    if (!ci || !ci->client_addr)
+        return 0;
+    const unsigned char *b;
+    size_t n;
+    if (ci->client_addr->sa_family == AF_INET) {
+        b = (const unsigned char *)&((const struct sockaddr_in *)ci->client_addr)->sin_addr;
+        n = 4;
+    } else if (ci->client_addr->sa_family == AF_INET6) {
+        b = (const unsigned char *)&((const struct sockaddr_in6 *)ci->client_addr)->sin6_addr;
+        n = 16;
+    } else {
+        return 0;
+    }
+    uint64_t h = 1469598103934665603ull;
+    for (size_t i = 0; i < n; i++)
+        h = (h ^ b[i]) * 1099511628211ull;
+    return h ? h : 1;
+}
+
 static const char *header(struct MHD_Connection *c, const char *name)
 {
     return MHD_lookup_connection_value(c, MHD_HEADER_KIND, name);
@@ -273,7 +297,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
         api_error(&r, API_BAD_REQUEST, "query", "more than %d query parameters", API_MAX_QUERY);
         return send_response(c, rq, &r);
     }
-    srv_request req = {rq->method, rq->path, q.kv, q.n, rq->body, rq->len, &rq->body, rq->authorized, rq->origin_ok};
+    srv_request req = {rq->method, rq->path, q.kv, q.n, rq->body, rq->len, &rq->body, rq->authorized, rq->origin_ok,
+                       client_key(c)};
     srv_defer *d = NULL;
     srv_handle(s, &rq->route, &req, &r, &d);
     if (!d)

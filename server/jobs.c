@@ -1,7 +1,9 @@
-/* jobs.c - the bounded render queue: accepting jobs (503 busy when full), the
+/* jobs.c - the bounded render queue: accepting jobs (a sync render finding it
+ * full waits up to --queue-wait in a waiting room, then 503 busy), the
  * async job table, status, image, cancel. The workers are in jobs_run.c. */
 #include <assert.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -79,6 +81,8 @@ static void ring_push_front(srv_jobs *j, srv_job *job)
     job->in_ring = 1;
 }
 
+static void *wait_main(void *arg);
+
 srv_jobs *srv_jobs_start(srv *s, int workers)
 {
     srv_jobs *j = calloc(1, sizeof *j);
@@ -87,6 +91,7 @@ srv_jobs *srv_jobs_start(srv *s, int workers)
     pthread_mutex_init(&j->lock, NULL);
     pthread_cond_init(&j->work, NULL);
     pthread_cond_init(&j->idle, NULL);
+    pthread_cond_init(&j->wait_cv, NULL);
     j->srv = s;
     j->tids = calloc((size_t)workers, sizeof *j->tids);
     for (int i = 0; j->tids && i < workers; i++) {
@@ -94,10 +99,11 @@ srv_jobs *srv_jobs_start(srv *s, int workers)
             break;
         j->nworkers++;
     }
-    if (j->nworkers == 0) {
+    if (j->nworkers == 0 || pthread_create(&j->wait_tid, NULL, wait_main, j) != 0) {
         srv_jobs_stop(j);
         return NULL;
     }
+    j->wait_started = 1;
     return j;
 }
 
@@ -141,8 +147,177 @@ static void sweep_table(srv_jobs *j)
     }
 }
 
-int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, char id[33],
-                    api_response *e)
+/* Why a job of px pixel bytes cannot start now, or NULL if it can; caller holds the lock. */
+static const char *full_locked(const srv_jobs *j, size_t px)
+{
+    const srv_config *cfg = &j->srv->cfg;
+    if (j->active >= cfg->queue)
+        return "the render queue is full";
+    if (j->pixel_bytes + px > cfg->max_render_bytes)
+        return "the renders in progress use the pixel memory budget";
+    return NULL;
+}
+
+/* Puts a prepared job (waiting or new) into the queue with its pixel buffer;
+ * caller holds the lock. */
+static void start_locked(srv_jobs *j, srv_job *job, float *pixels)
+{
+    job->pixels = pixels;
+    job->waiting = 0;
+    job->state = JOB_QUEUED;
+    j->counts[JOB_QUEUED]++;
+    job->t_submit = dp_now_seconds();
+    if (job->async) {
+        job->tnext = j->table;
+        j->table = job;
+        j->ntable++;
+        sweep_table(j);
+    }
+    j->active++;
+    j->pixel_bytes += job->pixel_bytes;
+    ring_push_front(j, job);
+    srv_jobs_check_locked(j);
+    pthread_cond_signal(&j->work);
+}
+
+/* Ends a job that never started (its wait ran out, its client left, or the
+ * server stops) with res, which is consumed; caller holds the lock. */
+static void drop_waiting_locked(srv_jobs *j, srv_job *job, api_response *res)
+{
+    assert(job->waiting);
+    srv_scene_unacquire(job->sc); /* the registry lock comes after ours, never before */
+    srv_defer_complete(job->defer, res);
+    srv_defer_release(job->defer);
+    api_response_free(res);
+    free(job);
+    (void)j;
+}
+
+/* Unlinks the waiting job after prev (NULL: the head); caller holds the lock. */
+static void unlink_waiting(srv_jobs *j, srv_job *prev, srv_job *job)
+{
+    if (prev)
+        prev->wnext = job->wnext;
+    else
+        j->wait_head = job->wnext;
+    if (j->wait_tail == job)
+        j->wait_tail = prev;
+    job->wnext = NULL;
+    j->nwaiting--;
+    assert(j->nwaiting >= 0);
+}
+
+/* The waiting job to admit next: of the clients waiting, the one with the
+ * fewest jobs in the ring (max-min fairness: a client hammering the server
+ * takes the slots nobody else wants), its oldest request first. Sets *prev to
+ * the job before it in the list. Caller holds the lock. */
+static srv_job *fairest_waiting(const srv_jobs *j, srv_job **prev)
+{
+    uint64_t key[SRV_FAIR_CLIENTS];
+    int n[SRV_FAIR_CLIENTS], nk = 0;
+    const srv_job *r = j->ring;
+    for (int guard = 0; r && guard < j->active + 1; guard++) {
+        int k = 0;
+        while (k < nk && key[k] != r->client)
+            k++;
+        if (k == nk && nk < SRV_FAIR_CLIENTS) {
+            key[nk] = r->client;
+            n[nk++] = 0;
+        }
+        if (k < nk)
+            n[k]++;
+        r = r->rnext;
+        if (r == j->ring)
+            break;
+    }
+    srv_job *best = NULL, *best_prev = NULL, *p = NULL;
+    int best_n = INT32_MAX;
+    for (srv_job *w = j->wait_head; w; p = w, w = w->wnext) {
+        int k = 0;
+        while (k < nk && key[k] != w->client)
+            k++;
+        int c = k < nk ? n[k] : 0;
+        if (c < best_n) {
+            best = w;
+            best_prev = p;
+            best_n = c;
+            if (c == 0)
+                break;
+        }
+    }
+    *prev = best_prev;
+    return best;
+}
+
+void srv_jobs_admit_locked(srv_jobs *j)
+{
+    while (j->wait_head && !j->stop) {
+        srv_job *prev, *job = fairest_waiting(j, &prev);
+        if (atomic_load(&job->cancel)) {
+            unlink_waiting(j, prev, job);
+            api_response res;
+            api_response_init(&res);
+            api_error(&res, API_CONFLICT, NULL, "render cancelled (the client went away)");
+            drop_waiting_locked(j, job, &res);
+            continue;
+        }
+        if (full_locked(j, job->pixel_bytes))
+            return;
+        float *pixels = malloc(job->pixel_bytes);
+        if (!pixels)
+            return; /* its wait runs out, or memory comes back with the next finished job */
+        unlink_waiting(j, prev, job);
+        j->admitted++;
+        start_locked(j, job, pixels);
+    }
+}
+
+/* The waiting room's clock: answers 503 to requests whose --queue-wait ran
+ * out and 409 to those whose client went away, every SRV_WAIT_TICK_MS. */
+static void *wait_main(void *arg)
+{
+    srv_jobs *j = arg;
+    pthread_mutex_lock(&j->lock);
+    while (!j->stop) {
+        double now = dp_now_seconds();
+        srv_job *prev = NULL;
+        for (srv_job *w = j->wait_head; w;) {
+            srv_job *next = w->wnext;
+            int gone = atomic_load(&w->cancel);
+            if (!gone && now < w->deadline) {
+                prev = w;
+                w = next;
+                continue;
+            }
+            unlink_waiting(j, prev, w);
+            api_response res;
+            api_response_init(&res);
+            if (gone)
+                api_error(&res, API_CONFLICT, NULL, "render cancelled (the client went away)");
+            else {
+                j->wait_expired++;
+                api_error_busy(&res, j->srv->cfg.retry_after_s, "the render queue is full (%d of %d jobs queued or "
+                               "running) and the request waited %g s (--queue-wait); retry later", j->active,
+                               j->srv->cfg.queue, j->srv->cfg.queue_wait_s);
+            }
+            drop_waiting_locked(j, w, &res);
+            w = next;
+        }
+        struct timespec ts;
+        clock_gettime(CLOCK_REALTIME, &ts);
+        ts.tv_nsec += SRV_WAIT_TICK_MS * 1000000L;
+        if (ts.tv_nsec >= 1000000000L) {
+            ts.tv_sec++;
+            ts.tv_nsec -= 1000000000L;
+        }
+        pthread_cond_timedwait(&j->wait_cv, &j->lock, &ts);
+    }
+    pthread_mutex_unlock(&j->lock);
+    return NULL;
+}
+
+int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
+                    char id[33], api_response *e)
 {
     const srv_config *cfg = &j->srv->cfg;
     int wx, wy, ww, wh;
@@ -160,34 +335,41 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
                   req->params.spp, plan.rays_per_sample, (unsigned long long)cfg->max_request_rays);
         return -1;
     }
-    pthread_mutex_lock(&j->lock);
-    const char *busy = NULL;
-    if (atomic_load(&j->srv->stopping) || j->stop)
-        busy = "the server is shutting down";
-    else if (j->active >= cfg->queue)
-        busy = "the render queue is full";
-    else if (px > cfg->max_render_bytes) {
-        pthread_mutex_unlock(&j->lock);
+    if (px > cfg->max_render_bytes) {
         srv_scene_unacquire(sc);
         api_error(e, API_TOO_LARGE, "width", "a %dx%d image needs %zu MiB of pixels; the limit (--max-render-bytes) is "
                   "%zu MiB", ww, wh, px >> 20, cfg->max_render_bytes >> 20);
         return -1;
-    } else if (j->pixel_bytes + px > cfg->max_render_bytes)
-        busy = "the renders in progress use the pixel memory budget";
-    srv_job *job = busy ? NULL : calloc(1, sizeof *job);
-    float *pixels = job ? malloc(px) : NULL;
-    if (!pixels) {
+    }
+    srv_job *job = calloc(1, sizeof *job);
+    pthread_mutex_lock(&j->lock);
+    const char *busy = NULL;
+    if (atomic_load(&j->srv->stopping) || j->stop)
+        busy = "the server is shutting down";
+    else if (!job)
+        busy = "out of memory for the job";
+    else
+        busy = full_locked(j, px);
+    float *pixels = busy ? NULL : malloc(px);
+    if (!busy && !pixels)
+        busy = "out of memory for the image";
+    /* A sync render finds a full queue: it waits, suspended, for a slot
+     * (srv_jobs_admit_locked) rather than have its client retry at once. */
+    int wait = busy && job && defer && cfg->queue_wait_s > 0 && !atomic_load(&j->srv->stopping) && !j->stop;
+    if (busy && !wait) {
         int active = j->active;
+        j->rejected++;
         pthread_mutex_unlock(&j->lock);
         free(job);
         srv_scene_unacquire(sc);
-        api_error_busy(e, cfg->retry_after_s, "%s (%d of %d jobs queued or running); retry later",
-                       busy ? busy : "out of memory for the image", active, cfg->queue);
+        api_error_busy(e, cfg->retry_after_s, "%s (%d of %d jobs queued or running); retry later", busy, active,
+                       cfg->queue);
         return -1;
     }
     new_job_id(job->id);
     snprintf(id, 33, "%s", job->id);
     job->sc = sc;
+    job->client = client;
     snprintf(job->scene_id, sizeof job->scene_id, "%s", sc->id);
     job->req = *req;
     job->req.params.threads = 1;
@@ -206,29 +388,28 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
     job->chunk = side;
     job->ncx = (ww + side - 1) / side;
     job->nchunks = job->ncx * ((wh + side - 1) / side);
-    job->pixels = pixels;
     job->pixel_bytes = px;
     job->async = defer == NULL;
     job->refs = job->async ? 2 : 1;
-    job->state = JOB_QUEUED;
-    j->counts[JOB_QUEUED]++;
-    job->t_submit = dp_now_seconds();
     api_response_init(&job->result);
     if (defer) {
         srv_defer_retain(defer);
         job->defer = defer;
         defer->cancel = &job->cancel; /* not suspended yet: the watcher cannot see it */
-    } else {
-        job->tnext = j->table;
-        j->table = job;
-        j->ntable++;
-        sweep_table(j);
     }
-    j->active++;
-    j->pixel_bytes += px;
-    ring_push_front(j, job);
-    srv_jobs_check_locked(j);
-    pthread_cond_signal(&j->work);
+    if (wait) {
+        job->waiting = 1;
+        job->deadline = dp_now_seconds() + cfg->queue_wait_s;
+        if (j->wait_tail)
+            j->wait_tail->wnext = job;
+        else
+            j->wait_head = job;
+        j->wait_tail = job;
+        j->nwaiting++;
+        j->waited++;
+    } else {
+        start_locked(j, job, pixels);
+    }
     pthread_mutex_unlock(&j->lock);
     return 0;
 }
@@ -352,6 +533,14 @@ void srv_jobs_cancel(srv_jobs *j, const char *id, api_response *resp)
 void srv_jobs_cancel_all(srv_jobs *j)
 {
     pthread_mutex_lock(&j->lock);
+    while (j->wait_head) {
+        srv_job *w = j->wait_head;
+        unlink_waiting(j, NULL, w);
+        api_response res;
+        api_response_init(&res);
+        api_error_busy(&res, j->srv->cfg.retry_after_s, "render cancelled: the server is shutting down");
+        drop_waiting_locked(j, w, &res);
+    }
     while (j->ring)
         cancel_locked(j, j->ring, "cancelled: the server is shutting down");
     /* Jobs whose last chunks are in flight are no longer in the ring. */
@@ -366,6 +555,17 @@ int srv_jobs_active(srv_jobs *j)
     int n = j->active;
     pthread_mutex_unlock(&j->lock);
     return n;
+}
+
+void srv_jobs_wait_stats(srv_jobs *j, srv_wait_stats *w)
+{
+    pthread_mutex_lock(&j->lock);
+    w->waiting = j->nwaiting;
+    w->waited = j->waited;
+    w->admitted = j->admitted;
+    w->expired = j->wait_expired;
+    w->rejected = j->rejected;
+    pthread_mutex_unlock(&j->lock);
 }
 
 void srv_jobs_counts(srv_jobs *j, int counts[5], int *busy)
@@ -385,9 +585,12 @@ void srv_jobs_stop(srv_jobs *j)
     pthread_mutex_lock(&j->lock);
     j->stop = 1;
     pthread_cond_broadcast(&j->work);
+    pthread_cond_broadcast(&j->wait_cv);
     pthread_mutex_unlock(&j->lock);
     for (int i = 0; i < j->nworkers; i++)
         pthread_join(j->tids[i], NULL);
+    if (j->wait_started)
+        pthread_join(j->wait_tid, NULL);
     pthread_mutex_lock(&j->lock);
     /* Sync jobs whose chunks were all in flight finish as the workers exit;
      * what is left is the async table. */
@@ -399,10 +602,11 @@ void srv_jobs_stop(srv_jobs *j)
     /* Every job finished with the workers, and every reference is gone. */
     for (int i = 0; i < JOB_NSTATES; i++)
         assert(j->counts[i] == 0);
-    assert(j->active == 0 && j->busy == 0 && !j->ring);
+    assert(j->active == 0 && j->busy == 0 && !j->ring && !j->wait_head && j->nwaiting == 0);
     pthread_mutex_unlock(&j->lock);
     pthread_cond_destroy(&j->work);
     pthread_cond_destroy(&j->idle);
+    pthread_cond_destroy(&j->wait_cv);
     pthread_mutex_destroy(&j->lock);
     free(j->tids);
     free(j);

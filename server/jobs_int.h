@@ -11,6 +11,8 @@ typedef enum srv_job_state { JOB_QUEUED = 0, JOB_RUNNING, JOB_DONE, JOB_FAILED, 
  * behind a long one waits at most about that long for a worker. */
 #define SRV_CHUNK_RAYS 4096
 #define SRV_CHUNK_MAX_SIDE 64
+#define SRV_FAIR_CLIENTS 32   /* distinct clients the admission counts apart; more share one count (0) */
+#define SRV_WAIT_TICK_MS 20   /* how often the waiting room looks for expired waits and gone clients */
 
 typedef struct srv_job {
     char id[33];
@@ -36,6 +38,10 @@ typedef struct srv_job {
     api_response result;    /* the answer once done (async: kept for /image) */
     dp_error err;
     srv_defer *defer;       /* sync: the connection waiting */
+    uint64_t client;        /* the client address's key (srv_request.client): fairness */
+    int waiting;            /* in the waiting room: not counted, no pixels, not in the ring */
+    double deadline;        /* waiting: when its --queue-wait runs out */
+    struct srv_job *wnext;  /* waiting room, oldest first */
     const char *cancel_why;
     struct srv_job *rnext, *rprev; /* round-robin ring of jobs with chunks left */
     struct srv_job *tnext;         /* async table */
@@ -43,7 +49,7 @@ typedef struct srv_job {
 
 struct srv_jobs {
     pthread_mutex_t lock;
-    pthread_cond_t work, idle;
+    pthread_cond_t work, idle, wait_cv;
     srv *srv;
     srv_job *ring;          /* next job to take a chunk from */
     srv_job *table;         /* async jobs, newest first */
@@ -56,6 +62,12 @@ struct srv_jobs {
     int nworkers;
     int worker_ids;         /* numbers handed to starting workers */
     pthread_t *tids;
+    /* The waiting room (sync renders that found the queue full): */
+    srv_job *wait_head, *wait_tail;
+    int nwaiting;
+    uint64_t waited, admitted, wait_expired, rejected;
+    pthread_t wait_tid;
+    int wait_started;
 };
 
 /* Asserts the scheduler's counts agree (per-state counts, active jobs, busy
@@ -70,6 +82,9 @@ void srv_ring_remove(srv_jobs *j, srv_job *job);
 /* Ends a cancelled job whose chunks have all returned; caller holds the lock,
  * which is released and re-taken around answering its connection. */
 void srv_job_finish_cancelled(srv_jobs *j, srv_job *job);
+/* Starts waiting renders while the queue has room, fairest client first;
+ * caller holds the lock. */
+void srv_jobs_admit_locked(srv_jobs *j);
 /* Worker thread body. */
 void *srv_worker_main(void *arg);
 

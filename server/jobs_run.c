@@ -121,6 +121,7 @@ static void finish_locked(srv_jobs *j, srv_job *job, api_response *res)
     srv_jobs_check_locked(j);
     pthread_cond_broadcast(&j->idle);
     srv_job_unref_locked(j, job); /* the scheduler's reference */
+    srv_jobs_admit_locked(j);
 }
 
 void srv_job_finish_cancelled(srv_jobs *j, srv_job *job)
@@ -228,6 +229,18 @@ static void after_chunk(srv_jobs *j, srv_job *job)
     srv_job_unref_locked(j, job);
 }
 
+/* The job after job in the ring that belongs to another client, if any (else
+ * job->rnext): chunks alternate between clients before jobs, so a client with
+ * one render beside another's sixty-three gets about half the workers, not a
+ * sixty-fourth. Caller holds the lock. */
+static srv_job *next_other_client(srv_job *job)
+{
+    for (srv_job *r = job->rnext; r != job; r = r->rnext)
+        if (r->client != job->client)
+            return r;
+    return job->rnext;
+}
+
 void *srv_worker_main(void *arg)
 {
     srv_jobs *j = arg;
@@ -268,7 +281,7 @@ void *srv_worker_main(void *arg)
         if (job->next_chunk >= job->nchunks)
             srv_ring_remove(j, job);
         else
-            j->ring = job->rnext; /* round robin: the next job gets the next chunk */
+            j->ring = next_other_client(job); /* round robin: the next job gets the next chunk */
         /* A submit wakes one worker; each worker that takes a chunk while more
          * are left wakes the next, so one render spreads over every idle worker. */
         if (j->ring && j->busy + 1 < j->nworkers)

@@ -117,6 +117,17 @@ char *srv_metrics_text(srv *s, size_t *len)
         fprintf(f, "dapple_jobs{state=\"%s\"} %d\n", jstates[i], jobs[i]);
     fprintf(f, "# HELP dapple_queue_capacity Jobs that may be queued or running at once (--queue).\n"
                "# TYPE dapple_queue_capacity gauge\ndapple_queue_capacity %d\n", s->cfg.queue);
+    srv_wait_stats ws;
+    srv_jobs_wait_stats(s->jobs, &ws);
+    fprintf(f, "# HELP dapple_queue_waiting Renders waiting for a slot of the full queue now (--queue-wait).\n"
+               "# TYPE dapple_queue_waiting gauge\ndapple_queue_waiting %d\n", ws.waiting);
+    fprintf(f, "# HELP dapple_queue_waits_total Renders that found the queue full and waited, by outcome.\n"
+               "# TYPE dapple_queue_waits_total counter\ndapple_queue_waits_total{outcome=\"admitted\"} %llu\n"
+               "dapple_queue_waits_total{outcome=\"expired\"} %llu\n", (unsigned long long)ws.admitted,
+            (unsigned long long)ws.expired);
+    fprintf(f, "# HELP dapple_queue_rejected_total Renders answered 503 busy without waiting.\n"
+               "# TYPE dapple_queue_rejected_total counter\ndapple_queue_rejected_total %llu\n",
+            (unsigned long long)ws.rejected);
     fprintf(f, "# HELP dapple_workers Render worker threads, and how many are busy.\n# TYPE dapple_workers gauge\n"
                "dapple_workers{state=\"total\"} %d\ndapple_workers{state=\"busy\"} %d\n", s->cfg.workers, busy);
     fprintf(f, "# HELP dapple_http_requests_in_flight Requests being answered now (parked ones included).\n"

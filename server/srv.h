@@ -22,6 +22,7 @@
 #define SRV_MAX_RENDER_SECONDS 300.0  /* --max-render-seconds default */
 #define SRV_MAX_RESULT_BYTES ((size_t)256 << 20) /* --max-result-bytes default */
 #define SRV_MAX_TRANSFERS 4           /* --max-transfers default */
+#define SRV_QUEUE_WAIT_S 2.0          /* --queue-wait default */
 
 typedef struct srv_config {
     char host[64];          /* numeric IPv4 or IPv6 address */
@@ -46,6 +47,7 @@ typedef struct srv_config {
     int job_ttl_s, max_jobs;
     int quiet;              /* no request log lines */
     int retry_after_s;
+    double queue_wait_s;    /* a sync render finding the queue full waits this long for a slot; 0: 503 at once */
     /* Who may send what (guard.c): */
     const char *allowed_hosts[SRV_MAX_ALLOWED];   /* --allowed-host: Host names beyond the listening address */
     int nallowed_hosts;
@@ -253,8 +255,17 @@ srv_jobs *srv_jobs_start(srv *s, int workers);
 /* Accepts a render of sc (a reference taken by srv_scene_acquire, now owned by the job).
  * defer: the sync request waiting for the image, or NULL for async. On success returns 0
  * and writes the job id; else -1 with e filled (503 busy, 413) and sc released. */
-int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, char id[33],
-                    api_response *e);
+int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
+                    char id[33], api_response *e);
+/* The waiting room of sync renders that found the queue full (--queue-wait). */
+typedef struct srv_wait_stats {
+    int waiting;          /* now */
+    uint64_t waited;      /* requests that ever waited */
+    uint64_t admitted;    /* of those, started */
+    uint64_t expired;     /* of those, answered 503 when their wait ran out */
+    uint64_t rejected;    /* renders answered 503 busy without waiting */
+} srv_wait_stats;
+void srv_jobs_wait_stats(srv_jobs *j, srv_wait_stats *w);
 /* GET /v1/jobs/{id}. */
 void srv_jobs_status(srv_jobs *j, const char *id, api_response *resp);
 /* GET /v1/jobs/{id}/image. */
@@ -332,6 +343,7 @@ typedef struct srv_request {
     char **body_owner;  /* where body's malloc'ed buffer is owned: a handler may take it (and NULL it) */
     int authorized;     /* no token is configured, or the request carries it */
     int origin_ok;      /* no Origin, the server's own, or an --allowed-origin */
+    uint64_t client;    /* a key of the client's address (0: unknown): fair shares of the queue and workers */
 } srv_request;
 
 /* Answers one routed request: fills resp now, or returns a deferral (*defer,

@@ -3,12 +3,22 @@
  *
  *   dapple_httpload --port P --path /v1/renders --body FILE.json --clients N
  *                   --requests R [--max-seconds S] [--dump FILE]
+ *                   [--source 127.0.0.X] [--retry-at-once | --honor-retry-after]
  *
  * N threads each send R POSTs of the same JSON body over one keep-alive
  * connection (reconnecting if the server closes it), one at a time, and stop
  * early after S seconds. Prints one JSON line: requests, errors (non-2xx or
  * broken responses), requests per second, latency percentiles in ms; --dump
- * appends every successful request's latency (ms, one per line) to FILE. */
+ * appends every successful request's latency (ms, one per line) to FILE.
+ *
+ * --retry-at-once is the client that overloads a server: it runs for
+ * --max-seconds whatever --requests says, sends the next request the moment
+ * an answer (503 included) is in, and ignores Retry-After, like wrk and many
+ * real clients. --honor-retry-after is the polite one: after a 503 it sleeps
+ * the seconds its Retry-After says. Either way "ok" and "ok_per_second" count
+ * the 2xx answers (the goodput) and "busy" the 503s. --source binds the
+ * clients to another loopback address, so that a server tells two clients
+ * apart by address. */
 #define _GNU_SOURCE
 #include <arpa/inet.h>
 #include <errno.h>
@@ -29,10 +39,13 @@
 #define HL_MAX_REQUESTS 100000 /* per client */
 #define HL_HEAD_MAX 16384
 #define HL_TIMEOUT_S 60
+#define HL_MAX_LATENCIES 100000 /* latencies kept per client; later ones are counted, not kept */
 
 typedef struct hl_conf {
     int port, clients, requests;
     double max_seconds;
+    int at_once, polite;
+    struct in_addr source;
     const char *path;
     char *body;
     size_t body_len;
@@ -42,7 +55,8 @@ typedef struct hl_conf {
 typedef struct hl_client {
     const hl_conf *c;
     double *lat_ms;
-    int done, errors, last_status;
+    int done, errors, last_status, nlat;
+    long busy, sent;
     size_t bytes;
 } hl_client;
 
@@ -54,8 +68,8 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Connects to 127.0.0.1:port with a receive timeout. Returns the socket or -1. */
-static int connect_loopback(int port)
+/* Connects to 127.0.0.1:port from source (0: any) with a receive timeout. Returns the socket or -1. */
+static int connect_loopback(int port, struct in_addr source)
 {
     int fd = socket(AF_INET, SOCK_STREAM, 0);
     if (fd < 0)
@@ -69,6 +83,13 @@ static int connect_loopback(int port)
     int one = 1;
     setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
     setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    if (source.s_addr) {
+        struct sockaddr_in b = {.sin_family = AF_INET, .sin_addr = source};
+        if (bind(fd, (struct sockaddr *)&b, sizeof b) != 0) {
+            close(fd);
+            return -1;
+        }
+    }
     if (connect(fd, (struct sockaddr *)&a, sizeof a) != 0) {
         close(fd);
         return -1;
@@ -152,8 +173,9 @@ static int rd_skip(rd *r, size_t n)
 
 /* Reads one response: status code in *status, body bytes in *bytes; *close set
  * when the server will close. Returns 0, or -1 if the response is broken. */
-static int read_response(rd *r, int *status, size_t *bytes, int *close_after)
+static int read_response(rd *r, int *status, size_t *bytes, int *close_after, int *retry_after)
 {
+    *retry_after = 0;
     char line[HL_HEAD_MAX];
     if (rd_line(r, line, sizeof line) < 0 || sscanf(line, "HTTP/1.%*d %d", status) != 1)
         return -1;
@@ -172,6 +194,8 @@ static int read_response(rd *r, int *status, size_t *bytes, int *close_after)
             chunked = 1;
         else if (!strncasecmp(line, "Connection:", 11) && strcasestr(line, "close"))
             *close_after = 1;
+        else if (!strncasecmp(line, "Retry-After:", 12))
+            *retry_after = atoi(line + 12);
     }
     *bytes = 0;
     if (chunked) {
@@ -209,11 +233,11 @@ static void *client_main(void *arg)
     if (!r)
         return NULL;
     r->fd = -1;
-    for (int i = 0; i < c->requests; i++) {
+    for (int i = 0; c->at_once || i < c->requests; i++) {
         if (c->max_seconds > 0 && now_s() - c->t_start > c->max_seconds)
             break;
         if (r->fd < 0) {
-            r->fd = connect_loopback(c->port);
+            r->fd = connect_loopback(c->port, c->source);
             r->pos = r->len = 0;
             if (r->fd < 0) {
                 cl->errors++;
@@ -223,21 +247,32 @@ static void *client_main(void *arg)
             }
         }
         double t0 = now_s();
-        int status = 0, close_after = 0;
+        int status = 0, close_after = 0, retry_after = 0;
         size_t bytes = 0;
+        cl->sent++;
         int ok = write_all(r->fd, head, (size_t)hn) == 0 && write_all(r->fd, c->body, c->body_len) == 0 &&
-                 read_response(r, &status, &bytes, &close_after) == 0;
+                 read_response(r, &status, &bytes, &close_after, &retry_after) == 0;
         double ms = 1e3 * (now_s() - t0);
         if (!ok || close_after) {
             close(r->fd);
             r->fd = -1;
         }
         if (!ok || status < 200 || status > 299) {
+            if (ok && status == 503)
+                cl->busy++;
             cl->errors++;
             cl->last_status = ok ? status : -1;
+            if (ok && status == 503 && c->polite && retry_after > 0) {
+                double left = c->max_seconds > 0 ? c->max_seconds - (now_s() - c->t_start) : retry_after;
+                double nap = retry_after < left ? retry_after : left;
+                if (nap > 0)
+                    usleep((useconds_t)(nap * 1e6));
+            }
             continue;
         }
-        cl->lat_ms[cl->done++] = ms;
+        if (cl->nlat < HL_MAX_LATENCIES && cl->nlat < c->requests)
+            cl->lat_ms[cl->nlat++] = ms;
+        cl->done++;
         cl->bytes += bytes;
     }
     if (r->fd >= 0)
@@ -269,7 +304,12 @@ int main(int argc, char **argv)
     memset(&c, 0, sizeof c);
     c.clients = 1, c.requests = 10, c.path = "/v1/renders";
     const char *body_path = NULL, *dump = NULL;
-    for (int i = 1; i + 1 < argc; i += 2) {
+    for (int i = 1; i < argc; i += 2) {
+        int flag = !strcmp(argv[i], "--retry-at-once") || !strcmp(argv[i], "--honor-retry-after");
+        if (!flag && i + 1 >= argc) {
+            c.port = -1; /* a value flag without its value */
+            break;
+        }
         if (!strcmp(argv[i], "--port")) c.port = atoi(argv[i + 1]);
         else if (!strcmp(argv[i], "--path")) c.path = argv[i + 1];
         else if (!strcmp(argv[i], "--body")) body_path = argv[i + 1];
@@ -277,11 +317,22 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--requests")) c.requests = atoi(argv[i + 1]);
         else if (!strcmp(argv[i], "--max-seconds")) c.max_seconds = atof(argv[i + 1]);
         else if (!strcmp(argv[i], "--dump")) dump = argv[i + 1];
+        else if (!strcmp(argv[i], "--source")) {
+            if (inet_pton(AF_INET, argv[i + 1], &c.source) != 1 || (ntohl(c.source.s_addr) >> 24) != 127)
+                c.port = -1; /* usage */
+        } else if (!strcmp(argv[i], "--retry-at-once") || !strcmp(argv[i], "--honor-retry-after")) {
+            *(argv[i][2] == 'r' ? &c.at_once : &c.polite) = 1;
+            i--; /* no value */
+        } else
+            c.port = -1;
     }
+    if (c.at_once && c.max_seconds <= 0)
+        c.port = -1; /* it runs until --max-seconds */
     if (c.port < 1 || c.port > 65535 || !body_path || c.clients < 1 || c.clients > HL_MAX_CLIENTS ||
         c.requests < 1 || c.requests > HL_MAX_REQUESTS || c.path[0] != '/') {
         fprintf(stderr, "usage: dapple_httpload --port P --body FILE.json [--path /v1/renders] [--clients N<=%d] "
-                        "[--requests R] [--max-seconds S] [--dump FILE]   (127.0.0.1 only)\n",
+                        "[--requests R] [--max-seconds S] [--dump FILE] [--source 127.0.0.X] "
+                        "[--retry-at-once (needs --max-seconds) | --honor-retry-after]   (127.0.0.1 only)\n",
                 HL_MAX_CLIENTS);
         return 2;
     }
@@ -301,7 +352,7 @@ int main(int argc, char **argv)
     c.t_start = now_s();
     for (int i = 0; i < c.clients; i++) {
         cl[i].c = &c;
-        cl[i].lat_ms = malloc((size_t)c.requests * sizeof(double));
+        cl[i].lat_ms = malloc((size_t)(c.requests < HL_MAX_LATENCIES ? c.requests : HL_MAX_LATENCIES) * sizeof(double));
         if (!cl[i].lat_ms || pthread_create(&tid[i], NULL, client_main, &cl[i]) != 0)
             return 1;
     }
@@ -309,9 +360,13 @@ int main(int argc, char **argv)
         pthread_join(tid[i], NULL);
     double secs = now_s() - c.t_start;
     int total = 0, errors = 0, last = 0;
+    long ok = 0, busy = 0, sent = 0;
     size_t bytes = 0;
     for (int i = 0; i < c.clients; i++) {
-        total += cl[i].done;
+        ok += cl[i].done;
+        busy += cl[i].busy;
+        sent += cl[i].sent;
+        total += cl[i].nlat;
         errors += cl[i].errors;
         bytes += cl[i].bytes;
         if (cl[i].errors)
@@ -320,7 +375,7 @@ int main(int argc, char **argv)
     double *all = malloc((size_t)(total > 0 ? total : 1) * sizeof *all), sum = 0;
     int k = 0;
     for (int i = 0; i < c.clients; i++)
-        for (int j = 0; j < cl[i].done; j++) {
+        for (int j = 0; j < cl[i].nlat; j++) {
             all[k++] = cl[i].lat_ms[j];
             sum += cl[i].lat_ms[j];
         }
@@ -332,14 +387,15 @@ int main(int argc, char **argv)
     qsort(all, (size_t)total, sizeof *all, cmp_double);
     printf("{\"clients\":%d,\"requests\":%d,\"errors\":%d,\"last_error_status\":%d,\"seconds\":%.4f,"
            "\"requests_per_second\":%.2f,\"mean_ms\":%.3f,\"p50_ms\":%.3f,\"p90_ms\":%.3f,\"p99_ms\":%.3f,"
-           "\"max_ms\":%.3f,\"mean_bytes\":%.0f}\n",
-           c.clients, total, errors, last, secs, total / secs, total ? sum / total : NAN, quantile(all, total, 0.5),
+           "\"max_ms\":%.3f,\"mean_bytes\":%.0f,\"sent\":%ld,\"ok\":%ld,\"busy\":%ld,\"ok_per_second\":%.2f,"
+           "\"busy_per_second\":%.2f}\n",
+           c.clients, (int)ok, errors, last, secs, ok / secs, total ? sum / total : NAN, quantile(all, total, 0.5),
            quantile(all, total, 0.9), quantile(all, total, 0.99), total ? all[total - 1] : NAN,
-           total ? (double)bytes / total : NAN);
+           ok ? (double)bytes / (double)ok : NAN, sent, ok, busy, ok / secs, busy / secs);
     for (int i = 0; i < c.clients; i++)
         free(cl[i].lat_ms);
     free(cl);
     free(tid);
     free(all);
-    return total > 0 ? 0 : 1;
+    return ok > 0 ? 0 : 1;
 }
