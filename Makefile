@@ -174,8 +174,8 @@ test-deps: deps
 	fi
 
 test: test-deps
-	@$(MAKE) --no-print-directory all
-	DAPPLED=$(abspath $(DAPPLED)) DAPPLE=$(abspath $(DAPPLE)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
+	@$(MAKE) --no-print-directory all $(HTTPLOAD)
+	HTTPLOAD=$(abspath $(HTTPLOAD)) DAPPLED=$(abspath $(DAPPLED)) DAPPLE=$(abspath $(DAPPLE)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
 
 # ---- make bench: bench-only packages (gnuplot, Embree 3) and binaries; `make test` never needs them ----
 BENCH_C     := bench_main harness sweep scale latency embree_peer report markdown plot

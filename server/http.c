@@ -4,6 +4,7 @@
  * resumed when the answer is ready (defer.c), so the polling threads stay free
  * for /healthz and everything else. */
 #include <arpa/inet.h>
+#include <pthread.h>
 #include <netinet/in.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -18,6 +19,8 @@
 #include "srv.h"
 
 #define SRV_CONN_MEMORY (256u * 1024u) /* per connection: headers, long query strings */
+#define SRV_PROBE_RESERVE 8            /* connections an address may open beyond --max-connections-per-ip,
+                                          for /healthz, /readyz and /metrics alone */
 #define SRV_DISCARD_FACTOR 4           /* a body over its limit that MHD will not let us answer early is
                                           drained up to this many limits, then cut */
 
@@ -33,6 +36,7 @@ typedef struct conn_req {
     int too_large;
     int has_body;     /* the request declares a body (Content-Length > 0, or chunked) */
     int drain;        /* answered before its body was read: close gracefully (drain.c) */
+    int close;        /* close the connection after this answer */
     int authorized, origin_ok;
     int transfer;     /* holds one of --max-transfers until completed */
     srv_defer *defer;
@@ -42,6 +46,27 @@ typedef struct conn_req {
 } conn_req;
 
 static MHD_socket g_quiesced = MHD_INVALID_SOCKET;
+
+/* Connections open per client address. MHD's own per-address limit is set
+ * SRV_PROBE_RESERVE above --max-connections-per-ip; the connections past the
+ * flag's value are "probe only": a load balancer or monitoring agent on a host
+ * whose clients hold their whole share still gets /healthz and /metrics
+ * answered, and anything else on them a 503 that closes the connection. */
+typedef struct ip_count {
+    uint64_t key;
+    int n;
+} ip_count;
+static struct {
+    pthread_mutex_t lock;
+    ip_count *v;
+    int n, cap;
+} g_ips = {PTHREAD_MUTEX_INITIALIZER, NULL, 0, 0};
+
+/* What a connection knows of itself (MHD's socket context). */
+typedef struct conn_sock {
+    uint64_t key;
+    int probe_only;
+} conn_sock;
 
 /* Hands r to MHD (its body moves into the MHD response). Returns MHD's verdict. */
 static enum MHD_Result send_response(struct MHD_Connection *c, conn_req *rq, api_response *r)
@@ -61,7 +86,7 @@ static enum MHD_Result send_response(struct MHD_Connection *c, conn_req *rq, api
     for (int i = 0; i < r->nheaders; i++)
         MHD_add_response_header(mr, r->headers[i].name, r->headers[i].value);
     MHD_add_response_header(mr, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
-    if (atomic_load(&rq->s->stopping) || rq->drain)
+    if (atomic_load(&rq->s->stopping) || rq->drain || rq->close)
         MHD_add_response_header(mr, MHD_HTTP_HEADER_CONNECTION, "close");
     enum MHD_Result ok = MHD_queue_response(c, (unsigned)r->status, mr);
     if (ok == MHD_YES) {
@@ -155,6 +180,15 @@ static int early_checks(srv *s, struct MHD_Connection *c, conn_req *rq, const ch
     if (api_route_match(rq->method, url, &rq->route, e) != 0)
         return 1;
     rq->routed = 1;
+    const union MHD_ConnectionInfo *si = MHD_get_connection_info(c, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+    const conn_sock *cs = si ? si->socket_context : NULL;
+    if (cs && cs->probe_only && rq->route.id != API_R_HEALTHZ && rq->route.id != API_R_READYZ &&
+        rq->route.id != API_R_METRICS) {
+        rq->close = 1;
+        api_error_busy(e, cfg->retry_after_s, "this address holds its %d connections (--max-connections-per-ip); "
+                       "beyond them only /healthz, /readyz and /metrics are answered", cfg->max_per_ip);
+        return 1;
+    }
     rq->authorized = !cfg->token || api_auth_ok(header(c, MHD_HTTP_HEADER_AUTHORIZATION), cfg->token);
     const char *origin = header(c, "Origin");
     rq->origin_ok = srv_origin_allowed(origin, host, cfg->allowed_origins, cfg->nallowed_origins);
@@ -369,6 +403,53 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
     atomic_fetch_sub(&s->active_requests, 1);
 }
 
+/* Counts the connections of each client address and marks those past
+ * --max-connections-per-ip probe only (MHD_OPTION_NOTIFY_CONNECTION). */
+static void on_connection(void *cls, struct MHD_Connection *c, void **socket_context,
+                          enum MHD_ConnectionNotificationCode code)
+{
+    srv *s = cls;
+    conn_sock *cs = *socket_context;
+    if (code == MHD_CONNECTION_NOTIFY_STARTED) {
+        cs = calloc(1, sizeof *cs);
+        if (!cs)
+            return; /* uncounted: served like any other */
+        cs->key = client_key(c);
+        pthread_mutex_lock(&g_ips.lock);
+        int i = 0;
+        while (i < g_ips.n && g_ips.v[i].key != cs->key)
+            i++;
+        if (i == g_ips.n) {
+            if (g_ips.n == g_ips.cap) {
+                int cap = g_ips.cap ? 2 * g_ips.cap : 64;
+                ip_count *v = realloc(g_ips.v, (size_t)cap * sizeof *v);
+                if (!v) {
+                    pthread_mutex_unlock(&g_ips.lock);
+                    free(cs);
+                    return;
+                }
+                g_ips.v = v;
+                g_ips.cap = cap;
+            }
+            g_ips.v[g_ips.n++] = (ip_count){cs->key, 0};
+        }
+        cs->probe_only = ++g_ips.v[i].n > s->cfg.max_per_ip;
+        pthread_mutex_unlock(&g_ips.lock);
+        *socket_context = cs;
+    } else if (code == MHD_CONNECTION_NOTIFY_CLOSED && cs) {
+        pthread_mutex_lock(&g_ips.lock);
+        for (int i = 0; i < g_ips.n; i++)
+            if (g_ips.v[i].key == cs->key) {
+                if (--g_ips.v[i].n == 0)
+                    g_ips.v[i] = g_ips.v[--g_ips.n];
+                break;
+            }
+        pthread_mutex_unlock(&g_ips.lock);
+        free(cs);
+        *socket_context = NULL;
+    }
+}
+
 static void mhd_log(void *cls, const char *fmt, va_list ap)
 {
     (void)cls;
@@ -403,10 +484,10 @@ int srv_http_start(srv *s, char *why, size_t n)
     struct MHD_Daemon *d = MHD_start_daemon(
         flags, (uint16_t)s->cfg.port, NULL, NULL, on_request, s, MHD_OPTION_EXTERNAL_LOGGER, mhd_log, NULL, MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&ss,
         MHD_OPTION_THREAD_POOL_SIZE, (unsigned)s->cfg.http_threads, MHD_OPTION_CONNECTION_LIMIT,
-        (unsigned)s->cfg.max_connections, MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)s->cfg.max_per_ip,
+        (unsigned)s->cfg.max_connections, MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)(s->cfg.max_per_ip + SRV_PROBE_RESERVE),
         MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)s->cfg.timeout_s, MHD_OPTION_CONNECTION_MEMORY_LIMIT,
         (size_t)SRV_CONN_MEMORY, MHD_OPTION_LISTEN_BACKLOG_SIZE, 512u, MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
-        MHD_OPTION_END);
+        MHD_OPTION_NOTIFY_CONNECTION, on_connection, s, MHD_OPTION_END);
     if (!d) {
         snprintf(why, n, "cannot listen on %s:%d (in use, or not an address of this machine)", s->cfg.host,
                  s->cfg.port);
@@ -436,6 +517,11 @@ void srv_http_stop(srv *s)
         return;
     MHD_stop_daemon(s->mhd);
     s->mhd = NULL;
+    pthread_mutex_lock(&g_ips.lock);
+    free(g_ips.v);
+    g_ips.v = NULL;
+    g_ips.n = g_ips.cap = 0;
+    pthread_mutex_unlock(&g_ips.lock);
     if (g_quiesced != MHD_INVALID_SOCKET) {
         close(g_quiesced);
         g_quiesced = MHD_INVALID_SOCKET;

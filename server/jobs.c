@@ -207,36 +207,46 @@ static void unlink_waiting(srv_jobs *j, srv_job *prev, srv_job *job)
     assert(j->nwaiting >= 0);
 }
 
+void srv_ring_count_clients(const srv_jobs *j, srv_client_counts *cc)
+{
+    cc->nk = 0;
+    const srv_job *r = j->ring;
+    for (int guard = 0; r && guard <= j->active; guard++) {
+        int k = 0;
+        while (k < cc->nk && cc->key[k] != r->client)
+            k++;
+        if (k == cc->nk && cc->nk < SRV_FAIR_CLIENTS) {
+            cc->key[cc->nk] = r->client;
+            cc->n[cc->nk++] = 0;
+        }
+        if (k < cc->nk)
+            cc->n[k]++;
+        r = r->rnext;
+        if (r == j->ring)
+            break;
+    }
+}
+
+int srv_client_count(const srv_client_counts *cc, uint64_t key)
+{
+    for (int k = 0; k < cc->nk; k++)
+        if (cc->key[k] == key)
+            return cc->n[k];
+    return 0;
+}
+
 /* The waiting job to admit next: of the clients waiting, the one with the
  * fewest jobs in the ring (max-min fairness: a client hammering the server
  * takes the slots nobody else wants), its oldest request first. Sets *prev to
  * the job before it in the list. Caller holds the lock. */
 static srv_job *fairest_waiting(const srv_jobs *j, srv_job **prev)
 {
-    uint64_t key[SRV_FAIR_CLIENTS];
-    int n[SRV_FAIR_CLIENTS], nk = 0;
-    const srv_job *r = j->ring;
-    for (int guard = 0; r && guard < j->active + 1; guard++) {
-        int k = 0;
-        while (k < nk && key[k] != r->client)
-            k++;
-        if (k == nk && nk < SRV_FAIR_CLIENTS) {
-            key[nk] = r->client;
-            n[nk++] = 0;
-        }
-        if (k < nk)
-            n[k]++;
-        r = r->rnext;
-        if (r == j->ring)
-            break;
-    }
+    srv_client_counts cc;
+    srv_ring_count_clients(j, &cc);
     srv_job *best = NULL, *best_prev = NULL, *p = NULL;
     int best_n = INT32_MAX;
     for (srv_job *w = j->wait_head; w; p = w, w = w->wnext) {
-        int k = 0;
-        while (k < nk && key[k] != w->client)
-            k++;
-        int c = k < nk ? n[k] : 0;
+        int c = srv_client_count(&cc, w->client);
         if (c < best_n) {
             best = w;
             best_prev = p;

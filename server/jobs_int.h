@@ -82,6 +82,16 @@ void srv_ring_remove(srv_jobs *j, srv_job *job);
 /* Ends a cancelled job whose chunks have all returned; caller holds the lock,
  * which is released and re-taken around answering its connection. */
 void srv_job_finish_cancelled(srv_jobs *j, srv_job *job);
+/* Jobs in the ring per client (the first SRV_FAIR_CLIENTS clients met; others count 0). */
+typedef struct srv_client_counts {
+    uint64_t key[SRV_FAIR_CLIENTS];
+    int n[SRV_FAIR_CLIENTS];
+    int nk;
+} srv_client_counts;
+/* Counts the ring's jobs per client; caller holds the lock. */
+void srv_ring_count_clients(const srv_jobs *j, srv_client_counts *cc);
+/* The count of key in cc (0 if absent). */
+int srv_client_count(const srv_client_counts *cc, uint64_t key);
 /* Starts waiting renders while the queue has room, fairest client first;
  * caller holds the lock. */
 void srv_jobs_admit_locked(srv_jobs *j);

@@ -229,16 +229,29 @@ static void after_chunk(srv_jobs *j, srv_job *job)
     srv_job_unref_locked(j, job);
 }
 
-/* The job after job in the ring that belongs to another client, if any (else
- * job->rnext): chunks alternate between clients before jobs, so a client with
- * one render beside another's sixty-three gets about half the workers, not a
- * sixty-fourth. Caller holds the lock. */
-static srv_job *next_other_client(srv_job *job)
+/* The job the next chunk goes to: in ring order from j->ring (round robin),
+ * the first of a client with the fewest jobs in the ring. A client with one
+ * render beside another's sixty-three gets it done about as fast as on an idle
+ * server instead of a sixty-fourth of the workers; the one with many loses
+ * only the little work the others bring. Caller holds the lock. */
+static srv_job *pick_job(srv_jobs *j)
 {
-    for (srv_job *r = job->rnext; r != job; r = r->rnext)
-        if (r->client != job->client)
-            return r;
-    return job->rnext;
+    if (j->ring->rnext == j->ring)
+        return j->ring;
+    srv_client_counts cc;
+    srv_ring_count_clients(j, &cc);
+    if (cc.nk < 2)
+        return j->ring;
+    srv_job *best = j->ring;
+    int best_n = srv_client_count(&cc, best->client);
+    for (srv_job *r = j->ring->rnext; r != j->ring && best_n > 1; r = r->rnext) {
+        int n = srv_client_count(&cc, r->client);
+        if (n < best_n) {
+            best = r;
+            best_n = n;
+        }
+    }
+    return best;
 }
 
 void *srv_worker_main(void *arg)
@@ -253,7 +266,7 @@ void *srv_worker_main(void *arg)
             pthread_cond_wait(&j->work, &j->lock);
         if (!j->ring)
             break;
-        srv_job *job = j->ring;
+        srv_job *job = pick_job(j);
         double limit = j->srv->cfg.max_render_seconds;
         if (limit > 0 && job->t_start > 0 && dp_now_seconds() - job->t_start > limit && !atomic_load(&job->cancel)) {
             /* Over its time: the chunks in flight stop (within a row), no new one starts. */
@@ -281,7 +294,7 @@ void *srv_worker_main(void *arg)
         if (job->next_chunk >= job->nchunks)
             srv_ring_remove(j, job);
         else
-            j->ring = next_other_client(job); /* round robin: the next job gets the next chunk */
+            j->ring = job->rnext; /* round robin: the next job gets the next chunk */
         /* A submit wakes one worker; each worker that takes a chunk while more
          * are left wakes the next, so one render spreads over every idle worker. */
         if (j->ring && j->busy + 1 < j->nworkers)
