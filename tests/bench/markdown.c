@@ -338,6 +338,46 @@ static void scale_table(FILE *f, const cJSON *arr, const cJSON *derived)
     fprintf(f, "\n");
 }
 
+/* Goodput under overload (clients retrying at once at multiples of the queue
+ * bound) and the polite client's latency beside it. */
+static void overload_table(FILE *f, const cJSON *arr)
+{
+    const cJSON *one = NULL, *o;
+    cJSON_ArrayForEach(o, arr)
+        if (!strcmp(rp_str(o, "kind"), "server_overload") && rp_num(o, "multiple") == 1)
+            one = o;
+    if (!one)
+        return;
+    fprintf(f, "### Server under overload\n\nClients that ignore `Retry-After` and send the next request the moment an "
+               "answer is in (`dapple_httpload --retry-at-once`), at multiples of the queue bound (%.0f); %s.\n\n"
+               "| connections | renders answered 200 / s | of 1x | 503 answers / s | p50 ms |\n|---|---|---|---|---|\n",
+            rp_num(one, "queue"), rp_str(one, "render"));
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (strcmp(rp_str(o, "kind"), "server_overload"))
+            continue;
+        fprintf(f, "| %.0f (%.0fx) | ", rp_num(o, "clients"), rp_num(o, "multiple"));
+        num(f, rp_num(o, "ok_per_second"));
+        fprintf(f, " | %.0f%% | ", 100.0 * rp_num(o, "ok_per_second") / rp_num(one, "ok_per_second"));
+        num(f, rp_num(o, "busy_per_second"));
+        fprintf(f, " | ");
+        num(f, rp_num(o, "p50_ms"));
+        fprintf(f, " |\n");
+    }
+    const cJSON *fa = rp_find(arr, "server_fairness", NULL, NULL);
+    if (fa) {
+        fprintf(f, "\nA polite client (one connection from 127.0.0.2, honours `Retry-After`): p50 ");
+        num(f, rp_num(fa, "idle_p50_ms"));
+        fprintf(f, " ms on the idle server, ");
+        num(f, rp_num(fa, "beside_p50_ms"));
+        fprintf(f, " ms (p90 ");
+        num(f, rp_num(fa, "beside_p90_ms"));
+        fprintf(f, ") beside %.0f hammering connections: %.0f renders, %.0f 503s.\n", rp_num(fa, "hammer_connections"),
+                rp_num(fa, "beside_ok"), rp_num(fa, "beside_busy"));
+    }
+    fprintf(f, "\n");
+}
+
 /* HTTP against in-process latency, and throughput under concurrent clients. */
 static void server_table(FILE *f, const cJSON *arr)
 {
@@ -387,6 +427,7 @@ static void server_table(FILE *f, const cJSON *arr)
         fprintf(f, " | %s |\n", rp_str(o, "render"));
     }
     fprintf(f, "\n");
+    overload_table(f, arr);
 }
 
 /* One row per ISA path and mode: the same render on each (isa stage of run.sh). */

@@ -203,6 +203,29 @@ EOF
         echo "$line" | sed "s|^{|{\"kind\":\"server_load\",\"render\":\"$render\",|" >> "$out/server.jsonl"
         say "$c clients: $(field requests_per_second "$line") requests/s, p99 $(field p99_ms "$line") ms, errors $(field errors "$line")"
     done
+    # Overload (issue 18): clients that ignore Retry-After and retry at once, at 1x, 2x and 3x
+    # the queue bound (64 connections each), then a polite client from 127.0.0.2 (it honours
+    # Retry-After) beside the 3x load, against the same client on the idle server.
+    local q=64 osec=8 m idle beside
+    [ -n "$QUICK" ] && osec=3
+    idle=$("$HTTPLOAD" --port "$port" --body "$body" --clients 1 --requests 100000 --max-seconds "$osec" --source 127.0.0.2)
+    for m in 1 2 3; do
+        line=$("$HTTPLOAD" --port "$port" --body "$body" --clients $((m * q)) --requests 100000 --max-seconds "$osec" \
+            --retry-at-once)
+        echo "$line" | sed "s|^{|{\"kind\":\"server_overload\",\"render\":\"$render\",\"queue\":$q,\"multiple\":$m,|" >> "$out/server.jsonl"
+        say "overload ${m}x ($((m * q)) connections, retry at once): $(field ok_per_second "$line") renders/s, $(field busy_per_second "$line") 503/s"
+    done
+    "$HTTPLOAD" --port "$port" --body "$body" --clients 1 --requests 100000 --max-seconds $((osec - 1)) \
+        --source 127.0.0.2 --honor-retry-after > "$out/polite.json" &
+    local polite=$!
+    "$HTTPLOAD" --port "$port" --body "$body" --clients $((3 * q)) --requests 100000 --max-seconds "$osec" \
+        --retry-at-once > /dev/null
+    wait $polite || true
+    beside=$(cat "$out/polite.json")
+    printf '{"kind":"server_fairness","render":"%s","queue":%s,"hammer_connections":%s,"idle_p50_ms":%s,"idle_ok":%s,"beside_p50_ms":%s,"beside_p90_ms":%s,"beside_ok":%s,"beside_busy":%s}\n' \
+        "$render" $q $((3 * q)) "$(field p50_ms "$idle")" "$(field ok "$idle")" "$(field p50_ms "$beside")" \
+        "$(field p90_ms "$beside")" "$(field ok "$beside")" "$(field busy "$beside")" >> "$out/server.jsonl"
+    say "polite client p50: $(field p50_ms "$idle") ms idle, $(field p50_ms "$beside") ms beside 3x overload ($(field busy "$beside") 503s)"
     kill $pid
     wait $pid 2>/dev/null || true
 }
