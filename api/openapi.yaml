@@ -502,7 +502,7 @@ components:
     Misdirected: {description: "misdirected_request: the Host header names another server (DNS rebinding); see --allowed-host", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
     Unprocessable: {description: "unprocessable: valid JSON, impossible scene", content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}}
     Busy:
-      description: "busy: queue full, shutting down, or not ready"
+      description: "busy: queue full (a sync render first waits up to the server's --queue-wait for a slot, an async one does not), shutting down, not ready, or a request other than /healthz, /readyz and /metrics on a connection past --max-connections-per-ip (answered with Connection: close)"
       headers:
         Retry-After: {schema: {type: integer}}
       content: {application/json: {schema: {$ref: "#/components/schemas/Error"}}}
