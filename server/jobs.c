@@ -211,7 +211,7 @@ void srv_ring_count_clients(const srv_jobs *j, srv_client_counts *cc)
 {
     cc->nk = 0;
     const srv_job *r = j->ring;
-    for (int guard = 0; r && guard <= j->active; guard++) {
+    for (int guard = 0; r && guard < SRV_FAIR_SCAN; guard++) {
         int k = 0;
         while (k < cc->nk && cc->key[k] != r->client)
             k++;
@@ -245,7 +245,8 @@ static srv_job *fairest_waiting(const srv_jobs *j, srv_job **prev)
     srv_ring_count_clients(j, &cc);
     srv_job *best = NULL, *best_prev = NULL, *p = NULL;
     int best_n = INT32_MAX;
-    for (srv_job *w = j->wait_head; w; p = w, w = w->wnext) {
+    int seen = 0;
+    for (srv_job *w = j->wait_head; w && seen < SRV_FAIR_SCAN; p = w, w = w->wnext, seen++) {
         int c = srv_client_count(&cc, w->client);
         if (c < best_n) {
             best = w;

@@ -12,6 +12,7 @@ typedef enum srv_job_state { JOB_QUEUED = 0, JOB_RUNNING, JOB_DONE, JOB_FAILED, 
 #define SRV_CHUNK_RAYS 4096
 #define SRV_CHUNK_MAX_SIDE 64
 #define SRV_FAIR_CLIENTS 32   /* distinct clients the admission counts apart; more share one count (0) */
+#define SRV_FAIR_SCAN 256     /* jobs of the ring, and waiting requests, looked at per fair choice: O(1) under the lock */
 #define SRV_WAIT_TICK_MS 20   /* how often the waiting room looks for expired waits and gone clients */
 
 typedef struct srv_job {

@@ -244,7 +244,8 @@ static srv_job *pick_job(srv_jobs *j)
         return j->ring;
     srv_job *best = j->ring;
     int best_n = srv_client_count(&cc, best->client);
-    for (srv_job *r = j->ring->rnext; r != j->ring && best_n > 1; r = r->rnext) {
+    int seen = 1;
+    for (srv_job *r = j->ring->rnext; r != j->ring && best_n > 1 && seen < SRV_FAIR_SCAN; r = r->rnext, seen++) {
         int n = srv_client_count(&cc, r->client);
         if (n < best_n) {
             best = r;
