@@ -314,6 +314,10 @@ static void *wait_main(void *arg)
             drop_waiting_locked(j, w, &res);
             w = next;
         }
+        if (!j->wait_head) {
+            pthread_cond_wait(&j->wait_cv, &j->lock); /* idle: a request that parks wakes us */
+            continue;
+        }
         struct timespec ts;
         clock_gettime(CLOCK_REALTIME, &ts);
         ts.tv_nsec += SRV_WAIT_TICK_MS * 1000000L;
@@ -418,6 +422,8 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
         j->wait_tail = job;
         j->nwaiting++;
         j->waited++;
+        if (j->nwaiting == 1)
+            pthread_cond_signal(&j->wait_cv);
     } else {
         start_locked(j, job, pixels);
     }
