@@ -121,6 +121,7 @@ static void finish_locked(srv_jobs *j, srv_job *job, api_response *res)
     srv_jobs_check_locked(j);
     pthread_cond_broadcast(&j->idle);
     srv_job_unref_locked(j, job); /* the scheduler's reference */
+    srv_jobs_admit_locked(j);
 }
 
 void srv_job_finish_cancelled(srv_jobs *j, srv_job *job)
@@ -228,6 +229,32 @@ static void after_chunk(srv_jobs *j, srv_job *job)
     srv_job_unref_locked(j, job);
 }
 
+/* The job the next chunk goes to: in ring order from j->ring (round robin),
+ * the first of a client with the fewest jobs in the ring. A client with one
+ * render beside another's sixty-three gets it done about as fast as on an idle
+ * server instead of a sixty-fourth of the workers; the one with many loses
+ * only the little work the others bring. Caller holds the lock. */
+static srv_job *pick_job(srv_jobs *j)
+{
+    if (j->ring->rnext == j->ring)
+        return j->ring;
+    srv_client_counts cc;
+    srv_ring_count_clients(j, &cc);
+    if (cc.nk < 2)
+        return j->ring;
+    srv_job *best = j->ring;
+    int best_n = srv_client_count(&cc, best->client);
+    int seen = 1;
+    for (srv_job *r = j->ring->rnext; r != j->ring && best_n > 1 && seen < SRV_FAIR_SCAN; r = r->rnext, seen++) {
+        int n = srv_client_count(&cc, r->client);
+        if (n < best_n) {
+            best = r;
+            best_n = n;
+        }
+    }
+    return best;
+}
+
 void *srv_worker_main(void *arg)
 {
     srv_jobs *j = arg;
@@ -240,7 +267,7 @@ void *srv_worker_main(void *arg)
             pthread_cond_wait(&j->work, &j->lock);
         if (!j->ring)
             break;
-        srv_job *job = j->ring;
+        srv_job *job = pick_job(j);
         double limit = j->srv->cfg.max_render_seconds;
         if (limit > 0 && job->t_start > 0 && dp_now_seconds() - job->t_start > limit && !atomic_load(&job->cancel)) {
             /* Over its time: the chunks in flight stop (within a row), no new one starts. */
