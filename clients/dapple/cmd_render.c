@@ -219,17 +219,6 @@ static void draw_bar(double p, double pixels, double elapsed, const char *state)
     fflush(stderr);
 }
 
-static double num(const cJSON *o, const char *k)
-{
-    const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
-    return cJSON_IsNumber(v) ? v->valuedouble : 0.0;
-}
-
-static const char *str(const cJSON *o, const char *k)
-{
-    const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
-    return cJSON_IsString(v) ? v->valuestring : "";
-}
 
 /* DELETE /v1/jobs/{job} after SIGINT, whatever the flag says. Returns DPC_EXIT_INTERRUPTED. */
 static int cancel_job(const dpc_opts *o, const char *path, int tty)
@@ -240,7 +229,7 @@ static int cancel_job(const dpc_opts *o, const char *path, int tty)
     int rc = dpc_request(o, "DELETE", path, NULL, NULL, 0, NULL, 1, &r);
     cJSON *j = rc == DPC_EXIT_OK && r.body.data ? cJSON_ParseWithLength(r.body.data, r.body.len) : NULL;
     fprintf(stderr, "dapple: interrupted: job %s %s\n", path + strlen("/v1/jobs/"),
-            rc != DPC_EXIT_OK ? "could not be cancelled" : j ? str(j, "state") : "cancelled");
+            rc != DPC_EXIT_OK ? "could not be cancelled" : j ? dpc_json_str(j, "state") : "cancelled");
     cJSON_Delete(j);
     dpc_resp_free(&r);
     return DPC_EXIT_INTERRUPTED;
@@ -273,10 +262,10 @@ static void print_summary(const dpc_opts *o, const char *job, const char *out, c
         printf("wrote %s (%s, %zu bytes)\n", out, format, bytes);
         if (stats) {
             printf("render %.3f s: %.0f camera rays, %.0f shadow rays, %.0f AO rays, %.3g rays/s\n",
-                   num(stats, "render_seconds"), num(stats, "camera_rays"), num(stats, "shadow_rays"),
-                   num(stats, "ao_rays"), num(stats, "rays_per_second"));
-            printf("node visits %.0f, triangle tests %.0f, stops at nodes %.0f\n", num(stats, "node_visits"),
-                   num(stats, "triangle_tests"), num(stats, "terminated_at_nodes"));
+                   dpc_json_num(stats, "render_seconds"), dpc_json_num(stats, "camera_rays"), dpc_json_num(stats, "shadow_rays"),
+                   dpc_json_num(stats, "ao_rays"), dpc_json_num(stats, "rays_per_second"));
+            printf("node visits %.0f, triangle tests %.0f, stops at nodes %.0f\n", dpc_json_num(stats, "node_visits"),
+                   dpc_json_num(stats, "triangle_tests"), dpc_json_num(stats, "terminated_at_nodes"));
         }
         if (img->plan)
             printf("plan: %s\n", img->plan);
@@ -300,8 +289,8 @@ static int follow_job(const dpc_opts *o, const char *path, double pixels, double
             return cancel_job(o, path, tty);
         if (rc != DPC_EXIT_OK)
             return rc;
-        const char *state = str(j, "state");
-        double p = num(j, "progress");
+        const char *state = dpc_json_str(j, "state");
+        double p = dpc_json_num(j, "progress");
         if (tty)
             draw_bar(p, pixels, dp_now_seconds() - t0, state);
         if (!strcmp(state, "done")) {
@@ -314,7 +303,7 @@ static int follow_job(const dpc_opts *o, const char *path, double pixels, double
             if (tty)
                 fputc('\n', stderr);
             const cJSON *e = cJSON_GetObjectItemCaseSensitive(j, "error");
-            fprintf(stderr, "dapple: job %s %s: %s %s\n", str(j, "job"), state, str(e, "code"), str(e, "message"));
+            fprintf(stderr, "dapple: job %s %s: %s %s\n", dpc_json_str(j, "job"), state, dpc_json_str(e, "code"), dpc_json_str(e, "message"));
             cJSON_Delete(j);
             return DPC_EXIT_REFUSED;
         }
@@ -415,7 +404,7 @@ int dpc_cmd_render(dpc_opts *o, int argc, char **argv)
     if (rc != DPC_EXIT_OK)
         goto done;
     char job[128], job_path[192];
-    snprintf(job, sizeof job, "%s", str(ans, "job"));
+    snprintf(job, sizeof job, "%s", dpc_json_str(ans, "job"));
     cJSON_Delete(ans);
     char esc[160];
     if (!job[0] || dpc_escape(job, esc, sizeof esc) != 0) {

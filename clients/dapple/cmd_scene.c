@@ -36,17 +36,6 @@ static const char SCENE_HELP[] =
     "      server lists it under), or under --id.\n"
     "ID is a scene id or a unique name. Common options: dapple --help.\n";
 
-static double num(const cJSON *o, const char *k)
-{
-    const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
-    return cJSON_IsNumber(v) ? v->valuedouble : 0.0;
-}
-
-static const char *str(const cJSON *o, const char *k)
-{
-    const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
-    return cJSON_IsString(v) ? v->valuestring : "";
-}
 
 /* Prints a JSON value as one pretty document on stdout. */
 static void print_json(const cJSON *j)
@@ -97,9 +86,9 @@ int dpc_cmd_scenes(dpc_opts *o, int argc, char **argv)
             char eff[64];
             join_strings(cJSON_GetObjectItemCaseSensitive(s, "effects"), eff, sizeof eff);
             const cJSON *pf = cJSON_GetObjectItemCaseSensitive(s, "prefilter");
-            printf("%-16s %-12s %10.0f %9.0f %8.1f %-10s %11.3f  %.64s\n", str(s, "name")[0] ? str(s, "name") : "-",
-                   str(s, "state"), num(s, "triangles"), num(s, "bvh_nodes"), num(s, "bytes") / 1048576.0, eff,
-                   num(pf, "seconds"), str(s, "id"));
+            printf("%-16s %-12s %10.0f %9.0f %8.1f %-10s %11.3f  %.64s\n", dpc_json_str(s, "name")[0] ? dpc_json_str(s, "name") : "-",
+                   dpc_json_str(s, "state"), dpc_json_num(s, "triangles"), dpc_json_num(s, "bvh_nodes"), dpc_json_num(s, "bytes") / 1048576.0, eff,
+                   dpc_json_num(pf, "seconds"), dpc_json_str(s, "id"));
         }
     }
     cJSON_Delete(j);
@@ -123,14 +112,14 @@ static void print_scene(const cJSON *s)
 {
     char eff[64];
     join_strings(cJSON_GetObjectItemCaseSensitive(s, "effects"), eff, sizeof eff);
-    printf("id          %s\nname        %s\nstate       %s\n", str(s, "id"), str(s, "name"), str(s, "state"));
-    if (str(s, "error")[0])
-        printf("error       %s\n", str(s, "error"));
-    printf("triangles   %.0f\nbvh_nodes   %.0f\nbytes       %.0f (%.1f MiB)\neffects     %s\n", num(s, "triangles"),
-           num(s, "bvh_nodes"), num(s, "bytes"), num(s, "bytes") / 1048576.0, eff);
+    printf("id          %s\nname        %s\nstate       %s\n", dpc_json_str(s, "id"), dpc_json_str(s, "name"), dpc_json_str(s, "state"));
+    if (dpc_json_str(s, "error")[0])
+        printf("error       %s\n", dpc_json_str(s, "error"));
+    printf("triangles   %.0f\nbvh_nodes   %.0f\nbytes       %.0f (%.1f MiB)\neffects     %s\n", dpc_json_num(s, "triangles"),
+           dpc_json_num(s, "bvh_nodes"), dpc_json_num(s, "bytes"), dpc_json_num(s, "bytes") / 1048576.0, eff);
     const cJSON *lights = cJSON_GetObjectItemCaseSensitive(s, "lights"), *l;
     int i = 0;
-    cJSON_ArrayForEach(l, lights) printf("light %-5d %s\n", i++, str(l, "type"));
+    cJSON_ArrayForEach(l, lights) printf("light %-5d %s\n", i++, dpc_json_str(l, "type"));
     const cJSON *b = cJSON_GetObjectItemCaseSensitive(s, "bounds");
     const cJSON *mn = cJSON_GetObjectItemCaseSensitive(b, "min"), *mx = cJSON_GetObjectItemCaseSensitive(b, "max");
     if (cJSON_GetArraySize(mn) == 3 && cJSON_GetArraySize(mx) == 3)
@@ -140,9 +129,9 @@ static void print_scene(const cJSON *s)
                cJSON_GetArrayItem(mx, 2)->valuedouble);
     const cJSON *pf = cJSON_GetObjectItemCaseSensitive(s, "prefilter");
     if (pf)
-        printf("prefilter   %s, classify %s, %.3f s, %.0f translucent / %.0f opaque nodes\n", str(pf, "basis"),
-               str(pf, "classify"), num(pf, "seconds"), num(pf, "translucent_nodes"), num(pf, "opaque_nodes"));
-    printf("load_s      %.3f\nbuild_s     %.3f\n", num(s, "load_seconds"), num(s, "build_seconds"));
+        printf("prefilter   %s, classify %s, %.3f s, %.0f translucent / %.0f opaque nodes\n", dpc_json_str(pf, "basis"),
+               dpc_json_str(pf, "classify"), dpc_json_num(pf, "seconds"), dpc_json_num(pf, "translucent_nodes"), dpc_json_num(pf, "opaque_nodes"));
+    printf("load_s      %.3f\nbuild_s     %.3f\n", dpc_json_num(s, "load_seconds"), dpc_json_num(s, "build_seconds"));
 }
 
 /* Sleeps s seconds, or less when SIGINT comes. */
@@ -181,17 +170,17 @@ static int scene_add(dpc_opts *o, int argc, char **argv)
     dpc_resp_free(&r);
     if (rc != DPC_EXIT_OK)
         return rc;
-    if (!j || !str(j, "id")[0]) {
+    if (!j || !dpc_json_str(j, "id")[0]) {
         fprintf(stderr, "dapple: the server's answer has no scene id\n");
         cJSON_Delete(j);
         return DPC_EXIT_REFUSED;
     }
     char id[128];
-    snprintf(id, sizeof id, "%s", str(j, "id"));
+    snprintf(id, sizeof id, "%s", dpc_json_str(j, "id"));
     int tty = isatty(STDERR_FILENO) && !o->quiet && !o->json;
-    while (wait && strcmp(str(j, "state"), "ready") != 0 && strcmp(str(j, "state"), "failed") != 0) {
+    while (wait && strcmp(dpc_json_str(j, "state"), "ready") != 0 && strcmp(dpc_json_str(j, "state"), "failed") != 0) {
         if (tty)
-            fprintf(stderr, "\r%.12s %-12s", id, str(j, "state"));
+            fprintf(stderr, "\r%.12s %-12s", id, dpc_json_str(j, "state"));
         nap(DPC_SCENE_POLL_S);
         if (dpc_interrupted) {
             if (tty)
@@ -210,9 +199,9 @@ static int scene_add(dpc_opts *o, int argc, char **argv)
     if (o->json)
         print_json(j);
     else if (!o->quiet)
-        printf("%s %s%s%s\n", id, str(j, "state"), str(j, "name")[0] ? " " : "", str(j, "name"));
-    if (!strcmp(str(j, "state"), "failed")) {
-        fprintf(stderr, "dapple: scene %s failed: %s\n", id, str(j, "error"));
+        printf("%s %s%s%s\n", id, dpc_json_str(j, "state"), dpc_json_str(j, "name")[0] ? " " : "", dpc_json_str(j, "name"));
+    if (!strcmp(dpc_json_str(j, "state"), "failed")) {
+        fprintf(stderr, "dapple: scene %s failed: %s\n", id, dpc_json_str(j, "error"));
         rc = DPC_EXIT_REFUSED;
     }
     cJSON_Delete(j);
@@ -357,7 +346,7 @@ static int scene_push(dpc_opts *o, int argc, char **argv)
         if (o->json)
             print_json(j);
         else if (!o->quiet)
-            printf("%s %s (%s)\n", str(j, "id")[0] ? str(j, "id") : esc,
+            printf("%s %s (%s)\n", dpc_json_str(j, "id")[0] ? dpc_json_str(j, "id") : esc,
                    r.status == 201 ? "installed" : "already resident", file);
         cJSON_Delete(j);
     }

@@ -77,6 +77,11 @@ int dpc_request_json(const dpc_opts *o, const char *method, const char *path, co
 /* Prints the server's error body ({"error":{"code","message","field"}}) of r. */
 void dpc_print_server_error(const dpc_resp *r);
 
+/* A member of a JSON answer: the number (0 if absent or not a number), the
+ * string ("" if absent or not a string). */
+double dpc_json_num(const cJSON *o, const char *k);
+const char *dpc_json_str(const cJSON *o, const char *k);
+
 void dpc_resp_free(dpc_resp *r);
 
 /* Appends n bytes to b. Returns 0, or -1 out of memory. */

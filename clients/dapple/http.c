@@ -233,3 +233,15 @@ int dpc_request_json(const dpc_opts *o, const char *method, const char *path, co
     }
     return DPC_EXIT_OK;
 }
+
+double dpc_json_num(const cJSON *o, const char *k)
+{
+    const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
+    return cJSON_IsNumber(v) ? v->valuedouble : 0.0;
+}
+
+const char *dpc_json_str(const cJSON *o, const char *k)
+{
+    const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
+    return cJSON_IsString(v) ? v->valuestring : "";
+}

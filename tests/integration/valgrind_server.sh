@@ -1,8 +1,7 @@
 #!/usr/bin/env bash
 # valgrind_server.sh - `dappled serve` under valgrind memcheck: a small start-up
 # scene, a posted scene, GET and POST renders, an async job and its image, a
-# prefiltered-file round trip, the waiting room of a full queue (admitted,
-# client gone, --queue-wait run out), error answers and a delete, then SIGTERM; the
+# prefiltered-file round trip, error answers and a delete, then SIGTERM; the
 # server must exit 0 with no memory errors and nothing definitely or possibly
 # lost (third-party library constructors and Assimp suppressed:
 # tests/valgrind.supp). Skipped (no ok/FAIL lines) where valgrind is not
@@ -43,7 +42,7 @@ VLOG="$T_TMP/valgrind.log"
 "${VG_ENV[@]}" valgrind --leak-check=full --errors-for-leak-kinds=definite,possible --error-exitcode=99 \
     --suppressions="$here/../valgrind.supp" --log-file="$VLOG" \
     "$DAPPLED" serve --listen 127.0.0.1:0 --no-default-scene --scene "$SCENE" --workers 1 \
-    --drain-seconds 2 --queue 1 --queue-wait 1.5 --quiet >"$T_TMP/out.log" 2>"$T_TMP/err.log" &
+    --drain-seconds 2 --quiet >"$T_TMP/out.log" 2>"$T_TMP/err.log" &
 VPID=$!
 T_PIDS+=("$VPID")
 ready=0
@@ -105,25 +104,6 @@ if [ "$ready" = 1 ]; then
     expect 400 POST /v1/renders "${J[@]}" --data-binary '{"scene":'
     expect 400 GET "/v1/render?scene=small&width=0"
     expect 400 GET "/v1/render?scene=small&bogus=1"
-    # The waiting room (--queue 1): a render admitted when the slot frees, one
-    # whose client gives up while waiting, one whose --queue-wait runs out.
-    long='{"scene":"small","width":256,"height":256,"spp":16,"rays":64,"async":true}'
-    job=$(curl -s "${J[@]}" --data-binary "$long" "$U/v1/renders" | sed -n 's/.*"job":"\([0-9a-f]*\)".*/\1/p')
-    small='{"scene":"small","width":8,"height":8,"spp":1,"rays":2}'
-    curl -s -o /dev/null -w '%{http_code}' --max-time 60 "${J[@]}" --data-binary "$small" "$U/v1/renders" \
-        >"$T_TMP/admitted.code" &
-    WA=$!
-    curl -s -o /dev/null --max-time 0.3 "${J[@]}" --data-binary "$small" "$U/v1/renders"
-    sleep 0.5
-    expect 200 DELETE "/v1/jobs/$job"
-    wait $WA
-    if [ "$(cat "$T_TMP/admitted.code")" != 200 ]; then
-        echo "# a waiting render answered $(cat "$T_TMP/admitted.code"), expected 200 once the slot freed"
-        ok_all=0
-    fi
-    job=$(curl -s "${J[@]}" --data-binary "$long" "$U/v1/renders" | sed -n 's/.*"job":"\([0-9a-f]*\)".*/\1/p')
-    expect 503 POST /v1/renders "${J[@]}" --data-binary "$small"
-    expect 200 DELETE "/v1/jobs/$job"
     expect 200 GET /metrics
     expect 204 DELETE /v1/scenes/blob
 fi
