@@ -315,29 +315,9 @@ static int follow_job(const dpc_opts *o, const char *path, double pixels, double
 /* GET the job's image into out (through out.part). Returns an exit status; *bytes written. */
 static int fetch_image(const dpc_opts *o, const char *job_path, const char *out, dpc_resp *r, size_t *bytes)
 {
-    char path[256], tmp[4096];
+    char path[256];
     snprintf(path, sizeof path, "%s/image", job_path);
-    if ((size_t)snprintf(tmp, sizeof tmp, "%s.part", out) >= sizeof tmp) {
-        memset(r, 0, sizeof *r);
-        return dpc_usage_error("render", "output path too long");
-    }
-    FILE *f = fopen(tmp, "wb");
-    if (!f) {
-        memset(r, 0, sizeof *r);
-        fprintf(stderr, "dapple: cannot create %s: %s\n", tmp, strerror(errno));
-        return DPC_EXIT_REFUSED;
-    }
-    int rc = dpc_request(o, "GET", path, NULL, NULL, 0, f, 0, r);
-    if (fclose(f) != 0 && rc == DPC_EXIT_OK) {
-        fprintf(stderr, "dapple: cannot write %s\n", tmp);
-        rc = DPC_EXIT_REFUSED;
-    }
-    if (rc == DPC_EXIT_OK && rename(tmp, out) != 0) {
-        fprintf(stderr, "dapple: cannot rename %s to %s: %s\n", tmp, out, strerror(errno));
-        rc = DPC_EXIT_REFUSED;
-    }
-    if (rc != DPC_EXIT_OK)
-        remove(tmp);
+    int rc = dpc_get_to_file(o, "render", path, out, r);
     *bytes = r->sink_bytes;
     return rc;
 }

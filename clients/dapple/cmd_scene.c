@@ -265,32 +265,15 @@ static int scene_pull(dpc_opts *o, int argc, char **argv)
         return dpc_usage_error("scene pull", "takes one scene ID");
     if (!out)
         return dpc_usage_error("scene pull", "-o FILE.dapple is required");
-    char esc[512], path[640], tmp[4096];
+    char esc[512], path[640];
     if (dpc_escape(argv[optind], esc, sizeof esc) != 0)
         return dpc_usage_error("scene pull", "scene id too long");
     snprintf(path, sizeof path, "/v1/scenes/%s/prefiltered", esc);
-    if ((size_t)snprintf(tmp, sizeof tmp, "%s.part", out) >= sizeof tmp)
-        return dpc_usage_error("scene pull", "output path too long");
-    FILE *f = fopen(tmp, "wb");
-    if (!f) {
-        fprintf(stderr, "dapple: cannot create %s: %s\n", tmp, strerror(errno));
-        return DPC_EXIT_REFUSED;
-    }
     dpc_resp r;
-    int rc = dpc_request(o, "GET", path, NULL, NULL, 0, f, 0, &r);
-    if (fclose(f) != 0 && rc == DPC_EXIT_OK) {
-        fprintf(stderr, "dapple: cannot write %s\n", tmp);
-        rc = DPC_EXIT_REFUSED;
-    }
-    if (rc == DPC_EXIT_OK && rename(tmp, out) != 0) {
-        fprintf(stderr, "dapple: cannot rename %s to %s: %s\n", tmp, out, strerror(errno));
-        rc = DPC_EXIT_REFUSED;
-    }
-    if (rc != DPC_EXIT_OK)
-        remove(tmp);
-    else if (o->json)
+    int rc = dpc_get_to_file(o, "scene pull", path, out, &r);
+    if (rc == DPC_EXIT_OK && o->json)
         printf("{\"scene\":\"%s\",\"file\":\"%s\",\"bytes\":%zu}\n", esc, out, r.sink_bytes);
-    else if (!o->quiet)
+    else if (rc == DPC_EXIT_OK && !o->quiet)
         printf("wrote %s (%zu bytes)\n", out, r.sink_bytes);
     dpc_resp_free(&r);
     return rc;

@@ -77,6 +77,12 @@ int dpc_request_json(const dpc_opts *o, const char *method, const char *path, co
 /* Prints the server's error body ({"error":{"code","message","field"}}) of r. */
 void dpc_print_server_error(const dpc_resp *r);
 
+/* GET path into the file out, through out.part renamed into place only when
+ * the whole answer arrived (removed otherwise); *r holds the answer (zeroed if
+ * nothing was sent). cmd names the command in a usage error. Returns an exit
+ * status. */
+int dpc_get_to_file(const dpc_opts *o, const char *cmd, const char *path, const char *out, dpc_resp *r);
+
 /* A member of a JSON answer: the number (0 if absent or not a number), the
  * string ("" if absent or not a string). */
 double dpc_json_num(const cJSON *o, const char *k);

@@ -3,6 +3,8 @@
  * (application/json for JSON, application/octet-stream for scene files), and
  * the API's error body turned into a message and an exit status. */
 #include <curl/curl.h>
+#include <errno.h>
+#include <stdio.h>
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
@@ -244,4 +246,29 @@ const char *dpc_json_str(const cJSON *o, const char *k)
 {
     const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
     return cJSON_IsString(v) ? v->valuestring : "";
+}
+
+int dpc_get_to_file(const dpc_opts *o, const char *cmd, const char *path, const char *out, dpc_resp *r)
+{
+    char tmp[4096];
+    memset(r, 0, sizeof *r);
+    if ((size_t)snprintf(tmp, sizeof tmp, "%s.part", out) >= sizeof tmp)
+        return dpc_usage_error(cmd, "output path too long");
+    FILE *f = fopen(tmp, "wb");
+    if (!f) {
+        fprintf(stderr, "dapple: cannot create %s: %s\n", tmp, strerror(errno));
+        return DPC_EXIT_REFUSED;
+    }
+    int rc = dpc_request(o, "GET", path, NULL, NULL, 0, f, 0, r);
+    if (fclose(f) != 0 && rc == DPC_EXIT_OK) {
+        fprintf(stderr, "dapple: cannot write %s\n", tmp);
+        rc = DPC_EXIT_REFUSED;
+    }
+    if (rc == DPC_EXIT_OK && rename(tmp, out) != 0) {
+        fprintf(stderr, "dapple: cannot rename %s to %s: %s\n", tmp, out, strerror(errno));
+        rc = DPC_EXIT_REFUSED;
+    }
+    if (rc != DPC_EXIT_OK)
+        remove(tmp);
+    return rc;
 }
