@@ -17,24 +17,8 @@ float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_st
     const float tmax = ray->tmax;
     float T = 1.0f, tn;
     uint64_t visits = 0, tests = 0;
-    uint32_t stack[BVHW_STACK];
-    int sp = 0;
     if (box_hit(&r, bvh->nodes[0].bmin, bvh->nodes[0].bmax, tmax, &tn))
-        stack[sp++] = w->root;
-    while (sp > 0) {
-        uint32_t c = stack[--sp];
-        visits++;
-        if (bvhw_is_leaf(c)) {
-            if (leafw_transmittance(w, c, &r, ray->skip, tmax, &T, &tests, 0))
-                break;
-            continue;
-        }
-        const bvhw_node *n = &w->nodes[c];
-        float t4[W];
-        int m = nodew_clamped(n, &r, tmax, t4);
-        if (m)
-            sp = push_sorted(w, stack, NULL, sp, n, m, t4);
-    }
+        subtreew_transmittance(w, w->root, &r, ray->skip, tmax, &T, &visits, &tests);
     if (st) {
         st->node_visits += visits;
         st->tri_tests += tests;

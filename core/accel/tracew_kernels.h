@@ -362,6 +362,33 @@ static inline int push_sorted(const bvhw *w, uint32_t *stack, float *stack_t, in
     return sp;
 }
 
+/* The subtree under child word c traced as an ordinary ray traces it (every
+ * crossing composited, children nearest first), into *T: the ordinary
+ * transmittance traversal, and the prefiltered one's where no node below can
+ * stop. Returns 1 when T fell below DP_T_CUTOFF (then *T = 0). */
+static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pre *r, uint32_t skip, float tmax,
+                                         float *T, uint64_t *visits, uint64_t *tests)
+{
+    uint32_t stack[BVHW_STACK];
+    int sp = 0;
+    stack[sp++] = c;
+    while (sp > 0) {
+        uint32_t e = stack[--sp];
+        (*visits)++;
+        if (bvhw_is_leaf(e)) {
+            if (leafw_transmittance(w, e, r, skip, tmax, T, tests, 0))
+                return 1;
+            continue;
+        }
+        const bvhw_node *n = &w->nodes[e];
+        float tn[W];
+        int m = nodew_clamped(n, r, tmax, tn);
+        if (m)
+            sp = push_sorted(w, stack, NULL, sp, n, m, tn);
+    }
+    return 0;
+}
+
 /* Starts loading what popping child word c will read: a wide node's two cache
  * lines, or a leaf's first block. */
 static inline void bvhw_prefetch(const bvhw *w, uint32_t c)

@@ -103,32 +103,6 @@ static inline int pf_stop_inside(pf_ray *q, const ray_pre *r, const pf_entry *e,
     return skip;
 }
 
-/* The subtree under child word c traced as an ordinary ray traces it (every
- * crossing composited, children nearest first, no stop tests), into *T.
- * Returns 1 when T fell below DP_T_CUTOFF (then *T = 0). */
-static int pf_ordinary_subtree(const bvhw *w, uint32_t c, const ray_pre *r, uint32_t skip, float tmax, float *T,
-                               uint64_t *visits, uint64_t *tests)
-{
-    uint32_t stack[BVHW_STACK];
-    int sp = 0;
-    stack[sp++] = c;
-    while (sp > 0) {
-        uint32_t e = stack[--sp];
-        (*visits)++;
-        if (bvhw_is_leaf(e)) {
-            if (leafw_transmittance(w, e, r, skip, tmax, T, tests, 0))
-                return 1;
-            continue;
-        }
-        const bvhw_node *n = &w->nodes[e];
-        float tn[W];
-        int m = nodew_clamped(n, r, tmax, tn);
-        if (m)
-            sp = push_sorted(w, stack, NULL, sp, n, m, tn);
-    }
-    return 0;
-}
-
 /* The cone traversal over the wide tree (one body for every ISA path). Stop
  * candidates are the BVH2 nodes of the wide tree's children and those folded
  * into each wide node (bvhw_folded), ancestors first, so a ray can stop at any
@@ -166,7 +140,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
         if (!(pf->stop_d2[e.ref] < far * far)) {
             visits--; /* counted again as the subtree's root */
-            if (pf_ordinary_subtree(w, e.child, &r, ray->skip, tmax, &T, &visits, &tests))
+            if (subtreew_transmittance(w, e.child, &r, ray->skip, tmax, &T, &visits, &tests))
                 break;
             continue;
         }
