@@ -638,8 +638,14 @@ void bvh_free(dp_bvh *bvh)
     memset(bvh, 0, sizeof *bvh);
 }
 
-void bvh_triangles(const dp_bvh *bvh, dp_tri *out)
+const dp_tri *bvh_triangles(const dp_bvh *bvh, dp_tri **owned)
 {
+    *owned = NULL;
+    if (bvh->tris)
+        return bvh->tris;
+    dp_tri *out = malloc(((size_t)bvh->ntris + 1) * sizeof *out);
+    if (!out)
+        return NULL;
     const bvhw *w = &bvh->wide;
     for (uint32_t b = 0; b < w->nblocks; b++)
         for (int l = 0; l < 4; l++) {
@@ -649,6 +655,8 @@ void bvh_triangles(const dp_bvh *bvh, dp_tri *out)
             assert(id < bvh->ntris);
             bvhw_block_triangle(w->blocks, bvhw_lane_ref(b, l), &out[id]);
         }
+    *owned = out;
+    return out;
 }
 
 void bvh_drop_triangles(dp_bvh *bvh)
@@ -662,10 +670,8 @@ dp_status bvh_restore_triangles(dp_bvh *bvh, dp_error *err)
 {
     if (bvh->tris || bvh->ntris == 0)
         return DP_OK;
-    bvh->tris = malloc((size_t)bvh->ntris * sizeof *bvh->tris);
-    if (!bvh->tris)
+    if (!bvh_triangles(bvh, &bvh->tris))
         return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory for %u triangles", bvh->ntris);
-    bvh_triangles(bvh, bvh->tris);
     return DP_OK;
 }
 

@@ -46,9 +46,11 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
  * bvh->wide is zeroed and the BVH2 is left as it was). */
 dp_status bvhw_build(dp_bvh *bvh, dp_error *err);
 
-/* The triangles in leaf order (bvh->tris's order), rebuilt from the wide
- * tree's blocks into out[0 .. ntris): the copy a prepared scene keeps. */
-void bvh_triangles(const dp_bvh *bvh, dp_tri *out);
+/* The triangles in leaf order (bvh->tris's order): bvh->tris where the BVH
+ * still holds it (*owned = NULL), else a copy rebuilt from the wide tree's
+ * blocks, the one a prepared scene keeps, into a malloc'ed array the caller
+ * frees (*owned). NULL when out of memory. */
+const dp_tri *bvh_triangles(const dp_bvh *bvh, dp_tri **owned);
 
 /* Frees bvh->tris once the wide tree is built and the prefilter has read it:
  * renders read the blocks only (a hit names its lane, dp_hit.lane), and a

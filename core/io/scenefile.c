@@ -124,11 +124,10 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     if (!b->nodes || !pf->flags || pf->nnodes != b->nnodes)
         return dp_fail(err, DP_ERR_INVALID, "scene", "the scene is not prefiltered yet");
     /* a prepared scene keeps its triangles in the wide tree's blocks only */
-    dp_tri *tris = b->tris ? NULL : malloc(((size_t)b->ntris + 1) * sizeof *tris);
-    if (!b->tris && !tris)
+    dp_tri *tris; /* the copy rebuilt from the blocks, if one was needed */
+    const dp_tri *all = bvh_triangles(b, &tris);
+    if (!all)
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
-    if (tris)
-        bvh_triangles(b, tris);
     char *meta = meta_json(s);
     if (!meta) {
         free(tris);
@@ -140,7 +139,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
         const void *data;
         uint64_t count;
     } parts[] = {{SEC_META, 1, meta, strlen(meta)},
-                 {SEC_TRIS, sizeof(dp_tri), b->tris ? b->tris : tris, b->ntris},
+                 {SEC_TRIS, sizeof(dp_tri), all, b->ntris},
                  {SEC_NODE, sizeof(bvh_node), b->nodes, nn},
                  {SEC_PFA8, 1, pf->alpha8, pf->alpha8 ? (uint64_t)nn * (pf->params.basis == PF_CUBE3 ? 27 : 1) : 0},
                  {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},

@@ -188,16 +188,14 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, 
     }
     /* One vertex triple per triangle: the same floats we trace, unshared (a
      * prepared scene keeps them in the wide tree's blocks only). */
-    dp_tri *own = bvh->tris ? NULL : malloc(((size_t)bvh->ntris + 1) * sizeof *own);
-    if (!bvh->tris && !own) {
+    dp_tri *own;
+    const dp_tri *tris = bvh_triangles(bvh, &own);
+    if (!tris) {
         snprintf(why, whylen, "out of memory");
         rtcReleaseGeometry(g);
         bh_embree_free(e);
         return NULL;
     }
-    if (own)
-        bvh_triangles(bvh, own);
-    const dp_tri *tris = own ? own : bvh->tris;
     for (uint32_t t = 0; t < bvh->ntris; t++) {
         const dp_tri *tr = &tris[t];
         for (int k = 0; k < 3; k++) {

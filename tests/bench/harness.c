@@ -223,18 +223,17 @@ dp_status bh_render(const dp_scene *s, const dp_render_params *p, uint64_t light
     /* A prepared scene keeps its triangles in the wide tree's blocks; the
      * integrator shades Embree's hits by primID, so it wants them by index
      * (copied out before the clock starts). */
-    dp_tri *own = s->bvh.tris ? NULL : malloc(((size_t)s->bvh.ntris + 1) * sizeof *own);
-    if (!s->bvh.tris && !own)
+    dp_tri *own;
+    const dp_tri *tris = bvh_triangles(&s->bvh, &own);
+    if (!tris)
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory for the triangles");
-    if (own)
-        bvh_triangles(&s->bvh, own);
     double t0 = dp_now_seconds(), c0 = bh_cpu_seconds();
     dp_plan plan;
     dp_render_plan(s, p, &plan);
     job j;
     memset(&j, 0, sizeof j);
     j.s = s;
-    j.tris = own ? own : s->bvh.tris;
+    j.tris = tris;
     j.p = p;
     j.tr = tr;
     j.light_seed = light_seed;

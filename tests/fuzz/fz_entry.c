@@ -58,11 +58,11 @@ static void check_scene(const dp_scene *s, uint32_t limit)
         check_tris(s->geom.tris, s->geom.count);
     } else {
         FZ_CHECK(s->bvh.ntris == s->geom.count);
-        dp_tri *t = malloc(((size_t)s->bvh.ntris + 1) * sizeof *t);
-        FZ_CHECK(t != NULL);
-        bvh_triangles(&s->bvh, t);
+        dp_tri *own;
+        const dp_tri *t = bvh_triangles(&s->bvh, &own);
+        FZ_CHECK(t != NULL && own != NULL);
         check_tris(t, s->bvh.ntris);
-        free(t);
+        free(own);
     }
     FZ_CHECK(s->nlights >= 0 && s->nlights <= DP_MAX_LIGHTS);
     FZ_CHECK(s->neffects >= 1 && s->neffects <= 2);

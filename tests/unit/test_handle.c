@@ -83,14 +83,15 @@ TEST(scene_accessors_read_what_the_description_says)
     dp_scene_bounds(s, &lo, &hi);
     /* a prepared scene keeps its triangles in the wide tree's blocks only */
     CHECK(s->geom.tris == NULL && s->bvh.tris == NULL);
-    dp_tri *tris = malloc(s->bvh.ntris * sizeof *tris);
-    bvh_triangles(&s->bvh, tris);
+    dp_tri *own;
+    const dp_tri *tris = bvh_triangles(&s->bvh, &own);
+    CHECK(tris != NULL && own == tris); /* rebuilt from the blocks */
     for (uint32_t i = 0; i < s->bvh.ntris; i++)
         for (int k = 0; k < 3; k++) {
             dp_vec3 v = tris[i].v[k];
             CHECK(v.x >= lo.x && v.y >= lo.y && v.z >= lo.z && v.x <= hi.x && v.y <= hi.y && v.z <= hi.z);
         }
-    free(tris);
+    free(own);
     dp_scene_stats st;
     dp_scene_get_stats(s, &st);
     CHECK(st.triangles == s->geom.count && st.triangles > 0);
