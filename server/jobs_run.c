@@ -163,16 +163,6 @@ static dp_status render_chunk(srv_job *job, int c, float *buf, dp_render_stats *
     return DP_OK;
 }
 
-static void add_stats(dp_render_stats *a, const dp_render_stats *b)
-{
-    a->camera_rays += b->camera_rays;
-    a->occlusion_rays += b->occlusion_rays;
-    a->node_visits += b->node_visits;
-    a->tri_tests += b->tri_tests;
-    a->terminated_at_nodes += b->terminated_at_nodes;
-    a->tiles += b->tiles;
-}
-
 /* Called after a chunk returns: ends the job if that was its last one. Caller holds the lock. */
 static void after_chunk(srv_jobs *j, srv_job *job)
 {
@@ -320,7 +310,7 @@ void *srv_worker_main(void *arg)
         job->in_flight--;
         assert(j->busy >= 0 && job->in_flight >= 0 && job->done_chunks < job->nchunks);
         job->worker_seconds += dt;
-        add_stats(&job->stats, &st);
+        dp_render_stats_add(&job->stats, &st);
         if (rc == DP_OK) {
             job->done_chunks++;
         } else if (rc != DP_ERR_CANCELLED && job->state != JOB_CANCELLED && job->state != JOB_FAILED) {

@@ -114,6 +114,14 @@ dp_status dp_render_validate(const dp_scene *s, const dp_render_params *p, int f
     dp_render_window(p, &x, &y, &w, &h);
     dp_plan plan;
     dp_render_plan(s, p, &plan);
+    if (p->tile_stride < 0)
+        return dp_fail(err, DP_ERR_INVALID, "tile_stride", "tile stride must be >= 0");
+    /* Halves need two rays, unless the plan traces one unwidened ray (no ray noise to estimate). */
+    int extent = p->effect == DP_AO || strcmp(plan.light_kind, "point") != 0;
+    if (p->effect == DP_SHADOW && s->lights[p->light].type == DP_LIGHT_DISTANT && s->lights[p->light].angle_deg == 0.0f)
+        extent = 0;
+    if (p->estimate_error && extent && p->rays < 2)
+        return dp_fail(err, DP_ERR_INVALID, "rays", "estimate_error needs rays >= 2 (two halves of each sample's rays)");
     uint64_t total = (uint64_t)w * (uint64_t)h * (uint64_t)p->spp * (uint64_t)(1 + plan.rays_per_sample);
     if (total > DP_MAX_TOTAL_RAYS)
         return dp_fail(err, DP_ERR_TOO_LARGE, "rays",
@@ -246,9 +254,36 @@ static dp_vec3 light_center_dir(const dp_light *l, dp_vec3 x)
     }
 }
 
-/* Value of one camera sample. */
+/* The output value of visibility vis at a shading point (affine in vis, so a
+ * mean of halves maps to the mean of their outputs). */
+static float output_value(const render_job *job, float vis, dp_vec3 x, dp_vec3 n)
+{
+    const dp_render_params *p = job->p;
+    if (p->output == DP_OUT_VISIBILITY)
+        return vis;
+    if (p->effect == DP_AO)
+        return SHADED_ALBEDO * vis;
+    float cosl = fmaxf(0.0f, v3_dot(n, light_center_dir(&job->s->lights[p->light], x)));
+    return SHADED_ALBEDO * (SHADED_AMBIENT + (1.0f - SHADED_AMBIENT) * vis * cosl);
+}
+
+/* Ray k's stratum among nrays: its index and count in the stratified pattern it
+ * belongs to. With halves, even rays form one pattern and odd rays another
+ * (drawn independently), so the halves are independent estimates. */
+static void ray_stratum(int halves, int k, int nrays, uint32_t pattern, uint32_t pattern_b, float *u, float *v)
+{
+    if (!halves) {
+        dp_cmj((uint32_t)k, (uint32_t)nrays, pattern, u, v);
+        return;
+    }
+    int h = k & 1, nh = h ? nrays / 2 : (nrays + 1) / 2;
+    dp_cmj((uint32_t)(k >> 1), (uint32_t)nh, h ? pattern_b : pattern, u, v);
+}
+
+/* Value of one camera sample; with estimate_error (halves), *ha and *hb are the
+ * values from the even and the odd rays alone (both the value itself otherwise). */
 static float shade_sample(const render_job *job, int px, int py, int s, dp_render_stats *st, dp_trace_stats *cs,
-                          dp_trace_stats *ts)
+                          dp_trace_stats *ts, float *ha, float *hb)
 {
     const dp_render_params *p = job->p;
     const dp_scene *sc = job->s;
@@ -267,6 +302,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     ray.cone.spread = 2.0f * job->cam.tan_half / ((float)p->height * sqrtf((float)p->spp));
     st->camera_rays++;
     dp_hit hit;
+    *ha = *hb = 1.0f;
     if (!dp_trace_nearest(&sc->bvh, &ray, &hit, cs))
         return 1.0f;
     dp_tri tri; /* the prepared scene's only copy is in the blocks */
@@ -282,7 +318,9 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     uint64_t key = dp_rng_u64(&lr); /* each ray's blending decisions: key + k */
     const int pf = job->plan.prefiltered;
     int nrays = job->plan.rays_per_sample;
-    float sum = 0.0f;
+    const int halves = p->estimate_error && nrays >= 2;
+    uint32_t pattern_b = halves ? dp_rng_u32(&lr) : 0; /* drawn last: the other streams stay as they were */
+    float sum = 0.0f, half[2] = {0.0f, 0.0f};
     dp_ray occ;
     occ.skip = hit.tri;
     occ.cone.width0 = w0;
@@ -294,20 +332,24 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
         occ.cone.spread = 2.0f * tanf(fminf(th, 1.5f));
         for (int k = 0; k < nrays; k++) {
             float u, v;
-            dp_cmj((uint32_t)k, (uint32_t)nrays, pattern, &u, &v);
+            ray_stratum(halves, k, nrays, pattern, pattern_b, &u, &v);
             dp_vec3 l = dp_cosine_hemisphere(u, v);
             occ.d = v3_add(v3_add(v3_mul(t, l.x), v3_mul(b, l.y)), v3_mul(n, l.z));
             occ.o = dp_offset_origin(x, xerr, n, occ.d);
             occ.tmax = p->ao_distance;
-            sum += pf ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &p->traverse, &occ, key + (uint64_t)k, ts)
-                      : dp_trace_transmittance(&sc->bvh, &occ, ts);
+            float tr = pf ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &p->traverse, &occ, key + (uint64_t)k, ts)
+                          : dp_trace_transmittance(&sc->bvh, &occ, ts);
+            if (halves)
+                half[k & 1] += tr;
+            else
+                sum += tr;
         }
     } else {
         const dp_light *l = &sc->lights[p->light];
         for (int k = 0; k < nrays; k++) {
             float u = 0.5f, v = 0.5f, dist, patch;
             if (nrays > 1)
-                dp_cmj((uint32_t)k, (uint32_t)nrays, pattern, &u, &v);
+                ray_stratum(halves, k, nrays, pattern, pattern_b, &u, &v);
             dp_vec3 dir;
             light_sample(l, x, u, v, nrays, &dir, &dist, &patch);
             occ.o = dp_offset_origin(x, xerr, n, dir);
@@ -322,18 +364,25 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             }
             occ.d = dir;
             occ.tmax = dist;
-            sum += pf ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &p->traverse, &occ, key + (uint64_t)k, ts)
-                      : dp_trace_transmittance(&sc->bvh, &occ, ts);
+            float tr = pf ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &p->traverse, &occ, key + (uint64_t)k, ts)
+                          : dp_trace_transmittance(&sc->bvh, &occ, ts);
+            if (halves)
+                half[k & 1] += tr;
+            else
+                sum += tr;
         }
     }
     st->occlusion_rays += (uint64_t)nrays;
-    float vis = sum / (float)nrays;
-    if (p->output == DP_OUT_VISIBILITY)
-        return vis;
-    if (p->effect == DP_AO)
-        return SHADED_ALBEDO * vis;
-    float cosl = fmaxf(0.0f, v3_dot(n, light_center_dir(&sc->lights[p->light], x)));
-    return SHADED_ALBEDO * (SHADED_AMBIENT + (1.0f - SHADED_AMBIENT) * vis * cosl);
+    if (halves)
+        sum = half[0] + half[1];
+    float value = output_value(job, sum / (float)nrays, x, n);
+    if (halves) {
+        *ha = output_value(job, half[0] / (float)((nrays + 1) / 2), x, n);
+        *hb = output_value(job, half[1] / (float)(nrays / 2), x, n);
+    } else {
+        *ha = *hb = value;
+    }
+    return value;
 }
 
 static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_stats *cs, dp_trace_stats *ts)
@@ -348,9 +397,20 @@ static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_st
             return;
         for (int x = x0; x < x1; x++) {
             float acc = 0.0f;
-            for (int s = 0; s < job->p->spp; s++)
-                acc += shade_sample(job, x, y, s, st, cs, ts);
-            job->pixels[(size_t)(y - job->wy) * (size_t)job->ww + (size_t)(x - job->wx)] = acc / (float)job->p->spp;
+            double acc_a = 0.0, acc_b = 0.0;
+            for (int s = 0; s < job->p->spp; s++) {
+                float ha, hb;
+                acc += shade_sample(job, x, y, s, st, cs, ts, &ha, &hb);
+                acc_a += ha;
+                acc_b += hb;
+            }
+            size_t i = (size_t)(y - job->wy) * (size_t)job->ww + (size_t)(x - job->wx);
+            job->pixels[i] = acc / (float)job->p->spp;
+            if (job->p->half_a)
+                job->p->half_a[i] = (float)(acc_a / job->p->spp);
+            double d = (acc_a - acc_b) / job->p->spp;
+            st->half_diff2 += d * d;
+            st->pixels++;
         }
     }
 }
@@ -367,7 +427,11 @@ static int render_tiles(void *arg, int worker, uint32_t begin, uint32_t end)
         dp_trace_stats cs = {0}, ts = {0}; /* camera rays, occlusion rays */
         if (job->p->cancel && atomic_load(job->p->cancel))
             return 1;
+        if (job->p->tile_stride > 1 && t % (uint32_t)job->p->tile_stride != 0)
+            continue;
+        double c0 = dp_thread_cpu_seconds();
         render_tile(job, (int)t, &st, &cs, &ts);
+        st.cpu_seconds = dp_thread_cpu_seconds() - c0;
         if (job->p->cancel && atomic_load(job->p->cancel))
             stop = 1;
         else if (job->p->tiles_done)
@@ -381,6 +445,9 @@ static int render_tiles(void *arg, int worker, uint32_t begin, uint32_t end)
         job->total.occlusion_node_visits += ts.node_visits;
         job->total.occlusion_tri_tests += ts.tri_tests;
         job->total.terminated_at_nodes += ts.terminated_at_nodes;
+        job->total.cpu_seconds += st.cpu_seconds;
+        job->total.pixels += st.pixels;
+        job->total.half_diff2 += st.half_diff2;
         pthread_mutex_unlock(&job->lock);
     }
     return stop;
@@ -408,10 +475,44 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     dp_parallel_for(p->threads, (uint32_t)job.ntiles, 1, render_tiles, &job);
     pthread_mutex_destroy(&job.lock);
     job.total.render_seconds = dp_now_seconds() - t0;
+    if (p->estimate_error && job.plan.rays_per_sample >= 2) {
+        job.total.half_rays[0] = (job.plan.rays_per_sample + 1) / 2;
+        job.total.half_rays[1] = job.plan.rays_per_sample / 2;
+    }
     if (stats)
         *stats = job.total;
-    if (job.total.tiles < job.ntiles)
+    int wanted = job.ntiles;
+    if (p->tile_stride > 1)
+        wanted = (job.ntiles + p->tile_stride - 1) / p->tile_stride;
+    if (job.total.tiles < wanted)
         return dp_fail(err, DP_ERR_CANCELLED, "", "render cancelled after %d of %d tiles", job.total.tiles,
-                       job.ntiles);
+                       wanted);
     return DP_OK;
+}
+
+double dp_render_estimated_rmse(const dp_render_stats *st)
+{
+    double na = st->half_rays[0], nb = st->half_rays[1], n = na + nb;
+    if (st->pixels == 0 || !(nb > 0))
+        return 0.0;
+    return sqrt(st->half_diff2 / (double)st->pixels * na * nb / (n * n));
+}
+
+void dp_render_stats_add(dp_render_stats *a, const dp_render_stats *b)
+{
+    a->camera_rays += b->camera_rays;
+    a->occlusion_rays += b->occlusion_rays;
+    a->node_visits += b->node_visits;
+    a->tri_tests += b->tri_tests;
+    a->occlusion_node_visits += b->occlusion_node_visits;
+    a->occlusion_tri_tests += b->occlusion_tri_tests;
+    a->terminated_at_nodes += b->terminated_at_nodes;
+    a->tiles += b->tiles;
+    a->cpu_seconds += b->cpu_seconds;
+    a->pixels += b->pixels;
+    a->half_diff2 += b->half_diff2;
+    if (b->half_rays[1] > 0) {
+        a->half_rays[0] = b->half_rays[0];
+        a->half_rays[1] = b->half_rays[1];
+    }
 }

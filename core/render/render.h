@@ -41,6 +41,13 @@ typedef struct dp_render_params {
     int threads;       /* 0: one */
     int tile_size;     /* scheduling tile side in pixels; 0: 32 */
     pf_traverse_params traverse; /* prefiltered stops: lambda, band, min_height (scene's defaults) */
+    int estimate_error; /* render each sample's rays as two interleaved halves (independent patterns) and
+                         * report the noise of their mean (dp_render_estimated_rmse) */
+    int tile_stride;   /* 0 or 1: every scheduling tile; k > 1: only tiles t with t % k == 0, the
+                        * other pixels left as they are (the planner's pilot: a sparse subset of the
+                        * frame on the same per-pixel streams as the full render) */
+    float *half_a;     /* optional, with estimate_error: receives each pixel's value from its even rays
+                        * alone (the window's layout); the odd half is (N full - n_a half_a) / n_b */
     const atomic_int *cancel;  /* optional: nonzero asks the render to stop */
     atomic_int *tiles_done;    /* optional: incremented as tiles finish */
 } dp_render_params;
@@ -66,6 +73,12 @@ typedef struct dp_render_stats {
     uint64_t occlusion_tri_tests;
     uint64_t terminated_at_nodes;
     int tiles;
+    double cpu_seconds;             /* CPU time of the rendering threads, summed over tiles */
+    uint64_t pixels;                /* pixels rendered */
+    /* estimate_error: the sum over pixels of (A - B)^2, A and B the pixel's values
+     * from each half of its rays alone, and the halves' ray counts per sample. */
+    double half_diff2;
+    int half_rays[2];
 } dp_render_stats;
 
 /* Fills p with the defaults for scene s: its first effect, prefiltered, 256x256,
@@ -86,5 +99,15 @@ int dp_render_window(const dp_render_params *p, int *x, int *y, int *w, int *h);
  * be built. Returns DP_OK, DP_ERR_CANCELLED (pixels incomplete), or a validation error. */
 dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels, dp_render_stats *stats,
                     dp_error *err);
+
+/* The noise (RMSE against the expectation) of an estimate_error render's pixels,
+ * from its halves: with n_a + n_b = N rays per sample, the image's mean is
+ * (n_a A + n_b B) / N, whose variance is var(A - B) n_a n_b / N^2 (half the RMS
+ * difference when n_a = n_b). 0 when nothing was estimated (no halves, or a
+ * single unwidened ray: no ray noise at all). */
+double dp_render_estimated_rmse(const dp_render_stats *st);
+
+/* Adds b's counts, times and halves into a (renders of disjoint windows of one request). */
+void dp_render_stats_add(dp_render_stats *a, const dp_render_stats *b);
 
 #endif

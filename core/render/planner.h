@@ -1,0 +1,88 @@
+/* planner.h - accuracy- and time-targeted renders: a pilot on a sparse subset
+ * of the frame measures, per mode, the noise, the prefiltered bias and the CPU
+ * cost per pixel at a few ray counts; a model built from those points,
+ *     error^2(mode, N) = bias^2(mode, N) + c(mode, N) / N,   cost = cpu(mode, N) x pixels,
+ * picks the mode and ray count that reach a target RMSE at least cost, the least
+ * error within a CPU budget, or (mode auto) the better mode at the time of the
+ * rays asked.
+ *
+ * Error here is the RMSE of the image against its expectation in ordinary mode
+ * (the high-ray ordinary render of the same camera samples): noise from the
+ * halves of each pixel's rays (dp_render_estimated_rmse), bias from a
+ * high-ray ordinary render of the pilot's pixels. The pilot renders on the same
+ * per-pixel random streams as the full render (render.c), so its pixels are the
+ * full render's pixels at the same settings. */
+#ifndef DP_PLANNER_H
+#define DP_PLANNER_H
+
+#include "core/render/render.h"
+
+#define DP_PILOT_MAX_POINTS 8
+#define DP_PILOT_TILE 4            /* the pilot's tile side: small tiles on a lattice spread the pilot over the frame */
+#define DP_PILOT_MIN_PIXELS 512    /* a pilot never looks at fewer pixels than this (or the whole frame) */
+#define DP_PILOT_MAX_PIXELS 4096   /* nor at more */
+#define DP_PILOT_FRACTION 32       /* aims at 1/32 of the frame's pixels between those bounds */
+#define DP_PILOT_REF_RAYS 128      /* rays per sample of the pilot's ordinary reference */
+#define DP_PILOT_BUDGET_SHARE 0.08 /* a time-budgeted pilot aims at this share of the budget (stated limit: 10%) */
+
+typedef struct dp_pilot_point {
+    dp_mode mode;
+    int rays;
+    double noise2;        /* per-pixel noise variance of the image (from its halves) */
+    double bias2;         /* mean squared bias against the ordinary reference, >= 0 */
+    double cpu_per_pixel; /* CPU seconds per pixel (camera and occlusion rays of every sample) */
+} dp_pilot_point;
+
+typedef struct dp_pilot {
+    dp_pilot_point pt[DP_PILOT_MAX_POINTS]; /* ordinary points first, then prefiltered, by rays */
+    int npt;
+    int has_prefiltered;  /* prefiltered mode stops at nodes for this request (else it is ordinary) */
+    int ref_rays;
+    double ref_noise2;    /* the reference's own noise variance */
+    uint64_t pixels;      /* pilot pixels */
+    uint64_t frame_pixels;/* pixels of the requested window */
+    int stride;           /* every stride-th DP_PILOT_TILE tile of the window */
+    double cpu_seconds;   /* the pilot's CPU time, calibration included */
+} dp_pilot;
+
+typedef enum dp_goal_kind { DP_GOAL_NONE = 0, DP_GOAL_TARGET_RMSE, DP_GOAL_TIME_BUDGET, DP_GOAL_AUTO_MODE } dp_goal_kind;
+
+typedef struct dp_goal {
+    dp_goal_kind kind;
+    double target_rmse;    /* DP_GOAL_TARGET_RMSE: > 0 */
+    double budget_cpu_s;   /* DP_GOAL_TIME_BUDGET: CPU seconds for pilot and render together */
+    int fixed_mode;        /* -1: the planner picks the mode; else the dp_mode asked */
+    uint64_t max_total_rays; /* camera + occlusion rays a render may trace (0: DP_MAX_TOTAL_RAYS) */
+} dp_goal;
+
+typedef struct dp_autoplan {
+    dp_goal_kind goal;
+    dp_mode mode;
+    int rays;
+    double predicted_rmse;
+    double predicted_cpu_s;  /* the render's, pilot not included */
+    double pilot_cpu_s;
+    uint64_t pilot_pixels;
+    /* The runner-up: the other mode's best plan for the same goal (rays 0: none). */
+    dp_mode other_mode;
+    int other_rays;
+    double other_rmse, other_cpu_s;
+    char why[256];           /* why this plan won, header-safe */
+} dp_autoplan;
+
+/* Runs the pilot for request p (its window, spp, seed, effect, camera) on s.
+ * cpu_cap > 0 limits the pilot to about DP_PILOT_BUDGET_SHARE of it (a one-tile
+ * calibration first). Returns DP_OK, DP_ERR_CANCELLED, or a validation error. */
+dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, dp_pilot *pilot, dp_error *err);
+
+/* The model's predicted RMSE and render CPU seconds (pixels of the window) for
+ * mode m at n rays per sample. Returns the RMSE; *cpu_s if not NULL. */
+double dp_pilot_predict(const dp_pilot *pilot, dp_mode m, int n, double *cpu_s);
+
+/* Chooses the plan for goal g from the pilot (p: the request, spp and window).
+ * Returns DP_OK, or DP_ERR_UNPROCESSABLE naming target_rmse (or time_budget_ms)
+ * with the smallest reachable error (or time) and its predicted time (or error). */
+dp_status dp_plan_choose(const dp_pilot *pilot, const dp_render_params *p, const dp_goal *g, dp_autoplan *out,
+                         dp_error *err);
+
+#endif
