@@ -156,9 +156,16 @@ int api_check_json_type(const char *content_type, api_response *e);
 
 #define API_FMT_JSON DP_IMG_UNKNOWN /* "format": "json": statistics only */
 
+/* Bounds of the planner's goals (extensions of API.md, issue 15). */
+#define API_MIN_TARGET_RMSE 1e-6
+#define API_MIN_TIME_BUDGET_MS 1e-3
+#define API_MAX_TIME_BUDGET_MS 1e9
+
 typedef struct api_render_req {
     char scene[API_MAX_ID];
     dp_render_params params; /* cancel and tiles_done are left NULL */
+    dp_goal goal;            /* target_rmse, time_budget_ms or mode auto; kind NONE for a plain render */
+    dp_autoplan autoplan;    /* what api_render_plan_goal chose (goal NONE until then) */
     int force;
     int async;
     dp_image_format format; /* API_FMT_JSON for statistics only */
@@ -183,6 +190,29 @@ cJSON *api_parse_json_body(const char *body, size_t len, dp_error *err);
 
 /* MIME type of a render response format. */
 const char *api_render_mime(dp_image_format fmt);
+
+/* ---- api_plan.c: target_rmse, time_budget_ms, mode auto (issue 15) ---- */
+
+/* Plans a request whose goal is set (nothing to do for DP_GOAL_NONE): runs the
+ * pilot on s, chooses into r->autoplan, and sets r->params' mode and rays
+ * (estimate_error on).
+ * max_total_rays bounds the plan (0: API.md's 2^34). Returns DP_OK, or
+ * DP_ERR_UNPROCESSABLE naming target_rmse / time_budget_ms with the smallest
+ * reachable error or time, or a validation error. */
+dp_status api_render_plan_goal(const dp_scene *s, api_render_req *r, uint64_t max_total_rays, dp_error *err);
+
+/* The "planner" object of a planned render's statistics. Returns a new object (NULL out of memory). */
+cJSON *api_autoplan_json(const dp_autoplan *ap);
+
+/* Adds predicted_rmse, pilot_seconds and plan.planner to a stats object (nothing for an unplanned render). */
+void api_stats_add_plan(cJSON *stats, const dp_autoplan *ap);
+
+/* Appends "; planner: WHY" (why the plan won) to the plan line in buf (n bytes in all). Returns buf. */
+const char *api_plan_text_goal(const dp_autoplan *ap, char *buf, size_t n);
+
+/* The body of GET /v1/scenes/{id}/accuracy: the pilot's points and the fit, per
+ * mode, for request p. Returns a new object (NULL out of memory). */
+cJSON *api_accuracy_json(const dp_pilot *pilot, const dp_render_params *p);
 
 /* ---- api_json.c: JSON views ---- */
 

@@ -143,6 +143,9 @@ cJSON *api_stats_json(const dp_render_stats *st, const dp_plan *plan, const dp_r
     double rays = (double)(st->camera_rays + st->occlusion_rays);
     cJSON_AddNumberToObject(o, "rays_per_second", wall_s > 0 ? round(rays / wall_s) : 0.0);
     cJSON_AddNumberToObject(o, "tiles", st->tiles);
+    cJSON_AddNumberToObject(o, "cpu_seconds", secs(st->cpu_seconds));
+    if (p->estimate_error)
+        cJSON_AddNumberToObject(o, "estimated_rmse", api_json_fixed(dp_render_estimated_rmse(st), 6));
     cJSON *pl = cJSON_AddObjectToObject(o, "plan");
     cJSON_AddStringToObject(pl, "effect", dp_effect_name(plan->effect));
     cJSON_AddStringToObject(pl, "mode", p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered");

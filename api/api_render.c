@@ -12,7 +12,8 @@
 
 static const char *const RENDER_KEYS[] = {"scene", "effect", "mode", "width", "height", "spp", "rays",
                                           "light", "camera", "ao_distance", "tile", "seed", "output",
-                                          "format", "async", "force", NULL};
+                                          "format", "async", "force", "estimate_error", "target_rmse",
+                                          "time_budget_ms", NULL};
 static const char *const TILE_KEYS[] = {"x", "y", "width", "height", NULL};
 
 #define TRY(x)               \
@@ -103,6 +104,44 @@ static dp_status get_enum(const cJSON *o, const char *key, const char *const *na
     return dp_fail(err, DP_ERR_INVALID, key, "%s must be one of %s", key, list);
 }
 
+/* target_rmse, time_budget_ms, estimate_error and mode auto (mode: the index
+ * of the mode given, 2 auto, -1 none) into r->goal and r->params. */
+static dp_status parse_goal(const cJSON *req, api_render_req *r, int mode, dp_error *err)
+{
+    dp_render_params *p = &r->params;
+    dp_goal *g = &r->goal;
+    memset(g, 0, sizeof *g);
+    g->fixed_mode = mode == 0 ? DP_MODE_PREFILTERED : mode == 1 ? (int)DP_MODE_ORDINARY : -1;
+    int has_target = cJSON_GetObjectItemCaseSensitive(req, "target_rmse") != NULL;
+    int has_budget = cJSON_GetObjectItemCaseSensitive(req, "time_budget_ms") != NULL;
+    int has_rays = cJSON_GetObjectItemCaseSensitive(req, "rays") != NULL;
+    int has_est = cJSON_GetObjectItemCaseSensitive(req, "estimate_error") != NULL;
+    TRY(dp_json_bool(req, "estimate_error", 0, &p->estimate_error, "", err));
+    if (has_target && has_budget)
+        return dp_fail(err, DP_ERR_INVALID, "time_budget_ms", "give target_rmse or time_budget_ms, not both");
+    if (has_target || has_budget) {
+        if (has_rays)
+            return dp_fail(err, DP_ERR_INVALID, "rays", "rays is chosen by the planner when %s is given",
+                           has_target ? "target_rmse" : "time_budget_ms");
+        if (has_est && !p->estimate_error)
+            return dp_fail(err, DP_ERR_INVALID, "estimate_error", "estimate_error is implied by %s",
+                           has_target ? "target_rmse" : "time_budget_ms");
+        p->estimate_error = 1;
+    }
+    if (has_target) {
+        g->kind = DP_GOAL_TARGET_RMSE;
+        TRY(dp_json_num(req, "target_rmse", 0.0, API_MIN_TARGET_RMSE, 1.0, &g->target_rmse, "", err));
+    } else if (has_budget) {
+        double ms;
+        g->kind = DP_GOAL_TIME_BUDGET;
+        TRY(dp_json_num(req, "time_budget_ms", 0.0, API_MIN_TIME_BUDGET_MS, API_MAX_TIME_BUDGET_MS, &ms, "", err));
+        g->budget_cpu_s = ms * 1e-3;
+    } else if (mode == 2) {
+        g->kind = DP_GOAL_AUTO_MODE;
+    }
+    return DP_OK;
+}
+
 dp_status api_render_parse(const cJSON *req, const dp_scene *s, api_render_req *r, dp_error *err)
 {
     memset(r, 0, sizeof *r);
@@ -110,7 +149,7 @@ dp_status api_render_parse(const cJSON *req, const dp_scene *s, api_render_req *
     dp_render_params *p = &r->params;
     dp_render_defaults(s, p);
     static const char *const effects[] = {"shadow", "ao", NULL};
-    static const char *const modes[] = {"prefiltered", "ordinary", NULL};
+    static const char *const modes[] = {"prefiltered", "ordinary", "auto", NULL};
     static const char *const outputs[] = {"visibility", "shaded", NULL};
     int eff = p->effect, mode = (int)p->mode, out = (int)p->output;
     TRY(get_enum(req, "effect", effects, &eff, err));
@@ -118,6 +157,7 @@ dp_status api_render_parse(const cJSON *req, const dp_scene *s, api_render_req *
     TRY(get_enum(req, "output", outputs, &out, err));
     p->effect = eff == 1 ? DP_AO : DP_SHADOW;
     p->mode = mode == 1 ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
+    int mode_given = cJSON_GetObjectItemCaseSensitive(req, "mode") != NULL;
     p->output = out == 1 ? DP_OUT_SHADED : DP_OUT_VISIBILITY;
     TRY(get_int(req, "width", &p->width, 1, DP_MAX_IMAGE_SIDE, "", err));
     TRY(get_int(req, "height", &p->height, 1, DP_MAX_IMAGE_SIDE, "", err));
@@ -164,7 +204,15 @@ dp_status api_render_parse(const cJSON *req, const dp_scene *s, api_render_req *
             return dp_fail(err, DP_ERR_INVALID, "format", "format must be one of png, exr, tiff, pfm, json");
     }
     p->threads = 1;
-    return dp_render_validate(s, p, r->force, err);
+    TRY(parse_goal(req, r, mode_given ? mode : -1, err));
+    if (r->goal.kind == DP_GOAL_NONE || r->goal.kind == DP_GOAL_AUTO_MODE)
+        return dp_render_validate(s, p, r->force, err);
+    /* The planner picks the rays: everything else is checked at the fewest. */
+    int rays = p->rays;
+    p->rays = DP_PLAN_MIN_RAYS;
+    dp_status st = dp_render_validate(s, p, r->force, err);
+    p->rays = rays;
+    return st;
 }
 
 /* ---- the flat query form ---- */
@@ -180,7 +228,8 @@ static const struct {
     {"rays", Q_NUM},           {"light", Q_NUM},          {"ao_distance", Q_NUM},    {"seed", Q_NUM},
     {"camera.eye", Q_VEC3},    {"camera.look_at", Q_VEC3}, {"camera.up", Q_VEC3},    {"camera.fov_deg", Q_NUM},
     {"tile", Q_TILE},          {"tile.x", Q_NUM},         {"tile.y", Q_NUM},         {"tile.width", Q_NUM},
-    {"tile.height", Q_NUM},    {"async", Q_BOOL},         {"force", Q_BOOL},
+    {"tile.height", Q_NUM},    {"async", Q_BOOL},         {"force", Q_BOOL},         {"estimate_error", Q_BOOL},
+    {"target_rmse", Q_NUM},    {"time_budget_ms", Q_NUM},
 };
 
 /* Parses a whole string as a number (1e999 becomes inf and is caught later as "must be finite"). */

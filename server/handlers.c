@@ -149,6 +149,14 @@ static void do_render(srv *s, const srv_request *rq, const cJSON *root, api_resp
         api_error_from_dp(resp, &err);
         return;
     }
+    /* The planner's pilot runs here, before the job is queued, so an
+     * unreachable target is a 422 rather than a failed job (a pilot is a few
+     * percent of the render it plans; see README "Accuracy-targeted renders"). */
+    if (api_render_plan_goal(sc->scene, &req, s->cfg.max_request_rays, &err) != DP_OK) {
+        srv_scene_unacquire(sc);
+        api_error_from_dp(resp, &err);
+        return;
+    }
     char id[33];
     /* An async job outlives its request: creating one is a change of state,
      * even by GET (the POST route was checked before its body was read). */

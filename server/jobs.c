@@ -458,10 +458,11 @@ static cJSON *status_json(const srv_job *job)
     }
     double end = job->finished ? job->t_end : dp_now_seconds();
     cJSON_AddNumberToObject(o, "queued_seconds", round(1e6 * ((job->t_start > 0 ? job->t_start : end) - job->t_submit)) / 1e6);
-    if (job->state == JOB_DONE)
-        cJSON_AddItemToObject(o, "stats",
-                              api_stats_json(&job->stats, &job->plan, &job->req.params, job->t_end - job->t_start));
-    else
+    if (job->state == JOB_DONE) {
+        cJSON *st = api_stats_json(&job->stats, &job->plan, &job->req.params, job->t_end - job->t_start);
+        api_stats_add_plan(st, &job->req.autoplan);
+        cJSON_AddItemToObject(o, "stats", st);
+    } else
         cJSON_AddNullToObject(o, "stats");
     if (job->state == JOB_FAILED || job->state == JOB_CANCELLED) {
         cJSON *e = cJSON_AddObjectToObject(o, "error");

@@ -53,13 +53,15 @@ static cJSON *settings_json(const srv_job *job, int exact_seed)
 /* Builds the image (or statistics) response of a finished job. Runs without the lock. */
 static void build_result(srv_job *job, double wall, api_response *res)
 {
-    char plan[640];
+    char plan[1024];
     const dp_render_params *p = &job->req.params;
     cJSON *st = api_stats_json(&job->stats, &job->plan, p, wall);
     cJSON_AddNumberToObject(st, "worker_seconds", round(job->worker_seconds * 1e6) / 1e6);
     cJSON_AddNumberToObject(st, "workers", __builtin_popcountll(job->worker_mask));
+    api_stats_add_plan(st, &job->req.autoplan);
     char *stats = api_json_compact(st);
     api_plan_text(&job->plan, p, plan, sizeof plan);
+    api_plan_text_goal(&job->req.autoplan, plan, sizeof plan);
     cJSON *settings = settings_json(job, job->req.format != API_FMT_JSON);
     char *settings_text = job->req.format == API_FMT_JSON || !settings ? NULL : cJSON_PrintUnformatted(settings);
     if (!settings || (job->req.format != API_FMT_JSON && !settings_text)) {

@@ -269,7 +269,7 @@ static int best_of_mode(const dp_pilot *pl, dp_mode m, int nmax, const dp_goal *
                         double *bt)
 {
     int found = 0;
-    for (int n = 1; n <= nmax; n++) {
+    for (int n = DP_PLAN_MIN_RAYS; n <= nmax; n++) {
         double t, e = dp_pilot_predict(pl, m, n, &t);
         if (g->kind == DP_GOAL_TARGET_RMSE) {
             if (e <= g->target_rmse && (!found || t < *bt)) {
@@ -311,8 +311,8 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
     o->pilot_cpu_s = pl->cpu_seconds;
     o->pilot_pixels = pl->pixels;
     int nmax = max_rays(pl, p, g);
-    if (nmax < 1)
-        return dp_fail(err, DP_ERR_TOO_LARGE, "rays", "the request traces over the limit of rays at 1 ray per sample");
+    if (nmax < DP_PLAN_MIN_RAYS)
+        return dp_fail(err, DP_ERR_TOO_LARGE, "rays", "the request traces over the limit of rays at %d rays per sample", DP_PLAN_MIN_RAYS);
     dp_mode modes[2] = {DP_MODE_PREFILTERED, DP_MODE_ORDINARY};
     int nm = 2, first = 0;
     if (!pl->has_prefiltered)
@@ -328,7 +328,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
         double tp, ep = dp_pilot_predict(pl, DP_MODE_PREFILTERED, n, &tp);
         int on = 0;
         double oe = INFINITY, ot = 0.0;
-        for (int k = 1; k <= nmax; k++) {
+        for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
             double t, e = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &t);
             if (t > tp && on > 0)
                 break;
@@ -371,7 +371,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
             int bn = 0;
             dp_mode bm = modes[first];
             for (int i = first; i < nm; i++)
-                for (int n = 1; n <= nmax; n++) {
+                for (int n = DP_PLAN_MIN_RAYS; n <= nmax; n++) {
                     double t, e = dp_pilot_predict(pl, modes[i], n, &t);
                     if (e < be)
                         be = e, bt = t, bn = n, bm = modes[i];
@@ -386,14 +386,14 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
     } else {
         if (!found) {
             double t;
-            dp_pilot_predict(pl, modes[first], 1, &t);
+            dp_pilot_predict(pl, modes[first], DP_PLAN_MIN_RAYS, &t);
             for (int i = first; i < nm; i++) {
                 double ti;
-                dp_pilot_predict(pl, modes[i], 1, &ti);
+                dp_pilot_predict(pl, modes[i], DP_PLAN_MIN_RAYS, &ti);
                 t = fmin(t, ti);
             }
             return dp_fail(err, DP_ERR_UNPROCESSABLE, "time_budget_ms",
-                           "time_budget_ms %.4g is too small: the cheapest plan (1 ray) needs %.4g ms CPU after the "
+                           "time_budget_ms %.4g is too small: the cheapest plan (2 rays) needs %.4g ms CPU after the "
                            "pilot's %.4g ms", g->budget_cpu_s * 1e3, t * 1e3, pl->cpu_seconds * 1e3);
         }
         snprintf(goal, sizeof goal, "time_budget_ms %.4g", g->budget_cpu_s * 1e3);

@@ -24,11 +24,15 @@ static void render_usage(FILE *f)
             "  -o, --output-file F  image to write; the extension picks the format\n"
             "  --effect E        shadow | ao (default: the scene's first effect)\n"
             "  --force           render an effect the scene does not declare\n"
-            "  --mode M          prefiltered | ordinary (default prefiltered)\n"
+            "  --mode M          prefiltered | ordinary | auto (default prefiltered; auto: the planner's pilot\n"
+            "                    picks the mode with the lower predicted error in the time of the rays asked)\n"
             "  --width W         1..16384 (default 256)\n"
             "  --height H        1..16384 (default 256)\n"
             "  --spp N           camera samples per pixel, 1..4096 (default 4)\n"
             "  --rays N          occlusion rays per camera sample, 1..4096 (default 16)\n"
+            "  --target-rmse E   instead of --rays: the planner picks mode and rays that reach RMSE E at least cost\n"
+            "  --time-budget-ms T instead of --rays: the least error within T ms of CPU time, pilot included\n"
+            "  --estimate-error  render two interleaved halves of the rays; print estimated_rmse\n"
             "  --light I         light index for shadow (default 0)\n"
             "  --ao-distance D   AO ray length (default: the scene's ao.distance)\n"
             "  --output O        visibility | shaded (default visibility)\n"
@@ -69,6 +73,8 @@ enum {
     F_LOOK_AT,
     F_UP,
     F_FOV,
+    F_TARGET_RMSE,
+    F_TIME_BUDGET,
     F_NREQUEST,
     F_THREADS = F_NREQUEST,
     F_TILE_SIZE,
@@ -84,6 +90,7 @@ enum {
     F_ISA,
     F_NVALUES,
     F_FORCE = F_NVALUES,
+    F_ESTIMATE,
     F_OUTPUT_FILE,
     F_HELP
 };
@@ -107,6 +114,8 @@ static const struct {
     [F_LOOK_AT] = {"camera-look-at", "camera.look_at"},
     [F_UP] = {"camera-up", "camera.up"},
     [F_FOV] = {"camera-fov", "camera.fov_deg"},
+    [F_TARGET_RMSE] = {"target-rmse", "target_rmse"},
+    [F_TIME_BUDGET] = {"time-budget-ms", "time_budget_ms"},
     [F_THREADS] = {"threads", NULL},
     [F_TILE_SIZE] = {"tile-size", NULL},
     [F_BASIS] = {"basis", NULL},
@@ -125,7 +134,7 @@ static const struct {
 typedef struct render_args {
     const char *scene_path, *out_path;
     const char *value[F_NVALUES]; /* the last value given for each flag, NULL if absent */
-    int force;
+    int force, estimate;
     dp_image_format fmt; /* from out_path's extension */
     int threads;
 } render_args;
@@ -157,6 +166,7 @@ static int render_parse_flags(int argc, char **argv, render_args *a)
     for (int i = 0; i < F_NVALUES; i++)
         opts[i] = (struct option){FLAGS[i].flag, required_argument, NULL, i};
     opts[F_FORCE] = (struct option){"force", no_argument, NULL, F_FORCE};
+    opts[F_ESTIMATE] = (struct option){"estimate-error", no_argument, NULL, F_ESTIMATE};
     opts[F_OUTPUT_FILE] = (struct option){"output-file", required_argument, NULL, 'o'};
     opts[F_HELP] = (struct option){"help", no_argument, NULL, 'h'};
     opts[F_HELP + 1] = (struct option){NULL, 0, NULL, 0};
@@ -171,6 +181,8 @@ static int render_parse_flags(int argc, char **argv, render_args *a)
             a->out_path = optarg;
         } else if (c == F_FORCE) {
             a->force = 1;
+        } else if (c == F_ESTIMATE) {
+            a->estimate = 1;
         } else if (c >= 0 && c < F_NVALUES) {
             a->value[c] = optarg;
         } else {
@@ -213,13 +225,15 @@ static cJSON *render_request(const render_args *a, dp_error *err)
 {
     static const char *const formats[] = {[DP_IMG_PNG] = "png", [DP_IMG_EXR] = "exr", [DP_IMG_TIFF] = "tiff",
                                           [DP_IMG_PFM] = "pfm"};
-    api_kv q[F_NREQUEST + 2];
+    api_kv q[F_NREQUEST + 3];
     int n = 0;
     for (int i = 0; i < F_NREQUEST; i++)
         if (a->value[i])
             q[n++] = (api_kv){FLAGS[i].query, a->value[i]};
     if (a->force)
         q[n++] = (api_kv){"force", "true"};
+    if (a->estimate)
+        q[n++] = (api_kv){"estimate_error", "true"};
     q[n++] = (api_kv){"format", formats[a->fmt]};
     return api_render_query_to_json(q, n, err);
 }
@@ -269,20 +283,24 @@ static int render_own_settings(const render_args *a, dp_scene *s, int prepared, 
 /* The render parameters of a over the loaded scene: the request validated by
  * api_render_parse, then the command's own settings, then core's check of the
  * whole. Returns 0, or 2 with the message naming the field printed. */
-static int render_params(const render_args *a, const cJSON *req, dp_scene *s, int prepared, dp_render_params *p)
+static int render_params(const render_args *a, const cJSON *req, dp_scene *s, int prepared, api_render_req *r)
 {
     dp_error err;
     dp_error_clear(&err);
-    api_render_req r;
-    if (api_render_parse(req, s, &r, &err) != DP_OK) {
+    if (api_render_parse(req, s, r, &err) != DP_OK) {
         fprintf(stderr, "dappled render: %s: %s\n", err.field, err.message);
         return 2;
     }
-    *p = r.params;
+    dp_render_params *p = &r->params;
     int rc = render_own_settings(a, s, prepared, p);
     if (rc)
         return rc;
-    if (dp_render_validate(s, p, r.force, &err) != DP_OK) {
+    int rays = p->rays;
+    if (r->goal.kind == DP_GOAL_TARGET_RMSE || r->goal.kind == DP_GOAL_TIME_BUDGET)
+        p->rays = DP_PLAN_MIN_RAYS; /* the planner picks them: the rest is checked at the fewest */
+    dp_status vs = dp_render_validate(s, p, r->force, &err);
+    p->rays = rays;
+    if (vs != DP_OK) {
         fprintf(stderr, "dappled render: %s: %s\n", err.field, err.message);
         return 2;
     }
@@ -292,16 +310,21 @@ static int render_params(const render_args *a, const cJSON *req, dp_scene *s, in
 /* Builds the scene (and prefilters it, for a prefiltered render) unless it came
  * prepared, then renders p's window into *px (malloc'ed, caller frees).
  * Returns 0, or 1 with the message printed. */
-static int render_run(dp_scene *s, const dp_render_params *p, int prepared, float **px, dp_render_stats *st,
-                      dp_plan *plan)
+static int render_run(dp_scene *s, api_render_req *r, int prepared, float **px, dp_render_stats *st, dp_plan *plan)
 {
     dp_error err;
     dp_error_clear(&err);
-    /* Ordinary renders need no node opacities: skip the prefilter. */
-    if (!prepared && (p->mode == DP_MODE_ORDINARY ? dp_scene_build(s, p->threads, &err)
-                                                  : dp_scene_prepare(s, p->threads, NULL, &err)) != DP_OK) {
+    const dp_render_params *p = &r->params;
+    /* Ordinary renders need no node opacities: skip the prefilter (a planner may pick either mode). */
+    int ordinary = p->mode == DP_MODE_ORDINARY && (r->goal.kind == DP_GOAL_NONE || r->goal.fixed_mode >= 0);
+    if (!prepared && (ordinary ? dp_scene_build(s, p->threads, &err)
+                               : dp_scene_prepare(s, p->threads, NULL, &err)) != DP_OK) {
         fprintf(stderr, "dappled render: %s\n", err.message);
         return 1;
+    }
+    if (api_render_plan_goal(s, r, 0, &err) != DP_OK) {
+        fprintf(stderr, "dappled render: %s: %s\n", err.field, err.message);
+        return 2;
     }
     int wx, wy, ww, wh;
     dp_render_window(p, &wx, &wy, &ww, &wh);
@@ -334,8 +357,9 @@ static double as_g(double v)
 /* The statistics line (also stored in the image as "dapple:stats"): seconds to
  * the microsecond, rates to the unit, averages per occlusion ray to 2 or 3 places.
  * Returns its compact text (malloc'ed), or NULL out of memory. */
-static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_plan *plan, const dp_render_stats *st)
+static char *stats_text(const dp_scene *s, const api_render_req *r, const dp_plan *plan, const dp_render_stats *st)
 {
+    const dp_render_params *p = &r->params;
     double secs = st->render_seconds;
     dp_scene_stats ss;
     dp_scene_get_stats(s, &ss);
@@ -376,6 +400,16 @@ static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_p
     cJSON_AddStringToObject(o, "effect", dp_effect_name(p->effect));
     cJSON_AddNumberToObject(o, "rays_per_sample", plan->rays_per_sample);
     cJSON_AddStringToObject(o, "plan", plan->notes);
+    cJSON_AddNumberToObject(o, "cpu_seconds", api_json_fixed(st->cpu_seconds, 6));
+    cJSON_AddStringToObject(o, "mode", p->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered");
+    cJSON_AddNumberToObject(o, "rays", p->rays);
+    if (p->estimate_error)
+        cJSON_AddNumberToObject(o, "estimated_rmse", api_json_fixed(dp_render_estimated_rmse(st), 6));
+    if (r->autoplan.goal != DP_GOAL_NONE) {
+        cJSON_AddNumberToObject(o, "predicted_rmse", api_json_fixed(r->autoplan.predicted_rmse, 6));
+        cJSON_AddNumberToObject(o, "pilot_seconds", api_json_fixed(r->autoplan.pilot_cpu_s, 6));
+        cJSON_AddItemToObject(o, "planner", api_autoplan_json(&r->autoplan));
+    }
     char *text = o ? cJSON_PrintUnformatted(o) : NULL;
     cJSON_Delete(o);
     return text;
@@ -461,17 +495,17 @@ int srv_cmd_render(int argc, char **argv)
         cJSON_Delete(req);
         return rc;
     }
-    dp_render_params p;
+    api_render_req r;
     float *px = NULL;
     dp_render_stats st;
     dp_plan plan;
-    rc = render_params(&a, req, s, prepared, &p);
+    rc = render_params(&a, req, s, prepared, &r);
     cJSON_Delete(req);
     if (rc == 0)
-        rc = render_run(s, &p, prepared, &px, &st, &plan);
+        rc = render_run(s, &r, prepared, &px, &st, &plan);
     if (rc == 0) {
-        char *stats = stats_text(s, &p, &plan, &st);
-        rc = stats ? render_write(&a, s, &p, stats, px) : 1;
+        char *stats = stats_text(s, &r, &plan, &st);
+        rc = stats ? render_write(&a, s, &r.params, stats, px) : 1;
         if (!stats)
             fprintf(stderr, "dappled render: out of memory\n");
         else if (rc == 0)
