@@ -116,6 +116,7 @@ typedef enum api_route_id {
     API_R_JOB,        /* GET, DELETE /v1/jobs/{id} */
     API_R_JOB_IMAGE,  /* GET /v1/jobs/{id}/image */
     API_R_SCENE_FILE, /* GET, PUT /v1/scenes/{id}/prefiltered */
+    API_R_ACCURACY,   /* GET /v1/scenes/{id}/accuracy: the error-vs-time curve (issue 15) */
     API_R_NROUTES
 } api_route_id;
 
@@ -209,6 +210,11 @@ void api_stats_add_plan(cJSON *stats, const dp_autoplan *ap);
 
 /* Appends "; planner: WHY" (why the plan won) to the plan line in buf (n bytes in all). Returns buf. */
 const char *api_plan_text_goal(const dp_autoplan *ap, char *buf, size_t n);
+
+/* Turns the query of GET /v1/scenes/{id}/accuracy (the render query's fields but
+ * scene, rays, target_rmse, time_budget_ms) into a render request for scene id.
+ * Returns a new object, or NULL with err naming the parameter. */
+cJSON *api_accuracy_query_to_json(const char *id, const api_kv *q, int n, dp_error *err);
 
 /* The body of GET /v1/scenes/{id}/accuracy: the pilot's points and the fit, per
  * mode, for request p. Returns a new object (NULL out of memory). */

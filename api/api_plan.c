@@ -137,3 +137,22 @@ const char *api_plan_text_goal(const dp_autoplan *ap, char *buf, size_t n)
             *c = '?';
     return buf;
 }
+
+cJSON *api_accuracy_query_to_json(const char *id, const api_kv *q, int n, dp_error *err)
+{
+    static const char *const refused[] = {"scene", "rays", "target_rmse", "time_budget_ms", "async", "format", NULL};
+    for (int i = 0; i < n; i++)
+        for (int k = 0; refused[k]; k++)
+            if (strcmp(q[i].key, refused[k]) == 0) {
+                dp_fail(err, DP_ERR_INVALID, q[i].key, "%s is no parameter of the accuracy curve (it measures every "
+                        "ray count of both modes for the scene in the path)", q[i].key);
+                return NULL;
+            }
+    cJSON *o = api_render_query_to_json(q, n, err);
+    if (o && !cJSON_AddStringToObject(o, "scene", id)) {
+        cJSON_Delete(o);
+        dp_fail(err, DP_ERR_NOMEM, "", "out of memory");
+        return NULL;
+    }
+    return o;
+}

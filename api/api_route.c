@@ -29,6 +29,7 @@ static const route_def ROUTES[] = {
     {API_R_JOB, "/v1/jobs/{id}", M_GET | M_DELETE, 0, 0},
     {API_R_JOB_IMAGE, "/v1/jobs/{id}/image", M_GET, 0, 0},
     {API_R_SCENE_FILE, "/v1/scenes/{id}/prefiltered", M_GET | M_PUT, 0, M_PUT},
+    {API_R_ACCURACY, "/v1/scenes/{id}/accuracy", M_GET, 0, 0},
 };
 
 static int method_bit(const char *m)

@@ -225,6 +225,34 @@ static void h_render_get(srv *s, const srv_request *rq, api_response *resp, srv_
     cJSON_Delete(root);
 }
 
+/* GET /v1/scenes/{id}/accuracy: a pilot for the query's frame, answered with
+ * its points and fit. Like a planned render's pilot it runs on this thread: a
+ * few percent of one render's rays. */
+static void h_accuracy(srv *s, const api_route *rt, const srv_request *rq, api_response *resp)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    cJSON *root = api_accuracy_query_to_json(rt->arg, rq->query, rq->nquery, &err);
+    if (!root) {
+        api_error_from_dp(resp, &err);
+        return;
+    }
+    srv_scene *sc = srv_scene_acquire(s->reg, rt->arg, resp);
+    if (!sc) {
+        cJSON_Delete(root);
+        return;
+    }
+    api_render_req req;
+    dp_pilot pilot;
+    if (api_render_parse(root, sc->scene, &req, &err) != DP_OK ||
+        dp_pilot_run(sc->scene, &req.params, 0.0, &pilot, &err) != DP_OK)
+        api_error_from_dp(resp, &err);
+    else
+        api_response_json(resp, 200, api_accuracy_json(&pilot, &req.params));
+    srv_scene_unacquire(sc);
+    cJSON_Delete(root);
+}
+
 void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response *resp, srv_defer **defer)
 {
     *defer = NULL;
@@ -257,6 +285,7 @@ void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response
             srv_jobs_status(s->jobs, rt->arg, resp);
         break;
     case API_R_JOB_IMAGE: srv_jobs_image(s->jobs, rt->arg, resp); break;
+    case API_R_ACCURACY: h_accuracy(s, rt, rq, resp); break;
     case API_R_SCENE_FILE:
         if (strcmp(rq->method, "PUT") == 0)
             srv_scene_file_put(s, rt->arg, rq->body_owner, rq->body_len, resp, defer);
