@@ -56,10 +56,11 @@ typedef struct pilot_img {
  * the mean of (A - C)(B - D) for the halves A, B of x and C, D of r: the
  * halves' noises are independent, so the product's expectation is the squared
  * bias alone, with no noise terms to subtract (a difference of squares would
- * leave the much larger noise^2 of both renders in its variance). */
+ * leave the much larger noise^2 of both renders in its variance). Returns the
+ * mean plus its standard error (may be negative; the caller clamps). */
 static double grid_bias2(const pilot_grid *g, const pilot_img *x, const pilot_img *r)
 {
-    double sum = 0.0;
+    double sum = 0.0, sum2 = 0.0;
     uint64_t n = 0;
     double xa = (x->rays + 1) / 2, xb = x->rays / 2, ra = (r->rays + 1) / 2, rb = r->rays / 2;
     for (int t = 0; t < g->ntiles; t += g->stride) {
@@ -69,11 +70,18 @@ static double grid_bias2(const pilot_grid *g, const pilot_img *x, const pilot_im
                 size_t i = (size_t)y * (size_t)g->w + (size_t)xx;
                 double a = x->half[i], b = (x->rays * (double)x->full[i] - xa * a) / xb;
                 double c = r->half[i], d = (r->rays * (double)r->full[i] - ra * c) / rb;
-                sum += (a - c) * (b - d);
+                double prod = (a - c) * (b - d);
+                sum += prod;
+                sum2 += prod * prod;
                 n++;
             }
     }
-    return n ? sum / (double)n : 0.0;
+    if (n < 2)
+        return 0.0;
+    /* Plus one standard error: a small pilot's bias is uncertain, and a bias
+     * taken too small plans a render that misses its target. */
+    double mean = sum / (double)n, var = fmax(0.0, sum2 / (double)n - mean * mean);
+    return mean + sqrt(var / (double)(n - 1));
 }
 
 /* Renders the pilot's tiles of p in mode m at n rays, with halves. */
@@ -107,14 +115,19 @@ static void add_point(dp_pilot *pl, dp_mode m, int n, const dp_render_stats *st,
     pl->pixels = st->pixels;
 }
 
-/* Chooses the stride: about frame/DP_PILOT_FRACTION pixels within the bounds, and
- * within `allowed` pixels if a budget set that; coprime with the tile columns so
- * the tiles spread over the frame instead of lining up in a column. */
-static int choose_stride(const pilot_grid *g, double allowed)
+/* The pilot's pixel count: about frame/DP_PILOT_FRACTION within the bounds,
+ * and within `allowed` pixels if a budget set that. */
+static double pilot_want(const pilot_grid *g, double allowed)
 {
     double frame = (double)g->w * (double)g->h, want = frame / DP_PILOT_FRACTION;
     want = fmax(DP_PILOT_MIN_PIXELS, fmin(DP_PILOT_MAX_PIXELS, want));
-    want = fmin(want, allowed);
+    return fmin(want, allowed);
+}
+
+/* The stride that gives about `want` pixels, coprime with the tile columns so
+ * the tiles spread over the frame instead of lining up in a column. */
+static int choose_stride(const pilot_grid *g, double want)
+{
     double tiles = fmax(1.0, want / (DP_PILOT_TILE * DP_PILOT_TILE));
     int stride = (int)fmax(1.0, floor((double)g->ntiles / tiles));
     if (stride >= g->ntiles)
@@ -148,8 +161,9 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
     }
     double allowed = INFINITY;
     if (cpu_cap > 0.0) {
-        /* Calibration: one tile, ordinary, to price a pilot pixel. */
-        g.stride = g.ntiles;
+        /* Calibration: a sparse lattice of DP_PILOT_CALIBRATION_PIXELS, ordinary,
+         * to price a pilot pixel (one tile alone may be sky, and cost nothing). */
+        g.stride = choose_stride(&g, DP_PILOT_CALIBRATION_PIXELS);
         if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
             goto done;
         pl->cpu_seconds += st.cpu_seconds;
@@ -161,7 +175,7 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
         double left = DP_PILOT_BUDGET_SHARE * cpu_cap - pl->cpu_seconds;
         allowed = per_ray > 0.0 ? fmax(0.0, left) / (per_ray * units) : INFINITY;
     }
-    g.stride = choose_stride(&g, allowed);
+    g.stride = choose_stride(&g, pilot_want(&g, allowed));
     pl->stride = g.stride;
     /* The reference first: each point's bias is measured against it. */
     pl->ref_rays = DP_PILOT_REF_RAYS;
@@ -265,11 +279,22 @@ static int max_rays(const dp_pilot *pl, const dp_render_params *p, const dp_goal
 
 /* Best plan of mode m for the goal: 1 and (*n, *e, *t) if one qualifies. For a
  * target: least CPU with error <= E; for a budget: least error with CPU <= T. */
+/* The fewest rays the model is trusted at for mode m: prefiltered cones widen
+ * as rays are removed, so below its smallest pilot point its noise is not the
+ * measured one; ordinary rays are independent whatever their number. */
+static int min_rays(const dp_pilot *pl, dp_mode m)
+{
+    const dp_pilot_point *pt;
+    if (m == DP_MODE_PREFILTERED && pl->has_prefiltered && mode_points(pl, m, &pt) > 0 && pt[0].rays > DP_PLAN_MIN_RAYS)
+        return pt[0].rays;
+    return DP_PLAN_MIN_RAYS;
+}
+
 static int best_of_mode(const dp_pilot *pl, dp_mode m, int nmax, const dp_goal *g, double left, int *bn, double *be,
                         double *bt)
 {
     int found = 0;
-    for (int n = DP_PLAN_MIN_RAYS; n <= nmax; n++) {
+    for (int n = min_rays(pl, m); n <= nmax; n++) {
         double t, e = dp_pilot_predict(pl, m, n, &t);
         if (g->kind == DP_GOAL_TARGET_RMSE) {
             if (e <= g->target_rmse && (!found || t < *bt)) {
@@ -371,7 +396,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
             int bn = 0;
             dp_mode bm = modes[first];
             for (int i = first; i < nm; i++)
-                for (int n = DP_PLAN_MIN_RAYS; n <= nmax; n++) {
+                for (int n = min_rays(pl, modes[i]); n <= nmax; n++) {
                     double t, e = dp_pilot_predict(pl, modes[i], n, &t);
                     if (e < be)
                         be = e, bt = t, bn = n, bm = modes[i];
@@ -386,14 +411,14 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
     } else {
         if (!found) {
             double t;
-            dp_pilot_predict(pl, modes[first], DP_PLAN_MIN_RAYS, &t);
+            dp_pilot_predict(pl, modes[first], min_rays(pl, modes[first]), &t);
             for (int i = first; i < nm; i++) {
                 double ti;
-                dp_pilot_predict(pl, modes[i], DP_PLAN_MIN_RAYS, &ti);
+                dp_pilot_predict(pl, modes[i], min_rays(pl, modes[i]), &ti);
                 t = fmin(t, ti);
             }
             return dp_fail(err, DP_ERR_UNPROCESSABLE, "time_budget_ms",
-                           "time_budget_ms %.4g is too small: the cheapest plan (2 rays) needs %.4g ms CPU after the "
+                           "time_budget_ms %.4g is too small: the cheapest plan needs %.4g ms CPU after the "
                            "pilot's %.4g ms", g->budget_cpu_s * 1e3, t * 1e3, pl->cpu_seconds * 1e3);
         }
         snprintf(goal, sizeof goal, "time_budget_ms %.4g", g->budget_cpu_s * 1e3);

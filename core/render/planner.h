@@ -19,12 +19,13 @@
 
 #define DP_PILOT_MAX_POINTS 8
 #define DP_PILOT_TILE 2            /* the pilot's tile side: small tiles on a lattice spread the pilot over the frame */
-#define DP_PILOT_MIN_PIXELS 512    /* a pilot never looks at fewer pixels than this (or the whole frame) */
+#define DP_PILOT_MIN_PIXELS 1024   /* a pilot never looks at fewer pixels than this (or the whole frame) */
 #define DP_PILOT_MAX_PIXELS 4096   /* nor at more */
 #define DP_PILOT_FRACTION 32       /* aims at 1/32 of the frame's pixels between those bounds */
+#define DP_PILOT_CALIBRATION_PIXELS 256/* a time-budgeted pilot first prices a pixel on this many */
 #define DP_PILOT_REF_RAYS 128      /* rays per sample of the pilot's ordinary reference */
 #define DP_PLAN_MIN_RAYS 2         /* a planned render's halves need two rays per sample */
-#define DP_PILOT_BUDGET_SHARE 0.08 /* a time-budgeted pilot aims at this share of the budget (stated limit: 10%) */
+#define DP_PILOT_BUDGET_SHARE 0.06 /* a time-budgeted pilot aims at this share of the budget (stated limit: 10%) */
 
 typedef struct dp_pilot_point {
     dp_mode mode;
