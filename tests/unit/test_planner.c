@@ -174,3 +174,178 @@ TEST(target_rmse_is_reached_within_30_percent_and_budget_met_hairball)
     static const double t[] = {0.04, 0.025, 0.015};
     check_targets("hair", DP_SHADOW, t, 3, 0.5);
 }
+
+TEST(impossible_target_is_422_naming_target_rmse_with_the_floor)
+{
+    dp_scene *s = bench_scene("bush-small");
+    dp_render_params p;
+    small_frame(s, &p, DP_AO);
+    api_render_req r;
+    memset(&r, 0, sizeof r);
+    r.params = p;
+    r.params.estimate_error = 1;
+    r.goal.kind = DP_GOAL_TARGET_RMSE;
+    r.goal.target_rmse = 1e-4;
+    r.goal.fixed_mode = -1;
+    dp_error err;
+    CHECK(api_render_plan_goal(s, &r, 0, &err) == DP_ERR_UNPROCESSABLE);
+    CHECK(!strcmp(err.field, "target_rmse"));
+    CHECK_MSG(strstr(err.message, "smallest reachable error") && strstr(err.message, "s CPU"), "%s", err.message);
+    api_response res;
+    api_response_init(&res);
+    api_error_from_dp(&res, &err);
+    CHECK(res.status == 422 && strstr(res.body, "\"field\":\"target_rmse\""));
+    api_response_free(&res);
+    /* The same target is reachable once the limits allow the rays: a small frame at 1e-4 never is, but a
+     * limit on total rays makes an easy target impossible too. */
+    r.params = p;
+    r.params.estimate_error = 1;
+    r.goal.target_rmse = 0.01;
+    CHECK(api_render_plan_goal(s, &r, (uint64_t)W * H * 1 * 9, &err) == DP_ERR_UNPROCESSABLE);
+    CHECK(!strcmp(err.field, "target_rmse"));
+    dp_scene_free(s);
+}
+
+/* Mode auto at the rays asked: the mode it picks has the lower true error of
+ * prefiltered at those rays and ordinary in the same predicted time (within
+ * 10%, the pilot's resolution). */
+static void check_auto(const char *scene, int effect, int rays)
+{
+    dp_scene *s = bench_scene(scene);
+    dp_render_params p;
+    small_frame(s, &p, effect);
+    double rn2;
+    float *ref = reference(s, &p, &rn2);
+    api_render_req r;
+    memset(&r, 0, sizeof r);
+    r.params = p;
+    r.params.rays = rays;
+    r.goal.kind = DP_GOAL_AUTO_MODE;
+    r.goal.fixed_mode = -1;
+    dp_error err;
+    CHECK_MSG(api_render_plan_goal(s, &r, 0, &err) == DP_OK, "%s", err.message);
+    const dp_autoplan *ap = &r.autoplan;
+    CHECK(ap->other_rays > 0);
+    dp_render_stats st;
+    float *a = render_halves(s, &p, ap->mode, ap->rays, &st);
+    float *b = render_halves(s, &p, ap->other_mode, ap->other_rays, &st);
+    double ea = true_rmse(a, ref, rn2), eb = true_rmse(b, ref, rn2);
+    printf("    %s auto at %d rays: %s at %d (true %.5f), not %s at %d (true %.5f)\n", scene, rays,
+           ap->mode ? "ordinary" : "prefiltered", ap->rays, ea, ap->other_mode ? "ordinary" : "prefiltered",
+           ap->other_rays, eb);
+    free(a);
+    free(b);
+    free(ref);
+    CHECK_MSG(ea <= 1.1 * eb, "%s: auto's pick has error %.5f, the other mode %.5f", scene, ea, eb);
+    dp_scene_free(s);
+}
+
+TEST(mode_auto_picks_the_lower_error_at_equal_time_bush)
+{
+    check_auto("bush-small", DP_AO, 8);
+}
+
+TEST(mode_auto_picks_the_lower_error_at_equal_time_hairball)
+{
+    check_auto("hair", DP_SHADOW, 16);
+}
+
+/* The pilot's pixels are the full render's: a strided render on the same
+ * streams gives the same values at the tiles it renders, and the halves'
+ * image is identical whatever the threads and tiles. */
+TEST(strided_and_halved_renders_keep_the_full_renders_pixels)
+{
+    dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":3000,\"seed\":2,\"opacity\":0.85},"
+                             "{\"procedural\":\"ground\",\"size\":8}],\"effects\":[\"ao\"],\"ao\":{\"distance\":1}}");
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.width = 40;
+    p.height = 24;
+    p.spp = 2;
+    p.rays = 6;
+    p.estimate_error = 1;
+    p.threads = 1;
+    dp_render_stats s1, s2, s3;
+    float *full = h_render(s, &p, &s1);
+    dp_render_params q = p;
+    q.threads = 3;
+    q.tile_size = 5;
+    float *other = h_render(s, &q, &s2);
+    CHECK(memcmp(full, other, sizeof(float) * 40 * 24) == 0);
+    CHECK_NEAR(dp_render_estimated_rmse(&s1), dp_render_estimated_rmse(&s2), 1e-9);
+    CHECK(dp_render_estimated_rmse(&s1) > 0.0);
+    q = p;
+    q.tile_size = 4;
+    q.tile_stride = 7;
+    float *sparse = malloc(sizeof(float) * 40 * 24);
+    for (int i = 0; i < 40 * 24; i++)
+        sparse[i] = -1.0f;
+    dp_error err;
+    CHECK(dp_render(s, &q, sparse, &s3, &err) == DP_OK);
+    int rendered = 0;
+    for (int i = 0; i < 40 * 24; i++) {
+        if (sparse[i] < 0.0f)
+            continue;
+        CHECK(sparse[i] == full[i]);
+        rendered++;
+    }
+    CHECK(rendered == (int)s3.pixels && rendered == 16 * ((60 + 6) / 7));
+    /* The halves' image is the mean of its halves, so it is no plain render's: but
+     * without estimate_error a render is what it always was. */
+    q = p;
+    q.estimate_error = 0;
+    float *plain = h_render(s, &q, &s3);
+    CHECK(memcmp(full, plain, sizeof(float) * 40 * 24) != 0);
+    CHECK(dp_render_estimated_rmse(&s3) == 0.0);
+    free(full);
+    free(other);
+    free(sparse);
+    free(plain);
+    dp_scene_free(s);
+}
+
+static dp_status parse(const dp_scene *s, const char *json, api_render_req *r, dp_error *err)
+{
+    dp_error_clear(err);
+    cJSON *root = cJSON_Parse(json);
+    dp_status st = api_render_parse(root, s, r, err);
+    cJSON_Delete(root);
+    return st;
+}
+
+TEST(planner_fields_are_checked_naming_the_field)
+{
+    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"ground\",\"size\":4}],\"effects\":[\"ao\"]}");
+    api_render_req r;
+    dp_error err;
+    CHECK(parse(s, "{\"target_rmse\":0.01}", &r, &err) == DP_OK);
+    CHECK(r.goal.kind == DP_GOAL_TARGET_RMSE && r.goal.target_rmse == 0.01 && r.params.estimate_error &&
+          r.goal.fixed_mode == -1);
+    CHECK(parse(s, "{\"time_budget_ms\":250,\"mode\":\"ordinary\"}", &r, &err) == DP_OK);
+    CHECK(r.goal.kind == DP_GOAL_TIME_BUDGET && fabs(r.goal.budget_cpu_s - 0.25) < 1e-12 &&
+          r.goal.fixed_mode == DP_MODE_ORDINARY);
+    CHECK(parse(s, "{\"mode\":\"auto\",\"rays\":8}", &r, &err) == DP_OK);
+    CHECK(r.goal.kind == DP_GOAL_AUTO_MODE && r.params.rays == 8 && !r.params.estimate_error);
+    CHECK(parse(s, "{\"estimate_error\":true,\"rays\":4}", &r, &err) == DP_OK && r.params.estimate_error &&
+          r.goal.kind == DP_GOAL_NONE);
+    static const struct {
+        const char *json, *field;
+    } bad[] = {
+        {"{\"target_rmse\":0.01,\"rays\":8}", "rays"},
+        {"{\"target_rmse\":0.01,\"time_budget_ms\":100}", "time_budget_ms"},
+        {"{\"target_rmse\":0}", "target_rmse"},
+        {"{\"target_rmse\":2}", "target_rmse"},
+        {"{\"target_rmse\":\"small\"}", "target_rmse"},
+        {"{\"time_budget_ms\":-5}", "time_budget_ms"},
+        {"{\"time_budget_ms\":1e300}", "time_budget_ms"},
+        {"{\"target_rmse\":0.01,\"estimate_error\":false}", "estimate_error"},
+        {"{\"estimate_error\":1}", "estimate_error"},
+        {"{\"estimate_error\":true,\"rays\":1}", "rays"},
+        {"{\"mode\":\"best\"}", "mode"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        CHECK_MSG(parse(s, bad[i].json, &r, &err) == DP_ERR_INVALID, "%s passed", bad[i].json);
+        CHECK_MSG(!strcmp(err.field, bad[i].field), "%s: field %s, not %s", bad[i].json, err.field, bad[i].field);
+    }
+    dp_scene_free(s);
+}
