@@ -31,11 +31,15 @@ static const char RENDER_HELP[] =
     "  -o, --out FILE         output image; its extension picks the format unless --format\n"
     "  --format F             png, exr, tiff, pfm\n"
     "  --effect E             shadow | ao (default: the scene's first)\n"
-    "  --mode M               prefiltered (default) | ordinary\n"
+    "  --mode M               prefiltered (default) | ordinary | auto (the server's pilot picks the mode\n"
+    "                         with the lower predicted error in the time of the rays asked)\n"
     "  --output O             visibility (default) | shaded\n"
     "  --width W, --height H  image size (default 256 x 256)\n"
     "  --spp N                camera samples per pixel\n"
     "  --rays N               shadow or AO rays per camera sample\n"
+    "  --target-rmse E        instead of --rays: the server picks mode and rays that reach RMSE E at least cost\n"
+    "  --time-budget-ms T     instead of --rays: the least error within T ms of CPU time (pilot included)\n"
+    "  --estimate-error       render two interleaved halves of the rays and report estimated_rmse\n"
     "  --seed S               random seed (same request, same seed: the same image)\n"
     "  --light N              which of the scene's lights\n"
     "  --ao-distance D        AO ray length\n"
@@ -46,7 +50,7 @@ static const char RENDER_HELP[] =
 
 enum {
     O_SCENE = 1, O_OUT, O_FORMAT, O_EFFECT, O_MODE, O_OUTPUT, O_WIDTH, O_HEIGHT, O_SPP, O_RAYS, O_SEED,
-    O_LIGHT, O_AO, O_EYE, O_LOOK, O_UP, O_FOV, O_TILE, O_FORCE
+    O_LIGHT, O_AO, O_EYE, O_LOOK, O_UP, O_FOV, O_TILE, O_FORCE, O_TARGET, O_BUDGET, O_ESTIMATE
 };
 
 typedef struct render_args {
@@ -172,6 +176,16 @@ static int on_render_opt(int c, const char *arg, void *ud)
         a->has_tile = rc == 0;
         break;
     case O_FORCE: cJSON_AddBoolToObject(a->body, "force", 1); break;
+    case O_TARGET: /* fall through */
+    case O_BUDGET:
+        rc = parse_numbers(arg, d, 1);
+        if (rc == 0) {
+            const char *key = c == O_TARGET ? "target_rmse" : "time_budget_ms";
+            cJSON_DeleteItemFromObjectCaseSensitive(a->body, key);
+            cJSON_AddNumberToObject(a->body, key, d[0]);
+        }
+        break;
+    case O_ESTIMATE: cJSON_AddBoolToObject(a->body, "estimate_error", 1); break;
     default: return -1;
     }
     return rc;
@@ -235,6 +249,24 @@ static int cancel_job(const dpc_opts *o, const char *path, int tty)
     return DPC_EXIT_INTERRUPTED;
 }
 
+/* The accuracy lines of an estimate_error or planned render's statistics (nothing otherwise). */
+static void print_accuracy(const cJSON *stats)
+{
+    const cJSON *pl = cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(stats, "plan"), "planner");
+    if (cJSON_GetObjectItemCaseSensitive(stats, "estimated_rmse")) {
+        printf("error: estimated rmse %.5g (noise, from the halves of each pixel's rays)",
+               dpc_json_num(stats, "estimated_rmse"));
+        if (pl)
+            printf(", predicted rmse %.5g", dpc_json_num(pl, "predicted_rmse"));
+        printf("; cpu %.3f s\n", dpc_json_num(stats, "cpu_seconds"));
+    }
+    if (pl)
+        printf("planner: %s: %s at %.0f rays, predicted %.3f s CPU, pilot %.3f s CPU on %.0f px\n",
+               dpc_json_str(pl, "goal"), dpc_json_str(pl, "mode"), dpc_json_num(pl, "rays"),
+               dpc_json_num(pl, "predicted_cpu_seconds"), dpc_json_num(pl, "pilot_cpu_seconds"),
+               dpc_json_num(pl, "pilot_pixels"));
+}
+
 /* Prints the end-of-render summary: human lines, or one JSON object with --json. */
 static void print_summary(const dpc_opts *o, const char *job, const char *out, const char *format, size_t bytes,
                           const dpc_resp *img)
@@ -267,6 +299,7 @@ static void print_summary(const dpc_opts *o, const char *job, const char *out, c
             printf("node visits %.0f, triangle tests %.0f, stops at nodes %.0f\n", dpc_json_num(stats, "node_visits"),
                    dpc_json_num(stats, "triangle_tests"), dpc_json_num(stats, "terminated_at_nodes"));
         }
+        print_accuracy(stats);
         if (img->plan)
             printf("plan: %s\n", img->plan);
     }
@@ -334,7 +367,8 @@ int dpc_cmd_render(dpc_opts *o, int argc, char **argv)
         {"ao-distance", required_argument, NULL, O_AO}, {"camera-eye", required_argument, NULL, O_EYE},
         {"camera-look-at", required_argument, NULL, O_LOOK}, {"camera-up", required_argument, NULL, O_UP},
         {"camera-fov", required_argument, NULL, O_FOV}, {"tile", required_argument, NULL, O_TILE},
-        {"force", no_argument, NULL, O_FORCE},
+        {"force", no_argument, NULL, O_FORCE},         {"target-rmse", required_argument, NULL, O_TARGET},
+        {"time-budget-ms", required_argument, NULL, O_BUDGET}, {"estimate-error", no_argument, NULL, O_ESTIMATE},
     };
     render_args a = {.body = cJSON_CreateObject(), .width = DPC_DEFAULT_SIDE, .height = DPC_DEFAULT_SIDE};
     if (!a.body)

@@ -23,8 +23,12 @@ static dp_scene *bench_scene(const char *name)
     char path[256], *buf = NULL;
     size_t len = 0;
     dp_error err;
-    const char *root = getenv("DAPPLE_BENCH_SCENES");
-    snprintf(path, sizeof path, "%s/%s.json", root ? root : "tests/bench/scenes", name);
+    /* Beside tests/data (DAPPLE_TESTDATA) when the runner is told where that is. */
+    const char *data = getenv("DAPPLE_TESTDATA");
+    if (data && *data)
+        snprintf(path, sizeof path, "%s/../bench/scenes/%s.json", data, name);
+    else
+        snprintf(path, sizeof path, "tests/bench/scenes/%s.json", name);
     if (dp_read_file(path, 1 << 20, "scene", &buf, &len, &err) != DP_OK) {
         fprintf(stderr, "    %s: %s\n", path, err.message);
         exit(3);
