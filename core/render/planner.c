@@ -229,6 +229,17 @@ static int mode_points(const dp_pilot *pl, dp_mode m, const dp_pilot_point **out
     return n;
 }
 
+/* The CPU seconds per pixel per ray of mode m between its two largest points. */
+static double top_slope(const dp_pilot *pl, dp_mode m)
+{
+    const dp_pilot_point *pt;
+    int np = mode_points(pl, m, &pt);
+    if (np < 2)
+        return 0.0;
+    const dp_pilot_point *a = &pt[np - 2], *c = &pt[np - 1];
+    return (c->cpu_per_pixel - a->cpu_per_pixel) / (c->rays - a->rays);
+}
+
 double dp_pilot_predict(const dp_pilot *pl, dp_mode m, int n, double *cpu_s)
 {
     const dp_pilot_point *pt;
@@ -246,6 +257,8 @@ double dp_pilot_predict(const dp_pilot *pl, dp_mode m, int n, double *cpu_s)
         const dp_pilot_point *a = n <= pt[0].rays ? &pt[0] : &pt[np > 1 ? np - 2 : 0];
         const dp_pilot_point *c = n <= pt[0].rays ? &pt[np > 1 ? 1 : 0] : &pt[np - 1];
         double slope = c->rays > a->rays ? (c->cpu_per_pixel - a->cpu_per_pixel) / (c->rays - a->rays) : 0.0;
+        if (n > e->rays && m == DP_MODE_PREFILTERED && pl->has_prefiltered)
+            slope = fmax(slope, top_slope(pl, DP_MODE_ORDINARY)); /* narrow cones stop nowhere: ordinary's cost */
         cpu = e->cpu_per_pixel + fmax(slope, 0.0) * (n - e->rays);
         cpu = fmax(cpu, 0.05 * pt[0].cpu_per_pixel);
     } else {

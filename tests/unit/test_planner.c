@@ -15,7 +15,7 @@
 
 #define W 64
 #define H 48
-#define REF_RAYS 1024
+#define REF_RAYS 512
 
 /* A bench scene (tests/bench/scenes/NAME.json), prepared; aborts on failure. */
 static dp_scene *bench_scene(const char *name)
@@ -58,7 +58,7 @@ static double msd(const float *a, const float *b, int n)
 }
 
 /* The high-ray ordinary render of the frame and its own noise variance. */
-static float *reference(const dp_scene *s, const dp_render_params *p, double *noise2)
+static float *reference(const dp_scene *s, const dp_render_params *p, double *noise2, dp_render_stats *out)
 {
     dp_render_params q = *p;
     q.mode = DP_MODE_ORDINARY;
@@ -68,6 +68,8 @@ static float *reference(const dp_scene *s, const dp_render_params *p, double *no
     float *px = h_render(s, &q, &st);
     double e = dp_render_estimated_rmse(&st);
     *noise2 = e * e;
+    if (out)
+        *out = st;
     return px;
 }
 
@@ -96,7 +98,7 @@ static void check_estimate(const char *scene, int effect)
     dp_render_params p;
     small_frame(s, &p, effect);
     double rn2;
-    float *ref = reference(s, &p, &rn2);
+    float *ref = reference(s, &p, &rn2, NULL);
     static const int rays[] = {4, 16, 64};
     for (int i = 0; i < 3; i++) {
         dp_render_stats st;
@@ -122,13 +124,17 @@ TEST(estimated_rmse_agrees_with_true_noise_hairball)
 
 /* The planner's renders for targets E (and a budget T): the image's true error
  * within [0.7, 1.3] E; pilot and render CPU seconds within 30% of T. */
-static void check_targets(const char *scene, int effect, const double *targets, int nt, double budget_s)
+static void check_targets(const char *scene, int effect, const double *targets, int nt)
 {
     dp_scene *s = bench_scene(scene);
     dp_render_params p;
     small_frame(s, &p, effect);
     double rn2;
-    float *ref = reference(s, &p, &rn2);
+    dp_render_stats ref_st;
+    float *ref = reference(s, &p, &rn2, &ref_st);
+    /* The budget: half the reference's CPU time, so that it is as many rays
+     * in a sanitized build as in an optimized one. */
+    double budget_s = 0.5 * ref_st.cpu_seconds;
     for (int i = 0; i <= nt; i++) {
         api_render_req r;
         memset(&r, 0, sizeof r);
@@ -170,13 +176,13 @@ static void check_targets(const char *scene, int effect, const double *targets, 
 TEST(target_rmse_is_reached_within_30_percent_and_budget_met_bush)
 {
     static const double t[] = {0.04, 0.025, 0.015};
-    check_targets("bush-small", DP_AO, t, 3, 0.5);
+    check_targets("bush-small", DP_AO, t, 3);
 }
 
 TEST(target_rmse_is_reached_within_30_percent_and_budget_met_hairball)
 {
     static const double t[] = {0.04, 0.025, 0.015};
-    check_targets("hair", DP_SHADOW, t, 3, 0.5);
+    check_targets("hair", DP_SHADOW, t, 3);
 }
 
 TEST(impossible_target_is_422_naming_target_rmse_with_the_floor)
@@ -219,7 +225,7 @@ static void check_auto(const char *scene, int effect, int rays)
     dp_render_params p;
     small_frame(s, &p, effect);
     double rn2;
-    float *ref = reference(s, &p, &rn2);
+    float *ref = reference(s, &p, &rn2, NULL);
     api_render_req r;
     memset(&r, 0, sizeof r);
     r.params = p;
