@@ -189,6 +189,7 @@ paths:
         "404": {$ref: "#/components/responses/NotFound"}
         "409": {$ref: "#/components/responses/Conflict"}
         "413": {$ref: "#/components/responses/TooLarge"}
+        "422": {$ref: "#/components/responses/Unprocessable"}
         "415": {$ref: "#/components/responses/UnsupportedMediaType"}
         "503": {$ref: "#/components/responses/Busy"}
   /v1/render:
@@ -202,7 +203,7 @@ paths:
       parameters:
         - {name: scene, in: query, schema: {type: string}}
         - {name: effect, in: query, schema: {type: string, enum: [shadow, ao]}}
-        - {name: mode, in: query, schema: {type: string, enum: [prefiltered, ordinary]}}
+        - {name: mode, in: query, schema: {type: string, enum: [prefiltered, ordinary, auto]}}
         - {name: width, in: query, schema: {type: integer}}
         - {name: height, in: query, schema: {type: integer}}
         - {name: spp, in: query, schema: {type: integer}}
@@ -219,6 +220,9 @@ paths:
         - {name: format, in: query, schema: {type: string, enum: [png, exr, tiff, pfm, json]}}
         - {name: force, in: query, schema: {type: boolean}}
         - {name: async, in: query, schema: {type: boolean}, description: with --token, needs the token; from a cross-origin page, a 403}
+        - {name: estimate_error, in: query, schema: {type: boolean}}
+        - {name: target_rmse, in: query, schema: {type: number}}
+        - {name: time_budget_ms, in: query, schema: {type: number}}
       responses:
         "200": {$ref: "#/components/responses/Image"}
         "202": {$ref: "#/components/responses/JobAccepted"}
@@ -228,6 +232,7 @@ paths:
         "404": {$ref: "#/components/responses/NotFound"}
         "409": {$ref: "#/components/responses/Conflict"}
         "413": {$ref: "#/components/responses/TooLarge"}
+        "422": {$ref: "#/components/responses/Unprocessable"}
         "503": {$ref: "#/components/responses/Busy"}
   /v1/jobs/{job}:
     parameters:
@@ -295,6 +300,22 @@ paths:
         "413": {$ref: "#/components/responses/TooLarge"}
         "415": {$ref: "#/components/responses/UnsupportedMediaType"}
         "503": {$ref: "#/components/responses/Busy"}
+  /v1/scenes/{id}/accuracy:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}, description: scene id or name}
+    get:
+      summary: The measured error-vs-time curve of both modes for a frame (extension, issue 15)
+      description: >
+        Takes GET /v1/render's query fields for the frame (effect, width, height, spp, camera.*, tile,
+        light, ao_distance, seed, output) except scene, rays, target_rmse, time_budget_ms, async and
+        format (400 naming them). Runs the planner's pilot (on the HTTP thread: a few percent of one
+        render's rays) and answers its points and the model's fit per mode, for clients to plot.
+      responses:
+        "200":
+          description: the curve
+          content: {application/json: {schema: {$ref: "#/components/schemas/Accuracy"}}}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "404": {$ref: "#/components/responses/NotFound"}
   /v1/jobs/{job}/image:
     parameters:
       - {name: job, in: path, required: true, schema: {type: string}}
@@ -403,7 +424,15 @@ components:
         scene: {type: string, default: default, description: id or name}
         effect: {type: string, enum: [shadow, ao], description: "default: the scene's first effect"}
         force: {type: boolean, default: false, description: render an effect the scene does not declare}
-        mode: {type: string, enum: [prefiltered, ordinary], default: prefiltered}
+        mode:
+          type: string
+          enum: [prefiltered, ordinary, auto]
+          default: prefiltered
+          description: >
+            auto (extension, issue 15): a pilot on a sparse subset of the pixels decides between
+            prefiltered at the rays asked and ordinary in the same predicted time (the lower predicted
+            error wins; plan.planner and X-Dapple-Plan say which and why). With target_rmse or
+            time_budget_ms, a mode given restricts the planner to it; auto or none lets it choose.
         width: {type: integer, minimum: 1, maximum: 16384, default: 256}
         height: {type: integer, minimum: 1, maximum: 16384, default: 256}
         spp: {type: integer, minimum: 1, maximum: 4096, default: 4}
@@ -423,6 +452,94 @@ components:
         output: {type: string, enum: [visibility, shaded], default: visibility}
         format: {type: string, enum: [png, exr, tiff, pfm, json], default: png}
         async: {type: boolean, default: false}
+        estimate_error:
+          type: boolean
+          default: false
+          description: >
+            Extension (issue 15): render each camera sample's rays as two interleaved halves on
+            independent stratified patterns; the statistics carry estimated_rmse, the noise of the
+            image (sqrt(mean (A - B)^2 x n_a n_b / N^2): half the RMS difference of the halves for even
+            N). Needs rays >= 2 unless the light has no extent. Implied by target_rmse and time_budget_ms.
+            The image differs from the same render without it (other ray patterns), and is as
+            deterministic.
+        target_rmse:
+          type: number
+          minimum: 0.000001
+          maximum: 1
+          description: >
+            Extension (issue 15), instead of rays: the planner's pilot measures per mode the noise, the
+            prefiltered bias against a 128-ray ordinary reference of the same pixels and the CPU cost
+            per pixel, and picks the mode and rays per sample that reach this RMSE (against the ordinary
+            expectation at the request's camera samples) at least predicted cost. Unreachable within the
+            limits (rays 4096, total rays, --max-request-rays): 422 unprocessable, field target_rmse,
+            naming the smallest reachable error and its predicted CPU time. With rays: 400 field rays.
+        time_budget_ms:
+          type: number
+          minimum: 0.001
+          maximum: 1000000000
+          description: >
+            Extension (issue 15), instead of rays: CPU milliseconds (summed over the threads that
+            render; an idle server with W workers takes about T/W of wall time) for pilot and render
+            together; the planner picks the least predicted error within it. The pilot aims at 6% of
+            the budget (at most 10%, stated). Too small for the cheapest plan: 422 field time_budget_ms.
+            With target_rmse: 400 field time_budget_ms.
+    Planner:
+      type: object
+      description: What the planner chose (stats.plan.planner; extension, issue 15).
+      properties:
+        goal: {type: string, enum: [target_rmse, time_budget_ms, mode_auto]}
+        mode: {type: string, enum: [prefiltered, ordinary]}
+        rays: {type: integer}
+        predicted_rmse: {type: number}
+        predicted_cpu_seconds: {type: number, description: the render's, pilot not included}
+        pilot_cpu_seconds: {type: number}
+        pilot_pixels: {type: integer}
+        runner_up:
+          type: object
+          description: the other mode's best plan for the same goal (for auto, the other mode in the same time)
+          properties:
+            mode: {type: string}
+            rays: {type: integer}
+            predicted_rmse: {type: number}
+            predicted_cpu_seconds: {type: number}
+        why: {type: string, description: the same text as X-Dapple-Plan's "planner:" part}
+    Accuracy:
+      type: object
+      description: GET /v1/scenes/{id}/accuracy (extension, issue 15)
+      properties:
+        effect: {type: string}
+        width: {type: integer}
+        height: {type: integer}
+        spp: {type: integer}
+        pilot_pixels: {type: integer}
+        pilot_cpu_seconds: {type: number}
+        reference_rays: {type: integer}
+        modes:
+          type: object
+          description: prefiltered (null when its rays would stop at no node) and ordinary
+          additionalProperties:
+            type: object
+            properties:
+              points:
+                type: array
+                description: the pilot's measurements; seconds are CPU seconds for the whole frame
+                items:
+                  type: object
+                  properties:
+                    rays: {type: integer}
+                    rmse: {type: number}
+                    noise: {type: number}
+                    bias: {type: number}
+                    seconds: {type: number}
+              fit:
+                type: array
+                description: the model at 1, 2, 4, ... 4096 rays
+                items:
+                  type: object
+                  properties:
+                    rays: {type: integer}
+                    rmse: {type: number}
+                    seconds: {type: number}
     Stats:
       type: object
       description: Also the X-Dapple-Stats header (compact JSON).
@@ -439,6 +556,10 @@ components:
         rays_per_second: {type: number}
         tiles: {type: integer}
         worker_seconds: {type: number}
+        cpu_seconds: {type: number, description: CPU time of the rendering threads (extension)}
+        estimated_rmse: {type: number, description: "with estimate_error: the image's noise from its halves (extension)"}
+        predicted_rmse: {type: number, description: "planned renders: the planner's prediction (extension)"}
+        pilot_seconds: {type: number, description: "planned renders: the pilot's CPU seconds (extension)"}
         plan:
           type: object
           properties:
@@ -449,6 +570,7 @@ components:
             any_hit: {type: boolean}
             prefiltered: {type: boolean}
             skipped: {type: string}
+            planner: {$ref: "#/components/schemas/Planner"}
     JobStatus:
       type: object
       properties:

@@ -107,8 +107,10 @@ uint64_t bh_embree_duplicates(const bh_embree *e);
 /* Releases the Embree scene and device; NULL is allowed. */
 void bh_embree_free(bh_embree *e);
 
-/* Entry points of the subcommands (sweep.c, scale.c, latency.c, report.c). Each returns a process exit status. */
+/* Entry points of the subcommands (sweep.c, scale.c, latency.c, planner.c, report.c). Each returns a process
+ * exit status. */
 int bh_cmd_sweep(int argc, char **argv);
+int bh_cmd_planner(int argc, char **argv);
 int bh_cmd_scale(int argc, char **argv);
 int bh_cmd_latency(int argc, char **argv);
 int bh_cmd_report(int argc, char **argv);

@@ -1,4 +1,4 @@
-/* bench_main.c - dapple_bench: `sweep`, `scale`, `latency` and `report` subcommands (bench.h). */
+/* bench_main.c - dapple_bench: `sweep`, `scale`, `latency`, `planner` and `report` subcommands (bench.h). */
 #include "bench.h"
 
 #include <string.h>
@@ -12,12 +12,14 @@ int main(int argc, char **argv)
         return bh_cmd_scale(argc - 2, argv + 2);
     if (argc >= 2 && !strcmp(argv[1], "latency"))
         return bh_cmd_latency(argc - 2, argv + 2);
+    if (argc >= 2 && !strcmp(argv[1], "planner"))
+        return bh_cmd_planner(argc - 2, argv + 2);
     if (argc >= 2 && !strcmp(argv[1], "report"))
         return bh_cmd_report(argc - 2, argv + 2);
     if (argc >= 2 && !strcmp(argv[1], "embree")) {
         printf("%s\n", bh_embree_version());
         return bh_embree_available() ? 0 : 1;
     }
-    fprintf(stderr, "usage: dapple_bench sweep|scale|latency|report|embree [flags]   (tests/bench/run.sh drives it)\n");
+    fprintf(stderr, "usage: dapple_bench sweep|scale|latency|planner|report|embree [flags]   (tests/bench/run.sh drives it)\n");
     return 2;
 }

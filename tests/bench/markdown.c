@@ -474,4 +474,5 @@ void rp_markdown(FILE *f, const cJSON *meta, const cJSON *arr, const cJSON *deri
         fprintf(f, "![CPU time per wide ray against triangles](%sscaling.png)\n\n", img);
     isa_table(f, arr);
     server_table(f, arr);
+    rp_planner_table(f, arr, img);
 }

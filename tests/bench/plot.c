@@ -131,5 +131,6 @@ void rp_plots(const char *dir, const cJSON *arr)
         fprintf(gp, "unset multiplot\nunset output\nreset\n");
     }
     scaling_plot(dir, arr, gp);
+    rp_planner_plot(dir, arr, gp);
     fclose(gp);
 }

@@ -1,6 +1,6 @@
 /* report.c - `dapple_bench report DIR`: JSON lines in, results out.
  *
- * Reads DIR/meta.json and every record of DIR/{sweep,settings,scale,isa,server}.jsonl and
+ * Reads DIR/meta.json and every record of DIR/{sweep,settings,scale,isa,server,planner}.jsonl and
  * writes DIR/results.md (Markdown tables), DIR/results.json (the records plus
  * what is derived from them) and gnuplot inputs (plot.c). Derived numbers:
  * the paper's Figure 1 comparison (the ordinary ray count whose RMSE matches
@@ -268,7 +268,8 @@ int bh_cmd_report(int argc, char **argv)
     char path[BH_PATH];
     cJSON *arr = cJSON_CreateArray();
     int n = 0;
-    static const char *files[] = {"sweep.jsonl", "settings.jsonl", "scale.jsonl", "isa.jsonl", "server.jsonl"};
+    static const char *files[] = {"sweep.jsonl", "settings.jsonl", "scale.jsonl", "isa.jsonl", "server.jsonl",
+                                  "planner.jsonl"};
     for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
         snprintf(path, sizeof path, "%s/%s", dir, files[i]);
         n += load_lines(path, arr);

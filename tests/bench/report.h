@@ -41,7 +41,12 @@ int rp_distinct(const cJSON *arr, const char *kind, const char *scene, const cha
 /* Writes the Markdown report; image links are prefixed with img. */
 void rp_markdown(FILE *f, const cJSON *meta, const cJSON *arr, const cJSON *derived, const char *img);
 
-/* Writes DIR/plots.gp and its data files (accuracy per scene, scaling). */
+/* Writes DIR/plots.gp and its data files (accuracy per scene, scaling, planner). */
 void rp_plots(const char *dir, const cJSON *arr);
+
+/* planner_report.c: the planner's table (records of kind "planner"; nothing without them) and
+ * DIR/planner.dat with its commands in gp (planner.png). */
+void rp_planner_table(FILE *f, const cJSON *arr, const char *img);
+void rp_planner_plot(const char *dir, const cJSON *arr, FILE *gp);
 
 #endif

@@ -33,9 +33,9 @@ out=$base
 [ -n "$QUICK" ] && out=$base/quick
 ref=$base/ref
 mkdir -p "$out/img" "$ref"
-only=${BENCH_ONLY:-sweep,settings,scale,isa,server}
+only=${BENCH_ONLY:-sweep,settings,scale,isa,server,planner}
 stage() { [[ ",$only," == *",$1,"* ]]; }
-for st in sweep settings scale isa server; do stage $st && rm -f "$out/$st.jsonl"; done
+for st in sweep settings scale isa server planner; do stage $st && rm -f "$out/$st.jsonl"; done
 rm -f "$out"/*.dat "$out"/*.png
 exec > >(tee "$out/bench.log") 2>&1
 t_start=$(date +%s)
@@ -232,6 +232,26 @@ EOF
     wait $pid 2>/dev/null || true
 }
 if stage server; then stamp server; server; else say "server: kept from the last run"; fi
+
+# The planner (issue 15): targets -> plan, achieved/predicted/estimated RMSE, CPU
+# seconds, and the cheapest fixed setting that meets each target.
+planner() {
+    say "planner $1 ($3, $4x$5, targets $6)"
+    "$BENCH" planner --name "$1" --scene "tests/bench/scenes/$2" --effect "$3" --width "$4" --height "$5" --spp 1 \
+        --targets "$6" --ref-rays "$7" --threads "$threads" --out "$out/planner.jsonl"
+}
+if ! stage planner; then
+    say "planner: kept from the last run"
+elif [ -n "$QUICK" ]; then
+    stamp planner
+    planner bush-200k bush-small.json ao 64 48 0.04,0.025,0.015 512
+    planner hairball hair.json shadow 64 48 0.04,0.025,0.015 512
+else
+    stamp planner
+    planner bush bush.json ao 64 48 0.04,0.025,0.015,0.01 1024
+    planner hairball hair.json shadow 64 48 0.04,0.025,0.015,0.01 1024
+    planner scopia-bush scopia.json shadow 64 48 0.04,0.025,0.015,0.01 1024
+fi
 
 # --- 4. report and plots ---
 "$BENCH" report "$out"
