@@ -38,7 +38,7 @@ void rp_planner_table(FILE *f, const cJSON *arr, const char *img)
                "included), CPU seconds of render + pilot, and the cheapest fixed setting of a grid of plain "
                "renders (both modes, rays 2..512 in steps of about sqrt 2) whose RMSE is at most E.\n\n");
     fprintf(f, "| scene | E | plan | RMSE | predicted | estimated noise | CPU s (render + pilot) | cheapest fixed "
-               "| its CPU s | planner / fixed |\n|---|---|---|---|---|---|---|---|---|---|\n");
+               "| its CPU s | planner / fixed (render only) |\n|---|---|---|---|---|---|---|---|---|---|\n");
     const cJSON *o;
     cJSON_ArrayForEach(o, arr)
     {
@@ -69,7 +69,9 @@ void rp_planner_table(FILE *f, const cJSON *arr, const char *img)
             num(f, fc);
             fprintf(f, " | ");
             num(f, total / fc);
-            fprintf(f, " |\n");
+            fprintf(f, " (");
+            num(f, rp_num(o, "cpu_seconds") / fc);
+            fprintf(f, ") |\n");
         } else {
             fprintf(f, " | none in the grid | - | - |\n");
         }

@@ -238,7 +238,7 @@ if stage server; then stamp server; server; else say "server: kept from the last
 planner() {
     say "planner $1 ($3, $4x$5, targets $6)"
     "$BENCH" planner --name "$1" --scene "tests/bench/scenes/$2" --effect "$3" --width "$4" --height "$5" --spp 1 \
-        --targets "$6" --ref-rays "$7" --threads "$threads" --out "$out/planner.jsonl"
+        --targets "$6" --ref-rays "$7" --max-rays 256 --threads "$threads" --out "$out/planner.jsonl"
 }
 if ! stage planner; then
     say "planner: kept from the last run"
@@ -248,9 +248,9 @@ elif [ -n "$QUICK" ]; then
     planner hairball hair.json shadow 64 48 0.04,0.025,0.015 512
 else
     stamp planner
-    planner bush bush.json ao 64 48 0.04,0.025,0.015,0.01 1024
-    planner hairball hair.json shadow 64 48 0.04,0.025,0.015,0.01 1024
-    planner scopia-bush scopia.json shadow 64 48 0.04,0.025,0.015,0.01 1024
+    planner bush bush.json ao 128 96 0.04,0.025,0.015,0.01 1024
+    planner hairball hair.json shadow 128 96 0.04,0.025,0.015,0.01 1024
+    planner scopia-bush scopia.json shadow 128 96 0.04,0.025,0.015,0.01 1024
 fi
 
 # --- 4. report and plots ---
