@@ -43,6 +43,8 @@ static cJSON *settings_json(const srv_job *job, int exact_seed)
     else
         cJSON_AddNumberToObject(o, "seed", (double)p->seed);
     cJSON_AddStringToObject(o, "output", p->output == DP_OUT_SHADED ? "shaded" : "visibility");
+    if (p->estimate_error) /* other ray patterns: part of what reproduces the image */
+        cJSON_AddTrueToObject(o, "estimate_error");
     if (!cJSON_AddItemToObject(o, "tile", cJSON_CreateIntArray(win, 4))) {
         cJSON_Delete(o);
         return NULL;

@@ -280,6 +280,16 @@ static void ray_stratum(int halves, int k, int nrays, uint32_t pattern, uint32_t
     dp_cmj((uint32_t)(k >> 1), (uint32_t)nh, h ? pattern_b : pattern, u, v);
 }
 
+/* Traces one occlusion ray (prefiltered when the plan says so; key seeds its
+ * blending) and adds its transmittance to *acc. */
+static void add_ray(const render_job *job, const dp_ray *occ, uint64_t key, float *acc, dp_trace_stats *ts)
+{
+    const dp_scene *sc = job->s;
+    *acc += job->plan.prefiltered
+                ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &job->p->traverse, occ, key, ts)
+                : dp_trace_transmittance(&sc->bvh, occ, ts);
+}
+
 /* Value of one camera sample; with estimate_error (halves), *ha and *hb are the
  * values from the even and the odd rays alone (both the value itself otherwise). */
 static float shade_sample(const render_job *job, int px, int py, int s, dp_render_stats *st, dp_trace_stats *cs,
@@ -316,7 +326,6 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     dp_rng lr = dp_rng_make(p->seed, pixel, 0x6c6974000000ull + (uint64_t)s);
     uint32_t pattern = dp_rng_u32(&lr);
     uint64_t key = dp_rng_u64(&lr); /* each ray's blending decisions: key + k */
-    const int pf = job->plan.prefiltered;
     int nrays = job->plan.rays_per_sample;
     const int halves = p->estimate_error && nrays >= 2;
     uint32_t pattern_b = halves ? dp_rng_u32(&lr) : 0; /* drawn last: the other streams stay as they were */
@@ -337,12 +346,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             occ.d = v3_add(v3_add(v3_mul(t, l.x), v3_mul(b, l.y)), v3_mul(n, l.z));
             occ.o = dp_offset_origin(x, xerr, n, occ.d);
             occ.tmax = p->ao_distance;
-            float tr = pf ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &p->traverse, &occ, key + (uint64_t)k, ts)
-                          : dp_trace_transmittance(&sc->bvh, &occ, ts);
-            if (halves)
-                half[k & 1] += tr;
-            else
-                sum += tr;
+            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, ts);
         }
     } else {
         const dp_light *l = &sc->lights[p->light];
@@ -364,12 +368,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             }
             occ.d = dir;
             occ.tmax = dist;
-            float tr = pf ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &p->traverse, &occ, key + (uint64_t)k, ts)
-                          : dp_trace_transmittance(&sc->bvh, &occ, ts);
-            if (halves)
-                half[k & 1] += tr;
-            else
-                sum += tr;
+            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, ts);
         }
     }
     st->occlusion_rays += (uint64_t)nrays;

@@ -436,6 +436,8 @@ static char *settings_text(const dp_scene *s, const dp_render_params *p)
     snprintf(seed, sizeof seed, "%llu", (unsigned long long)p->seed);
     cJSON_AddRawToObject(o, "seed", seed);
     cJSON_AddStringToObject(o, "output", p->output == DP_OUT_SHADED ? "shaded" : "visibility");
+    if (p->estimate_error) /* other ray patterns: part of what reproduces the image */
+        cJSON_AddTrueToObject(o, "estimate_error");
     cJSON_AddItemToObject(o, "tile", cJSON_CreateIntArray(win, 4));
     cJSON *pf = cJSON_AddObjectToObject(o, "prefilter");
     cJSON_AddStringToObject(pf, "basis", pf_basis_name(bp->basis));

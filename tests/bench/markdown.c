@@ -4,8 +4,7 @@
 #include <math.h>
 #include <string.h>
 
-/* Prints x with 3 significant digits ("-" for NaN). */
-static void num(FILE *f, double x)
+void rp_num_print(FILE *f, double x)
 {
     if (!isfinite(x))
         fprintf(f, "-");
@@ -54,19 +53,19 @@ static void figure1_table(FILE *f, const cJSON *derived)
         const char *po = fo == 1 ? "~" : fo == -1 ? "<=" : "";
         const char *pe = fe == 1 ? "~" : fe == -1 ? "<=" : "";
         fprintf(f, "| %s | %s | ", rp_str(r, "scene"), rp_str(r, "variant"));
-        num(f, rp_num(r, "pf_rmse"));
+        rp_num_print(f, rp_num(r, "pf_rmse"));
         fprintf(f, " | ");
-        num(f, rp_num(r, "pf_bias"));
+        rp_num_print(f, rp_num(r, "pf_bias"));
         fprintf(f, " | ");
-        num(f, rp_num(r, "ordinary9_rmse"));
+        rp_num_print(f, rp_num(r, "ordinary9_rmse"));
         fprintf(f, " | %s", fo == -1 ? "<= " : po);
-        num(f, rp_num(r, "ordinary_rays"));
+        rp_num_print(f, rp_num(r, "ordinary_rays"));
         fprintf(f, " | %s", po);
-        num(f, rp_num(r, "speedup_ordinary"));
+        rp_num_print(f, rp_num(r, "speedup_ordinary"));
         fprintf(f, "x | %s", pe);
-        num(f, rp_num(r, "speedup_embree"));
+        rp_num_print(f, rp_num(r, "speedup_embree"));
         fprintf(f, "x | ");
-        num(f, rp_num(r, "equal_time_rmse_ratio"));
+        rp_num_print(f, rp_num(r, "equal_time_rmse_ratio"));
         fprintf(f, " |\n");
     }
     fprintf(f, "\n");
@@ -84,7 +83,7 @@ static void sweep_tables(FILE *f, const cJSON *arr)
         const cJSON *sc = rp_find(arr, "scene", scenes[s], NULL);
         int nv = rp_distinct(arr, "sweep", scenes[s], "variant", vars, RP_MAX);
         fprintf(f, "**%s** (", scenes[s]);
-        num(f, rp_num(sc, "triangles"));
+        rp_num_print(f, rp_num(sc, "triangles"));
         fprintf(f, " triangles, %s, %.0fx%.0f, %.0f spp)\n\n| rays |", rp_str(sc, "effect"), rp_num(sc, "width"),
                 rp_num(sc, "height"), rp_num(sc, "spp"));
         for (int v = 0; v < nv; v++)
@@ -102,9 +101,9 @@ static void sweep_tables(FILE *f, const cJSON *arr)
             for (int v = 0; v < nv; v++) {
                 fprintf(f, " ");
                 if (i < nc[v]) {
-                    num(f, c[v][i].rmse);
+                    rp_num_print(f, c[v][i].rmse);
                     fprintf(f, " / ");
-                    num(f, c[v][i].cpu);
+                    rp_num_print(f, c[v][i].cpu);
                 }
                 fprintf(f, " |");
             }
@@ -134,13 +133,13 @@ static void bias_table(FILE *f, const cJSON *arr)
             if (!pm)
                 continue;
             fprintf(f, "| %s | %s | ", scenes[s], vars[v]);
-            num(f, p9 ? p9->bias : NAN);
+            rp_num_print(f, p9 ? p9->bias : NAN);
             fprintf(f, " | ");
-            num(f, p9 ? p9->rmse : NAN);
+            rp_num_print(f, p9 ? p9->rmse : NAN);
             fprintf(f, " | ");
-            num(f, pm->bias);
+            rp_num_print(f, pm->bias);
             fprintf(f, " | ");
-            num(f, pm->rmse);
+            rp_num_print(f, pm->rmse);
             fprintf(f, " (%.0f rays) | %.0f%% |\n", pm->rays, 100.0 * fmin(1.0, pm->bias * pm->bias / (pm->rmse * pm->rmse)));
         }
     }
@@ -173,11 +172,11 @@ static void reference_table(FILE *f, const cJSON *arr)
         if (cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(o, "ref_cached")))
             fprintf(f, "cached");
         else
-            num(f, rp_num(o, "ref_seconds"));
+            rp_num_print(f, rp_num(o, "ref_seconds"));
         fprintf(f, " | ");
-        num(f, noise);
+        rp_num_print(f, noise);
         fprintf(f, " | ");
-        num(f, small);
+        rp_num_print(f, small);
         fprintf(f, " | %.1f%% |\n", 100.0 * noise * noise / (small * small));
     }
     fprintf(f, "\n");
@@ -201,33 +200,33 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
         const cJSON *sc = rp_find(arr, "scene", sn, NULL), *eb = rp_find(arr, "embree_build", sn, NULL);
         double tris = rp_num(sc, "triangles");
         fprintf(f, "| %s | ", sn);
-        num(f, tris);
+        rp_num_print(f, tris);
         fprintf(f, " | ");
-        num(f, rp_num(sc, "build_seconds"));
+        rp_num_print(f, rp_num(sc, "build_seconds"));
         fprintf(f, " / ");
-        num(f, rp_num(eb, "build_seconds"));
+        rp_num_print(f, rp_num(eb, "build_seconds"));
         fprintf(f, " | ");
-        num(f, rp_num(sc, "bvh_bytes") / tris);
+        rp_num_print(f, rp_num(sc, "bvh_bytes") / tris);
         fprintf(f, " / ");
-        num(f, rp_num(eb, "bytes") / tris);
+        rp_num_print(f, rp_num(eb, "bytes") / tris);
         fprintf(f, " | ");
-        num(f, rp_num(o, "ours_rays_per_cpu_second"));
+        rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second"));
         fprintf(f, " / ");
-        num(f, rp_num(o, "embree_rays_per_cpu_second"));
+        rp_num_print(f, rp_num(o, "embree_rays_per_cpu_second"));
         fprintf(f, " | ");
-        num(f, rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second"));
+        rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second"));
         fprintf(f, " | ");
-        num(f, rp_num(o, "rmse_embree_vs_ours"));
+        rp_num_print(f, rp_num(o, "rmse_embree_vs_ours"));
         fprintf(f, " | ");
-        num(f, rp_num(o, "rmse_noise_level"));
+        rp_num_print(f, rp_num(o, "rmse_noise_level"));
         fprintf(f, " | %.0f |\n", rp_num(o, "embree_duplicate_hits"));
     }
     const cJSON *ps = cJSON_GetObjectItemCaseSensitive(derived, "peer");
     if (ps) {
         fprintf(f, "\nGeometric mean over the %.0f scenes: ours / Embree = ", rp_num(ps, "scenes"));
-        num(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree"));
+        rp_num_print(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree"));
         fprintf(f, " in rays per CPU-second; BVH build seconds ours / Embree = ");
-        num(f, rp_num(ps, "build_seconds_ours_over_embree"));
+        rp_num_print(f, rp_num(ps, "build_seconds_ours_over_embree"));
         fprintf(f, ".\n");
     }
     int same = 1, any = 0;
@@ -256,13 +255,13 @@ static void prefilter_table(FILE *f, const cJSON *arr)
             continue;
         double nodes = rp_num(o, "nodes");
         fprintf(f, "| %s | %s | ", rp_str(o, "scene"), rp_str(o, "variant"));
-        num(f, rp_num(o, "seconds"));
+        rp_num_print(f, rp_num(o, "seconds"));
         fprintf(f, " | ");
-        num(f, nodes);
+        rp_num_print(f, nodes);
         fprintf(f, " | ");
-        num(f, 1e9 * rp_num(o, "seconds") / nodes);
+        rp_num_print(f, 1e9 * rp_num(o, "seconds") / nodes);
         fprintf(f, " | ");
-        num(f, rp_num(o, "bytes") / nodes);
+        rp_num_print(f, rp_num(o, "bytes") / nodes);
         fprintf(f, " | %.0f / %.0f |\n", rp_num(o, "translucent_nodes"), rp_num(o, "opaque_nodes"));
     }
     fprintf(f, "\n");
@@ -284,55 +283,55 @@ static void scale_table(FILE *f, const cJSON *arr, const cJSON *derived)
             continue;
         double t = rp_num(o, "triangles");
         fprintf(f, "| ");
-        num(f, t);
+        rp_num_print(f, t);
         fprintf(f, " | ");
-        num(f, rp_num(o, "build_seconds"));
+        rp_num_print(f, rp_num(o, "build_seconds"));
         fprintf(f, " (");
-        num(f, 1e6 * rp_num(o, "build_seconds") / t);
+        rp_num_print(f, 1e6 * rp_num(o, "build_seconds") / t);
         fprintf(f, ") | ");
-        num(f, rp_num(o, "prefilter_seconds"));
+        rp_num_print(f, rp_num(o, "prefilter_seconds"));
         fprintf(f, " (");
-        num(f, 1e6 * rp_num(o, "prefilter_seconds") / t);
+        rp_num_print(f, 1e6 * rp_num(o, "prefilter_seconds") / t);
         fprintf(f, ") | ");
-        num(f, rp_num(o, "scene_bytes") / t);
+        rp_num_print(f, rp_num(o, "scene_bytes") / t);
         fprintf(f, " / ");
-        num(f, rp_num(o, "embree_bytes") / t);
+        rp_num_print(f, rp_num(o, "embree_bytes") / t);
         fprintf(f, " | ");
-        num(f, rp_num(o, "embree_build_seconds"));
+        rp_num_print(f, rp_num(o, "embree_build_seconds"));
         static const char *fx[] = {"ao", "shadow"}, *md[] = {"ordinary", "prefiltered", "embree"};
         for (int e = 0; e < 2; e++) {
             fprintf(f, " | ");
             for (int m = 0; m < 3; m++) {
                 char k[32];
                 snprintf(k, sizeof k, "%s_%s", fx[e], md[m]);
-                num(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, k), "us_per_ray"));
+                rp_num_print(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, k), "us_per_ray"));
                 fprintf(f, m < 2 ? " / " : "");
             }
         }
         fprintf(f, " | ");
-        num(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, "ao_ordinary"), "nodes_per_ray"));
+        rp_num_print(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, "ao_ordinary"), "nodes_per_ray"));
         fprintf(f, " / ");
-        num(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, "ao_prefiltered"), "nodes_per_ray"));
+        rp_num_print(f, rp_num(cJSON_GetObjectItemCaseSensitive(o, "ao_prefiltered"), "nodes_per_ray"));
         fprintf(f, " |\n");
     }
     const cJSON *r = cJSON_GetObjectItemCaseSensitive(derived, "scaling");
     if (r) {
         fprintf(f, "\nCost per wide ray, largest / smallest tree (");
-        num(f, rp_num(r, "triangles_large"));
+        rp_num_print(f, rp_num(r, "triangles_large"));
         fprintf(f, " / ");
-        num(f, rp_num(r, "triangles_small"));
+        rp_num_print(f, rp_num(r, "triangles_small"));
         fprintf(f, " triangles): AO ordinary x");
-        num(f, rp_num(r, "ao_ordinary"));
+        rp_num_print(f, rp_num(r, "ao_ordinary"));
         fprintf(f, ", prefiltered x");
-        num(f, rp_num(r, "ao_prefiltered"));
+        rp_num_print(f, rp_num(r, "ao_prefiltered"));
         fprintf(f, ", Embree x");
-        num(f, rp_num(r, "ao_embree"));
+        rp_num_print(f, rp_num(r, "ao_embree"));
         fprintf(f, "; shadow ordinary x");
-        num(f, rp_num(r, "shadow_ordinary"));
+        rp_num_print(f, rp_num(r, "shadow_ordinary"));
         fprintf(f, ", prefiltered x");
-        num(f, rp_num(r, "shadow_prefiltered"));
+        rp_num_print(f, rp_num(r, "shadow_prefiltered"));
         fprintf(f, ", Embree x");
-        num(f, rp_num(r, "shadow_embree"));
+        rp_num_print(f, rp_num(r, "shadow_embree"));
         fprintf(f, ".\n");
     }
     fprintf(f, "\n");
@@ -357,21 +356,21 @@ static void overload_table(FILE *f, const cJSON *arr)
         if (strcmp(rp_str(o, "kind"), "server_overload"))
             continue;
         fprintf(f, "| %.0f (%.0fx) | ", rp_num(o, "clients"), rp_num(o, "multiple"));
-        num(f, rp_num(o, "ok_per_second"));
+        rp_num_print(f, rp_num(o, "ok_per_second"));
         fprintf(f, " | %.0f%% | ", 100.0 * rp_num(o, "ok_per_second") / rp_num(one, "ok_per_second"));
-        num(f, rp_num(o, "busy_per_second"));
+        rp_num_print(f, rp_num(o, "busy_per_second"));
         fprintf(f, " | ");
-        num(f, rp_num(o, "p50_ms"));
+        rp_num_print(f, rp_num(o, "p50_ms"));
         fprintf(f, " |\n");
     }
     const cJSON *fa = rp_find(arr, "server_fairness", NULL, NULL);
     if (fa) {
         fprintf(f, "\nA polite client (one connection from 127.0.0.2, honours `Retry-After`): p50 ");
-        num(f, rp_num(fa, "idle_p50_ms"));
+        rp_num_print(f, rp_num(fa, "idle_p50_ms"));
         fprintf(f, " ms on the idle server, ");
-        num(f, rp_num(fa, "beside_p50_ms"));
+        rp_num_print(f, rp_num(fa, "beside_p50_ms"));
         fprintf(f, " ms (p90 ");
-        num(f, rp_num(fa, "beside_p90_ms"));
+        rp_num_print(f, rp_num(fa, "beside_p90_ms"));
         fprintf(f, ") beside %.0f hammering connections: %.0f renders, %.0f 503s.\n", rp_num(fa, "hammer_connections"),
                 rp_num(fa, "beside_ok"), rp_num(fa, "beside_busy"));
     }
@@ -394,21 +393,21 @@ static void server_table(FILE *f, const cJSON *arr)
                    "in process (dp_render, the server's %.0f threads and 1 thread), latencies pooled.\n\n"
                    "| | p50 ms | p99 ms |\n|---|---|---|\n| in process, %.0f threads | ",
                 rp_str(ov, "render"), rp_num(ov, "requests"), rp_num(ov, "threads"), rp_num(ov, "threads"));
-        num(f, rp_num(ov, "inprocess_p50_ms"));
+        rp_num_print(f, rp_num(ov, "inprocess_p50_ms"));
         fprintf(f, " | ");
-        num(f, rp_num(ov, "inprocess_p99_ms"));
+        rp_num_print(f, rp_num(ov, "inprocess_p99_ms"));
         fprintf(f, " |\n| in process, 1 thread | ");
-        num(f, rp_num(ov, "inprocess1_p50_ms"));
+        rp_num_print(f, rp_num(ov, "inprocess1_p50_ms"));
         fprintf(f, " | ");
-        num(f, rp_num(ov, "inprocess1_p99_ms"));
+        rp_num_print(f, rp_num(ov, "inprocess1_p99_ms"));
         fprintf(f, " |\n| HTTP | ");
-        num(f, rp_num(ov, "http_p50_ms"));
+        rp_num_print(f, rp_num(ov, "http_p50_ms"));
         fprintf(f, " | ");
-        num(f, rp_num(ov, "http_p99_ms"));
+        rp_num_print(f, rp_num(ov, "http_p99_ms"));
         fprintf(f, " |\n| HTTP - in process (%.0f threads) | ", rp_num(ov, "threads"));
-        num(f, rp_num(ov, "http_p50_ms") - rp_num(ov, "inprocess_p50_ms"));
+        rp_num_print(f, rp_num(ov, "http_p50_ms") - rp_num(ov, "inprocess_p50_ms"));
         fprintf(f, " | ");
-        num(f, rp_num(ov, "http_p99_ms") - rp_num(ov, "inprocess_p99_ms"));
+        rp_num_print(f, rp_num(ov, "http_p99_ms") - rp_num(ov, "inprocess_p99_ms"));
         fprintf(f, " |\n\n");
     }
     fprintf(f, "| concurrent clients | requests | errors | requests/s | p50 ms | p99 ms | render |\n"
@@ -419,11 +418,11 @@ static void server_table(FILE *f, const cJSON *arr)
         if (strcmp(rp_str(o, "kind"), "server_load"))
             continue;
         fprintf(f, "| %.0f | %.0f | %.0f | ", rp_num(o, "clients"), rp_num(o, "requests"), rp_num(o, "errors"));
-        num(f, rp_num(o, "requests_per_second"));
+        rp_num_print(f, rp_num(o, "requests_per_second"));
         fprintf(f, " | ");
-        num(f, rp_num(o, "p50_ms"));
+        rp_num_print(f, rp_num(o, "p50_ms"));
         fprintf(f, " | ");
-        num(f, rp_num(o, "p99_ms"));
+        rp_num_print(f, rp_num(o, "p99_ms"));
         fprintf(f, " | %s |\n", rp_str(o, "render"));
     }
     fprintf(f, "\n");
@@ -445,15 +444,15 @@ static void isa_table(FILE *f, const cJSON *arr)
             continue;
         const cJSON *st = cJSON_GetObjectItemCaseSensitive(o, "stats");
         fprintf(f, "| %s | %s | %s | ", rp_str(o, "scene"), rp_str(o, "isa"), rp_str(o, "mode"));
-        num(f, rp_num(st, "rays_per_second"));
+        rp_num_print(f, rp_num(st, "rays_per_second"));
         fprintf(f, " | ");
-        num(f, rp_num(st, "occlusion_rays_per_second"));
+        rp_num_print(f, rp_num(st, "occlusion_rays_per_second"));
         fprintf(f, " | ");
-        num(f, rp_num(st, "node_visits_per_occlusion_ray"));
+        rp_num_print(f, rp_num(st, "node_visits_per_occlusion_ray"));
         fprintf(f, " | ");
-        num(f, rp_num(st, "triangle_tests_per_occlusion_ray"));
+        rp_num_print(f, rp_num(st, "triangle_tests_per_occlusion_ray"));
         fprintf(f, " | ");
-        num(f, rp_num(st, "terminations_per_occlusion_ray"));
+        rp_num_print(f, rp_num(st, "terminations_per_occlusion_ray"));
         fprintf(f, " |\n");
     }
     fprintf(f, "\n");

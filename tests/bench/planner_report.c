@@ -5,14 +5,6 @@
 #include <math.h>
 #include <string.h>
 
-static void num(FILE *f, double x)
-{
-    if (!isfinite(x))
-        fprintf(f, "-");
-    else
-        fprintf(f, "%.3g", x);
-}
-
 /* The cheapest fixed setting of a record (either mode) that met its target: mode, rays, CPU seconds. */
 static int cheapest_fixed(const cJSON *o, const char **mode, double *rays, double *cpu)
 {
@@ -46,31 +38,31 @@ void rp_planner_table(FILE *f, const cJSON *arr, const char *img)
             continue;
         fprintf(f, "| %s (%s, %.0fx%.0f) | ", rp_str(o, "scene"), rp_str(o, "effect"), rp_num(o, "width"),
                 rp_num(o, "height"));
-        num(f, rp_num(o, "target"));
+        rp_num_print(f, rp_num(o, "target"));
         double total = rp_num(o, "cpu_seconds") + rp_num(o, "pilot_cpu_seconds");
         if (cJSON_GetObjectItemCaseSensitive(o, "unreachable"))
             fprintf(f, " | unreachable (422) | - | - | - | - ");
         else {
             fprintf(f, " | %s, %.0f rays | ", rp_str(o, "mode"), rp_num(o, "rays"));
-            num(f, rp_num(o, "achieved_rmse"));
+            rp_num_print(f, rp_num(o, "achieved_rmse"));
             fprintf(f, " | ");
-            num(f, rp_num(o, "predicted_rmse"));
+            rp_num_print(f, rp_num(o, "predicted_rmse"));
             fprintf(f, " | ");
-            num(f, rp_num(o, "estimated_rmse"));
+            rp_num_print(f, rp_num(o, "estimated_rmse"));
             fprintf(f, " | ");
-            num(f, rp_num(o, "cpu_seconds"));
+            rp_num_print(f, rp_num(o, "cpu_seconds"));
             fprintf(f, " + ");
-            num(f, rp_num(o, "pilot_cpu_seconds"));
+            rp_num_print(f, rp_num(o, "pilot_cpu_seconds"));
         }
         const char *fm;
         double fr, fc;
         if (cheapest_fixed(o, &fm, &fr, &fc)) {
             fprintf(f, " | %s, %.0f rays | ", fm, fr);
-            num(f, fc);
+            rp_num_print(f, fc);
             fprintf(f, " | ");
-            num(f, total / fc);
+            rp_num_print(f, total / fc);
             fprintf(f, " (");
-            num(f, rp_num(o, "cpu_seconds") / fc);
+            rp_num_print(f, rp_num(o, "cpu_seconds") / fc);
             fprintf(f, ") |\n");
         } else {
             fprintf(f, " | none in the grid | - | - |\n");

@@ -14,6 +14,9 @@ typedef struct rp_point {
     double rays, cpu, rmse, bias; /* rmse: corrected for the reference's own noise */
 } rp_point;
 
+/* Prints x with 3 significant digits (whole numbers from 1000 up; "-" for NaN). */
+void rp_num_print(FILE *f, double x);
+
 /* Number field k of o, or NAN if absent. */
 double rp_num(const cJSON *o, const char *k);
 
