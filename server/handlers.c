@@ -245,7 +245,7 @@ static void h_accuracy(srv *s, const api_route *rt, const srv_request *rq, api_r
     api_render_req req;
     dp_pilot pilot;
     if (api_render_parse(root, sc->scene, &req, &err) != DP_OK ||
-        dp_pilot_run(sc->scene, &req.params, 0.0, &pilot, &err) != DP_OK)
+        dp_pilot_run(sc->scene, &req.params, 0.0, s->cfg.max_request_rays, &pilot, &err) != DP_OK)
         api_error_from_dp(resp, &err);
     else
         api_response_json(resp, 200, api_accuracy_json(&pilot, &req.params));

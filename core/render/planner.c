@@ -128,8 +128,9 @@ static double pilot_want(const pilot_grid *g, double allowed)
  * the tiles spread over the frame instead of lining up in a column. */
 static int choose_stride(const pilot_grid *g, double want)
 {
-    double tiles = fmax(1.0, want / (DP_PILOT_TILE * DP_PILOT_TILE));
-    int stride = (int)fmax(1.0, floor((double)g->ntiles / tiles));
+    /* At most `want` pixels: whole tiles, and a stride that picks no more of them. */
+    double tiles = fmax(1.0, floor(want / (DP_PILOT_TILE * DP_PILOT_TILE)));
+    int stride = (int)fmax(1.0, ceil((double)g->ntiles / tiles));
     if (stride >= g->ntiles)
         return g->ntiles;
     while (stride > 1 && g->tiles_x > 1 && gcd(stride, g->tiles_x) != 1 && stride < g->ntiles)
@@ -137,7 +138,29 @@ static int choose_stride(const pilot_grid *g, double want)
     return stride;
 }
 
-dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, dp_pilot *pl, dp_error *err)
+/* A budget cut the pilot below its calibration's pixels: so few tiles may hold
+ * more sky or more canopy than the frame. The calibration's ordinary point at
+ * ORD_RAYS, on more pixels, rescales every point's cost and its noise and bias
+ * by the ratio of its own to the pilot's at the same setting. */
+static void poststratify(dp_pilot *pl, const dp_render_stats *cal)
+{
+    const dp_pilot_point *o = NULL;
+    for (int i = 0; i < pl->npt; i++)
+        if (pl->pt[i].mode == DP_MODE_ORDINARY && pl->pt[i].rays == ORD_RAYS)
+            o = &pl->pt[i];
+    if (!o || !(o->cpu_per_pixel > 0.0))
+        return;
+    double e = dp_render_estimated_rmse(cal), fc = cal->cpu_seconds / (double)cal->pixels / o->cpu_per_pixel;
+    double fn = o->noise2 > 0.0 ? e * e / o->noise2 : 1.0;
+    for (int i = 0; i < pl->npt; i++) {
+        pl->pt[i].cpu_per_pixel *= fc;
+        pl->pt[i].noise2 *= fn;
+        pl->pt[i].bias2 *= fn;
+    }
+}
+
+dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, uint64_t max_rays, dp_pilot *pl,
+                       dp_error *err)
 {
     memset(pl, 0, sizeof *pl);
     pilot_grid g;
@@ -159,7 +182,21 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
                      (unsigned long long)pl->frame_pixels);
         goto done;
     }
+    /* What one pilot pixel traces, in camera-plus-occlusion rays per sample. */
+    double units = (1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (1.0 + DP_PILOT_REF_RAYS);
+    if (pl->has_prefiltered)
+        for (size_t i = 0; i < sizeof PF_RAYS / sizeof PF_RAYS[0]; i++)
+            units += 1.0 + PF_RAYS[i];
     double allowed = INFINITY;
+    dp_render_stats cal = {0};
+    if (max_rays > 0) {
+        allowed = (double)max_rays / (units * p->spp);
+        if (allowed < DP_PILOT_TILE * DP_PILOT_TILE) {
+            rc = dp_fail(err, DP_ERR_TOO_LARGE, "spp", "a pilot of %d pixels at %d spp would trace over the limit of "
+                         "%llu rays", DP_PILOT_TILE * DP_PILOT_TILE, p->spp, (unsigned long long)max_rays);
+            goto done;
+        }
+    }
     if (cpu_cap > 0.0) {
         /* Calibration: a sparse lattice of DP_PILOT_CALIBRATION_PIXELS, ordinary,
          * to price a pilot pixel (one tile alone may be sky, and cost nothing). */
@@ -167,13 +204,11 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
         if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
             goto done;
         pl->cpu_seconds += st.cpu_seconds;
+        cal = st;
         double per_ray = st.pixels ? st.cpu_seconds / ((double)st.pixels * (1.0 + ORD_RAYS)) : 0.0;
-        double units = (1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (1.0 + DP_PILOT_REF_RAYS);
-        if (pl->has_prefiltered)
-            for (size_t i = 0; i < sizeof PF_RAYS / sizeof PF_RAYS[0]; i++)
-                units += 1.0 + PF_RAYS[i];
         double left = DP_PILOT_BUDGET_SHARE * cpu_cap - pl->cpu_seconds;
-        allowed = per_ray > 0.0 ? fmax(0.0, left) / (per_ray * units) : INFINITY;
+        if (per_ray > 0.0)
+            allowed = fmin(allowed, fmax(0.0, left) / (per_ray * units));
     }
     g.stride = choose_stride(&g, pilot_want(&g, allowed));
     pl->stride = g.stride;
@@ -201,6 +236,8 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
         pl->cpu_seconds += st.cpu_seconds;
         add_point(pl, DP_MODE_PREFILTERED, PF_RAYS[i], &st, grid_bias2(&g, &img, &ref));
     }
+    if (cal.pixels > pl->pixels)
+        poststratify(pl, &cal);
     /* Fewer rays, wider cones, stops higher in the tree: the bias does not shrink
      * as rays are removed. Where noise hides a smaller point's bias, the larger
      * point's stands in (isotonic from the top). */

@@ -22,7 +22,7 @@
 #define DP_PILOT_MIN_PIXELS 1024   /* a pilot never looks at fewer pixels than this (or the whole frame) */
 #define DP_PILOT_MAX_PIXELS 4096   /* nor at more */
 #define DP_PILOT_FRACTION 32       /* aims at 1/32 of the frame's pixels between those bounds */
-#define DP_PILOT_CALIBRATION_PIXELS 256/* a time-budgeted pilot first prices a pixel on this many */
+#define DP_PILOT_CALIBRATION_PIXELS 512/* a time-budgeted pilot first prices a pixel on this many */
 #define DP_PILOT_REF_RAYS 128      /* rays per sample of the pilot's ordinary reference */
 #define DP_PLAN_MIN_RAYS 2         /* a planned render's halves need two rays per sample */
 #define DP_PILOT_BUDGET_SHARE 0.06 /* a time-budgeted pilot aims at this share of the budget (stated limit: 10%) */
@@ -73,9 +73,12 @@ typedef struct dp_autoplan {
 } dp_autoplan;
 
 /* Runs the pilot for request p (its window, spp, seed, effect, camera) on s.
- * cpu_cap > 0 limits the pilot to about DP_PILOT_BUDGET_SHARE of it (a one-tile
- * calibration first). Returns DP_OK, DP_ERR_CANCELLED, or a validation error. */
-dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, dp_pilot *pilot, dp_error *err);
+ * cpu_cap > 0 limits the pilot to about DP_PILOT_BUDGET_SHARE of it (priced on
+ * DP_PILOT_CALIBRATION_PIXELS first); max_rays > 0 limits the rays it traces
+ * (fewer pixels; DP_ERR_TOO_LARGE naming spp if not even one tile fits).
+ * Returns DP_OK, DP_ERR_CANCELLED, DP_ERR_NOMEM, or a validation error. */
+dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, uint64_t max_rays,
+                       dp_pilot *pilot, dp_error *err);
 
 /* The model's predicted RMSE and render CPU seconds (pixels of the window) for
  * mode m at n rays per sample. Returns the RMSE; *cpu_s if not NULL. */

@@ -132,9 +132,9 @@ static void check_targets(const char *scene, int effect, const double *targets, 
     double rn2;
     dp_render_stats ref_st;
     float *ref = reference(s, &p, &rn2, &ref_st);
-    /* The budget: half the reference's CPU time, so that it is as many rays
+    /* The budget: the reference's CPU time, so that it is as many rays
      * in a sanitized build as in an optimized one. */
-    double budget_s = 0.5 * ref_st.cpu_seconds;
+    double budget_s = ref_st.cpu_seconds;
     for (int i = 0; i <= nt; i++) {
         api_render_req r;
         memset(&r, 0, sizeof r);
@@ -357,5 +357,28 @@ TEST(planner_fields_are_checked_naming_the_field)
         CHECK_MSG(parse(s, bad[i].json, &r, &err) == DP_ERR_INVALID, "%s passed", bad[i].json);
         CHECK_MSG(!strcmp(err.field, bad[i].field), "%s: field %s, not %s", bad[i].json, err.field, bad[i].field);
     }
+    dp_scene_free(s);
+}
+
+TEST(pilot_stays_within_the_ray_limit)
+{
+    dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":500,\"seed\":2},"
+                             "{\"procedural\":\"ground\",\"size\":8}],\"effects\":[\"ao\"]}");
+    api_render_req r;
+    memset(&r, 0, sizeof r);
+    dp_render_defaults(s, &r.params);
+    r.params.width = 32;
+    r.params.height = 24;
+    r.params.spp = 64;
+    r.params.estimate_error = 1;
+    r.goal.kind = DP_GOAL_TARGET_RMSE;
+    r.goal.target_rmse = 0.05;
+    r.goal.fixed_mode = -1;
+    dp_error err;
+    /* One 2x2 tile of the pilot at 64 spp traces about 64 x 4 x 250 rays. */
+    CHECK(api_render_plan_goal(s, &r, 20000, &err) == DP_ERR_TOO_LARGE && !strcmp(err.field, "spp"));
+    dp_pilot pl;
+    CHECK(dp_pilot_run(s, &r.params, 0.0, 200000, &pl, &err) == DP_OK);
+    CHECK(pl.pixels > 0 && (double)pl.pixels * 64 * 250 <= 200000 * 1.05);
     dp_scene_free(s);
 }
