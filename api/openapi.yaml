@@ -482,6 +482,7 @@ components:
             render; an idle server with W workers takes about T/W of wall time) for pilot and render
             together; the planner picks the least predicted error within it. The pilot aims at 6% of
             the budget (at most 10%, stated). Too small for the cheapest plan: 422 field time_budget_ms.
+            A pilot that would trace over the ray limits even at one 2x2 tile: 413 field spp.
             With target_rmse: 400 field time_budget_ms.
     Planner:
       type: object
