@@ -49,6 +49,16 @@ curl -s "$U/v1/render?scene=bush&effect=ao&width=64&height=64&format=json"
 say "a tile: the same pixels as that window of the full image; float formats: exr, tiff, pfm"
 curl -s -o "$OUT/tile.exr" "$U/v1/render?scene=bush&width=320&height=240&tile=160,120,80,60&format=exr"
 
+say "an accuracy instead of a ray count: the planner picks mode and rays (X-Dapple-Plan says why)"
+curl -s -D - -o "$OUT/bush-target.png" "$U/v1/render?scene=bush&effect=ao&width=128&height=96&target_rmse=0.02" \
+    | grep -i '^x-dapple-plan'
+say "a CPU-time budget (ms, pilot included), mode auto, and a render's own noise estimate"
+curl -s "$U/v1/render?scene=bush&effect=ao&width=128&height=96&time_budget_ms=300&format=json"
+curl -s "$U/v1/render?scene=bush&effect=ao&width=128&height=96&mode=auto&rays=8&format=json"
+curl -s "$U/v1/render?scene=bush&effect=ao&width=128&height=96&rays=8&estimate_error=true&format=json"
+say "the measured error-vs-time curve of both modes"
+curl -s "$U/v1/scenes/bush/accuracy?effect=ao&width=128&height=96"
+
 say "an async job: 202, poll its progress, fetch the image"
 JOB=$(curl -s "${AUTH[@]}" -H 'Content-Type: application/json' "$U/v1/renders" \
   --data-binary '{"scene": "bush", "width": 640, "height": 480, "spp": 8, "rays": 32, "async": true}' |
