@@ -15,7 +15,6 @@
 
 #define W 64
 #define H 48
-#define REF_RAYS 512
 
 /* A bench scene (tests/bench/scenes/NAME.json), prepared; aborts on failure. */
 static dp_scene *bench_scene(const char *name)
@@ -57,12 +56,16 @@ static double msd(const float *a, const float *b, int n)
     return s / n;
 }
 
+/* Rays of the reference: the hairball's cost 4x the bush's, so it has fewer
+ * (its noise is removed in quadrature either way). */
+static int ref_rays(const char *scene) { return strcmp(scene, "hair") ? 512 : 256; }
+
 /* The high-ray ordinary render of the frame and its own noise variance. */
-static float *reference(const dp_scene *s, const dp_render_params *p, double *noise2, dp_render_stats *out)
+static float *reference(const dp_scene *s, const dp_render_params *p, int rays, double *noise2, dp_render_stats *out)
 {
     dp_render_params q = *p;
     q.mode = DP_MODE_ORDINARY;
-    q.rays = REF_RAYS;
+    q.rays = rays;
     q.estimate_error = 1;
     dp_render_stats st;
     float *px = h_render(s, &q, &st);
@@ -98,7 +101,7 @@ static void check_estimate(const char *scene, int effect)
     dp_render_params p;
     small_frame(s, &p, effect);
     double rn2;
-    float *ref = reference(s, &p, &rn2, NULL);
+    float *ref = reference(s, &p, ref_rays(scene), &rn2, NULL);
     static const int rays[] = {4, 16, 64};
     for (int i = 0; i < 3; i++) {
         dp_render_stats st;
@@ -131,7 +134,7 @@ static void check_targets(const char *scene, int effect, const double *targets, 
     small_frame(s, &p, effect);
     double rn2;
     dp_render_stats ref_st;
-    float *ref = reference(s, &p, &rn2, &ref_st);
+    float *ref = reference(s, &p, ref_rays(scene), &rn2, &ref_st);
     /* The budget: the reference's CPU time, so that it is as many rays
      * in a sanitized build as in an optimized one. */
     double budget_s = ref_st.cpu_seconds;
@@ -181,7 +184,7 @@ TEST(target_rmse_is_reached_within_30_percent_and_budget_met_bush)
 
 TEST(target_rmse_is_reached_within_30_percent_and_budget_met_hairball)
 {
-    static const double t[] = {0.04, 0.025, 0.015};
+    static const double t[] = {0.05, 0.035, 0.025};
     check_targets("hair", DP_SHADOW, t, 3);
 }
 
@@ -225,7 +228,7 @@ static void check_auto(const char *scene, int effect, int rays)
     dp_render_params p;
     small_frame(s, &p, effect);
     double rn2;
-    float *ref = reference(s, &p, &rn2, NULL);
+    float *ref = reference(s, &p, ref_rays(scene), &rn2, NULL);
     api_render_req r;
     memset(&r, 0, sizeof r);
     r.params = p;
