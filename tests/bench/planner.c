@@ -8,14 +8,18 @@
  * estimated RMSE and the CPU seconds of pilot and render; then, from a grid of
  * plain renders (both modes, ray counts up to --max-rays), the cheapest one
  * per mode whose true RMSE is at most E and its CPU seconds. One JSON line per
- * target ({"kind":"planner",...}) goes to --out. CPU seconds are the render
- * threads' own (dp_render_stats.cpu_seconds), as the planner counts them. */
+ * target ({"kind":"planner",...}) goes to --out. Then mode auto at each of
+ * --auto-rays: its pick's true RMSE and CPU seconds, and the CPU seconds each
+ * fixed mode needs for that RMSE (log-log along its grid curve), one line each
+ * ({"kind":"planner_auto",...}). CPU seconds are the render threads' own
+ * (dp_render_stats.cpu_seconds), as the planner counts them. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "bench.h"
 #include "core/render/planner.h"
+#include "report.h"
 
 #define PL_MAX_GRID 40
 
@@ -50,6 +54,7 @@ static const char *mname(dp_mode m) { return m == DP_MODE_ORDINARY ? "ordinary" 
 int bh_cmd_planner(int argc, char **argv)
 {
     const char *scene = NULL, *name = "scene", *effect = "ao", *out_path = NULL, *targets_s = "0.04,0.02,0.01";
+    const char *auto_s = "4,16,64";
     int w = 64, h = 48, spp = 1, threads = 2, ref_rays = 1024, max_rays = 512;
     for (int i = 0; i + 1 < argc; i += 2) {
         const char *k = argv[i], *v = argv[i + 1];
@@ -64,6 +69,7 @@ int bh_cmd_planner(int argc, char **argv)
         else if (!strcmp(k, "--ref-rays")) ref_rays = atoi(v);
         else if (!strcmp(k, "--max-rays")) max_rays = atoi(v);
         else if (!strcmp(k, "--out")) out_path = v;
+        else if (!strcmp(k, "--auto-rays")) auto_s = v;
     }
     double targets[BH_MAX_LIST];
     int nt = 0;
@@ -158,6 +164,40 @@ int bh_cmd_planner(int argc, char **argv)
                         best->rays, k, best->rmse, k, best->cpu);
         }
         fprintf(out, "}\n");
+    }
+    int arays[BH_MAX_LIST], na = bh_parse_ints(auto_s, arays);
+    for (int a = 0; a < na; a++) {
+        dp_pilot pilot;
+        dp_autoplan ap;
+        dp_goal g = {.kind = DP_GOAL_AUTO_MODE, .fixed_mode = -1};
+        q = p;
+        q.rays = arays[a];
+        if (dp_pilot_run(s, &q, 0.0, 0, &pilot, &err) != DP_OK || dp_plan_choose(&pilot, &q, &g, &ap, &err) != DP_OK)
+            goto fail;
+        q.mode = ap.mode;
+        q.rays = ap.rays;
+        if (dp_render(s, &q, px, &st, &err) != DP_OK)
+            goto fail;
+        double e = true_rmse(px, ref, n, rn * rn);
+        fprintf(out, "{\"kind\":\"planner_auto\",\"scene\":");
+        bh_json_str(out, name);
+        fprintf(out, ",\"effect\":\"%s\",\"width\":%d,\"height\":%d,\"rays_asked\":%d,\"mode\":\"%s\",\"rays\":%d,"
+                     "\"rmse\":%.6g,\"cpu_seconds\":%.6g,\"pilot_cpu_seconds\":%.6g",
+                effect, w, h, arays[a], mname(ap.mode), ap.rays, e, st.cpu_seconds, ap.pilot_cpu_s);
+        for (int m = 0; m < 2; m++) {
+            rp_point c[PL_MAX_GRID];
+            int nc = 0;
+            for (int i = 0; i < ng; i++)
+                if ((int)grid[i].mode == m)
+                    c[nc++] = (rp_point){grid[i].rays, grid[i].cpu, fmax(grid[i].rmse, 1e-9), 0.0};
+            double r, cpu;
+            int how = rp_match_rmse(c, nc, e, &r, &cpu);
+            if (how == 0 || how == 1)
+                fprintf(out, ",\"%s_cpu_seconds_at_rmse\":%.6g", m ? "ordinary" : "prefiltered", cpu);
+        }
+        fprintf(out, "}\n");
+        fprintf(stderr, "planner %s: auto at %d rays -> %s %d rays: rmse %.5f, %.3f + %.3f s\n", name, arays[a],
+                mname(ap.mode), ap.rays, e, st.cpu_seconds, ap.pilot_cpu_s);
     }
     rc = 0;
     goto done;

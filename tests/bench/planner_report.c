@@ -68,6 +68,37 @@ void rp_planner_table(FILE *f, const cJSON *arr, const char *img)
             fprintf(f, " | none in the grid | - | - |\n");
         }
     }
+    if (rp_find(arr, "planner_auto", NULL, NULL)) {
+        fprintf(f, "\n`mode: auto` at the rays asked: its pick, the RMSE reached and its CPU seconds, against the "
+                   "CPU seconds each fixed mode needs for the same RMSE (log-log along the grid of plain renders; "
+                   "- where the grid does not reach it).\n\n| scene | rays asked | auto's pick | RMSE | CPU s (render + "
+                   "pilot) | prefiltered CPU s at that RMSE | ordinary CPU s at that RMSE | auto / better fixed (render "
+                   "only) |\n|---|---|---|---|---|---|---|---|\n");
+        cJSON_ArrayForEach(o, arr)
+        {
+            if (strcmp(rp_str(o, "kind"), "planner_auto"))
+                continue;
+            double c = rp_num(o, "cpu_seconds"), pc = rp_num(o, "pilot_cpu_seconds");
+            double bp = rp_num(o, "prefiltered_cpu_seconds_at_rmse"), bo = rp_num(o, "ordinary_cpu_seconds_at_rmse");
+            double best = isfinite(bp) && isfinite(bo) ? fmin(bp, bo) : isfinite(bp) ? bp : bo;
+            fprintf(f, "| %s (%s) | %.0f | %s, %.0f rays | ", rp_str(o, "scene"), rp_str(o, "effect"),
+                    rp_num(o, "rays_asked"), rp_str(o, "mode"), rp_num(o, "rays"));
+            rp_num_print(f, rp_num(o, "rmse"));
+            fprintf(f, " | ");
+            rp_num_print(f, c);
+            fprintf(f, " + ");
+            rp_num_print(f, pc);
+            fprintf(f, " | ");
+            rp_num_print(f, bp);
+            fprintf(f, " | ");
+            rp_num_print(f, bo);
+            fprintf(f, " | ");
+            rp_num_print(f, (c + pc) / best);
+            fprintf(f, " (");
+            rp_num_print(f, c / best);
+            fprintf(f, ") |\n");
+        }
+    }
     fprintf(f, "\n![Achieved against target RMSE, and CPU time against the cheapest fixed setting](%splanner.png)\n\n",
             img);
 }

@@ -238,7 +238,8 @@ if stage server; then stamp server; server; else say "server: kept from the last
 planner() {
     say "planner $1 ($3, $4x$5, targets $6)"
     "$BENCH" planner --name "$1" --scene "tests/bench/scenes/$2" --effect "$3" --width "$4" --height "$5" --spp 1 \
-        --targets "$6" --ref-rays "$7" --max-rays 256 --threads "$threads" --out "$out/planner.jsonl"
+        --targets "$6" --ref-rays "$7" --max-rays 256 --auto-rays 4,16,64 --threads "$threads" \
+        --out "$out/planner.jsonl"
 }
 if ! stage planner; then
     say "planner: kept from the last run"
