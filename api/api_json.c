@@ -112,6 +112,8 @@ cJSON *api_scene_summary(const api_scene_view *v)
         cJSON_AddNumberToObject(pf, "seconds", secs(ss.prepare.prefilter_seconds));
         cJSON_AddNumberToObject(pf, "translucent_nodes", ss.prepare.translucent_nodes);
         cJSON_AddNumberToObject(pf, "opaque_nodes", ss.prepare.opaque_nodes);
+        cJSON_AddStringToObject(pf, "method", pf_method_name(pp->build.method));
+        cJSON_AddNumberToObject(pf, "measured_nodes", ss.prepare.measured_nodes);
         cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));
         cJSON_AddBoolToObject(o, "all_opaque", ss.all_opaque);
     }

@@ -353,7 +353,7 @@ components:
           properties:
             basis: {type: string, enum: [cube3, sh6, dc]}
             classify: {type: string, enum: [auto, translucent, opaque]}
-            method: {type: string, enum: [estimate, measure]}
+            method: {type: string, enum: [estimate, measure, auto], description: "auto (extension): the estimate where the pieces' arrangement cannot move it by more than 0.05, rays elsewhere (README, Prefiltered occlusion)."}
             hc: {type: integer, minimum: 0, maximum: 16}
             samples: {type: integer, minimum: 1, maximum: 16}
             lambda: {type: number, minimum: 0, maximum: 64}
@@ -390,6 +390,8 @@ components:
             seconds: {type: number}
             translucent_nodes: {type: integer}
             opaque_nodes: {type: integer}
+            method: {type: string, enum: [estimate, measure, auto]}
+            measured_nodes: {type: integer, description: "nodes measured by rays in this daemon's prefilter (0 for a scene read from a file)"}
             transmittance: {type: string, enum: [chord, flat]}
         all_opaque: {type: boolean}
         load_seconds: {type: number}

@@ -101,7 +101,7 @@ static char *meta_json(const dp_scene *s)
     cJSON *pf = cJSON_AddObjectToObject(sc, "prefilter");
     cJSON_AddStringToObject(pf, "basis", pf_basis_name(pp->build.basis));
     cJSON_AddStringToObject(pf, "classify", pp->classify);
-    cJSON_AddStringToObject(pf, "method", pp->build.method == PF_METHOD_MEASURE ? "measure" : "estimate");
+    cJSON_AddStringToObject(pf, "method", pf_method_name(pp->build.method));
     cJSON_AddNumberToObject(pf, "hc", pp->build.hc);
     cJSON_AddNumberToObject(pf, "samples", pp->build.samples);
     cJSON_AddNumberToObject(pf, "lambda", pp->traverse.lambda);

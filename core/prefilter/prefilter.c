@@ -28,10 +28,22 @@ void pf_default_params(pf_build_params *p)
 {
     p->basis = PF_CUBE3;
     p->classify = PF_CLASSIFY_AUTO;
-    p->method = PF_METHOD_ESTIMATE;
+    p->method = PF_METHOD_AUTO;
     p->hc = 2;
     p->samples = 2;
 }
+
+static const char *const method_names[] = {"estimate", "measure", "auto"};
+
+int pf_method_from_name(const char *name)
+{
+    for (int m = 0; m < 3; m++)
+        if (!strcmp(name, method_names[m]))
+            return m;
+    return -1;
+}
+
+const char *pf_method_name(int method) { return method >= 0 && method < 3 ? method_names[method] : "estimate"; }
 
 size_t pf_bytes_per_node(int basis)
 {
@@ -70,6 +82,7 @@ typedef struct pf_ctx {
     uint32_t *patch;           /* flat patch id per triangle (estimate method) */
     uint32_t *order;           /* node indices sorted by height */
     uint32_t level_begin;      /* the current level's first slot in order */
+    atomic_uint measured;      /* nodes measured by rays */
     const atomic_int *cancel;
 } pf_ctx;
 
@@ -94,7 +107,7 @@ static void store(dp_prefilter *pf, uint32_t n, const float alpha[PF_TEXELS])
  * triangle's area vector is computed once per node, not once per direction. */
 /* T[d] *= 1 - alpha min(1, |area . w_d| inv_area[d]) for every direction d
  * (four at a time on x86-64: the same operations in the same order per lane). */
-static void estimate_apply(const pf_ctx *c, dp_vec3 area, float alpha, const float *inv_area, float *T)
+static void estimate_apply(const pf_ctx *c, dp_vec3 area, float alpha, const float *inv_area, float *T, float *S)
 {
     const float *wx = c->dw, *wy = c->dw + c->npad, *wz = c->dw + 2 * c->npad;
 #if defined(__SSE2__)
@@ -104,21 +117,30 @@ static void estimate_apply(const pf_ctx *c, dp_vec3 area, float alpha, const flo
         __m128 dot = _mm_add_ps(_mm_add_ps(_mm_mul_ps(ax, _mm_load_ps(wx + d)), _mm_mul_ps(ay, _mm_load_ps(wy + d))),
                                 _mm_mul_ps(az, _mm_load_ps(wz + d)));
         __m128 cov = _mm_mul_ps(_mm_andnot_ps(sign, dot), _mm_load_ps(inv_area + d));
-        cov = _mm_min_ps(cov, one); /* cov < 1 ? cov : 1 */
-        _mm_store_ps(T + d, _mm_mul_ps(_mm_load_ps(T + d), _mm_sub_ps(one, _mm_mul_ps(al, cov))));
+        cov = _mm_mul_ps(al, _mm_min_ps(cov, one)); /* alpha (cov < 1 ? cov : 1) */
+        _mm_store_ps(T + d, _mm_mul_ps(_mm_load_ps(T + d), _mm_sub_ps(one, cov)));
+        _mm_store_ps(S + d, _mm_add_ps(_mm_load_ps(S + d), cov));
     }
 #else
     for (int d = 0; d < c->npad; d++) {
         float cov = fabsf(area.x * wx[d] + area.y * wy[d] + area.z * wz[d]) * inv_area[d];
-        T[d] *= 1.0f - alpha * (cov < 1.0f ? cov : 1.0f);
+        cov = alpha * (cov < 1.0f ? cov : 1.0f);
+        T[d] *= 1.0f - cov;
+        S[d] += cov;
     }
 #endif
 }
 
 /* Per-triangle estimate for all k^2 directions of every texel at once:
  * alpha(w) = 1 - prod_i (1 - a_i min(1, A_i |n_i.w| / A_B(w))) (DESIGN.md). Each
- * triangle's area vector is computed once per node, not once per direction. */
-static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
+ * triangle's area vector is computed once per node, not once per direction.
+ * Returns how far the arrangement of the node's pieces could move the result:
+ * the largest texel difference between the pieces' summed coverage
+ * min(1, sum a_i c_i), which disjoint pieces would give, and the product,
+ * which independent ones give. Zero for a single piece; small when the pieces
+ * cover little of the box; large where overlap decides (stacked or crossed
+ * cards), which only rays through the real triangles can tell. */
+static float estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
 {
     const bvh_node *nd = &c->bvh->nodes[n];
     const int kk = c->pf->params.samples * c->pf->params.samples;
@@ -127,6 +149,7 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     dp_vec3 e = v3_sub(hi, lo);
     _Alignas(16) float T[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
     _Alignas(16) float inv_area[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    _Alignas(16) float S[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
     const float *wx = c->dw, *wy = c->dw + c->npad, *wz = c->dw + 2 * c->npad;
 #if defined(__SSE2__)
     const __m128 ex = _mm_set1_ps(e.x), ey = _mm_set1_ps(e.y), ez = _mm_set1_ps(e.z), sign = _mm_set1_ps(-0.0f);
@@ -140,6 +163,7 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
         /* 1 / 0 is inf in a lane the mask then clears (floating-point exceptions stay masked) */
         _mm_store_ps(inv_area + d, _mm_and_ps(pos, _mm_div_ps(one, box_area)));
         _mm_store_ps(T + d, one);
+        _mm_store_ps(S + d, zero);
     }
 #else
     for (int d = 0; d < c->npad; d++) {
@@ -147,6 +171,7 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
         float box_area = aw.x * e.y * e.z + aw.y * e.x * e.z + aw.z * e.x * e.y;
         inv_area[d] = box_area > 0.0f ? 1.0f / box_area : 0.0f;
         T[d] = 1.0f;
+        S[d] = 0.0f;
     }
 #endif
     /* Triangles of one flat patch (the two halves of a leaf quad) never overlap:
@@ -176,7 +201,7 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
         }
         if (np == MAX_PATCHES) { /* flush: apply what is gathered */
             for (int q = 0; q < np; q++)
-                estimate_apply(c, pt[q].area, pt[q].alpha, inv_area, T);
+                estimate_apply(c, pt[q].area, pt[q].alpha, inv_area, T, S);
             np = 0;
         }
         pt[np].id = merge ? c->patch[i] : i;
@@ -185,13 +210,20 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
         np++;
     }
     for (int q = 0; q < np; q++)
-        estimate_apply(c, pt[q].area, pt[q].alpha, inv_area, T);
+        estimate_apply(c, pt[q].area, pt[q].alpha, inv_area, T, S);
+    float gap = 0.0f;
     for (int tx = 0; tx < PF_TEXELS; tx++) {
-        double s = 0.0;
+        double s = 0.0, u = 0.0;
         for (int k = 0; k < kk; k++)
-            s += inv_area[tx * kk + k] > 0.0f ? 1.0f - T[tx * kk + k] : 0.0f;
+            if (inv_area[tx * kk + k] > 0.0f) {
+                s += 1.0f - T[tx * kk + k];
+                u += S[tx * kk + k] < 1.0f ? S[tx * kk + k] : 1.0f;
+            }
         alpha[tx] = (float)(s / kk);
+        float g = (float)((u - s) / kk);
+        gap = g > gap ? g : gap;
     }
+    return gap;
 }
 
 /* The area of a box's outline along unit w: its faces' areas weighted by
@@ -394,20 +426,26 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
     const int k = pf->params.samples, kk = k * k;
     const int must_measure = (pf->flags[n] & PF_FLAG_MEASURE) != 0;
     const int from_tris = pf->height[n] < pf->params.hc || bvh_is_leaf(nd) || must_measure;
-    const int estimate_only = from_tris && pf->params.method == PF_METHOD_ESTIMATE && !must_measure;
+    const int estimate = from_tris && pf->params.method != PF_METHOD_MEASURE && !must_measure;
     dp_vec3 lo, hi;
     node_box(nd, &lo, &hi);
     dp_vec3 centre = v3_mul(v3_add(lo, hi), 0.5f), half = v3_mul(v3_sub(hi, lo), 0.5f);
     float reach = v3_len(half) * 1.01f + 1e-30f;
     float alpha[PF_TEXELS];
-    if (estimate_only || !from_tris) {
-        if (estimate_only)
-            estimate_node(c, n, alpha);
-        else
-            compose_node(c, n, alpha);
+    if (!from_tris) {
+        compose_node(c, n, alpha);
         store(pf, n, alpha);
         return;
     }
+    if (estimate) {
+        float gap = estimate_node(c, n, alpha);
+        /* auto: the estimate stands where no arrangement of the pieces could move it by more than PF_AUTO_GAP */
+        if (pf->params.method == PF_METHOD_ESTIMATE || !(gap > PF_AUTO_GAP)) {
+            store(pf, n, alpha);
+            return;
+        }
+    }
+    atomic_fetch_add_explicit(&c->measured, 1u, memory_order_relaxed);
     dp_rng rng = dp_rng_make(0x70726566696c74ull, n, 0);
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         double sum = 0.0;
@@ -566,7 +604,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     }
     uint32_t start[257];
     sort_by_height(bvh, pf, &c, counts, start);
-    if (p->method == PF_METHOD_ESTIMATE && !(c.patch = malloc(((size_t)bvh->ntris + 1) * sizeof *c.patch))) {
+    if (p->method != PF_METHOD_MEASURE && !(c.patch = malloc(((size_t)bvh->ntris + 1) * sizeof *c.patch))) {
         st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory prefiltering %u nodes", nn);
         goto done;
     }
@@ -591,6 +629,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
             goto done;
         }
     }
+    pf->measured_nodes = atomic_load(&c.measured);
     for (uint32_t i = 0; i < nn; i++) {
         if (pf->flags[i] & PF_FLAG_OPAQUE)
             pf->opaque_nodes++;

@@ -17,7 +17,11 @@
 #include "core/accel/trace.h"
 
 enum { PF_CLASSIFY_AUTO = 0, PF_CLASSIFY_TRANSLUCENT = 1, PF_CLASSIFY_OPAQUE = 2 };
-enum { PF_METHOD_ESTIMATE = 0, PF_METHOD_MEASURE = 1 };
+enum { PF_METHOD_ESTIMATE = 0, PF_METHOD_MEASURE = 1, PF_METHOD_AUTO = 2 };
+/* auto: a node below h_c is measured by rays where the largest texel gap between
+ * its pieces' summed coverage and the independence product exceeds this (how far
+ * their arrangement could move the estimate), estimated elsewhere. */
+#define PF_AUTO_GAP 0.05f
 #define PF_FLAG_OPAQUE 1u  /* holds part of a solid: rays never stop here, they descend */
 #define PF_FLAG_MEASURE 2u /* its children split a solid: measured from triangles, not composed */
 
@@ -28,7 +32,8 @@ enum { PF_METHOD_ESTIMATE = 0, PF_METHOD_MEASURE = 1 };
 typedef struct pf_build_params {
     int basis;    /* PF_CUBE3, PF_SH6, PF_DC */
     int classify; /* PF_CLASSIFY_* */
-    int method;   /* below h_c: PF_METHOD_ESTIMATE (per-triangle projected area) or _MEASURE (rays) */
+    int method;   /* below h_c: PF_METHOD_ESTIMATE (per-triangle projected area), _MEASURE (rays)
+                   * or _AUTO (the estimate where the arrangement cannot matter, rays elsewhere) */
     int hc;       /* correlation height: nodes of height < hc come from their triangles, above by composition */
     int samples;  /* k: k x k jittered rays (or directions) per texel */
 } pf_build_params;
@@ -46,10 +51,11 @@ typedef struct dp_prefilter {
                         * narrower than that can stop anywhere below (pf_stop_bounds) */
     uint32_t translucent_nodes, opaque_nodes;
     uint32_t solid_components; /* closed connected pieces found by classification */
+    uint32_t measured_nodes;   /* nodes whose opacity was measured by rays (this build; 0 once read from a file) */
     double seconds;
 } dp_prefilter;
 
-/* The defaults: cube3, auto, estimate, h_c 2, 2x2 samples (measured best accuracy per second). */
+/* The defaults: cube3, classify auto, method auto, h_c 2, 2x2 samples (measured best accuracy per second). */
 void pf_default_params(pf_build_params *p);
 
 /* Computes node opacities for bvh with `threads` threads; the result does not
@@ -61,6 +67,10 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
 /* Fills pf->stop_d2 from the flags and bvh's boxes (pf_build calls it; a scene
  * file read calls it once the flags are in). Returns DP_OK or DP_ERR_NOMEM. */
 dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *err);
+
+/* Parses "estimate", "measure", "auto"; returns -1 otherwise. */
+int pf_method_from_name(const char *name);
+const char *pf_method_name(int method);
 
 /* Frees the arrays and zeroes *pf. */
 void pf_free(dp_prefilter *pf);

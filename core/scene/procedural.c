@@ -75,15 +75,19 @@ static dp_status tube(dp_trilist *out, dp_vec3 a, dp_vec3 b, float ra, float rb,
 }
 
 static const char *const TREE_KEYS[] = {"procedural", "transform", "seed", "opacity", "leaves", "height",
-                                        "leaf_size", "canopy_radius", "branches", "wood_opacity", NULL};
+                                        "leaf_size", "canopy_radius", "branches", "wood_opacity", "leaf_layers",
+                                        "layer_gap", NULL};
 
 /* A trunk, branches reaching into an ellipsoidal canopy, and N separate square
  * leaves of random orientation in it. The default leaf size keeps the canopy's
- * optical depth the same for any leaf count (total leaf area is constant). */
+ * optical depth the same for any leaf count (total leaf area is constant).
+ * "leaf_layers": L > 1 stacks L parallel copies of each leaf `layer_gap` x its
+ * size apart along its normal (stacked cards, curled leaflets: triangles that
+ * overlap in every direction, which the independence estimate darkens). */
 static dp_status gen_tree(const cJSON *it, const char *pf, dp_trilist *out, dp_error *err)
 {
-    double opacity, height, leaf_size, canopy, wood;
-    int64_t leaves, seed, branches;
+    double opacity, height, leaf_size, canopy, wood, gap;
+    int64_t leaves, seed, branches, layers;
     TRY(dp_json_check_keys(it, TREE_KEYS, pf, err));
     TRY(dp_json_int(it, "leaves", 20000, 1, GEN_MAX_COUNT, &leaves, pf, err));
     TRY(dp_json_int(it, "seed", 1, 0, INT64_C(1) << 53, &seed, pf, err));
@@ -93,7 +97,9 @@ static dp_status gen_tree(const cJSON *it, const char *pf, dp_trilist *out, dp_e
     TRY(dp_json_num(it, "leaf_size", 0.0, 0.0, 1e30, &leaf_size, pf, err));
     TRY(dp_json_int(it, "branches", 7, 0, 64, &branches, pf, err));
     TRY(dp_json_num(it, "wood_opacity", 1.0, 0.0, 1.0, &wood, pf, err));
-    TRY(check_budget(out, 2u * (uint64_t)leaves + 16u + 60u * (uint64_t)branches, pf, err));
+    TRY(dp_json_int(it, "leaf_layers", 1, 1, 8, &layers, pf, err));
+    TRY(dp_json_num(it, "layer_gap", 0.05, 0.0, 10.0, &gap, pf, err));
+    TRY(check_budget(out, 2u * (uint64_t)leaves * (uint64_t)layers + 16u + 60u * (uint64_t)branches, pf, err));
     dp_rng r = dp_rng_make((uint64_t)seed, 0x7472656575ull, 0);
     float h = (float)height, R = (float)canopy;
     dp_vec3 cc = v3(0, 0.68f * h, 0), ce = v3(R, 0.8f * R, R);
@@ -123,8 +129,11 @@ static dp_status gen_tree(const cJSON *it, const char *pf, dp_trilist *out, dp_e
         float a = rng_range(&r, 0.0f, 2.0f * PI_F);
         dp_vec3 e1 = v3_mul(v3_add(v3_mul(t, cosf(a)), v3_mul(bt, sinf(a))), 0.5f * s);
         dp_vec3 e2 = v3_mul(v3_cross(n, v3_norm(e1)), 0.5f * s);
-        TRY(dp_trilist_push_quad(out, v3_sub(v3_sub(p, e1), e2), v3_sub(v3_add(p, e1), e2),
-                                 v3_add(v3_add(p, e1), e2), v3_add(v3_sub(p, e1), e2), (float)opacity, err));
+        for (int64_t l = 0; l < layers; l++) {
+            dp_vec3 q = v3_add(p, v3_mul(n, (float)((double)l * gap) * s));
+            TRY(dp_trilist_push_quad(out, v3_sub(v3_sub(q, e1), e2), v3_sub(v3_add(q, e1), e2),
+                                     v3_add(v3_add(q, e1), e2), v3_add(v3_sub(q, e1), e2), (float)opacity, err));
+        }
     }
     return DP_OK;
 }

@@ -262,7 +262,7 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
     TRY(dp_json_check_keys(pf, PF_KEYS, "prefilter", err));
     TRY(dp_json_str(pf, "basis", "cube3", out->basis, sizeof out->basis, "prefilter", err));
     TRY(dp_json_str(pf, "classify", "auto", out->classify, sizeof out->classify, "prefilter", err));
-    TRY(dp_json_str(pf, "method", "estimate", method, sizeof method, "prefilter", err));
+    TRY(dp_json_str(pf, "method", "auto", method, sizeof method, "prefilter", err));
     TRY(dp_json_str(pf, "transmittance", "chord", transmit, sizeof transmit, "prefilter", err));
     if ((out->traverse.transmittance = pf_transmittance_from_name(transmit)) < 0)
         return dp_fail(err, DP_ERR_INVALID, "prefilter.transmittance",
@@ -279,12 +279,8 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
     else
         return dp_fail(err, DP_ERR_INVALID, "prefilter.classify",
                        "prefilter.classify must be auto, translucent or opaque");
-    if (!strcmp(method, "estimate"))
-        out->build.method = PF_METHOD_ESTIMATE;
-    else if (!strcmp(method, "measure"))
-        out->build.method = PF_METHOD_MEASURE;
-    else
-        return dp_fail(err, DP_ERR_INVALID, "prefilter.method", "prefilter.method must be estimate or measure");
+    if ((out->build.method = pf_method_from_name(method)) < 0)
+        return dp_fail(err, DP_ERR_INVALID, "prefilter.method", "prefilter.method must be estimate, measure or auto");
     int64_t hc, samples, minh;
     double lambda, band;
     TRY(dp_json_int(pf, "hc", out->build.hc, 0, PF_MAX_HC, &hc, "prefilter", err));
@@ -464,6 +460,7 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
     s->info.prefilter_seconds = s->pf.seconds;
     s->info.translucent_nodes = s->pf.translucent_nodes;
     s->info.opaque_nodes = s->pf.opaque_nodes;
+    s->info.measured_nodes = s->pf.measured_nodes;
     /* A prepared scene renders from the wide tree's blocks: the loaded order and
      * the BVH's leaf-order copy go (the count stays, for the summary). */
     bvh_drop_triangles(&s->bvh);

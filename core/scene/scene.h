@@ -48,6 +48,7 @@ typedef struct dp_prepare_info {
     double prefilter_seconds;
     uint32_t translucent_nodes;
     uint32_t opaque_nodes;
+    uint32_t measured_nodes; /* measured by rays rather than estimated or composed (0 from a file) */
 } dp_prepare_info;
 
 /* A scene: an opaque handle, reference counted. It is created with one

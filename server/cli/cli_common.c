@@ -85,11 +85,7 @@ int srv_build_flag(const char *cmd, dp_prefilter_params *pp, const char *flag, c
             goto bad;
         snprintf(pp->classify, sizeof pp->classify, "%s", value);
     } else if (!strcmp(flag, "--pf-method")) {
-        if (!strcmp(value, "estimate"))
-            bp->method = PF_METHOD_ESTIMATE;
-        else if (!strcmp(value, "measure"))
-            bp->method = PF_METHOD_MEASURE;
-        else
+        if ((bp->method = pf_method_from_name(value)) < 0)
             goto bad;
     } else if (!strcmp(flag, "--hc")) {
         if (srv_parse_long(value, 0, PF_MAX_HC, &v))

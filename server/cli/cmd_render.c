@@ -42,7 +42,7 @@ static void render_usage(FILE *f)
             "prefiltering (override the scene's prefilter block):\n"
             "  --basis B         cube3 | sh6 | dc\n"
             "  --classify C      auto | translucent | opaque\n"
-            "  --pf-method M     estimate | measure (how nodes below h_c get their opacity)\n"
+            "  --pf-method M     estimate | measure | auto (how nodes below h_c get their opacity)\n"
             "  --hc N            correlation height, 0..16\n"
             "  --pf-samples K    K x K rays or directions per texel, 1..16\n"
             "  --lambda L        stop at nodes smaller than L x the cone width, 0..64 (0: never)\n"
@@ -365,6 +365,7 @@ static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_p
     cJSON_AddNumberToObject(o, "prefilter_bytes", (double)ss.pf_bytes);
     cJSON_AddNumberToObject(o, "translucent_nodes", ss.pf_translucent_nodes);
     cJSON_AddNumberToObject(o, "opaque_nodes", ss.pf_opaque_nodes);
+    cJSON_AddNumberToObject(o, "measured_nodes", ss.prepare.measured_nodes);
     cJSON_AddNumberToObject(o, "prefilter_nodes_per_second", api_json_fixed(pfs > 0 ? ss.pf_nodes / pfs : 0.0, 0));
     cJSON_AddNumberToObject(o, "node_visits_per_occlusion_ray",
                             api_json_fixed(per_ray(st->occlusion_node_visits, orays), 2));

@@ -71,6 +71,8 @@ sweep() {
 }
 all=ordinary,cube3,cube3-flat,sh6,dc,embree
 closed=ordinary,cube3,cube3-flat,sh6,dc,cube3-translucent,embree
+# stacked cards: the default per-node method (auto) against the estimate and measurement everywhere
+methods=ordinary,cube3,cube3-estimate,cube3-measure,embree
 if ! stage sweep; then
     say "sweep: kept from the last run"
 elif [ -n "$QUICK" ]; then
@@ -82,6 +84,7 @@ elif [ -n "$QUICK" ]; then
     sweep scopia-bush scopia.json shadow 32 24 $R 64 $closed
     sweep blob blob.json shadow 32 24 $R 64 $closed
     sweep tube-hair tube-hair.json shadow 32 24 $R 64 $closed
+    sweep stacked-cards cards.json shadow 32 24 $R 64 $methods
 else
     stamp sweep
     R=1,4,9,16,25,49,100
@@ -92,6 +95,7 @@ else
     sweep blob blob.json shadow 64 48 $R 576 $closed
     sweep buddha buddha.json shadow 64 48 $R 576 $closed
     sweep tube-hair tube-hair.json shadow 64 48 $R 576 $closed
+    sweep stacked-cards cards.json shadow 64 48 $R 576 $methods
 fi
 
 # --- 1b. prefilter settings: each of lambda, band and h_c moved from its default ---

@@ -61,8 +61,8 @@ static int variant_options(const char *name, pf_build_params *bp, pf_traverse_pa
             *eq = 0;
         if (!strcmp(opt, "translucent") && !eq)
             bp->classify = PF_CLASSIFY_TRANSLUCENT;
-        else if (!strcmp(opt, "measure") && !eq)
-            bp->method = PF_METHOD_MEASURE;
+        else if (pf_method_from_name(opt) >= 0 && !eq)
+            bp->method = pf_method_from_name(opt);
         else if (!strcmp(opt, "hc") && eq)
             bp->hc = (int)v;
         else if (!strcmp(opt, "samples") && eq)
@@ -298,9 +298,9 @@ static int setup_variants(dp_scene *s, const sweep_args *a, variant *v, bh_embre
             fprintf(out, "{\"kind\":\"prefilter\",\"scene\":");
             bh_json_str(out, a->name);
             fprintf(out, ",\"variant\":\"%s\",\"seconds\":%.6f,\"bytes\":%zu,\"nodes\":%u,\"translucent_nodes\":%u,"
-                         "\"opaque_nodes\":%u,\"solid_components\":%u}\n",
+                         "\"opaque_nodes\":%u,\"solid_components\":%u,\"measured_nodes\":%u}\n",
                     x->name, x->pf.seconds, pf_bytes(&x->pf), x->pf.nnodes, x->pf.translucent_nodes,
-                    x->pf.opaque_nodes, x->pf.solid_components);
+                    x->pf.opaque_nodes, x->pf.solid_components, x->pf.measured_nodes);
         }
         n++;
     }

@@ -645,3 +645,78 @@ TEST(thin_closed_solids_are_aggregates_thick_ones_stay_opaque)
     CHECK(hair_leaves > 0 && hair_opaque * 2 < hair_leaves);
     dp_scene_free(s);
 }
+
+/* Texel opacities of the root of a BVH over l's triangles, read from its
+ * triangles (h_c above the tree) by `method` with k x k samples. */
+static void root_texels(const dp_trilist *l, int method, int k, float out[PF_TEXELS], uint32_t *measured)
+{
+    dp_bvh bvh;
+    dp_error err;
+    CHECK(bvh_build(&bvh, l->tris, l->count, 1, &err) == DP_OK);
+    pf_build_params bp;
+    pf_default_params(&bp);
+    bp.hc = PF_MAX_HC;
+    bp.method = method;
+    bp.samples = k;
+    bp.classify = PF_CLASSIFY_TRANSLUCENT;
+    dp_prefilter pf;
+    CHECK(pf_build(&pf, &bvh, &bp, 1, NULL, &err) == DP_OK);
+    for (int t = 0; t < PF_TEXELS; t++)
+        out[t] = pf.alpha8[t] / 255.0f;
+    *measured = pf.measured_nodes;
+    pf_free(&pf);
+    bvh_free(&bvh);
+}
+
+TEST(auto_method_measures_stacked_and_crossed_cards_and_estimates_lone_ones)
+{
+    /* Three arrangements of 0.7-opaque unit quads in one small node: two
+     * stacked 0.05 apart (every line through one crosses the other: the
+     * independence estimate misjudges them), two crossed in an X, and one
+     * alone (nothing to correlate). `auto` must measure
+     * the first two (the same lines as `measure`, unbiased against 256 lines
+     * per texel) and leave the lone quad's estimate as it is, bit for bit. */
+    const float a = 0.7f;
+    for (int arr = 0; arr < 3; arr++) {
+        dp_trilist l;
+        dp_trilist_init(&l);
+        if (arr == 0) {
+            for (int z = 0; z < 2; z++)
+                dp_trilist_push_quad(&l, v3(0, 0, 0.05f * z), v3(1, 0, 0.05f * z), v3(1, 1, 0.05f * z),
+                                     v3(0, 1, 0.05f * z), a, NULL);
+        } else if (arr == 1) {
+            dp_trilist_push_quad(&l, v3(0, 0, 0), v3(1, 1, 0), v3(1, 1, 1), v3(0, 0, 1), a, NULL);
+            dp_trilist_push_quad(&l, v3(1, 0, 0), v3(0, 1, 0), v3(0, 1, 1), v3(1, 0, 1), a, NULL);
+        } else {
+            dp_trilist_push_quad(&l, v3(0, 0, 0), v3(1, 1, 0), v3(1, 1, 1), v3(0, 0, 1), a, NULL);
+        }
+        float est[PF_TEXELS], est16[PF_TEXELS], aut[PF_TEXELS], mea[PF_TEXELS], ref[PF_TEXELS];
+        uint32_t m_est, m_est16, m_aut, m_mea, m_ref;
+        root_texels(&l, PF_METHOD_ESTIMATE, 2, est, &m_est);
+        root_texels(&l, PF_METHOD_ESTIMATE, 16, est16, &m_est16); /* the same 256 directions per texel as ref */
+        root_texels(&l, PF_METHOD_AUTO, 2, aut, &m_aut);
+        root_texels(&l, PF_METHOD_MEASURE, 2, mea, &m_mea);
+        root_texels(&l, PF_METHOD_MEASURE, 16, ref, &m_ref);
+        double est_err = 0, aut_bias = mean_diff(aut, ref, PF_TEXELS);
+        for (int t = 0; t < PF_TEXELS; t++)
+            est_err = fmax(est_err, fabs((double)est16[t] - ref[t]));
+        if (getenv("DAPPLE_TEST_VERBOSE"))
+            printf("    arrangement %d: estimate worst %.4f bias %+.4f, auto bias %+.4f, measured nodes %u\n", arr,
+                   est_err, mean_diff(est16, ref, PF_TEXELS), aut_bias, m_aut);
+        CHECK(m_est == 0 && m_est16 == 0 && m_mea >= 1);
+        if (arr < 2) {
+            /* measured: the same 2x2 lines per texel as `measure` (noise, no bias) */
+            CHECK_MSG(m_aut >= 1, "arrangement %d: auto measured no node", arr);
+            CHECK(memcmp(aut, mea, sizeof aut) == 0);
+            CHECK_MSG(fabs(aut_bias) < 0.03, "arrangement %d: auto biased by %+.4f", arr, aut_bias);
+        } else {
+            CHECK_MSG(m_aut == 0, "a lone quad was measured (%u nodes)", m_aut);
+            CHECK(memcmp(est, aut, sizeof est) == 0);
+        }
+        if (arr == 0) { /* stacked cards: the estimate's bias is what auto exists for (-0.022 against -0.005) */
+            double eb = mean_diff(est16, ref, PF_TEXELS);
+            CHECK_MSG(fabs(eb) > fabs(aut_bias) + 0.01, "stacked cards: estimate bias %+.4f, auto %+.4f", eb, aut_bias);
+        }
+        dp_trilist_free(&l);
+    }
+}
