@@ -135,7 +135,8 @@ int dp_ray_box(const dp_ray *ray, const float bmin[3], const float bmax[3], floa
 {
     ray_pre r;
     ray_prepare(ray, &r);
-    return box_interval(&r, bmin, bmax, t0, t1);
+    const float lo[4] = {bmin[0], bmin[1], bmin[2], 0.0f}, hi[4] = {bmax[0], bmax[1], bmax[2], 0.0f};
+    return box_interval(&r, lo, hi, t0, t1); /* reads four floats from each */
 }
 
 void dp_hit_point(const dp_tri *tri, const dp_hit *hit, dp_vec3 *p, dp_vec3 *err)

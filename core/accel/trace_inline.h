@@ -9,6 +9,10 @@
 #define DP_TRACE_INLINE_H
 
 #include <math.h>
+#if defined(__SSE2__) && !defined(TRACEW_SCALAR)
+#include <emmintrin.h>
+#define DP_BOX_SSE 1 /* box_interval on four lanes (x, y, z, unused) */
+#endif
 
 #include "trace.h"
 
@@ -24,6 +28,9 @@ typedef struct ray_pre {
     int kx, ky, kz;
     float sx, sy, sz;
     int neg[3];
+#ifdef DP_BOX_SSE
+    __m128 o4, inv4, neg4; /* o and inv by lane; neg4: all ones where the direction is negative */
+#endif
 } ray_pre;
 
 static inline void ray_prepare(const dp_ray *r, ray_pre *p)
@@ -34,6 +41,11 @@ static inline void ray_prepare(const dp_ray *r, ray_pre *p)
         p->inv[i] = 1.0f / d[i]; /* +-inf for a zero component; the slab test copes */
         p->neg[i] = signbit(d[i]) != 0;
     }
+#ifdef DP_BOX_SSE
+    p->o4 = _mm_setr_ps(r->o.x, r->o.y, r->o.z, 0.0f);
+    p->inv4 = _mm_setr_ps(p->inv[0], p->inv[1], p->inv[2], 0.0f);
+    p->neg4 = _mm_castsi128_ps(_mm_setr_epi32(-p->neg[0], -p->neg[1], -p->neg[2], 0));
+#endif
     int kz = 0;
     if (fabsf(d[1]) > fabsf(d[kz]))
         kz = 1;
@@ -134,9 +146,31 @@ static inline int tri_hit(const ray_pre *r, const dp_tri *tri, float tmax, dp_hi
     return h->t < tmax;
 }
 
-/* Raw slab interval [t0, t1] of the box (NaN-safe); 0 if the line misses it. */
+/* Raw slab interval [t0, t1] of the box (NaN-safe); 0 if the line misses it.
+ * Reads four floats at bmin and at bmax (x, y, z and one it ignores). */
 static inline int box_interval(const ray_pre *r, const float bmin[3], const float bmax[3], float *t0, float *t1)
 {
+#ifdef DP_BOX_SSE
+    /* The same operations as the loop below, lane by lane, and the same order of
+     * the running max/min (max_ss(a, b) = a > b ? a : b keeps b for a NaN a), so
+     * the same bits. The fourth lane (whatever follows bmin and bmax in memory:
+     * every caller's boxes sit inside a larger record) is never read back. */
+    __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(bmin), r->o4), r->inv4);
+    __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(bmax), r->o4), r->inv4);
+    __m128 near = _mm_or_ps(_mm_andnot_ps(r->neg4, lo), _mm_and_ps(r->neg4, hi));
+    __m128 far = _mm_mul_ps(_mm_or_ps(_mm_andnot_ps(r->neg4, hi), _mm_and_ps(r->neg4, lo)),
+                            _mm_set1_ps(DP_SLAB_FAR_SCALE));
+    __m128 n = _mm_max_ss(near, _mm_set_ss(-INFINITY));
+    n = _mm_max_ss(_mm_shuffle_ps(near, near, 1), n);
+    n = _mm_max_ss(_mm_shuffle_ps(near, near, 2), n);
+    __m128 f = _mm_min_ss(far, _mm_set_ss(INFINITY));
+    f = _mm_min_ss(_mm_shuffle_ps(far, far, 1), f);
+    f = _mm_min_ss(_mm_shuffle_ps(far, far, 2), f);
+    float lo_t = _mm_cvtss_f32(n), hi_t = _mm_cvtss_f32(f);
+    *t0 = lo_t;
+    *t1 = hi_t;
+    return lo_t <= hi_t;
+#else
     const float o[3] = {r->o.x, r->o.y, r->o.z};
     float lo_t = -INFINITY, hi_t = INFINITY;
     for (int i = 0; i < 3; i++) {
@@ -153,6 +187,7 @@ static inline int box_interval(const ray_pre *r, const float bmin[3], const floa
     *t0 = lo_t;
     *t1 = hi_t;
     return lo_t <= hi_t;
+#endif
 }
 
 /* Composites the leaf's triangles into *T (all but `skip`). Returns 1 when T fell

@@ -41,16 +41,23 @@ static inline float pf_reach(const pf_ray *q, float t)
     return (q->ray->cone.width0 + q->ray->cone.spread * t) * q->inv_lambda;
 }
 
-/* The stop rule at BVH2 node `ref` crossed over [t0, t1] with squared diagonal
- * d2. Returns 0 if the ray descends; 1 if it stopped (*T composited), 2 if it
- * stopped and T fell below DP_T_CUTOFF (then *T = 0). Cheapest tests first:
- * crossed whole and small enough (no memory touched), then translucent; only
- * then are the opacities and the BVH2 box read. */
-static inline int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float d2, float *T)
+/* The first test of the stop rule, inlined where it is asked (no memory
+ * touched): a node crossed whole over [t0, t1] whose squared diagonal d2 is
+ * below the cone's reach at entry. Most nodes fail it. */
+static inline __attribute__((always_inline)) int pf_small_enough(const pf_ray *q, float t0, float t1, float d2)
+{
+    float reach = pf_reach(q, t0);
+    return t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach;
+}
+
+/* The rest of the stop rule at BVH2 node `ref`, for a node pf_small_enough
+ * passed. Returns 0 if the ray descends; 1 if it stopped (*T composited), 2
+ * if it stopped and T fell below DP_T_CUTOFF (then *T = 0). Translucent
+ * first; only then are the opacities and the BVH2 box read. */
+static int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float d2, float *T)
 {
     float reach = pf_reach(q, t0); /* diag / reach = r */
-    if (!(t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach) || (q->pf->flags[ref] & PF_FLAG_OPAQUE) ||
-        (q->tp->min_height != 0 && q->pf->height[ref] < q->tp->min_height))
+    if ((q->pf->flags[ref] & PF_FLAG_OPAQUE) || (q->tp->min_height != 0 && q->pf->height[ref] < q->tp->min_height))
         return 0;
     float rr = sqrtf(d2) / reach;
     if (rr > q->stop_below) {
@@ -72,25 +79,43 @@ static inline int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float 
     return 1;
 }
 
-/* The stop rule at the BVH2 nodes inside entry e (folded into its wide node,
- * or packed into its leaf block), ancestors first: a node small enough for
- * the cone somewhere in e's span is tested exactly, and where one stops, the
- * child slots or lanes under it (its mask) are done. Returns the union of the
- * masks stopped at; *done = 1 when T fell below DP_T_CUTOFF. */
-static inline int pf_stop_inside(pf_ray *q, const ray_pre *r, const pf_entry *e, const uint32_t *ref,
-                                 const float (*box)[6], const float *d2, const uint8_t *mask, int n, float *T,
-                                 uint64_t *stops, int *done)
+/* Bit j set where the inside node j (of n) is small enough for the cone
+ * somewhere in the entry's span (far: the cone's reach at its end). */
+static inline unsigned pf_candidates(const float *d2, int n, float far)
 {
-    float far = pf_reach(q, e->t1 < q->ray->tmax ? e->t1 : q->ray->tmax);
+#if defined(DP_BOX_SSE) && BVHW_FOLDED == 6 && BVHW_SUB == 6
+    /* d2 holds 6 floats and the record's refs follow: lanes past n are masked off */
+    const __m128 f2 = _mm_set1_ps(far * far);
+    return (unsigned)(_mm_movemask_ps(_mm_cmplt_ps(_mm_loadu_ps(d2), f2)) |
+                      _mm_movemask_ps(_mm_cmplt_ps(_mm_loadu_ps(d2 + 4), f2)) << 4) &
+           ((1u << n) - 1u);
+#else
+    unsigned cand = 0;
+    for (int j = 0; j < n; j++)
+        cand |= (unsigned)(d2[j] < far * far) << j;
+    return cand;
+#endif
+}
+
+/* The stop rule at the BVH2 nodes inside an entry (folded into its wide node,
+ * or packed into its leaf block), ancestors first: each candidate (cand, from
+ * pf_candidates) is tested exactly, and where one stops, the child slots or
+ * lanes under it (its mask) are done. Returns the union of the masks stopped
+ * at; *done = 1 when T fell below DP_T_CUTOFF. */
+static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const float (*box)[6],
+                          const float *d2, const uint8_t *mask, unsigned cand, float *T, uint64_t *stops, int *done)
+{
     int skip = 0;
-    for (int j = 0; j < n; j++) {
-        if ((mask[j] & skip) || !(d2[j] < far * far))
+    while (cand) { /* in order: ancestors first */
+        int j = __builtin_ctz(cand);
+        cand &= cand - 1;
+        if (mask[j] & skip)
             continue;
         float x0, x1;
         if (box ? !box_interval(r, box[j], box[j] + 3, &x0, &x1)
                 : !box_interval(r, q->nodes[ref[j]].bmin, q->nodes[ref[j]].bmax, &x0, &x1))
             continue;
-        int fs = pf_stop_at(q, ref[j], x0, x1, d2[j], T);
+        int fs = pf_small_enough(q, x0, x1, d2[j]) ? pf_stop_at(q, ref[j], x0, x1, d2[j], T) : 0;
         if (fs) {
             (*stops)++;
             skip |= mask[j];
@@ -128,7 +153,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     while (sp > 0) {
         pf_entry e = stack[--sp];
         visits++;
-        int s = pf_stop_at(&q, e.ref, e.t0, e.t1, e.d2, &T);
+        int s = pf_small_enough(&q, e.t0, e.t1, e.d2) ? pf_stop_at(&q, e.ref, e.t0, e.t1, e.d2, &T) : 0;
         stops += s != 0;
         if (s == 2)
             break;
@@ -137,7 +162,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         /* No node below is translucent and small enough for the cone anywhere in
          * this entry's span (opaque solids, narrow cones near the origin): the
          * subtree costs what an ordinary ray costs. */
-        float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
+        const float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
         if (!(pf->stop_d2[e.ref] < far * far)) {
             visits--; /* counted again as the subtree's root */
             if (subtreew_transmittance(w, e.child, &r, ray->skip, tmax, &T, &visits, &tests))
@@ -147,9 +172,10 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
-            int done = 0, lane_skip = sb->n ? pf_stop_inside(&q, &r, &e, sb->ref, NULL, sb->d2, sb->mask, sb->n, &T,
-                                                             &stops, &done)
-                                            : 0;
+            unsigned cand = pf_candidates(sb->d2, sb->n, far);
+            int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, sb->ref, NULL, sb->d2, sb->mask, cand, &T, &stops,
+                                                            &done)
+                                           : 0;
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
             continue;
@@ -159,8 +185,9 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
          * This is part of the wide node's visit, as its children's box tests are. */
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
-        int done = 0, skip = fo->n ? pf_stop_inside(&q, &r, &e, fo->ref, fo->box, fo->d2, fo->mask, fo->n, &T, &stops, &done)
-                                   : 0;
+        unsigned cand = pf_candidates(fo->d2, fo->n, far);
+        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, fo->box, fo->d2, fo->mask, cand, &T, &stops, &done)
+                                  : 0;
         if (done)
             break;
         float c0[W], c1[W];
