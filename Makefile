@@ -10,11 +10,12 @@
 #                 rerun those of the stages sweep, settings, scale, server only; never part of `make test`)
 #   make clean
 
-PKGS       := OpenImageIO libmicrohttpd libcjson assimp
+# libcrypto (OpenSSL): SHA-256 for scene ids and scene-file checksums (core/util/hash.c).
+PKGS       := OpenImageIO libmicrohttpd libcjson assimp libcrypto
 # The client's own: libcurl, only for build/dapple (dappled does not link it).
 CLIENT_PKGS := libcurl
 DEB_PKGS   := pkg-config g++ make libopenimageio-dev libmicrohttpd-dev libcjson-dev libassimp-dev curl \
-              libcurl4-openssl-dev
+              libcurl4-openssl-dev libssl-dev
 CC         ?= gcc
 CXX        ?= g++
 
@@ -118,7 +119,7 @@ $(IMGSTAT): $(BUILD)/tests/bench/imgstat.o $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $< $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
 # Server code that is a pure function of its arguments is unit-tested alone (tests/unit/test_guard.c).
-SERVER_UNIT_OBJ := $(BUILD)/server/guard.o
+SERVER_UNIT_OBJ := $(BUILD)/server/guard.o $(BUILD)/server/scene_id.o
 
 $(TESTBIN): $(TEST_OBJ) $(API_OBJ) $(SERVER_UNIT_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $(TEST_OBJ) $(API_OBJ) $(SERVER_UNIT_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)

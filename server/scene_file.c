@@ -86,7 +86,11 @@ static void install(file_job *j, api_response *resp)
     /* The id written in the file is its sender's word; the id it is listed
      * under is the one its content hashes to. */
     char cid[65];
-    dp_scenefile_content_id(j->body, j->len, cid);
+    if (dp_scenefile_content_id(j->body, j->len, cid) != 0) {
+        dp_scene_release(s);
+        api_error(resp, API_INTERNAL, "id", "cannot compute the file's content id (libcrypto)");
+        return;
+    }
     if (strcmp(cid, j->id) != 0) {
         dp_scene_release(s);
         api_error(resp, API_BAD_REQUEST, "id", "the file's content id is %s, not \"%.64s\" (it was exported as "

@@ -29,10 +29,9 @@ static int hash_fd(int fd, char hex[DP_SHA256_HEX])
     while ((r = read(fd, buf, sizeof buf)) > 0)
         dp_sha256_update(&c, buf, (size_t)r);
     close(fd);
-    if (r < 0)
-        return -1;
     unsigned char d[DP_SHA256_BYTES];
-    dp_sha256_final(&c, d);
+    if (dp_sha256_final(&c, d) != 0 || r < 0)
+        return -1;
     dp_hex_encode(d, sizeof d, hex);
     return 0;
 }
@@ -76,7 +75,8 @@ int srv_scene_id(const cJSON *root, const char *base_dir, int confine, char out[
         dp_sha256_update(&c, line, (size_t)n);
     }
     unsigned char d[DP_SHA256_BYTES];
-    dp_sha256_final(&c, d);
+    if (dp_sha256_final(&c, d) != 0)
+        return -1;
     dp_hex_encode(d, sizeof d, out);
     return 0;
 }

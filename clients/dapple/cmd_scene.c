@@ -313,7 +313,11 @@ static int scene_push(dpc_opts *o, int argc, char **argv)
     dp_scene_release(s);
     /* The server lists a pushed file under the id re-derived from its content
      * (API.md: the id must match the content), not the one written in it. */
-    dp_scenefile_content_id(data, len, id);
+    if (dp_scenefile_content_id(data, len, id) != 0) {
+        fprintf(stderr, "dapple: cannot hash %s (libcrypto failed)\n", file);
+        free(data);
+        return DPC_EXIT_REFUSED;
+    }
     char esc[512], path[640];
     if (dpc_escape(given_id ? given_id : id, esc, sizeof esc) != 0) {
         free(data);

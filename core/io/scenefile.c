@@ -173,13 +173,14 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     for (uint32_t i = 0; i < nsec; i++)
         if (parts[i].count)
             memcpy(buf + secs[i].offset, parts[i].data, parts[i].count * parts[i].elem);
-    dp_sha256 c;
-    dp_sha256_init(&c);
-    dp_sha256_update(&c, buf + HEADER_BYTES, off - HEADER_BYTES);
-    dp_sha256_final(&c, h.checksum);
+    int hashed = dp_sha256_digest(buf + HEADER_BYTES, off - HEADER_BYTES, h.checksum) == 0;
     memcpy(buf, &h, sizeof h);
     free(meta);
     free(tris);
+    if (!hashed) {
+        free(buf);
+        return dp_fail(err, DP_ERR_NOMEM, "scene", "cannot compute the scene file's checksum (libcrypto)");
+    }
     *out = buf;
     *len = off;
     return DP_OK;
@@ -279,10 +280,8 @@ static int locate_sections(const unsigned char *p, size_t len, file_header *h, f
         return BAD_RC("scene file is truncated or its sizes are inconsistent (%zu bytes, header says %llu)", len,
                       (unsigned long long)h->file_bytes);
     unsigned char sum[32];
-    dp_sha256 c;
-    dp_sha256_init(&c);
-    dp_sha256_update(&c, p + HEADER_BYTES, len - HEADER_BYTES);
-    dp_sha256_final(&c, sum);
+    if (dp_sha256_digest(p + HEADER_BYTES, len - HEADER_BYTES, sum) != 0)
+        return BAD_RC("cannot compute the scene file's checksum (libcrypto)");
     if (memcmp(sum, h->checksum, 32) != 0)
         return BAD_RC("scene file checksum mismatch: the file is corrupted");
     const section *secs = fs->secs;
@@ -420,7 +419,7 @@ static dp_status copy_arrays(dp_scene *s, const unsigned char *p, const file_sec
     return pf_stop_bounds(pf, &s->bvh, NULL);
 }
 
-void dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1])
+int dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1])
 {
     dp_sha256 c;
     dp_sha256_init(&c);
@@ -428,8 +427,11 @@ void dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE
     if (len > HEADER_BYTES)
         dp_sha256_update(&c, (const unsigned char *)data + HEADER_BYTES, len - HEADER_BYTES);
     unsigned char d[DP_SHA256_BYTES];
-    dp_sha256_final(&c, d);
+    int rc = dp_sha256_final(&c, d);
     dp_hex_encode(d, sizeof d, out);
+    if (rc != 0)
+        out[0] = '\0';
+    return rc;
 }
 
 dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *err)

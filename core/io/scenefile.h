@@ -29,9 +29,10 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
  * the scene's JSON). A function of the file's own description and triangles,
  * never of the id written in its header, in another domain than the server's
  * description ids, so an installed file never stands in for a posted scene.
- * `dappled serve` lists a PUT file under it; `dapple scene push` PUTs to it. */
+ * `dappled serve` lists a PUT file under it; `dapple scene push` PUTs to it.
+ * Returns 0, or -1 if libcrypto failed (out is then ""). */
 #define DP_SCENEFILE_CONTENT_VERSION "dapple-scenefile-content/1"
-void dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1]);
+int dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1]);
 
 /* Decodes and verifies a scene file: magic, version, endianness, sizes,
  * checksum, then every index and value a traversal relies on (child and

@@ -1,4 +1,4 @@
-/* test_api_http.c - the api/ layer without sockets: SHA-256, canonical JSON,
+/* test_api_http.c - the api/ layer without sockets: SHA-256 (libcrypto, against FIPS 180 vectors), canonical JSON,
  * routing, the token and content-type checks, error bodies. */
 #include <stdlib.h>
 #include <string.h>
