@@ -1,10 +1,13 @@
-/* scenefile.c - writing and verifying prefiltered scene files (scenefile.h).
+/* scenefile.c - writing prefiltered scene files (scenefile.h; the bytes:
+ * scenefile_format.h; reading and verifying them: scenefile_read.c).
  * Little-endian only: the endianness marker refuses files from big-endian hosts
  * rather than byte-swapping them. */
 #include "scenefile.h"
 
 #include <errno.h>
 #include <math.h>
+#include <stddef.h>
+#include <stdatomic.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -14,41 +17,11 @@
 #include "core/util/fileio.h"
 #include "core/util/hash.h"
 #include "core/util/mem.h"
+#include "core/util/parallel.h"
 #include "core/scene/scene_impl.h"
+#include "scenefile_format.h"
 
-#define MAGIC "DAPPLSC\0"
-#define HEADER_BYTES 128
-#define ENDIAN_MARK 0x01020304u
-#define ALIGN 64
-#define MAX_SECTIONS 16
-#define MAX_FILE_BYTES ((size_t)8 << 30)
-
-enum { SEC_META = 0x4154454d, SEC_TRIS = 0x53495254, SEC_NODE = 0x45444f4e, SEC_PFA8 = 0x38414650,
-       SEC_PFSH = 0x48534650, SEC_PFFL = 0x4c464650, SEC_PFHT = 0x54484650, SEC_PFDG = 0x47444650 };
-
-typedef struct file_header {
-    char magic[8];
-    uint32_t version;
-    uint32_t endian;
-    uint32_t header_bytes;
-    uint32_t nsections;
-    uint64_t file_bytes;
-    unsigned char checksum[32]; /* SHA-256 of bytes [HEADER_BYTES, file_bytes) */
-    char id[DP_SCENEFILE_ID_LEN];
-} file_header;
-
-typedef struct section {
-    uint32_t tag;
-    uint32_t elem_size;
-    uint64_t offset;
-    uint64_t count;
-} section;
-
-_Static_assert(sizeof(file_header) == HEADER_BYTES, "header layout");
-_Static_assert(sizeof(section) == 24, "section layout");
-_Static_assert(sizeof(bvh_node) == 32 && sizeof(dp_tri) == 40, "array layouts");
-
-static size_t align_up(size_t x) { return (x + ALIGN - 1) & ~(size_t)(ALIGN - 1); }
+static size_t align_up(size_t x) { return (x + SF_ALIGN - 1) & ~(size_t)(SF_ALIGN - 1); }
 
 static cJSON *vec_json(dp_vec3 v)
 {
@@ -117,382 +90,137 @@ static char *meta_json(const dp_scene *s)
     return txt;
 }
 
+typedef struct enc_part {
+    uint32_t tag, elem;
+    const void *data;
+    uint64_t count;
+} enc_part;
+
 dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char **out, size_t *len, dp_error *err)
 {
     const dp_bvh *b = &s->bvh;
+    const bvhw *w = &b->wide;
     const dp_prefilter *pf = &s->pf;
-    if (!b->nodes || !pf->flags || pf->nnodes != b->nnodes)
+    if (!b->nodes || !w->blocks || !pf->flags || pf->nnodes != b->nnodes)
         return dp_fail(err, DP_ERR_INVALID, "scene", "the scene is not prefiltered yet");
-    /* a prepared scene keeps its triangles in the wide tree's blocks only */
-    dp_tri *tris; /* the copy rebuilt from the blocks, if one was needed */
-    const dp_tri *all = bvh_triangles(b, &tris);
-    if (!all)
-        return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
     char *meta = meta_json(s);
-    if (!meta) {
-        free(tris);
+    if (!meta)
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
-    }
     uint32_t nn = b->nnodes;
-    struct {
-        uint32_t tag, elem;
-        const void *data;
-        uint64_t count;
-    } parts[] = {{SEC_META, 1, meta, strlen(meta)},
-                 {SEC_TRIS, sizeof(dp_tri), all, b->ntris},
-                 {SEC_NODE, sizeof(bvh_node), b->nodes, nn},
-                 {SEC_PFA8, 1, pf->alpha8, pf->alpha8 ? (uint64_t)nn * (pf->params.basis == PF_CUBE3 ? 27 : 1) : 0},
-                 {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},
-                 {SEC_PFFL, 1, pf->flags, nn},
-                 {SEC_PFHT, 1, pf->height, nn},
-                 {SEC_PFDG, sizeof(float), pf->diag, nn}};
+    sf_wide_header wh = {w->root, w->root_ref, b->ntris, 0};
+    /* The wide tree and the blocks as built: a reader maps them and renders at
+     * once (no rebuild), and the blocks are the only copy of the triangles. */
+    enc_part parts[] = {{SEC_META, 1, meta, strlen(meta)},
+                        {SEC_NODE, sizeof(bvh_node), b->nodes, nn},
+                        {SEC_WHDR, sizeof wh, &wh, 1},
+                        {SEC_WNOD, sizeof(bvhw_node), w->nodes, w->nnodes},
+                        {SEC_WFLD, sizeof(bvhw_folded), w->folded, w->nnodes},
+                        {SEC_BLK4, sizeof(tri4_block), w->blocks, w->nblocks},
+                        {SEC_WSUB, sizeof(bvhw_sub), w->sub, w->nblocks},
+                        {SEC_PFA8, 1, pf->alpha8, pf->alpha8 ? (uint64_t)nn * (pf->params.basis == PF_CUBE3 ? 27 : 1) : 0},
+                        {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},
+                        {SEC_PFFL, 1, pf->flags, nn},
+                        {SEC_PFHT, 1, pf->height, nn},
+                        {SEC_PFDG, sizeof(float), pf->diag, nn}};
     const uint32_t nsec = sizeof parts / sizeof parts[0];
-    size_t off = align_up(HEADER_BYTES + nsec * sizeof(section));
-    section secs[MAX_SECTIONS];
+    _Static_assert(sizeof parts / sizeof parts[0] <= SF_MAX_SECTIONS, "section table");
+    size_t off = align_up(SF_HEADER_BYTES + nsec * sizeof(sf_section));
+    sf_section secs[SF_MAX_SECTIONS];
     for (uint32_t i = 0; i < nsec; i++) {
-        secs[i] = (section){parts[i].tag, parts[i].elem, off, parts[i].count};
+        /* every section this version writes is one its readers need */
+        secs[i] = (sf_section){parts[i].tag, parts[i].elem, off, parts[i].count, SF_SEC_REQUIRED, 0};
         off = align_up(off + parts[i].count * parts[i].elem);
     }
-    unsigned char *buf = calloc(1, off);
+    unsigned char *buf = dp_alloc_big(off);
     if (!buf) {
         free(meta);
-        free(tris);
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory for a %zu-byte scene file", off);
     }
-    file_header h;
+    memset(buf, 0, off);
+    sf_header h;
     memset(&h, 0, sizeof h);
-    memcpy(h.magic, MAGIC, 8);
+    memcpy(h.magic, SF_MAGIC, 8);
     h.version = DP_SCENEFILE_VERSION;
-    h.endian = ENDIAN_MARK;
-    h.header_bytes = HEADER_BYTES;
+    h.endian = SF_ENDIAN_MARK;
+    h.header_bytes = SF_HEADER_BYTES;
     h.nsections = nsec;
     h.file_bytes = off;
     if (id)
         memcpy(h.id, id, strnlen(id, sizeof h.id));
-    memcpy(buf + HEADER_BYTES, secs, nsec * sizeof(section));
+    memcpy(buf + SF_HEADER_BYTES, secs, nsec * sizeof(sf_section));
     for (uint32_t i = 0; i < nsec; i++)
         if (parts[i].count)
             memcpy(buf + secs[i].offset, parts[i].data, parts[i].count * parts[i].elem);
-    int hashed = dp_sha256_digest(buf + HEADER_BYTES, off - HEADER_BYTES, h.checksum) == 0;
-    memcpy(buf, &h, sizeof h);
     free(meta);
-    free(tris);
-    if (!hashed) {
+    if (sf_checksum(buf + SF_HEADER_BYTES, off - SF_HEADER_BYTES, sf_threads(), h.checksum) != 0) {
         free(buf);
         return dp_fail(err, DP_ERR_NOMEM, "scene", "cannot compute the scene file's checksum (libcrypto)");
     }
+    memcpy(buf, &h, sizeof h);
     *out = buf;
     *len = off;
     return DP_OK;
 }
 
-int dp_scenefile_sniff(const void *data, size_t len) { return len >= 8 && memcmp(data, MAGIC, 8) == 0; }
+/* ---- the two-level checksum ---- */
 
-#define BAD(...) (dp_fail(err, DP_ERR_INVALID, "file", __VA_ARGS__), (dp_scene *)NULL)
+typedef struct sum_ctx {
+    const unsigned char *data;
+    uint64_t n;
+    unsigned char (*digests)[DP_SHA256_BYTES];
+    atomic_int failed;
+} sum_ctx;
 
-/* Finds section `tag` and checks it lies inside the file with the expected element size. */
-static const section *find_section(const section *secs, uint32_t n, uint32_t tag, uint32_t elem, size_t len)
+static int sum_chunks(void *arg, int worker, uint32_t begin, uint32_t end)
 {
-    for (uint32_t i = 0; i < n; i++)
-        if (secs[i].tag == tag) {
-            const section *s = &secs[i];
-            if (s->elem_size != elem || s->offset % ALIGN != 0 || s->offset > len ||
-                s->count > (len - s->offset) / elem)
-                return NULL;
-            return s;
-        }
-    return NULL;
-}
-
-/* Checks every node: children after their parent (so no cycles) and of no other
- * parent (a tree, not a DAG), leaf ranges inside the triangles, disjoint and
- * covering them all,
- * finite boxes, depth within the traversal stacks. Returns 1 if valid (0 also
- * out of memory). */
-static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint32_t *depth_out)
-{
-    uint8_t *depth = calloc(nn ? nn : 1, 1), *used = calloc(ntris ? ntris : 1, 1);
-    int ok = nn > 0 && depth && used;
-    if (!ok) {
-        free(depth);
-        free(used);
-        return 0;
+    (void)worker;
+    sum_ctx *c = arg;
+    for (uint32_t i = begin; i < end; i++) {
+        uint64_t at = (uint64_t)i * SF_CHUNK_BYTES, n = c->n - at < SF_CHUNK_BYTES ? c->n - at : SF_CHUNK_BYTES;
+        if (dp_sha256_digest(c->data + at, (size_t)n, c->digests[i]) != 0)
+            atomic_store(&c->failed, 1);
     }
-    depth[0] = 1;
-    uint32_t maxd = 1;
-    for (uint32_t i = 0; i < nn && ok; i++) {
-        const bvh_node *n = &nodes[i];
-        for (int k = 0; k < 3; k++)
-            ok &= isfinite(n->bmin[k]) && isfinite(n->bmax[k]) && n->bmin[k] <= n->bmax[k];
-        if (n->count > 0) {
-            ok &= n->first <= ntris && n->count <= ntris - n->first;
-            /* Leaves partition the triangles: overlapping ranges would let a
-             * small file cost O(ntris^2) triangle tests per ray. */
-            for (uint32_t t = n->first; ok && t < n->first + n->count; t++)
-                ok = !used[t]++;
-        } else if (!(nn == 1 && ntris == 0)) {
-            ok &= n->first > i && n->first < nn - 1 && depth[i] > 0 && depth[i] < BVH_MAX_DEPTH;
-            /* One parent per node: children shared by two parents make a DAG whose
-             * traversal visits 2^depth nodes (81 nodes: days per ray). */
-            ok = ok && depth[n->first] == 0 && depth[n->first + 1] == 0;
-            if (ok)
-                depth[n->first] = depth[n->first + 1] = (uint8_t)(depth[i] + 1);
-            if (ok && depth[i] + 1u > maxd)
-                maxd = depth[i] + 1u;
-        }
-    }
-    for (uint32_t i = 0; i < nn && ok; i++)
-        ok &= depth[i] > 0; /* every node reached from the root */
-    /* ... and every triangle in a leaf: a prepared scene keeps its triangles in
-     * the wide tree's blocks only, which hold what the leaves hold. */
-    for (uint32_t t = 0; t < ntris && ok; t++)
-        ok &= used[t] == 1;
-    free(depth);
-    free(used);
-    *depth_out = maxd;
-    return ok;
-}
-
-/* The sections a scene file must have, each checked to lie inside the file; the
- * pointers point into secs, the table copied from the file. */
-typedef struct file_sections {
-    section secs[MAX_SECTIONS];
-    const section *meta, *tris, *nodes, *pfa8, *pfsh, *flags, *height, *diag;
-} file_sections;
-
-#define BAD_RC(...) (dp_fail(err, DP_ERR_INVALID, "file", __VA_ARGS__), -1)
-
-/* Checks the fingerprint (magic, byte order, version, sizes, checksum) and finds
- * every section, with the counts they must agree on. Returns 0 with *h and *fs
- * filled, or -1 with err filled (DP_ERR_INVALID, field "file"). */
-static int locate_sections(const unsigned char *p, size_t len, file_header *h, file_sections *fs, dp_error *err)
-{
-    if (len < HEADER_BYTES || !dp_scenefile_sniff(p, len))
-        return BAD_RC("not a dapple scene file (bad magic)");
-    memcpy(h, p, sizeof *h);
-    if (h->endian != ENDIAN_MARK)
-        return BAD_RC("scene file has the wrong byte order");
-    if (h->version != DP_SCENEFILE_VERSION)
-        return BAD_RC("scene file version %u is not supported (this build reads %d)", h->version,
-                      DP_SCENEFILE_VERSION);
-    if (h->header_bytes != HEADER_BYTES || h->file_bytes != len || h->nsections == 0 || h->nsections > MAX_SECTIONS ||
-        HEADER_BYTES + (size_t)h->nsections * sizeof(section) > len)
-        return BAD_RC("scene file is truncated or its sizes are inconsistent (%zu bytes, header says %llu)", len,
-                      (unsigned long long)h->file_bytes);
-    unsigned char sum[32];
-    if (dp_sha256_digest(p + HEADER_BYTES, len - HEADER_BYTES, sum) != 0)
-        return BAD_RC("cannot compute the scene file's checksum (libcrypto)");
-    if (memcmp(sum, h->checksum, 32) != 0)
-        return BAD_RC("scene file checksum mismatch: the file is corrupted");
-    const section *secs = fs->secs;
-    memcpy(fs->secs, p + HEADER_BYTES, h->nsections * sizeof(section));
-    fs->meta = find_section(secs, h->nsections, SEC_META, 1, len);
-    fs->tris = find_section(secs, h->nsections, SEC_TRIS, sizeof(dp_tri), len);
-    fs->nodes = find_section(secs, h->nsections, SEC_NODE, sizeof(bvh_node), len);
-    fs->pfa8 = find_section(secs, h->nsections, SEC_PFA8, 1, len);
-    fs->pfsh = find_section(secs, h->nsections, SEC_PFSH, sizeof(int16_t), len);
-    fs->flags = find_section(secs, h->nsections, SEC_PFFL, 1, len);
-    fs->height = find_section(secs, h->nsections, SEC_PFHT, 1, len);
-    fs->diag = find_section(secs, h->nsections, SEC_PFDG, sizeof(float), len);
-    if (!fs->meta || !fs->tris || !fs->nodes || !fs->pfa8 || !fs->pfsh || !fs->flags || !fs->height || !fs->diag)
-        return BAD_RC("scene file lacks a section or a section lies outside the file");
-    if (fs->tris->count == 0 || fs->tris->count > DP_MAX_TRIANGLES || fs->nodes->count == 0 ||
-        fs->nodes->count > 2 * fs->tris->count)
-        return BAD_RC("scene file holds %llu triangles and %llu nodes", (unsigned long long)fs->tris->count,
-                      (unsigned long long)fs->nodes->count);
-    uint64_t nn = fs->nodes->count;
-    if (fs->flags->count != nn || fs->height->count != nn || fs->diag->count != nn)
-        return BAD_RC("scene file's node arrays disagree in length");
     return 0;
 }
 
-/* Checks what the file holds against what traversal and rendering trust:
- * triangles, the tree, the description (parsed into s, after its bounds) and the
- * prefilter arrays. Returns NULL if all is sound, else why not (which may point
- * into merr). Sets *depth to the tree's depth. */
-static const char *check_contents(dp_scene *s, const unsigned char *p, const file_sections *fs, const cJSON *scj,
-                                  uint32_t *depth, dp_error *merr)
+int sf_checksum(const unsigned char *data, uint64_t n, int threads, unsigned char out[32])
 {
-    uint32_t nt = (uint32_t)fs->tris->count, nn = (uint32_t)fs->nodes->count;
-    const dp_tri *tris = (const dp_tri *)(p + fs->tris->offset);
-    const char *why = NULL;
-    dp_vec3 lo = tris[0].v[0], hi = lo;
-    for (uint32_t i = 0; i < nt && !why; i++) {
-        /* The loaders never let a degenerate triangle in (trilist.h), and the
-         * renderer normalises its normal: an overflowing one would give NaN. */
-        if (!(tris[i].alpha >= 0.0f && tris[i].alpha <= 1.0f) ||
-            dp_tri_is_degenerate(tris[i].v[0], tris[i].v[1], tris[i].v[2]))
-            why = "a triangle is degenerate, has a non-finite vertex or an opacity outside [0, 1]";
-        for (int k = 0; k < 3; k++) {
-            lo = v3_min(lo, tris[i].v[k]);
-            hi = v3_max(hi, tris[i].v[k]);
-        }
-    }
-    /* Before the description: its camera and AO defaults derive from the bounds
-     * (a description without "camera" would get eye == look_at). */
-    s->bmin = lo;
-    s->bmax = hi;
-    if (!why && !nodes_valid((const bvh_node *)(p + fs->nodes->offset), nn, nt, depth))
-        why = "the BVH's node indices, ranges or boxes are invalid";
-    if (!why && dp_scene_parse_meta(scj, s, merr) != DP_OK)
-        why = merr->message;
-    int basis = s->prefilter.build.basis;
-    const uint64_t na = fs->pfa8->count, ns = fs->pfsh->count;
-    if (!why && (basis == PF_SH6 ? (ns != (uint64_t)nn * PF_SH6_COEFFS || na != 0)
-                                 : (na != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ns != 0)))
-        why = "the node opacities do not match the basis";
-    const float *diag = (const float *)(p + fs->diag->offset);
-    /* +inf is what the prefilter stores for a box whose diagonal overflows float
-     * (coordinates near 3e38), so refusing it would refuse a scene's own file.
-     * Nothing in a traversal reads these (it measures the box itself). */
-    for (uint32_t i = 0; i < nn && !why; i++)
-        if (!(diag[i] >= 0.0f))
-            why = "a node diagonal is negative or NaN";
-    return why;
-}
-
-/* Takes the file facts (dropped degenerates, solid components) and the scene's
- * name, where sound, from the metadata into s. */
-static void read_file_facts(dp_scene *s, const cJSON *meta, const cJSON *scj)
-{
-    const cJSON *fi = cJSON_GetObjectItemCaseSensitive(meta, "file");
-    const cJSON *dd = cJSON_GetObjectItemCaseSensitive(fi, "degenerate_dropped");
-    const cJSON *sc = cJSON_GetObjectItemCaseSensitive(fi, "solid_components");
-    if (cJSON_IsNumber(dd) && dd->valuedouble >= 0 && dd->valuedouble < 4e9)
-        s->geom.degenerate = (uint32_t)dd->valuedouble;
-    if (cJSON_IsNumber(sc) && sc->valuedouble >= 0 && sc->valuedouble < 4e9)
-        s->pf.solid_components = (uint32_t)sc->valuedouble;
-    const cJSON *nm = cJSON_GetObjectItemCaseSensitive(scj, "name");
-    if (cJSON_IsString(nm) && strlen(nm->valuestring) < sizeof s->name &&
-        strspn(nm->valuestring, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.") ==
-            strlen(nm->valuestring))
-        snprintf(s->name, sizeof s->name, "%s", nm->valuestring);
-}
-
-/* Copies the checked arrays out of the file (the buffer belongs to the caller)
- * into s and derives the counts. Returns DP_OK or DP_ERR_NOMEM (nothing reported;
- * s keeps what was allocated, for dp_scene_free). */
-static dp_status copy_arrays(dp_scene *s, const unsigned char *p, const file_sections *fs, uint32_t depth)
-{
-    uint32_t nt = (uint32_t)fs->tris->count, nn = (uint32_t)fs->nodes->count;
-    const dp_tri *tris = (const dp_tri *)(p + fs->tris->offset);
-    s->bvh.tris = malloc((size_t)nt * sizeof(dp_tri));
-    s->bvh.nodes = dp_alloc_big((size_t)nn * sizeof(bvh_node));
-    dp_prefilter *pf = &s->pf;
-    pf->params = s->prefilter.build;
-    pf->nnodes = nn;
-    if (pf->params.basis == PF_SH6)
-        pf->sh = dp_alloc_big(fs->pfsh->count * sizeof(int16_t));
-    else
-        pf->alpha8 = dp_alloc_big(fs->pfa8->count); /* as pf_build allocates them */
-    pf->flags = dp_alloc_big(nn);
-    pf->height = dp_alloc_big(nn);
-    pf->diag = malloc((size_t)nn * sizeof(float));
-    if (!s->bvh.tris || !s->bvh.nodes || (!pf->sh && !pf->alpha8) || !pf->flags || !pf->height ||
-        !pf->diag)
-        return DP_ERR_NOMEM;
-    memcpy(s->bvh.tris, tris, (size_t)nt * sizeof(dp_tri));
-    memcpy(s->bvh.nodes, p + fs->nodes->offset, (size_t)nn * sizeof(bvh_node));
-    if (pf->sh)
-        memcpy(pf->sh, p + fs->pfsh->offset, fs->pfsh->count * sizeof(int16_t));
-    else
-        memcpy(pf->alpha8, p + fs->pfa8->offset, fs->pfa8->count);
-    memcpy(pf->flags, p + fs->flags->offset, nn);
-    memcpy(pf->height, p + fs->height->offset, nn);
-    memcpy(pf->diag, p + fs->diag->offset, (size_t)nn * sizeof(float));
-    s->geom.count = nt; /* a prepared scene keeps only the BVH's copy */
-    s->bvh.ntris = nt;
-    s->bvh.nnodes = nn;
-    s->bvh.depth = depth;
-    s->bvh.all_opaque = 1;
-    for (uint32_t i = 0; i < nt; i++)
-        s->bvh.all_opaque &= tris[i].alpha == 1.0f;
-    for (uint32_t i = 0; i < nn; i++) {
-        pf->flags[i] &= PF_FLAG_OPAQUE | PF_FLAG_MEASURE;
-        if (pf->flags[i] & PF_FLAG_OPAQUE)
-            pf->opaque_nodes++;
-        else
-            pf->translucent_nodes++;
-    }
-    s->info.translucent_nodes = pf->translucent_nodes;
-    s->info.opaque_nodes = pf->opaque_nodes;
-    return pf_stop_bounds(pf, &s->bvh, NULL);
-}
-
-int dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1])
-{
-    dp_sha256 c;
-    dp_sha256_init(&c);
-    dp_sha256_update(&c, DP_SCENEFILE_CONTENT_VERSION "\n", sizeof DP_SCENEFILE_CONTENT_VERSION);
-    if (len > HEADER_BYTES)
-        dp_sha256_update(&c, (const unsigned char *)data + HEADER_BYTES, len - HEADER_BYTES);
-    unsigned char d[DP_SHA256_BYTES];
-    int rc = dp_sha256_final(&c, d);
-    dp_hex_encode(d, sizeof d, out);
-    if (rc != 0)
-        out[0] = '\0';
+    uint64_t nchunks = (n + SF_CHUNK_BYTES - 1) / SF_CHUNK_BYTES;
+    sum_ctx c = {data, n, malloc((nchunks ? nchunks : 1) * DP_SHA256_BYTES), 0};
+    if (!c.digests)
+        return -1;
+    dp_parallel_for(threads, (uint32_t)nchunks, 1, sum_chunks, &c);
+    int rc = atomic_load(&c.failed) ? -1 : dp_sha256_digest(c.digests, nchunks * DP_SHA256_BYTES, out);
+    free(c.digests);
     return rc;
 }
 
-dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *err)
+int sf_threads(void)
 {
-    const unsigned char *p = data;
-    file_header h;
-    file_sections fs;
-    if (locate_sections(p, len, &h, &fs, err) != 0)
-        return NULL;
-    cJSON *meta = cJSON_ParseWithLength((const char *)p + fs.meta->offset, fs.meta->count);
-    const cJSON *scj = meta ? cJSON_GetObjectItemCaseSensitive(meta, "scene") : NULL;
-    if (!cJSON_IsObject(scj)) {
-        cJSON_Delete(meta);
-        return BAD("scene file's description is not valid JSON");
-    }
-    dp_scene *s = calloc(1, sizeof *s);
-    if (!s) {
-        cJSON_Delete(meta);
-        dp_fail(err, DP_ERR_NOMEM, "file", "out of memory");
-        return NULL;
-    }
-    atomic_init(&s->refs, 1);
-    dp_trilist_init(&s->geom);
-    uint32_t depth = 0;
-    dp_error merr;
-    const char *why = check_contents(s, p, &fs, scj, &depth, &merr);
-    if (why) {
-        char msg[256];
-        snprintf(msg, sizeof msg, "%s", why);
-        cJSON_Delete(meta);
-        dp_scene_free(s);
-        return BAD("scene file rejected: %s", msg);
-    }
-    read_file_facts(s, meta, scj);
-    cJSON_Delete(meta);
-    if (copy_arrays(s, p, &fs, depth) != DP_OK) {
-        dp_scene_free(s);
-        dp_fail(err, DP_ERR_NOMEM, "file", "out of memory loading a scene file of %zu bytes", len);
-        return NULL;
-    }
-    if (bvhw_build(&s->bvh, err) != DP_OK) {
-        dp_scene_free(s);
-        return NULL;
-    }
-    bvh_drop_triangles(&s->bvh); /* as a prepared scene: the blocks hold them */
-    if (id) {
-        memcpy(id, h.id, DP_SCENEFILE_ID_LEN);
-        id[DP_SCENEFILE_ID_LEN] = '\0';
-    }
-    return s;
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > 16 ? 16 : (int)n;
 }
 
-dp_scene *dp_scenefile_read(const char *path, char *id, dp_error *err)
+int dp_scenefile_sniff(const void *data, size_t len) { return len >= 8 && memcmp(data, SF_MAGIC, 8) == 0; }
+
+int dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1])
 {
-    char *buf;
-    size_t len;
-    if (dp_read_file(path, MAX_FILE_BYTES, "file", &buf, &len, err) != DP_OK)
-        return NULL;
-    dp_scene *s = dp_scenefile_decode(buf, len, id, err);
-    free(buf);
-    return s;
+    /* The checksum is a SHA-256 tree over the same bytes: hashing it stands for
+     * hashing them, at the checksum's speed. Recomputed, never read from the header. */
+    unsigned char sum[DP_SHA256_BYTES], d[DP_SHA256_BYTES];
+    out[0] = '\0';
+    const unsigned char *p = data;
+    if (sf_checksum(p + (len > SF_HEADER_BYTES ? SF_HEADER_BYTES : len), len > SF_HEADER_BYTES ? len - SF_HEADER_BYTES : 0,
+                    sf_threads(), sum) != 0)
+        return -1;
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, DP_SCENEFILE_CONTENT_VERSION "\n", sizeof DP_SCENEFILE_CONTENT_VERSION);
+    dp_sha256_update(&c, sum, sizeof sum);
+    if (dp_sha256_final(&c, d) != 0)
+        return -1;
+    dp_hex_encode(d, sizeof d, out);
+    return 0;
 }
 
 dp_status dp_scenefile_write(const dp_scene *s, const char *id, const char *path, dp_error *err)
@@ -502,13 +230,14 @@ dp_status dp_scenefile_write(const dp_scene *s, const char *id, const char *path
     dp_status st = dp_scenefile_encode(s, id, &buf, &len, err);
     if (st != DP_OK)
         return st;
-    FILE *f = fopen(path, "wb");
-    int ok = f && fwrite(buf, 1, len, f) == len;
-    ok = f && fclose(f) == 0 && ok;
+    st = dp_write_file_atomic(path, buf, len, "output", err);
     free(buf);
-    if (!ok) {
-        unlink(path);
-        return dp_fail(err, DP_ERR_IO, "output", "cannot write %s: %s", path, strerror(errno));
-    }
-    return DP_OK;
+    return st;
+}
+
+int dp_scenefile_seal(unsigned char *buf, size_t len)
+{
+    if (len < SF_HEADER_BYTES)
+        return -1;
+    return sf_checksum(buf + SF_HEADER_BYTES, len - SF_HEADER_BYTES, sf_threads(), buf + offsetof(sf_header, checksum));
 }

@@ -483,8 +483,25 @@ void dp_scene_destroy(dp_scene *s)
     if (!s)
         return;
     dp_trilist_free(&s->geom);
+    if (s->backing) {
+        /* in the file's bytes: only bvh.tris and pf.stop_d2 are the scene's own */
+        s->bvh.nodes = NULL;
+        s->bvh.wide.nodes = NULL;
+        s->bvh.wide.folded = NULL;
+        s->bvh.wide.blocks = NULL;
+        s->bvh.wide.sub = NULL;
+        s->pf.alpha8 = NULL;
+        s->pf.sh = NULL;
+        s->pf.flags = NULL;
+        s->pf.height = NULL;
+        s->pf.diag = NULL;
+    }
     bvh_free(&s->bvh);
     pf_free(&s->pf);
+    if (s->backing_mapped)
+        dp_unmap_file(s->backing, s->backing_bytes);
+    else
+        free(s->backing);
     free(s);
 }
 

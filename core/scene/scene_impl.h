@@ -28,6 +28,11 @@ struct dp_scene {
     double load_seconds;
     dp_prepare_info info;
     atomic_int refs;         /* references held (dp_scene_retain / dp_scene_release) */
+    /* A scene read from a scene file: its tree and prefilter arrays point into
+     * these bytes (core/io/scenefile_read.c) and are never freed one by one. */
+    void *backing;
+    size_t backing_bytes;
+    int backing_mapped;      /* a read-only mapping of the file (munmap), else a dp_alloc_big copy (free) */
 };
 
 /* Frees the scene and everything it owns, whatever its references; NULL is

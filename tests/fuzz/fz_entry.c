@@ -26,9 +26,8 @@
         }                                                                                        \
     } while (0)
 
-#define FZ_HEADER_BYTES 128 /* core/io/scenefile.c: checksum at 32..63 covers [128, len) */
+#define FZ_HEADER_BYTES 128 /* core/io/scenefile_format.h: the checksum at 32..63 covers [128, len) */
 #define FZ_FILE_BYTES_AT 24
-#define FZ_CHECKSUM_AT 32
 
 static char scratch[64]; /* the scene target's base_dir, "" until made */
 
@@ -389,12 +388,8 @@ int fz_scenefile(const uint8_t *data, size_t size)
         uint64_t n = len;
         memcpy(buf + FZ_FILE_BYTES_AT, &n, sizeof n);
     }
-    if (len >= FZ_HEADER_BYTES && (data[0] & 1)) {
-        dp_sha256 c;
-        dp_sha256_init(&c);
-        dp_sha256_update(&c, buf + FZ_HEADER_BYTES, len - FZ_HEADER_BYTES);
-        dp_sha256_final(&c, buf + FZ_CHECKSUM_AT);
-    }
+    if (len >= FZ_HEADER_BYTES && (data[0] & 1))
+        FZ_CHECK(dp_scenefile_seal(buf, len) == 0);
     char id[DP_SCENEFILE_ID_LEN + 1];
     dp_error err;
     dp_error_clear(&err);

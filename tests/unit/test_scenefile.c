@@ -7,6 +7,7 @@
 
 #include "core/util/hash.h"
 #include "core/io/scenefile.h"
+#include "core/io/scenefile_format.h"
 #include "helpers.h"
 #include "test.h"
 
@@ -19,13 +20,78 @@ static const char *SCENE = "{\"name\":\"filetest\",\"geometry\":[{\"procedural\"
                            "\"prefilter\":{\"basis\":\"sh6\",\"lambda\":1.5,\"transmittance\":\"flat\"}}";
 
 /* Recomputes the header checksum after a deliberate edit (a hostile, well-formed file). */
-static void reseal(unsigned char *buf, size_t len)
+static void reseal(unsigned char *buf, size_t len) { CHECK(dp_scenefile_seal(buf, len) == 0); }
+
+/* The section table entry of tag in a file's bytes (aborts the test if absent). */
+static sf_section *section_of(unsigned char *buf, uint32_t tag)
 {
-    dp_sha256 c;
-    dp_sha256_init(&c);
-    dp_sha256_update(&c, buf + 128, len - 128);
-    dp_sha256_final(&c, buf + 32);
+    sf_header h;
+    memcpy(&h, buf, sizeof h);
+    for (uint32_t i = 0; i < h.nsections; i++) {
+        sf_section *s = (sf_section *)(buf + SF_HEADER_BYTES) + i;
+        if (s->tag == tag)
+            return s;
+    }
+    fprintf(stderr, "no section %08x\n", tag);
+    abort();
 }
+
+/* Edits a copy of file (len bytes) with fn, reseals it, and checks it is refused with `why` in the message. */
+static void refused_after(const unsigned char *file, size_t len, void (*fn)(unsigned char *), const char *why)
+{
+    unsigned char *b = malloc(len);
+    memcpy(b, file, len);
+    fn(b);
+    reseal(b, len);
+    dp_error err;
+    dp_scene *s = dp_scenefile_decode(b, len, NULL, &err);
+    CHECK_MSG(!s && err.code == DP_ERR_INVALID && strstr(err.message, why), "wanted \"%s\", got \"%s\"", why,
+              s ? "accepted" : err.message);
+    dp_scene_free(s);
+    free(b);
+}
+
+#define AT(buf, tag, type) ((type *)((buf) + section_of(buf, tag)->offset))
+static void bvh_root_outside(unsigned char *b) { AT(b, SEC_NODE, bvh_node)->first = 0x7fffffff; }
+static void nan_vertex(unsigned char *b) { AT(b, SEC_BLK4, tri4_block)->v[1][1][0] = NAN; }
+static void opacity_of_two(unsigned char *b) { AT(b, SEC_BLK4, tri4_block)->alpha[0] = 2.0f; }
+static void lane_twice(unsigned char *b) { tri4_block *k = AT(b, SEC_BLK4, tri4_block); k[1].id[0] = k[0].id[0]; }
+static void wide_cycle(unsigned char *b)
+{
+    bvhw_node *n = AT(b, SEC_WNOD, bvhw_node);
+    for (int c = 0; c < BVHW_WIDTH; c++)
+        if (n[1].child[c] != BVHW_EMPTY && !bvhw_is_leaf(n[1].child[c])) {
+            n[1].child[c] = 0; /* back to the root: a cycle */
+            return;
+        }
+    n[1].child[0] = 0;
+}
+static void wide_leaf_outside(unsigned char *b)
+{
+    bvhw_node *n = AT(b, SEC_WNOD, bvhw_node);
+    for (int c = 0; c < BVHW_WIDTH; c++)
+        if (bvhw_is_leaf(n[0].child[c])) {
+            n[0].child[c] = BVHW_LEAF | (0xfffffffu << 3) | 1u;
+            return;
+        }
+    n[0].child[0] = BVHW_LEAF | (0xfffffffu << 3) | 1u;
+}
+static void empty_slot_with_a_box(unsigned char *b)
+{
+    bvhw_node *n = AT(b, SEC_WNOD, bvhw_node);
+    int last = BVHW_WIDTH - 1;
+    n[0].child[last] = BVHW_EMPTY;
+    for (int k = 0; k < 3; k++)
+        n[0].lo[k][last] = 0.0f, n[0].hi[k][last] = 1.0f;
+}
+static void folded_ref_outside(unsigned char *b)
+{
+    bvhw_folded *f = AT(b, SEC_WFLD, bvhw_folded);
+    f[0].n = 1;
+    f[0].ref[0] = 0x7fffffff;
+}
+static void unknown_flag(unsigned char *b) { AT(b, SEC_PFFL, uint8_t)[0] |= 0x80; }
+static void unknown_required_section(unsigned char *b) { section_of(b, SEC_PFHT)->tag = SF_TAG('X', 'T', 'R', 'A'); }
 
 TEST(scene_file_round_trip_renders_identically)
 {
@@ -96,30 +162,17 @@ TEST(scene_file_refuses_corrupt_truncated_and_hostile_files)
     memcpy(b, buf, len);
     b[12] = 0x01, b[13] = 0x02, b[14] = 0x03, b[15] = 0x04;
     CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "byte order"));
-    /* Hostile but checksummed: a node pointing outside the tree, a NaN vertex, an opacity of 2. */
-    uint64_t node_off, tri_off;
-    memcpy(&tri_off, buf + 128 + 24 * 1 + 8, 8);
-    memcpy(&node_off, buf + 128 + 24 * 2 + 8, 8);
-    memcpy(b, buf, len);
-    bvh_node root;
-    memcpy(&root, b + node_off, sizeof root);
-    root.first = 0x7fffffff;
-    memcpy(b + node_off, &root, sizeof root);
-    reseal(b, len);
-    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "BVH"));
-    memcpy(b, buf, len);
-    dp_tri t;
-    memcpy(&t, b + tri_off, sizeof t);
-    t.v[1].y = NAN;
-    memcpy(b + tri_off, &t, sizeof t);
-    reseal(b, len);
-    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "triangle"));
-    memcpy(b, buf, len);
-    memcpy(&t, b + tri_off, sizeof t);
-    t.alpha = 2.0f;
-    memcpy(b + tri_off, &t, sizeof t);
-    reseal(b, len);
-    CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "opacity"));
+    /* Hostile but checksummed: each index and value a traversal follows. */
+    refused_after(buf, len, bvh_root_outside, "BVH");
+    refused_after(buf, len, nan_vertex, "triangle");
+    refused_after(buf, len, opacity_of_two, "opacity");
+    refused_after(buf, len, lane_twice, "two lanes");
+    refused_after(buf, len, wide_cycle, "child index");
+    refused_after(buf, len, wide_leaf_outside, "blocks are out of range");
+    refused_after(buf, len, empty_slot_with_a_box, "box");
+    refused_after(buf, len, folded_ref_outside, "folded");
+    refused_after(buf, len, unknown_flag, "flags");
+    refused_after(buf, len, unknown_required_section, "does not know");
     /* Unreadable path: an I/O error. */
     CHECK(!dp_scenefile_read("/nonexistent/scene.dapple", NULL, &err) && err.code == DP_ERR_IO);
     free(b);
