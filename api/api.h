@@ -195,6 +195,8 @@ typedef struct api_scene_view {
     size_t bytes;
     double load_seconds, prepare_seconds;
     int renders;                   /* renders holding it now */
+    const char *source;            /* built, cache, peer, upload; NULL until ready */
+    double source_seconds;         /* how long getting it from there took */
 } api_scene_view;
 
 /* The scene summary of API.md. Returns a new object (NULL out of memory). */

@@ -122,6 +122,13 @@ cJSON *api_scene_summary(const api_scene_view *v)
         cJSON_AddNullToObject(o, "build_seconds");
     cJSON_AddNumberToObject(o, "prepare_seconds", secs(v->prepare_seconds));
     cJSON_AddNumberToObject(o, "renders", v->renders);
+    if (v->source) {
+        cJSON_AddStringToObject(o, "source", v->source);
+        cJSON_AddNumberToObject(o, "source_seconds", secs(v->source_seconds));
+    } else {
+        cJSON_AddNullToObject(o, "source");
+        cJSON_AddNullToObject(o, "source_seconds");
+    }
     return o;
 }
 

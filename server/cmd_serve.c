@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -37,7 +38,8 @@ static void serve_usage(FILE *f)
         "  --scene-root DIR            mesh paths of posted scenes are relative to DIR and may not leave it\n"
         "                              (default: the working directory)\n"
         "  --scene FILE.json           load this scene at start-up (repeatable; mesh paths relative to the\n"
-        "                              file); /readyz answers 503 until every start-up scene is ready\n"
+        "                              file); /readyz answers 503 until every start-up scene is ready; a\n"
+        "                              prefiltered FILE.dapple is mapped and listed under its content id\n"
         "  --no-default-scene          do not load the built-in `default` scene (a ~500k-triangle tree)\n"
         "  --workers N                 render worker threads (default: one per online core)\n"
         "  --isa PATH                  scalar | sse2 | avx2 | avx512 | auto: the traversal kernels' SIMD path\n"
@@ -68,6 +70,10 @@ static void serve_usage(FILE *f)
         "  --queue-wait S              a render (not async) finding the queue full waits up to S seconds,\n"
         "                              suspended, for a slot before its 503; the client with the fewest\n"
         "                              jobs queued gets the next slot; 0: 503 at once (default 2)\n"
+        "  --cache-dir DIR             prefiltered scene files shared with other daemons (NFS is fine): a\n"
+        "                              scene is looked up as DIR/ID.dapple and mapped before it is built,\n"
+        "                              and written there (atomically) once built; a bad file is moved aside\n"
+        "  --cache-max-bytes N         size of DIR at most; the least recently used files go (default: no limit)\n"
         "  --quiet                     no request log lines (start-up and errors are still logged)\n"
         "  -h, --help                  this text\n\n"
         "Logs are JSON lines on stderr, one per request: method, path, status, ms, bytes.\n");
@@ -214,6 +220,8 @@ static const struct option SERVE_OPTS[] = {
     {"max-render-seconds", required_argument, NULL, O_VALUE},
     {"max-result-bytes", required_argument, NULL, O_VALUE},
     {"max-transfers", required_argument, NULL, O_VALUE},
+    {"cache-dir", required_argument, NULL, O_VALUE},
+    {"cache-max-bytes", required_argument, NULL, O_VALUE},
     {NULL, 0, NULL, 0},
 };
 
@@ -297,6 +305,18 @@ static int parse_flags(int argc, char **argv, srv_config *c)
                 c->max_request_rays = (uint64_t)d;
             else
                 c->max_render_seconds = d;
+        } else if (!strcmp(a, "--cache-dir")) {
+            if (mkdir(v, 0755) != 0 && errno != EEXIST)
+                return bad(a, "cannot be created");
+            /* absolute: the daemon's working directory is not the caller's (--scene-root) */
+            static char cache_abs[PATH_MAX];
+            if (access(v, R_OK | W_OK | X_OK) != 0 || !realpath(v, cache_abs))
+                return bad(a, "is not a readable and writable directory");
+            c->cache_dir = cache_abs;
+        } else if (!strcmp(a, "--cache-max-bytes")) {
+            if (srv_parse_size(v, SRV_SIZE_CEILING, &z))
+                return bad(a, "must be a size in bytes up to 1024T, e.g. 512M or 4G");
+            c->cache_max_bytes = z;
         } else if (!strcmp(a, "--scene-root")) {
             if (access(v, R_OK | X_OK) != 0)
                 return bad(a, "is not a readable directory");
@@ -353,9 +373,40 @@ static int parse_flags(int argc, char **argv, srv_config *c)
     return -1;
 }
 
-/* Reads a start-up scene file and queues its load (mesh paths relative to its folder). */
+/* Maps a start-up prefiltered scene file and lists it ready under its content
+ * id (as a PUT would). Returns 0 or -1 (logged). */
+static int load_prefiltered(srv *s, const char *path)
+{
+    double t0 = dp_now_seconds();
+    dp_error err;
+    dp_error_clear(&err);
+    dp_scene *sc = dp_scenefile_map(path, NULL, &err);
+    char cid[DP_SCENEFILE_ID_LEN + 1];
+    if (!sc || dp_scenefile_scene_content_id(sc, cid) != 0) {
+        fprintf(stderr, "dappled serve: --scene %s: %s\n", path, sc ? "cannot hash it" : err.message);
+        dp_scene_release(sc);
+        return -1;
+    }
+    api_response e;
+    api_response_init(&e);
+    int rc = srv_registry_install(s->reg, sc, cid, "file", t0, &e);
+    if (rc != 0)
+        fprintf(stderr, "dappled serve: --scene %s: %.*s\n", path, (int)e.body_len, e.body ? e.body : "");
+    api_response_free(&e);
+    return rc;
+}
+
+/* Reads a start-up scene file and queues its load (mesh paths relative to its
+ * folder); a prefiltered scene file is mapped instead. */
 static int load_file(srv *s, const char *path)
 {
+    FILE *f = fopen(path, "rb");
+    char magic[8];
+    size_t nm = f ? fread(magic, 1, sizeof magic, f) : 0;
+    if (f)
+        fclose(f);
+    if (dp_scenefile_sniff(magic, nm))
+        return load_prefiltered(s, path);
     srv_load ld;
     memset(&ld, 0, sizeof ld);
     dp_error err;

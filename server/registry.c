@@ -147,6 +147,8 @@ cJSON *srv_scene_summary_locked(const srv_scene *sc)
         .load_seconds = sc->load_seconds,
         .prepare_seconds = sc->prepare_seconds,
         .renders = sc->renders,
+        .source = sc->state == SC_READY && sc->source[0] ? sc->source : NULL,
+        .source_seconds = sc->source_seconds,
     };
     return api_scene_summary(&v);
 }

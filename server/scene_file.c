@@ -70,38 +70,14 @@ static void *export_main(void *arg)
     return NULL;
 }
 
-/* Verifies the file, checks its id and the budget, and lists it ready. */
-static void install(file_job *j, api_response *resp)
+int srv_registry_install(srv_registry *r, dp_scene *s, const char *id, const char *source, double t0,
+                         api_response *resp)
 {
-    srv_registry *r = j->reg;
-    dp_error err;
-    dp_error_clear(&err);
-    char fid[DP_SCENEFILE_ID_LEN + 1];
-    double t0 = dp_now_seconds();
-    dp_scene *s = dp_scenefile_decode(j->body, j->len, fid, &err);
-    if (!s) {
-        api_error_from_dp(resp, &err);
-        return;
-    }
-    /* The id written in the file is its sender's word; the id it is listed
-     * under is the one its content hashes to. */
-    char cid[65];
-    if (dp_scenefile_content_id(j->body, j->len, cid) != 0) {
-        dp_scene_release(s);
-        api_error(resp, API_INTERNAL, "id", "cannot compute the file's content id (libcrypto)");
-        return;
-    }
-    if (strcmp(cid, j->id) != 0) {
-        dp_scene_release(s);
-        api_error(resp, API_BAD_REQUEST, "id", "the file's content id is %s, not \"%.64s\" (it was exported as "
-                  "scene \"%.64s\"); PUT it to /v1/scenes/%s/prefiltered", cid, j->id, fid, cid);
-        return;
-    }
     size_t bytes = dp_scene_bytes(s);
     pthread_mutex_lock(&r->lock);
     srv_scene *old = NULL, *clash = NULL;
     for (srv_scene *sc = r->list; sc; sc = sc->next) {
-        if (sc->listed && (strcmp(sc->id, j->id) == 0 || strcmp(sc->content_id, j->id) == 0))
+        if (sc->listed && (strcmp(sc->id, id) == 0 || strcmp(sc->content_id, id) == 0))
             old = sc;
         else if (sc->listed && dp_scene_name(s)[0] && strcmp(sc->name, dp_scene_name(s)) == 0)
             clash = sc;
@@ -112,12 +88,11 @@ static void install(file_job *j, api_response *resp)
         pthread_mutex_unlock(&r->lock);
         dp_scene_release(s);
         api_response_json(resp, 200, o);
-        return;
+        return 0;
     }
     if (clash || (max && r->bytes + bytes > max) || old) {
         if (old)
-            api_error(resp, API_CONFLICT, "id", "scene %s failed to load here; delete it before installing it",
-                      j->id);
+            api_error(resp, API_CONFLICT, "id", "scene %s failed to load here; delete it before installing it", id);
         else if (clash)
             api_error(resp, API_CONFLICT, "name", "a different scene named \"%s\" is resident (id %s)", dp_scene_name(s),
                       clash->id);
@@ -126,18 +101,19 @@ static void install(file_job *j, api_response *resp)
                       "%.1f MiB and %.1f MiB are resident", bytes / 1048576.0, max / 1048576.0, r->bytes / 1048576.0);
         pthread_mutex_unlock(&r->lock);
         dp_scene_release(s);
-        return;
+        return -1;
     }
     srv_scene *sc = calloc(1, sizeof *sc);
     if (!sc) {
         pthread_mutex_unlock(&r->lock);
         dp_scene_release(s);
         api_error(resp, API_INTERNAL, NULL, "out of memory");
-        return;
+        return -1;
     }
-    snprintf(sc->id, sizeof sc->id, "%s", j->id);
-    snprintf(sc->content_id, sizeof sc->content_id, "%s", j->id);
+    snprintf(sc->id, sizeof sc->id, "%s", id);
+    snprintf(sc->content_id, sizeof sc->content_id, "%s", id);
     snprintf(sc->name, sizeof sc->name, "%s", dp_scene_name(s));
+    snprintf(sc->source, sizeof sc->source, "%s", source);
     atomic_init(&sc->refs, 1); /* the registry's */
     atomic_init(&sc->cancel, 0);
     sc->reg = r;
@@ -147,6 +123,7 @@ static void install(file_job *j, api_response *resp)
     sc->triangles = ss.triangles;
     sc->bytes = bytes;
     sc->load_seconds = dp_now_seconds() - t0;
+    sc->source_seconds = sc->load_seconds;
     sc->state = SC_READY;
     sc->listed = 1;
     sc->next = r->list;
@@ -160,7 +137,40 @@ static void install(file_job *j, api_response *resp)
     cJSON *extra = cJSON_CreateObject();
     cJSON_AddStringToObject(extra, "scene", sc->id);
     cJSON_AddNumberToObject(extra, "triangles", sc->triangles);
+    cJSON_AddStringToObject(extra, "source", source);
     srv_log("info", extra, "scene installed from a prefiltered file");
+    return 0;
+}
+
+/* Verifies the file, checks its id, and lists it ready. */
+static void install(file_job *j, api_response *resp)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    char fid[DP_SCENEFILE_ID_LEN + 1];
+    double t0 = dp_now_seconds();
+    dp_scene *s = dp_scenefile_decode(j->body, j->len, fid, &err);
+    free(j->body); /* the scene keeps its own aligned copy */
+    j->body = NULL;
+    if (!s) {
+        api_error_from_dp(resp, &err);
+        return;
+    }
+    /* The id written in the file is its sender's word; the id it is listed
+     * under is the one its content hashes to. */
+    char cid[65];
+    if (dp_scenefile_scene_content_id(s, cid) != 0) {
+        dp_scene_release(s);
+        api_error(resp, API_INTERNAL, "id", "cannot compute the file's content id (libcrypto)");
+        return;
+    }
+    if (strcmp(cid, j->id) != 0) {
+        dp_scene_release(s);
+        api_error(resp, API_BAD_REQUEST, "id", "the file's content id is %s, not \"%.64s\" (it was exported as "
+                  "scene \"%.64s\"); PUT it to /v1/scenes/%s/prefiltered", cid, j->id, fid, cid);
+        return;
+    }
+    srv_registry_install(j->reg, s, j->id, "upload", t0, resp);
 }
 
 static void *install_main(void *arg)

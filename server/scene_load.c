@@ -198,7 +198,15 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     size_t room_tris = room / (SRV_LOADED_BYTES_PER_TRI + SRV_PREPARED_BYTES_PER_TRI);
     uint32_t limit = !max ? 0 : room_tris >= UINT32_MAX ? UINT32_MAX : room_tris ? (uint32_t)room_tris : 1;
     dp_load_opts opts = {ld->base_dir[0] ? ld->base_dir : NULL, ld->confine, limit};
-    dp_scene *s = dp_scene_parse(ld->json, ld->len, &opts, &err);
+    /* A farm's prefiltered file of this very scene, if one is there: ready as
+     * soon as it is mapped and verified, no parse, no prefilter. */
+    const char *source = "cache";
+    dp_scene *s = srv_cache_get(r->srv, sc->id);
+    if (!s) {
+        source = "built";
+        s = dp_scene_parse(ld->json, ld->len, &opts, &err);
+    }
+    int from_file = strcmp(source, "built") != 0;
     if (!s && err.code == DP_ERR_TOO_LARGE && max && limit < DP_MAX_TRIANGLES) {
         dp_error was = err;
         dp_fail(&err, DP_ERR_TOO_LARGE, was.field, "%.200s: the budget (--max-scene-bytes, %.1f MiB, %.1f MiB "
@@ -212,7 +220,7 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     dp_scene_stats ss = {0};
     if (s)
         dp_scene_get_stats(s, &ss);
-    size_t est = s ? dp_scene_bytes(s) + (size_t)ss.triangles * SRV_PREPARED_BYTES_PER_TRI : 0;
+    size_t est = !s ? 0 : from_file ? dp_scene_bytes(s) : dp_scene_bytes(s) + (size_t)ss.triangles * SRV_PREPARED_BYTES_PER_TRI;
     if (s && err.code == DP_OK && max && r->bytes + est > max)
         dp_fail(&err, DP_ERR_TOO_LARGE, "", "scene %s needs about %.1f MiB; the budget (--max-scene-bytes) is "
                 "%.1f MiB and %.1f MiB are resident", sc->id, est / 1048576.0, max / 1048576.0,
@@ -253,7 +261,7 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
     pthread_mutex_unlock(&r->lock);
 
     double t1 = dp_now_seconds();
-    dp_status st = dp_scene_prepare(s, r->srv->cfg.workers, &sc->cancel, &err);
+    dp_status st = from_file ? DP_OK : dp_scene_prepare(s, r->srv->cfg.workers, &sc->cancel, &err);
     double t_prep = dp_now_seconds() - t1;
 
     pthread_mutex_lock(&r->lock);
@@ -265,7 +273,10 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
         r->bytes = r->bytes - sc->bytes + real;
         sc->bytes = real;
         sc->state = SC_READY;
+        snprintf(sc->source, sizeof sc->source, "%s", source);
+        sc->source_seconds = t_load + t_prep;
         answer_waiters_locked(sc);
+        dp_scene_retain(s); /* for the cache write below, after the lock */
     } else {
         fail_locked(sc, &err, 0);
     }
@@ -279,7 +290,11 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
         cJSON_AddNumberToObject(extra, "triangles", ss.triangles);
         cJSON_AddNumberToObject(extra, "load_s", api_json_fixed(t_load, 3));
         cJSON_AddNumberToObject(extra, "prepare_s", api_json_fixed(t_prep, 3));
+        cJSON_AddStringToObject(extra, "source", source);
         srv_log("info", extra, "scene ready (%s)", ld->label);
+        if (!from_file)
+            srv_cache_put(r->srv, sc->id, s);
+        dp_scene_release(s);
     } else {
         srv_log("warn", NULL, "scene preparation failed (%s): %s", ld->label, err.message);
     }

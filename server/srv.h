@@ -59,6 +59,9 @@ typedef struct srv_config {
     double max_render_seconds;  /* a render running longer is stopped; 0: no limit */
     size_t max_result_bytes;    /* finished async images kept, in bytes */
     int max_transfers;          /* scene-file uploads (PUT) and exports (GET) in progress at most */
+    /* Farm (cache.c): */
+    const char *cache_dir;      /* --cache-dir: prefiltered scene files shared by daemons, or NULL */
+    size_t cache_max_bytes;     /* --cache-max-bytes: least recently used files go beyond it; 0: no limit */
 } srv_config;
 
 typedef struct srv srv;
@@ -169,6 +172,8 @@ typedef struct srv_scene {
     uint32_t triangles;
     size_t bytes;        /* resident, or the reservation while loading */
     double load_seconds, prepare_seconds;
+    char source[8];      /* where the ready scene came from: built, cache, peer, upload ("" before) */
+    double source_seconds; /* how long getting it from there took (built: load + prepare) */
     int listed;          /* addressable; 0 once deleted */
     int startup;         /* given at start-up: /readyz waits for it */
     int renders;         /* jobs holding it */
@@ -232,6 +237,25 @@ int srv_registry_ready(srv_registry *r, char *why, size_t n);
 void srv_registry_stats(srv_registry *r, int *scenes, size_t *bytes, int *by_state);
 /* Asks every preparation in progress to stop. */
 void srv_registry_cancel_all(srv_registry *r);
+
+/* Lists the ready scene s (a scene file's, reference taken over) under id,
+ * from `source` (upload, file), t0 when getting it began: 201 with the summary
+ * in resp, 200 if id is resident already (s released), or an error (409 name
+ * or id clash, 413 over --max-scene-bytes; s released). Returns 0 when listed
+ * or resident, else -1. */
+int srv_registry_install(srv_registry *r, dp_scene *s, const char *id, const char *source, double t0,
+                         api_response *resp);
+
+/* ---- cache.c: --cache-dir ---- */
+
+/* The scene with description id `id` from the cache directory, mapped and
+ * verified (its header naming this id), or NULL: no cache, no file, or a file
+ * refused (logged and moved aside). */
+dp_scene *srv_cache_get(srv *s, const char *id);
+/* Writes the prepared scene to the cache directory under id, atomically, unless
+ * a file is there; then evicts least recently used files over --cache-max-bytes.
+ * Failures are logged, never fatal. */
+void srv_cache_put(srv *s, const char *id, const dp_scene *scene);
 
 /* GET /v1/scenes/{id}/prefiltered: the ready scene as a scene file, encoded on its own thread. */
 void srv_scene_file_get(srv *s, const char *key, api_response *resp, srv_defer **defer);

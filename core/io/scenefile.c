@@ -203,24 +203,38 @@ int sf_threads(void)
 
 int dp_scenefile_sniff(const void *data, size_t len) { return len >= 8 && memcmp(data, SF_MAGIC, 8) == 0; }
 
+/* The content id of a file whose checksum is sum. */
+static int content_id_of_sum(const unsigned char sum[DP_SHA256_BYTES], char out[DP_SCENEFILE_ID_LEN + 1])
+{
+    unsigned char d[DP_SHA256_BYTES];
+    out[0] = '\0';
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, DP_SCENEFILE_CONTENT_VERSION "\n", sizeof DP_SCENEFILE_CONTENT_VERSION);
+    dp_sha256_update(&c, sum, DP_SHA256_BYTES);
+    if (dp_sha256_final(&c, d) != 0)
+        return -1;
+    dp_hex_encode(d, sizeof d, out);
+    return 0;
+}
+
 int dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1])
 {
     /* The checksum is a SHA-256 tree over the same bytes: hashing it stands for
      * hashing them, at the checksum's speed. Recomputed, never read from the header. */
-    unsigned char sum[DP_SHA256_BYTES], d[DP_SHA256_BYTES];
+    unsigned char sum[DP_SHA256_BYTES];
     out[0] = '\0';
     const unsigned char *p = data;
     if (sf_checksum(p + (len > SF_HEADER_BYTES ? SF_HEADER_BYTES : len), len > SF_HEADER_BYTES ? len - SF_HEADER_BYTES : 0,
                     sf_threads(), sum) != 0)
         return -1;
-    dp_sha256 c;
-    dp_sha256_init(&c);
-    dp_sha256_update(&c, DP_SCENEFILE_CONTENT_VERSION "\n", sizeof DP_SCENEFILE_CONTENT_VERSION);
-    dp_sha256_update(&c, sum, sizeof sum);
-    if (dp_sha256_final(&c, d) != 0)
-        return -1;
-    dp_hex_encode(d, sizeof d, out);
-    return 0;
+    return content_id_of_sum(sum, out);
+}
+
+int dp_scenefile_scene_content_id(const dp_scene *s, char out[DP_SCENEFILE_ID_LEN + 1])
+{
+    out[0] = '\0';
+    return s->backing ? content_id_of_sum(s->file_sum, out) : -1;
 }
 
 dp_status dp_scenefile_write(const dp_scene *s, const char *id, const char *path, dp_error *err)

@@ -52,6 +52,11 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
  * DP_ERR_IO if unreadable. */
 dp_scene *dp_scenefile_map(const char *path, char *id, dp_error *err);
 
+/* The content id (as dp_scenefile_content_id) of the file a scene was decoded
+ * or mapped from, from the checksum verified then (no second pass over the
+ * bytes). Returns 0, or -1 if the scene was not read from a file. */
+int dp_scenefile_scene_content_id(const dp_scene *s, char out[DP_SCENEFILE_ID_LEN + 1]);
+
 /* dp_scenefile_map. */
 dp_scene *dp_scenefile_read(const char *path, char *id, dp_error *err);
 

@@ -33,6 +33,7 @@ struct dp_scene {
     void *backing;
     size_t backing_bytes;
     int backing_mapped;      /* a read-only mapping of the file (munmap), else a dp_alloc_big copy (free) */
+    unsigned char file_sum[32]; /* the backing file's verified checksum (its content id derives from it) */
 };
 
 /* Frees the scene and everything it owns, whatever its references; NULL is
