@@ -12,7 +12,7 @@
 
 # libcrypto (OpenSSL): SHA-256 for scene ids and scene-file checksums (core/util/hash.c).
 PKGS       := OpenImageIO libmicrohttpd libcjson assimp libcrypto
-# The client's own: libcurl, only for build/dapple (dappled does not link it).
+# libcurl: the `dapple` client's HTTP, and dappled's one client file (server/peer.c, --peer).
 CLIENT_PKGS := libcurl
 DEB_PKGS   := pkg-config g++ make libopenimageio-dev libmicrohttpd-dev libcjson-dev libassimp-dev curl \
               libcurl4-openssl-dev libssl-dev
@@ -90,7 +90,9 @@ $(BUILD)/libdapple_core.a: $(CORE_OBJ)
 	ar rcs $@ $^
 
 $(DAPPLED): $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a
-	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a $(CLIENT_LIBS) $(LDLIBS_ALL)
+
+$(BUILD)/server/peer.o: CFLAGS += $(CLIENT_CFLAGS)
 
 # The page of GET / is clients/web/index.html with its stylesheet and script
 # inlined, compiled into dappled as the C string api_index_html (api/api.h).

@@ -161,7 +161,7 @@ static void evict(srv *s, const char *keep)
     free(files);
 }
 
-void srv_cache_put(srv *s, const char *id, const dp_scene *scene)
+void srv_cache_put(srv *s, const char *id, const dp_scene *scene, const void *bytes, size_t len)
 {
     char path[PATH_MAX];
     if (!s->cfg.cache_dir || cache_path(s, id, path, sizeof path) != 0)
@@ -172,7 +172,8 @@ void srv_cache_put(srv *s, const char *id, const dp_scene *scene)
     double t0 = dp_now_seconds();
     dp_error err;
     dp_error_clear(&err);
-    if (dp_scenefile_write(scene, id, path, &err) != DP_OK) {
+    dp_status wr = bytes ? dp_write_file_atomic(path, bytes, len, "file", &err) : dp_scenefile_write(scene, id, path, &err);
+    if (wr != DP_OK) {
         srv_log("warn", NULL, "cache file %s not written: %s", path, err.message);
         return;
     }

@@ -74,6 +74,9 @@ static void serve_usage(FILE *f)
         "                              scene is looked up as DIR/ID.dapple and mapped before it is built,\n"
         "                              and written there (atomically) once built; a bad file is moved aside\n"
         "  --cache-max-bytes N         size of DIR at most; the least recently used files go (default: no limit)\n"
+        "  --peer URL                  another daemon (http://host:port) asked for a scene's prefiltered file\n"
+        "                              before it is built; repeatable, asked in order; what comes is verified\n"
+        "  --peer-timeout S            one peer's whole transfer at most, in seconds (default 30)\n"
         "  --quiet                     no request log lines (start-up and errors are still logged)\n"
         "  -h, --help                  this text\n\n"
         "Logs are JSON lines on stderr, one per request: method, path, status, ms, bytes.\n");
@@ -151,6 +154,7 @@ static void config_defaults(srv_config *c)
     c->max_render_seconds = SRV_MAX_RENDER_SECONDS;
     c->max_result_bytes = SRV_MAX_RESULT_BYTES;
     c->max_transfers = SRV_MAX_TRANSFERS;
+    c->peer_timeout_s = SRV_PEER_TIMEOUT_S;
     c->token = getenv("DAPPLE_TOKEN") && getenv("DAPPLE_TOKEN")[0] ? getenv("DAPPLE_TOKEN") : NULL;
 }
 
@@ -222,6 +226,8 @@ static const struct option SERVE_OPTS[] = {
     {"max-transfers", required_argument, NULL, O_VALUE},
     {"cache-dir", required_argument, NULL, O_VALUE},
     {"cache-max-bytes", required_argument, NULL, O_VALUE},
+    {"peer", required_argument, NULL, O_VALUE},
+    {"peer-timeout", required_argument, NULL, O_VALUE},
     {NULL, 0, NULL, 0},
 };
 
@@ -313,6 +319,18 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             if (access(v, R_OK | W_OK | X_OK) != 0 || !realpath(v, cache_abs))
                 return bad(a, "is not a readable and writable directory");
             c->cache_dir = cache_abs;
+        } else if (!strcmp(a, "--peer")) {
+            if (c->npeers >= SRV_MAX_PEERS)
+                return bad(a, "given too many times");
+            if (strncmp(v, "http://", 7) != 0 && strncmp(v, "https://", 8) != 0)
+                return bad(a, "must be an http:// or https:// URL");
+            c->peers[c->npeers++] = v;
+        } else if (!strcmp(a, "--peer-timeout")) {
+            char *end;
+            double d = strtod(v, &end);
+            if (end == v || *end || !(d >= 0.1 && d <= 3600))
+                return bad(a, "must be a number of seconds in 0.1..3600");
+            c->peer_timeout_s = d;
         } else if (!strcmp(a, "--cache-max-bytes")) {
             if (srv_parse_size(v, SRV_SIZE_CEILING, &z))
                 return bad(a, "must be a size in bytes up to 1024T, e.g. 512M or 4G");
@@ -499,6 +517,11 @@ int srv_cmd_serve(int argc, char **argv)
     signal(SIGPIPE, SIG_IGN);
 
     s->t_start = dp_now_seconds();
+    if (s->cfg.npeers && srv_peer_init() != 0) {
+        fprintf(stderr, "dappled serve: --peer: libcurl would not start\n");
+        free(s);
+        return 1;
+    }
     srv_metrics_init(&s->metrics);
     s->watch = srv_watch_start();
     s->drain = srv_drain_start();
@@ -554,6 +577,8 @@ out:
     srv_drain_stop(s->drain);
     srv_metrics_destroy(&s->metrics);
     free(s->cfg.token_owned);
+    if (s->cfg.npeers)
+        srv_peer_cleanup();
     srv_log("info", NULL, "stopped");
     free(s);
     return rc;

@@ -202,6 +202,10 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
      * soon as it is mapped and verified, no parse, no prefilter. */
     const char *source = "cache";
     dp_scene *s = srv_cache_get(r->srv, sc->id);
+    unsigned char *peer_bytes = NULL; /* the file a peer sent, for the cache */
+    size_t peer_len = 0;
+    if (!s && r->srv->cfg.npeers && (s = srv_peer_get(r->srv, sc->id, &peer_bytes, &peer_len)))
+        source = "peer";
     if (!s) {
         source = "built";
         s = dp_scene_parse(ld->json, ld->len, &opts, &err);
@@ -233,6 +237,7 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
             answer_error(ld->defer, &err);
         srv_log("warn", NULL, "scene load failed (%s): %s%s%s", ld->label, err.field, err.field[0] ? ": " : "",
                 err.message);
+        free(peer_bytes);
         return;
     }
     sc->scene = s;
@@ -292,12 +297,13 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
         cJSON_AddNumberToObject(extra, "prepare_s", api_json_fixed(t_prep, 3));
         cJSON_AddStringToObject(extra, "source", source);
         srv_log("info", extra, "scene ready (%s)", ld->label);
-        if (!from_file)
-            srv_cache_put(r->srv, sc->id, s);
+        if (!from_file || peer_bytes)
+            srv_cache_put(r->srv, sc->id, s, peer_bytes, peer_len);
         dp_scene_release(s);
     } else {
         srv_log("warn", NULL, "scene preparation failed (%s): %s", ld->label, err.message);
     }
+    free(peer_bytes);
 }
 
 static void *load_main(void *arg)

@@ -17,6 +17,8 @@
 #endif
 
 #define SRV_MAX_STARTUP_SCENES 64
+#define SRV_MAX_PEERS 32
+#define SRV_PEER_TIMEOUT_S 30.0
 #define SRV_MAX_ALLOWED 32            /* --allowed-host, --allowed-origin: times each may be given */
 #define SRV_MAX_REQUEST_RAYS 1000000000ull /* --max-request-rays default */
 #define SRV_MAX_RENDER_SECONDS 300.0  /* --max-render-seconds default */
@@ -62,6 +64,9 @@ typedef struct srv_config {
     /* Farm (cache.c): */
     const char *cache_dir;      /* --cache-dir: prefiltered scene files shared by daemons, or NULL */
     size_t cache_max_bytes;     /* --cache-max-bytes: least recently used files go beyond it; 0: no limit */
+    const char *peers[SRV_MAX_PEERS]; /* --peer: daemons asked for a scene's file before it is built (peer.c) */
+    int npeers;
+    double peer_timeout_s;      /* --peer-timeout: one peer's whole transfer at most */
 } srv_config;
 
 typedef struct srv srv;
@@ -253,9 +258,20 @@ int srv_registry_install(srv_registry *r, dp_scene *s, const char *id, const cha
  * refused (logged and moved aside). */
 dp_scene *srv_cache_get(srv *s, const char *id);
 /* Writes the prepared scene to the cache directory under id, atomically, unless
- * a file is there; then evicts least recently used files over --cache-max-bytes.
- * Failures are logged, never fatal. */
-void srv_cache_put(srv *s, const char *id, const dp_scene *scene);
+ * a file is there: bytes[0, len) if given (a verified file received from a
+ * peer), else scene encoded; then evicts least recently used files over
+ * --cache-max-bytes. Failures are logged, never fatal. */
+void srv_cache_put(srv *s, const char *id, const dp_scene *scene, const void *bytes, size_t len);
+
+/* ---- peer.c: --peer ---- */
+
+/* libcurl's global set-up and tear-down (once, before any thread asks a peer). */
+int srv_peer_init(void);
+void srv_peer_cleanup(void);
+/* Asks each --peer in turn for scene id's file; returns the first verified one
+ * naming id (its bytes in *bytes, malloc'ed, *len long, for the cache), or NULL
+ * (every refusal and miss logged). */
+dp_scene *srv_peer_get(srv *s, const char *id, unsigned char **bytes, size_t *len);
 
 /* GET /v1/scenes/{id}/prefiltered: the ready scene as a scene file, encoded on its own thread. */
 void srv_scene_file_get(srv *s, const char *key, api_response *resp, srv_defer **defer);
