@@ -259,10 +259,12 @@ paths:
     get:
       summary: The ready scene as a prefiltered scene file (what farm nodes share)
       description: >
-        Self-describing, versioned, checksummed: a 128-byte header (magic DAPPLSC, format version,
-        endianness marker, sizes, SHA-256 of the rest, scene id), a section table and 64-byte aligned
-        flat arrays (triangles in BVH order, nodes, node opacities, flags, heights, diagonals) plus the
-        scene's lights, camera, effects and prefilter settings as JSON. Encoded off the HTTP threads.
+        Self-describing, versioned (format 2), checksummed: a 128-byte header (magic DAPPLSC, format
+        version, endianness marker, sizes, a two-level SHA-256 of the rest, scene id), a table of
+        tagged sections and 64-byte aligned flat arrays that a reader maps and uses in place (the BVH2,
+        the wide tree and its triangle blocks, node opacities, flags, heights, diagonals) plus the
+        scene's lights, camera, effects and prefilter settings as JSON (README, "Farm"). Encoded off
+        the HTTP threads. Daemons started with --peer fetch scenes through this route.
       responses:
         "200":
           description: the scene file
@@ -277,7 +279,8 @@ paths:
       description: >
         Verified before use (magic, version, byte order, sizes, checksum, every index and value the
         traversal relies on), and the id in the URL must be the file's content id, re-derived from the
-        file (SHA-256 over "dapple-scenefile-content/1\n" and everything after its 128-byte header;
+        file (SHA-256 over "dapple-scenefile-content/2\n" and the checksum recomputed from everything
+        after its 128-byte header;
         the GET names it in X-Dapple-Content-Id); the id written in the file is not trusted. The scene
         is listed under that content id. A bad file is a 400 naming the field (file or id) and changes
         nothing. Limited by --max-file-bytes (256 MiB) and --max-transfers.
@@ -396,6 +399,14 @@ components:
         build_seconds: {type: number, nullable: true}
         prepare_seconds: {type: number}
         renders: {type: integer, description: renders holding the scene now}
+        source:
+          type: string
+          nullable: true
+          enum: [built, cache, peer, upload, file]
+          description: >
+            Where the ready scene came from (extension): built here, mapped from --cache-dir, fetched
+            from a --peer, installed by PUT .../prefiltered, or a --scene FILE.dapple; null until ready.
+        source_seconds: {type: number, nullable: true, description: how long getting it from there took (built - load plus prepare)}
     RenderRequest:
       type: object
       additionalProperties: false
