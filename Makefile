@@ -52,8 +52,10 @@ TEST_OBJ   := $(TEST_C:%.c=$(BUILD)/%.o)
 
 # dapple-compare (behind `dapple compare`) is the one client program that links
 # OpenImageIO: ~220 shared libraries, 0.2 s of start-up that no other command pays.
-COMPARE_C  := clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/common.c
-CLIENT_C   := $(filter-out clients/dapple/compare_main.c clients/dapple/cmd_compare.c,$(wildcard clients/dapple/*.c))
+COMPARE_C  := clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/cmd_assemble.c \
+              clients/dapple/common.c
+CLIENT_C   := $(filter-out clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/cmd_assemble.c,\
+              $(wildcard clients/dapple/*.c))
 CLIENT_OBJ := $(CLIENT_C:%.c=$(BUILD)/%.o)
 COMPARE_OBJ := $(COMPARE_C:%.c=$(BUILD)/%.o)
 CLIENT_CFLAGS = $(shell pkg-config --cflags $(CLIENT_PKGS) 2>/dev/null)

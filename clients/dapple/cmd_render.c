@@ -42,11 +42,17 @@ static const char RENDER_HELP[] =
     "  --camera-eye X,Y,Z  --camera-look-at X,Y,Z  --camera-up X,Y,Z  --camera-fov DEG\n"
     "  --tile X,Y,W,H         render only that window of the image\n"
     "  --force                allow an effect the scene does not declare\n"
+    "  --nodes URL1,URL2,...  render the frame as tiles across these servers (not --server): a node\n"
+    "                         lacking the scene gets the file of one that has it; a tile that fails or\n"
+    "                         outlives --timeout is given to another node; the tiles are assembled\n"
+    "                         (dapple assemble) into the image a single server would render\n"
+    "  --tile-size N          with --nodes: square tiles of N pixels (default 64)\n"
+    "  --in-flight N          with --nodes: tiles rendering at once on each node (default 2)\n"
     "Common options: dapple --help.\n";
 
 enum {
     O_SCENE = 1, O_OUT, O_FORMAT, O_EFFECT, O_MODE, O_OUTPUT, O_WIDTH, O_HEIGHT, O_SPP, O_RAYS, O_SEED,
-    O_LIGHT, O_AO, O_EYE, O_LOOK, O_UP, O_FOV, O_TILE, O_FORCE
+    O_LIGHT, O_AO, O_EYE, O_LOOK, O_UP, O_FOV, O_TILE, O_FORCE, O_NODES, O_TILE_SIZE, O_IN_FLIGHT
 };
 
 typedef struct render_args {
@@ -55,6 +61,8 @@ typedef struct render_args {
     const char *out, *format, *scene;
     long width, height, tile[4];
     int has_tile;
+    const char *nodes;         /* --nodes: comma-separated server URLs */
+    long tile_size, in_flight; /* with --nodes */
 } render_args;
 
 /* The image format a name ("exr") or, with is_path, a path's extension names
@@ -172,6 +180,9 @@ static int on_render_opt(int c, const char *arg, void *ud)
         a->has_tile = rc == 0;
         break;
     case O_FORCE: cJSON_AddBoolToObject(a->body, "force", 1); break;
+    case O_NODES: a->nodes = arg; break;
+    case O_TILE_SIZE: rc = dpc_parse_long(arg, 8, 16384, &a->tile_size); break;
+    case O_IN_FLIGHT: rc = dpc_parse_long(arg, 1, 64, &a->in_flight); break;
     default: return -1;
     }
     return rc;
@@ -334,9 +345,11 @@ int dpc_cmd_render(dpc_opts *o, int argc, char **argv)
         {"ao-distance", required_argument, NULL, O_AO}, {"camera-eye", required_argument, NULL, O_EYE},
         {"camera-look-at", required_argument, NULL, O_LOOK}, {"camera-up", required_argument, NULL, O_UP},
         {"camera-fov", required_argument, NULL, O_FOV}, {"tile", required_argument, NULL, O_TILE},
-        {"force", no_argument, NULL, O_FORCE},
+        {"force", no_argument, NULL, O_FORCE},         {"nodes", required_argument, NULL, O_NODES},
+        {"tile-size", required_argument, NULL, O_TILE_SIZE}, {"in-flight", required_argument, NULL, O_IN_FLIGHT},
     };
-    render_args a = {.body = cJSON_CreateObject(), .width = DPC_DEFAULT_SIDE, .height = DPC_DEFAULT_SIDE};
+    render_args a = {.body = cJSON_CreateObject(), .width = DPC_DEFAULT_SIDE, .height = DPC_DEFAULT_SIDE,
+                     .tile_size = 64, .in_flight = 2};
     if (!a.body)
         return DPC_EXIT_REFUSED;
     int pr = dpc_parse_opts(o, "render", RENDER_HELP, argc, argv, more, sizeof more / sizeof more[0], "ho:",
@@ -373,6 +386,13 @@ int dpc_cmd_render(dpc_opts *o, int argc, char **argv)
         cJSON_AddNumberToObject(t, "height", (double)a.tile[3]);
     }
     cJSON_AddStringToObject(a.body, "format", format);
+    if (a.nodes) {
+        if (a.has_tile)
+            rc = dpc_usage_error("render", "--nodes renders the whole frame: no --tile");
+        else
+            rc = dpc_render_nodes(o, a.nodes, a.body, a.scene, a.out, a.width, a.height, a.tile_size, a.in_flight);
+        goto done;
+    }
     cJSON_AddBoolToObject(a.body, "async", 1);
 
     int tty = !o->quiet && isatty(STDERR_FILENO);

@@ -101,6 +101,12 @@ int dpc_cmd_scenes(dpc_opts *o, int argc, char **argv);
 int dpc_cmd_scene(dpc_opts *o, int argc, char **argv);
 int dpc_cmd_render(dpc_opts *o, int argc, char **argv);
 int dpc_cmd_compare(dpc_opts *o, int argc, char **argv);
+int dpc_cmd_assemble(dpc_opts *o, int argc, char **argv);
+/* dapple render --nodes (cmd_nodes.c): the frame's tiles across several servers. */
+int dpc_render_nodes(const dpc_opts *o, const char *nodes, cJSON *body, const char *scene, const char *out,
+                     long width, long height, long tile_size, long in_flight);
+/* The path of dapple-compare, beside this program, into out. Returns 0, or -1 (message printed). */
+int dpc_helper_path(char *out, size_t n);
 
 /* ---- main.c: option handling shared by the commands ---- */
 

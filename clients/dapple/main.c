@@ -27,6 +27,7 @@ static const char USAGE[] =
     "  render --scene ID -o OUT       render (an async job with a progress bar); OUT's extension\n"
     "                                 picks the format: png, exr, tiff, pfm\n"
     "  compare A B                    RMSE, bias, 8x8-block MAE and max error between two images\n"
+    "  assemble -o OUT TILE...        one frame from tiles rendered with --tile (EXR or TIFF)\n"
     "\n"
     "options of every command:\n"
     "  --server URL    the server (default $DAPPLE_SERVER, else " DPC_DEFAULT_SERVER ")\n"
@@ -40,27 +41,36 @@ static const char USAGE[] =
     "2 usage, 3 the server cannot be reached, 130 interrupted (a render's job is cancelled).\n";
 
 
-/* `dapple compare` runs dapple-compare from dapple's own folder, so that
- * OpenImageIO and the two hundred libraries it brings load for a compare only
- * and every other command starts in milliseconds. argv[0] is "compare". Returns
- * only on failure. */
-static int run_compare(const dpc_opts *o, int argc, char **argv)
+int dpc_helper_path(char *out, size_t n)
 {
     char self[PATH_MAX];
-    ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
-    if (n <= 0) {
+    ssize_t k = readlink("/proc/self/exe", self, sizeof self - 1);
+    if (k <= 0) {
         fprintf(stderr, "dapple: cannot find my own folder: %s\n", strerror(errno));
-        return DPC_EXIT_REFUSED;
+        return -1;
     }
-    self[n] = '\0';
+    self[k] = '\0';
     char *slash = strrchr(self, '/');
+    snprintf(out, n, "%.*s/dapple-compare", slash ? (int)(slash - self) : 1, slash ? self : ".");
+    return 0;
+}
+
+/* `dapple compare` and `dapple assemble` run dapple-compare from dapple's own
+ * folder, so that OpenImageIO and the two hundred libraries it brings load for
+ * those only and every other command starts in milliseconds. argv[0] is the
+ * command. Returns only on failure. */
+static int run_helper(const dpc_opts *o, int argc, char **argv)
+{
     char path[PATH_MAX + 32];
-    snprintf(path, sizeof path, "%.*s/dapple-compare", slash ? (int)(slash - self) : 1, slash ? self : ".");
-    char **av = calloc((size_t)argc + 3, sizeof *av);
+    if (dpc_helper_path(path, sizeof path) != 0)
+        return DPC_EXIT_REFUSED;
+    char **av = calloc((size_t)argc + 4, sizeof *av);
     if (!av)
         return DPC_EXIT_REFUSED;
     int k = 0;
     av[k++] = "dapple-compare";
+    if (!strcmp(argv[0], "assemble"))
+        av[k++] = "assemble";
     if (o->json)
         av[k++] = "--json";
     if (o->quiet)
@@ -69,7 +79,7 @@ static int run_compare(const dpc_opts *o, int argc, char **argv)
         av[k++] = argv[i];
     av[k] = NULL;
     execv(path, av);
-    fprintf(stderr, "dapple: compare runs %s, which cannot start: %s\n", path, strerror(errno));
+    fprintf(stderr, "dapple: %s runs %s, which cannot start: %s\n", argv[0], path, strerror(errno));
     free(av);
     return DPC_EXIT_REFUSED;
 }
@@ -115,8 +125,8 @@ int main(int argc, char **argv)
         fn = dpc_cmd_scene;
     else if (!strcmp(cmd, "render"))
         fn = dpc_cmd_render;
-    else if (!strcmp(cmd, "compare"))
-        return run_compare(&o, argc - optind, argv + optind);
+    else if (!strcmp(cmd, "compare") || !strcmp(cmd, "assemble"))
+        return run_helper(&o, argc - optind, argv + optind);
     else
         return dpc_usage_error(NULL, "unknown command '%s'", cmd);
 
