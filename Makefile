@@ -154,7 +154,8 @@ run: deps
 
 # What only `make test` needs, installed as root where missing: valgrind (the memcheck
 # server test), util-linux's `script` (the client's progress bar on a pseudo-terminal),
-# Chromium, Node.js and npm (the page's browser test), then playwright-core from
+# Chromium, Node.js and npm (the page's browser test), HAProxy and Slurm with munge (the
+# farm tests on loopback: farm_haproxy.sh, farm_slurm.sh), then playwright-core from
 # tests/browser/package-lock.json into tests/browser/node_modules. Not root, or an install
 # that fails: the scripts that need them print SKIP lines, and the summary counts those.
 test-deps: deps
@@ -164,6 +165,9 @@ test-deps: deps
 	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
 	command -v node >/dev/null 2>&1 || missing="$$missing nodejs"; \
 	command -v npm >/dev/null 2>&1 || missing="$$missing npm"; \
+	command -v haproxy >/dev/null 2>&1 || missing="$$missing haproxy"; \
+	command -v slurmctld >/dev/null 2>&1 || missing="$$missing slurm-wlm"; \
+	command -v munged >/dev/null 2>&1 || missing="$$missing munge"; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ]; then \
 	    export DEBIAN_FRONTEND=noninteractive; \

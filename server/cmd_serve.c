@@ -77,6 +77,8 @@ static void serve_usage(FILE *f)
         "  --peer URL                  another daemon (http://host:port) asked for a scene's prefiltered file\n"
         "                              before it is built; repeatable, asked in order; what comes is verified\n"
         "  --peer-timeout S            one peer's whole transfer at most, in seconds (default 30)\n"
+        "  --job-prefix NAME           async job ids start with NAME- (letters, digits, at most 16), so a\n"
+        "                              load balancer can route /v1/jobs/NAME-... back to this node\n"
         "  --quiet                     no request log lines (start-up and errors are still logged)\n"
         "  -h, --help                  this text\n\n"
         "Logs are JSON lines on stderr, one per request: method, path, status, ms, bytes.\n");
@@ -228,6 +230,7 @@ static const struct option SERVE_OPTS[] = {
     {"cache-max-bytes", required_argument, NULL, O_VALUE},
     {"peer", required_argument, NULL, O_VALUE},
     {"peer-timeout", required_argument, NULL, O_VALUE},
+    {"job-prefix", required_argument, NULL, O_VALUE},
     {NULL, 0, NULL, 0},
 };
 
@@ -325,6 +328,12 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             if (strncmp(v, "http://", 7) != 0 && strncmp(v, "https://", 8) != 0)
                 return bad(a, "must be an http:// or https:// URL");
             c->peers[c->npeers++] = v;
+        } else if (!strcmp(a, "--job-prefix")) {
+            size_t n = strlen(v);
+            if (n == 0 || n > SRV_JOB_PREFIX_MAX ||
+                strspn(v, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789") != n)
+                return bad(a, "must be 1 to 16 letters and digits");
+            c->job_prefix = v;
         } else if (!strcmp(a, "--peer-timeout")) {
             char *end;
             double d = strtod(v, &end);

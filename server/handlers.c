@@ -149,7 +149,7 @@ static void do_render(srv *s, const srv_request *rq, const cJSON *root, api_resp
         api_error_from_dp(resp, &err);
         return;
     }
-    char id[33];
+    char id[SRV_JOB_ID_BUF];
     /* An async job outlives its request: creating one is a change of state,
      * even by GET (the POST route was checked before its body was read). */
     if (req.async && !rq->origin_ok) {

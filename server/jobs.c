@@ -107,19 +107,22 @@ srv_jobs *srv_jobs_start(srv *s, int workers)
     return j;
 }
 
-/* Random 128-bit job id as hex. */
-static void new_job_id(char id[33])
+/* Random 128-bit job id as hex, after "PREFIX-" with --job-prefix (a load
+ * balancer routes GET /v1/jobs/PREFIX-... back to this node). */
+static void new_job_id(const char *prefix, char id[SRV_JOB_ID_BUF])
 {
     unsigned char b[16];
+    char hex[33];
     if (getrandom(b, sizeof b, 0) != (ssize_t)sizeof b) {
         static atomic_ulong ctr;
         unsigned long c = atomic_fetch_add(&ctr, 1) + 1;
         struct timespec ts;
         clock_gettime(CLOCK_REALTIME, &ts);
-        snprintf(id, 33, "%016lx%016lx", (unsigned long)ts.tv_nsec ^ (unsigned long)ts.tv_sec << 30, c);
-        return;
+        snprintf(hex, sizeof hex, "%016lx%016lx", (unsigned long)ts.tv_nsec ^ (unsigned long)ts.tv_sec << 30, c);
+    } else {
+        dp_hex_encode(b, sizeof b, hex);
     }
-    dp_hex_encode(b, sizeof b, id);
+    snprintf(id, SRV_JOB_ID_BUF, "%s%s%s", prefix ? prefix : "", prefix ? "-" : "", hex);
 }
 
 /* Drops finished async jobs past their time to live, the oldest finished
@@ -332,7 +335,7 @@ static void *wait_main(void *arg)
 }
 
 int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
-                    char id[33], api_response *e)
+                    char id[SRV_JOB_ID_BUF], api_response *e)
 {
     const srv_config *cfg = &j->srv->cfg;
     int wx, wy, ww, wh;
@@ -381,8 +384,8 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
                        cfg->queue);
         return -1;
     }
-    new_job_id(job->id);
-    snprintf(id, 33, "%s", job->id);
+    new_job_id(j->srv->cfg.job_prefix, job->id);
+    snprintf(id, SRV_JOB_ID_BUF, "%s", job->id);
     job->sc = sc;
     job->client = client;
     snprintf(job->scene_id, sizeof job->scene_id, "%s", sc->id);

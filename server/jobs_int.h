@@ -16,7 +16,7 @@ typedef enum srv_job_state { JOB_QUEUED = 0, JOB_RUNNING, JOB_DONE, JOB_FAILED, 
 #define SRV_WAIT_TICK_MS 20   /* how often the waiting room looks for expired waits and gone clients */
 
 typedef struct srv_job {
-    char id[33];
+    char id[SRV_JOB_ID_BUF];
     int refs;               /* under the lock: the scheduler's and the table's */
     srv_scene *sc;          /* acquired (renders++) */
     api_render_req req;

@@ -18,6 +18,8 @@
 
 #define SRV_MAX_STARTUP_SCENES 64
 #define SRV_MAX_PEERS 32
+#define SRV_JOB_PREFIX_MAX 16 /* --job-prefix characters */
+#define SRV_JOB_ID_BUF (SRV_JOB_PREFIX_MAX + 1 + 32 + 1) /* PREFIX-, 32 hex, NUL */
 #define SRV_PEER_TIMEOUT_S 30.0
 #define SRV_MAX_ALLOWED 32            /* --allowed-host, --allowed-origin: times each may be given */
 #define SRV_MAX_REQUEST_RAYS 1000000000ull /* --max-request-rays default */
@@ -67,6 +69,7 @@ typedef struct srv_config {
     const char *peers[SRV_MAX_PEERS]; /* --peer: daemons asked for a scene's file before it is built (peer.c) */
     int npeers;
     double peer_timeout_s;      /* --peer-timeout: one peer's whole transfer at most */
+    const char *job_prefix;     /* --job-prefix: async job ids start "PREFIX-" (a balancer routes on it), or NULL */
 } srv_config;
 
 typedef struct srv srv;
@@ -296,7 +299,7 @@ srv_jobs *srv_jobs_start(srv *s, int workers);
  * defer: the sync request waiting for the image, or NULL for async. On success returns 0
  * and writes the job id; else -1 with e filled (503 busy, 413) and sc released. */
 int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
-                    char id[33], api_response *e);
+                    char id[SRV_JOB_ID_BUF], api_response *e);
 /* The waiting room of sync renders that found the queue full (--queue-wait). */
 typedef struct srv_wait_stats {
     int waiting;          /* now */
