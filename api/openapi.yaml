@@ -231,7 +231,13 @@ paths:
         "503": {$ref: "#/components/responses/Busy"}
   /v1/jobs/{job}:
     parameters:
-      - {name: job, in: path, required: true, schema: {type: string}}
+      - name: job
+        in: path
+        required: true
+        schema: {type: string}
+        description: >
+          32 hex digits, after "NAME-" when the server runs with --job-prefix NAME (extension: a
+          load balancer routes /v1/jobs/NAME-... back to the node running the job, clients/haproxy)
     get:
       summary: An async job's state and progress
       responses:
