@@ -191,6 +191,18 @@ static int read_token_file(const char *path, srv_config *c)
     return -1;
 }
 
+/* A number of seconds in [lo, hi] into *out (left alone otherwise). Returns 0, or -1. */
+static int parse_seconds(const char *v, double lo, double hi, double *out)
+{
+    char *end;
+    errno = 0;
+    double d = strtod(v, &end);
+    if (end == v || *end || errno || !(d >= lo && d <= hi))
+        return -1;
+    *out = d;
+    return 0;
+}
+
 /* The flags of `dappled serve`; those with a value share one case, told apart by name. */
 enum { O_NO_DEFAULT_SCENE = 1, O_INSECURE_NO_AUTH, O_QUIET, O_VALUE };
 static const struct option SERVE_OPTS[] = {
@@ -335,11 +347,8 @@ static int parse_flags(int argc, char **argv, srv_config *c)
                 return bad(a, "must be 1 to 16 letters and digits");
             c->job_prefix = v;
         } else if (!strcmp(a, "--peer-timeout")) {
-            char *end;
-            double d = strtod(v, &end);
-            if (end == v || *end || !(d >= 0.1 && d <= 3600))
+            if (parse_seconds(v, 0.1, 3600, &c->peer_timeout_s))
                 return bad(a, "must be a number of seconds in 0.1..3600");
-            c->peer_timeout_s = d;
         } else if (!strcmp(a, "--cache-max-bytes")) {
             if (srv_parse_size(v, SRV_SIZE_CEILING, &z))
                 return bad(a, "must be a size in bytes up to 1024T, e.g. 512M or 4G");
@@ -376,18 +385,11 @@ static int parse_flags(int argc, char **argv, srv_config *c)
             else
                 c->max_json_bytes = z;
         } else if (!strcmp(a, "--queue-wait")) {
-            char *end;
-            errno = 0;
-            double d = strtod(v, &end);
-            if (end == v || *end || errno || !(d >= 0 && d <= 600))
+            if (parse_seconds(v, 0, 600, &c->queue_wait_s))
                 return bad(a, "must be a number of seconds in 0..600 (0: answer 503 at once)");
-            c->queue_wait_s = d;
         } else if (!strcmp(a, "--drain-seconds")) {
-            char *end;
-            double d = strtod(v, &end);
-            if (end == v || *end || !(d >= 0 && d <= 3600))
+            if (parse_seconds(v, 0, 3600, &c->drain_seconds))
                 return bad(a, "must be a number of seconds in 0..3600");
-            c->drain_seconds = d;
         }
     }
     if (optind < argc) {
