@@ -65,6 +65,15 @@ check "async_job_through_haproxy_finds_its_node" cmp "$T_TMP/single.pfm" "$T_TMP
 check "job_ids_carry_the_node_prefix" grep -qE '"path":"/v1/jobs/node[123]-[0-9a-f]{32}/image","status":200' \
     "$N1_LOG" "$N2_LOG" "$N3_LOG"
 
+# A scene posted through the balancer lands on the node its name hashes to
+# (the body's "name"), and is found there again by name.
+post_json "$LB/v1/scenes?wait=1" "$SCENE_AO"
+check "scene_posted_through_haproxy_is_ready" [ "$CODE" = 201 ]
+req GET "$LB/v1/scenes/aoonly"
+check "scene_posted_through_haproxy_is_found_by_name" grep -q '"state":"ready"' "$BODY"
+curl -s -o "$T_TMP/ao.png" -w '%{http_code}' "$LB/v1/render?scene=aoonly&width=32&height=24" >"$T_TMP/ao.code"
+check "render_by_name_through_haproxy_finds_the_node" [ "$(cat "$T_TMP/ao.code")" = 200 ]
+
 # Kill the scene's node mid-frame: the one whose log shows this frame's first tile.
 BIG=(--scene small --width 160 --height 120 --seed 8 --spp 2 --rays 8)
 "$DAPPLE" --server "$N1_URL" --quiet render "${BIG[@]}" -o "$T_TMP/single-big.pfm"
