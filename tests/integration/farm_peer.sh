@@ -2,8 +2,8 @@
 # farm_peer.sh - `dappled serve --peer URL`: a daemon asks its peers for a
 # scene's prefiltered file before building it, in order, past a peer that is
 # down; what comes is verified, rendered byte-identically and written to its
-# cache; a file over --max-file-bytes, or a peer that lacks the scene, means
-# the scene is built.
+# cache; a peer that hangs is given up after --peer-timeout; a file over
+# --max-file-bytes, or a peer that lacks the scene, means the scene is built.
 . "$(dirname "$0")/lib.sh"
 
 start_server A --no-default-scene --workers 2 || exit 1
@@ -40,6 +40,16 @@ start_server C --no-default-scene --workers 2 --cache-dir "$CACHE" || exit 1
 post_json "$C_URL/v1/scenes?wait=1" "$SCENE_SMALL"
 check "peer_fetched_cache_file_maps_elsewhere" grep -q '"source":"cache"' "$BODY"
 
+# A peer that hangs (stopped: the kernel still accepts its connections, it
+# never answers) is given up after --peer-timeout and the next peer asked.
+start_server H --no-default-scene --workers 1 || exit 1
+kill -STOP "$H_PID"
+start_server E --no-default-scene --workers 2 --peer "$H_URL" --peer "$A_URL" --peer-timeout 1 || exit 1
+post_json "$E_URL/v1/scenes?wait=1" "$SCENE_SMALL"
+check "hanging_peer_is_given_up_and_the_next_asked" grep -q '"source":"peer"' "$BODY"
+check "hanging_peer_is_logged" grep -q "peer did not provide the scene: Operation timed out" "$E_LOG"
+kill -CONT "$H_PID"
+
 # Bounded: A's file is far over 1K.
 start_server D --no-default-scene --workers 2 --peer "$A_URL" --max-file-bytes 1K || exit 1
 post_json "$D_URL/v1/scenes?wait=1" "$SCENE_SMALL"
@@ -52,7 +62,7 @@ check "peer_without_the_scene_is_a_404" grep -q 'HTTP 404' "$B_LOG"
 
 timeout 10 "$DAPPLED" serve --listen 127.0.0.1:0 --peer ftp://x --no-default-scene >/dev/null 2>"$T_TMP/bad.err"
 check "peer_flag_must_be_http" grep -q -- '--peer: must be an http' "$T_TMP/bad.err"
-for v in A B C D; do
+for v in A B C D E H; do
     pid_var="${v}_PID"
     check "daemon_${v}_exits_cleanly" stop_server "${!pid_var}"
 done
