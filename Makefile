@@ -10,11 +10,12 @@
 #                 rerun those of the stages sweep, settings, scale, server only; never part of `make test`)
 #   make clean
 
-PKGS       := OpenImageIO libmicrohttpd libcjson assimp
-# The client's own: libcurl, only for build/dapple (dappled does not link it).
+# libcrypto (OpenSSL): SHA-256 for scene ids and scene-file checksums (core/util/hash.c).
+PKGS       := OpenImageIO libmicrohttpd libcjson assimp libcrypto
+# libcurl: the `dapple` client's HTTP, and dappled's one client file (server/peer.c, --peer).
 CLIENT_PKGS := libcurl
 DEB_PKGS   := pkg-config g++ make libopenimageio-dev libmicrohttpd-dev libcjson-dev libassimp-dev curl \
-              libcurl4-openssl-dev
+              libcurl4-openssl-dev libssl-dev
 CC         ?= gcc
 CXX        ?= g++
 
@@ -51,8 +52,10 @@ TEST_OBJ   := $(TEST_C:%.c=$(BUILD)/%.o)
 
 # dapple-compare (behind `dapple compare`) is the one client program that links
 # OpenImageIO: ~220 shared libraries, 0.2 s of start-up that no other command pays.
-COMPARE_C  := clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/common.c
-CLIENT_C   := $(filter-out clients/dapple/compare_main.c clients/dapple/cmd_compare.c,$(wildcard clients/dapple/*.c))
+COMPARE_C  := clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/cmd_assemble.c \
+              clients/dapple/common.c
+CLIENT_C   := $(filter-out clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/cmd_assemble.c,\
+              $(wildcard clients/dapple/*.c))
 CLIENT_OBJ := $(CLIENT_C:%.c=$(BUILD)/%.o)
 COMPARE_OBJ := $(COMPARE_C:%.c=$(BUILD)/%.o)
 CLIENT_CFLAGS = $(shell pkg-config --cflags $(CLIENT_PKGS) 2>/dev/null)
@@ -89,7 +92,9 @@ $(BUILD)/libdapple_core.a: $(CORE_OBJ)
 	ar rcs $@ $^
 
 $(DAPPLED): $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a
-	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
+	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a $(CLIENT_LIBS) $(LDLIBS_ALL)
+
+$(BUILD)/server/peer.o: CFLAGS += $(CLIENT_CFLAGS)
 
 # The page of GET / is clients/web/index.html with its stylesheet and script
 # inlined, compiled into dappled as the C string api_index_html (api/api.h).
@@ -118,7 +123,7 @@ $(IMGSTAT): $(BUILD)/tests/bench/imgstat.o $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $< $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
 # Server code that is a pure function of its arguments is unit-tested alone (tests/unit/test_guard.c).
-SERVER_UNIT_OBJ := $(BUILD)/server/guard.o
+SERVER_UNIT_OBJ := $(BUILD)/server/guard.o $(BUILD)/server/scene_id.o
 
 $(TESTBIN): $(TEST_OBJ) $(API_OBJ) $(SERVER_UNIT_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $(TEST_OBJ) $(API_OBJ) $(SERVER_UNIT_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
@@ -149,7 +154,8 @@ run: deps
 
 # What only `make test` needs, installed as root where missing: valgrind (the memcheck
 # server test), util-linux's `script` (the client's progress bar on a pseudo-terminal),
-# Chromium, Node.js and npm (the page's browser test), then playwright-core from
+# Chromium, Node.js and npm (the page's browser test), HAProxy and Slurm with munge (the
+# farm tests on loopback: farm_haproxy.sh, farm_slurm.sh), then playwright-core from
 # tests/browser/package-lock.json into tests/browser/node_modules. Not root, or an install
 # that fails: the scripts that need them print SKIP lines, and the summary counts those.
 test-deps: deps
@@ -159,6 +165,9 @@ test-deps: deps
 	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
 	command -v node >/dev/null 2>&1 || missing="$$missing nodejs"; \
 	command -v npm >/dev/null 2>&1 || missing="$$missing npm"; \
+	command -v haproxy >/dev/null 2>&1 || missing="$$missing haproxy"; \
+	command -v slurmctld >/dev/null 2>&1 || missing="$$missing slurm-wlm"; \
+	command -v munged >/dev/null 2>&1 || missing="$$missing munge"; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ]; then \
 	    export DEBIAN_FRONTEND=noninteractive; \

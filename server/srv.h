@@ -17,6 +17,10 @@
 #endif
 
 #define SRV_MAX_STARTUP_SCENES 64
+#define SRV_MAX_PEERS 32
+#define SRV_JOB_PREFIX_MAX 16 /* --job-prefix characters */
+#define SRV_JOB_ID_BUF (SRV_JOB_PREFIX_MAX + 1 + 32 + 1) /* PREFIX-, 32 hex, NUL */
+#define SRV_PEER_TIMEOUT_S 30.0
 #define SRV_MAX_ALLOWED 32            /* --allowed-host, --allowed-origin: times each may be given */
 #define SRV_MAX_REQUEST_RAYS 1000000000ull /* --max-request-rays default */
 #define SRV_MAX_RENDER_SECONDS 300.0  /* --max-render-seconds default */
@@ -59,6 +63,13 @@ typedef struct srv_config {
     double max_render_seconds;  /* a render running longer is stopped; 0: no limit */
     size_t max_result_bytes;    /* finished async images kept, in bytes */
     int max_transfers;          /* scene-file uploads (PUT) and exports (GET) in progress at most */
+    /* Farm (cache.c): */
+    const char *cache_dir;      /* --cache-dir: prefiltered scene files shared by daemons, or NULL */
+    size_t cache_max_bytes;     /* --cache-max-bytes: least recently used files go beyond it; 0: no limit */
+    const char *peers[SRV_MAX_PEERS]; /* --peer: daemons asked for a scene's file before it is built (peer.c) */
+    int npeers;
+    double peer_timeout_s;      /* --peer-timeout: one peer's whole transfer at most */
+    const char *job_prefix;     /* --job-prefix: async job ids start "PREFIX-" (a balancer routes on it), or NULL */
 } srv_config;
 
 typedef struct srv srv;
@@ -169,6 +180,8 @@ typedef struct srv_scene {
     uint32_t triangles;
     size_t bytes;        /* resident, or the reservation while loading */
     double load_seconds, prepare_seconds;
+    char source[8];      /* where the ready scene came from: built, cache, peer, upload ("" before) */
+    double source_seconds; /* how long getting it from there took (built: load + prepare) */
     int listed;          /* addressable; 0 once deleted */
     int startup;         /* given at start-up: /readyz waits for it */
     int renders;         /* jobs holding it */
@@ -233,6 +246,36 @@ void srv_registry_stats(srv_registry *r, int *scenes, size_t *bytes, int *by_sta
 /* Asks every preparation in progress to stop. */
 void srv_registry_cancel_all(srv_registry *r);
 
+/* Lists the ready scene s (a scene file's, reference taken over) under id,
+ * from `source` (upload, file), t0 when getting it began: 201 with the summary
+ * in resp, 200 if id is resident already (s released), or an error (409 name
+ * or id clash, 413 over --max-scene-bytes; s released). Returns 0 when listed
+ * or resident, else -1. */
+int srv_registry_install(srv_registry *r, dp_scene *s, const char *id, const char *source, double t0,
+                         api_response *resp);
+
+/* ---- cache.c: --cache-dir ---- */
+
+/* The scene with description id `id` from the cache directory, mapped and
+ * verified (its header naming this id), or NULL: no cache, no file, or a file
+ * refused (logged and moved aside). */
+dp_scene *srv_cache_get(srv *s, const char *id);
+/* Writes the prepared scene to the cache directory under id, atomically, unless
+ * a file is there: bytes[0, len) if given (a verified file received from a
+ * peer), else scene encoded; then evicts least recently used files over
+ * --cache-max-bytes. Failures are logged, never fatal. */
+void srv_cache_put(srv *s, const char *id, const dp_scene *scene, const void *bytes, size_t len);
+
+/* ---- peer.c: --peer ---- */
+
+/* libcurl's global set-up and tear-down (once, before any thread asks a peer). */
+int srv_peer_init(void);
+void srv_peer_cleanup(void);
+/* Asks each --peer in turn for scene id's file; returns the first verified one
+ * naming id (its bytes in *bytes, malloc'ed, *len long, for the cache), or NULL
+ * (every refusal and miss logged). */
+dp_scene *srv_peer_get(srv *s, const char *id, unsigned char **bytes, size_t *len);
+
 /* GET /v1/scenes/{id}/prefiltered: the ready scene as a scene file, encoded on its own thread. */
 void srv_scene_file_get(srv *s, const char *key, api_response *resp, srv_defer **defer);
 /* PUT /v1/scenes/{id}/prefiltered: takes the malloc'ed *body (set to NULL) and
@@ -256,7 +299,7 @@ srv_jobs *srv_jobs_start(srv *s, int workers);
  * defer: the sync request waiting for the image, or NULL for async. On success returns 0
  * and writes the job id; else -1 with e filled (503 busy, 413) and sc released. */
 int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
-                    char id[33], api_response *e);
+                    char id[SRV_JOB_ID_BUF], api_response *e);
 /* The waiting room of sync renders that found the queue full (--queue-wait). */
 typedef struct srv_wait_stats {
     int waiting;          /* now */
