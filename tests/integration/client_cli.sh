@@ -44,6 +44,10 @@ d render --scene small -o "$T_TMP/x.png" --width abc
 check render_non_number_is_usage_2 [ "$RC" = 2 ]
 d render --scene small -o "$T_TMP/x.jpg"
 check render_unknown_extension_is_usage_2 bash -c "[ $RC = 2 ] && grep -q 'png, .exr, .tiff or .pfm' $ERR"
+d render --scene small -o "$T_TMP/x.exr" --nodes http://127.0.0.1:9 --target-rmse 0.01
+check render_nodes_refuses_a_planner_goal bash -c "[ $RC = 2 ] && grep -q 'no --target-rmse' $ERR"
+d render --scene small -o "$T_TMP/x.exr" --nodes http://127.0.0.1:9 --mode auto
+check render_nodes_refuses_mode_auto [ "$RC" = 2 ]
 d scenes --timeout soon
 check bad_timeout_is_usage_2 [ "$RC" = 2 ]
 d scene show
