@@ -114,6 +114,20 @@ cJSON *api_scene_summary(const api_scene_view *v)
         cJSON_AddNumberToObject(pf, "opaque_nodes", ss.prepare.opaque_nodes);
         cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));
         cJSON_AddBoolToObject(o, "all_opaque", ss.all_opaque);
+        cJSON_AddNumberToObject(o, "textured_triangles", ss.textured_triangles);
+        cJSON *at = cJSON_AddArrayToObject(o, "alpha_textures");
+        dp_alpha_info ai;
+        for (uint32_t i = 0; dp_scene_alpha_info_get(s, i, &ai) == 0; i++) {
+            cJSON *t = cJSON_CreateObject();
+            cJSON_AddStringToObject(t, "source", ai.source);
+            cJSON_AddNumberToObject(t, "width", ai.width);
+            cJSON_AddNumberToObject(t, "height", ai.height);
+            cJSON_AddStringToObject(t, "mode", ai.mode);
+            cJSON_AddNumberToObject(t, "cutoff", api_json_fixed(ai.cutoff, 4));
+            cJSON_AddStringToObject(t, "wrap", ai.wrap);
+            cJSON_AddNumberToObject(t, "mean_coverage", api_json_fixed(ai.mean_coverage, 4));
+            cJSON_AddItemToArray(at, t);
+        }
     }
     cJSON_AddNumberToObject(o, "load_seconds", secs(v->load_seconds));
     if (s)

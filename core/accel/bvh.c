@@ -535,6 +535,12 @@ static int reorder_run(void *ctx, int worker, uint32_t begin, uint32_t end)
 
 dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp_error *err)
 {
+    return bvh_build_perm(bvh, tris, n, threads, NULL, err);
+}
+
+dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, uint32_t **leaf_src,
+                         dp_error *err)
+{
     double t0 = dp_now_seconds();
     memset(bvh, 0, sizeof *bvh);
     build_ctx c = {0};
@@ -607,9 +613,16 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
     bvh->all_opaque = all_opaque;
     free(tasks);
     free(c.box);
-    free(c.index);
+    if (leaf_src)
+        *leaf_src = c.index;
+    else
+        free(c.index);
     dp_status ws = bvhw_build(bvh, err);
     if (ws != DP_OK) {
+        if (leaf_src) {
+            free(*leaf_src);
+            *leaf_src = NULL;
+        }
         free(bvh->nodes);
         free(bvh->tris);
         memset(bvh, 0, sizeof *bvh);

@@ -40,6 +40,12 @@ typedef struct dp_bvh {
  * DP_ERR_NOMEM, in which case *bvh is zeroed. */
 dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp_error *err);
 
+/* bvh_build that also hands back the leaf order: (*leaf_src)[i] is the input
+ * index of leaf-order triangle i (malloc'ed, the caller frees it; NULL on
+ * failure), for data kept beside the triangles (their UVs). */
+dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, uint32_t **leaf_src,
+                         dp_error *err);
+
 /* Builds bvh->wide from the BVH2 nodes and triangles (bvh_build calls it; a
  * scene file read calls it after installing the arrays). Deterministic: the
  * same BVH2 gives the same wide tree. Returns DP_OK or DP_ERR_NOMEM (then

@@ -16,6 +16,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core/scene/texture.h"
 #include "core/scene/trilist.h"
 
 #ifndef DP_NO_TRI
@@ -102,6 +103,8 @@ typedef struct bvhw {
     uint32_t nblocks;
     uint32_t root;    /* child word of the whole tree (a leaf word for a one-leaf tree) */
     uint32_t root_ref;/* 0: the BVH2 root */
+    const dp_alpha *alpha; /* the scene's alpha textures and leaf-order UVs (texture.h), owned by the
+                            * scene; NULL when no triangle has one, and then no lookup is made */
 } bvhw;
 
 #endif

@@ -37,7 +37,8 @@ int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trac
             for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
                 dp_hit h;
                 tests++;
-                if (i != ray->skip && tri_hit(&r, &bvh->tris[i], tmax, &h)) {
+                if (i != ray->skip && tri_hit(&r, &bvh->tris[i], tmax, &h) &&
+                    (!bvh->wide.alpha || dp_alpha_camera_hit(bvh->wide.alpha, i, h.b0, h.b1, h.b2))) {
                     tmax = h.t;
                     h.tri = i;
                     h.lane = DP_NO_TRI;

@@ -164,7 +164,10 @@ static inline int leaf_transmittance(const dp_bvh *bvh, const bvh_node *nd, cons
         dp_hit h;
         (*tests)++;
         if (i != skip && tri_hit(r, &bvh->tris[i], tmax, &h)) {
-            *T *= 1.0f - bvh->tris[i].alpha;
+            float a = bvh->tris[i].alpha;
+            if (bvh->wide.alpha) /* an alpha-textured card: opacity x coverage (texture.h) */
+                a *= dp_alpha_coverage(bvh->wide.alpha, i, h.b0, h.b1, h.b2);
+            *T *= 1.0f - a;
             if (*T < DP_T_CUTOFF) {
                 *T = 0.0f;
                 return 1;

@@ -57,7 +57,8 @@ int TRACEW_FN(nearest)(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_tra
                 while (m) { /* the nearest lane, the first on a tie */
                     int l = __builtin_ctz((unsigned)m);
                     m &= m - 1;
-                    if (b->id[l] != ray->skip && (best < 0 || h.t[l] < h.t[best]))
+                    if (b->id[l] != ray->skip && (best < 0 || h.t[l] < h.t[best]) &&
+                        (!w->alpha || dp_alpha_camera_hit(w->alpha, b->id[l], h.b0[l], h.b1[l], h.b2[l])))
                         best = l;
                 }
                 if (best >= 0) {

@@ -308,7 +308,11 @@ static inline __attribute__((always_inline)) int leafw_transmittance(const bvhw 
             m &= m - 1;
             if (b->id[l] == skip)
                 continue;
-            *T *= 1.0f - b->alpha[l];
+            /* An alpha-textured card blocks opacity x coverage at the crossing (texture.h). */
+            float a = b->alpha[l];
+            if (w->alpha)
+                a *= dp_alpha_coverage(w->alpha, b->id[l], h.b0[l], h.b1[l], h.b2[l]);
+            *T *= 1.0f - a;
             if (*T < DP_T_CUTOFF) {
                 *T = 0.0f;
                 return 1;

@@ -335,6 +335,72 @@ dp_status dp_image_read(const char *path, int *width, int *height, int *channels
     }
 }
 
+/* One channel of an image in memory; see image.h. */
+dp_status dp_image_decode_channel(const void *data, size_t size, const char *name, int channel, int need_alpha,
+                                  unsigned max_side, size_t max_texels, int *w, int *h, float **values,
+                                  const char *field, dp_error *err)
+{
+    float *px = nullptr;
+    try {
+        *values = nullptr;
+        const char *slash = strrchr(name, '/');
+        const char *dot = strrchr(slash ? slash + 1 : name, '.');
+        std::string ext = dot ? dot + 1 : "";
+        Filesystem::IOMemReader mem(data, size);
+        ImageSpec config; // alpha as stored: coverage is never premultiplied
+        config.attribute("oiio:UnassociatedAlpha", 1);
+        void *proxy = &mem;
+        config.attribute("oiio:ioproxy", TypeDesc::PTR, &proxy);
+        auto in = ext.empty() ? nullptr : ImageInput::create(ext, false, &config);
+        if (!in || !in->supports("ioproxy"))
+            return dp_fail(err, DP_ERR_INVALID, field, "%s: not an image format that can be read (%s)", name,
+                           ext.empty() ? "no extension" : ext.c_str());
+        ImageSpec spec;
+        if (!in->open(name, spec, config))
+            return dp_fail(err, DP_ERR_INVALID, field, "%s: cannot decode the image: %s", name,
+                           in->geterror().c_str());
+        int c = spec.nchannels;
+        if (spec.width <= 0 || spec.height <= 0 || c <= 0 || spec.depth != 1)
+            return dp_fail(err, DP_ERR_INVALID, field, "%s has unusable size %dx%dx%d", name, spec.width,
+                           spec.height, c);
+        if ((unsigned)spec.width > max_side || (unsigned)spec.height > max_side ||
+            (size_t)spec.width * (size_t)spec.height > max_texels)
+            return dp_fail(err, DP_ERR_TOO_LARGE, field, "%s is %dx%d; textures may be at most %ux%u and %zu texels",
+                           name, spec.width, spec.height, max_side, max_side, max_texels);
+        int alpha = spec.alpha_channel >= 0 && spec.alpha_channel < c ? spec.alpha_channel
+                    : (c == 2 || c == 4)                               ? c - 1
+                                                                      : -1;
+        if (need_alpha && alpha < 0) {
+            in->close();
+            return DP_OK;
+        }
+        int ch = channel >= 0 ? channel : alpha >= 0 ? alpha : c - 1;
+        if (ch >= c)
+            return dp_fail(err, DP_ERR_INVALID, field, "%s has %d channels; channel %d does not exist", name, c, ch);
+        size_t n = (size_t)spec.width * (size_t)spec.height;
+        if (!(px = (float *)malloc(n * sizeof(float))))
+            return dp_fail(err, DP_ERR_NOMEM, field, "out of memory for a %dx%d texture", spec.width, spec.height);
+        if (!in->read_image(0, 0, ch, ch + 1, TypeDesc::FLOAT, px)) {
+            std::string msg = in->geterror();
+            free(px);
+            return dp_fail(err, DP_ERR_INVALID, field, "%s: cannot decode the image: %s", name, msg.c_str());
+        }
+        bool eight = spec.channelformat(ch) == TypeDesc::UINT8;
+        for (size_t i = 0; i < n; i++) {
+            float v = std::fmin(std::fmax(px[i], 0.0f), 1.0f); // NaN becomes 0 too
+            px[i] = eight ? std::lrint(v * 255.0f) / 255.0f : (v == v ? v : 0.0f);
+        }
+        in->close();
+        *w = spec.width;
+        *h = spec.height;
+        *values = px;
+        return DP_OK;
+    } catch (...) {
+        free(px);
+        return caught(err, field);
+    }
+}
+
 /* Exact (case-sensitive) key; non-string attributes come formatted by OIIO. A value that does not
  * fit is DP_ERR_INVALID rather than silently cut (buf still holds the truncated text). */
 dp_status dp_image_read_meta(const char *path, const char *key, char *buf, size_t bufsize, dp_error *err)

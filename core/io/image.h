@@ -53,6 +53,20 @@ dp_status dp_image_encode(dp_image_format fmt, int width, int height, int channe
 dp_status dp_image_read(const char *path, int *width, int *height, int *channels, float **pixels,
                         dp_error *err);
 
+/* Decodes one channel of the image held in data[0..size) (PNG, JPEG, TIFF,
+ * EXR, TGA, ...: what OpenImageIO reads from memory; `name`'s extension picks
+ * the reader, and is what messages name) into *values (w x h floats, row 0 at
+ * the top, malloc'ed; the caller frees it). channel -1 takes the alpha channel,
+ * else the last one; with need_alpha an image without alpha gives *values =
+ * NULL and DP_OK. 8-bit data come back as code / 255 exactly, other types as
+ * stored (clamped to [0, 1]). An image wider or taller than max_side, or with
+ * more than max_texels texels, is refused before its pixels are read. Returns
+ * DP_OK; DP_ERR_INVALID (undecodable, no such channel), DP_ERR_TOO_LARGE or
+ * DP_ERR_NOMEM, with `field` named. */
+dp_status dp_image_decode_channel(const void *data, size_t size, const char *name, int channel, int need_alpha,
+                                  unsigned max_side, size_t max_texels, int *w, int *h, float **values,
+                                  const char *field, dp_error *err);
+
 /* Reads one string metadata value from an image file into buf (NUL terminated).
  * Returns DP_OK, DP_ERR_IO if unreadable, DP_ERR_INVALID if the key is absent. */
 dp_status dp_image_read_meta(const char *path, const char *key, char *buf, size_t bufsize, dp_error *err);

@@ -41,7 +41,20 @@ void dp_scene_get_stats(const dp_scene *s, dp_scene_stats *out)
         .pf_opaque_nodes = s->pf.opaque_nodes,
         .pf_bytes = pf_bytes(&s->pf),
         .all_opaque = s->bvh.all_opaque,
+        .alpha_textures = s->alpha.nmaps,
+        .textured_triangles = s->alpha.textured,
+        .alpha_bytes = dp_alpha_bytes(&s->alpha),
     };
+}
+
+int dp_scene_alpha_info_get(const dp_scene *s, uint32_t i, dp_alpha_info *out)
+{
+    if (i >= s->alpha.nmaps)
+        return -1;
+    const dp_coverage *m = &s->alpha.maps[i];
+    *out = (dp_alpha_info){m->source, m->w, m->h, m->mode == DP_ALPHA_MASK ? "mask" : "blend", m->cutoff,
+                           m->clamp ? "clamp" : "repeat", m->mean};
+    return 0;
 }
 
 const char *dp_scene_name(const dp_scene *s) { return s->name; }

@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include "core/util/path.h"
+#include "mesh_material.h"
 
 #define DP_MESH_FLAGS \
     (aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType | aiProcess_ValidateDataStructure)
@@ -46,6 +47,8 @@ typedef struct walk {
     dp_error *err;
     uint64_t faces, face_budget; /* faces looked at, dropped ones included */
     uint32_t nodes;
+    const dp_mesh_tex *mt;  /* NULL: no textures */
+    uint32_t *mat_tex;      /* per material: its map, DP_NO_TEX, or DP_NO_TEX - 1 (not looked up yet) */
 } walk;
 
 /* out = parent * local (local's bottom row is ignored: it is 0 0 0 1 in any sane file). */
@@ -75,6 +78,22 @@ static dp_status push_mesh(walk *w, const struct aiMesh *mesh, const affine *wor
 {
     if (!mesh->mVertices || mesh->mNumVertices == 0 || !mesh->mFaces)
         return DP_OK;
+    uint32_t tex = DP_NO_TEX;
+    if (w->mt && w->mt->override != DP_NO_TEX) {
+        tex = w->mt->override;
+        if (!mesh->mTextureCoords[0])
+            return dp_fail(w->err, DP_ERR_INVALID, w->mt->field, "%s: the mesh has no texture coordinates",
+                           w->mt->field);
+    } else if (w->mt && w->mat_tex && mesh->mMaterialIndex < w->scene->mNumMaterials) {
+        uint32_t *mt = &w->mat_tex[mesh->mMaterialIndex];
+        if (*mt == DP_NO_TEX - 1) {
+            dp_status st = dp_mesh_material_tex(w->scene, mesh->mMaterialIndex, w->mt, mt, w->err);
+            if (st != DP_OK)
+                return st;
+        }
+        tex = mesh->mTextureCoords[0] ? *mt : DP_NO_TEX; /* no UVs: the card is its geometry */
+    }
+    const struct aiVector3D *uvs = tex != DP_NO_TEX ? mesh->mTextureCoords[0] : NULL;
     for (unsigned f = 0; f < mesh->mNumFaces; f++) {
         /* Bounds work even when every face is dropped as degenerate. */
         if (++w->faces > w->face_budget)
@@ -84,14 +103,22 @@ static dp_status push_mesh(walk *w, const struct aiMesh *mesh, const affine *wor
         if (face->mNumIndices != 3 || !face->mIndices)
             continue;
         dp_vec3 p[3];
+        dp_tri_uv uv = {{0, 0, 0}, {0, 0, 0}, tex};
         for (int k = 0; k < 3; k++) {
             unsigned idx = face->mIndices[k];
             if (idx >= mesh->mNumVertices)
                 return dp_fail(w->err, DP_ERR_INVALID, w->field, "mesh face refers to vertex %u of %u", idx,
                                mesh->mNumVertices);
             p[k] = transform(world, mesh->mVertices[idx]);
+            if (uvs) {
+                uv.u[k] = uvs[idx].x;
+                uv.v[k] = uvs[idx].y;
+                if (!isfinite(uv.u[k]) || !isfinite(uv.v[k]) || fabsf(uv.u[k]) > 1e6f || fabsf(uv.v[k]) > 1e6f)
+                    return dp_fail(w->err, DP_ERR_INVALID, w->mt->field, "%s: texture coordinate of vertex %u "
+                                   "is not finite or beyond 1e6", w->mt->field, idx);
+            }
         }
-        dp_status st = dp_trilist_push(w->out, p[0], p[1], p[2], w->alpha, w->err);
+        dp_status st = dp_trilist_push_uv(w->out, p[0], p[1], p[2], w->alpha, &uv, w->err);
         if (st != DP_OK)
             return st;
     }
@@ -131,10 +158,17 @@ static dp_status walk_node(walk *w, const struct aiNode *node, const affine *par
 }
 
 /* Appends the scene's triangles to out, or restores out and fails. */
-static dp_status flatten(const struct aiScene *scene, float alpha, dp_trilist *out, const char *field, dp_error *err)
+static dp_status flatten(const struct aiScene *scene, float alpha, const dp_mesh_tex *mt, dp_trilist *out,
+                         const char *field, dp_error *err)
 {
     uint32_t limit = (out->limit == 0 || out->limit > DP_MAX_TRIANGLES) ? DP_MAX_TRIANGLES : out->limit;
-    walk w = {scene, out, alpha, field, err, 0, 2u * (uint64_t)limit, 0};
+    walk w = {scene, out, alpha, field, err, 0, 2u * (uint64_t)limit, 0, mt, NULL};
+    if (mt && scene->mNumMaterials) {
+        if (!(w.mat_tex = malloc(scene->mNumMaterials * sizeof *w.mat_tex)))
+            return dp_fail(err, DP_ERR_NOMEM, field, "out of memory for %u materials", scene->mNumMaterials);
+        for (unsigned i = 0; i < scene->mNumMaterials; i++)
+            w.mat_tex[i] = DP_NO_TEX - 1;
+    }
     uint32_t count = out->count, degenerate = out->degenerate;
     static const affine identity = {{{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}}};
     dp_status st = scene->mRootNode ? walk_node(&w, scene->mRootNode, &identity, 0) : DP_OK;
@@ -144,6 +178,7 @@ static dp_status flatten(const struct aiScene *scene, float alpha, dp_trilist *o
         out->count = count; /* storage may have grown; the contents are as before */
         out->degenerate = degenerate;
     }
+    free(w.mat_tex);
     return st;
 }
 
@@ -480,6 +515,13 @@ static void rootfs_close(struct aiFileIO *io, struct aiFile *file)
 dp_status dp_mesh_load_at(const char *root, const char *rel, float alpha, dp_trilist *out, const char *field,
                           dp_error *err)
 {
+    return dp_mesh_load_tex_at(root, rel, alpha, NULL, out, field, err);
+}
+
+/* Loads rel beneath root with its alpha textures; see mesh.h. */
+dp_status dp_mesh_load_tex_at(const char *root, const char *rel, float alpha, const dp_mesh_tex *mt, dp_trilist *out,
+                              const char *field, dp_error *err)
+{
     if (!isfinite(alpha))
         return dp_fail(err, DP_ERR_INTERNAL, field, "mesh opacity is not finite");
     if (!rel || !*rel)
@@ -523,13 +565,31 @@ dp_status dp_mesh_load_at(const char *root, const char *rel, float alpha, dp_tri
     }
     if (!scene)
         return dp_fail(err, DP_ERR_INVALID, field, "cannot parse mesh file '%s': %s", rel, why);
-    st = flatten(scene, alpha, out, field, err);
+    dp_mesh_tex local;
+    char dir[PATH_MAX];
+    if (mt) { /* the mesh's folder, relative to root, for the paths its materials name */
+        local = *mt;
+        const char *slash = strrchr(rel, '/');
+        size_t n = slash ? (size_t)(slash - rel) + 1 : 0;
+        snprintf(dir, sizeof dir, "%.*s", (int)(n < sizeof dir ? n : 0), rel);
+        local.root = root;
+        local.mesh_dir = dir;
+        mt = &local;
+    }
+    st = flatten(scene, alpha, mt, out, field, err);
     aiReleaseImport(scene);
     return st;
 }
 
 /* Loads the file at path, its other files confined to its folder; see mesh.h. */
 dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const char *field, dp_error *err)
+{
+    return dp_mesh_load_tex(path, alpha, NULL, out, field, err);
+}
+
+/* dp_mesh_load with textures; see mesh.h. */
+dp_status dp_mesh_load_tex(const char *path, float alpha, dp_mesh_tex *mt, dp_trilist *out, const char *field,
+                           dp_error *err)
 {
     if (!path || !*path)
         return dp_fail(err, DP_ERR_INVALID, field, "mesh path is empty");
@@ -538,7 +598,7 @@ dp_status dp_mesh_load(const char *path, float alpha, dp_trilist *out, const cha
         return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", path, strerror(errno));
     char *slash = strrchr(real, '/');
     *slash = '\0';
-    return dp_mesh_load_at(real[0] ? real : "/", slash + 1, alpha, out, field, err);
+    return dp_mesh_load_tex_at(real[0] ? real : "/", slash + 1, alpha, mt, out, field, err);
 }
 
 /* A read-only file system holding exactly one file: the buffer. Assimp's own
@@ -653,7 +713,7 @@ dp_status dp_mesh_load_memory(const void *data, size_t size, const char *hint, f
     const struct aiScene *scene = import(name, &io, why, sizeof why);
     if (!scene)
         return dp_fail(err, DP_ERR_INVALID, field, "cannot parse %s mesh data: %s", hint, why);
-    dp_status st = flatten(scene, alpha, out, field, err);
+    dp_status st = flatten(scene, alpha, NULL, out, field, err);
     aiReleaseImport(scene);
     return st;
 }

@@ -17,6 +17,7 @@
 #include "core/util/path.h"
 #include "mesh.h"
 #include "procedural.h"
+#include "scene_alpha.h"
 
 #define SCENE_MAX_FILE_BYTES (1u << 30)
 
@@ -95,15 +96,18 @@ static void transform_range(dp_trilist *l, uint32_t from, const xform *x)
             l->degenerate++;
             continue;
         }
+        if (l->uv)
+            l->uv[w] = l->uv[i];
         l->tris[w++] = t;
     }
     l->count = w;
 }
 
-static const char *const ITEM_KEYS[] = {"mesh", "triangles", "opacity", "transform", NULL};
+static const char *const ITEM_KEYS[] = {"mesh", "triangles", "opacity", "transform", "alpha_texture",
+                                         "alpha_channel", "alpha_mode", "alpha_cutoff", "alpha_wrap", "uv", NULL};
 
 static dp_status parse_geometry_item(const cJSON *it, int idx, const dp_load_opts *o, dp_trilist *out,
-                                     dp_error *err)
+                                     dp_alpha *alpha, dp_error *err)
 {
     char pf[64], path[160];
     snprintf(pf, sizeof pf, "geometry[%d]", idx);
@@ -126,6 +130,8 @@ static dp_status parse_geometry_item(const cJSON *it, int idx, const dp_load_opt
         double opacity;
         TRY(dp_json_check_keys(it, ITEM_KEYS, pf, err));
         TRY(dp_json_num(it, "opacity", 1.0, 0.0, 1.0, &opacity, pf, err));
+        dp_mesh_tex mt;
+        TRY(dp_scene_alpha_item(it, pf, o, alpha, &mt, err));
         if (mesh) {
             char full[PATH_MAX];
             dp_json_path(path, sizeof path, pf, "mesh");
@@ -133,24 +139,29 @@ static dp_status parse_geometry_item(const cJSON *it, int idx, const dp_load_opt
                 return dp_fail(err, DP_ERR_INVALID, path, "%s must be a string", path);
             TRY(dp_path_resolve(mesh->valuestring, o ? o->base_dir : NULL, o && o->confine, path, full, sizeof full, err));
             /* Confined, the open itself is checked again (nothing may change between the two). */
-            st = o && o->confine ? dp_mesh_load_at(o->base_dir, mesh->valuestring, (float)opacity, out, path, err)
-                                 : dp_mesh_load(full, (float)opacity, out, path, err);
+            st = o && o->confine
+                     ? dp_mesh_load_tex_at(o->base_dir, mesh->valuestring, (float)opacity, &mt, out, path, err)
+                     : dp_mesh_load_tex(full, (float)opacity, &mt, out, path, err);
         } else {
             dp_json_path(path, sizeof path, pf, "triangles");
             int n = cJSON_IsArray(tris) ? cJSON_GetArraySize(tris) : -1;
             if (n <= 0 || n % 9 != 0)
                 return dp_fail(err, DP_ERR_INVALID, path, "%s must be a non-empty array of 9k numbers", path);
+            const cJSON *e = tris->child, *ue;
+            TRY(dp_scene_alpha_uv_start(it, pf, (uint32_t)(n / 9), mt.override, &ue, err));
             st = DP_OK;
-            const cJSON *e = tris->child;
             for (int t = 0; t < n / 9 && st == DP_OK; t++) {
+                dp_tri_uv uv = {{0, 0, 0}, {0, 0, 0}, DP_NO_TEX};
+                if (ue)
+                    TRY(dp_scene_alpha_uv_next(&ue, pf, (uint32_t)t, mt.override, &uv, err));
                 float c[9];
                 for (int k = 0; k < 9; k++, e = e->next) {
                     if (!cJSON_IsNumber(e) || !isfinite(e->valuedouble) || fabs(e->valuedouble) > 3.0e38)
                         return dp_fail(err, DP_ERR_INVALID, path, "%s[%d] must be a finite number", path, t * 9 + k);
                     c[k] = (float)e->valuedouble;
                 }
-                st = dp_trilist_push(out, v3(c[0], c[1], c[2]), v3(c[3], c[4], c[5]), v3(c[6], c[7], c[8]),
-                                     (float)opacity, err);
+                st = dp_trilist_push_uv(out, v3(c[0], c[1], c[2]), v3(c[3], c[4], c[5]), v3(c[6], c[7], c[8]),
+                                        (float)opacity, &uv, err);
             }
         }
     }
@@ -316,7 +327,7 @@ static dp_status parse_scene(const cJSON *root, const dp_load_opts *o, dp_scene 
     s->geom.limit = o && o->max_triangles ? o->max_triangles : 0;
     int idx = 0;
     for (const cJSON *it = geo->child; it; it = it->next, idx++)
-        TRY(parse_geometry_item(it, idx, o, &s->geom, err));
+        TRY(parse_geometry_item(it, idx, o, &s->geom, &s->alpha, err));
     if (s->geom.count == 0)
         return dp_fail(err, DP_ERR_UNPROCESSABLE, "geometry",
                        "the scene has no usable triangles (%u degenerate dropped)", s->geom.degenerate);
@@ -445,7 +456,11 @@ dp_scene *dp_scene_load_file(const char *path, dp_error *err)
 
 dp_status dp_scene_build(dp_scene *s, int threads, dp_error *err)
 {
-    dp_status st = bvh_build(&s->bvh, s->geom.tris, s->geom.count, threads, err);
+    uint32_t *leaf_src = NULL;
+    dp_status st = bvh_build_perm(&s->bvh, s->geom.tris, s->geom.count, threads, s->geom.uv ? &leaf_src : NULL, err);
+    if (st == DP_OK)
+        st = dp_scene_alpha_attach(&s->alpha, &s->geom, leaf_src, &s->bvh, err);
+    free(leaf_src);
     s->info.build_seconds = s->bvh.build_seconds;
     return st;
 }
@@ -469,13 +484,16 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
     bvh_drop_triangles(&s->bvh);
     free(s->geom.tris);
     s->geom.tris = NULL;
+    free(s->geom.uv); /* the leaf-order copy (s->alpha.tri) stays */
+    s->geom.uv = NULL;
     s->geom.cap = 0;
     return DP_OK;
 }
 
 size_t dp_scene_bytes(const dp_scene *s)
 {
-    return sizeof *s + (size_t)s->geom.cap * sizeof(dp_tri) + bvh_bytes(&s->bvh) + pf_bytes(&s->pf);
+    return sizeof *s + (size_t)s->geom.cap * (sizeof(dp_tri) + (s->geom.uv ? sizeof(dp_tri_uv) : 0)) +
+           bvh_bytes(&s->bvh) + pf_bytes(&s->pf) + dp_alpha_bytes(&s->alpha);
 }
 
 void dp_scene_destroy(dp_scene *s)
@@ -485,6 +503,7 @@ void dp_scene_destroy(dp_scene *s)
     dp_trilist_free(&s->geom);
     bvh_free(&s->bvh);
     pf_free(&s->pf);
+    dp_alpha_free(&s->alpha);
     free(s);
 }
 

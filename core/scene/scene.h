@@ -111,7 +111,23 @@ typedef struct dp_scene_stats {
     uint32_t pf_nodes, pf_translucent_nodes, pf_opaque_nodes; /* of the node opacities held */
     size_t pf_bytes;
     int all_opaque;           /* every triangle opaque: occlusion is any-hit */
+    uint32_t alpha_textures;  /* coverage maps held (texture.h) */
+    uint32_t textured_triangles; /* triangles reading one (once built) */
+    size_t alpha_bytes;
 } dp_scene_stats;
+
+/* One alpha texture of a scene, for its summary. */
+typedef struct dp_alpha_info {
+    const char *source;       /* the file (or embedded image) and channel */
+    uint32_t width, height;
+    const char *mode;         /* "blend" or "mask" */
+    float cutoff;
+    const char *wrap;         /* "repeat" or "clamp" */
+    double mean_coverage;
+} dp_alpha_info;
+
+/* Fills *out with alpha texture i (0 <= i < stats.alpha_textures). Returns 0, or -1 if there is none. */
+int dp_scene_alpha_info_get(const dp_scene *s, uint32_t i, dp_alpha_info *out);
 
 /* Fills *out from s. */
 void dp_scene_get_stats(const dp_scene *s, dp_scene_stats *out);

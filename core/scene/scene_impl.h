@@ -15,6 +15,7 @@
 struct dp_scene {
     char name[64];
     dp_trilist geom;         /* as loaded; the BVH holds a reordered copy */
+    dp_alpha alpha;          /* alpha textures; their leaf-order UVs once built (bvh.wide.alpha points here) */
     dp_light lights[DP_MAX_LIGHTS];
     int nlights;
     dp_camera camera;

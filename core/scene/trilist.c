@@ -17,6 +17,7 @@ void dp_trilist_init(dp_trilist *l)
     l->cap = 0;
     l->degenerate = 0;
     l->limit = 0;
+    l->uv = NULL;
 }
 
 /* Frees the storage and leaves l empty (limit kept), so a second free is harmless. */
@@ -24,6 +25,7 @@ void dp_trilist_free(dp_trilist *l)
 {
     uint32_t limit = l->limit;
     free(l->tris);
+    free(l->uv);
     dp_trilist_init(l);
     l->limit = limit;
 }
@@ -71,12 +73,37 @@ static dp_status grow(dp_trilist *l, dp_error *err)
         return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory growing the triangle list to %u triangles",
                        (unsigned)cap);
     l->tris = tris;
+    if (l->uv) {
+        dp_tri_uv *uv = realloc(l->uv, (size_t)cap * sizeof *uv);
+        if (!uv) /* tris grew, cap did not: the list is as it was */
+            return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory growing the UV list to %u triangles",
+                           (unsigned)cap);
+        l->uv = uv;
+    }
     l->cap = cap;
+    return DP_OK;
+}
+
+/* Starts the UV array: every triangle so far untextured. */
+static dp_status start_uv(dp_trilist *l, dp_error *err)
+{
+    l->uv = malloc((size_t)(l->cap ? l->cap : 1) * sizeof *l->uv);
+    if (!l->uv)
+        return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory for the UVs of %u triangles", l->cap);
+    for (uint32_t i = 0; i < l->count; i++)
+        l->uv[i] = (dp_tri_uv){{0, 0, 0}, {0, 0, 0}, DP_NO_TEX};
     return DP_OK;
 }
 
 /* Appends (a, b, c, alpha) or counts it as dropped; see trilist.h. */
 dp_status dp_trilist_push(dp_trilist *l, dp_vec3 a, dp_vec3 b, dp_vec3 c, float alpha, dp_error *err)
+{
+    return dp_trilist_push_uv(l, a, b, c, alpha, NULL, err);
+}
+
+/* Appends (a, b, c, alpha, uv) or counts it as dropped; see trilist.h. */
+dp_status dp_trilist_push_uv(dp_trilist *l, dp_vec3 a, dp_vec3 b, dp_vec3 c, float alpha, const dp_tri_uv *uv,
+                             dp_error *err)
 {
     /* Callers validate opacity against the request; a non-finite one here is a bug. */
     if (!isfinite(alpha))
@@ -87,8 +114,12 @@ dp_status dp_trilist_push(dp_trilist *l, dp_vec3 a, dp_vec3 b, dp_vec3 c, float 
         return DP_OK;
     }
     dp_status st = grow(l, err);
+    if (st == DP_OK && uv && uv->tex != DP_NO_TEX && !l->uv)
+        st = start_uv(l, err);
     if (st != DP_OK)
         return st;
+    if (l->uv)
+        l->uv[l->count] = uv ? *uv : (dp_tri_uv){{0, 0, 0}, {0, 0, 0}, DP_NO_TEX};
     dp_tri *t = &l->tris[l->count++];
     t->v[0] = a;
     t->v[1] = b;

@@ -355,6 +355,8 @@ static char *stats_text(const dp_scene *s, const dp_render_params *p, const dp_p
     cJSON_AddNumberToObject(o, "terminated_at_nodes", (double)st->terminated_at_nodes);
     cJSON_AddNumberToObject(o, "triangles", ss.triangles);
     cJSON_AddNumberToObject(o, "degenerate_dropped", ss.degenerate);
+    cJSON_AddNumberToObject(o, "alpha_textures", ss.alpha_textures);
+    cJSON_AddNumberToObject(o, "textured_triangles", ss.textured_triangles);
     cJSON_AddNumberToObject(o, "bvh_nodes", ss.bvh_nodes);
     cJSON_AddNumberToObject(o, "bvh_bytes", (double)ss.bvh_bytes);
     cJSON_AddNumberToObject(o, "build_seconds", api_json_fixed(ss.bvh_build_seconds, 6));
