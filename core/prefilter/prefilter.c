@@ -66,6 +66,7 @@ typedef struct pf_ctx {
     pf_dir centre[PF_TEXELS];  /* each texel's centre direction (composition) */
     dp_prefilter *pf;
     const dp_bvh *bvh;
+    const float *cov;          /* per leaf-order triangle: mean coverage of its alpha texture, or NULL */
     uint32_t *tri_lo, *tri_hi; /* each subtree's contiguous triangle range */
     uint32_t *patch;           /* flat patch id per triangle (estimate method) */
     uint32_t *order;           /* node indices sorted by height */
@@ -162,9 +163,11 @@ static void estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     const int merge = c->patch != NULL;
     for (uint32_t i = c->tri_lo[n]; i < c->tri_hi[n]; i++) {
         const dp_tri *t = &c->bvh->tris[i];
-        if (t->alpha == 0.0f)
+        /* An alpha-textured card blocks its mean coverage of its area (pf_coverage.c). */
+        const float cov = c->cov ? c->cov[i] : 1.0f;
+        if (t->alpha == 0.0f || cov == 0.0f)
             continue;
-        dp_vec3 av = v3_mul(v3_cross(v3_sub(t->v[1], t->v[0]), v3_sub(t->v[2], t->v[0])), 0.5f);
+        dp_vec3 av = v3_mul(v3_cross(v3_sub(t->v[1], t->v[0]), v3_sub(t->v[2], t->v[0])), 0.5f * cov);
         /* The pieces of a patch sit next to each other in leaf order: look back a few. */
         int j = np - 1;
         if (merge)
@@ -541,6 +544,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     memset(&c, 0, sizeof c);
     c.pf = pf;
     c.bvh = bvh;
+    c.cov = bvh->wide.alpha ? bvh->wide.alpha->mean_cov : NULL;
     c.cancel = cancel;
     if (p->basis == PF_SH6)
         pf->sh = dp_alloc_big((size_t)nn * PF_SH6_COEFFS * sizeof *pf->sh + 1);

@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/prefilter/pf_coverage.h"
 #include "core/util/clock.h"
 #include "core/util/fileio.h"
 #include "core/util/jsonutil.h"
@@ -473,6 +474,8 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
     if (st != DP_OK)
         return st;
     pf_free(&s->pf);
+    if (s->bvh.wide.alpha && !s->alpha.mean_cov && (st = pf_coverage_build(&s->alpha, threads, err)) != DP_OK)
+        return st;
     st = pf_build(&s->pf, &s->bvh, &s->prefilter.build, threads, cancel, err);
     if (st != DP_OK)
         return st;

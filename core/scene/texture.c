@@ -164,10 +164,14 @@ dp_status dp_alpha_add_file(dp_alpha *a, const char *root, const char *rel, cons
     int fd;
     dp_error oe;
     dp_status st = dp_path_open_beneath(root, rel, field, &fd, &oe);
+    const char *reason = oe.message;
+    size_t fl = strlen(field);
+    if (st != DP_OK && strncmp(reason, field, fl) == 0 && reason[fl] == ':')
+        reason += fl + 2; /* the field is named once, by us */
     if (st == DP_ERR_IO)
-        return dp_fail(err, DP_ERR_IO, field, "cannot read alpha texture '%s': %s", rel, oe.message);
+        return dp_fail(err, DP_ERR_IO, field, "%s: cannot read alpha texture '%s': %s", field, rel, reason);
     if (st != DP_OK)
-        return dp_fail(err, st, field, "alpha texture refused: %s", oe.message);
+        return dp_fail(err, st, field, "%s: alpha texture refused: %s", field, reason);
     struct stat sb;
     if (fstat(fd, &sb) != 0) {
         close(fd);
