@@ -1,5 +1,7 @@
 /* scene_id.c - content-hash scene ids: SHA-256 over the id version, the
- * canonical scene description and the bytes of every mesh file it names. Two
+ * canonical scene description and the bytes of every mesh file and
+ * alpha_texture it names (not yet the files a mesh names itself: its .mtl,
+ * glTF buffers and material textures). Two
  * posts of the same scene (whatever their formatting or key order) get the same
  * id; editing a mesh file on disk gives a new one. */
 #include <fcntl.h>
@@ -64,16 +66,19 @@ int srv_scene_id(const cJSON *root, const char *base_dir, int confine, char out[
     const cJSON *geo = cJSON_GetObjectItemCaseSensitive(root, "geometry");
     int i = 0;
     for (const cJSON *it = cJSON_IsArray(geo) ? geo->child : NULL; it; it = it->next, i++) {
-        const cJSON *mesh = cJSON_GetObjectItemCaseSensitive(it, "mesh");
-        if (!cJSON_IsString(mesh))
-            continue;
-        char hex[DP_SHA256_HEX], line[128];
-        /* An unreadable or refused path hashes as such: the loader will reject the scene anyway. */
-        int fd = open_mesh(mesh->valuestring, base_dir, confine);
-        if (fd < 0 || hash_fd(fd, hex))
-            snprintf(hex, sizeof hex, "unresolved");
-        int n = snprintf(line, sizeof line, "\nmesh[%d]=%s", i, hex);
-        dp_sha256_update(&c, line, (size_t)n);
+        static const char *const files[] = {"mesh", "alpha_texture"}; /* files whose bytes the scene holds */
+        for (int k = 0; k < 2; k++) {
+            const cJSON *f = cJSON_GetObjectItemCaseSensitive(it, files[k]);
+            if (!cJSON_IsString(f))
+                continue;
+            char hex[DP_SHA256_HEX], line[128];
+            /* An unreadable or refused path hashes as such: the loader will reject the scene anyway. */
+            int fd = open_mesh(f->valuestring, base_dir, confine);
+            if (fd < 0 || hash_fd(fd, hex))
+                snprintf(hex, sizeof hex, "unresolved");
+            int n = snprintf(line, sizeof line, "\n%s[%d]=%s", files[k], i, hex);
+            dp_sha256_update(&c, line, (size_t)n);
+        }
     }
     unsigned char d[DP_SHA256_BYTES];
     dp_sha256_final(&c, d);

@@ -24,7 +24,9 @@
 #define MAX_FILE_BYTES ((size_t)8 << 30)
 
 enum { SEC_META = 0x4154454d, SEC_TRIS = 0x53495254, SEC_NODE = 0x45444f4e, SEC_PFA8 = 0x38414650,
-       SEC_PFSH = 0x48534650, SEC_PFFL = 0x4c464650, SEC_PFHT = 0x54484650, SEC_PFDG = 0x47444650 };
+       SEC_PFSH = 0x48534650, SEC_PFFL = 0x4c464650, SEC_PFHT = 0x54484650, SEC_PFDG = 0x47444650,
+       /* alpha textures (version 2): leaf-order UV records, map settings, level-0 codes of every map */
+       SEC_TXUV = 0x56555854, SEC_TXMP = 0x504d5854, SEC_TXPX = 0x58505854 };
 
 typedef struct file_header {
     char magic[8];
@@ -47,6 +49,17 @@ typedef struct section {
 _Static_assert(sizeof(file_header) == HEADER_BYTES, "header layout");
 _Static_assert(sizeof(section) == 24, "section layout");
 _Static_assert(sizeof(bvh_node) == 32 && sizeof(dp_tri) == 40, "array layouts");
+
+/* One coverage map's settings as stored (its codes are in SEC_TXPX, in map order). */
+typedef struct file_map {
+    uint32_t w, h;
+    uint8_t camera_min, clamp, mode;
+    int8_t channel;
+    float cutoff;
+    unsigned char sha256[32];
+    char source[160];
+} file_map;
+_Static_assert(sizeof(file_map) == 208 && sizeof(dp_tri_uv) == 28, "texture layouts");
 
 static size_t align_up(size_t x) { return (x + ALIGN - 1) & ~(size_t)(ALIGN - 1); }
 
@@ -133,6 +146,28 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
         free(tris);
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
     }
+    const dp_alpha *al = b->wide.alpha;
+    uint32_t nmaps = al ? al->nmaps : 0;
+    size_t ncodes = 0;
+    for (uint32_t i = 0; i < nmaps; i++)
+        ncodes += (size_t)al->maps[i].w * al->maps[i].h;
+    file_map *fmaps = calloc(nmaps + 1, sizeof *fmaps);
+    unsigned char *codes = malloc(ncodes + 1);
+    if (!fmaps || !codes) {
+        free(fmaps);
+        free(codes);
+        free(meta);
+        free(tris);
+        return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
+    }
+    for (uint32_t i = 0, at = 0; i < nmaps; i++) {
+        const dp_coverage *m = &al->maps[i];
+        fmaps[i] = (file_map){m->w, m->h, m->camera_min, m->clamp, m->mode, m->channel, m->cutoff, {0}, {0}};
+        memcpy(fmaps[i].sha256, m->sha256, 32);
+        memcpy(fmaps[i].source, m->source, sizeof fmaps[i].source);
+        memcpy(codes + at, m->texels, (size_t)m->w * m->h);
+        at += m->w * m->h;
+    }
     uint32_t nn = b->nnodes;
     struct {
         uint32_t tag, elem;
@@ -145,7 +180,10 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
                  {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},
                  {SEC_PFFL, 1, pf->flags, nn},
                  {SEC_PFHT, 1, pf->height, nn},
-                 {SEC_PFDG, sizeof(float), pf->diag, nn}};
+                 {SEC_PFDG, sizeof(float), pf->diag, nn},
+                 {SEC_TXUV, sizeof(dp_tri_uv), al ? al->tri : NULL, al ? al->ntris : 0},
+                 {SEC_TXMP, sizeof(file_map), fmaps, nmaps},
+                 {SEC_TXPX, 1, codes, ncodes}};
     const uint32_t nsec = sizeof parts / sizeof parts[0];
     size_t off = align_up(HEADER_BYTES + nsec * sizeof(section));
     section secs[MAX_SECTIONS];
@@ -155,6 +193,8 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     }
     unsigned char *buf = calloc(1, off);
     if (!buf) {
+        free(fmaps);
+        free(codes);
         free(meta);
         free(tris);
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory for a %zu-byte scene file", off);
@@ -178,6 +218,8 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     dp_sha256_update(&c, buf + HEADER_BYTES, off - HEADER_BYTES);
     dp_sha256_final(&c, h.checksum);
     memcpy(buf, &h, sizeof h);
+    free(fmaps);
+    free(codes);
     free(meta);
     free(tris);
     *out = buf;
@@ -257,6 +299,7 @@ static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint3
 typedef struct file_sections {
     section secs[MAX_SECTIONS];
     const section *meta, *tris, *nodes, *pfa8, *pfsh, *flags, *height, *diag;
+    const section *txuv, *txmp, *txpx;
 } file_sections;
 
 #define BAD_RC(...) (dp_fail(err, DP_ERR_INVALID, "file", __VA_ARGS__), -1)
@@ -271,7 +314,7 @@ static int locate_sections(const unsigned char *p, size_t len, file_header *h, f
     memcpy(h, p, sizeof *h);
     if (h->endian != ENDIAN_MARK)
         return BAD_RC("scene file has the wrong byte order");
-    if (h->version != DP_SCENEFILE_VERSION)
+    if (h->version != DP_SCENEFILE_VERSION && h->version != 1) /* 1: the same without alpha textures */
         return BAD_RC("scene file version %u is not supported (this build reads %d)", h->version,
                       DP_SCENEFILE_VERSION);
     if (h->header_bytes != HEADER_BYTES || h->file_bytes != len || h->nsections == 0 || h->nsections > MAX_SECTIONS ||
@@ -295,7 +338,12 @@ static int locate_sections(const unsigned char *p, size_t len, file_header *h, f
     fs->flags = find_section(secs, h->nsections, SEC_PFFL, 1, len);
     fs->height = find_section(secs, h->nsections, SEC_PFHT, 1, len);
     fs->diag = find_section(secs, h->nsections, SEC_PFDG, sizeof(float), len);
-    if (!fs->meta || !fs->tris || !fs->nodes || !fs->pfa8 || !fs->pfsh || !fs->flags || !fs->height || !fs->diag)
+    static const section none = {0, 0, 0, 0};
+    fs->txuv = h->version == 1 ? &none : find_section(secs, h->nsections, SEC_TXUV, sizeof(dp_tri_uv), len);
+    fs->txmp = h->version == 1 ? &none : find_section(secs, h->nsections, SEC_TXMP, sizeof(file_map), len);
+    fs->txpx = h->version == 1 ? &none : find_section(secs, h->nsections, SEC_TXPX, 1, len);
+    if (!fs->meta || !fs->tris || !fs->nodes || !fs->pfa8 || !fs->pfsh || !fs->flags || !fs->height || !fs->diag ||
+        !fs->txuv || !fs->txmp || !fs->txpx)
         return BAD_RC("scene file lacks a section or a section lies outside the file");
     if (fs->tris->count == 0 || fs->tris->count > DP_MAX_TRIANGLES || fs->nodes->count == 0 ||
         fs->nodes->count > 2 * fs->tris->count)
@@ -305,6 +353,35 @@ static int locate_sections(const unsigned char *p, size_t len, file_header *h, f
     if (fs->flags->count != nn || fs->height->count != nn || fs->diag->count != nn)
         return BAD_RC("scene file's node arrays disagree in length");
     return 0;
+}
+
+/* Checks the alpha-texture sections: no records or one per triangle, each
+ * naming a map or none, with finite UVs; maps within the loaders' limits whose
+ * codes fill SEC_TXPX exactly. Returns NULL if sound, else why not. */
+static const char *check_textures(const unsigned char *p, const file_sections *fs, uint32_t nt)
+{
+    uint64_t nrec = fs->txuv->count, nmaps = fs->txmp->count, codes = 0;
+    if ((nrec != 0 && nrec != nt) || nmaps > DP_TEX_MAX_MAPS || (nrec == 0 && nmaps != 0))
+        return "the alpha-texture sections disagree with the triangles";
+    const file_map *fm = (const file_map *)(p + fs->txmp->offset);
+    for (uint64_t i = 0; i < nmaps; i++) {
+        if (fm[i].w == 0 || fm[i].h == 0 || fm[i].w > DP_TEX_MAX_SIDE || fm[i].h > DP_TEX_MAX_SIDE ||
+            (uint64_t)fm[i].w * fm[i].h > DP_TEX_MAX_TEXELS || fm[i].mode > DP_ALPHA_MASK || fm[i].clamp > 1 ||
+            !(fm[i].cutoff >= 0.0f && fm[i].cutoff <= 1.0f) || memchr(fm[i].source, 0, sizeof fm[i].source) == NULL)
+            return "an alpha texture's size or settings are invalid";
+        codes += (uint64_t)fm[i].w * fm[i].h;
+    }
+    if (codes != fs->txpx->count)
+        return "the alpha textures' codes do not fill their section";
+    const dp_tri_uv *uv = (const dp_tri_uv *)(p + fs->txuv->offset);
+    for (uint64_t i = 0; i < nrec; i++) {
+        if (uv[i].tex != DP_NO_TEX && uv[i].tex >= nmaps)
+            return "a triangle names an alpha texture the file does not hold";
+        for (int k = 0; k < 3; k++)
+            if (!(fabsf(uv[i].u[k]) <= 1e6f && fabsf(uv[i].v[k]) <= 1e6f))
+                return "a texture coordinate is not finite or beyond 1e6";
+    }
+    return NULL;
 }
 
 /* Checks what the file holds against what traversal and rendering trust:
@@ -342,6 +419,8 @@ static const char *check_contents(dp_scene *s, const unsigned char *p, const fil
     if (!why && (basis == PF_SH6 ? (ns != (uint64_t)nn * PF_SH6_COEFFS || na != 0)
                                  : (na != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ns != 0)))
         why = "the node opacities do not match the basis";
+    if (!why)
+        why = check_textures(p, fs, nt);
     const float *diag = (const float *)(p + fs->diag->offset);
     /* +inf is what the prefilter stores for a box whose diagonal overflows float
      * (coordinates near 3e38), so refusing it would refuse a scene's own file.
@@ -368,6 +447,40 @@ static void read_file_facts(dp_scene *s, const cJSON *meta, const cJSON *scj)
         strspn(nm->valuestring, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.") ==
             strlen(nm->valuestring))
         snprintf(s->name, sizeof s->name, "%s", nm->valuestring);
+}
+
+/* The checked alpha textures into s->alpha (attached to the wide tree after it is built). */
+static dp_status copy_textures(dp_scene *s, const unsigned char *p, const file_sections *fs)
+{
+    uint32_t nrec = (uint32_t)fs->txuv->count, nmaps = (uint32_t)fs->txmp->count;
+    if (nrec == 0)
+        return DP_OK;
+    dp_alpha *a = &s->alpha;
+    if (!(a->tri = malloc((size_t)nrec * sizeof *a->tri)))
+        return DP_ERR_NOMEM;
+    memcpy(a->tri, p + fs->txuv->offset, (size_t)nrec * sizeof *a->tri);
+    a->ntris = nrec;
+    for (uint32_t i = 0; i < nrec; i++)
+        a->textured += a->tri[i].tex != DP_NO_TEX;
+    const file_map *fm = (const file_map *)(p + fs->txmp->offset);
+    const uint8_t *codes = p + fs->txpx->offset;
+    for (uint32_t i = 0; i < nmaps; i++) {
+        dp_coverage set;
+        memset(&set, 0, sizeof set);
+        set.camera_min = fm[i].camera_min;
+        set.clamp = fm[i].clamp;
+        set.mode = fm[i].mode;
+        set.channel = fm[i].channel;
+        set.cutoff = fm[i].cutoff;
+        memcpy(set.sha256, fm[i].sha256, 32);
+        memcpy(set.source, fm[i].source, sizeof set.source);
+        uint32_t idx;
+        if (dp_alpha_add_codes(a, codes, fm[i].w, fm[i].h, &set, &idx, NULL) != DP_OK)
+            return DP_ERR_NOMEM;
+        codes += (size_t)fm[i].w * fm[i].h;
+    }
+    s->bvh.all_opaque = 0;
+    return DP_OK;
 }
 
 /* Copies the checked arrays out of the file (the buffer belongs to the caller)
@@ -417,6 +530,8 @@ static dp_status copy_arrays(dp_scene *s, const unsigned char *p, const file_sec
     }
     s->info.translucent_nodes = pf->translucent_nodes;
     s->info.opaque_nodes = pf->opaque_nodes;
+    if (copy_textures(s, p, fs) != DP_OK)
+        return DP_ERR_NOMEM;
     return pf_stop_bounds(pf, &s->bvh, NULL);
 }
 
@@ -474,6 +589,8 @@ dp_scene *dp_scenefile_decode(const void *data, size_t len, char *id, dp_error *
         dp_scene_free(s);
         return NULL;
     }
+    if (s->alpha.tri)
+        s->bvh.wide.alpha = &s->alpha;
     bvh_drop_triangles(&s->bvh); /* as a prepared scene: the blocks hold them */
     if (id) {
         memcpy(id, h.id, DP_SCENEFILE_ID_LEN);

@@ -15,7 +15,7 @@
 #include "core/util/dp_error.h"
 #include "core/scene/scene.h"
 
-#define DP_SCENEFILE_VERSION 1
+#define DP_SCENEFILE_VERSION 2 /* 2: alpha-texture sections (UVs, coverage maps) */
 #define DP_SCENEFILE_ID_LEN 64 /* hex digits */
 
 /* Encodes a prepared scene (BVH and prefilter built) with the given id (up to
@@ -30,7 +30,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
  * never of the id written in its header, in another domain than the server's
  * description ids, so an installed file never stands in for a posted scene.
  * `dappled serve` lists a PUT file under it; `dapple scene push` PUTs to it. */
-#define DP_SCENEFILE_CONTENT_VERSION "dapple-scenefile-content/1"
+#define DP_SCENEFILE_CONTENT_VERSION "dapple-scenefile-content/2"
 void dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_ID_LEN + 1]);
 
 /* Decodes and verifies a scene file: magic, version, endianness, sizes,

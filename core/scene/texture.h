@@ -98,6 +98,13 @@ dp_status dp_alpha_add_memory(dp_alpha *a, const void *data, size_t size, const 
 dp_status dp_alpha_add_values(dp_alpha *a, const float *values, uint32_t w, uint32_t h, const dp_alpha_opts *o,
                               const char *source, uint32_t *index, dp_error *err);
 
+/* Appends a map of w x h codes (row 0 at the top) with the settings (mode,
+ * cutoff, camera_min, clamp, channel, source, sha256) of *settings, building
+ * its pyramid and mean (a scene file's maps). Returns DP_OK or
+ * DP_ERR_NOMEM/DP_ERR_TOO_LARGE. */
+dp_status dp_alpha_add_codes(dp_alpha *a, const uint8_t *codes, uint32_t w, uint32_t h, const dp_coverage *settings,
+                             uint32_t *index, dp_error *err);
+
 /* Frees everything a holds and zeroes it; NULL is allowed. */
 void dp_alpha_free(dp_alpha *a);
 

@@ -9,6 +9,8 @@
 #include <unistd.h>
 
 #include "core/io/image.h"
+#include "core/io/scenefile.h"
+#include "core/util/hash.h"
 #include "core/prefilter/pf_coverage.h"
 #include "helpers.h"
 #include "test.h"
@@ -385,4 +387,54 @@ TEST(bad_alpha_textures_are_refused_naming_the_field)
         CHECK_MSG(e.code == DP_ERR_INVALID && !strcmp(e.field, "geometry[0].uv"), "uv case %zu: %s %s", i, e.field,
                   e.message);
     }
+}
+
+TEST(textured_scene_file_renders_identically_and_refuses_a_bad_texture_index)
+{
+    dp_scene *s = card_field(checker16(), NULL);
+    unsigned char *buf;
+    size_t len;
+    dp_error err;
+    CHECK(dp_scenefile_encode(s, "", &buf, &len, &err) == DP_OK);
+    dp_scene *r = dp_scenefile_decode(buf, len, NULL, &err);
+    CHECK_MSG(r, "%s", err.message);
+    CHECK(r->bvh.wide.alpha && r->alpha.nmaps == 1 && r->alpha.textured == 800 && !r->bvh.all_opaque);
+    CHECK(!memcmp(r->alpha.maps[0].sha256, s->alpha.maps[0].sha256, 32));
+    for (int mode = 0; mode < 2; mode++) {
+        dp_render_params p;
+        dp_render_defaults(s, &p);
+        p.mode = mode ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
+        p.width = p.height = 8;
+        p.traverse.lambda = 0.02f;
+        float *a = h_render(s, &p, NULL), *b = h_render(r, &p, NULL);
+        CHECK(!memcmp(a, b, 64 * sizeof *a));
+        free(a);
+        free(b);
+    }
+    dp_scene_free(r);
+    /* A record naming map 7 of 1, resealed: refused. */
+    uint32_t nsec;
+    memcpy(&nsec, buf + 20, 4);
+    int found = 0;
+    for (uint32_t i = 0; i < nsec; i++) {
+        uint32_t tag;
+        uint64_t off;
+        memcpy(&tag, buf + 128 + 24 * i, 4);
+        memcpy(&off, buf + 128 + 24 * i + 8, 8);
+        if (tag == 0x56555854u) { /* "TXUV" */
+            uint32_t bad = 7;
+            memcpy(buf + off + 24, &bad, 4); /* record 0's tex */
+            found = 1;
+        }
+    }
+    CHECK(found);
+    dp_sha256 c;
+    dp_sha256_init(&c);
+    dp_sha256_update(&c, buf + 128, len - 128);
+    dp_sha256_final(&c, buf + 32);
+    dp_error_clear(&err);
+    CHECK(!dp_scenefile_decode(buf, len, NULL, &err) && err.code == DP_ERR_INVALID &&
+          strstr(err.message, "alpha texture"));
+    free(buf);
+    dp_scene_free(s);
 }
