@@ -344,6 +344,24 @@ components:
           items:
             type: object
             description: Exactly one of mesh, procedural, triangles; opacity in [0, 1]; transform {translate, rotate_deg, scale}.
+            properties:
+              alpha_texture:
+                description: >-
+                  Extension (README, Alpha-textured cards): an image (PNG, JPEG, TIFF, EXR, TGA) whose channel
+                  cuts the item's triangles out; a crossing composites T *= 1 - opacity * a(u, v), a camera ray
+                  hits where a(u, v) >= alpha_cutoff. A path obeys the mesh path rules (beneath --scene-root).
+                  Without it, a mesh's materials give it (OBJ map_d, the alpha of map_Kd, glTF baseColorTexture
+                  alpha with alphaMode MASK or BLEND); false ignores them. Missing: 422, unreadable or refused:
+                  400, over 16384 a side or 2^26 texels: 413, each naming geometry[i].alpha_texture.
+                oneOf: [{type: string}, {type: boolean, enum: [false]}]
+              alpha_channel: {type: integer, minimum: 0, maximum: 63, description: "Extension: the channel read (default: the alpha channel, else the last)"}
+              alpha_mode: {type: string, enum: [blend, mask], description: "Extension: blend composites a(u, v); mask composites 0 or the whole opacity (a >= alpha_cutoff). Default: the material's, else blend"}
+              alpha_cutoff: {type: number, minimum: 0, maximum: 1, default: 0.5}
+              alpha_wrap: {type: string, enum: [repeat, clamp], description: "Extension: UVs outside [0, 1]; default: the material's, else repeat"}
+              uv:
+                type: array
+                items: {type: number}
+                description: "Extension, triangles items only: 6 numbers per triangle (u v of each vertex), needed with alpha_texture"
         lights: {type: array, maxItems: 64, items: {type: object}}
         camera: {$ref: "#/components/schemas/Camera"}
         effects: {type: array, items: {type: string, enum: [shadow, ao]}}
@@ -392,6 +410,20 @@ components:
             opaque_nodes: {type: integer}
             transmittance: {type: string, enum: [chord, flat]}
         all_opaque: {type: boolean}
+        textured_triangles: {type: integer, description: "Extension: triangles that read an alpha texture"}
+        alpha_textures:
+          type: array
+          description: "Extension: the scene's resident coverage maps"
+          items:
+            type: object
+            properties:
+              source: {type: string}
+              width: {type: integer}
+              height: {type: integer}
+              mode: {type: string, enum: [blend, mask]}
+              cutoff: {type: number}
+              wrap: {type: string, enum: [repeat, clamp]}
+              mean_coverage: {type: number}
         load_seconds: {type: number}
         build_seconds: {type: number, nullable: true}
         prepare_seconds: {type: number}

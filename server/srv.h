@@ -246,7 +246,7 @@ void srv_scene_file_put(srv *s, const char *id, char **body, size_t len, api_res
 /* The content-hash id (64 hex) of a scene description: canonical JSON, the bytes of
  * every mesh it names (resolved like the loader does), and the id version. */
 int srv_scene_id(const cJSON *root, const char *base_dir, int confine, char out[65]);
-#define SRV_SCENE_ID_VERSION "dapple-scene-id/1"
+#define SRV_SCENE_ID_VERSION "dapple-scene-id/2" /* 2: mesh material textures are loaded */
 
 /* ---- jobs.c, jobs_run.c ---- */
 

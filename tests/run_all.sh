@@ -44,7 +44,7 @@ if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
             echo "# $isa: not available here"
             continue
         fi
-        for f in test_hardcases.c test_trace.c; do
+        for f in test_hardcases.c test_trace.c test_alpha.c; do
             echo "# $f with DAPPLE_ISA=$isa"
             DAPPLE_ISA=$isa run "$DAPPLE_TESTBIN" "$f"
         done

@@ -31,6 +31,7 @@ typedef struct dp_mesh_tex {
     int have_mode, have_cutoff, have_channel, have_wrap;
     const char *field;      /* "geometry[i].alpha_texture" */
     char field_buf[160];    /* where field points when dp_scene_alpha_item filled it */
+    int none;               /* "alpha_texture": false: no textures at all */
 } dp_mesh_tex;
 
 /* Loads the mesh file rel beneath the folder root, opened once with

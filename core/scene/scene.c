@@ -141,8 +141,9 @@ static dp_status parse_geometry_item(const cJSON *it, int idx, const dp_load_opt
             TRY(dp_path_resolve(mesh->valuestring, o ? o->base_dir : NULL, o && o->confine, path, full, sizeof full, err));
             /* Confined, the open itself is checked again (nothing may change between the two). */
             st = o && o->confine
-                     ? dp_mesh_load_tex_at(o->base_dir, mesh->valuestring, (float)opacity, &mt, out, path, err)
-                     : dp_mesh_load_tex(full, (float)opacity, &mt, out, path, err);
+                     ? dp_mesh_load_tex_at(o->base_dir, mesh->valuestring, (float)opacity, mt.none ? NULL : &mt, out,
+                                           path, err)
+                     : dp_mesh_load_tex(full, (float)opacity, mt.none ? NULL : &mt, out, path, err);
         } else {
             dp_json_path(path, sizeof path, pf, "triangles");
             int n = cJSON_IsArray(tris) ? cJSON_GetArraySize(tris) : -1;

@@ -65,8 +65,12 @@ dp_status dp_scene_alpha_item(const cJSON *it, const char *pf, const dp_load_opt
     mt->field = mt->field_buf;
     if (!tex)
         return DP_OK;
+    if (cJSON_IsFalse(tex)) { /* the mesh's materials' alpha is ignored: its cards are their geometry */
+        mt->none = 1;
+        return DP_OK;
+    }
     if (!cJSON_IsString(tex) || !tex->valuestring[0])
-        return dp_fail(err, DP_ERR_INVALID, field, "%s must be a non-empty string", field);
+        return dp_fail(err, DP_ERR_INVALID, field, "%s must be a non-empty string or false", field);
     /* The same rules as mesh paths: confined beneath the root for the server,
      * relative to the scene file's folder (absolute allowed) on the command line. */
     const char *rel = tex->valuestring;

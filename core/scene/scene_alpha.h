@@ -12,7 +12,8 @@
 
 /* Parses item it's alpha_channel, alpha_mode, alpha_cutoff and alpha_wrap into
  * *mt and loads its alpha_texture (if any) into alpha as mt->override, under
- * o's path rules. Returns DP_OK or an error naming the field
+ * o's path rules ("alpha_texture": false sets mt->none: the mesh's
+ * materials are not read for alpha). Returns DP_OK or an error naming the field
  * (pf.alpha_texture for the texture itself). */
 dp_status dp_scene_alpha_item(const cJSON *it, const char *pf, const dp_load_opts *o, dp_alpha *alpha,
                               dp_mesh_tex *mt, dp_error *err);
