@@ -438,3 +438,76 @@ TEST(textured_scene_file_renders_identically_and_refuses_a_bad_texture_index)
     free(buf);
     dp_scene_free(s);
 }
+
+/* A glTF 2.0 quad (x, z in [0, 1] at y = 1, UV = (x, 1 - z) as glTF's top-left
+ * origin gives it) whose material's baseColorTexture is tex, alphaMode mode. */
+static const char *gltf_card(const char *name, const char *tex, const char *material)
+{
+    /* positions (4 x vec3), texcoords (4 x vec2), indices (6 x u16), little-endian floats in base64 */
+    static const float pos[12] = {0, 1, 0, 1, 1, 0, 1, 1, 1, 0, 1, 1};
+    static const float uv[8] = {0, 1, 1, 1, 1, 0, 0, 0};
+    static const uint16_t idx[6] = {0, 2, 1, 0, 3, 2};
+    unsigned char raw[48 + 32 + 12];
+    memcpy(raw, pos, 48);
+    memcpy(raw + 48, uv, 32);
+    memcpy(raw + 80, idx, 12);
+    static const char b64[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    char enc[200];
+    size_t n = 0;
+    for (size_t i = 0; i < sizeof raw; i += 3) {
+        unsigned v = raw[i] << 16 | (i + 1 < sizeof raw ? raw[i + 1] << 8 : 0) | (i + 2 < sizeof raw ? raw[i + 2] : 0);
+        enc[n++] = b64[v >> 18 & 63];
+        enc[n++] = b64[v >> 12 & 63];
+        enc[n++] = i + 1 < sizeof raw ? b64[v >> 6 & 63] : '=';
+        enc[n++] = i + 2 < sizeof raw ? b64[v & 63] : '=';
+    }
+    enc[n] = 0;
+    static char path[2][256];
+    static int k;
+    char *p = path[k++ & 1];
+    snprintf(p, sizeof path[0], "%s/%s", tmpdir(), name);
+    FILE *f = fopen(p, "w");
+    if (!f)
+        abort();
+    fprintf(f,
+            "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,\"scenes\":[{\"nodes\":[0]}],\"nodes\":[{\"mesh\":0}],"
+            "\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0,\"TEXCOORD_0\":1},\"indices\":2,"
+            "\"material\":0}]}],"
+            "\"materials\":[{\"pbrMetallicRoughness\":{\"baseColorTexture\":{\"index\":0}}%s}],"
+            "\"textures\":[{\"source\":0}],\"images\":[{\"uri\":\"%s\"}],"
+            "\"buffers\":[{\"byteLength\":92,\"uri\":\"data:application/octet-stream;base64,%s\"}],"
+            "\"bufferViews\":[{\"buffer\":0,\"byteOffset\":0,\"byteLength\":48},"
+            "{\"buffer\":0,\"byteOffset\":48,\"byteLength\":32},{\"buffer\":0,\"byteOffset\":80,\"byteLength\":12}],"
+            "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,\"count\":4,\"type\":\"VEC3\","
+            "\"min\":[0,1,0],\"max\":[1,1,1]},{\"bufferView\":1,\"componentType\":5126,\"count\":4,\"type\":\"VEC2\"},"
+            "{\"bufferView\":2,\"componentType\":5123,\"count\":6,\"type\":\"SCALAR\"}]}",
+            material, tex, enc);
+    fclose(f);
+    return p;
+}
+
+TEST(gltf_base_color_alpha_is_read_with_its_alpha_mode_and_cutoff)
+{
+    /* 2x1: alpha 0.25 left (u < 0.5), 0.75 right. */
+    const float a[2] = {0.25f, 0.75f};
+    png_alpha("gl.png", 2, 1, a);
+    struct {
+        const char *material;
+        float left, right; /* transmittance at u = 0.25, 0.75 through opacity 1 */
+    } cases[] = {
+        {",\"alphaMode\":\"MASK\",\"alphaCutoff\":0.5", 1.0f, 0.0f},
+        {",\"alphaMode\":\"MASK\",\"alphaCutoff\":0.2", 0.0f, 0.0f},
+        {",\"alphaMode\":\"BLEND\"", 1.0f - 64.0f / 255.0f, 1.0f - 191.0f / 255.0f},
+        {"", 0.0f, 0.0f}, /* OPAQUE (the default): the alpha is ignored */
+    };
+    for (int i = 0; i < 4; i++) {
+        char json[1024];
+        snprintf(json, sizeof json, "{\"geometry\":[{\"mesh\":\"%s\",\"opacity\":1}],\"effects\":[\"ao\"]}",
+                 gltf_card("card.gltf", "gl.png", cases[i].material));
+        dp_scene *s = h_scene(json);
+        float l = up(s, 0.25f, 0.5f, NULL), r = up(s, 0.75f, 0.5f, NULL);
+        CHECK_MSG(l == cases[i].left && r == cases[i].right, "case %d: %g %g, expected %g %g (%u textured)", i, l, r,
+                  cases[i].left, cases[i].right, s->alpha.textured);
+        dp_scene_free(s);
+    }
+}
