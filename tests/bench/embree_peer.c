@@ -6,6 +6,10 @@
  * T falls below DP_T_CUTOFF the filter accepts the hit and Embree stops, as our
  * traversal does. Embree may report one triangle twice in a ray (spatial
  * splits), so each ray keeps a small set of the primIDs it has composited.
+ * Alpha-textured cards: both filters make our lookup (core/scene/texture.h,
+ * the same coverage maps and leaf-order UVs, primID being our leaf-order
+ * index) at Embree's barycentrics: occlusion composites opacity x coverage,
+ * and an intersect filter rejects camera hits where the card is not there.
  * Built only when DP_HAVE_EMBREE is defined (the Makefile finds embree3); the
  * stubs at the end keep `make bench` working without it. */
 #include "bench.h"
@@ -27,6 +31,7 @@ struct bh_embree {
     RTCDevice dev;
     RTCScene scene;
     float *alpha;    /* per primID */
+    const dp_alpha *tex; /* the scene's alpha textures (primID = leaf-order index), or NULL */
     atomic_llong bytes, peak;
     atomic_uint_fast64_t duplicates, overflow;
     char error[256];
@@ -87,11 +92,33 @@ static void occ_filter(const struct RTCFilterFunctionNArguments *args)
         }
         if (oc->nseen < SEEN_MAX)
             oc->seen[oc->nseen++] = id;
-        oc->T *= 1.0f - oc->e->alpha[id];
+        float a = oc->e->alpha[id];
+        if (oc->e->tex) { /* SOA: u at hit[3N + i], v at hit[4N + i] */
+            const float *hf = (const float *)args->hit; /* SOA floats: Ng x y z, u, v */
+            float u = hf[3 * N + i], v = hf[4 * N + i];
+            a *= dp_alpha_coverage(oc->e->tex, id, 1.0f - u - v, u, v);
+        }
+        oc->T *= 1.0f - a;
         if (oc->T < DP_T_CUTOFF) {
             oc->T = 0.0f;
             args->valid[i] = -1; /* accept: Embree ends the ray */
         }
+    }
+}
+
+/* Camera rays' intersect filter (textured scenes only): a hit counts where the card is there. */
+static void cam_filter(const struct RTCFilterFunctionNArguments *args)
+{
+    const bh_embree *e = args->geometryUserPtr;
+    const unsigned N = args->N;
+    const unsigned *prim = (const unsigned *)args->hit + 5 * N;
+    for (unsigned i = 0; i < N; i++) {
+        if (args->valid[i] == 0)
+            continue;
+        const float *hf = (const float *)args->hit; /* SOA floats: Ng x y z, u, v */
+        float u = hf[3 * N + i], v = hf[4 * N + i];
+        if (!dp_alpha_camera_hit(e->tex, prim[i], 1.0f - u - v, u, v))
+            args->valid[i] = 0;
     }
 }
 
@@ -208,6 +235,11 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, 
     }
     free(own);
     rtcSetGeometryOccludedFilterFunction(g, occ_filter);
+    e->tex = bvh->wide.alpha;
+    if (e->tex) {
+        rtcSetGeometryUserData(g, e);
+        rtcSetGeometryIntersectFilterFunction(g, cam_filter);
+    }
     rtcCommitGeometry(g);
     e->scene = rtcNewScene(e->dev);
     rtcAttachGeometry(e->scene, g);
