@@ -80,6 +80,8 @@ elif [ -n "$QUICK" ]; then
     sweep grass grass.json ao 32 24 $R 64 $all
     sweep hairball hair.json ao 32 24 $R 64 $all
     sweep scopia-bush scopia.json shadow 32 24 $R 64 $closed
+    sweep scopia-textured scopia-textured.json shadow 32 24 $R 64 $closed
+    sweep oak-textured oak-textured.json shadow 32 24 $R 64 $closed
     sweep blob blob.json shadow 32 24 $R 64 $closed
     sweep tube-hair tube-hair.json shadow 32 24 $R 64 $closed
 else
@@ -89,6 +91,8 @@ else
     sweep grass grass.json ao 64 48 $R 576 $all
     sweep hairball hair.json ao 64 48 $R 576 $all
     sweep scopia-bush scopia.json shadow 64 48 $R 576 $closed
+    sweep scopia-textured scopia-textured.json shadow 64 48 $R 576 $closed
+    sweep oak-textured oak-textured.json shadow 64 48 $R 576 $closed
     sweep blob blob.json shadow 64 48 $R 576 $closed
     sweep buddha buddha.json shadow 64 48 $R 576 $closed
     sweep tube-hair tube-hair.json shadow 64 48 $R 576 $closed
