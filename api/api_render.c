@@ -15,12 +15,7 @@ static const char *const RENDER_KEYS[] = {"scene", "effect", "mode", "width", "h
                                           "format", "async", "force", NULL};
 static const char *const TILE_KEYS[] = {"x", "y", "width", "height", NULL};
 
-#define TRY(x)               \
-    do {                     \
-        dp_status st_ = (x); \
-        if (st_ != DP_OK)    \
-            return st_;      \
-    } while (0)
+#define TRY(x) DP_TRY(x)
 
 /* Fails on a key given twice: cJSON keeps both and would read the first silently.
  * Quadratic in distinct keys: call it after the keys are checked against a short list. */

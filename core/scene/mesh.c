@@ -531,10 +531,7 @@ dp_status dp_mesh_load_tex_at(const char *root, const char *rel, float alpha, co
     int fd;
     dp_error oe;
     dp_status st = dp_path_open_beneath(root, rel, field, &fd, &oe);
-    const char *reason = oe.message;
-    size_t fl = strlen(field);
-    if (st != DP_OK && strncmp(reason, field, fl) == 0 && reason[fl] == ':')
-        reason += fl + 2;
+    const char *reason = st != DP_OK ? dp_error_reason(&oe, field) : "";
     if (st == DP_ERR_IO)
         return dp_fail(err, DP_ERR_IO, field, "cannot read mesh file '%s': %s", rel, reason);
     if (st != DP_OK)

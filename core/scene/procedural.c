@@ -17,12 +17,7 @@
 #define PI_F 3.14159265358979323846f
 #define GEN_MAX_COUNT (16 * 1024 * 1024) /* pieces per item; the triangle limit still applies */
 
-#define TRY(x)                    \
-    do {                          \
-        dp_status st_ = (x);      \
-        if (st_ != DP_OK)         \
-            return st_;           \
-    } while (0)
+#define TRY(x) DP_TRY(x)
 
 /* Refuses an item that would push `tris` more triangles than a budget of twice
  * the list's limit, counting what the list took and dropped so far: degenerate

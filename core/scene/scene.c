@@ -22,12 +22,7 @@
 
 #define SCENE_MAX_FILE_BYTES (1u << 30)
 
-#define TRY(x)               \
-    do {                     \
-        dp_status st_ = (x); \
-        if (st_ != DP_OK)    \
-            return st_;      \
-    } while (0)
+#define TRY(x) DP_TRY(x)
 
 /* A 3x4 affine matrix, rows. */
 typedef struct xform {

@@ -12,17 +12,24 @@
 #include "core/util/jsonutil.h"
 #include "core/util/path.h"
 
-#define TRY(x)               \
-    do {                     \
-        dp_status st_ = (x); \
-        if (st_ != DP_OK)    \
-            return st_;      \
-    } while (0)
+/* it[key], which must be the string a (*out = 0) or b (*out = 1); sets *have. */
+static dp_status choice(const cJSON *it, const char *key, const char *a, const char *b, const char *pf, int *out,
+                        int *have, dp_error *err)
+{
+    char v[16], path[160];
+    DP_TRY(dp_json_str(it, key, "", v, sizeof v, pf, err));
+    if (strcmp(v, a) && strcmp(v, b))
+        return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, key), "%s must be \"%s\" or \"%s\"",
+                       path, a, b);
+    *out = !strcmp(v, b);
+    *have = 1;
+    return DP_OK;
+}
 
 dp_status dp_scene_alpha_item(const cJSON *it, const char *pf, const dp_load_opts *o, dp_alpha *alpha,
                               dp_mesh_tex *mt, dp_error *err)
 {
-    char path[160], field[160], mode[16] = "", wrap[16] = "";
+    char field[160];
     memset(mt, 0, sizeof *mt);
     mt->alpha = alpha;
     mt->override = DP_NO_TEX;
@@ -35,32 +42,20 @@ dp_status dp_scene_alpha_item(const cJSON *it, const char *pf, const dp_load_opt
     const cJSON *wr = cJSON_GetObjectItemCaseSensitive(it, "alpha_wrap");
     if (ch) {
         int64_t c;
-        TRY(dp_json_int(it, "alpha_channel", -1, 0, 63, &c, pf, err));
+        DP_TRY(dp_json_int(it, "alpha_channel", -1, 0, 63, &c, pf, err));
         mt->opts.channel = (int)c;
         mt->have_channel = 1;
     }
-    if (md) {
-        TRY(dp_json_str(it, "alpha_mode", "", mode, sizeof mode, pf, err));
-        if (strcmp(mode, "blend") && strcmp(mode, "mask"))
-            return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "alpha_mode"),
-                           "%s must be \"blend\" or \"mask\"", path);
-        mt->opts.mode = strcmp(mode, "mask") ? DP_ALPHA_BLEND : DP_ALPHA_MASK;
-        mt->have_mode = 1;
-    }
+    if (md)
+        DP_TRY(choice(it, "alpha_mode", "blend", "mask", pf, &mt->opts.mode, &mt->have_mode, err));
     if (co) {
         double c;
-        TRY(dp_json_num(it, "alpha_cutoff", 0.5, 0.0, 1.0, &c, pf, err));
+        DP_TRY(dp_json_num(it, "alpha_cutoff", 0.5, 0.0, 1.0, &c, pf, err));
         mt->opts.cutoff = (float)c;
         mt->have_cutoff = 1;
     }
-    if (wr) {
-        TRY(dp_json_str(it, "alpha_wrap", "", wrap, sizeof wrap, pf, err));
-        if (strcmp(wrap, "repeat") && strcmp(wrap, "clamp"))
-            return dp_fail(err, DP_ERR_INVALID, dp_json_path(path, sizeof path, pf, "alpha_wrap"),
-                           "%s must be \"repeat\" or \"clamp\"", path);
-        mt->opts.clamp = !strcmp(wrap, "clamp");
-        mt->have_wrap = 1;
-    }
+    if (wr)
+        DP_TRY(choice(it, "alpha_wrap", "repeat", "clamp", pf, &mt->opts.clamp, &mt->have_wrap, err));
     snprintf(mt->field_buf, sizeof mt->field_buf, "%s", field);
     mt->field = mt->field_buf;
     if (!tex)
@@ -77,7 +72,7 @@ dp_status dp_scene_alpha_item(const cJSON *it, const char *pf, const dp_load_opt
     if (o && o->confine)
         return dp_alpha_add_file(alpha, o->base_dir, rel, &mt->opts, 0, &mt->override, field, err);
     char full[PATH_MAX];
-    TRY(dp_path_resolve(rel, o ? o->base_dir : NULL, 0, field, full, sizeof full, err));
+    DP_TRY(dp_path_resolve(rel, o ? o->base_dir : NULL, 0, field, full, sizeof full, err));
     char *slash = strrchr(full, '/');
     if (!slash)
         return dp_alpha_add_file(alpha, ".", full, &mt->opts, 0, &mt->override, field, err);

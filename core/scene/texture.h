@@ -137,27 +137,34 @@ static inline void dp_tri_uv_at(const dp_tri_uv *t, float b0, float b1, float b2
     *v = b0 * t->v[0] + b1 * t->v[1] + b2 * t->v[2];
 }
 
-/* Coverage in [0, 1] of leaf-order triangle tri at a crossing (1 if untextured). */
-static inline float dp_alpha_coverage(const dp_alpha *a, uint32_t tri, float b0, float b1, float b2)
+/* The code under a crossing of leaf-order triangle tri at barycentrics (b0,
+ * b1, b2), with its map in *m; -1 if the triangle is untextured. */
+static inline int dp_alpha_code_at(const dp_alpha *a, uint32_t tri, float b0, float b1, float b2,
+                                   const dp_coverage **m)
 {
     const dp_tri_uv *t = &a->tri[tri];
     if (t->tex == DP_NO_TEX)
-        return 1.0f;
+        return -1;
     float u, v;
     dp_tri_uv_at(t, b0, b1, b2, &u, &v);
-    return (float)dp_cov_code(&a->maps[t->tex], u, v) * (1.0f / 255.0f);
+    *m = &a->maps[t->tex];
+    return (int)dp_cov_code(*m, u, v);
+}
+
+/* Coverage in [0, 1] of leaf-order triangle tri at a crossing (1 if untextured). */
+static inline float dp_alpha_coverage(const dp_alpha *a, uint32_t tri, float b0, float b1, float b2)
+{
+    const dp_coverage *m;
+    int c = dp_alpha_code_at(a, tri, b0, b1, b2, &m);
+    return c < 0 ? 1.0f : (float)c * (1.0f / 255.0f);
 }
 
 /* Nonzero if a camera ray hitting leaf-order triangle tri there sees it. */
 static inline int dp_alpha_camera_hit(const dp_alpha *a, uint32_t tri, float b0, float b1, float b2)
 {
-    const dp_tri_uv *t = &a->tri[tri];
-    if (t->tex == DP_NO_TEX)
-        return 1;
-    float u, v;
-    dp_tri_uv_at(t, b0, b1, b2, &u, &v);
-    const dp_coverage *m = &a->maps[t->tex];
-    return dp_cov_code(m, u, v) >= m->camera_min;
+    const dp_coverage *m;
+    int c = dp_alpha_code_at(a, tri, b0, b1, b2, &m);
+    return c < 0 || c >= m->camera_min;
 }
 
 #endif

@@ -70,10 +70,7 @@ dp_status dp_alpha_add_file(dp_alpha *a, const char *root, const char *rel, cons
     int fd;
     dp_error oe;
     dp_status st = dp_path_open_beneath(root, rel, field, &fd, &oe);
-    const char *reason = oe.message;
-    size_t fl = strlen(field);
-    if (st != DP_OK && strncmp(reason, field, fl) == 0 && reason[fl] == ':')
-        reason += fl + 2; /* the field is named once, by us */
+    const char *reason = st != DP_OK ? dp_error_reason(&oe, field) : ""; /* the field is named once, by us */
     if (st == DP_ERR_IO)
         return dp_fail(err, DP_ERR_IO, field, "cannot read alpha texture '%s': %s", rel, reason);
     if (st != DP_OK)

@@ -18,6 +18,12 @@ dp_status dp_fail(dp_error *err, dp_status code, const char *field, const char *
     return code;
 }
 
+const char *dp_error_reason(const dp_error *err, const char *field)
+{
+    size_t fl = strlen(field);
+    return strncmp(err->message, field, fl) == 0 && err->message[fl] == ':' ? err->message + fl + 2 : err->message;
+}
+
 void dp_error_clear(dp_error *err)
 {
     if (!err)

@@ -33,6 +33,18 @@ dp_status dp_fail(dp_error *err, dp_status code, const char *field, const char *
 #endif
     ;
 
+/* err's message without a leading "field: " (for a caller that names the
+ * field itself). */
+const char *dp_error_reason(const dp_error *err, const char *field);
+
+/* Returns the status of x from the calling function unless it is DP_OK. */
+#define DP_TRY(x)               \
+    do {                        \
+        dp_status dp_try_ = (x); \
+        if (dp_try_ != DP_OK)   \
+            return dp_try_;     \
+    } while (0)
+
 /* Clears err to DP_OK with empty strings. */
 void dp_error_clear(dp_error *err);
 
