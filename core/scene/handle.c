@@ -1,5 +1,6 @@
-/* handle.c - the dp_scene handle: its reference count and the accessors that
- * api/ and server/ read a scene through (its inside is scene_impl.h). */
+/* handle.c - the dp_scene handle: its reference count, its destruction and
+ * the accessors that api/ and server/ read a scene through (its inside is
+ * scene_impl.h). */
 #include <assert.h>
 #include <stdlib.h>
 
@@ -11,6 +12,17 @@ dp_scene *dp_scene_retain(dp_scene *s)
     assert(before > 0); /* a scene already freed cannot be retained */
     (void)before;
     return s;
+}
+
+void dp_scene_destroy(dp_scene *s)
+{
+    if (!s)
+        return;
+    dp_trilist_free(&s->geom);
+    bvh_free(&s->bvh);
+    pf_free(&s->pf);
+    dp_alpha_free(&s->alpha);
+    free(s);
 }
 
 void dp_scene_release(dp_scene *s)
