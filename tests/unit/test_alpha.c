@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "core/io/image.h"
@@ -510,4 +511,35 @@ TEST(gltf_base_color_alpha_is_read_with_its_alpha_mode_and_cutoff)
                   cases[i].left, cases[i].right, s->alpha.textured);
         dp_scene_free(s);
     }
+}
+
+TEST(material_texture_leaving_the_scene_root_is_refused_naming_the_field)
+{
+    /* An OBJ whose material's map_d climbs out of the root; confined, the load fails naming alpha_texture. */
+    char dir[256], path[320];
+    snprintf(dir, sizeof dir, "%s/root", tmpdir());
+    CHECK(mkdir(dir, 0700) == 0);
+    const char *files[2][2] = {
+        {"card.obj", "mtllib card.mtl\nv 0 1 0\nv 1 1 0\nv 1 1 1\nvt 0 0\nvt 1 0\nvt 1 1\nusemtl leaf\nf 1/1 2/2 3/3\n"},
+        {"card.mtl", "newmtl leaf\nmap_d ../checker.png\n"}};
+    png_alpha("checker.png", 2, 2, CHECKER2); /* beside the root, not in it */
+    for (int i = 0; i < 2; i++) {
+        snprintf(path, sizeof path, "%s/%s", dir, files[i][0]);
+        FILE *f = fopen(path, "w");
+        CHECK(f && fputs(files[i][1], f) >= 0 && fclose(f) == 0);
+    }
+    dp_load_opts o = {dir, 1, 0};
+    dp_error e = h_scene_error("{\"geometry\":[{\"mesh\":\"card.obj\"}],\"effects\":[\"ao\"]}", &o);
+    CHECK_MSG(e.code == DP_ERR_INVALID && !strcmp(e.field, "geometry[0].alpha_texture"), "%s %s: %s",
+              dp_status_name(e.code), e.field, e.message);
+    /* The same texture inside the root loads, and the card reads it. */
+    snprintf(path, sizeof path, "%s/card.mtl", dir);
+    FILE *f = fopen(path, "w");
+    CHECK(f && fputs("newmtl leaf\nmap_d checker.png\n", f) >= 0 && fclose(f) == 0);
+    snprintf(path, sizeof path, "%s/checker.png", dir);
+    char from[320];
+    snprintf(from, sizeof from, "%s/checker.png", tmpdir());
+    CHECK(rename(from, path) == 0);
+    e = h_scene_error("{\"geometry\":[{\"mesh\":\"card.obj\"}],\"effects\":[\"ao\"]}", &o);
+    CHECK_MSG(e.code == DP_OK, "%s: %s", e.field, e.message);
 }
