@@ -440,11 +440,28 @@ TEST(textured_scene_file_renders_identically_and_refuses_a_bad_texture_index)
     dp_scene_free(s);
 }
 
-/* A glTF 2.0 quad (x, z in [0, 1] at y = 1, UV = (x, 1 - z) as glTF's top-left
- * origin gives it) whose material's baseColorTexture is tex, alphaMode mode. */
-static const char *gltf_card(const char *name, const char *tex, const char *material)
+/* Base64 of n bytes into a malloc'ed string. */
+static char *b64(const unsigned char *raw, size_t len)
 {
-    /* positions (4 x vec3), texcoords (4 x vec2), indices (6 x u16), little-endian floats in base64 */
+    static const char tab[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    char *enc = malloc(4 * (len / 3 + 1) + 1);
+    size_t n = 0;
+    for (size_t i = 0; i < len; i += 3) {
+        unsigned v = raw[i] << 16 | (i + 1 < len ? raw[i + 1] << 8 : 0) | (i + 2 < len ? raw[i + 2] : 0);
+        enc[n++] = tab[v >> 18 & 63];
+        enc[n++] = tab[v >> 12 & 63];
+        enc[n++] = i + 1 < len ? tab[v >> 6 & 63] : '=';
+        enc[n++] = i + 2 < len ? tab[v & 63] : '=';
+    }
+    enc[n] = 0;
+    return enc;
+}
+
+/* A glTF 2.0 quad (x, z in [0, 1] at y = 1; glTF UV (x, 1 - z): the image's
+ * top row at z = 1) whose material's baseColorTexture is the image at uri. */
+static const char *gltf_card(const char *name, const char *uri, const char *material)
+{
+    /* positions (4 x vec3), texcoords (4 x vec2), indices (6 x u16), little-endian, in a data URI */
     static const float pos[12] = {0, 1, 0, 1, 1, 0, 1, 1, 1, 0, 1, 1};
     static const float uv[8] = {0, 1, 1, 1, 1, 0, 0, 0};
     static const uint16_t idx[6] = {0, 2, 1, 0, 3, 2};
@@ -452,17 +469,7 @@ static const char *gltf_card(const char *name, const char *tex, const char *mate
     memcpy(raw, pos, 48);
     memcpy(raw + 48, uv, 32);
     memcpy(raw + 80, idx, 12);
-    static const char b64[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    char enc[200];
-    size_t n = 0;
-    for (size_t i = 0; i < sizeof raw; i += 3) {
-        unsigned v = raw[i] << 16 | (i + 1 < sizeof raw ? raw[i + 1] << 8 : 0) | (i + 2 < sizeof raw ? raw[i + 2] : 0);
-        enc[n++] = b64[v >> 18 & 63];
-        enc[n++] = b64[v >> 12 & 63];
-        enc[n++] = i + 1 < sizeof raw ? b64[v >> 6 & 63] : '=';
-        enc[n++] = i + 2 < sizeof raw ? b64[v & 63] : '=';
-    }
-    enc[n] = 0;
+    char *enc = b64(raw, sizeof raw);
     static char path[2][256];
     static int k;
     char *p = path[k++ & 1];
@@ -482,9 +489,37 @@ static const char *gltf_card(const char *name, const char *tex, const char *mate
             "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,\"count\":4,\"type\":\"VEC3\","
             "\"min\":[0,1,0],\"max\":[1,1,1]},{\"bufferView\":1,\"componentType\":5126,\"count\":4,\"type\":\"VEC2\"},"
             "{\"bufferView\":2,\"componentType\":5123,\"count\":6,\"type\":\"SCALAR\"}]}",
-            material, tex, enc);
+            material, uri, enc);
     fclose(f);
+    free(enc);
     return p;
+}
+
+TEST(gltf_texture_top_row_is_at_texcoord_v_zero_in_files_and_data_uris)
+{
+    /* 1x2: the top row covered, the bottom one empty; glTF puts v = 0 at the top (z = 1 here). */
+    const float a[2] = {1, 0};
+    const char *png = png_alpha("rows.png", 1, 2, a);
+    FILE *f = fopen(png, "rb");
+    CHECK(f);
+    unsigned char buf[4096];
+    size_t n = fread(buf, 1, sizeof buf, f);
+    fclose(f);
+    char *enc = b64(buf, n);
+    char uri[8192];
+    snprintf(uri, sizeof uri, "data:image/png;base64,%s", enc);
+    free(enc);
+    const char *uris[2] = {"rows.png", uri};
+    for (int i = 0; i < 2; i++) {
+        char json[1024];
+        snprintf(json, sizeof json, "{\"geometry\":[{\"mesh\":\"%s\",\"opacity\":1}],\"effects\":[\"ao\"]}",
+                 gltf_card("rows.gltf", uris[i], ",\"alphaMode\":\"MASK\""));
+        dp_scene *s = h_scene(json);
+        CHECK_MSG(s->alpha.nmaps == 1 && up(s, 0.5f, 0.75f, NULL) == 0.0f && up(s, 0.5f, 0.25f, NULL) == 1.0f,
+                  "%s: %u maps, %g %g", i ? "data URI" : "file", s->alpha.nmaps, up(s, 0.5f, 0.75f, NULL),
+                  up(s, 0.5f, 0.25f, NULL));
+        dp_scene_free(s);
+    }
 }
 
 TEST(gltf_base_color_alpha_is_read_with_its_alpha_mode_and_cutoff)
