@@ -346,6 +346,17 @@ TEST(bad_alpha_textures_are_refused_naming_the_field)
     CHECK(dp_image_write(wide, DP_IMG_EXR, DP_TEX_MAX_SIDE + 1, 1, 1, row, NULL, 0, &err) == DP_OK);
     free(row);
     snprintf(okpng, sizeof okpng, "%s", png_alpha("ok.png", 2, 2, CHECKER2));
+    /* A PNG cut short after its header, and an empty file. */
+    char cut[256], empty[256];
+    snprintf(cut, sizeof cut, "%s/cut.png", dir);
+    snprintf(empty, sizeof empty, "%s/empty.png", dir);
+    unsigned char head[60];
+    f = fopen(okpng, "rb");
+    CHECK(f && fread(head, 1, sizeof head, f) == sizeof head && fclose(f) == 0);
+    f = fopen(cut, "wb");
+    CHECK(f && fwrite(head, 1, sizeof head, f) == sizeof head && fclose(f) == 0);
+    f = fopen(empty, "wb");
+    CHECK(f && fclose(f) == 0);
     struct {
         const char *tex, *extra, *field;
         dp_status code;
@@ -353,6 +364,9 @@ TEST(bad_alpha_textures_are_refused_naming_the_field)
     } cases[] = {
         {"/nonexistent/leaf.png", "", "geometry[0].alpha_texture", DP_ERR_IO, 0},
         {junk, "", "geometry[0].alpha_texture", DP_ERR_INVALID, 0},
+        {cut, "", "geometry[0].alpha_texture", DP_ERR_INVALID, 0},
+        {empty, "", "geometry[0].alpha_texture", DP_ERR_INVALID, 0},
+        {dir, "", "geometry[0].alpha_texture", DP_ERR_INVALID, 0}, /* a folder */
         {wide, "", "geometry[0].alpha_texture", DP_ERR_TOO_LARGE, 0},
         {okpng, ",\"alpha_channel\":7", "geometry[0].alpha_texture", DP_ERR_INVALID, 0},
         {okpng, ",\"alpha_mode\":\"cutout\"", "geometry[0].alpha_mode", DP_ERR_INVALID, 0},
