@@ -59,4 +59,18 @@ post_json "$S_URL/v1/scenes?wait=1" "${card/TEX/../oak.json}"
 check "alpha_texture_leaving_the_root_is_400_naming_the_field" is_error 400 bad_request "geometry\\[0\\].alpha_texture"
 post_json "$S_URL/v1/scenes?wait=1" "${card/TEX/oak.json}"
 check "alpha_undecodable_texture_is_400_naming_the_field" is_error 400 bad_request "geometry\\[0\\].alpha_texture"
+# The id covers the texture a mesh's material names: another texture, another id (and scene).
+mkdir -p "$T_TMP/root/models"
+cp -r "$DAPPLE_TESTDATA/models/ez-tree-oak" "$T_TMP/root/models/"
+start_server R --no-default-scene --workers 1 --scene-root "$T_TMP/root" || exit 1
+post_json "$R_URL/v1/scenes?wait=1" "$(cat "$OAK")"
+id1=$(jget id)
+post_json "$R_URL/v1/scenes?wait=1" "$(cat "$OAK")"
+same=$(jget id)
+req DELETE "$R_URL/v1/scenes/$id1"
+cp "$DAPPLE_TESTDATA/../images/oak-textured-ordinary.png" "$T_TMP/root/models/ez-tree-oak/textures/oak_color.png"
+post_json "$R_URL/v1/scenes?wait=1" "$(cat "$OAK")"
+id2=$(jget id)
+check "alpha_scene_id_covers_the_material_texture_bytes" bash -c "[ ${#id1} = 64 ] && [ '$same' = '$id1' ] &&
+    [ ${#id2} = 64 ] && [ '$id1' != '$id2' ]"
 t_done
