@@ -15,6 +15,7 @@
 #include "core/util/hash.h"
 #include "core/util/mem.h"
 #include "core/scene/scene_impl.h"
+#include "scenefile_alpha.h"
 
 #define MAGIC "DAPPLSC\0"
 #define HEADER_BYTES 128
@@ -49,17 +50,6 @@ typedef struct section {
 _Static_assert(sizeof(file_header) == HEADER_BYTES, "header layout");
 _Static_assert(sizeof(section) == 24, "section layout");
 _Static_assert(sizeof(bvh_node) == 32 && sizeof(dp_tri) == 40, "array layouts");
-
-/* One coverage map's settings as stored (its codes are in SEC_TXPX, in map order). */
-typedef struct file_map {
-    uint32_t w, h;
-    uint8_t camera_min, clamp, mode;
-    int8_t channel;
-    float cutoff;
-    unsigned char sha256[32];
-    char source[160];
-} file_map;
-_Static_assert(sizeof(file_map) == 208 && sizeof(dp_tri_uv) == 28, "texture layouts");
 
 static size_t align_up(size_t x) { return (x + ALIGN - 1) & ~(size_t)(ALIGN - 1); }
 
@@ -147,26 +137,14 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
     }
     const dp_alpha *al = b->wide.alpha;
-    uint32_t nmaps = al ? al->nmaps : 0;
-    size_t ncodes = 0;
-    for (uint32_t i = 0; i < nmaps; i++)
-        ncodes += (size_t)al->maps[i].w * al->maps[i].h;
-    file_map *fmaps = calloc(nmaps + 1, sizeof *fmaps);
-    unsigned char *codes = malloc(ncodes + 1);
-    if (!fmaps || !codes) {
-        free(fmaps);
-        free(codes);
+    sf_map *fmaps;
+    unsigned char *codes;
+    uint32_t nmaps;
+    size_t ncodes;
+    if (sf_alpha_pack(al, &fmaps, &nmaps, &codes, &ncodes) != DP_OK) {
         free(meta);
         free(tris);
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
-    }
-    for (uint32_t i = 0, at = 0; i < nmaps; i++) {
-        const dp_coverage *m = &al->maps[i];
-        fmaps[i] = (file_map){m->w, m->h, m->camera_min, m->clamp, m->mode, m->channel, m->cutoff, {0}, {0}};
-        memcpy(fmaps[i].sha256, m->sha256, 32);
-        memcpy(fmaps[i].source, m->source, sizeof fmaps[i].source);
-        memcpy(codes + at, m->texels, (size_t)m->w * m->h);
-        at += m->w * m->h;
     }
     uint32_t nn = b->nnodes;
     struct {
@@ -182,7 +160,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
                  {SEC_PFHT, 1, pf->height, nn},
                  {SEC_PFDG, sizeof(float), pf->diag, nn},
                  {SEC_TXUV, sizeof(dp_tri_uv), al ? al->tri : NULL, al ? al->ntris : 0},
-                 {SEC_TXMP, sizeof(file_map), fmaps, nmaps},
+                 {SEC_TXMP, sizeof(sf_map), fmaps, nmaps},
                  {SEC_TXPX, 1, codes, ncodes}};
     const uint32_t nsec = sizeof parts / sizeof parts[0];
     size_t off = align_up(HEADER_BYTES + nsec * sizeof(section));
@@ -340,7 +318,7 @@ static int locate_sections(const unsigned char *p, size_t len, file_header *h, f
     fs->diag = find_section(secs, h->nsections, SEC_PFDG, sizeof(float), len);
     static const section none = {0, 0, 0, 0};
     fs->txuv = h->version == 1 ? &none : find_section(secs, h->nsections, SEC_TXUV, sizeof(dp_tri_uv), len);
-    fs->txmp = h->version == 1 ? &none : find_section(secs, h->nsections, SEC_TXMP, sizeof(file_map), len);
+    fs->txmp = h->version == 1 ? &none : find_section(secs, h->nsections, SEC_TXMP, sizeof(sf_map), len);
     fs->txpx = h->version == 1 ? &none : find_section(secs, h->nsections, SEC_TXPX, 1, len);
     if (!fs->meta || !fs->tris || !fs->nodes || !fs->pfa8 || !fs->pfsh || !fs->flags || !fs->height || !fs->diag ||
         !fs->txuv || !fs->txmp || !fs->txpx)
@@ -353,35 +331,6 @@ static int locate_sections(const unsigned char *p, size_t len, file_header *h, f
     if (fs->flags->count != nn || fs->height->count != nn || fs->diag->count != nn)
         return BAD_RC("scene file's node arrays disagree in length");
     return 0;
-}
-
-/* Checks the alpha-texture sections: no records or one per triangle, each
- * naming a map or none, with finite UVs; maps within the loaders' limits whose
- * codes fill SEC_TXPX exactly. Returns NULL if sound, else why not. */
-static const char *check_textures(const unsigned char *p, const file_sections *fs, uint32_t nt)
-{
-    uint64_t nrec = fs->txuv->count, nmaps = fs->txmp->count, codes = 0;
-    if ((nrec != 0 && nrec != nt) || nmaps > DP_TEX_MAX_MAPS || (nrec == 0 && nmaps != 0))
-        return "the alpha-texture sections disagree with the triangles";
-    const file_map *fm = (const file_map *)(p + fs->txmp->offset);
-    for (uint64_t i = 0; i < nmaps; i++) {
-        if (fm[i].w == 0 || fm[i].h == 0 || fm[i].w > DP_TEX_MAX_SIDE || fm[i].h > DP_TEX_MAX_SIDE ||
-            (uint64_t)fm[i].w * fm[i].h > DP_TEX_MAX_TEXELS || fm[i].mode > DP_ALPHA_MASK || fm[i].clamp > 1 ||
-            !(fm[i].cutoff >= 0.0f && fm[i].cutoff <= 1.0f) || memchr(fm[i].source, 0, sizeof fm[i].source) == NULL)
-            return "an alpha texture's size or settings are invalid";
-        codes += (uint64_t)fm[i].w * fm[i].h;
-    }
-    if (codes != fs->txpx->count)
-        return "the alpha textures' codes do not fill their section";
-    const dp_tri_uv *uv = (const dp_tri_uv *)(p + fs->txuv->offset);
-    for (uint64_t i = 0; i < nrec; i++) {
-        if (uv[i].tex != DP_NO_TEX && uv[i].tex >= nmaps)
-            return "a triangle names an alpha texture the file does not hold";
-        for (int k = 0; k < 3; k++)
-            if (!(fabsf(uv[i].u[k]) <= 1e6f && fabsf(uv[i].v[k]) <= 1e6f))
-                return "a texture coordinate is not finite or beyond 1e6";
-    }
-    return NULL;
 }
 
 /* Checks what the file holds against what traversal and rendering trust:
@@ -420,7 +369,8 @@ static const char *check_contents(dp_scene *s, const unsigned char *p, const fil
                                  : (na != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ns != 0)))
         why = "the node opacities do not match the basis";
     if (!why)
-        why = check_textures(p, fs, nt);
+        why = sf_alpha_check((const dp_tri_uv *)(p + fs->txuv->offset), fs->txuv->count,
+                             (const sf_map *)(p + fs->txmp->offset), fs->txmp->count, fs->txpx->count, nt);
     const float *diag = (const float *)(p + fs->diag->offset);
     /* +inf is what the prefilter stores for a box whose diagonal overflows float
      * (coordinates near 3e38), so refusing it would refuse a scene's own file.
@@ -447,40 +397,6 @@ static void read_file_facts(dp_scene *s, const cJSON *meta, const cJSON *scj)
         strspn(nm->valuestring, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.") ==
             strlen(nm->valuestring))
         snprintf(s->name, sizeof s->name, "%s", nm->valuestring);
-}
-
-/* The checked alpha textures into s->alpha (attached to the wide tree after it is built). */
-static dp_status copy_textures(dp_scene *s, const unsigned char *p, const file_sections *fs)
-{
-    uint32_t nrec = (uint32_t)fs->txuv->count, nmaps = (uint32_t)fs->txmp->count;
-    if (nrec == 0)
-        return DP_OK;
-    dp_alpha *a = &s->alpha;
-    if (!(a->tri = malloc((size_t)nrec * sizeof *a->tri)))
-        return DP_ERR_NOMEM;
-    memcpy(a->tri, p + fs->txuv->offset, (size_t)nrec * sizeof *a->tri);
-    a->ntris = nrec;
-    for (uint32_t i = 0; i < nrec; i++)
-        a->textured += a->tri[i].tex != DP_NO_TEX;
-    const file_map *fm = (const file_map *)(p + fs->txmp->offset);
-    const uint8_t *codes = p + fs->txpx->offset;
-    for (uint32_t i = 0; i < nmaps; i++) {
-        dp_coverage set;
-        memset(&set, 0, sizeof set);
-        set.camera_min = fm[i].camera_min;
-        set.clamp = fm[i].clamp;
-        set.mode = fm[i].mode;
-        set.channel = fm[i].channel;
-        set.cutoff = fm[i].cutoff;
-        memcpy(set.sha256, fm[i].sha256, 32);
-        memcpy(set.source, fm[i].source, sizeof set.source);
-        uint32_t idx;
-        if (dp_alpha_add_codes(a, codes, fm[i].w, fm[i].h, &set, &idx, NULL) != DP_OK)
-            return DP_ERR_NOMEM;
-        codes += (size_t)fm[i].w * fm[i].h;
-    }
-    s->bvh.all_opaque = 0;
-    return DP_OK;
 }
 
 /* Copies the checked arrays out of the file (the buffer belongs to the caller)
@@ -530,7 +446,9 @@ static dp_status copy_arrays(dp_scene *s, const unsigned char *p, const file_sec
     }
     s->info.translucent_nodes = pf->translucent_nodes;
     s->info.opaque_nodes = pf->opaque_nodes;
-    if (copy_textures(s, p, fs) != DP_OK)
+    if (sf_alpha_copy(s, (const dp_tri_uv *)(p + fs->txuv->offset), (uint32_t)fs->txuv->count,
+                      (const sf_map *)(p + fs->txmp->offset), (uint32_t)fs->txmp->count,
+                      p + fs->txpx->offset) != DP_OK)
         return DP_ERR_NOMEM;
     return pf_stop_bounds(pf, &s->bvh, NULL);
 }
