@@ -9,10 +9,11 @@
  * (v = 0 is the image's bottom row, as OBJ and Assimp's glTF reader give it).
  * Camera rays hit a textured triangle where a(u, v) >= its cutoff (mask and
  * blend alike: one deterministic rule, no random stream in nearest-hit).
- * Level k > 0 of the pyramid is the 2x2 box mean of level k - 1 (odd sizes
- * take the last row or column once): the per-triangle mean coverage of the
- * prefilter's estimate (pf_coverage.c) reads a coarser level only when a UV
- * triangle spans more texel rows than DP_COV_MAX_ROWS.
+ * Level k > 0 of the pyramid is the 2x2 box mean of level k - 1, rounded (at
+ * an odd edge the last row or column stands for the missing one): the
+ * per-triangle mean coverage of the prefilter's estimate (pf_coverage.c)
+ * reads a coarser level only for a UV triangle spanning more than
+ * PF_COV_MAX_SPAN texels.
  *
  * The per-triangle records (dp_tri_uv) live beside the triangles: parallel to
  * a dp_trilist while loading, in leaf order beside the wide BVH's blocks once
