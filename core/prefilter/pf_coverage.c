@@ -13,7 +13,7 @@
  * PF_COV_MAX_SPAN texels either way is summed on the first pyramid level
  * where it does not (level k texels are means of 2^k x 2^k, rounded to 8
  * bits, so exact only up to that rounding), and the 1x1 level is the map's
- * mean. */
+ * mean. Each distinct UV triangle is integrated once. */
 #include "pf_coverage.h"
 
 #include <math.h>
@@ -144,6 +144,7 @@ typedef struct cov_job {
     const dp_alpha *a;
     level *levels;    /* per map, DP_TEX_MAX_LEVELS each (pre NULL where not built) */
     float *out;
+    const uint32_t *uniq; /* the records to integrate: one of each distinct UV triangle */
 } cov_job;
 
 /* Mean coverage of one record. */
@@ -178,9 +179,51 @@ static int cov_run(void *ctx, int worker, uint32_t begin, uint32_t end)
 {
     (void)worker;
     cov_job *J = ctx;
-    for (uint32_t i = begin; i < end; i++)
-        J->out[i] = tri_coverage(J, &J->a->tri[i]);
+    for (uint32_t k = begin; k < end; k++)
+        J->out[J->uniq[k]] = tri_coverage(J, &J->a->tri[J->uniq[k]]);
     return 0;
+}
+
+static uint64_t record_hash(const dp_tri_uv *t)
+{
+    uint32_t w[7];
+    memcpy(w, t, sizeof w);
+    uint64_t h = 0x9e3779b97f4a7c15ull;
+    for (int i = 0; i < 7; i++) {
+        h ^= w[i];
+        h *= 0xbf58476d1ce4e5b9ull;
+        h ^= h >> 31;
+    }
+    return h;
+}
+
+/* The first record of each distinct UV triangle (cards cut from one texture
+ * share a few: the oak's 10,560 leaf triangles hold two), into uniq; rep[i]
+ * is the first record equal to record i. Returns how many, or -1 when out of
+ * memory. */
+static int64_t distinct_records(const dp_alpha *a, uint32_t *uniq, uint32_t *rep)
+{
+    _Static_assert(sizeof(dp_tri_uv) == 28, "records compare as 7 words");
+    size_t cap = 16;
+    while (cap < 2 * (size_t)a->ntris)
+        cap *= 2;
+    uint32_t *slot = malloc(cap * sizeof *slot);
+    if (!slot)
+        return -1;
+    memset(slot, 0xff, cap * sizeof *slot);
+    int64_t n = 0;
+    for (uint32_t i = 0; i < a->ntris; i++) {
+        size_t h = (size_t)record_hash(&a->tri[i]) & (cap - 1);
+        while (slot[h] != UINT32_MAX && memcmp(&a->tri[slot[h]], &a->tri[i], sizeof a->tri[i]) != 0)
+            h = (h + 1) & (cap - 1);
+        if (slot[h] == UINT32_MAX) {
+            slot[h] = i;
+            uniq[n++] = i;
+        }
+        rep[i] = slot[h];
+    }
+    free(slot);
+    return n;
 }
 
 dp_status pf_coverage_build(dp_alpha *a, int threads, dp_error *err)
@@ -189,7 +232,7 @@ dp_status pf_coverage_build(dp_alpha *a, int threads, dp_error *err)
     a->mean_cov = NULL;
     if (!a->tri || a->ntris == 0)
         return DP_OK;
-    cov_job J = {a, calloc((size_t)a->nmaps * DP_TEX_MAX_LEVELS + 1, sizeof(level)), NULL};
+    cov_job J = {a, calloc((size_t)a->nmaps * DP_TEX_MAX_LEVELS + 1, sizeof(level)), NULL, NULL};
     float *out = malloc(((size_t)a->ntris + 1) * sizeof *out);
     int ok = J.levels && out;
     for (uint32_t m = 0; ok && m < a->nmaps; m++) {
@@ -209,10 +252,19 @@ dp_status pf_coverage_build(dp_alpha *a, int threads, dp_error *err)
             }
         }
     }
+    uint32_t *uniq = ok ? malloc((size_t)a->ntris * sizeof *uniq) : NULL;
+    uint32_t *rep = ok ? malloc((size_t)a->ntris * sizeof *rep) : NULL;
+    int64_t nu = uniq && rep ? distinct_records(a, uniq, rep) : -1;
+    ok = nu >= 0;
     if (ok) {
         J.out = out;
-        dp_parallel_for(threads, a->ntris, 1024, cov_run, &J);
+        J.uniq = uniq;
+        dp_parallel_for(threads, (uint32_t)nu, 64, cov_run, &J);
+        for (uint32_t i = 0; i < a->ntris; i++)
+            out[i] = out[rep[i]];
     }
+    free(uniq);
+    free(rep);
     for (size_t i = 0; J.levels && i < (size_t)a->nmaps * DP_TEX_MAX_LEVELS; i++)
         free(J.levels[i].pre);
     free(J.levels);
