@@ -19,6 +19,7 @@
 #include "core/util/mem.h"
 #include "core/util/parallel.h"
 #include "core/scene/scene_impl.h"
+#include "scenefile_alpha.h"
 #include "scenefile_format.h"
 
 static size_t align_up(size_t x) { return (x + SF_ALIGN - 1) & ~(size_t)(SF_ALIGN - 1); }
@@ -106,6 +107,15 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     char *meta = meta_json(s);
     if (!meta)
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
+    const dp_alpha *al = w->alpha;
+    sf_map *fmaps;
+    unsigned char *codes;
+    uint32_t nmaps;
+    size_t ncodes;
+    if (sf_alpha_pack(al, &fmaps, &nmaps, &codes, &ncodes) != DP_OK) {
+        free(meta);
+        return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
+    }
     uint32_t nn = b->nnodes;
     sf_wide_header wh = {w->root, w->root_ref, b->ntris, 0};
     /* The wide tree and the blocks as built: a reader maps them and renders at
@@ -121,7 +131,10 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
                         {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},
                         {SEC_PFFL, 1, pf->flags, nn},
                         {SEC_PFHT, 1, pf->height, nn},
-                        {SEC_PFDG, sizeof(float), pf->diag, nn}};
+                        {SEC_PFDG, sizeof(float), pf->diag, nn},
+                        {SEC_TXUV, sizeof(dp_tri_uv), al ? al->tri : NULL, al ? al->ntris : 0},
+                        {SEC_TXMP, sizeof(sf_map), fmaps, nmaps},
+                        {SEC_TXPX, 1, codes, ncodes}};
     const uint32_t nsec = sizeof parts / sizeof parts[0];
     _Static_assert(sizeof parts / sizeof parts[0] <= SF_MAX_SECTIONS, "section table");
     size_t off = align_up(SF_HEADER_BYTES + nsec * sizeof(sf_section));
@@ -133,6 +146,8 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     }
     unsigned char *buf = dp_alloc_big(off);
     if (!buf) {
+        free(fmaps);
+        free(codes);
         free(meta);
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory for a %zu-byte scene file", off);
     }
@@ -151,6 +166,8 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     for (uint32_t i = 0; i < nsec; i++)
         if (parts[i].count)
             memcpy(buf + secs[i].offset, parts[i].data, parts[i].count * parts[i].elem);
+    free(fmaps);
+    free(codes);
     free(meta);
     if (sf_checksum(buf + SF_HEADER_BYTES, off - SF_HEADER_BYTES, sf_threads(), h.checksum) != 0) {
         free(buf);

@@ -42,6 +42,10 @@ enum {
     SEC_PFFL = SF_TAG('P', 'F', 'F', 'L'), /* PF_FLAG_* per node */
     SEC_PFHT = SF_TAG('P', 'F', 'H', 'T'), /* height per node */
     SEC_PFDG = SF_TAG('P', 'F', 'D', 'G'), /* box diagonal per node, float */
+    /* alpha textures (scenefile_alpha.h); empty in an untextured scene */
+    SEC_TXUV = SF_TAG('T', 'X', 'U', 'V'), /* leaf-order UV records (dp_tri_uv) */
+    SEC_TXMP = SF_TAG('T', 'X', 'M', 'P'), /* one sf_map per coverage map */
+    SEC_TXPX = SF_TAG('T', 'X', 'P', 'X'), /* every map's level-0 codes, in map order */
 };
 
 #define SF_SEC_REQUIRED 1u /* sf_section.flags: refuse the file if the tag is unknown */

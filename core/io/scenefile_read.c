@@ -22,6 +22,7 @@
 #include "core/util/fileio.h"
 #include "core/util/mem.h"
 #include "core/scene/scene_impl.h"
+#include "scenefile_alpha.h"
 #include "scenefile_format.h"
 
 #define BAD_RC(...) (dp_fail(err, DP_ERR_INVALID, "file", __VA_ARGS__), -1)
@@ -30,10 +31,11 @@
 typedef struct file_sections {
     sf_section secs[SF_MAX_SECTIONS];
     const sf_section *meta, *nodes, *whdr, *wnodes, *folded, *blocks, *sub, *pfa8, *pfsh, *flags, *height, *diag;
+    const sf_section *txuv, *txmp, *txpx;
 } file_sections;
 
-static const uint32_t known_tags[] = {SEC_META, SEC_NODE, SEC_WHDR, SEC_WNOD, SEC_WFLD, SEC_BLK4,
-                                      SEC_WSUB, SEC_PFA8, SEC_PFSH, SEC_PFFL, SEC_PFHT, SEC_PFDG};
+static const uint32_t known_tags[] = {SEC_META, SEC_NODE, SEC_WHDR, SEC_WNOD, SEC_WFLD, SEC_BLK4, SEC_WSUB,
+                                      SEC_PFA8, SEC_PFSH, SEC_PFFL, SEC_PFHT, SEC_PFDG, SEC_TXUV, SEC_TXMP, SEC_TXPX};
 
 /* Section `tag` if it lies inside the file with the expected element size, else NULL. */
 static const sf_section *find_section(const file_sections *fs, uint32_t n, uint32_t tag, uint32_t elem, size_t len)
@@ -97,8 +99,12 @@ static int locate_sections(const unsigned char *p, size_t len, const sf_header *
     fs->flags = find_section(fs, n, SEC_PFFL, 1, len);
     fs->height = find_section(fs, n, SEC_PFHT, 1, len);
     fs->diag = find_section(fs, n, SEC_PFDG, sizeof(float), len);
+    fs->txuv = find_section(fs, n, SEC_TXUV, sizeof(dp_tri_uv), len);
+    fs->txmp = find_section(fs, n, SEC_TXMP, sizeof(sf_map), len);
+    fs->txpx = find_section(fs, n, SEC_TXPX, 1, len);
     if (!fs->meta || !fs->nodes || !fs->whdr || !fs->wnodes || !fs->folded || !fs->blocks || !fs->sub ||
-        !fs->pfa8 || !fs->pfsh || !fs->flags || !fs->height || !fs->diag || fs->whdr->count != 1)
+        !fs->pfa8 || !fs->pfsh || !fs->flags || !fs->height || !fs->diag || !fs->txuv || !fs->txmp || !fs->txpx ||
+        fs->whdr->count != 1)
         return BAD_RC("it lacks a section or a section lies outside the file");
     sf_wide_header wh;
     memcpy(&wh, p + fs->whdr->offset, sizeof wh);
@@ -341,7 +347,8 @@ static void point_arrays(dp_scene *s, unsigned char *p, const file_sections *fs,
  * s's arrays already pointing into it: triangles, both trees, the description
  * (parsed into s, after its bounds) and the prefilter arrays. Returns NULL if
  * all is sound, else why not (which may point into merr). */
-static const char *check_contents(dp_scene *s, const file_sections *fs, const cJSON *scj, dp_error *merr)
+static const char *check_contents(dp_scene *s, const unsigned char *p, const file_sections *fs, const cJSON *scj,
+                                  dp_error *merr)
 {
     dp_bvh *b = &s->bvh;
     dp_prefilter *pf = &s->pf;
@@ -360,6 +367,9 @@ static const char *check_contents(dp_scene *s, const file_sections *fs, const cJ
     if (!why && (basis == PF_SH6 ? (ns != (uint64_t)nn * PF_SH6_COEFFS || na != 0)
                                  : (na != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ns != 0)))
         why = "the node opacities do not match the basis";
+    if (!why)
+        why = sf_alpha_check((const dp_tri_uv *)(p + fs->txuv->offset), fs->txuv->count,
+                             (const sf_map *)(p + fs->txmp->offset), fs->txmp->count, fs->txpx->count, b->ntris);
     /* +inf is what the prefilter stores for a box whose diagonal overflows float
      * (coordinates near 3e38), so refusing it would refuse a scene's own file. */
     for (uint32_t i = 0; i < nn && !why; i++) {
@@ -433,7 +443,7 @@ static dp_scene *adopt(unsigned char *p, size_t len, int mapped, char *id, dp_er
     if (!why && !cJSON_IsObject(scj))
         why = "the description is not valid JSON";
     if (!why)
-        why = check_contents(s, &fs, scj, &merr);
+        why = check_contents(s, p, &fs, scj, &merr);
     if (threaded)
         pthread_join(th, NULL);
     /* Damage is reported as such, whatever else it broke. */
@@ -451,10 +461,17 @@ static dp_scene *adopt(unsigned char *p, size_t len, int mapped, char *id, dp_er
     s->pf.params = s->prefilter.build;
     s->info.translucent_nodes = s->pf.translucent_nodes;
     s->info.opaque_nodes = s->pf.opaque_nodes;
-    if (pf_stop_bounds(&s->pf, &s->bvh, NULL) != DP_OK) {
+    /* the textures: UV records and maps are copied (the pyramid is rebuilt), the rest stays mapped */
+    if (sf_alpha_copy(s, (const dp_tri_uv *)(p + fs.txuv->offset), (uint32_t)fs.txuv->count,
+                      (const sf_map *)(p + fs.txmp->offset), (uint32_t)fs.txmp->count, p + fs.txpx->offset) != DP_OK ||
+        pf_stop_bounds(&s->pf, &s->bvh, NULL) != DP_OK) {
         dp_scene_free(s);
         dp_fail(err, DP_ERR_NOMEM, "file", "out of memory loading a scene file of %zu bytes", len);
         return NULL;
+    }
+    if (s->alpha.tri) {
+        s->bvh.wide.alpha = &s->alpha;
+        s->bvh.all_opaque = 0; /* a card lets light through where its texture does */
     }
     if (id) {
         memcpy(id, h.id, DP_SCENEFILE_ID_LEN);

@@ -1,8 +1,10 @@
-/* handle.c - the dp_scene handle: its reference count and the accessors that
- * api/ and server/ read a scene through (its inside is scene_impl.h). */
+/* handle.c - the dp_scene handle: its reference count, its destruction and
+ * the accessors that api/ and server/ read a scene through (its inside is
+ * scene_impl.h). */
 #include <assert.h>
 #include <stdlib.h>
 
+#include "core/util/fileio.h"
 #include "scene_impl.h"
 
 dp_scene *dp_scene_retain(dp_scene *s)
@@ -11,6 +13,34 @@ dp_scene *dp_scene_retain(dp_scene *s)
     assert(before > 0); /* a scene already freed cannot be retained */
     (void)before;
     return s;
+}
+
+void dp_scene_destroy(dp_scene *s)
+{
+    if (!s)
+        return;
+    dp_trilist_free(&s->geom);
+    if (s->backing) {
+        /* in the file's bytes: only bvh.tris and pf.stop_d2 are the scene's own */
+        s->bvh.nodes = NULL;
+        s->bvh.wide.nodes = NULL;
+        s->bvh.wide.folded = NULL;
+        s->bvh.wide.blocks = NULL;
+        s->bvh.wide.sub = NULL;
+        s->pf.alpha8 = NULL;
+        s->pf.sh = NULL;
+        s->pf.flags = NULL;
+        s->pf.height = NULL;
+        s->pf.diag = NULL;
+    }
+    bvh_free(&s->bvh);
+    pf_free(&s->pf);
+    dp_alpha_free(&s->alpha);
+    if (s->backing_mapped)
+        dp_unmap_file(s->backing, s->backing_bytes);
+    else
+        free(s->backing);
+    free(s);
 }
 
 void dp_scene_release(dp_scene *s)
@@ -41,7 +71,20 @@ void dp_scene_get_stats(const dp_scene *s, dp_scene_stats *out)
         .pf_opaque_nodes = s->pf.opaque_nodes,
         .pf_bytes = pf_bytes(&s->pf),
         .all_opaque = s->bvh.all_opaque,
+        .alpha_textures = s->alpha.nmaps,
+        .textured_triangles = s->alpha.textured,
+        .alpha_bytes = dp_alpha_bytes(&s->alpha),
     };
+}
+
+int dp_scene_alpha_info_get(const dp_scene *s, uint32_t i, dp_alpha_info *out)
+{
+    if (i >= s->alpha.nmaps)
+        return -1;
+    const dp_coverage *m = &s->alpha.maps[i];
+    *out = (dp_alpha_info){m->source, m->w, m->h, m->mode == DP_ALPHA_MASK ? "mask" : "blend", m->cutoff,
+                           m->clamp ? "clamp" : "repeat", m->mean};
+    return 0;
 }
 
 const char *dp_scene_name(const dp_scene *s) { return s->name; }

@@ -1,6 +1,8 @@
-/* test_scene_id.c - server/scene_id.c alone: scene ids stay what they were
- * before hashing moved to libcrypto (pinned from the build before the change),
- * so caches, peers and clients keep finding scenes under the ids they know. */
+/* test_scene_id.c - server/scene_id.c alone: scene ids stay what they are,
+ * so caches, peers and clients keep finding scenes under the ids they know.
+ * Pinned from the build before hashing moved to libcrypto (the same ids), and
+ * again when ids began to cover a mesh's material textures (id scheme 2, a
+ * deliberate change). */
 #include <stdlib.h>
 #include <string.h>
 
@@ -31,11 +33,11 @@ TEST(scene_ids_are_unchanged_by_the_hash_library)
     char id[65];
     /* a mesh scene: the id covers the description and the mesh file's bytes */
     id_of("bunny.json", id);
-    CHECK_MSG(!strcmp(id, "f1c587ed0fcac2e468d78fbf92804d567c0f554e7e8a500dc7e3fe051897e2dc"), "%s", id);
+    CHECK_MSG(!strcmp(id, "e4b7b990c028b6a02676a031e5d6697a814c920381e085391348de5b4a77f84b"), "%s", id);
     /* the built-in default scene, as dappled serve lists it */
     cJSON *root = cJSON_Parse(dp_default_scene_json);
     CHECK(root);
     CHECK(srv_scene_id(root, ".", 1, id) == 0);
     cJSON_Delete(root);
-    CHECK_MSG(!strcmp(id, "0369481bc417c384d964af3d04225f99db99a7d509fe37c51a5df288d8b2a7c4"), "%s", id);
+    CHECK_MSG(!strcmp(id, "717d731a58142dea6c37c91b88656c3cfa40ce7ad0af63396169f9de05b09e3b"), "%s", id);
 }
