@@ -102,7 +102,7 @@ enum { PF_TRANSMIT_CHORD = 0, PF_TRANSMIT_FLAT = 1 };
 /* Traversal-time parameters: they change which nodes a ray stops at and how it
  * composites them, not the data. */
 typedef struct pf_traverse_params {
-    float lambda;     /* stop at a node whose diagonal is <= lambda x the cone width at entry */
+    float lambda;     /* stop at a node whose diagonal is <= the cone width at entry / lambda (0: never) */
     float band;       /* blend over r = diag / (lambda w) in (1 - band, 1): stop with probability (1 - r) / band */
     int min_height;   /* never stop below this node height (0: leaves may stop) */
     int transmittance; /* PF_TRANSMIT_CHORD or PF_TRANSMIT_FLAT */

@@ -1,6 +1,6 @@
 /* trace_pf.c - cone traversal over prefiltered nodes (Lacewell et al. 2008, Sec. 4).
  *
- * At a node entered at distance t, with r = diag / (lambda * w(t)) and
+ * At a node entered at distance t, with r = lambda * diag / w(t) and
  * w(t) = width0 + spread * t: r <= 1 - band stops; r >= 1 descends; in between
  * the ray stops with probability (1 - r) / band, drawn from a hash of the ray's
  * key and the node index, so images do not pop as lambda, distance or the ray

@@ -35,7 +35,7 @@ typedef struct pf_ray {
     float inv_lambda, band, stop_below;
 } pf_ray;
 
-/* The cone's reach (lambda x width) at distance t. */
+/* The cone's reach (width / lambda) at distance t. */
 static inline float pf_reach(const pf_ray *q, float t)
 {
     return (q->ray->cone.width0 + q->ray->cone.spread * t) * q->inv_lambda;

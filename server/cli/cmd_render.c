@@ -49,7 +49,7 @@ static void render_usage(FILE *f)
             "  --pf-method M     estimate | measure | auto (how nodes below h_c get their opacity)\n"
             "  --hc N            correlation height, 0..16\n"
             "  --pf-samples K    K x K rays or directions per texel, 1..16\n"
-            "  --lambda L        stop at nodes smaller than L x the cone width, 0..64 (0: never)\n"
+            "  --lambda L        stop at nodes smaller than the cone width / L, 0..64 (0: never)\n"
             "  --band B          blending band, 0..0.99\n"
             "  --min-height N    lowest node height a ray may stop at\n"
             "  --transmittance T chord | flat: a stop composites (1 - alpha)^(chord / mean chord), or 1 - alpha\n");
