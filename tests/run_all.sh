@@ -51,9 +51,11 @@ if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
     done
 fi
 if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
+    # A script that hangs (a daemon that never comes up) fails after 15 minutes
+    # instead of holding the run: exit 124 counts as its failure.
     for t in "$here"/integration/*.sh; do
         [ -e "$t" ] || continue
-        run bash "$t"
+        run timeout -k 10 900 bash "$t"
     done
 fi
 if [ "$skip" -gt 0 ]; then

@@ -37,8 +37,19 @@ munged_pid=$!
 T_PIDS+=("$munged_pid")
 for i in $(seq 1 100); do [ -S "$S/munge.sock" ] && break; sleep 0.05; done
 host=$(hostname -s)
-port=$((20000 + RANDOM % 40000))
-cat >"$S/slurm.conf" <<EOF
+export SLURM_CONF="$S/slurm.conf"
+port_free() { ! (exec 3<>"/dev/tcp/127.0.0.1/$1") 2>/dev/null; }
+# sinfo waits for an unreachable controller (MessageTimeout): bounded here.
+idle() { timeout 3 sinfo -h -o %t 2>/dev/null | grep -q idle; }
+# A random port pair, checked free; a daemon that still dies at start (the
+# port taken between the check and its bind) or a node not idle within 20 s
+# gets another pair, up to five times.
+up=0
+for attempt in 1 2 3 4 5; do
+    port=$((20000 + RANDOM % 40000))
+    port_free "$port" && port_free $((port + 1)) || continue
+    rm -rf "$S/state" "$S/spool" && mkdir -p "$S/state" "$S/spool"
+    cat >"$S/slurm.conf" <<EOF
 ClusterName=dapple
 SlurmctldHost=$host(127.0.0.1)
 SlurmctldPort=$port
@@ -68,16 +79,23 @@ SwitchType=switch/none
 NodeName=$host NodeAddr=127.0.0.1 CPUs=2 State=UNKNOWN
 PartitionName=farm Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 EOF
-export SLURM_CONF="$S/slurm.conf"
-slurmctld -D -i >"$S/slurmctld.out" 2>&1 &
-T_PIDS+=("$!")
-ctld=$!
-slurmd -D -N "$host" >"$S/slurmd.out" 2>&1 &
-T_PIDS+=("$!")
-slurmd_pid=$!
-idle() { sinfo -h -o %t 2>/dev/null | grep -q idle; }
-for i in $(seq 1 200); do idle && break; sleep 0.05; done
-check "one_node_slurm_cluster_is_up" idle || { tail -n 20 "$S"/*.out >&2; exit 1; }
+    slurmctld -D -i >"$S/slurmctld.out" 2>&1 &
+    ctld=$!
+    T_PIDS+=("$ctld")
+    slurmd -D -N "$host" >"$S/slurmd.out" 2>&1 &
+    slurmd_pid=$!
+    T_PIDS+=("$slurmd_pid")
+    deadline=$((SECONDS + 20))
+    while [ "$SECONDS" -lt "$deadline" ] && kill -0 "$ctld" 2>/dev/null && kill -0 "$slurmd_pid" 2>/dev/null; do
+        idle && { up=1; break; }
+        sleep 0.2
+    done
+    [ "$up" = 1 ] && break
+    echo "  slurm attempt $attempt on port $port did not come up" >&2
+    kill -TERM "$slurmd_pid" "$ctld" 2>/dev/null
+    wait "$slurmd_pid" "$ctld" 2>/dev/null
+done
+check "one_node_slurm_cluster_is_up" [ "$up" = 1 ] || { tail -n 20 "$S"/*.out "$S"/*.log >&2; exit 1; }
 
 ARGS=(--seed 6 --spp 2 --rays 4 --effect ao)
 jobs=$(DAPPLED="$DAPPLED" DAPPLE="$DAPPLE" SBATCH_FLAGS=--wait timeout 120 \
