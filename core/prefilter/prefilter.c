@@ -1,12 +1,13 @@
 /* prefilter.c - node opacities, bottom-up by height, in parallel per height.
  *
  * Below the correlation height h_c a node's texels come from its own triangles:
- * either the per-triangle projected-area estimate (DESIGN.md "Working formulas")
- * or a k x k jittered grid of parallel rays across the node's box, traced
- * against the subtree. Above h_c a node is composed from its two children's
- * stored opacities under the independence assumption: the same ray grid across
- * the parent's box, each ray multiplying (1 - alpha_c) for every child box it
- * crosses. Work per node is constant above h_c, so the total is linear. */
+ * the per-triangle projected-area estimate (DESIGN.md "Working formulas"), or
+ * a k x k jittered grid of parallel rays across the node's box, traced against
+ * the subtree (method measure, nodes that split a solid, and with method auto
+ * the nodes whose pieces' arrangement could move the estimate). Above h_c a
+ * node is composed from its two children's stored opacities under the
+ * independence assumption, exactly from the areas of their boxes' outlines
+ * (compose_node). Work per node is constant above h_c, so the total is linear. */
 #include "prefilter.h"
 
 #include <math.h>
@@ -420,7 +421,7 @@ static inline int line_box(dp_vec3 o, const float inv[3], const bvh_node *n)
     return t0 <= t1;
 }
 
-/* Measures or composes the 27 texels of node n. The sample directions are the
+/* Estimates, measures or composes the 27 texels of node n. The sample directions are the
  * same for every node (precomputed); the ray positions are jittered per node. */
 static void prefilter_node(pf_ctx *c, uint32_t n)
 {
@@ -428,19 +429,13 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
     const bvh_node *nd = &c->bvh->nodes[n];
     const int k = pf->params.samples, kk = k * k;
     const int must_measure = (pf->flags[n] & PF_FLAG_MEASURE) != 0;
-    const int from_tris = pf->height[n] < pf->params.hc || bvh_is_leaf(nd) || must_measure;
-    const int estimate = from_tris && pf->params.method != PF_METHOD_MEASURE && !must_measure;
-    dp_vec3 lo, hi;
-    node_box(nd, &lo, &hi);
-    dp_vec3 centre = v3_mul(v3_add(lo, hi), 0.5f), half = v3_mul(v3_sub(hi, lo), 0.5f);
-    float reach = v3_len(half) * 1.01f + 1e-30f;
     float alpha[PF_TEXELS];
-    if (!from_tris) {
+    if (!(pf->height[n] < pf->params.hc || bvh_is_leaf(nd) || must_measure)) { /* above h_c */
         compose_node(c, n, alpha);
         store(pf, n, alpha);
         return;
     }
-    if (estimate) {
+    if (pf->params.method != PF_METHOD_MEASURE && !must_measure) {
         float gap = estimate_node(c, n, alpha);
         /* auto: the estimate stands where no arrangement of the pieces could move it by more than PF_AUTO_GAP */
         if (pf->params.method == PF_METHOD_ESTIMATE || !(gap > PF_AUTO_GAP)) {
@@ -449,6 +444,10 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
         }
     }
     atomic_fetch_add_explicit(&c->measured, 1u, memory_order_relaxed);
+    dp_vec3 lo, hi;
+    node_box(nd, &lo, &hi);
+    dp_vec3 centre = v3_mul(v3_add(lo, hi), 0.5f), half = v3_mul(v3_sub(hi, lo), 0.5f);
+    float reach = v3_len(half) * 1.01f + 1e-30f;
     dp_rng rng = dp_rng_make(0x70726566696c74ull, n, 0);
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         double sum = 0.0;
@@ -466,21 +465,13 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
             if (!line_box(o, d->inv, nd))
                 continue; /* outside the box's outline: not a line through the box */
             hits++;
-            if (from_tris) {
-                dp_ray r;
-                memset(&r, 0, sizeof r);
-                r.o = o;
-                r.d = d->w;
-                r.tmax = 2.0f * reach;
-                r.skip = DP_NO_TRI;
-                sum += 1.0 - dp_trace_transmittance_from(c->bvh, n, &r, NULL);
-            } else {
-                float T = 1.0f;
-                for (uint32_t ch = nd->first; ch < nd->first + 2; ch++)
-                    if (line_box(o, d->inv, &c->bvh->nodes[ch]))
-                        T *= 1.0f - pf_node_alpha(pf, ch, &d->lk);
-                sum += 1.0 - T;
-            }
+            dp_ray r;
+            memset(&r, 0, sizeof r);
+            r.o = o;
+            r.d = d->w;
+            r.tmax = 2.0f * reach;
+            r.skip = DP_NO_TRI;
+            sum += 1.0 - dp_trace_transmittance_from(c->bvh, n, &r, NULL);
         }
         alpha[tx] = hits ? (float)(sum / hits) : 0.0f;
     }
