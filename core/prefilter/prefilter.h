@@ -108,7 +108,8 @@ enum { PF_TRANSMIT_CHORD = 0, PF_TRANSMIT_FLAT = 1 };
  * composites them, not the data. */
 typedef struct pf_traverse_params {
     float lambda;     /* stop at a node whose diagonal is <= the cone width at entry / lambda (0: never) */
-    float band;       /* blend over r = diag / (lambda w) in (1 - band, 1): stop with probability (1 - r) / band */
+    float band;       /* blend over r = diag / (lambda w) in (1 - band, 1): stop with probability (1 - r) / band
+                       * (one draw per ray: pf_blend_scale) */
     int min_height;   /* never stop below this node height (0: leaves may stop) */
     int transmittance; /* PF_TRANSMIT_CHORD or PF_TRANSMIT_FLAT */
 } pf_traverse_params;
@@ -125,6 +126,12 @@ float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, 
 /* The chord ratio l / lbar itself, capped to [0, 16]; NaN when it is undefined
  * (a zero extent, a negative or NaN chord), where a stop composites flat. */
 float pf_chord_ratio(const float e[3], dp_vec3 d, float t0, float t1);
+
+/* The ray's blend draw: 1 - band u, u in [0, 1) from a hash of the ray's key.
+ * The ray stops at a node (of those small enough and translucent) where
+ * r = lambda diag / w(t) <= this, so a node with r in (1 - band, 1) stops with
+ * probability (1 - r) / band over rays, and every test of one ray agrees. */
+float pf_blend_scale(uint64_t key, float band);
 
 /* Defaults: lambda 1, band 0.5, min_height 0, chord transmittance. */
 void pf_default_traverse(pf_traverse_params *t);

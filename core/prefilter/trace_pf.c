@@ -2,10 +2,14 @@
  *
  * At a node entered at distance t, with r = lambda * diag / w(t) and
  * w(t) = width0 + spread * t: r <= 1 - band stops; r >= 1 descends; in between
- * the ray stops with probability (1 - r) / band, drawn from a hash of the ray's
- * key and the node index, so images do not pop as lambda, distance or the ray
- * count change, and stay deterministic. A stop composites the node by the
- * length of the ray's chord through it (pf_stop_transmittance). */
+ * the ray stops with probability (1 - r) / band. The draw is one per ray, from
+ * a hash of its key: the ray stops where r <= 1 - band u for its own u in
+ * [0, 1) (pf_blend_scale), so each node in the band stops with that probability
+ * and images do not pop as lambda, distance or the ray count change, stay
+ * deterministic, and no stop test is spent on a node the ray then descends
+ * (a draw per node cost 10-16% more CPU for the same RMSE: README). A stop
+ * composites the node by the length of the ray's chord through it
+ * (pf_stop_transmittance). */
 #include <assert.h>
 #include <math.h>
 #include <string.h>
@@ -33,6 +37,12 @@ int pf_transmittance_from_name(const char *name)
 }
 
 const char *pf_transmittance_name(int t) { return t == PF_TRANSMIT_FLAT ? "flat" : "chord"; }
+
+float pf_blend_scale(uint64_t key, float band)
+{
+    uint64_t h = dp_mix64(key ^ 0x510e527fade682d1ull);
+    return 1.0f - (float)(h >> 40) * 0x1.0p-24f * band;
+}
 
 /* The chord ratio l / lbar = (t1 - t0) |d| A_B(d / |d|) / V = (t1 - t0) sum_i |d_i| / e_i
  * (independent of |d|). A chord can be several mean chords long (a thin slab

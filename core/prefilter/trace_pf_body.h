@@ -31,19 +31,18 @@ typedef struct pf_ray {
     const bvh_node *nodes;
     pf_lookup lk;     /* set at the first stop (lk_ready) */
     int lk_ready;
-    uint64_t key;
-    float inv_lambda, band, stop_below;
+    float inv_lambda; /* 1 / lambda times the ray's blend draw (pf_blend_scale) */
 } pf_ray;
 
-/* The cone's reach (width / lambda) at distance t. */
+/* The cone's reach (width / lambda, scaled by the ray's blend draw) at distance t. */
 static inline float pf_reach(const pf_ray *q, float t)
 {
     return (q->ray->cone.width0 + q->ray->cone.spread * t) * q->inv_lambda;
 }
 
-/* The first test of the stop rule, inlined where it is asked (no memory
+/* The size test of the stop rule, inlined where it is asked (no memory
  * touched): a node crossed whole over [t0, t1] whose squared diagonal d2 is
- * below the cone's reach at entry. Most nodes fail it. */
+ * below the cone's reach at entry (the blend is in the reach). Most nodes fail it. */
 static inline __attribute__((always_inline)) int pf_small_enough(const pf_ray *q, float t0, float t1, float d2)
 {
     float reach = pf_reach(q, t0);
@@ -51,20 +50,14 @@ static inline __attribute__((always_inline)) int pf_small_enough(const pf_ray *q
 }
 
 /* The rest of the stop rule at BVH2 node `ref`, for a node pf_small_enough
- * passed. Returns 0 if the ray descends; 1 if it stopped (*T composited), 2
- * if it stopped and T fell below DP_T_CUTOFF (then *T = 0). Translucent
- * first; only then are the opacities and the BVH2 box read. */
-static int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float d2, float *T)
+ * passed. Returns 0 if the ray descends (an opaque node, or one below
+ * min_height); 1 if it stopped (*T composited), 2 if it stopped and T fell
+ * below DP_T_CUTOFF (then *T = 0). Only then are the opacities and the BVH2
+ * box read. */
+static int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float *T)
 {
-    float reach = pf_reach(q, t0); /* diag / reach = r */
     if ((q->pf->flags[ref] & PF_FLAG_OPAQUE) || (q->tp->min_height != 0 && q->pf->height[ref] < q->tp->min_height))
         return 0;
-    float rr = sqrtf(d2) / reach;
-    if (rr > q->stop_below) {
-        uint64_t h = dp_mix64(q->key ^ ((uint64_t)ref * 0x9e3779b97f4a7c15ull));
-        if (!((float)(h >> 40) * 0x1.0p-24f * q->band < 1.0f - rr))
-            return 0;
-    }
     const bvh_node *nd = &q->nodes[ref];
     const float ext[3] = {nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]};
     if (!q->lk_ready) { /* the direction's texel weights, at the ray's first stop only */
@@ -115,7 +108,7 @@ static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, cons
         if (box ? !box_interval(r, box[j], box[j] + 3, &x0, &x1)
                 : !box_interval(r, q->nodes[ref[j]].bmin, q->nodes[ref[j]].bmax, &x0, &x1))
             continue;
-        int fs = pf_small_enough(q, x0, x1, d2[j]) ? pf_stop_at(q, ref[j], x0, x1, d2[j], T) : 0;
+        int fs = pf_small_enough(q, x0, x1, d2[j]) ? pf_stop_at(q, ref[j], x0, x1, T) : 0;
         if (fs) {
             (*stops)++;
             skip |= mask[j];
@@ -138,9 +131,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     const bvhw *w = &bvh->wide;
     ray_pre r;
     ray_prepare(ray, &r);
-    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes, .key = key,
-                .inv_lambda = tp->lambda > 0.0f ? 1.0f / tp->lambda : 0.0f, .band = tp->band,
-                .stop_below = 1.0f - tp->band};
+    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes,
+                .inv_lambda = tp->lambda > 0.0f ? pf_blend_scale(key, tp->band) / tp->lambda : 0.0f};
     const float tmax = ray->tmax;
     float T = 1.0f;
     uint64_t visits = 0, tests = 0, stops = 0;
@@ -153,7 +145,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     while (sp > 0) {
         pf_entry e = stack[--sp];
         visits++;
-        int s = pf_small_enough(&q, e.t0, e.t1, e.d2) ? pf_stop_at(&q, e.ref, e.t0, e.t1, e.d2, &T) : 0;
+        int s = pf_small_enough(&q, e.t0, e.t1, e.d2) ? pf_stop_at(&q, e.ref, e.t0, e.t1, &T) : 0;
         stops += s != 0;
         if (s == 2)
             break;
