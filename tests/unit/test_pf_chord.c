@@ -1,7 +1,8 @@
-/* test_pf_chord.c - a stop's transmittance on the mean chord: (1 - alpha)
- * raised to the ray's chord over the node's mean chord, its bounds, the mean
- * of the ratio over the lines through a box, and the dark bias it removes from
- * wide rays through hair and grass (split from test_prefilter.c). */
+/* test_pf_chord.c - what a stop composites and when: the transmittance on the
+ * mean chord, (1 - alpha) raised to the ray's chord over the node's mean
+ * chord, its bounds, the mean of the ratio over the lines through a box, the
+ * dark bias it removes from wide rays through hair and grass (split from
+ * test_prefilter.c), and the blend's one draw per ray. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -131,4 +132,28 @@ TEST(chord_transmittance_removes_most_of_the_dark_bias_of_wide_rays_through_hair
             CHECK_MSG(fabs(chord) < 0.003, "hair: chord bias %+.4f", chord);
         dp_scene_free(s);
     }
+}
+
+/* The blend draws once per ray: a node of size ratio r (diag / (lambda w))
+ * stops where r <= pf_blend_scale(key, band), which over rays is probability
+ * 1 for r <= 1 - band, 0 for r >= 1 and (1 - r) / band in between (DESIGN.md's
+ * rule); the same key always draws the same; band 0 is the hard rule. */
+TEST(blend_draw_stops_a_node_in_the_band_with_probability_one_minus_r_over_band)
+{
+    const float band = 0.5f, rs[] = {0.3f, 0.55f, 0.7f, 0.85f, 0.99f, 1.0f, 1.2f};
+    const int n = 200000;
+    for (size_t k = 0; k < sizeof rs / sizeof rs[0]; k++) {
+        int stops = 0;
+        for (int i = 0; i < n; i++) {
+            uint64_t key = dp_mix64((uint64_t)i * 0x9e3779b97f4a7c15ull + 17);
+            float s = pf_blend_scale(key, band);
+            CHECK(s > 1.0f - band && s <= 1.0f);
+            CHECK(s == pf_blend_scale(key, band));
+            stops += rs[k] <= s;
+        }
+        double want = rs[k] <= 1.0f - band ? 1.0 : rs[k] >= 1.0f ? 0.0 : (1.0 - rs[k]) / band;
+        double got = (double)stops / n;
+        CHECK(fabs(got - want) < 0.005);
+    }
+    CHECK(pf_blend_scale(12345, 0.0f) == 1.0f);
 }
