@@ -127,6 +127,18 @@ float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, 
  * (a zero extent, a negative or NaN chord), where a stop composites flat. */
 float pf_chord_ratio(const float e[3], dp_vec3 d, float t0, float t1);
 
+/* Russian roulette after a stop: a prefiltered ray whose transmittance falls
+ * below PF_ROULETTE_T at a node goes on with probability T / PF_ROULETTE_T,
+ * carrying PF_ROULETTE_T, and ends (T = 0) otherwise: the same expected value,
+ * without the stops a nearly dark ray would spend on the last few percent
+ * (tube hair: 7-9% less CPU at the same RMSE; README "Russian roulette").
+ * Ordinary rays stay exact (they end below DP_T_CUTOFF). */
+#define PF_ROULETTE_T 0.05f
+
+/* Whether the ray survives its n-th roulette at transmittance T (< PF_ROULETTE_T):
+ * a draw from a hash of its key and n, so deterministic. */
+int pf_roulette_survives(uint64_t key, unsigned n, float T);
+
 /* The ray's blend draw: 1 - band u, u in [0, 1) from a hash of the ray's key.
  * The ray stops at a node (of those small enough and translucent) where
  * r = lambda diag / w(t) <= this, so a node with r in (1 - band, 1) stops with

@@ -38,6 +38,12 @@ int pf_transmittance_from_name(const char *name)
 
 const char *pf_transmittance_name(int t) { return t == PF_TRANSMIT_FLAT ? "flat" : "chord"; }
 
+int pf_roulette_survives(uint64_t key, unsigned n, float T)
+{
+    uint64_t h = dp_mix64(key ^ (0x243f6a8885a308d3ull * (uint64_t)n));
+    return (float)(h >> 40) * 0x1.0p-24f * PF_ROULETTE_T < T;
+}
+
 float pf_blend_scale(uint64_t key, float band)
 {
     uint64_t h = dp_mix64(key ^ 0x510e527fade682d1ull);

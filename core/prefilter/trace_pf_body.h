@@ -31,6 +31,8 @@ typedef struct pf_ray {
     const bvh_node *nodes;
     pf_lookup lk;     /* set at the first stop (lk_ready) */
     int lk_ready;
+    uint64_t key;     /* the ray's: its roulette draws */
+    unsigned roulettes;
     float inv_lambda; /* 1 / lambda times the ray's blend draw (pf_blend_scale) */
 } pf_ray;
 
@@ -51,9 +53,10 @@ static inline __attribute__((always_inline)) int pf_small_enough(const pf_ray *q
 
 /* The rest of the stop rule at BVH2 node `ref`, for a node pf_small_enough
  * passed. Returns 0 if the ray descends (an opaque node, or one below
- * min_height); 1 if it stopped (*T composited), 2 if it stopped and T fell
- * below DP_T_CUTOFF (then *T = 0). Only then are the opacities and the BVH2
- * box read. */
+ * min_height); 1 if it stopped (*T composited); 2 if it stopped and the ray
+ * ends: T fell below DP_T_CUTOFF, or below PF_ROULETTE_T and the roulette
+ * ended it (then *T = 0; a survivor carries PF_ROULETTE_T). Only then are the
+ * opacities and the BVH2 box read. */
 static int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float *T)
 {
     if ((q->pf->flags[ref] & PF_FLAG_OPAQUE) || (q->tp->min_height != 0 && q->pf->height[ref] < q->tp->min_height))
@@ -65,9 +68,12 @@ static int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float *T)
         q->lk_ready = 1;
     }
     *T *= pf_stop_transmittance(q->tp->transmittance, pf_node_alpha(q->pf, ref, &q->lk), ext, q->ray->d, t0, t1);
-    if (*T < DP_T_CUTOFF) {
-        *T = 0.0f;
-        return 2;
+    if (*T < PF_ROULETTE_T) {
+        if (*T < DP_T_CUTOFF || !pf_roulette_survives(q->key, ++q->roulettes, *T)) {
+            *T = 0.0f;
+            return 2;
+        }
+        *T = PF_ROULETTE_T;
     }
     return 1;
 }
@@ -94,7 +100,7 @@ static inline unsigned pf_candidates(const float *d2, int n, float far)
  * or packed into its leaf block), ancestors first: each candidate (cand, from
  * pf_candidates) is tested exactly, and where one stops, the child slots or
  * lanes under it (its mask) are done. Returns the union of the masks stopped
- * at; *done = 1 when T fell below DP_T_CUTOFF. */
+ * at; *done = 1 when the ray ended (pf_stop_at returned 2). */
 static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const float (*box)[6],
                           const float *d2, const uint8_t *mask, unsigned cand, float *T, uint64_t *stops, int *done)
 {
@@ -131,7 +137,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     const bvhw *w = &bvh->wide;
     ray_pre r;
     ray_prepare(ray, &r);
-    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes,
+    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes, .key = key,
                 .inv_lambda = tp->lambda > 0.0f ? pf_blend_scale(key, tp->band) / tp->lambda : 0.0f};
     const float tmax = ray->tmax;
     float T = 1.0f;

@@ -157,3 +157,27 @@ TEST(blend_draw_stops_a_node_in_the_band_with_probability_one_minus_r_over_band)
     }
     CHECK(pf_blend_scale(12345, 0.0f) == 1.0f);
 }
+
+/* The roulette after a stop keeps the expected transmittance: a ray at T below
+ * PF_ROULETTE_T survives with probability T / PF_ROULETTE_T and then carries
+ * PF_ROULETTE_T, so the mean over rays is T (within sampling error), for each
+ * of a ray's successive draws; a given key and draw always decide alike. */
+TEST(roulette_after_a_stop_keeps_the_expected_transmittance)
+{
+    const float Ts[] = {0.0002f, 0.004f, 0.02f, 0.049f};
+    const int n = 200000;
+    for (size_t k = 0; k < sizeof Ts / sizeof Ts[0]; k++)
+        for (unsigned draw = 1; draw <= 3; draw++) {
+            double sum = 0;
+            for (int i = 0; i < n; i++) {
+                uint64_t key = dp_mix64((uint64_t)i * 0x9e3779b97f4a7c15ull + 99);
+                int s = pf_roulette_survives(key, draw, Ts[k]);
+                CHECK(s == pf_roulette_survives(key, draw, Ts[k]));
+                sum += s ? PF_ROULETTE_T : 0.0;
+            }
+            double mean = sum / n, sd = sqrt(Ts[k] * (PF_ROULETTE_T - Ts[k]) / n);
+            CHECK(fabs(mean - Ts[k]) < 5 * sd + 1e-9);
+        }
+    /* at or above the threshold a ray always survives */
+    CHECK(pf_roulette_survives(1, 1, PF_ROULETTE_T));
+}
