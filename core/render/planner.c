@@ -46,7 +46,13 @@ static void grid_make(const dp_render_params *p, pilot_grid *g)
     g->stride = 1;
 }
 
-/* One render of the pilot's pixels: the image and its even half. */
+/* Slots of the pilot's packed buffers (tile_packed): DP_PILOT_TILE^2 per tile taken. */
+static size_t grid_slots(const pilot_grid *g)
+{
+    return (size_t)((g->ntiles + g->stride - 1) / g->stride) * DP_PILOT_TILE * DP_PILOT_TILE;
+}
+
+/* One render of the pilot's pixels (packed): the image and its even half. */
 typedef struct pilot_img {
     float *full, *half;
     int rays;
@@ -65,9 +71,10 @@ static double grid_bias2(const pilot_grid *g, const pilot_img *x, const pilot_im
     double xa = (x->rays + 1) / 2, xb = x->rays / 2, ra = (r->rays + 1) / 2, rb = r->rays / 2;
     for (int t = 0; t < g->ntiles; t += g->stride) {
         int x0 = (t % g->tiles_x) * DP_PILOT_TILE, y0 = (t / g->tiles_x) * DP_PILOT_TILE;
+        size_t base = (size_t)(t / g->stride) * DP_PILOT_TILE * DP_PILOT_TILE;
         for (int y = y0; y < y0 + DP_PILOT_TILE && y < g->h; y++)
             for (int xx = x0; xx < x0 + DP_PILOT_TILE && xx < g->w; xx++) {
-                size_t i = (size_t)y * (size_t)g->w + (size_t)xx;
+                size_t i = base + (size_t)(y - y0) * DP_PILOT_TILE + (size_t)(xx - x0);
                 double a = x->half[i], b = (x->rays * (double)x->full[i] - xa * a) / xb;
                 double c = r->half[i], d = (r->rays * (double)r->full[i] - ra * c) / rb;
                 double prod = (a - c) * (b - d);
@@ -96,6 +103,7 @@ static dp_status pilot_render(const dp_scene *s, const dp_render_params *p, cons
     q.estimate_error = 1;
     q.tile_size = DP_PILOT_TILE;
     q.tile_stride = g->stride;
+    q.tile_packed = 1;
     q.tiles_done = NULL;
     memset(st, 0, sizeof *st);
     return dp_render(s, &q, img->full, st, err);
@@ -159,6 +167,20 @@ static void poststratify(dp_pilot *pl, const dp_render_stats *cal)
     }
 }
 
+/* (Re)allocates the four packed images of the pilot's pixels at g's stride
+ * (*buf is freed first). Returns DP_OK or DP_ERR_NOMEM. */
+static dp_status pilot_alloc(const pilot_grid *g, float **buf, pilot_img *ref, pilot_img *img, dp_error *err)
+{
+    size_t n = grid_slots(g);
+    free(*buf);
+    *buf = malloc(sizeof(float) * n * 4);
+    if (!*buf)
+        return dp_fail(err, DP_ERR_NOMEM, "", "out of memory for the pilot's %zu pixels", n);
+    ref->full = *buf, ref->half = *buf + n;
+    img->full = *buf + 2 * n, img->half = *buf + 3 * n;
+    return DP_OK;
+}
+
 dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, uint64_t max_rays, dp_pilot *pl,
                        dp_error *err)
 {
@@ -172,16 +194,10 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
     dp_plan plan;
     dp_render_plan(s, &pq, &plan);
     pl->has_prefiltered = plan.prefiltered;
-    size_t np = (size_t)pl->frame_pixels;
-    float *buf = malloc(sizeof(float) * np * 4);
-    pilot_img ref = {buf, buf ? buf + np : NULL, 0}, img = {buf ? buf + 2 * np : NULL, buf ? buf + 3 * np : NULL, 0};
+    float *buf = NULL;
+    pilot_img ref = {0}, img = {0};
     dp_status rc = DP_OK;
     dp_render_stats st;
-    if (!buf) {
-        rc = dp_fail(err, DP_ERR_NOMEM, "", "out of memory for the pilot's %llu pixels",
-                     (unsigned long long)pl->frame_pixels);
-        goto done;
-    }
     /* What one pilot pixel traces, in camera-plus-occlusion rays per sample. */
     double units = (1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (1.0 + DP_PILOT_REF_RAYS);
     if (pl->has_prefiltered)
@@ -201,7 +217,8 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
         /* Calibration: a sparse lattice of DP_PILOT_CALIBRATION_PIXELS, ordinary,
          * to price a pilot pixel (one tile alone may be sky, and cost nothing). */
         g.stride = choose_stride(&g, DP_PILOT_CALIBRATION_PIXELS);
-        if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
+        if ((rc = pilot_alloc(&g, &buf, &ref, &img, err)) != DP_OK ||
+            (rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
             goto done;
         pl->cpu_seconds += st.cpu_seconds;
         cal = st;
@@ -212,6 +229,8 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
     }
     g.stride = choose_stride(&g, pilot_want(&g, allowed));
     pl->stride = g.stride;
+    if ((rc = pilot_alloc(&g, &buf, &ref, &img, err)) != DP_OK)
+        goto done;
     /* The reference first: each point's bias is measured against it. */
     pl->ref_rays = DP_PILOT_REF_RAYS;
     if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, DP_PILOT_REF_RAYS, &ref, &st, err)) != DP_OK)

@@ -384,15 +384,23 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     return value;
 }
 
+/* Nonzero once the render is asked to stop: cancelled, or past its deadline. */
+static int stop_asked(const dp_render_params *p)
+{
+    return (p->cancel && atomic_load(p->cancel)) || (p->deadline > 0.0 && dp_now_seconds() > p->deadline);
+}
+
 static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_stats *cs, dp_trace_stats *ts)
 {
     int tx = t % job->tiles_x, ty = t / job->tiles_x;
     int x0 = job->wx + tx * job->tile, y0 = job->wy + ty * job->tile;
     int x1 = x0 + job->tile < job->wx + job->ww ? x0 + job->tile : job->wx + job->ww;
     int y1 = y0 + job->tile < job->wy + job->wh ? y0 + job->tile : job->wy + job->wh;
+    const int packed = job->p->tile_packed, stride = job->p->tile_stride > 1 ? job->p->tile_stride : 1;
+    const size_t base = packed ? (size_t)(t / stride) * (size_t)job->tile * (size_t)job->tile : 0;
     for (int y = y0; y < y1; y++) {
         /* Checked per row too, so a cancelled render stops within milliseconds. */
-        if (job->p->cancel && atomic_load(job->p->cancel))
+        if (stop_asked(job->p))
             return;
         for (int x = x0; x < x1; x++) {
             float acc = 0.0f;
@@ -403,7 +411,8 @@ static void render_tile(render_job *job, int t, dp_render_stats *st, dp_trace_st
                 acc_a += ha;
                 acc_b += hb;
             }
-            size_t i = (size_t)(y - job->wy) * (size_t)job->ww + (size_t)(x - job->wx);
+            size_t i = packed ? base + (size_t)(y - y0) * (size_t)job->tile + (size_t)(x - x0)
+                              : (size_t)(y - job->wy) * (size_t)job->ww + (size_t)(x - job->wx);
             job->pixels[i] = acc / (float)job->p->spp;
             if (job->p->half_a)
                 job->p->half_a[i] = (float)(acc_a / job->p->spp);
@@ -424,14 +433,14 @@ static int render_tiles(void *arg, int worker, uint32_t begin, uint32_t end)
     for (uint32_t t = begin; t < end && !stop; t++) {
         dp_render_stats st = {0};
         dp_trace_stats cs = {0}, ts = {0}; /* camera rays, occlusion rays */
-        if (job->p->cancel && atomic_load(job->p->cancel))
+        if (stop_asked(job->p))
             return 1;
         if (job->p->tile_stride > 1 && t % (uint32_t)job->p->tile_stride != 0)
             continue;
         double c0 = dp_thread_cpu_seconds();
         render_tile(job, (int)t, &st, &cs, &ts);
         st.cpu_seconds = dp_thread_cpu_seconds() - c0;
-        if (job->p->cancel && atomic_load(job->p->cancel))
+        if (stop_asked(job->p))
             stop = 1;
         else if (job->p->tiles_done)
             atomic_fetch_add(job->p->tiles_done, 1);

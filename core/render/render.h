@@ -46,9 +46,15 @@ typedef struct dp_render_params {
     int tile_stride;   /* 0 or 1: every scheduling tile; k > 1: only tiles t with t % k == 0, the
                         * other pixels left as they are (the planner's pilot: a sparse subset of the
                         * frame on the same per-pixel streams as the full render) */
+    int tile_packed;   /* pixels (and half_a) hold only the rendered tiles: tile t's tile_size^2 slots at
+                        * (t / tile_stride) x tile_size^2, row-major in the tile (an
+                        * edge tile's slots outside the window left as they are): a pilot's buffers are
+                        * the size of the pilot, not of the frame */
     float *half_a;     /* optional, with estimate_error: receives each pixel's value from its even rays
                         * alone (the window's layout); the odd half is (N full - n_a half_a) / n_b */
     const atomic_int *cancel;  /* optional: nonzero asks the render to stop */
+    double deadline;           /* optional (0: none): past this dp_now_seconds() the render stops like a
+                                * cancelled one (checked per row: a server's --max-render-seconds) */
     atomic_int *tiles_done;    /* optional: incremented as tiles finish */
 } dp_render_params;
 
@@ -96,7 +102,8 @@ void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan)
 int dp_render_window(const dp_render_params *p, int *x, int *y, int *w, int *h);
 
 /* Renders the window into pixels (w*h floats, top row first). The scene's BVH must
- * be built. Returns DP_OK, DP_ERR_CANCELLED (pixels incomplete), or a validation error. */
+ * be built. Returns DP_OK, DP_ERR_CANCELLED (pixels incomplete: cancelled, or past
+ * p->deadline), or a validation error. */
 dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels, dp_render_stats *stats,
                     dp_error *err);
 

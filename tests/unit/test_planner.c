@@ -9,6 +9,7 @@
 
 #include "../../api/api.h"
 #include "core/render/planner.h"
+#include "core/util/clock.h"
 #include "core/util/fileio.h"
 #include "helpers.h"
 #include "test.h"
@@ -315,6 +316,20 @@ TEST(strided_and_halved_renders_keep_the_full_renders_pixels)
         rendered++;
     }
     CHECK(rendered == (int)s3.pixels && rendered == 16 * ((60 + 6) / 7));
+    /* Packed (the pilot's buffers): only the rendered tiles' slots, the same values. */
+    q.tile_packed = 1;
+    float *packed = malloc(sizeof(float) * 16 * ((60 + 6) / 7));
+    for (int i = 0; i < 16 * ((60 + 6) / 7); i++)
+        packed[i] = -1.0f;
+    CHECK(dp_render(s, &q, packed, &s3, &err) == DP_OK);
+    int same = 0;
+    for (int t = 0; t < 60; t += 7)
+        for (int k = 0; k < 16; k++) {
+            int x = (t % 10) * 4 + k % 4, y = (t / 10) * 4 + k / 4;
+            same += packed[(t / 7) * 16 + k] == full[y * 40 + x];
+        }
+    CHECK(same == 16 * ((60 + 6) / 7));
+    free(packed);
     /* The halves' image is the mean of its halves, so it is no plain render's: but
      * without estimate_error a render is what it always was. */
     q = p;
@@ -395,5 +410,38 @@ TEST(pilot_stays_within_the_ray_limit)
     dp_pilot pl;
     CHECK(dp_pilot_run(s, &r.params, 0.0, 200000, &pl, &err) == DP_OK);
     CHECK(pl.pixels > 0 && (double)pl.pixels * 64 * 250 <= 200000 * 1.05);
+    dp_scene_free(s);
+}
+
+/* A pilot runs inside a server's render job: its renders stop, with
+ * DP_ERR_CANCELLED, when the job's cancel flag is set or its deadline
+ * (--max-render-seconds) has passed, and a deadline not reached changes nothing. */
+TEST(pilot_stops_on_cancel_and_at_its_deadline)
+{
+    dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":2000,\"seed\":3,\"opacity\":0.85},"
+                             "{\"procedural\":\"ground\",\"size\":8}],\"effects\":[\"ao\"]}");
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.width = 48;
+    p.height = 32;
+    p.spp = 1;
+    p.estimate_error = 1;
+    dp_error err;
+    dp_pilot a, b;
+    atomic_int cancel;
+    atomic_init(&cancel, 1);
+    p.cancel = &cancel;
+    CHECK(dp_pilot_run(s, &p, 0.0, 0, &a, &err) == DP_ERR_CANCELLED);
+    atomic_store(&cancel, 0);
+    p.deadline = dp_now_seconds() - 1.0;
+    CHECK(dp_pilot_run(s, &p, 0.0, 0, &a, &err) == DP_ERR_CANCELLED);
+    p.deadline = dp_now_seconds() + 3600.0;
+    CHECK(dp_pilot_run(s, &p, 0.0, 0, &a, &err) == DP_OK);
+    p.deadline = 0.0;
+    p.cancel = NULL;
+    CHECK(dp_pilot_run(s, &p, 0.0, 0, &b, &err) == DP_OK);
+    CHECK(a.npt == b.npt && a.pixels == b.pixels && a.npt > 0);
+    for (int i = 0; i < a.npt && i < b.npt; i++)
+        CHECK(a.pt[i].noise2 == b.pt[i].noise2 && a.pt[i].bias2 == b.pt[i].bias2);
     dp_scene_free(s);
 }
