@@ -317,14 +317,17 @@ paths:
       description: >
         Takes GET /v1/render's query fields for the frame (effect, width, height, spp, camera.*, tile,
         light, ao_distance, seed, output) except scene, rays, target_rmse, time_budget_ms, async and
-        format (400 naming them). Runs the planner's pilot (on the HTTP thread: a few percent of one
-        render's rays) and answers its points and the model's fit per mode, for clients to plot.
+        format (400 naming them). Runs the planner's pilot as a job on the render workers (it takes a
+        place in the queue: 503 busy when full; stopped by --max-render-seconds: 413; cancelled when the
+        client goes away) and answers its points and the model's fit per mode, for clients to plot.
       responses:
         "200":
           description: the curve
           content: {application/json: {schema: {$ref: "#/components/schemas/Accuracy"}}}
         "400": {$ref: "#/components/responses/BadRequest"}
         "404": {$ref: "#/components/responses/NotFound"}
+        "413": {$ref: "#/components/responses/TooLarge"}
+        "503": {$ref: "#/components/responses/Busy"}
   /v1/jobs/{job}/image:
     parameters:
       - {name: job, in: path, required: true, schema: {type: string}}
@@ -523,7 +526,9 @@ components:
             per pixel, and picks the mode and rays per sample that reach this RMSE (against the ordinary
             expectation at the request's camera samples) at least predicted cost. Unreachable within the
             limits (rays 4096, total rays, --max-request-rays): 422 unprocessable, field target_rmse,
-            naming the smallest reachable error and its predicted CPU time. With rays: 400 field rays.
+            naming the smallest reachable error and its predicted CPU time (async: the job fails with
+            that error). With rays: 400 field rays. The pilot is the render job's first piece of work:
+            cancelled with it, and within its --max-render-seconds (413 naming the flag).
         time_budget_ms:
           type: number
           minimum: 0.001
@@ -634,7 +639,13 @@ components:
         image_url: {type: string}
         queued_seconds: {type: number}
         stats: {nullable: true, allOf: [{$ref: "#/components/schemas/Stats"}]}
-        error: {nullable: true, type: object}
+        error:
+          nullable: true
+          type: object
+          description: >
+            A failed or cancelled job's error, as an error response's {code, message, field}; field names
+            the offending request field where there is one (extension: e.g. target_rmse for a planned
+            job whose target is out of reach), else null.
   responses:
     Image:
       description: The image (or, for format json, the statistics).

@@ -1,6 +1,7 @@
 /* handlers.c - one function per endpoint of API.md: api/ parses and formats,
  * the registry and the scheduler do the work. Runs on the HTTP threads, so
- * nothing here may take long: renders and scene loads are handed off. */
+ * nothing here may take long: renders, planners' pilots and scene loads are
+ * handed off. */
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -149,14 +150,8 @@ static void do_render(srv *s, const srv_request *rq, const cJSON *root, api_resp
         api_error_from_dp(resp, &err);
         return;
     }
-    /* The planner's pilot runs here, before the job is queued, so an
-     * unreachable target is a 422 rather than a failed job (a pilot is a few
-     * percent of the render it plans; see README "Accuracy-targeted renders"). */
-    if (api_render_plan_goal(sc->scene, &req, s->cfg.max_request_rays, &err) != DP_OK) {
-        srv_scene_unacquire(sc);
-        api_error_from_dp(resp, &err);
-        return;
-    }
+    /* A planner goal's pilot is the job's first piece of work (jobs_run.c):
+     * an unreachable target is the sync answer's 422, or the async job's error. */
     char id[SRV_JOB_ID_BUF];
     /* An async job outlives its request: creating one is a change of state,
      * even by GET (the POST route was checked before its body was read). */
@@ -226,9 +221,9 @@ static void h_render_get(srv *s, const srv_request *rq, api_response *resp, srv_
 }
 
 /* GET /v1/scenes/{id}/accuracy: a pilot for the query's frame, answered with
- * its points and fit. Like a planned render's pilot it runs on this thread: a
- * few percent of one render's rays. */
-static void h_accuracy(srv *s, const api_route *rt, const srv_request *rq, api_response *resp)
+ * its points and fit. The pilot runs as a job on the workers, under the
+ * render limits (queue, --max-render-seconds, cancelled when the client goes). */
+static void h_accuracy(srv *s, const api_route *rt, const srv_request *rq, api_response *resp, srv_defer **defer)
 {
     dp_error err;
     dp_error_clear(&err);
@@ -243,14 +238,24 @@ static void h_accuracy(srv *s, const api_route *rt, const srv_request *rq, api_r
         return;
     }
     api_render_req req;
-    dp_pilot pilot;
-    if (api_render_parse(root, sc->scene, &req, &err) != DP_OK ||
-        dp_pilot_run(sc->scene, &req.params, 0.0, s->cfg.max_request_rays, &pilot, &err) != DP_OK)
-        api_error_from_dp(resp, &err);
-    else
-        api_response_json(resp, 200, api_accuracy_json(&pilot, &req.params));
-    srv_scene_unacquire(sc);
+    dp_status st = api_render_parse(root, sc->scene, &req, &err);
     cJSON_Delete(root);
+    if (st != DP_OK) {
+        srv_scene_unacquire(sc);
+        api_error_from_dp(resp, &err);
+        return;
+    }
+    srv_defer *d = srv_defer_new(NULL);
+    if (!d) {
+        srv_scene_unacquire(sc);
+        api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
+        return;
+    }
+    if (srv_jobs_submit_accuracy(s->jobs, sc, &req, d, rq->client, resp) != 0) {
+        srv_defer_release(d);
+        return;
+    }
+    *defer = d;
 }
 
 void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response *resp, srv_defer **defer)
@@ -285,7 +290,7 @@ void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response
             srv_jobs_status(s->jobs, rt->arg, resp);
         break;
     case API_R_JOB_IMAGE: srv_jobs_image(s->jobs, rt->arg, resp); break;
-    case API_R_ACCURACY: h_accuracy(s, rt, rq, resp); break;
+    case API_R_ACCURACY: h_accuracy(s, rt, rq, resp, defer); break;
     case API_R_SCENE_FILE:
         if (strcmp(rq->method, "PUT") == 0)
             srv_scene_file_put(s, rt->arg, rq->body_owner, rq->body_len, resp, defer);

@@ -66,8 +66,8 @@ void srv_ring_remove(srv_jobs *j, srv_job *job)
     job->in_ring = 0;
 }
 
-/* Puts job first in the ring: a new job gets a worker within one chunk's time. */
-static void ring_push_front(srv_jobs *j, srv_job *job)
+/* A new job gets a worker within one chunk's time. */
+void srv_ring_push_front(srv_jobs *j, srv_job *job)
 {
     if (!j->ring) {
         job->rnext = job->rprev = job;
@@ -178,7 +178,7 @@ static void start_locked(srv_jobs *j, srv_job *job, float *pixels)
     }
     j->active++;
     j->pixel_bytes += job->pixel_bytes;
-    ring_push_front(j, job);
+    srv_ring_push_front(j, job);
     srv_jobs_check_locked(j);
     pthread_cond_signal(&j->work);
 }
@@ -277,8 +277,8 @@ void srv_jobs_admit_locked(srv_jobs *j)
         }
         if (full_locked(j, job->pixel_bytes))
             return;
-        float *pixels = malloc(job->pixel_bytes);
-        if (!pixels)
+        float *pixels = job->pixel_bytes ? malloc(job->pixel_bytes) : NULL;
+        if (job->pixel_bytes && !pixels)
             return; /* its wait runs out, or memory comes back with the next finished job */
         unlink_waiting(j, prev, job);
         j->admitted++;
@@ -334,23 +334,50 @@ static void *wait_main(void *arg)
     return NULL;
 }
 
-int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
-                    char id[SRV_JOB_ID_BUF], api_response *e)
+int srv_job_layout(const srv_jobs *j, srv_job *job, dp_error *err)
+{
+    const dp_render_params *p = &job->req.params;
+    dp_render_plan(job->sc->scene, p, &job->plan);
+    /* What the request may cost: every camera ray and every occlusion ray it plans. */
+    uint64_t rays = (uint64_t)job->ww * (uint64_t)job->wh * (uint64_t)p->spp * (uint64_t)(1 + job->plan.rays_per_sample);
+    if (rays > j->srv->cfg.max_request_rays) {
+        dp_fail(err, DP_ERR_TOO_LARGE, "rays",
+                "the render traces up to %llu camera and occlusion rays (%dx%d pixels x %d spp x (1 + %d)); the "
+                "limit per request (--max-request-rays) is %llu", (unsigned long long)rays, job->ww, job->wh, p->spp,
+                job->plan.rays_per_sample, (unsigned long long)j->srv->cfg.max_request_rays);
+        return -1;
+    }
+    long per_pixel = (long)p->spp * (1 + job->plan.rays_per_sample);
+    int side = 1;
+    while (side < SRV_CHUNK_MAX_SIDE && (long)(side + 1) * (side + 1) * per_pixel <= SRV_CHUNK_RAYS)
+        side++;
+    job->chunk = side;
+    job->ncx = (job->ww + side - 1) / side;
+    job->nchunks = job->ncx * ((job->wh + side - 1) / side);
+    return 0;
+}
+
+/* Submits a render, or with pilot_only the accuracy curve's pilot (no pixels). */
+static int submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
+                  char id[SRV_JOB_ID_BUF], api_response *e, int pilot_only)
 {
     const srv_config *cfg = &j->srv->cfg;
     int wx, wy, ww, wh;
     dp_render_window(&req->params, &wx, &wy, &ww, &wh);
-    size_t px = (size_t)ww * (size_t)wh * sizeof(float);
-    /* What the request may cost: every camera ray and every occlusion ray it plans. */
-    dp_plan plan;
-    dp_render_plan(sc->scene, &req->params, &plan);
-    uint64_t rays = (uint64_t)ww * (uint64_t)wh * (uint64_t)req->params.spp * (uint64_t)(1 + plan.rays_per_sample);
-    if (rays > cfg->max_request_rays) {
+    /* A planned job's rays are known once its pilot has run (srv_job_layout then);
+     * the pilot keeps to the same limit. */
+    int planning = pilot_only || req->goal.kind != DP_GOAL_NONE;
+    size_t px = pilot_only ? 0 : (size_t)ww * (size_t)wh * sizeof(float);
+    srv_job probe;
+    memset(&probe, 0, sizeof probe);
+    probe.sc = sc;
+    probe.req = *req;
+    probe.ww = ww;
+    probe.wh = wh;
+    dp_error err;
+    if (!planning && srv_job_layout(j, &probe, &err) != 0) {
         srv_scene_unacquire(sc);
-        api_error(e, API_TOO_LARGE, "rays",
-                  "the render traces up to %llu camera and occlusion rays (%dx%d pixels x %d spp x (1 + %d)); the "
-                  "limit per request (--max-request-rays) is %llu", (unsigned long long)rays, ww, wh,
-                  req->params.spp, plan.rays_per_sample, (unsigned long long)cfg->max_request_rays);
+        api_error_from_dp(e, &err);
         return -1;
     }
     if (px > cfg->max_render_bytes) {
@@ -368,8 +395,8 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
         busy = "out of memory for the job";
     else
         busy = full_locked(j, px);
-    float *pixels = busy ? NULL : malloc(px);
-    if (!busy && !pixels)
+    float *pixels = busy || px == 0 ? NULL : malloc(px);
+    if (!busy && px && !pixels)
         busy = "out of memory for the image";
     /* A sync render finds a full queue: it waits, suspended, for a slot
      * (srv_jobs_admit_locked) rather than have its client retry at once. */
@@ -394,18 +421,16 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
     job->req.params.cancel = &job->cancel;
     job->req.params.tiles_done = NULL;
     atomic_init(&job->cancel, 0);
-    dp_render_plan(sc->scene, &job->req.params, &job->plan);
     job->wx = wx;
     job->wy = wy;
     job->ww = ww;
     job->wh = wh;
-    long per_pixel = (long)req->params.spp * (1 + job->plan.rays_per_sample);
-    int side = 1;
-    while (side < SRV_CHUNK_MAX_SIDE && (long)(side + 1) * (side + 1) * per_pixel <= SRV_CHUNK_RAYS)
-        side++;
-    job->chunk = side;
-    job->ncx = (ww + side - 1) / side;
-    job->nchunks = job->ncx * ((wh + side - 1) / side);
+    job->plan = probe.plan;
+    job->chunk = probe.chunk;
+    job->ncx = probe.ncx;
+    job->nchunks = probe.nchunks; /* 0 while planning: progress 0 until the pilot has run */
+    job->planning = planning;
+    job->pilot_only = pilot_only;
     job->pixel_bytes = px;
     job->async = defer == NULL;
     job->refs = job->async ? 2 : 1;
@@ -432,6 +457,19 @@ int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_d
     }
     pthread_mutex_unlock(&j->lock);
     return 0;
+}
+
+int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
+                    char id[SRV_JOB_ID_BUF], api_response *e)
+{
+    return submit(j, sc, req, defer, client, id, e, 0);
+}
+
+int srv_jobs_submit_accuracy(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
+                             api_response *e)
+{
+    char id[SRV_JOB_ID_BUF];
+    return submit(j, sc, req, defer, client, id, e, 1);
 }
 
 /* The async job with this id; caller holds the lock. */
@@ -474,7 +512,10 @@ static cJSON *status_json(const srv_job *job)
         cJSON_AddStringToObject(e, "message", job->state == JOB_FAILED ? job->err.message
                                               : job->cancel_why       ? job->cancel_why
                                                                       : "cancelled");
-        cJSON_AddNullToObject(e, "field");
+        if (job->state == JOB_FAILED && job->err.field[0])
+            cJSON_AddStringToObject(e, "field", job->err.field);
+        else
+            cJSON_AddNullToObject(e, "field");
     } else {
         cJSON_AddNullToObject(o, "error");
     }
@@ -564,8 +605,10 @@ void srv_jobs_cancel_all(srv_jobs *j)
     }
     while (j->ring)
         cancel_locked(j, j->ring, "cancelled: the server is shutting down");
-    /* Jobs whose last chunks are in flight are no longer in the ring. */
+    /* Jobs whose last chunks are in flight, or whose pilot runs, are no longer in the ring. */
     for (srv_job *job = j->table; job; job = job->tnext)
+        cancel_locked(j, job, "cancelled: the server is shutting down");
+    for (srv_job *job = j->piloting; job; job = job->pnext)
         cancel_locked(j, job, "cancelled: the server is shutting down");
     pthread_mutex_unlock(&j->lock);
 }

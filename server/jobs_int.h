@@ -46,6 +46,13 @@ typedef struct srv_job {
     const char *cancel_why;
     struct srv_job *rnext, *rprev; /* round-robin ring of jobs with chunks left */
     struct srv_job *tnext;         /* async table */
+    /* A planned render (target_rmse, time_budget_ms, mode auto) or the accuracy
+     * curve: its first piece of work is the planner's pilot, run by a worker like
+     * a chunk (cancel flag, --max-render-seconds, queue limits), then the chunks. */
+    int planning;           /* the pilot is still to run (or running: in_flight 1, out of the ring) */
+    int pilot_only;         /* GET /v1/scenes/{id}/accuracy: the pilot is the whole job, its answer the curve */
+    dp_pilot pilot;         /* pilot_only: what the pilot measured */
+    struct srv_job *pnext;  /* jobs whose pilot is running (shutdown cancels them) */
 } srv_job;
 
 struct srv_jobs {
@@ -54,6 +61,7 @@ struct srv_jobs {
     srv *srv;
     srv_job *ring;          /* next job to take a chunk from */
     srv_job *table;         /* async jobs, newest first */
+    srv_job *piloting;      /* jobs whose pilot a worker runs now (at most one per worker) */
     int ntable;
     int active;             /* jobs not finished */
     int busy;               /* workers rendering a chunk */
@@ -80,6 +88,12 @@ void srv_job_set_state(srv_jobs *j, srv_job *job, srv_job_state st);
 void srv_job_unref_locked(srv_jobs *j, srv_job *job);
 /* Removes job from the ring; caller holds the lock. */
 void srv_ring_remove(srv_jobs *j, srv_job *job);
+/* Puts job first in the ring (a new job, or a planned one with its chunks now known); caller holds the lock. */
+void srv_ring_push_front(srv_jobs *j, srv_job *job);
+/* Sets a job's render plan and chunks from its params, and checks its rays
+ * against --max-request-rays. Returns 0, or -1 with err filled (too large,
+ * naming rays). */
+int srv_job_layout(const srv_jobs *j, srv_job *job, dp_error *err);
 /* Ends a cancelled job whose chunks have all returned; caller holds the lock,
  * which is released and re-taken around answering its connection. */
 void srv_job_finish_cancelled(srv_jobs *j, srv_job *job);

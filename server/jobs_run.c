@@ -55,6 +55,14 @@ static cJSON *settings_json(const srv_job *job, int exact_seed)
 /* Builds the image (or statistics) response of a finished job. Runs without the lock. */
 static void build_result(srv_job *job, double wall, api_response *res)
 {
+    if (job->pilot_only) {
+        cJSON *o = api_accuracy_json(&job->pilot, &job->req.params);
+        if (o)
+            api_response_json(res, 200, o);
+        else
+            api_error(res, API_INTERNAL, NULL, "out of memory for the answer");
+        return;
+    }
     char plan[1024];
     const dp_render_params *p = &job->req.params;
     cJSON *st = api_stats_json(&job->stats, &job->plan, p, wall);
@@ -215,12 +223,91 @@ static void after_chunk(srv_jobs *j, srv_job *job)
         srv_job_set_state(j, job, res.status == 200 ? JOB_DONE : JOB_FAILED);
         if (res.status != 200 && job->err.code == DP_OK)
             dp_fail(&job->err, DP_ERR_INTERNAL, "format", "encoding the image failed");
-        srv_metrics_render(&j->srv->metrics, wall, job->stats.camera_rays, job->stats.occlusion_rays,
-                           job->req.params.effect);
+        if (!job->pilot_only)
+            srv_metrics_render(&j->srv->metrics, wall, job->stats.camera_rays, job->stats.occlusion_rays,
+                               job->req.params.effect);
         job->t_end = dp_now_seconds();
         finish_locked(j, job, &res);
     }
     srv_job_unref_locked(j, job);
+}
+
+/* Runs the pilot of job (a copy of its request, r) and plans it: r's mode and
+ * rays, or job->pilot for the accuracy curve. The renders stop on the job's
+ * cancel flag and at deadline (0: none). Runs without the lock; returns the
+ * planner's status with err filled. */
+static dp_status run_pilot(srv_job *job, api_render_req *r, double deadline, uint64_t max_rays, dp_error *err)
+{
+    r->params.deadline = deadline;
+    dp_status rc = job->pilot_only ? dp_pilot_run(job->sc->scene, &r->params, 0.0, max_rays, &job->pilot, err)
+                                   : api_render_plan_goal(job->sc->scene, r, max_rays, err);
+    r->params.deadline = 0.0;
+    return rc;
+}
+
+/* The worker's piece of a planning job: takes it out of the ring, runs its
+ * pilot without the lock, then queues its chunks (or, for the accuracy curve,
+ * ends it). A pilot stopped by the deadline fails the job as an over-long
+ * chunk does; a goal out of reach fails it with the planner's error (a sync
+ * request's answer; an async job's error). Caller holds the lock, which is
+ * released and re-taken. */
+static void plan_job(srv_jobs *j, srv_job *job, uint64_t me)
+{
+    job->planning = 0;
+    job->in_flight++;
+    job->worker_mask |= me;
+    srv_ring_remove(j, job);
+    job->pnext = j->piloting;
+    j->piloting = job;
+    if (job->state == JOB_QUEUED) {
+        srv_job_set_state(j, job, JOB_RUNNING);
+        job->t_start = dp_now_seconds();
+    }
+    j->busy++;
+    const double limit = j->srv->cfg.max_render_seconds;
+    const uint64_t max_rays = j->srv->cfg.max_request_rays;
+    api_render_req r = job->req;
+    pthread_mutex_unlock(&j->lock);
+
+    dp_error err;
+    dp_error_clear(&err);
+    double t0 = dp_now_seconds();
+    dp_status rc = run_pilot(job, &r, limit > 0 ? job->t_start + limit : 0.0, max_rays, &err);
+    double dt = dp_now_seconds() - t0;
+
+    pthread_mutex_lock(&j->lock);
+    for (srv_job **pp = &j->piloting; *pp; pp = &(*pp)->pnext)
+        if (*pp == job) {
+            *pp = job->pnext;
+            break;
+        }
+    job->pnext = NULL;
+    j->busy--;
+    job->in_flight--;
+    job->worker_seconds += dt;
+    int live = !atomic_load(&job->cancel) && job->state == JOB_RUNNING;
+    if (live && rc == DP_ERR_CANCELLED) {
+        dp_fail(&err, DP_ERR_TOO_LARGE, "", "the %s ran longer than %g s (--max-render-seconds) and was stopped "
+                "in the planner's pilot", job->pilot_only ? "accuracy curve" : "render", limit);
+        rc = DP_ERR_TOO_LARGE;
+    }
+    if (live && rc == DP_OK) {
+        job->req = r;
+        if (job->pilot_only) {
+            job->nchunks = 0; /* done: after_chunk answers the curve */
+        } else if (srv_job_layout(j, job, &err) != 0) {
+            rc = err.code;
+        } else {
+            srv_ring_push_front(j, job);
+            pthread_cond_signal(&j->work);
+        }
+    }
+    if (live && rc != DP_OK) {
+        job->err = err;
+        atomic_store(&job->cancel, 1);
+        srv_job_set_state(j, job, JOB_FAILED);
+    }
+    after_chunk(j, job);
 }
 
 /* The job the next chunk goes to: in ring order from j->ring (round robin),
@@ -280,6 +367,10 @@ void *srv_worker_main(void *arg)
             }
             srv_ring_remove(j, job);
             after_chunk(j, job);
+            continue;
+        }
+        if (job->planning) {
+            plan_job(j, job, me);
             continue;
         }
         assert(job->next_chunk < job->nchunks);

@@ -300,6 +300,11 @@ srv_jobs *srv_jobs_start(srv *s, int workers);
  * and writes the job id; else -1 with e filled (503 busy, 413) and sc released. */
 int srv_jobs_submit(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
                     char id[SRV_JOB_ID_BUF], api_response *e);
+/* Accepts the accuracy curve's pilot for req on sc (GET /v1/scenes/{id}/accuracy):
+ * a job like a render (queue, waiting room, cancel, --max-render-seconds) whose
+ * answer to defer is the curve's JSON. Returns 0, or -1 with e filled and sc released. */
+int srv_jobs_submit_accuracy(srv_jobs *j, srv_scene *sc, const api_render_req *req, srv_defer *defer, uint64_t client,
+                             api_response *e);
 /* The waiting room of sync renders that found the queue full (--queue-wait). */
 typedef struct srv_wait_stats {
     int waiting;          /* now */
