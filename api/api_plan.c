@@ -29,8 +29,7 @@ dp_status api_render_plan_goal(const dp_scene *s, api_render_req *r, uint64_t ma
     dp_render_params *p = &r->params;
     r->goal.max_total_rays = max_total_rays;
     dp_pilot pilot;
-    double cap = r->goal.kind == DP_GOAL_TIME_BUDGET ? r->goal.budget_cpu_s : 0.0;
-    dp_status st = dp_pilot_run(s, p, cap, max_total_rays ? max_total_rays : DP_MAX_TOTAL_RAYS, &pilot, err);
+    dp_status st = dp_pilot_run(s, p, &r->goal, max_total_rays ? max_total_rays : DP_MAX_TOTAL_RAYS, &pilot, err);
     if (st != DP_OK)
         return st;
     if ((st = dp_plan_choose(&pilot, p, &r->goal, ap, err)) != DP_OK)

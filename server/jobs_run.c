@@ -239,7 +239,7 @@ static void after_chunk(srv_jobs *j, srv_job *job)
 static dp_status run_pilot(srv_job *job, api_render_req *r, double deadline, uint64_t max_rays, dp_error *err)
 {
     r->params.deadline = deadline;
-    dp_status rc = job->pilot_only ? dp_pilot_run(job->sc->scene, &r->params, 0.0, max_rays, &job->pilot, err)
+    dp_status rc = job->pilot_only ? dp_pilot_run(job->sc->scene, &r->params, NULL, max_rays, &job->pilot, err)
                                    : api_render_plan_goal(job->sc->scene, r, max_rays, err);
     r->params.deadline = 0.0;
     return rc;

@@ -64,8 +64,9 @@ typedef struct pilot_img {
  * bias alone, with no noise terms to subtract (a difference of squares would
  * leave the much larger noise^2 of both renders in its variance). Returns the
  * mean plus its standard error (may be negative; the caller clamps). */
-static double grid_bias2(const pilot_grid *g, const pilot_img *x, const pilot_img *r)
+static double grid_bias2(const pilot_grid *g, const pilot_img *x, const pilot_img *r, double *se)
 {
+    *se = 0.0;
     double sum = 0.0, sum2 = 0.0;
     uint64_t n = 0;
     double xa = (x->rays + 1) / 2, xb = x->rays / 2, ra = (r->rays + 1) / 2, rb = r->rays / 2;
@@ -88,7 +89,8 @@ static double grid_bias2(const pilot_grid *g, const pilot_img *x, const pilot_im
     /* Plus one standard error: a small pilot's bias is uncertain, and a bias
      * taken too small plans a render that misses its target. */
     double mean = sum / (double)n, var = fmax(0.0, sum2 / (double)n - mean * mean);
-    return mean + sqrt(var / (double)(n - 1));
+    *se = sqrt(var / (double)(n - 1));
+    return mean + *se;
 }
 
 /* Renders the pilot's tiles of p in mode m at n rays, with halves. */
@@ -109,7 +111,14 @@ static dp_status pilot_render(const dp_scene *s, const dp_render_params *p, cons
     return dp_render(s, &q, img->full, st, err);
 }
 
-static void add_point(dp_pilot *pl, dp_mode m, int n, const dp_render_stats *st, double bias2)
+/* Counts a pilot render's CPU time and rays. */
+static void account(dp_pilot *pl, const dp_render_stats *st)
+{
+    pl->cpu_seconds += st->cpu_seconds;
+    pl->rays += st->camera_rays + st->occlusion_rays;
+}
+
+static void add_point(dp_pilot *pl, dp_mode m, int n, const dp_render_stats *st, double bias2, double se)
 {
     if (pl->npt >= DP_PILOT_MAX_POINTS)
         return;
@@ -119,17 +128,17 @@ static void add_point(dp_pilot *pl, dp_mode m, int n, const dp_render_stats *st,
     pt->rays = n;
     pt->noise2 = e * e;
     pt->bias2 = bias2 > 0.0 ? bias2 : 0.0;
+    pt->bias2_se = se;
     pt->cpu_per_pixel = st->pixels ? st->cpu_seconds / (double)st->pixels : 0.0;
     pl->pixels = st->pixels;
 }
 
-/* The pilot's pixel count: about frame/DP_PILOT_FRACTION within the bounds,
- * and within `allowed` pixels if a budget set that. */
-static double pilot_want(const pilot_grid *g, double allowed)
+/* The accuracy curve's pilot pixels (no goal to size it from): about
+ * frame/DP_PILOT_FRACTION within [DP_PILOT_CURVE_MIN_PIXELS, DP_PILOT_MAX_PIXELS]. */
+static double curve_pixels(const pilot_grid *g)
 {
     double frame = (double)g->w * (double)g->h, want = frame / DP_PILOT_FRACTION;
-    want = fmax(DP_PILOT_MIN_PIXELS, fmin(DP_PILOT_MAX_PIXELS, want));
-    return fmin(want, allowed);
+    return fmax(DP_PILOT_CURVE_MIN_PIXELS, fmin(DP_PILOT_MAX_PIXELS, want));
 }
 
 /* The stride that gives about `want` pixels, coprime with the tile columns so
@@ -181,8 +190,164 @@ static dp_status pilot_alloc(const pilot_grid *g, float **buf, pilot_img *ref, p
     return DP_OK;
 }
 
-dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, uint64_t max_rays, dp_pilot *pl,
-                       dp_error *err)
+static void scout_take(const dp_render_stats *st, double *v, double *c)
+{
+    double e = dp_render_estimated_rmse(st);
+    *v = e * e * ORD_RAYS;
+    *c = st->pixels ? st->cpu_seconds / ((double)st->pixels * (1.0 + ORD_RAYS)) : 0.0;
+}
+
+/* The pilot a goal needs, sized from the scout for the render it plans:
+ *  - E, the error the render will have: the target; for mode auto, the noise
+ *    of the rays asked (prefiltered's, else ordinary's); for a budget,
+ *    ordinary's noise at the rays the budget buys.
+ *  - Each mode's render cost from its noise alone (bias only adds to it):
+ *    prefiltered is not piloted when that already costs DP_PILOT_PRUNE_RATIO x
+ *    ordinary's (the first points decide), nor its 64-ray point when 16 rays
+ *    reach E with room to spare for its bias.
+ *  - The reference: its noise enters the bias' standard error, about
+ *    2 (noise2_x + noise2_ref) / sqrt(n) for n pixels; its share is kept at
+ *    DP_PILOT_BIAS_SE_SHARE x E^2, and it doubles as ordinary's point at the
+ *    rays ordinary would plan. A power of two in [ORD_RAYS, DP_PILOT_REF_RAYS]
+ *    (ORD_RAYS: the 16-ray point is the reference).
+ *  - Pixels: DP_PILOT_RENDER_SHARE of the cheaper render's predicted CPU,
+ *    at least DP_PILOT_MIN_PIXELS, at most the curve's (*want on entry). */
+void dp_pilot_design(dp_pilot *pl, const dp_render_params *p, const dp_goal *g, const dp_pilot_scout *sc,
+                     int *ref_rays, int *npf, double *want)
+{
+    const double cap = *want; /* the curve's pixels: a planned pilot never takes more */
+    double fp = (double)pl->frame_pixels, e2;
+    int have_pf = sc->cp > 0.0;
+    if (g->kind == DP_GOAL_TARGET_RMSE)
+        e2 = g->target_rmse * g->target_rmse;
+    else if (g->kind == DP_GOAL_AUTO_MODE)
+        e2 = (have_pf ? sc->vp : sc->vo) / fmax(p->rays, 1);
+    else
+        e2 = sc->vo / fmax(DP_PLAN_MIN_RAYS, g->budget_cpu_s / (fp * fmax(sc->co, 1e-12)) - 1.0);
+    e2 = fmax(e2, 1e-12);
+    double no = fmin(DP_MAX_RAYS, fmax(DP_PLAN_MIN_RAYS, sc->vo / e2)), co = fp * sc->co * (1.0 + no);
+    double np = 0.0, cp = INFINITY;
+    if (have_pf) {
+        np = g->kind == DP_GOAL_AUTO_MODE ? p->rays : fmin(DP_MAX_RAYS, fmax(PF_RAYS[0], sc->vp / e2));
+        cp = fp * sc->cp * (1.0 + np);
+    }
+    int ord_in = g->fixed_mode != DP_MODE_PREFILTERED || !pl->has_prefiltered;
+    int pf_in = have_pf;
+    /* Not where ordinary cannot reach E at all: then prefiltered's floor may be the smaller error. */
+    if (pf_in && ord_in && g->fixed_mode < 0 && sc->vo / e2 <= DP_MAX_RAYS && cp > DP_PILOT_PRUNE_RATIO * co) {
+        pf_in = 0;
+        pl->pf_pruned = 1;
+        pl->scout_vp = sc->vp;
+        pl->scout_cp = sc->cp;
+    }
+    *npf = !pf_in ? 0 : np * 2.0 <= PF_RAYS[1] ? 2 : 3;
+    double cheap = fmin(ord_in ? co : INFINITY, pf_in ? cp : INFINITY);
+    if (!isfinite(cheap))
+        cheap = co;
+    for (int pass = 0; pass < 2; pass++) {
+        double n = pass == 0 ? DP_PILOT_MIN_PIXELS : *want;
+        double r = ord_in ? no : 0.0;
+        if (pf_in)
+            r = fmax(r, sc->vo / (DP_PILOT_BIAS_SE_SHARE * e2 * sqrt(n) / 2.0));
+        int rr = ORD_RAYS;
+        while (rr < DP_PILOT_REF_RAYS && rr < r)
+            rr *= 2;
+        *ref_rays = rr;
+        /* CPU per pilot pixel: its ordinary points, the reference, its prefiltered points. */
+        double per = sc->co * ((1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (rr > ORD_RAYS ? 1.0 + rr : 0.0));
+        for (int i = 0; i < *npf; i++)
+            per += sc->cp * (1.0 + PF_RAYS[i]);
+        *want = per > 0.0 ? DP_PILOT_RENDER_SHARE * cheap / per : cap;
+        *want = fmax(DP_PILOT_MIN_PIXELS, fmin(cap, *want));
+    }
+}
+
+/* Fewer rays, wider cones, stops higher in the tree: the bias does not shrink
+ * as rays are removed. Where noise hides a smaller point's bias, the larger
+ * point's stands in (isotonic from the top). */
+static void bias_isotonic(dp_pilot *pl)
+{
+    for (int i = pl->npt - 2; i >= 0; i--)
+        if (pl->pt[i].mode == DP_MODE_PREFILTERED && pl->pt[i + 1].mode == DP_MODE_PREFILTERED &&
+            pl->pt[i].bias2 < pl->pt[i + 1].bias2)
+            pl->pt[i].bias2 = pl->pt[i + 1].bias2;
+}
+
+/* Measures the pilot's points on g's tiles (replacing any): the reference at
+ * ref_rays (at ORD_RAYS it is the ordinary point itself), ordinary at
+ * ORD_RAYS_LOW and ORD_RAYS, the first npf of PF_RAYS with their bias against
+ * the reference. Adds their CPU to pl->cpu_seconds. Returns DP_OK or the
+ * render's error. */
+static dp_status measure(const dp_scene *s, const dp_render_params *p, const pilot_grid *g, int ref_rays, int npf,
+                         dp_pilot *pl, float **buf, dp_error *err)
+{
+    pilot_img ref = {0}, img = {0};
+    dp_render_stats st;
+    dp_status rc;
+    pl->npt = 0;
+    pl->stride = g->stride;
+    if ((rc = pilot_alloc(g, buf, &ref, &img, err)) != DP_OK)
+        return rc;
+    pl->ref_rays = ref_rays;
+    if ((rc = pilot_render(s, p, g, DP_MODE_ORDINARY, ref_rays, &ref, &st, err)) != DP_OK)
+        return rc;
+    account(pl, &st);
+    double e = dp_render_estimated_rmse(&st);
+    pl->ref_noise2 = e * e;
+    dp_render_stats ref_st = st, mid_st = st;
+    if (ref_rays != ORD_RAYS) {
+        if ((rc = pilot_render(s, p, g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
+            return rc;
+        account(pl, &st);
+        mid_st = st;
+    }
+    if ((rc = pilot_render(s, p, g, DP_MODE_ORDINARY, ORD_RAYS_LOW, &img, &st, err)) != DP_OK)
+        return rc;
+    account(pl, &st);
+    add_point(pl, DP_MODE_ORDINARY, ORD_RAYS_LOW, &st, 0.0, 0.0);
+    add_point(pl, DP_MODE_ORDINARY, ORD_RAYS, &mid_st, 0.0, 0.0);
+    if (ref_rays != ORD_RAYS)
+        add_point(pl, DP_MODE_ORDINARY, ref_rays, &ref_st, 0.0, 0.0);
+    for (int i = 0; i < npf; i++) {
+        if ((rc = pilot_render(s, p, g, DP_MODE_PREFILTERED, PF_RAYS[i], &img, &st, err)) != DP_OK)
+            return rc;
+        account(pl, &st);
+        double se, b2 = grid_bias2(g, &img, &ref, &se);
+        add_point(pl, DP_MODE_PREFILTERED, PF_RAYS[i], &st, b2, se);
+    }
+    bias_isotonic(pl);
+    return DP_OK;
+}
+
+/* What measuring the bias better may save: the plan from the bias as
+ * measured (mean plus one standard error) against the plan from one standard
+ * error below its mean (what four times the pixels may well find: the mean of
+ * a few pixels moves by about that). For a target, the difference of their predicted CPU (fewer rays or
+ * the other mode); for mode auto, 0 when both pick the same mode, else the
+ * time the better error is worth (noise^2 ~ 1/time). */
+static double refine_gain(const dp_pilot *pl, const dp_render_params *p, const dp_goal *g)
+{
+    dp_autoplan a, b;
+    dp_error e;
+    dp_pilot q = *pl;
+    for (int i = 0; i < q.npt; i++)
+        if (q.pt[i].mode == DP_MODE_PREFILTERED)
+            q.pt[i].bias2 = fmax(0.0, q.pt[i].bias2 - 2.0 * q.pt[i].bias2_se);
+    bias_isotonic(&q);
+    if (dp_plan_choose(&q, p, g, &b, &e) != DP_OK)
+        return 0.0;
+    if (dp_plan_choose(pl, p, g, &a, &e) != DP_OK)
+        return b.predicted_cpu_s; /* out of reach as measured, within reach from the mean */
+    if (g->kind == DP_GOAL_TARGET_RMSE) /* fewer rays, or the other mode */
+        return fmax(0.0, a.predicted_cpu_s - b.predicted_cpu_s);
+    if (a.mode == b.mode)
+        return 0.0;
+    double ea = dp_pilot_predict(&q, a.mode, a.rays, NULL);
+    return ea > 0.0 ? b.predicted_cpu_s * fmax(0.0, 1.0 - (b.predicted_rmse / ea) * (b.predicted_rmse / ea)) : 0.0;
+}
+
+dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, const dp_goal *goal, uint64_t max_rays,
+                       dp_pilot *pl, dp_error *err)
 {
     memset(pl, 0, sizeof *pl);
     pilot_grid g;
@@ -194,16 +359,19 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
     dp_plan plan;
     dp_render_plan(s, &pq, &plan);
     pl->has_prefiltered = plan.prefiltered;
+    const int planned = goal && goal->kind != DP_GOAL_NONE;
     float *buf = NULL;
     pilot_img ref = {0}, img = {0};
     dp_status rc = DP_OK;
     dp_render_stats st;
-    /* What one pilot pixel traces, in camera-plus-occlusion rays per sample. */
+    const int npf_all = pl->has_prefiltered ? (int)(sizeof PF_RAYS / sizeof PF_RAYS[0]) : 0;
+    int ref_rays = DP_PILOT_REF_RAYS, npf = npf_all;
+    /* What one pilot pixel traces at most, in camera-plus-occlusion rays per
+     * sample (the scout's are fewer than the pilot's). */
     double units = (1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (1.0 + DP_PILOT_REF_RAYS);
-    if (pl->has_prefiltered)
-        for (size_t i = 0; i < sizeof PF_RAYS / sizeof PF_RAYS[0]; i++)
-            units += 1.0 + PF_RAYS[i];
-    double allowed = INFINITY;
+    for (int i = 0; i < npf_all; i++)
+        units += 1.0 + PF_RAYS[i];
+    double allowed = INFINITY, want = curve_pixels(&g);
     dp_render_stats cal = {0};
     if (max_rays > 0) {
         allowed = (double)max_rays / (units * p->spp);
@@ -213,57 +381,59 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_
             goto done;
         }
     }
-    if (cpu_cap > 0.0) {
-        /* Calibration: a sparse lattice of DP_PILOT_CALIBRATION_PIXELS, ordinary,
-         * to price a pilot pixel (one tile alone may be sky, and cost nothing). */
-        g.stride = choose_stride(&g, DP_PILOT_CALIBRATION_PIXELS);
+    if (planned) {
+        /* The scout: a sparse lattice of DP_PILOT_SCOUT_PIXELS at ORD_RAYS, each
+         * mode, to price a pixel and size the pilot (one tile alone may be sky). */
+        dp_pilot_scout sc = {0};
+        g.stride = choose_stride(&g, fmin(DP_PILOT_SCOUT_PIXELS, allowed));
         if ((rc = pilot_alloc(&g, &buf, &ref, &img, err)) != DP_OK ||
             (rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
             goto done;
-        pl->cpu_seconds += st.cpu_seconds;
+        account(pl, &st);
         cal = st;
-        double per_ray = st.pixels ? st.cpu_seconds / ((double)st.pixels * (1.0 + ORD_RAYS)) : 0.0;
-        double left = DP_PILOT_BUDGET_SHARE * cpu_cap - pl->cpu_seconds;
-        if (per_ray > 0.0)
-            allowed = fmin(allowed, fmax(0.0, left) / (per_ray * units));
+        scout_take(&st, &sc.vo, &sc.co);
+        if (pl->has_prefiltered && goal->fixed_mode != DP_MODE_ORDINARY) {
+            if ((rc = pilot_render(s, p, &g, DP_MODE_PREFILTERED, ORD_RAYS, &img, &st, err)) != DP_OK)
+                goto done;
+            account(pl, &st);
+            scout_take(&st, &sc.vp, &sc.cp);
+        }
+        dp_pilot_design(pl, p, goal, &sc, &ref_rays, &npf, &want);
+        units = (1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (ref_rays > ORD_RAYS ? 1.0 + ref_rays : 0.0);
+        for (int i = 0; i < npf; i++)
+            units += 1.0 + PF_RAYS[i];
+        if (max_rays > 0) /* what is left of the limit after the scout (both modes: at most twice its ordinary) */
+            allowed = fmax(DP_PILOT_TILE * DP_PILOT_TILE, ((double)max_rays - 2.0 * (double)(cal.camera_rays +
+                           cal.occlusion_rays)) / (units * p->spp));
+        if (goal->kind == DP_GOAL_TIME_BUDGET) {
+            double per_ray = sc.co, left = DP_PILOT_BUDGET_SHARE * goal->budget_cpu_s - pl->cpu_seconds;
+            if (per_ray > 0.0)
+                allowed = fmin(allowed, fmax(0.0, left) / (per_ray * units));
+        }
     }
-    g.stride = choose_stride(&g, pilot_want(&g, allowed));
-    pl->stride = g.stride;
-    if ((rc = pilot_alloc(&g, &buf, &ref, &img, err)) != DP_OK)
+    double scout_s = pl->cpu_seconds;
+    g.stride = choose_stride(&g, fmin(want, allowed));
+    if ((rc = measure(s, p, &g, ref_rays, npf, pl, &buf, err)) != DP_OK)
         goto done;
-    /* The reference first: each point's bias is measured against it. */
-    pl->ref_rays = DP_PILOT_REF_RAYS;
-    if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, DP_PILOT_REF_RAYS, &ref, &st, err)) != DP_OK)
-        goto done;
-    pl->cpu_seconds += st.cpu_seconds;
-    double e = dp_render_estimated_rmse(&st);
-    pl->ref_noise2 = e * e;
-    dp_render_stats ref_st = st;
-    if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
-        goto done;
-    pl->cpu_seconds += st.cpu_seconds;
-    dp_render_stats mid_st = st;
-    if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS_LOW, &img, &st, err)) != DP_OK)
-        goto done;
-    pl->cpu_seconds += st.cpu_seconds;
-    add_point(pl, DP_MODE_ORDINARY, ORD_RAYS_LOW, &st, 0.0);
-    add_point(pl, DP_MODE_ORDINARY, ORD_RAYS, &mid_st, 0.0);
-    add_point(pl, DP_MODE_ORDINARY, DP_PILOT_REF_RAYS, &ref_st, 0.0);
-    for (size_t i = 0; pl->has_prefiltered && i < sizeof PF_RAYS / sizeof PF_RAYS[0]; i++) {
-        if ((rc = pilot_render(s, p, &g, DP_MODE_PREFILTERED, PF_RAYS[i], &img, &st, err)) != DP_OK)
-            goto done;
-        pl->cpu_seconds += st.cpu_seconds;
-        add_point(pl, DP_MODE_PREFILTERED, PF_RAYS[i], &st, grid_bias2(&g, &img, &ref));
+    if (planned && npf > 0 && goal->kind != DP_GOAL_TIME_BUDGET && pl->pixels < pl->frame_pixels) {
+        /* Where the bias' standard error alone decides the mode, four times
+         * the pixels halve it: worth it when the plan it may change saves more
+         * than the larger pilot costs. */
+        double more = fmin(fmin(curve_pixels(&g), allowed), 4.0 * (double)pl->pixels);
+        double cost = (pl->cpu_seconds - scout_s) * more / (double)pl->pixels;
+        if (more > 1.5 * (double)pl->pixels && refine_gain(pl, p, goal) > cost) {
+            pilot_grid g2 = g;
+            g2.stride = choose_stride(&g2, more);
+            if (g2.stride < g.stride) {
+                g = g2;
+                pl->refined_from = pl->pixels;
+                if ((rc = measure(s, p, &g, ref_rays, npf, pl, &buf, err)) != DP_OK)
+                    goto done;
+            }
+        }
     }
     if (cal.pixels > pl->pixels)
         poststratify(pl, &cal);
-    /* Fewer rays, wider cones, stops higher in the tree: the bias does not shrink
-     * as rays are removed. Where noise hides a smaller point's bias, the larger
-     * point's stands in (isotonic from the top). */
-    for (int i = pl->npt - 2; i >= 0; i--)
-        if (pl->pt[i].mode == DP_MODE_PREFILTERED && pl->pt[i + 1].mode == DP_MODE_PREFILTERED &&
-            pl->pt[i].bias2 < pl->pt[i + 1].bias2)
-            pl->pt[i].bias2 = pl->pt[i + 1].bias2;
 done:
     free(buf);
     return rc;
@@ -386,12 +556,25 @@ static void fill(dp_autoplan *o, dp_mode m, int n, double e, double t)
     o->predicted_cpu_s = t;
 }
 
-static void why_text(dp_autoplan *o, const char *goal, const char *beat)
+/* The runner-up when prefiltered was not piloted: its scout's noise alone at n
+ * rays (a lower bound on its error: its bias only adds) and its cost, linear
+ * in rays. */
+static void scout_runner_up(const dp_pilot *pl, dp_autoplan *o, int n)
+{
+    o->other_mode = DP_MODE_PREFILTERED;
+    o->other_rays = n;
+    o->other_rmse = sqrt(pl->scout_vp / n);
+    o->other_cpu_s = pl->scout_cp * (1.0 + n) * (double)pl->frame_pixels;
+}
+
+static void why_text(const dp_pilot *pl, dp_autoplan *o, const char *goal, const char *beat)
 {
     char other[128] = "";
+    int scouted = pl->pf_pruned && o->other_mode == DP_MODE_PREFILTERED;
     if (o->other_rays > 0)
-        snprintf(other, sizeof other, "; %s: %s at %d rays (predicted rmse %.4g, %.3g s CPU)", beat,
-                 mode_name(o->other_mode), o->other_rays, o->other_rmse, o->other_cpu_s);
+        snprintf(other, sizeof other, "; %s: %s at %d rays (%s rmse %s%.4g, %.3g s CPU)", beat,
+                 mode_name(o->other_mode), o->other_rays, scouted ? "not piloted, its noise alone:" : "predicted",
+                 scouted ? ">= " : "", o->other_rmse, o->other_cpu_s);
     snprintf(o->why, sizeof o->why, "%s: %s at %d rays (predicted rmse %.4g, %.3g s CPU)%s; pilot %llu px, %.3g s CPU",
              goal, mode_name(o->mode), o->rays, o->predicted_rmse, o->predicted_cpu_s, other,
              (unsigned long long)o->pilot_pixels, o->pilot_cpu_s);
@@ -409,8 +592,8 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
         return dp_fail(err, DP_ERR_TOO_LARGE, "rays", "the request traces over the limit of rays at %d rays per sample", DP_PLAN_MIN_RAYS);
     dp_mode modes[2] = {DP_MODE_PREFILTERED, DP_MODE_ORDINARY};
     int nm = 2, first = 0;
-    if (!pl->has_prefiltered)
-        first = 1; /* prefiltered would not stop at a node: it is ordinary */
+    if (!pl->has_prefiltered || pl->pf_pruned)
+        first = 1; /* prefiltered would not stop at a node (it is ordinary), or its scout ruled it out */
     if (g->fixed_mode >= 0 && g->kind != DP_GOAL_AUTO_MODE) {
         first = g->fixed_mode == DP_MODE_ORDINARY ? 1 : 0;
         nm = first + 1;
@@ -429,7 +612,19 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
             on = k, oe = e, ot = t;
         }
         snprintf(goal, sizeof goal, "mode auto at %d rays", n);
-        if (pl->has_prefiltered && ep <= oe) {
+        if (pl->pf_pruned) {
+            /* Its noise alone at n rays costs more than ordinary's to the same error. */
+            scout_runner_up(pl, o, n);
+            tp = o->other_cpu_s;
+            on = 0;
+            for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
+                double t, e = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &t);
+                if (t > tp && on > 0)
+                    break;
+                on = k, oe = e, ot = t;
+            }
+            fill(o, DP_MODE_ORDINARY, on, oe, ot);
+        } else if (pl->has_prefiltered && ep <= oe) {
             fill(o, DP_MODE_PREFILTERED, n, ep, tp);
             o->other_mode = DP_MODE_ORDINARY, o->other_rays = on, o->other_rmse = oe, o->other_cpu_s = ot;
         } else {
@@ -437,7 +632,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
             if (pl->has_prefiltered)
                 o->other_mode = DP_MODE_PREFILTERED, o->other_rays = n, o->other_rmse = ep, o->other_cpu_s = tp;
         }
-        why_text(o, goal, "in that time");
+        why_text(pl, o, goal, "in that time");
         return DP_OK;
     }
     double left = g->budget_cpu_s - pl->cpu_seconds;
@@ -475,8 +670,12 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
                            "predicted %.3g s CPU; pilot %.3g s)", g->target_rmse, be, mode_name(bm), bn, bt,
                            pl->cpu_seconds);
         }
+        if (pl->pf_pruned && o->other_rays == 0) {
+            double n = ceil(pl->scout_vp / (g->target_rmse * g->target_rmse));
+            scout_runner_up(pl, o, (int)fmin(nmax, fmax(PF_RAYS[0], n)));
+        }
         snprintf(goal, sizeof goal, "target_rmse %.4g", g->target_rmse);
-        why_text(o, goal, "cheapest other");
+        why_text(pl, o, goal, "cheapest other");
     } else {
         if (!found) {
             double t;
@@ -491,7 +690,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
                            "pilot's %.4g ms", g->budget_cpu_s * 1e3, t * 1e3, pl->cpu_seconds * 1e3);
         }
         snprintf(goal, sizeof goal, "time_budget_ms %.4g", g->budget_cpu_s * 1e3);
-        why_text(o, goal, "best other");
+        why_text(pl, o, goal, "best other");
     }
     return DP_OK;
 }

@@ -19,11 +19,16 @@
 
 #define DP_PILOT_MAX_POINTS 8
 #define DP_PILOT_TILE 2            /* the pilot's tile side: small tiles on a lattice spread the pilot over the frame */
-#define DP_PILOT_MIN_PIXELS 1024   /* a pilot never looks at fewer pixels than this (or the whole frame) */
+#define DP_PILOT_SCOUT_PIXELS 256  /* a planned render's pilot first measures both modes at 16 rays on this many */
+#define DP_PILOT_MIN_PIXELS 256    /* a planned render's pilot never looks at fewer (or the whole frame, or what a
+                                    * time budget or the ray limit allows) */
 #define DP_PILOT_MAX_PIXELS 4096   /* nor at more */
-#define DP_PILOT_FRACTION 32       /* aims at 1/32 of the frame's pixels between those bounds */
-#define DP_PILOT_CALIBRATION_PIXELS 512/* a time-budgeted pilot first prices a pixel on this many */
-#define DP_PILOT_REF_RAYS 128      /* rays per sample of the pilot's ordinary reference */
+#define DP_PILOT_RENDER_SHARE 0.10 /* a planned render's pilot aims at this share of its cheapest predicted render */
+#define DP_PILOT_CURVE_MIN_PIXELS 1024 /* the accuracy curve's pilot (no goal): frame/32 within this and the max */
+#define DP_PILOT_FRACTION 32
+#define DP_PILOT_REF_RAYS 128      /* the most rays of the pilot's ordinary reference (the curve's) */
+#define DP_PILOT_BIAS_SE_SHARE 0.1 /* the reference's noise adds at most this x E^2 to the bias' standard error */
+#define DP_PILOT_PRUNE_RATIO 1.5   /* prefiltered is not piloted when its noise alone costs this x ordinary's */
 #define DP_PLAN_MIN_RAYS 2         /* a planned render's halves need two rays per sample */
 #define DP_PILOT_BUDGET_SHARE 0.06 /* a time-budgeted pilot aims at this share of the budget (stated limit: 10%) */
 
@@ -31,7 +36,8 @@ typedef struct dp_pilot_point {
     dp_mode mode;
     int rays;
     double noise2;        /* per-pixel noise variance of the image (from its halves) */
-    double bias2;         /* mean squared bias against the ordinary reference, >= 0 */
+    double bias2;         /* mean squared bias against the ordinary reference plus one standard error, >= 0 */
+    double bias2_se;      /* that standard error */
     double cpu_per_pixel; /* CPU seconds per pixel (camera and occlusion rays of every sample) */
 } dp_pilot_point;
 
@@ -44,7 +50,11 @@ typedef struct dp_pilot {
     uint64_t pixels;      /* pilot pixels */
     uint64_t frame_pixels;/* pixels of the requested window */
     int stride;           /* every stride-th DP_PILOT_TILE tile of the window */
-    double cpu_seconds;   /* the pilot's CPU time, calibration included */
+    double cpu_seconds;   /* the pilot's CPU time, scout included */
+    uint64_t rays;        /* camera and occlusion rays it traced, scout included */
+    uint64_t refined_from;/* > 0: the points were measured again on more pixels than these (the bias decided) */
+    int pf_pruned;        /* prefiltered was not piloted: its noise alone, from the scout, cost too much */
+    double scout_vp, scout_cp; /* then its scout: N x noise^2 and CPU seconds per pixel and ray, at 16 rays */
 } dp_pilot;
 
 typedef enum dp_goal_kind { DP_GOAL_NONE = 0, DP_GOAL_TARGET_RMSE, DP_GOAL_TIME_BUDGET, DP_GOAL_AUTO_MODE } dp_goal_kind;
@@ -72,13 +82,31 @@ typedef struct dp_autoplan {
     char why[256];           /* why this plan won, header-safe */
 } dp_autoplan;
 
-/* Runs the pilot for request p (its window, spp, seed, effect, camera) on s.
- * cpu_cap > 0 limits the pilot to about DP_PILOT_BUDGET_SHARE of it (priced on
- * DP_PILOT_CALIBRATION_PIXELS first); max_rays > 0 limits the rays it traces
- * (fewer pixels; DP_ERR_TOO_LARGE naming spp if not even one tile fits).
+/* Runs the pilot for request p (its window, spp, seed, effect, camera, cancel
+ * and deadline) on s. With a goal (not NULL, not DP_GOAL_NONE) it is sized for
+ * the render it plans: a scout of both modes at 16 rays on
+ * DP_PILOT_SCOUT_PIXELS, then the points and the reference that goal needs
+ * on about DP_PILOT_RENDER_SHARE of the cheaper mode's predicted render (a
+ * time budget: at most DP_PILOT_BUDGET_SHARE of it). Without one (the
+ * accuracy curve) every point, a DP_PILOT_REF_RAYS reference, frame/32
+ * pixels. max_rays > 0 limits the rays it traces (fewer pixels;
+ * DP_ERR_TOO_LARGE naming spp if not even one tile fits).
  * Returns DP_OK, DP_ERR_CANCELLED, DP_ERR_NOMEM, or a validation error. */
-dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, uint64_t max_rays,
+dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, const dp_goal *goal, uint64_t max_rays,
                        dp_pilot *pilot, dp_error *err);
+
+/* A planned pilot's scout: one point per mode at 16 rays on DP_PILOT_SCOUT_PIXELS. */
+typedef struct dp_pilot_scout {
+    double vo, co;        /* ordinary: N x noise^2, CPU seconds per pixel and ray (camera ray included) */
+    double vp, cp;        /* prefiltered, the same (0: not scouted) */
+} dp_pilot_scout;
+
+/* The pilot goal g needs after scout sc (dp_pilot_run's sizing, for tests):
+ * the reference's rays, how many of the prefiltered points (4, 16, 64) to
+ * measure (0: prefiltered ruled out, pl->pf_pruned set), and the pixels
+ * (*want: the most on entry). pl needs frame_pixels and has_prefiltered. */
+void dp_pilot_design(dp_pilot *pl, const dp_render_params *p, const dp_goal *g, const dp_pilot_scout *sc,
+                     int *ref_rays, int *npf, double *want);
 
 /* The model's predicted RMSE and render CPU seconds (pixels of the window) for
  * mode m at n rays per sample. Returns the RMSE; *cpu_s if not NULL. */

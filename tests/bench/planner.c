@@ -130,7 +130,7 @@ int bh_cmd_planner(int argc, char **argv)
         dp_goal g = {.kind = DP_GOAL_TARGET_RMSE, .target_rmse = targets[t], .fixed_mode = -1};
         q = p;
         q.estimate_error = 1;
-        dp_status ps = dp_pilot_run(s, &q, 0.0, 0, &pilot, &err);
+        dp_status ps = dp_pilot_run(s, &q, &g, 0, &pilot, &err);
         if (ps == DP_OK)
             ps = dp_plan_choose(&pilot, &q, &g, &ap, &err);
         fprintf(out, "{\"kind\":\"planner\",\"scene\":");
@@ -172,7 +172,7 @@ int bh_cmd_planner(int argc, char **argv)
         dp_goal g = {.kind = DP_GOAL_AUTO_MODE, .fixed_mode = -1};
         q = p;
         q.rays = arays[a];
-        if (dp_pilot_run(s, &q, 0.0, 0, &pilot, &err) != DP_OK || dp_plan_choose(&pilot, &q, &g, &ap, &err) != DP_OK)
+        if (dp_pilot_run(s, &q, &g, 0, &pilot, &err) != DP_OK || dp_plan_choose(&pilot, &q, &g, &ap, &err) != DP_OK)
             goto fail;
         q.mode = ap.mode;
         q.rays = ap.rays;

@@ -408,7 +408,7 @@ TEST(pilot_stays_within_the_ray_limit)
     /* One 2x2 tile of the pilot at 64 spp traces about 64 x 4 x 250 rays. */
     CHECK(api_render_plan_goal(s, &r, 20000, &err) == DP_ERR_TOO_LARGE && !strcmp(err.field, "spp"));
     dp_pilot pl;
-    CHECK(dp_pilot_run(s, &r.params, 0.0, 200000, &pl, &err) == DP_OK);
+    CHECK(dp_pilot_run(s, &r.params, NULL, 200000, &pl, &err) == DP_OK);
     CHECK(pl.pixels > 0 && (double)pl.pixels * 64 * 250 <= 200000 * 1.05);
     dp_scene_free(s);
 }
@@ -431,17 +431,114 @@ TEST(pilot_stops_on_cancel_and_at_its_deadline)
     atomic_int cancel;
     atomic_init(&cancel, 1);
     p.cancel = &cancel;
-    CHECK(dp_pilot_run(s, &p, 0.0, 0, &a, &err) == DP_ERR_CANCELLED);
+    CHECK(dp_pilot_run(s, &p, NULL, 0, &a, &err) == DP_ERR_CANCELLED);
     atomic_store(&cancel, 0);
     p.deadline = dp_now_seconds() - 1.0;
-    CHECK(dp_pilot_run(s, &p, 0.0, 0, &a, &err) == DP_ERR_CANCELLED);
+    CHECK(dp_pilot_run(s, &p, NULL, 0, &a, &err) == DP_ERR_CANCELLED);
     p.deadline = dp_now_seconds() + 3600.0;
-    CHECK(dp_pilot_run(s, &p, 0.0, 0, &a, &err) == DP_OK);
+    CHECK(dp_pilot_run(s, &p, NULL, 0, &a, &err) == DP_OK);
     p.deadline = 0.0;
     p.cancel = NULL;
-    CHECK(dp_pilot_run(s, &p, 0.0, 0, &b, &err) == DP_OK);
+    CHECK(dp_pilot_run(s, &p, NULL, 0, &b, &err) == DP_OK);
     CHECK(a.npt == b.npt && a.pixels == b.pixels && a.npt > 0);
     for (int i = 0; i < a.npt && i < b.npt; i++)
         CHECK(a.pt[i].noise2 == b.pt[i].noise2 && a.pt[i].bias2 == b.pt[i].bias2);
     dp_scene_free(s);
+}
+
+/* A planned render's pilot is sized for the render it plans: for a loose
+ * target on the bench's bush (prefiltered at a few rays) it traces a small
+ * part of the rays of the goal-less pilot of the accuracy curve (a reference
+ * of fewer rays, no 64-ray point, fewer pixels); for a tight one it keeps the
+ * full reference. On the hairball at 4 rays, mode auto's scout already rules
+ * prefiltered out (its noise alone costs more than ordinary's), and the
+ * runner-up it reports is that scout's. Counts of rays, not seconds. */
+TEST(pilot_is_sized_for_the_render_it_plans)
+{
+    dp_scene *s = bench_scene("bush-small");
+    dp_render_params p;
+    small_frame(s, &p, DP_AO);
+    p.estimate_error = 1;
+    dp_error err;
+    dp_pilot curve, loose, tight;
+    CHECK(dp_pilot_run(s, &p, NULL, 0, &curve, &err) == DP_OK);
+    dp_goal g = {.kind = DP_GOAL_TARGET_RMSE, .target_rmse = 0.04, .fixed_mode = -1};
+    CHECK(dp_pilot_run(s, &p, &g, 0, &loose, &err) == DP_OK);
+    g.target_rmse = 0.005;
+    CHECK(dp_pilot_run(s, &p, &g, 0, &tight, &err) == DP_OK);
+    printf("    bush-small pilot rays: curve %llu (%llu px, ref %d), target 0.04 %llu (%llu px, ref %d), 0.005 %llu "
+           "(%llu px, ref %d)\n", (unsigned long long)curve.rays, (unsigned long long)curve.pixels, curve.ref_rays,
+           (unsigned long long)loose.rays, (unsigned long long)loose.pixels, loose.ref_rays,
+           (unsigned long long)tight.rays, (unsigned long long)tight.pixels, tight.ref_rays);
+    CHECK(curve.ref_rays == DP_PILOT_REF_RAYS && curve.pixels >= DP_PILOT_CURVE_MIN_PIXELS - 64);
+    CHECK(loose.ref_rays < DP_PILOT_REF_RAYS && loose.pixels < curve.pixels && !loose.pf_pruned);
+    CHECK(loose.rays * 4 < curve.rays);
+    CHECK(tight.ref_rays == DP_PILOT_REF_RAYS);
+    dp_autoplan ap;
+    g.target_rmse = 0.04;
+    CHECK(dp_plan_choose(&loose, &p, &g, &ap, &err) == DP_OK && ap.mode == DP_MODE_PREFILTERED);
+    dp_scene_free(s);
+
+}
+
+/* The sizing rules on given scouts (no timing in them): a mode whose noise
+ * alone costs over DP_PILOT_PRUNE_RATIO x the other's is not piloted (unless
+ * asked for, or ordinary cannot reach the target at all); the reference
+ * follows the target; the pixels follow the predicted render's cost, within
+ * [DP_PILOT_MIN_PIXELS, the curve's]. */
+TEST(pilot_design_prunes_and_scales_with_the_target)
+{
+    dp_render_params p;
+    memset(&p, 0, sizeof p);
+    p.width = 128;
+    p.height = 96;
+    p.rays = 4;
+    dp_pilot pl;
+    memset(&pl, 0, sizeof pl);
+    pl.frame_pixels = 128 * 96;
+    pl.has_prefiltered = 1;
+    int ref, npf;
+    double want = 1024;
+    /* The hairball's scout at 128x96: prefiltered rays 2x the cost, 0.75x the noise. */
+    dp_pilot_scout hair = {.vo = 0.037, .co = 1.2e-6, .vp = 0.028, .cp = 2.4e-6};
+    dp_goal g = {.kind = DP_GOAL_AUTO_MODE, .fixed_mode = -1};
+    dp_pilot_design(&pl, &p, &g, &hair, &ref, &npf, &want);
+    CHECK(pl.pf_pruned && npf == 0 && pl.scout_vp == hair.vp);
+    memset(&pl, 0, sizeof pl);
+    pl.frame_pixels = 128 * 96;
+    pl.has_prefiltered = 1;
+    g.fixed_mode = DP_MODE_PREFILTERED; /* asked for: measured whatever it costs */
+    want = 1024;
+    dp_pilot_design(&pl, &p, &g, &hair, &ref, &npf, &want);
+    CHECK(!pl.pf_pruned && npf >= 2);
+    /* The bush's: prefiltered as cheap per ray, a sixth of the noise. */
+    dp_pilot_scout bush = {.vo = 0.021, .co = 1.1e-6, .vp = 0.0038, .cp = 1.0e-6};
+    dp_goal t = {.kind = DP_GOAL_TARGET_RMSE, .target_rmse = 0.04, .fixed_mode = -1};
+    int ref_loose, ref_tight, npf_loose, npf_tight;
+    double want_loose = 1024, want_tight = 1024;
+    memset(&pl, 0, sizeof pl);
+    pl.frame_pixels = 128 * 96;
+    pl.has_prefiltered = 1;
+    dp_pilot_design(&pl, &p, &t, &bush, &ref_loose, &npf_loose, &want_loose);
+    CHECK(!pl.pf_pruned && npf_loose == 2 && ref_loose < DP_PILOT_REF_RAYS && want_loose == DP_PILOT_MIN_PIXELS);
+    t.target_rmse = 0.002;
+    dp_pilot_design(&pl, &p, &t, &bush, &ref_tight, &npf_tight, &want_tight);
+    CHECK(!pl.pf_pruned && npf_tight == 3 && ref_tight == DP_PILOT_REF_RAYS && want_tight == 1024);
+    /* Out of ordinary's reach (over 4096 rays): prefiltered is measured even at a high price. */
+    dp_pilot_scout dear = {.vo = 0.03, .co = 1e-6, .vp = 0.03, .cp = 9e-6};
+    t.target_rmse = 0.002;
+    memset(&pl, 0, sizeof pl);
+    pl.frame_pixels = 128 * 96;
+    pl.has_prefiltered = 1;
+    want = 1024;
+    dp_pilot_design(&pl, &p, &t, &dear, &ref, &npf, &want);
+    CHECK(!pl.pf_pruned && npf > 0);
+    t.target_rmse = 0.02;
+    dp_pilot_design(&pl, &p, &t, &dear, &ref, &npf, &want);
+    CHECK(pl.pf_pruned && npf == 0);
+}
+
+TEST(mode_auto_picks_the_lower_error_at_equal_time_hairball_4_rays)
+{
+    check_auto("hair", DP_SHADOW, 4);
 }
