@@ -529,11 +529,36 @@ static int min_rays(const dp_pilot *pl, dp_mode m)
     return DP_PLAN_MIN_RAYS;
 }
 
-static int best_of_mode(const dp_pilot *pl, dp_mode m, int nmax, const dp_goal *g, double left, int *bn, double *be,
-                        double *bt)
+/* Whether n samples fill their correlated multi-jittered grid (dp_cmj: m =
+ * ceil(sqrt n) columns, k = ceil(n / m) rows, full when n = m k: n = m^2 or
+ * m (m - 1)). A count that leaves cells empty is stratified less well than the
+ * full counts beside it: on the scopia bush at 128x96, ordinary at 7 rays has
+ * 8% more variance per ray than at 6 (and 10 rays 27% more than 12), so it
+ * costs more than its neighbours for its error, which the model, smooth in
+ * N, cannot see. */
+static int full_grid(int n)
+{
+    if (n <= 2)
+        return 1;
+    int m = (int)ceil(sqrt((double)n)), k = (n + m - 1) / m;
+    return n == m * k;
+}
+
+/* The ray counts a plan may take. Without halves, full grids only: the
+ * counts mode auto gives ordinary for a plain render. With halves (targets,
+ * budgets, estimate_error) every count: each half is its own grid, and full
+ * ones for both halves are too far apart at few rays (4, 8, 12, 18, 24 ...:
+ * 5 rays would become 8); the pilot's points, halves themselves, carry their
+ * partial cells into the model. */
+static int good_rays(int n, int halves) { return halves || full_grid(n); }
+
+static int best_of_mode(const dp_pilot *pl, dp_mode m, int nmax, const dp_goal *g, int halves, double left, int *bn,
+                        double *be, double *bt)
 {
     int found = 0;
     for (int n = min_rays(pl, m); n <= nmax; n++) {
+        if (!good_rays(n, halves))
+            continue;
         double t, e = dp_pilot_predict(pl, m, n, &t);
         if (g->kind == DP_GOAL_TARGET_RMSE) {
             if (e <= g->target_rmse && (!found || t < *bt)) {
@@ -606,6 +631,8 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
         int on = 0;
         double oe = INFINITY, ot = 0.0;
         for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
+            if (!good_rays(k, p->estimate_error))
+                continue;
             double t, e = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &t);
             if (t > tp && on > 0)
                 break;
@@ -618,6 +645,8 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
             tp = o->other_cpu_s;
             on = 0;
             for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
+                if (!good_rays(k, p->estimate_error))
+                    continue;
                 double t, e = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &t);
                 if (t > tp && on > 0)
                     break;
@@ -640,7 +669,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
     for (int i = first; i < nm; i++) {
         int n = 0;
         double e = 0.0, t = 0.0;
-        if (!best_of_mode(pl, modes[i], nmax, g, left, &n, &e, &t))
+        if (!best_of_mode(pl, modes[i], nmax, g, p->estimate_error, left, &n, &e, &t))
             continue;
         int better = !found || (g->kind == DP_GOAL_TARGET_RMSE ? t < o->predicted_cpu_s : e < o->predicted_rmse);
         if (better) {

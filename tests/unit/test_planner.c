@@ -3,6 +3,7 @@
  * 64x48: estimated noise against the true noise, targets reached within
  * [0.7, 1.3] E, time budgets within 30% of the CPU seconds measured, the 422
  * of an impossible target, and auto never worse than the better fixed mode. */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -234,7 +235,7 @@ TEST(impossible_target_is_422_naming_target_rmse_with_the_floor)
 
 /* Mode auto at the rays asked: the mode it picks has the lower true error of
  * prefiltered at those rays and ordinary in the same predicted time (within
- * 10%, the pilot's resolution). */
+ * 10%, the pilot's resolution), and ordinary's count is a full stratified grid. */
 static void check_auto(const char *scene, int effect, int rays)
 {
     dp_scene *s = bench_scene(scene);
@@ -252,6 +253,9 @@ static void check_auto(const char *scene, int effect, int rays)
     CHECK_MSG(api_render_plan_goal(s, &r, 0, &err) == DP_OK, "%s", err.message);
     const dp_autoplan *ap = &r.autoplan;
     CHECK(ap->other_rays > 0);
+    /* A plain render's ordinary count fills its CMJ grid (m = ceil(sqrt n), k = ceil(n / m), n = m k). */
+    int ord = ap->mode == DP_MODE_ORDINARY ? ap->rays : ap->other_rays, m = (int)ceil(sqrt((double)ord));
+    CHECK_MSG(ord <= 2 || ord == m * ((ord + m - 1) / m), "%s: ordinary at %d rays leaves grid cells empty", scene, ord);
     dp_render_stats st;
     float *a = render_halves(s, &p, ap->mode, ap->rays, &st);
     float *b = render_halves(s, &p, ap->other_mode, ap->other_rays, &st);
