@@ -485,7 +485,8 @@ components:
           description: >
             auto (extension, issue 15): a pilot on a sparse subset of the pixels decides between
             prefiltered at the rays asked and ordinary in the same predicted time (the lower predicted
-            error wins; plan.planner and X-Dapple-Plan say which and why). With target_rmse or
+            error wins; plan.planner and X-Dapple-Plan say which and why; without estimate_error,
+            ordinary's count fills its stratified grid: n = m^2 or m(m-1)). With target_rmse or
             time_budget_ms, a mode given restricts the planner to it; auto or none lets it choose.
         width: {type: integer, minimum: 1, maximum: 16384, default: 256}
         height: {type: integer, minimum: 1, maximum: 16384, default: 256}
@@ -521,9 +522,10 @@ components:
           minimum: 0.000001
           maximum: 1
           description: >
-            Extension (issue 15), instead of rays: the planner's pilot measures per mode the noise, the
-            prefiltered bias against a 128-ray ordinary reference of the same pixels and the CPU cost
-            per pixel, and picks the mode and rays per sample that reach this RMSE (against the ordinary
+            Extension (issue 15), instead of rays: the planner's pilot (sized for the render it plans:
+            a scout of both modes, then about 10% of the cheaper predicted render) measures per mode the
+            noise, the prefiltered bias against an ordinary reference of the same pixels (16 to 128 rays,
+            following the target) and the CPU cost per pixel, and picks the mode and rays per sample that reach this RMSE (against the ordinary
             expectation at the request's camera samples) at least predicted cost. Unreachable within the
             limits (rays 4096, total rays, --max-request-rays): 422 unprocessable, field target_rmse,
             naming the smallest reachable error and its predicted CPU time (async: the job fails with
