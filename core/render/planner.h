@@ -29,6 +29,7 @@
 #define DP_PILOT_REF_RAYS 128      /* the most rays of the pilot's ordinary reference (the curve's) */
 #define DP_PILOT_BIAS_SE_SHARE 0.1 /* the reference's noise adds at most this x E^2 to the bias' standard error */
 #define DP_PILOT_PRUNE_RATIO 1.5   /* prefiltered is not piloted when its noise alone costs this x ordinary's */
+#define DP_PILOT_PF_MIN_RAYS 4     /* prefiltered's fewest pilot rays (its points: 4, 16, 64) */
 #define DP_PLAN_MIN_RAYS 2         /* a planned render's halves need two rays per sample */
 #define DP_PILOT_BUDGET_SHARE 0.06 /* a time-budgeted pilot aims at this share of the budget (stated limit: 10%) */
 
