@@ -131,6 +131,28 @@ static void h_scene_post(srv *s, const srv_request *rq, api_response *resp, srv_
     *defer = d;
 }
 
+/* Queues req on sc (its reference taken over) as a job whose answer goes to
+ * this connection, a render or (accuracy) the curve's pilot; sets *defer, or
+ * fills resp (503, 413) with sc released. */
+static void submit_sync(srv *s, srv_scene *sc, const api_render_req *req, const srv_request *rq, int accuracy,
+                        api_response *resp, srv_defer **defer)
+{
+    srv_defer *d = srv_defer_new(NULL);
+    if (!d) {
+        srv_scene_unacquire(sc);
+        api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
+        return;
+    }
+    char id[SRV_JOB_ID_BUF];
+    int rc = accuracy ? srv_jobs_submit_accuracy(s->jobs, sc, req, d, rq->client, resp)
+                      : srv_jobs_submit(s->jobs, sc, req, d, rq->client, id, resp);
+    if (rc != 0) {
+        srv_defer_release(d);
+        return;
+    }
+    *defer = d;
+}
+
 /* Checks the scene, parses and validates the request, queues the job. */
 static void do_render(srv *s, const srv_request *rq, const cJSON *root, api_response *resp, srv_defer **defer)
 {
@@ -181,17 +203,7 @@ static void do_render(srv *s, const srv_request *rq, const cJSON *root, api_resp
         api_response_header(resp, "Location", "%s", url);
         return;
     }
-    srv_defer *d = srv_defer_new(NULL);
-    if (!d) {
-        srv_scene_unacquire(sc);
-        api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
-        return;
-    }
-    if (srv_jobs_submit(s->jobs, sc, &req, d, rq->client, id, resp) != 0) {
-        srv_defer_release(d);
-        return;
-    }
-    *defer = d;
+    submit_sync(s, sc, &req, rq, 0, resp, defer);
 }
 
 static void h_render_post(srv *s, const srv_request *rq, api_response *resp, srv_defer **defer)
@@ -245,17 +257,7 @@ static void h_accuracy(srv *s, const api_route *rt, const srv_request *rq, api_r
         api_error_from_dp(resp, &err);
         return;
     }
-    srv_defer *d = srv_defer_new(NULL);
-    if (!d) {
-        srv_scene_unacquire(sc);
-        api_error_busy(resp, s->cfg.retry_after_s, "out of memory");
-        return;
-    }
-    if (srv_jobs_submit_accuracy(s->jobs, sc, &req, d, rq->client, resp) != 0) {
-        srv_defer_release(d);
-        return;
-    }
-    *defer = d;
+    submit_sync(s, sc, &req, rq, 1, resp, defer);
 }
 
 void srv_handle(srv *s, const api_route *rt, const srv_request *rq, api_response *resp, srv_defer **defer)

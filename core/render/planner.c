@@ -142,6 +142,24 @@ static int best_of_mode(const dp_pilot *pl, dp_mode m, int nmax, const dp_goal *
     return found;
 }
 
+/* Mode auto's ordinary: the most rays (a count good_rays allows, at least
+ * DP_PLAN_MIN_RAYS) whose predicted CPU is within tp; its error and CPU in
+ * *e, *t. Returns the rays. */
+static int ordinary_in_time(const dp_pilot *pl, const dp_render_params *p, int nmax, double tp, double *e, double *t)
+{
+    int on = 0;
+    *e = INFINITY, *t = 0.0;
+    for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
+        if (!good_rays(k, p->estimate_error))
+            continue;
+        double tk, ek = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &tk);
+        if (tk > tp && on > 0)
+            break;
+        on = k, *e = ek, *t = tk;
+    }
+    return on;
+}
+
 static void fill(dp_autoplan *o, dp_mode m, int n, double e, double t)
 {
     o->mode = m;
@@ -197,30 +215,13 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
         /* The rays asked, in prefiltered mode, against ordinary in the same time. */
         int n = p->rays;
         double tp, ep = dp_pilot_predict(pl, DP_MODE_PREFILTERED, n, &tp);
-        int on = 0;
-        double oe = INFINITY, ot = 0.0;
-        for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
-            if (!good_rays(k, p->estimate_error))
-                continue;
-            double t, e = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &t);
-            if (t > tp && on > 0)
-                break;
-            on = k, oe = e, ot = t;
-        }
+        double oe, ot;
+        int on = ordinary_in_time(pl, p, nmax, tp, &oe, &ot);
         snprintf(goal, sizeof goal, "mode auto at %d rays", n);
         if (pl->pf_pruned) {
             /* Its noise alone at n rays costs more than ordinary's to the same error. */
             scout_runner_up(pl, o, n);
-            tp = o->other_cpu_s;
-            on = 0;
-            for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
-                if (!good_rays(k, p->estimate_error))
-                    continue;
-                double t, e = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &t);
-                if (t > tp && on > 0)
-                    break;
-                on = k, oe = e, ot = t;
-            }
+            on = ordinary_in_time(pl, p, nmax, o->other_cpu_s, &oe, &ot);
             fill(o, DP_MODE_ORDINARY, on, oe, ot);
         } else if (pl->has_prefiltered && ep <= oe) {
             fill(o, DP_MODE_PREFILTERED, n, ep, tp);
