@@ -122,7 +122,15 @@ dp_status dp_render_validate(const dp_scene *s, const dp_render_params *p, int f
         extent = 0;
     if (p->estimate_error && extent && p->rays < 2)
         return dp_fail(err, DP_ERR_INVALID, "rays", "estimate_error needs rays >= 2 (two halves of each sample's rays)");
-    uint64_t total = (uint64_t)w * (uint64_t)h * (uint64_t)p->spp * (uint64_t)(1 + plan.rays_per_sample);
+    /* The pixels rendered: with tile_stride > 1, only every stride-th tile's (the pilot's). */
+    uint64_t px = (uint64_t)w * (uint64_t)h;
+    if (p->tile_stride > 1) {
+        uint64_t t = p->tile_size > 0 ? (uint64_t)p->tile_size : 32, ntx = ((uint64_t)w + t - 1) / t;
+        uint64_t nt = ntx * (((uint64_t)h + t - 1) / t);
+        px = (nt + (uint64_t)p->tile_stride - 1) / (uint64_t)p->tile_stride * t * t;
+        px = px < (uint64_t)w * (uint64_t)h ? px : (uint64_t)w * (uint64_t)h;
+    }
+    uint64_t total = px * (uint64_t)p->spp * (uint64_t)(1 + plan.rays_per_sample);
     if (total > DP_MAX_TOTAL_RAYS)
         return dp_fail(err, DP_ERR_TOO_LARGE, "rays",
                        "request traces %llu rays, over the limit of 2^34 (width*height*spp*(1+rays))",

@@ -74,12 +74,13 @@ check "accuracy_unknown_scene_404" is_error 404 not_found
 
 # The pilot is bounded like a render: --max-render-seconds stops it (a 413
 # naming the flag), for a planned render and for the accuracy curve alike, and
-# the server goes on serving. A 1024x1024 frame at 16 spp: the pilot alone
-# traces about 4096 px x 16 x 238 = 16M rays, seconds on one core.
+# the server goes on serving. A 1024x1024 frame: at 1024 spp a planned
+# pilot's scout alone traces 256 px x 1024 x 34 = 9M rays, and the accuracy
+# curve's pilot at 16 spp about 4096 px x 16 x 238 = 16M: seconds on one core.
 start_server L --no-default-scene --workers 2 --max-render-seconds 0.3 || exit 1
 post_json "$L_URL/v1/scenes?wait=1" "$SCENE_SMALL"
 BIG="effect=ao&width=1024&height=1024"
-req GET "$L_URL/v1/render?scene=small&$BIG&spp=16&target_rmse=0.002&format=json"
+req GET "$L_URL/v1/render?scene=small&$BIG&spp=1024&target_rmse=0.002&format=json"
 check "pilot_over_max_render_seconds_is_413" is_error 413 too_large
 check "pilot_over_max_render_seconds_says_pilot" grep -q "max-render-seconds) and was stopped in the planner's pilot" "$BODY"
 req GET "$L_URL/v1/scenes/small/accuracy?$BIG&spp=16"
@@ -94,7 +95,7 @@ check "server_with_stopped_pilots_exits_0" [ $? = 0 ]
 # busy) and DELETE cancels it: the worker comes back and the next render runs.
 start_server Q --no-default-scene --workers 1 --queue 1 --queue-wait 0 || exit 1
 post_json "$Q_URL/v1/scenes?wait=1" "$SCENE_SMALL"
-req GET "$Q_URL/v1/render?scene=small&$BIG&spp=64&target_rmse=0.002&async=true"
+req GET "$Q_URL/v1/render?scene=small&$BIG&spp=1024&target_rmse=0.002&async=true"
 check "planned_async_job_202" [ "$CODE" = 202 ]
 JOB=$(jget job)
 req GET "$Q_URL/v1/render?$Q&rays=4&format=json"
@@ -114,7 +115,7 @@ check "server_after_a_cancelled_pilot_exits_0" [ $? = 0 ]
 # Shutdown with a pilot running: the drain cancels it (it is in no ring) and the server exits 0.
 start_server D --no-default-scene --workers 1 --drain-seconds 0 || exit 1
 post_json "$D_URL/v1/scenes?wait=1" "$SCENE_SMALL"
-req GET "$D_URL/v1/render?scene=small&$BIG&spp=64&target_rmse=0.002&async=true"
+req GET "$D_URL/v1/render?scene=small&$BIG&spp=1024&target_rmse=0.002&async=true"
 check "pilot_running_at_shutdown_202" [ "$CODE" = 202 ]
 stop_server "$D_PID"
 check "shutdown_cancels_a_running_pilot_exit_0" [ $? = 0 ]

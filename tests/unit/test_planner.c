@@ -546,3 +546,24 @@ TEST(mode_auto_picks_the_lower_error_at_equal_time_hairball_4_rays)
 {
     check_auto("hair", DP_SHADOW, 4);
 }
+
+/* A strided render (the pilot's) is held to the total-ray limit on the rays it
+ * traces, not on the frame's: 1024x1024 at 2048 spp and 16 rays is over 2^34
+ * as a whole and by half, a pilot lattice of 256 of its pixels is not. */
+TEST(strided_render_is_limited_by_the_rays_it_traces)
+{
+    dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"ground\",\"size\":8}],\"effects\":[\"ao\"]}");
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.width = p.height = 1024;
+    p.spp = 2048;
+    p.rays = 16;
+    dp_error err;
+    CHECK(dp_render_validate(s, &p, 0, &err) == DP_ERR_TOO_LARGE && !strcmp(err.field, "rays"));
+    p.tile_size = 2;
+    p.tile_stride = 4099; /* 262144 tiles: 64 of them, 256 pixels */
+    CHECK_MSG(dp_render_validate(s, &p, 0, &err) == DP_OK, "%s", err.message);
+    p.tile_stride = 2; /* half the frame: still over */
+    CHECK(dp_render_validate(s, &p, 0, &err) == DP_ERR_TOO_LARGE);
+    dp_scene_free(s);
+}
