@@ -323,6 +323,15 @@ static dp_status measure(const dp_scene *s, const dp_render_params *p, const pil
     return DP_OK;
 }
 
+void dp_pilot_shift_bias(const dp_pilot *pl, double k, dp_pilot *out)
+{
+    *out = *pl;
+    for (int i = 0; i < out->npt; i++)
+        if (out->pt[i].mode == DP_MODE_PREFILTERED)
+            out->pt[i].bias2 = fmax(0.0, out->pt[i].bias2 - k * out->pt[i].bias2_se);
+    bias_isotonic(out);
+}
+
 /* What measuring the bias better may save: the plan from the bias as
  * measured (mean plus one standard error) against the plan from one standard
  * error below its mean (what four times the pixels may well find: the mean of
@@ -333,11 +342,9 @@ static double refine_gain(const dp_pilot *pl, const dp_render_params *p, const d
 {
     dp_autoplan a, b;
     dp_error e;
-    dp_pilot q = *pl;
-    for (int i = 0; i < q.npt; i++)
-        if (q.pt[i].mode == DP_MODE_PREFILTERED)
-            q.pt[i].bias2 = fmax(0.0, q.pt[i].bias2 - 2.0 * q.pt[i].bias2_se);
-    bias_isotonic(&q);
+    dp_pilot q;
+    /* Mode auto compares on the mean already (dp_plan_choose): one more down. */
+    dp_pilot_shift_bias(pl, g->kind == DP_GOAL_AUTO_MODE ? 1.0 : 2.0, &q);
     if (dp_plan_choose(&q, p, g, &b, &e) != DP_OK)
         return 0.0;
     if (dp_plan_choose(pl, p, g, &a, &e) != DP_OK)

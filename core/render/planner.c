@@ -212,7 +212,13 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
     }
     char goal[64];
     if (g->kind == DP_GOAL_AUTO_MODE) {
-        /* The rays asked, in prefiltered mode, against ordinary in the same time. */
+        /* The rays asked, in prefiltered mode, against ordinary in the same time.
+         * A comparison of errors, not a target to meet: prefiltered's bias is
+         * taken at its mean, not plus the standard error that guards a target
+         * (which at few pilot pixels would hand ordinary renders it loses). */
+        dp_pilot mean;
+        dp_pilot_shift_bias(pl, 1.0, &mean);
+        pl = &mean;
         int n = p->rays;
         double tp, ep = dp_pilot_predict(pl, DP_MODE_PREFILTERED, n, &tp);
         double oe, ot;

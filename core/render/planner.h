@@ -109,6 +109,10 @@ typedef struct dp_pilot_scout {
 void dp_pilot_design(dp_pilot *pl, const dp_render_params *p, const dp_goal *g, const dp_pilot_scout *sc,
                      int *ref_rays, int *npf, double *want);
 
+/* A copy of pl whose prefiltered bias^2 is k standard errors lower (k = 1:
+ * the mean as measured), clamped at 0 and non-increasing in N again. */
+void dp_pilot_shift_bias(const dp_pilot *pl, double k, dp_pilot *out);
+
 /* The model's predicted RMSE and render CPU seconds (pixels of the window) for
  * mode m at n rays per sample. Returns the RMSE; *cpu_s if not NULL. */
 double dp_pilot_predict(const dp_pilot *pilot, dp_mode m, int n, double *cpu_s);
