@@ -1,254 +1,12 @@
-/* planner.c - the pilot, the error and cost model, and the choice of plan.
- *
- * Model (issue 15): error^2(N) = bias^2(N) + v(N)/N per mode, N the occlusion
- * rays per camera sample. v(N) = N x (noise variance at N) is measured from the
- * independent halves of each pixel's rays at two or three N per mode and
- * interpolated in log N (constant outside the measured range: above it that
- * overstates the noise of stratified rays, so a target is met rather than
- * missed); bias^2 is measured against a DP_PILOT_REF_RAYS ordinary render of
- * the same pixels, less both renders' own noise, and interpolated the same way
- * (ordinary's is 0 by definition: it is the reference's own estimator). Cost is
- * CPU seconds per pixel, linear in N between the points and extrapolated along
- * the nearest segment. */
+/* planner.c - the error and cost model built from a pilot's points
+ * (pilot.c) and the choice of plan: the mode and rays that reach a target
+ * RMSE at least cost, the least error within a CPU budget, or (mode auto) the
+ * better mode at the time of the rays asked. */
 #include "planner.h"
 
 #include <math.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
-
-static const int PF_RAYS[] = {4, 16, 64};
-#define ORD_RAYS 16
-#define ORD_RAYS_LOW 4
-
-static int gcd(int a, int b)
-{
-    while (b) {
-        int t = a % b;
-        a = b;
-        b = t;
-    }
-    return a;
-}
-
-/* Calls fn on the index (into the window's row-major pixels) of every pixel of
- * the pilot's tiles: tile t of the window's DP_PILOT_TILE grid, t % stride == 0. */
-typedef struct pilot_grid {
-    int w, h, tiles_x, ntiles, stride;
-} pilot_grid;
-
-static void grid_make(const dp_render_params *p, pilot_grid *g)
-{
-    int x, y;
-    dp_render_window(p, &x, &y, &g->w, &g->h);
-    g->tiles_x = (g->w + DP_PILOT_TILE - 1) / DP_PILOT_TILE;
-    g->ntiles = g->tiles_x * ((g->h + DP_PILOT_TILE - 1) / DP_PILOT_TILE);
-    g->stride = 1;
-}
-
-/* One render of the pilot's pixels: the image and its even half. */
-typedef struct pilot_img {
-    float *full, *half;
-    int rays;
-} pilot_img;
-
-/* The bias^2 of image x against the reference r, over the pilot's pixels, as
- * the mean of (A - C)(B - D) for the halves A, B of x and C, D of r: the
- * halves' noises are independent, so the product's expectation is the squared
- * bias alone, with no noise terms to subtract (a difference of squares would
- * leave the much larger noise^2 of both renders in its variance). Returns the
- * mean plus its standard error (may be negative; the caller clamps). */
-static double grid_bias2(const pilot_grid *g, const pilot_img *x, const pilot_img *r)
-{
-    double sum = 0.0, sum2 = 0.0;
-    uint64_t n = 0;
-    double xa = (x->rays + 1) / 2, xb = x->rays / 2, ra = (r->rays + 1) / 2, rb = r->rays / 2;
-    for (int t = 0; t < g->ntiles; t += g->stride) {
-        int x0 = (t % g->tiles_x) * DP_PILOT_TILE, y0 = (t / g->tiles_x) * DP_PILOT_TILE;
-        for (int y = y0; y < y0 + DP_PILOT_TILE && y < g->h; y++)
-            for (int xx = x0; xx < x0 + DP_PILOT_TILE && xx < g->w; xx++) {
-                size_t i = (size_t)y * (size_t)g->w + (size_t)xx;
-                double a = x->half[i], b = (x->rays * (double)x->full[i] - xa * a) / xb;
-                double c = r->half[i], d = (r->rays * (double)r->full[i] - ra * c) / rb;
-                double prod = (a - c) * (b - d);
-                sum += prod;
-                sum2 += prod * prod;
-                n++;
-            }
-    }
-    if (n < 2)
-        return 0.0;
-    /* Plus one standard error: a small pilot's bias is uncertain, and a bias
-     * taken too small plans a render that misses its target. */
-    double mean = sum / (double)n, var = fmax(0.0, sum2 / (double)n - mean * mean);
-    return mean + sqrt(var / (double)(n - 1));
-}
-
-/* Renders the pilot's tiles of p in mode m at n rays, with halves. */
-static dp_status pilot_render(const dp_scene *s, const dp_render_params *p, const pilot_grid *g, dp_mode m, int n,
-                              pilot_img *img, dp_render_stats *st, dp_error *err)
-{
-    dp_render_params q = *p;
-    img->rays = n;
-    q.half_a = img->half;
-    q.mode = m;
-    q.rays = n;
-    q.estimate_error = 1;
-    q.tile_size = DP_PILOT_TILE;
-    q.tile_stride = g->stride;
-    q.tiles_done = NULL;
-    memset(st, 0, sizeof *st);
-    return dp_render(s, &q, img->full, st, err);
-}
-
-static void add_point(dp_pilot *pl, dp_mode m, int n, const dp_render_stats *st, double bias2)
-{
-    if (pl->npt >= DP_PILOT_MAX_POINTS)
-        return;
-    dp_pilot_point *pt = &pl->pt[pl->npt++];
-    double e = dp_render_estimated_rmse(st);
-    pt->mode = m;
-    pt->rays = n;
-    pt->noise2 = e * e;
-    pt->bias2 = bias2 > 0.0 ? bias2 : 0.0;
-    pt->cpu_per_pixel = st->pixels ? st->cpu_seconds / (double)st->pixels : 0.0;
-    pl->pixels = st->pixels;
-}
-
-/* The pilot's pixel count: about frame/DP_PILOT_FRACTION within the bounds,
- * and within `allowed` pixels if a budget set that. */
-static double pilot_want(const pilot_grid *g, double allowed)
-{
-    double frame = (double)g->w * (double)g->h, want = frame / DP_PILOT_FRACTION;
-    want = fmax(DP_PILOT_MIN_PIXELS, fmin(DP_PILOT_MAX_PIXELS, want));
-    return fmin(want, allowed);
-}
-
-/* The stride that gives about `want` pixels, coprime with the tile columns so
- * the tiles spread over the frame instead of lining up in a column. */
-static int choose_stride(const pilot_grid *g, double want)
-{
-    /* At most `want` pixels: whole tiles, and a stride that picks no more of them. */
-    double tiles = fmax(1.0, floor(want / (DP_PILOT_TILE * DP_PILOT_TILE)));
-    int stride = (int)fmax(1.0, ceil((double)g->ntiles / tiles));
-    if (stride >= g->ntiles)
-        return g->ntiles;
-    while (stride > 1 && g->tiles_x > 1 && gcd(stride, g->tiles_x) != 1 && stride < g->ntiles)
-        stride++;
-    return stride;
-}
-
-/* A budget cut the pilot below its calibration's pixels: so few tiles may hold
- * more sky or more canopy than the frame. The calibration's ordinary point at
- * ORD_RAYS, on more pixels, rescales every point's cost and its noise and bias
- * by the ratio of its own to the pilot's at the same setting. */
-static void poststratify(dp_pilot *pl, const dp_render_stats *cal)
-{
-    const dp_pilot_point *o = NULL;
-    for (int i = 0; i < pl->npt; i++)
-        if (pl->pt[i].mode == DP_MODE_ORDINARY && pl->pt[i].rays == ORD_RAYS)
-            o = &pl->pt[i];
-    if (!o || !(o->cpu_per_pixel > 0.0))
-        return;
-    double e = dp_render_estimated_rmse(cal), fc = cal->cpu_seconds / (double)cal->pixels / o->cpu_per_pixel;
-    double fn = o->noise2 > 0.0 ? e * e / o->noise2 : 1.0;
-    for (int i = 0; i < pl->npt; i++) {
-        pl->pt[i].cpu_per_pixel *= fc;
-        pl->pt[i].noise2 *= fn;
-        pl->pt[i].bias2 *= fn;
-    }
-}
-
-dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, double cpu_cap, uint64_t max_rays, dp_pilot *pl,
-                       dp_error *err)
-{
-    memset(pl, 0, sizeof *pl);
-    pilot_grid g;
-    grid_make(p, &g);
-    pl->frame_pixels = (uint64_t)g.w * (uint64_t)g.h;
-    dp_render_params pq = *p;
-    pq.mode = DP_MODE_PREFILTERED;
-    pq.rays = PF_RAYS[0];
-    dp_plan plan;
-    dp_render_plan(s, &pq, &plan);
-    pl->has_prefiltered = plan.prefiltered;
-    size_t np = (size_t)pl->frame_pixels;
-    float *buf = malloc(sizeof(float) * np * 4);
-    pilot_img ref = {buf, buf ? buf + np : NULL, 0}, img = {buf ? buf + 2 * np : NULL, buf ? buf + 3 * np : NULL, 0};
-    dp_status rc = DP_OK;
-    dp_render_stats st;
-    if (!buf) {
-        rc = dp_fail(err, DP_ERR_NOMEM, "", "out of memory for the pilot's %llu pixels",
-                     (unsigned long long)pl->frame_pixels);
-        goto done;
-    }
-    /* What one pilot pixel traces, in camera-plus-occlusion rays per sample. */
-    double units = (1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (1.0 + DP_PILOT_REF_RAYS);
-    if (pl->has_prefiltered)
-        for (size_t i = 0; i < sizeof PF_RAYS / sizeof PF_RAYS[0]; i++)
-            units += 1.0 + PF_RAYS[i];
-    double allowed = INFINITY;
-    dp_render_stats cal = {0};
-    if (max_rays > 0) {
-        allowed = (double)max_rays / (units * p->spp);
-        if (allowed < DP_PILOT_TILE * DP_PILOT_TILE) {
-            rc = dp_fail(err, DP_ERR_TOO_LARGE, "spp", "a pilot of %d pixels at %d spp would trace over the limit of "
-                         "%llu rays", DP_PILOT_TILE * DP_PILOT_TILE, p->spp, (unsigned long long)max_rays);
-            goto done;
-        }
-    }
-    if (cpu_cap > 0.0) {
-        /* Calibration: a sparse lattice of DP_PILOT_CALIBRATION_PIXELS, ordinary,
-         * to price a pilot pixel (one tile alone may be sky, and cost nothing). */
-        g.stride = choose_stride(&g, DP_PILOT_CALIBRATION_PIXELS);
-        if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
-            goto done;
-        pl->cpu_seconds += st.cpu_seconds;
-        cal = st;
-        double per_ray = st.pixels ? st.cpu_seconds / ((double)st.pixels * (1.0 + ORD_RAYS)) : 0.0;
-        double left = DP_PILOT_BUDGET_SHARE * cpu_cap - pl->cpu_seconds;
-        if (per_ray > 0.0)
-            allowed = fmin(allowed, fmax(0.0, left) / (per_ray * units));
-    }
-    g.stride = choose_stride(&g, pilot_want(&g, allowed));
-    pl->stride = g.stride;
-    /* The reference first: each point's bias is measured against it. */
-    pl->ref_rays = DP_PILOT_REF_RAYS;
-    if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, DP_PILOT_REF_RAYS, &ref, &st, err)) != DP_OK)
-        goto done;
-    pl->cpu_seconds += st.cpu_seconds;
-    double e = dp_render_estimated_rmse(&st);
-    pl->ref_noise2 = e * e;
-    dp_render_stats ref_st = st;
-    if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS, &img, &st, err)) != DP_OK)
-        goto done;
-    pl->cpu_seconds += st.cpu_seconds;
-    dp_render_stats mid_st = st;
-    if ((rc = pilot_render(s, p, &g, DP_MODE_ORDINARY, ORD_RAYS_LOW, &img, &st, err)) != DP_OK)
-        goto done;
-    pl->cpu_seconds += st.cpu_seconds;
-    add_point(pl, DP_MODE_ORDINARY, ORD_RAYS_LOW, &st, 0.0);
-    add_point(pl, DP_MODE_ORDINARY, ORD_RAYS, &mid_st, 0.0);
-    add_point(pl, DP_MODE_ORDINARY, DP_PILOT_REF_RAYS, &ref_st, 0.0);
-    for (size_t i = 0; pl->has_prefiltered && i < sizeof PF_RAYS / sizeof PF_RAYS[0]; i++) {
-        if ((rc = pilot_render(s, p, &g, DP_MODE_PREFILTERED, PF_RAYS[i], &img, &st, err)) != DP_OK)
-            goto done;
-        pl->cpu_seconds += st.cpu_seconds;
-        add_point(pl, DP_MODE_PREFILTERED, PF_RAYS[i], &st, grid_bias2(&g, &img, &ref));
-    }
-    if (cal.pixels > pl->pixels)
-        poststratify(pl, &cal);
-    /* Fewer rays, wider cones, stops higher in the tree: the bias does not shrink
-     * as rays are removed. Where noise hides a smaller point's bias, the larger
-     * point's stands in (isotonic from the top). */
-    for (int i = pl->npt - 2; i >= 0; i--)
-        if (pl->pt[i].mode == DP_MODE_PREFILTERED && pl->pt[i + 1].mode == DP_MODE_PREFILTERED &&
-            pl->pt[i].bias2 < pl->pt[i + 1].bias2)
-            pl->pt[i].bias2 = pl->pt[i + 1].bias2;
-done:
-    free(buf);
-    return rc;
-}
 
 /* The points of mode m (prefiltered falls back to ordinary's when it would not stop at nodes). */
 static int mode_points(const dp_pilot *pl, dp_mode m, const dp_pilot_point **out)
@@ -340,11 +98,36 @@ static int min_rays(const dp_pilot *pl, dp_mode m)
     return DP_PLAN_MIN_RAYS;
 }
 
-static int best_of_mode(const dp_pilot *pl, dp_mode m, int nmax, const dp_goal *g, double left, int *bn, double *be,
-                        double *bt)
+/* Whether n samples fill their correlated multi-jittered grid (dp_cmj: m =
+ * ceil(sqrt n) columns, k = ceil(n / m) rows, full when n = m k: n = m^2 or
+ * m (m - 1)). A count that leaves cells empty is stratified less well than the
+ * full counts beside it: on the scopia bush at 128x96, ordinary at 7 rays has
+ * 8% more variance per ray than at 6 (and 10 rays 27% more than 12), so it
+ * costs more than its neighbours for its error, which the model, smooth in
+ * N, cannot see. */
+static int full_grid(int n)
+{
+    if (n <= 2)
+        return 1;
+    int m = (int)ceil(sqrt((double)n)), k = (n + m - 1) / m;
+    return n == m * k;
+}
+
+/* The ray counts a plan may take. Without halves, full grids only: the
+ * counts mode auto gives ordinary for a plain render. With halves (targets,
+ * budgets, estimate_error) every count: each half is its own grid, and full
+ * ones for both halves are too far apart at few rays (4, 8, 12, 18, 24 ...:
+ * 5 rays would become 8); the pilot's points, halves themselves, carry their
+ * partial cells into the model. */
+static int good_rays(int n, int halves) { return halves || full_grid(n); }
+
+static int best_of_mode(const dp_pilot *pl, dp_mode m, int nmax, const dp_goal *g, int halves, double left, int *bn,
+                        double *be, double *bt)
 {
     int found = 0;
     for (int n = min_rays(pl, m); n <= nmax; n++) {
+        if (!good_rays(n, halves))
+            continue;
         double t, e = dp_pilot_predict(pl, m, n, &t);
         if (g->kind == DP_GOAL_TARGET_RMSE) {
             if (e <= g->target_rmse && (!found || t < *bt)) {
@@ -359,6 +142,24 @@ static int best_of_mode(const dp_pilot *pl, dp_mode m, int nmax, const dp_goal *
     return found;
 }
 
+/* Mode auto's ordinary: the most rays (a count good_rays allows, at least
+ * DP_PLAN_MIN_RAYS) whose predicted CPU is within tp; its error and CPU in
+ * *e, *t. Returns the rays. */
+static int ordinary_in_time(const dp_pilot *pl, const dp_render_params *p, int nmax, double tp, double *e, double *t)
+{
+    int on = 0;
+    *e = INFINITY, *t = 0.0;
+    for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
+        if (!good_rays(k, p->estimate_error))
+            continue;
+        double tk, ek = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &tk);
+        if (tk > tp && on > 0)
+            break;
+        on = k, *e = ek, *t = tk;
+    }
+    return on;
+}
+
 static void fill(dp_autoplan *o, dp_mode m, int n, double e, double t)
 {
     o->mode = m;
@@ -367,12 +168,25 @@ static void fill(dp_autoplan *o, dp_mode m, int n, double e, double t)
     o->predicted_cpu_s = t;
 }
 
-static void why_text(dp_autoplan *o, const char *goal, const char *beat)
+/* The runner-up when prefiltered was not piloted: its scout's noise alone at n
+ * rays (a lower bound on its error: its bias only adds) and its cost, linear
+ * in rays. */
+static void scout_runner_up(const dp_pilot *pl, dp_autoplan *o, int n)
+{
+    o->other_mode = DP_MODE_PREFILTERED;
+    o->other_rays = n;
+    o->other_rmse = sqrt(pl->scout_vp / n);
+    o->other_cpu_s = pl->scout_cp * (1.0 + n) * (double)pl->frame_pixels;
+}
+
+static void why_text(const dp_pilot *pl, dp_autoplan *o, const char *goal, const char *beat)
 {
     char other[128] = "";
+    int scouted = pl->pf_pruned && o->other_mode == DP_MODE_PREFILTERED;
     if (o->other_rays > 0)
-        snprintf(other, sizeof other, "; %s: %s at %d rays (predicted rmse %.4g, %.3g s CPU)", beat,
-                 mode_name(o->other_mode), o->other_rays, o->other_rmse, o->other_cpu_s);
+        snprintf(other, sizeof other, "; %s: %s at %d rays (%s rmse %s%.4g, %.3g s CPU)", beat,
+                 mode_name(o->other_mode), o->other_rays, scouted ? "not piloted, its noise alone:" : "predicted",
+                 scouted ? ">= " : "", o->other_rmse, o->other_cpu_s);
     snprintf(o->why, sizeof o->why, "%s: %s at %d rays (predicted rmse %.4g, %.3g s CPU)%s; pilot %llu px, %.3g s CPU",
              goal, mode_name(o->mode), o->rays, o->predicted_rmse, o->predicted_cpu_s, other,
              (unsigned long long)o->pilot_pixels, o->pilot_cpu_s);
@@ -390,27 +204,32 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
         return dp_fail(err, DP_ERR_TOO_LARGE, "rays", "the request traces over the limit of rays at %d rays per sample", DP_PLAN_MIN_RAYS);
     dp_mode modes[2] = {DP_MODE_PREFILTERED, DP_MODE_ORDINARY};
     int nm = 2, first = 0;
-    if (!pl->has_prefiltered)
-        first = 1; /* prefiltered would not stop at a node: it is ordinary */
+    if (!pl->has_prefiltered || pl->pf_pruned)
+        first = 1; /* prefiltered would not stop at a node (it is ordinary), or its scout ruled it out */
     if (g->fixed_mode >= 0 && g->kind != DP_GOAL_AUTO_MODE) {
         first = g->fixed_mode == DP_MODE_ORDINARY ? 1 : 0;
         nm = first + 1;
     }
     char goal[64];
     if (g->kind == DP_GOAL_AUTO_MODE) {
-        /* The rays asked, in prefiltered mode, against ordinary in the same time. */
+        /* The rays asked, in prefiltered mode, against ordinary in the same time.
+         * A comparison of errors, not a target to meet: prefiltered's bias is
+         * taken at its mean, not plus the standard error that guards a target
+         * (which at few pilot pixels would hand ordinary renders it loses). */
+        dp_pilot mean;
+        dp_pilot_shift_bias(pl, 1.0, &mean);
+        pl = &mean;
         int n = p->rays;
         double tp, ep = dp_pilot_predict(pl, DP_MODE_PREFILTERED, n, &tp);
-        int on = 0;
-        double oe = INFINITY, ot = 0.0;
-        for (int k = DP_PLAN_MIN_RAYS; k <= nmax; k++) {
-            double t, e = dp_pilot_predict(pl, DP_MODE_ORDINARY, k, &t);
-            if (t > tp && on > 0)
-                break;
-            on = k, oe = e, ot = t;
-        }
+        double oe, ot;
+        int on = ordinary_in_time(pl, p, nmax, tp, &oe, &ot);
         snprintf(goal, sizeof goal, "mode auto at %d rays", n);
-        if (pl->has_prefiltered && ep <= oe) {
+        if (pl->pf_pruned) {
+            /* Its noise alone at n rays costs more than ordinary's to the same error. */
+            scout_runner_up(pl, o, n);
+            on = ordinary_in_time(pl, p, nmax, o->other_cpu_s, &oe, &ot);
+            fill(o, DP_MODE_ORDINARY, on, oe, ot);
+        } else if (pl->has_prefiltered && ep <= oe) {
             fill(o, DP_MODE_PREFILTERED, n, ep, tp);
             o->other_mode = DP_MODE_ORDINARY, o->other_rays = on, o->other_rmse = oe, o->other_cpu_s = ot;
         } else {
@@ -418,7 +237,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
             if (pl->has_prefiltered)
                 o->other_mode = DP_MODE_PREFILTERED, o->other_rays = n, o->other_rmse = ep, o->other_cpu_s = tp;
         }
-        why_text(o, goal, "in that time");
+        why_text(pl, o, goal, "in that time");
         return DP_OK;
     }
     double left = g->budget_cpu_s - pl->cpu_seconds;
@@ -426,7 +245,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
     for (int i = first; i < nm; i++) {
         int n = 0;
         double e = 0.0, t = 0.0;
-        if (!best_of_mode(pl, modes[i], nmax, g, left, &n, &e, &t))
+        if (!best_of_mode(pl, modes[i], nmax, g, p->estimate_error, left, &n, &e, &t))
             continue;
         int better = !found || (g->kind == DP_GOAL_TARGET_RMSE ? t < o->predicted_cpu_s : e < o->predicted_rmse);
         if (better) {
@@ -456,8 +275,12 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
                            "predicted %.3g s CPU; pilot %.3g s)", g->target_rmse, be, mode_name(bm), bn, bt,
                            pl->cpu_seconds);
         }
+        if (pl->pf_pruned && o->other_rays == 0) {
+            double n = ceil(pl->scout_vp / (g->target_rmse * g->target_rmse));
+            scout_runner_up(pl, o, (int)fmin(nmax, fmax(DP_PILOT_PF_MIN_RAYS, n)));
+        }
         snprintf(goal, sizeof goal, "target_rmse %.4g", g->target_rmse);
-        why_text(o, goal, "cheapest other");
+        why_text(pl, o, goal, "cheapest other");
     } else {
         if (!found) {
             double t;
@@ -472,7 +295,7 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
                            "pilot's %.4g ms", g->budget_cpu_s * 1e3, t * 1e3, pl->cpu_seconds * 1e3);
         }
         snprintf(goal, sizeof goal, "time_budget_ms %.4g", g->budget_cpu_s * 1e3);
-        why_text(o, goal, "best other");
+        why_text(pl, o, goal, "best other");
     }
     return DP_OK;
 }
