@@ -662,27 +662,18 @@ dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *err)
 {
     free(pf->stop_d2);
     pf->stop_d2 = dp_alloc_big(((size_t)bvh->nnodes + 1) * sizeof *pf->stop_d2);
-    uint32_t *tris = dp_alloc_big(((size_t)bvh->nnodes + 1) * sizeof *tris); /* triangles under each node */
-    if (!pf->stop_d2 || !tris) {
-        free(tris);
+    if (!pf->stop_d2)
         return dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory for %u node bounds", bvh->nnodes);
-    }
-    /* Children have larger indices than parents: a reverse sweep is bottom-up.
-     * A node's bound is its own squared diagonal (translucent) or +inf
-     * (opaque), lowered to its heavier child's bound: the smallest along the
-     * heavy path (prefilter.h). */
+    /* Children have larger indices than parents: a reverse sweep is bottom-up. */
     for (uint32_t i = bvh->nnodes; i-- > 0;) {
         const bvh_node *nd = &bvh->nodes[i];
         float m = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
-        tris[i] = nd->count;
         if (!bvh_is_leaf(nd) && !(nd->count == 0 && nd->first == 0)) { /* not a leaf, not the empty tree */
-            uint32_t l = nd->first, r = nd->first + 1;
-            tris[i] = tris[l] + tris[r];
-            float h = pf->stop_d2[tris[l] >= tris[r] ? l : r];
-            m = h < m ? h : m;
+            float l = pf->stop_d2[nd->first], r = pf->stop_d2[nd->first + 1];
+            m = l < m ? l : m;
+            m = r < m ? r : m;
         }
         pf->stop_d2[i] = m;
     }
-    free(tris);
     return DP_OK;
 }

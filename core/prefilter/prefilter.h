@@ -46,10 +46,9 @@ typedef struct dp_prefilter {
     uint8_t *flags;    /* PF_FLAG_* per node */
     uint8_t *height;   /* 0 for leaves */
     float *diag;       /* box diagonal length per node */
-    float *stop_d2;    /* per node: the smallest squared diagonal of a translucent node on
-                        * its heavy path (itself, then always the child holding more
-                        * triangles; ties left), +inf if none (pf_stop_bounds): a cone
-                        * narrower than that traces the subtree as an ordinary ray */
+    float *stop_d2;    /* per node: the smallest squared diagonal of a node in its subtree
+                        * (itself included) that is not opaque, +inf if none: no cone
+                        * narrower than that can stop anywhere below (pf_stop_bounds) */
     uint32_t translucent_nodes, opaque_nodes;
     uint32_t solid_components; /* closed connected pieces found by classification */
     uint32_t measured_nodes;   /* nodes whose opacity was measured by rays (this build; 0 once read from a file) */
@@ -66,11 +65,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
                    const atomic_int *cancel, dp_error *err);
 
 /* Fills pf->stop_d2 from the flags and bvh's boxes (pf_build calls it; a scene
- * file read calls it once the flags are in). The heavy path, not the whole
- * subtree: a subtree where only a minority of the triangles lie under a node
- * the cone could stop at is traced exactly, as an ordinary ray, instead of
- * paying the stop tests for the few rays that would stop (README, "Where no
- * node can stop"). Linear time. Returns DP_OK or DP_ERR_NOMEM. */
+ * file read calls it once the flags are in). Returns DP_OK or DP_ERR_NOMEM. */
 dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *err);
 
 /* Parses "estimate", "measure", "auto"; returns -1 otherwise. */

@@ -157,10 +157,9 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             break;
         if (s == 1)
             continue;
-        /* No node on this entry's heavy path is translucent and small enough
-         * for the cone anywhere in its span (opaque solids, narrow cones near
-         * the origin, leaves large against the cone): the subtree is traced
-         * exactly and costs what an ordinary ray costs (pf_stop_bounds). */
+        /* No node below is translucent and small enough for the cone anywhere in
+         * this entry's span (opaque solids, narrow cones near the origin): the
+         * subtree costs what an ordinary ray costs. */
         const float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
         if (!(pf->stop_d2[e.ref] < far * far)) {
             visits--; /* counted again as the subtree's root */

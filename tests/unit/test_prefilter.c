@@ -404,59 +404,29 @@ TEST(auto_classification_stops_closed_meshes_leaking_and_keeps_foliage_fast)
     CHECK(sp_auto >= 0.9 * sp_tr);
 }
 
-/* Checks every node's stop bound against its definition, walked top-down
- * along the heavy path (the child with more triangles, ties left): the
- * smallest squared diagonal of a translucent node on it. Returns the number
- * of nodes whose bound differs; *above counts those with a bound above the
- * smallest over their whole subtree (the minority subtrees the heavy path
- * leaves out). */
-static uint32_t stop_bound_errors(const dp_scene *s, uint32_t *above)
-{
-    const dp_bvh *b = &s->bvh;
-    const dp_prefilter *pf = &s->pf;
-    uint32_t *tris = malloc(sizeof *tris * b->nnodes);
-    float *sub_min = malloc(sizeof *sub_min * b->nnodes);
-    for (uint32_t i = b->nnodes; i-- > 0;) { /* children after parents */
-        const bvh_node *nd = &b->nodes[i];
-        float self = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
-        tris[i] = bvh_is_leaf(nd) ? nd->count : tris[nd->first] + tris[nd->first + 1];
-        sub_min[i] = bvh_is_leaf(nd) ? self : fminf(self, fminf(sub_min[nd->first], sub_min[nd->first + 1]));
-    }
-    uint32_t bad = 0;
-    *above = 0;
-    for (uint32_t i = 0; i < b->nnodes; i++) {
-        float want = INFINITY;
-        for (uint32_t j = i;;) { /* the heavy path from i */
-            const bvh_node *nd = &b->nodes[j];
-            if (!(pf->flags[j] & PF_FLAG_OPAQUE))
-                want = fminf(want, bvh_node_d2(nd));
-            if (bvh_is_leaf(nd))
-                break;
-            j = tris[nd->first] >= tris[nd->first + 1] ? nd->first : nd->first + 1;
-        }
-        bad += !(pf->stop_d2[i] == want && pf->stop_d2[i] >= sub_min[i]);
-        *above += pf->stop_d2[i] > sub_min[i];
-    }
-    free(tris);
-    free(sub_min);
-    return bad;
-}
-
 /* Where no ray can stop (a closed mesh classified opaque, so every node below
  * its top is opaque), a prefiltered ray does exactly an ordinary ray's work:
  * the same node visits, triangle tests and image, bit for bit. And the stop
- * bound of every node is the smallest squared diagonal of a translucent node
- * on its heavy path, so a subtree whose minority alone could stop is traced
- * exactly too. */
+ * bound of every node is the smallest squared diagonal among the translucent
+ * nodes of its subtree. */
 TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
 {
     dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":14}],"
                              "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,3,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
                              "\"effects\":[\"shadow\",\"ao\"]}");
+    const dp_bvh *b = &s->bvh;
     const dp_prefilter *pf = &s->pf;
     CHECK(pf->opaque_nodes > pf->translucent_nodes);
-    uint32_t above;
-    CHECK(stop_bound_errors(s, &above) == 0);
+    for (uint32_t i = b->nnodes; i-- > 0;) {
+        const bvh_node *nd = &b->nodes[i];
+        float self = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
+        float want = self;
+        if (!bvh_is_leaf(nd)) {
+            want = fminf(want, pf->stop_d2[nd->first]);
+            want = fminf(want, pf->stop_d2[nd->first + 1]);
+        }
+        CHECK(pf->stop_d2[i] == want);
+    }
     for (int effect = 0; effect < 2; effect++) {
         dp_render_params p;
         dp_render_defaults(s, &p);
@@ -481,37 +451,47 @@ TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
     dp_scene_free(s);
 }
 
-/* On a tree over a ground, the bounds follow the heavy path: some subtrees
- * (a leaf cluster beside a larger one, the ground beside the tree) get a
- * bound above their subtree's smallest, and wide AO rays still stop in the
- * canopy, with the image within the prefiltered bias of the ordinary one. */
-TEST(stop_bounds_follow_the_heavy_path_and_wide_rays_still_stop)
+/* A solid that outweighs the foliage beside it (more triangles, every node
+ * opaque) must not switch the foliage's prefiltering off: the stop bounds
+ * reach the minority subtree, so wide AO rays in the canopy stop at nodes as
+ * they do without the solid. (A bound taken along the heavier child only,
+ * tried once, traced such scenes wholly as ordinary rays.) */
+TEST(foliage_beside_a_heavier_solid_still_stops_at_nodes)
 {
-    dp_scene *s = h_scene_pf(TREE(20000));
-    uint32_t above;
-    CHECK(stop_bound_errors(s, &above) == 0);
-    printf("    tree: %u of %u nodes bounded above their subtree's smallest\n", above, s->bvh.nnodes);
-    CHECK(above > 0);
-    dp_render_params p;
-    dp_render_defaults(s, &p);
-    p.effect = 1; /* ao */
-    p.width = 32;
-    p.height = 24;
-    p.spp = 4;
-    p.rays = 4;
-    p.threads = 2;
-    dp_render_stats so, sp;
-    p.mode = DP_MODE_ORDINARY;
-    float *o = h_render(s, &p, &so);
-    p.mode = DP_MODE_PREFILTERED;
-    float *q = h_render(s, &p, &sp);
-    printf("    ao, 4 rays: %.2f stops per ray, mean difference %+.4f\n",
-           (double)sp.terminated_at_nodes / (double)sp.occlusion_rays, mean_diff(q, o, 32 * 24));
-    CHECK(sp.terminated_at_nodes > sp.occlusion_rays / 2);
-    CHECK(fabs(mean_diff(q, o, 32 * 24)) < 0.02);
-    free(o);
-    free(q);
+    const char *scene =
+        "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":3000,\"seed\":7},"
+        "{\"procedural\":\"blob\",\"resolution\":60,\"radius\":1.5,\"transform\":{\"translate\":[6,2,0]}}],"
+        "\"camera\":{\"eye\":[1.5,9,1.5],\"look_at\":[1.5,0,0.5],\"up\":[0,0,-1],\"fov_deg\":40},"
+        "\"effects\":[\"ao\"],\"ao\":{\"distance\":2}}";
+    dp_scene *s = h_scene_pf(scene);
+    uint64_t blob_tris = s->bvh.ntris;
     dp_scene_free(s);
+    dp_scene *t = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":3000,\"seed\":7}],"
+                             "\"camera\":{\"eye\":[1.5,9,1.5],\"look_at\":[1.5,0,0.5],\"up\":[0,0,-1],\"fov_deg\":40},"
+                             "\"effects\":[\"ao\"],\"ao\":{\"distance\":2}}");
+    uint64_t tree_tris = t->bvh.ntris;
+    CHECK(blob_tris - tree_tris > 2 * tree_tris); /* the solid outweighs the tree */
+    double per_ray[2];
+    for (int k = 0; k < 2; k++) {
+        dp_scene *x = k ? h_scene_pf(scene) : t;
+        dp_render_params p;
+        dp_render_defaults(x, &p);
+        p.width = 32;
+        p.height = 24;
+        p.spp = 2;
+        p.rays = 4;
+        p.threads = 2;
+        p.mode = DP_MODE_PREFILTERED;
+        dp_render_stats st;
+        float *img = h_render(x, &p, &st);
+        per_ray[k] = (double)st.terminated_at_nodes / (double)st.occlusion_rays;
+        free(img);
+        dp_scene_free(x);
+    }
+    printf("    stops per AO ray: tree %.2f, tree beside a %llu-triangle blob %.2f\n", per_ray[0],
+           (unsigned long long)(blob_tris - tree_tris), per_ray[1]);
+    CHECK(per_ray[0] > 0.3);
+    CHECK(per_ray[1] > 0.5 * per_ray[0]);
 }
 
 /* Classification by thickness: a closed solid makes nodes opaque only up to
