@@ -410,6 +410,7 @@ components:
             lambda: {type: number, minimum: 0, maximum: 64}
             band: {type: number, minimum: 0, maximum: 0.99}
             min_height: {type: integer, minimum: 0, maximum: 255}
+            near: {type: number, minimum: 0, maximum: 16, description: "extension: a ray stops only at nodes at least this many box diagonals from its origin (t0 >= near * diagonal); unset: 2 for shadow rays, 0 for AO rays (README, Stops near the origin)."}
             transmittance: {type: string, enum: [chord, flat], default: chord, description: "Extension: how a stop composites a node (README, Prefiltered occlusion)."}
     SceneSummary:
       type: object

@@ -107,7 +107,16 @@ typedef struct pf_traverse_params {
                        * (one draw per ray: pf_blend_scale) */
     int min_height;   /* never stop below this node height (0: leaves may stop) */
     int transmittance; /* PF_TRANSMIT_CHORD or PF_TRANSMIT_FLAT */
+    float near;        /* stop only at a node at least near x its diagonal from the origin (t0 >= near d);
+                        * PF_NEAR_EFFECT: the effect's default (pf_near_for_effect) */
 } pf_traverse_params;
+
+/* near's default: shadow rays keep clear of the nodes next to their origin
+ * (PF_NEAR_SHADOW diagonals), AO rays do not (their short reach leaves few
+ * nodes to stop at beyond that): README "Stops near the origin". */
+#define PF_NEAR_EFFECT (-1.0f)
+#define PF_NEAR_SHADOW 2.0f
+#define PF_NEAR_MAX 16.0
 
 /* Parses "chord", "flat"; returns -1 otherwise. */
 int pf_transmittance_from_name(const char *name);
@@ -140,7 +149,12 @@ int pf_roulette_survives(uint64_t key, unsigned n, float T);
  * probability (1 - r) / band over rays, and every test of one ray agrees. */
 float pf_blend_scale(uint64_t key, float band);
 
-/* Defaults: lambda 1, band 0.5, min_height 0, chord transmittance. */
+/* near as a ray of the effect uses it: t->near, or its default where unset
+ * (shadow: PF_NEAR_SHADOW, AO: 0). dp_render resolves it for the request's
+ * effect; dp_trace_transmittance_pf takes tp->near as given (unset: 0). */
+float pf_near_for_effect(const pf_traverse_params *t, int shadow);
+
+/* Defaults: lambda 1, band 0.5, min_height 0, chord transmittance, near by effect. */
 void pf_default_traverse(pf_traverse_params *t);
 
 /* Prefiltered transmittance (trace_pf.c): traverses like the ordinary query but

@@ -25,6 +25,12 @@ void pf_default_traverse(pf_traverse_params *t)
     t->band = 0.5f;
     t->min_height = 0;
     t->transmittance = PF_TRANSMIT_CHORD;
+    t->near = PF_NEAR_EFFECT;
+}
+
+float pf_near_for_effect(const pf_traverse_params *t, int shadow)
+{
+    return t->near >= 0.0f ? t->near : shadow ? PF_NEAR_SHADOW : 0.0f;
 }
 
 int pf_transmittance_from_name(const char *name)

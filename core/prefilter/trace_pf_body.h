@@ -34,6 +34,7 @@ typedef struct pf_ray {
     uint64_t key;     /* the ray's: its roulette draws */
     unsigned roulettes;
     float inv_lambda; /* 1 / lambda times the ray's blend draw (pf_blend_scale) */
+    float near2;      /* near squared: a stop needs t0^2 >= near^2 d2 */
 } pf_ray;
 
 /* The cone's reach (width / lambda, scaled by the ray's blend draw) at distance t. */
@@ -44,11 +45,12 @@ static inline float pf_reach(const pf_ray *q, float t)
 
 /* The size test of the stop rule, inlined where it is asked (no memory
  * touched): a node crossed whole over [t0, t1] whose squared diagonal d2 is
- * below the cone's reach at entry (the blend is in the reach). Most nodes fail it. */
+ * below the cone's reach at entry (the blend is in the reach), and at least
+ * near diagonals from the origin. Most nodes fail it. */
 static inline __attribute__((always_inline)) int pf_small_enough(const pf_ray *q, float t0, float t1, float d2)
 {
     float reach = pf_reach(q, t0);
-    return t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach;
+    return t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach && d2 * q->near2 <= t0 * t0;
 }
 
 /* The rest of the stop rule at BVH2 node `ref`, for a node pf_small_enough
@@ -138,7 +140,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     ray_pre r;
     ray_prepare(ray, &r);
     pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes, .key = key,
-                .inv_lambda = tp->lambda > 0.0f ? pf_blend_scale(key, tp->band) / tp->lambda : 0.0f};
+                .inv_lambda = tp->lambda > 0.0f ? pf_blend_scale(key, tp->band) / tp->lambda : 0.0f,
+                .near2 = tp->near > 0.0f ? tp->near * tp->near : 0.0f}; /* unresolved (PF_NEAR_EFFECT): 0 */
     const float tmax = ray->tmax;
     float T = 1.0f;
     uint64_t visits = 0, tests = 0, stops = 0;

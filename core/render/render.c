@@ -28,6 +28,7 @@ typedef struct cam_frame {
 typedef struct render_job {
     const dp_scene *s;
     const dp_render_params *p;
+    pf_traverse_params traverse; /* p->traverse with near resolved for the effect */
     cam_frame cam;
     dp_plan plan;
     int wx, wy, ww, wh; /* window */
@@ -294,7 +295,7 @@ static void add_ray(const render_job *job, const dp_ray *occ, uint64_t key, floa
 {
     const dp_scene *sc = job->s;
     *acc += job->plan.prefiltered
-                ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &job->p->traverse, occ, key, ts)
+                ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &job->traverse, occ, key, ts)
                 : dp_trace_transmittance(&sc->bvh, occ, ts);
 }
 
@@ -480,6 +481,8 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     memset(&job, 0, sizeof job);
     job.s = s;
     job.p = p;
+    job.traverse = p->traverse;
+    job.traverse.near = pf_near_for_effect(&p->traverse, p->effect == DP_SHADOW);
     cam_setup(&p->camera, p->width, p->height, &job.cam);
     dp_render_plan(s, p, &job.plan);
     dp_render_window(p, &job.wx, &job.wy, &job.ww, &job.wh);

@@ -96,7 +96,7 @@ dp_status dp_camera_parse(const cJSON *c, const char *pf, const dp_camera *def, 
 
 static const char *const AO_KEYS[] = {"distance", NULL};
 static const char *const PF_KEYS[] = {"basis", "classify", "method", "hc", "samples", "lambda", "band",
-                                      "min_height", "transmittance", NULL};
+                                      "min_height", "transmittance", "near", NULL};
 
 static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_error *err)
 {
@@ -132,17 +132,19 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
     if ((out->build.method = pf_method_from_name(method)) < 0)
         return dp_fail(err, DP_ERR_INVALID, "prefilter.method", "prefilter.method must be estimate, measure or auto");
     int64_t hc, samples, minh;
-    double lambda, band;
+    double lambda, band, near;
     TRY(dp_json_int(pf, "hc", out->build.hc, 0, PF_MAX_HC, &hc, "prefilter", err));
     TRY(dp_json_int(pf, "samples", out->build.samples, 1, PF_MAX_SAMPLES, &samples, "prefilter", err));
     TRY(dp_json_num(pf, "lambda", out->traverse.lambda, 0.0, 64.0, &lambda, "prefilter", err));
     TRY(dp_json_num(pf, "band", out->traverse.band, 0.0, 0.99, &band, "prefilter", err));
     TRY(dp_json_int(pf, "min_height", out->traverse.min_height, 0, 255, &minh, "prefilter", err));
+    TRY(dp_json_num(pf, "near", out->traverse.near, 0.0, PF_NEAR_MAX, &near, "prefilter", err));
     out->build.hc = (int)hc;
     out->build.samples = (int)samples;
     out->traverse.lambda = (float)lambda;
     out->traverse.band = (float)band;
     out->traverse.min_height = (int)minh;
+    out->traverse.near = (float)near;
     return DP_OK;
 }
 

@@ -52,6 +52,8 @@ static void render_usage(FILE *f)
             "  --lambda L        stop at nodes smaller than the cone width / L, 0..64 (0: never)\n"
             "  --band B          blending band, 0..0.99\n"
             "  --min-height N    lowest node height a ray may stop at\n"
+            "  --near K          stop only at nodes K or more diagonals from the ray's origin, 0..16\n"
+            "                    (default: 2 for shadow rays, 0 for AO rays)\n"
             "  --transmittance T chord | flat: a stop composites (1 - alpha)^(chord / mean chord), or 1 - alpha\n");
 }
 
@@ -86,6 +88,7 @@ enum {
     F_LAMBDA,
     F_BAND,
     F_MIN_HEIGHT,
+    F_NEAR,
     F_TRANSMITTANCE,
     F_ISA,
     F_NVALUES,
@@ -126,6 +129,7 @@ static const struct {
     [F_LAMBDA] = {"lambda", NULL},
     [F_BAND] = {"band", NULL},
     [F_MIN_HEIGHT] = {"min-height", NULL},
+    [F_NEAR] = {"near", NULL},
     [F_TRANSMITTANCE] = {"transmittance", NULL},
     [F_ISA] = {"isa", NULL},
 };
@@ -275,6 +279,9 @@ static int render_own_settings(const render_args *a, dp_scene *s, int prepared, 
         return bad("prefilter.lambda", "must be a number in [0, 64]");
     if (band && (parse_float(band, &p->traverse.band) || p->traverse.band < 0 || p->traverse.band > 0.99f))
         return bad("prefilter.band", "must be a number in [0, 0.99]");
+    const char *near = a->value[F_NEAR];
+    if (near && (parse_float(near, &p->traverse.near) || !(p->traverse.near >= 0) || p->traverse.near > PF_NEAR_MAX))
+        return bad("prefilter.near", "must be a number in [0, 16]");
     if (tr && (p->traverse.transmittance = pf_transmittance_from_name(tr)) < 0)
         return bad("prefilter.transmittance", "must be chord or flat");
     return 0;
@@ -450,6 +457,7 @@ static char *settings_text(const dp_scene *s, const dp_render_params *p)
     cJSON_AddNumberToObject(pf, "lambda", as_g(p->traverse.lambda));
     cJSON_AddNumberToObject(pf, "band", as_g(p->traverse.band));
     cJSON_AddNumberToObject(pf, "min_height", p->traverse.min_height);
+    cJSON_AddNumberToObject(pf, "near", as_g(pf_near_for_effect(&p->traverse, p->effect == DP_SHADOW)));
     cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(p->traverse.transmittance));
     char *text = o && pf ? cJSON_PrintUnformatted(o) : NULL;
     cJSON_Delete(o);

@@ -45,7 +45,7 @@ typedef struct variant {
 
 /* A prefiltered variant's name: BASIS[-OPTION]..., options translucent,
  * measure, flat (the paper's T *= 1 - alpha at a stop), hc=N, samples=K,
- * lambda=X, band=X, min_height=N over the scene's
+ * lambda=X, band=X, near=X, min_height=N over the scene's
  * own settings (cube3-lambda=2-hc=3). Returns 0, or -1 for an unknown option. */
 static int variant_options(const char *name, pf_build_params *bp, pf_traverse_params *tp)
 {
@@ -71,6 +71,8 @@ static int variant_options(const char *name, pf_build_params *bp, pf_traverse_pa
             tp->lambda = (float)v;
         else if (!strcmp(opt, "band") && eq)
             tp->band = (float)v;
+        else if (!strcmp(opt, "near") && eq)
+            tp->near = (float)v;
         else if (!strcmp(opt, "min_height") && eq)
             tp->min_height = (int)v;
         else if (!strcmp(opt, "flat") && !eq)
@@ -386,6 +388,7 @@ static int identity_check(dp_scene *s, const sweep_args *a, variant *v, int nv, 
         dp_render_params p;
         params_for(s, a, pass ? DP_MODE_PREFILTERED : DP_MODE_ORDINARY, 4, &p);
         bh_ours o = {s, pass ? &pv->pf : NULL, p.traverse};
+        o.tp.near = pf_near_for_effect(&p.traverse, p.effect == DP_SHADOW); /* as dp_render resolves it */
         bh_tracer tr;
         bh_ours_tracer(&o, &tr);
         bh_stats bs;

@@ -181,3 +181,69 @@ TEST(roulette_after_a_stop_keeps_the_expected_transmittance)
     /* at or above the threshold a ray always survives */
     CHECK(pf_roulette_survives(1, 1, PF_ROULETTE_T));
 }
+
+/* RMSE and largest difference of a against b over n pixels. */
+static void rmse_max(const float *a, const float *b, int n, double *rmse, double *mx)
+{
+    double s = 0, m = 0;
+    for (int i = 0; i < n; i++) {
+        double d = fabs((double)a[i] - b[i]);
+        s += d * d;
+        m = d > m ? d : m;
+    }
+    *rmse = sqrt(s / n);
+    *mx = m;
+}
+
+/* Stops next to the origin: a shadow ray leaving a leaf stops, by default,
+ * only at nodes at least PF_NEAR_SHADOW diagonals away, which takes the
+ * bright and dark outliers of nodes seen from too close out of a bush's
+ * penumbrae (RMSE and largest error against a converged ordinary render both
+ * fall); AO rays keep near 0 unless the scene asks, so their image is the one
+ * of an explicit near 0. */
+TEST(shadow_rays_do_not_stop_at_nodes_next_to_their_origin)
+{
+    dp_scene *s = h_scene_pf(
+        "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":30000,\"seed\":3,\"opacity\":0.85,\"height\":3},"
+        "{\"procedural\":\"ground\",\"size\":12}],"
+        "\"lights\":[{\"type\":\"rect\",\"corner\":[-4.5,6,2],\"u\":[1.5,0,0],\"v\":[0,0,1.5]}],"
+        "\"camera\":{\"eye\":[0.8,2.6,4.6],\"look_at\":[0.6,1.2,0],\"fov_deg\":45},"
+        "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":1}}");
+    const int W = 32, H = 24, N = W * H;
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.effect = DP_SHADOW;
+    p.width = W;
+    p.height = H;
+    p.spp = 4;
+    p.threads = 2;
+    CHECK(pf_near_for_effect(&p.traverse, 1) == PF_NEAR_SHADOW && pf_near_for_effect(&p.traverse, 0) == 0.0f);
+    p.mode = DP_MODE_ORDINARY;
+    p.rays = 400;
+    float *ref = h_render(s, &p, NULL);
+    p.mode = DP_MODE_PREFILTERED;
+    p.rays = 9;
+    float *def = h_render(s, &p, NULL);
+    p.traverse.near = 0.0f;
+    float *zero = h_render(s, &p, NULL);
+    double r_def, m_def, r_zero, m_zero;
+    rmse_max(def, ref, N, &r_def, &m_def);
+    rmse_max(zero, ref, N, &r_zero, &m_zero);
+    printf("    shadow, 9 rays, against ordinary at 400: near 2 RMSE %.4f max %.3f, near 0 RMSE %.4f max %.3f\n", r_def,
+           m_def, r_zero, m_zero);
+    CHECK(r_def < 0.9 * r_zero);
+    CHECK(m_def < m_zero);
+    free(ref);
+    free(def);
+    free(zero);
+    /* AO: the default is near 0 */
+    p.effect = DP_AO;
+    p.traverse.near = PF_NEAR_EFFECT;
+    float *a = h_render(s, &p, NULL);
+    p.traverse.near = 0.0f;
+    float *b = h_render(s, &p, NULL);
+    CHECK(!memcmp(a, b, sizeof(float) * (size_t)N));
+    free(a);
+    free(b);
+    dp_scene_free(s);
+}
