@@ -53,6 +53,7 @@ same_field cli_over_ray_budget_names_rays '"width":16384,"height":16384,"spp":40
     --width=16384 --height=16384 --spp=4096
 check "cli_bad_number_names_width" [ "$(cli_field --width=12abc)" = width ]
 check "cli_own_flags_keep_their_fields" [ "$(cli_field --lambda=70)" = prefilter.lambda ]
+check "cli_near_out_of_range_names_prefilter_near" [ "$(cli_field --near=17)" = prefilter.near ]
 check "cli_flag_without_value_is_usage_error" [ "$(cli_field --width)" = --width ]
 check "cli_unknown_flag_is_usage_error" [ "$(cli_field --no-such-flag=1)" = --no-such-flag ]
 
