@@ -18,6 +18,7 @@
 #include <string.h>
 
 #include "prefilter.h"
+#include "pf_edges.h"
 
 /* A component is closed when at least this share of its edges has exactly two triangles
  * (a scanned mesh with a few holes or dropped degenerate triangles still counts). */
@@ -61,24 +62,6 @@ static void unite(uint32_t *parent, uint32_t a, uint32_t b)
     }
 }
 
-typedef struct vslot {
-    float p[3];
-    uint32_t id; /* 0: empty, else vertex id + 1 */
-} vslot;
-
-typedef struct eslot {
-    uint64_t key; /* (vmin + 1) << 32 | (vmax + 1); 0: empty */
-    uint32_t count, tri;
-} eslot;
-
-static size_t table_size(size_t n)
-{
-    size_t s = 16;
-    while (s < 2 * n)
-        s *= 2;
-    return s;
-}
-
 /* Are two edge-adjacent triangles one flat patch (coplanar, same opacity)? */
 static int same_patch(const dp_tri *a, const dp_tri *b)
 {
@@ -89,47 +72,25 @@ static int same_patch(const dp_tri *a, const dp_tri *b)
     return fabsf(v3_dot(na, nb)) > 0.9999f;
 }
 
-/* Welds vertices by exact position and walks every triangle edge once: triangles
- * sharing an edge join one component (parent) and, when coplanar with the same
- * opacity, one flat patch (pparent). Counts how many triangles share each edge
- * in et. vt and et are zeroed tables of vs and es slots (powers of two). */
-static void join_by_shared_edges(const dp_bvh *bvh, vslot *vt, size_t vs, eslot *et, size_t es, uint32_t *parent,
+/* Joins triangles sharing an edge into one component (parent) and, when the
+ * edge's first two are coplanar with the same opacity, one flat patch
+ * (pparent), from pf_edges_find's links. Union by the smaller root, so each
+ * set's root is its first triangle whatever the order of the joins. */
+static void join_by_shared_edges(const dp_tri *tris, const pf_edges *pe, uint32_t n, uint32_t *parent,
                                  uint32_t *pparent)
 {
-    uint32_t n = bvh->ntris, nverts = 0;
     for (uint32_t t = 0; t < n; t++) {
         parent[t] = t;
         pparent[t] = t;
-        uint32_t vid[3];
-        for (int k = 0; k < 3; k++) {
-            const float *p = &bvh->tris[t].v[k].x;
-            uint32_t bits[3];
-            memcpy(bits, p, sizeof bits);
-            size_t h = (size_t)mix(((uint64_t)bits[0] << 32 | bits[1]) ^ mix(bits[2])) & (vs - 1);
-            while (vt[h].id && memcmp(vt[h].p, p, sizeof vt[h].p) != 0)
-                h = (h + 1) & (vs - 1);
-            if (!vt[h].id) {
-                memcpy(vt[h].p, p, sizeof vt[h].p);
-                vt[h].id = ++nverts;
-            }
-            vid[k] = vt[h].id;
-        }
-        for (int k = 0; k < 3; k++) {
-            uint32_t a = vid[k], b = vid[(k + 1) % 3];
-            uint64_t key = a < b ? ((uint64_t)a << 32 | b) : ((uint64_t)b << 32 | a);
-            size_t h = (size_t)mix(key) & (es - 1);
-            while (et[h].key && et[h].key != key)
-                h = (h + 1) & (es - 1);
-            if (!et[h].key) {
-                et[h].key = key;
-                et[h].tri = t;
-            } else {
-                unite(parent, t, et[h].tri);
-                if (et[h].count == 1 && same_patch(&bvh->tris[t], &bvh->tris[et[h].tri]))
-                    unite(pparent, t, et[h].tri);
-            }
-            et[h].count++;
-        }
+    }
+    for (uint32_t e = 0; e < pe->nref; e++) {
+        uint32_t l = pe->link[e];
+        if (!l)
+            continue;
+        uint32_t f = (l & ~PF_EDGE_SECOND) - 1, t = e / 3;
+        unite(parent, t, f);
+        if ((l & PF_EDGE_SECOND) && same_patch(&tris[t], &tris[f]))
+            unite(pparent, t, f);
     }
 }
 
@@ -142,7 +103,7 @@ typedef struct comp_sums {
 /* Sums each component's triangles, signed volume, area and edges, resolves each
  * triangle's patch to its root, and leaves cs->two[c] = 1 for a closed solid
  * component, else 0. Returns the number of closed components. */
-static long find_closed_components(const dp_bvh *bvh, const eslot *et, size_t es, uint32_t *parent, uint32_t *pparent,
+static long find_closed_components(const dp_bvh *bvh, const pf_edges *pe, uint32_t *parent, uint32_t *pparent,
                                    comp_sums *cs)
 {
     uint32_t n = bvh->ntris;
@@ -159,12 +120,12 @@ static long find_closed_components(const dp_bvh *bvh, const eslot *et, size_t es
         cs->vol[c] += (double)v3_dot(a, v3_cross(b, d)) / 6.0;
         cs->area[c] += 0.5 * (double)v3_len(v3_cross(v3_sub(b, a), v3_sub(d, a)));
     }
-    for (size_t h = 0; h < es; h++) {
-        if (!et[h].key)
+    for (uint32_t e = 0; e < pe->nref; e++) {
+        if (!(pe->first[e] & 1))
             continue;
-        uint32_t c = find(parent, et[h].tri);
+        uint32_t c = find(parent, e / 3);
         cs->edges[c]++;
-        cs->two[c] += et[h].count == 2;
+        cs->two[c] += (pe->first[e] & 2) != 0;
     }
     long closed = 0;
     for (uint32_t c = 0; c < n; c++) {
@@ -293,30 +254,29 @@ out:
     return rc;
 }
 
-long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch, int hc)
+long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch, int hc, int threads)
 {
     uint32_t n = bvh->ntris;
     if (n == 0)
         return 0;
-    size_t vs = table_size((size_t)n * 3), es = table_size((size_t)n * 3);
-    vslot *vt = calloc(vs, sizeof *vt);
-    eslot *et = calloc(es, sizeof *et);
+    pf_edges pe;
+    if (pf_edges_find(bvh->tris, n, threads, &pe) != 0)
+        return -1;
     uint32_t *parent = malloc((size_t)n * sizeof *parent);
     uint32_t *pparent = patch ? patch : malloc((size_t)n * sizeof *pparent);
     comp_sums cs = {calloc(n, sizeof *cs.edges), calloc(n, sizeof *cs.two), calloc(n, sizeof *cs.tris),
                     calloc(n, sizeof *cs.vol), calloc(n, sizeof *cs.area)};
     long closed = -1;
-    if (!vt || !et || !parent || !pparent || !cs.edges || !cs.two || !cs.tris || !cs.vol || !cs.area)
+    if (!parent || !pparent || !cs.edges || !cs.two || !cs.tris || !cs.vol || !cs.area)
         goto out;
-    join_by_shared_edges(bvh, vt, vs, et, es, parent, pparent);
-    closed = find_closed_components(bvh, et, es, parent, pparent, &cs);
+    join_by_shared_edges(bvh->tris, &pe, n, parent, pparent);
+    closed = find_closed_components(bvh, &pe, parent, pparent, &cs);
     /* The edge and triangle counts are spent: their arrays hold each component's
      * first and last triangle from here. */
     if (flags && flag_nodes_holding_solids(bvh, parent, cs.two, cs.vol, cs.area, cs.edges, cs.tris, hc, flags) != 0)
         closed = -1;
 out:
-    free(vt);
-    free(et);
+    pf_edges_free(&pe);
     free(parent);
     if (!patch)
         free(pparent);

@@ -604,7 +604,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
         goto done;
     }
     if (p->classify == PF_CLASSIFY_AUTO || c.patch) {
-        long solid = pf_analyze(bvh, p->classify == PF_CLASSIFY_AUTO ? pf->flags : NULL, c.patch, p->hc);
+        long solid = pf_analyze(bvh, p->classify == PF_CLASSIFY_AUTO ? pf->flags : NULL, c.patch, p->hc, threads);
         if (solid < 0) {
             st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory classifying %u nodes", nn);
             goto done;

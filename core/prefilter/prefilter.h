@@ -144,8 +144,9 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
  * surface crosses it twice: the per-triangle estimate would count both).
  * Patches: if patch is non-NULL (ntris entries), patch[t] names the
  * flat patch of triangle t (edge-adjacent, coplanar, equal opacity: a leaf quad),
- * which the per-triangle estimate treats as one piece. Returns the number of
+ * which the per-triangle estimate treats as one piece. Runs on up to `threads`
+ * threads; the result does not depend on their number. Returns the number of
  * closed components, or -1 out of memory. */
-long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch, int hc);
+long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch, int hc, int threads);
 
 #endif
