@@ -617,7 +617,7 @@ dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int thread
         *leaf_src = c.index;
     else
         free(c.index);
-    dp_status ws = bvhw_build(bvh, err);
+    dp_status ws = bvhw_build(bvh, threads, err);
     if (ws != DP_OK) {
         if (leaf_src) {
             free(*leaf_src);

@@ -46,11 +46,11 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
 dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, uint32_t **leaf_src,
                          dp_error *err);
 
-/* Builds bvh->wide from the BVH2 nodes and triangles (bvh_build calls it; a
- * scene file read calls it after installing the arrays). Deterministic: the
- * same BVH2 gives the same wide tree. Returns DP_OK or DP_ERR_NOMEM (then
+/* Builds bvh->wide from the BVH2 nodes and triangles with up to `threads`
+ * threads (bvh_build calls it). Deterministic: the same BVH2 gives the same
+ * wide tree, whatever the thread count. Returns DP_OK or DP_ERR_NOMEM (then
  * bvh->wide is zeroed and the BVH2 is left as it was). */
-dp_status bvhw_build(dp_bvh *bvh, dp_error *err);
+dp_status bvhw_build(dp_bvh *bvh, int threads, dp_error *err);
 
 /* The triangles in leaf order (bvh->tris's order): bvh->tris where the BVH
  * still holds it (*owned = NULL), else a copy rebuilt from the wide tree's

@@ -9,20 +9,43 @@
  * is contiguous; the result depends only on the BVH2. A BVH2 subtree of at
  * most BVHW_PACK triangles becomes one block (the SAH's leaves are small, for
  * the prefilter's sake, and a block tests four at once); the BVH2 nodes inside
- * it stay stop candidates for prefiltered rays (bvhw_sub). */
+ * it stay stop candidates for prefiltered rays (bvhw_sub).
+ *
+ * In parallel: the wide nodes at depth COLLAPSE_SPLIT_DEPTH root subtrees
+ * (tasks) that are first counted (a dry run of the same collapse: how many
+ * wide nodes and blocks each makes), so the serial top can number them as
+ * the one depth-first pass would, and then collapsed at those numbers on the
+ * threads. The numbering, and so the tree, is the serial pass's. */
 #include "bvh.h"
 
 #include "core/util/mem.h"
+#include "core/util/parallel.h"
 
 #include <assert.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
+/* Wide nodes at this depth (the root's children are at 1) root the parallel tasks. */
+#define COLLAPSE_SPLIT_DEPTH 2
+#define COLLAPSE_MAX_TASKS (BVHW_WIDTH * BVHW_WIDTH)
+
+typedef struct collapse_task {
+    uint32_t n2;             /* the BVH2 node the task's wide node stands for */
+    uint32_t node, block;    /* where its first wide node and block go */
+    uint32_t nnodes, nblocks; /* how many it makes */
+} collapse_task;
+
 typedef struct collapse_ctx {
     const dp_bvh *b2;
     bvhw *w;
     uint32_t *sub_first, *sub_count; /* per BVH2 node: its subtree's triangle range */
+    uint32_t next_node, next_block;  /* where the next wide node and block go */
+    int dry;                         /* count only: write nothing */
+    int split;                       /* wide nodes at depth COLLAPSE_SPLIT_DEPTH are tasks */
+    int plan;                        /* (with split) list the tasks; else take them in order */
+    collapse_task *tasks;
+    uint32_t ntasks;
 } collapse_ctx;
 
 static float half_area(const bvh_node *n)
@@ -76,10 +99,13 @@ static void record_sub(collapse_ctx *c, bvhw_sub *sub, uint32_t top, uint32_t n2
  * child word. */
 static uint32_t emit_leaf(collapse_ctx *c, uint32_t n2)
 {
-    uint32_t first = c->w->nblocks, count = c->sub_count[n2], nb = (count + 3) / 4;
+    uint32_t first = c->next_block, count = c->sub_count[n2], nb = (count + 3) / 4;
     assert(nb >= 1 && nb <= BVHW_LEAF_BLOCKS);
+    c->next_block += nb;
+    if (c->dry)
+        return BVHW_LEAF | (first << 3) | nb;
     for (uint32_t b = 0; b < nb; b++) {
-        uint32_t k = c->w->nblocks++;
+        uint32_t k = first + b;
         fill_block(c, &c->w->blocks[k], c->sub_first[n2] + 4 * b, count - 4 * b < 4 ? count - 4 * b : 4);
         memset(&c->w->sub[k], 0, sizeof c->w->sub[k]);
     }
@@ -94,12 +120,27 @@ static int wide_leaf(const collapse_ctx *c, uint32_t n2)
     return bvh_is_leaf(&c->b2->nodes[n2]) || c->sub_count[n2] <= BVHW_PACK;
 }
 
-/* Collapses the subtree under BVH2 node n2. Returns its child word. */
-static uint32_t collapse(collapse_ctx *c, uint32_t n2)
+/* Collapses the subtree under BVH2 node n2, a wide node at `depth` (or a
+ * leaf). Returns its child word. */
+static uint32_t collapse(collapse_ctx *c, uint32_t n2, int depth)
 {
     const bvh_node *nodes = c->b2->nodes;
     if (wide_leaf(c, n2))
         return emit_leaf(c, n2);
+    if (c->split && depth == COLLAPSE_SPLIT_DEPTH) {
+        if (c->plan) {
+            assert(c->ntasks < COLLAPSE_MAX_TASKS);
+            c->tasks[c->ntasks++].n2 = n2;
+            return 0;
+        }
+        collapse_task *t = &c->tasks[c->ntasks++];
+        assert(t->n2 == n2);
+        t->node = c->next_node;
+        t->block = c->next_block;
+        c->next_node += t->nnodes;
+        c->next_block += t->nblocks;
+        return t->node; /* its root comes first */
+    }
     uint32_t kid[BVHW_WIDTH] = {nodes[n2].first, nodes[n2].first + 1};
     bvhw_folded fo;
     memset(&fo, 0, sizeof fo);
@@ -132,7 +173,12 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2)
         fo.n++;
         kid[nk++] = nodes[open].first + 1;
     }
-    uint32_t wi = c->w->nnodes++;
+    uint32_t wi = c->next_node++;
+    if (c->dry) {
+        for (int i = 0; i < nk; i++)
+            collapse(c, kid[i], depth + 1);
+        return wi;
+    }
     c->w->folded[wi] = fo;
     bvhw_node *wn = &c->w->nodes[wi];
     for (int i = 0; i < BVHW_WIDTH; i++) {
@@ -144,7 +190,7 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2)
         wn->ref[i] = i < nk ? kid[i] : 0;
     }
     for (int i = 0; i < nk; i++) {
-        uint32_t cw = collapse(c, kid[i]);
+        uint32_t cw = collapse(c, kid[i], depth + 1);
         c->w->nodes[wi].child[i] = cw; /* nodes[] does not move: sized up front */
     }
     return wi;
@@ -175,6 +221,32 @@ static void subtree_ranges(collapse_ctx *c, uint32_t n2)
 }
 
 
+/* Counts (pass 0) or collapses (pass 1) tasks [begin, end) of the collapse_ctx's list. */
+typedef struct task_job {
+    const collapse_ctx *top;
+    int pass;
+} task_job;
+
+static int task_run(void *ctx, int worker, uint32_t begin, uint32_t end)
+{
+    (void)worker;
+    const task_job *j = ctx;
+    for (uint32_t i = begin; i < end; i++) {
+        collapse_task *t = &j->top->tasks[i];
+        collapse_ctx c = *j->top;
+        c.split = 0;
+        c.dry = j->pass == 0;
+        c.next_node = c.dry ? 0 : t->node;
+        c.next_block = c.dry ? 0 : t->block;
+        collapse(&c, t->n2, COLLAPSE_SPLIT_DEPTH);
+        if (c.dry) {
+            t->nnodes = c.next_node;
+            t->nblocks = c.next_block;
+        }
+    }
+    return 0;
+}
+
 static void bvhw_release(bvhw *w)
 {
     free(w->nodes);
@@ -184,7 +256,7 @@ static void bvhw_release(bvhw *w)
     memset(w, 0, sizeof *w);
 }
 
-dp_status bvhw_build(dp_bvh *bvh, dp_error *err)
+dp_status bvhw_build(dp_bvh *bvh, int threads, dp_error *err)
 {
     bvhw_release(&bvh->wide);
     if (bvh->nnodes == 0 || bvh->ntris == 0)
@@ -201,8 +273,9 @@ dp_status bvhw_build(dp_bvh *bvh, dp_error *err)
         return dp_fail(err, DP_ERR_TOO_LARGE, "geometry", "%llu triangle blocks exceed the wide BVH's index range",
                        (unsigned long long)nblocks);
     bvhw w = {0};
-    collapse_ctx c = {bvh, &w, malloc((size_t)bvh->nnodes * sizeof(uint32_t)),
-                      malloc((size_t)bvh->nnodes * sizeof(uint32_t))};
+    collapse_task tasks[COLLAPSE_MAX_TASKS];
+    collapse_ctx c = {.b2 = bvh, .w = &w, .sub_first = malloc((size_t)bvh->nnodes * sizeof(uint32_t)),
+                      .sub_count = malloc((size_t)bvh->nnodes * sizeof(uint32_t)), .tasks = tasks};
     /* 64-byte aligned, large ones in huge pages (core/util/mem.h) */
     w.nodes = dp_alloc_big((size_t)ninterior * sizeof *w.nodes);
     w.blocks = dp_alloc_big((size_t)nblocks * sizeof *w.blocks);
@@ -211,7 +284,19 @@ dp_status bvhw_build(dp_bvh *bvh, dp_error *err)
     if (!w.nodes || !w.blocks || !w.folded || !w.sub || !c.sub_first || !c.sub_count)
         goto oom;
     subtree_ranges(&c, 0);
-    w.root = collapse(&c, 0);
+    /* list the tasks, count them on the threads, number the top, fill the tasks */
+    c.split = c.plan = c.dry = 1;
+    collapse(&c, 0, 0);
+    task_job job = {&c, 0};
+    dp_parallel_for(threads, c.ntasks, 1, task_run, &job);
+    c.plan = c.dry = 0;
+    c.next_node = c.next_block = 0;
+    c.ntasks = 0;
+    w.root = collapse(&c, 0, 0);
+    job.pass = 1;
+    dp_parallel_for(threads, c.ntasks, 1, task_run, &job);
+    w.nnodes = c.next_node;
+    w.nblocks = c.next_block;
     w.root_ref = 0;
     assert(w.nnodes <= ninterior && w.nblocks <= nblocks);
     /* Packing leaves the arrays' ends unused: pages never touched are never

@@ -133,7 +133,7 @@ TEST(wide_build_keeps_subtrees_whose_triangles_are_out_of_order)
         swapped++;
     }
     CHECK(swapped > 10);
-    CHECK(bvhw_build(b, NULL) == DP_OK);
+    CHECK(bvhw_build(b, 2, NULL) == DP_OK);
     dp_rng g = dp_rng_make(11, 0, 0);
     int crossings = 0;
     for (int i = 0; i < 5000; i++) {
