@@ -1,6 +1,7 @@
 /* bvh.c - binned SAH build (Wald 2007, "On fast Construction of SAH-based
- * Bounding Volume Hierarchies"), with the top of the tree split serially (its
- * binning in chunks on the build's threads) and the subtrees below built in
+ * Bounding Volume Hierarchies"), with the top of the tree split level by
+ * level (the root's binning in chunks on the build's threads, the nodes of a
+ * lower level side by side) and numbered depth first, and the subtrees below built in
  * parallel into private arrays that are then appended in a fixed order, so
  * the layout never depends on scheduling. One pass bins all three axes; the
  * triangle boxes are partitioned along with the index, so a range is read
@@ -137,6 +138,7 @@ typedef struct subtree_task {
     aabb box, cb;    /* its triangle box and centroid bounds */
     nodevec local;
     uint32_t max_depth;
+    uint32_t base;   /* its local node k >= 1 goes to base + k of the tree */
     build_ctx *ctx;
 } subtree_task;
 
@@ -454,45 +456,110 @@ static void *subtree_main(void *arg)
     return NULL;
 }
 
-/* Splits serially down to `levels` levels, recording subtrees to build in parallel. */
-static void build_top(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin, uint32_t end, uint32_t depth,
-                      const aabb *box, const aabb *cb, int levels, subtree_task *tasks, int *ntasks,
-                      uint32_t *max_depth)
+/* The top of the tree, split level by level before it is numbered. */
+#define TOP_MAX_ITEMS 64 /* 2^(levels + 1) - 1 for the 5 levels of bvh_build_perm */
+typedef struct top_item {
+    uint32_t begin, end, depth;
+    int levels;       /* levels left to split at the top */
+    aabb box, cb;     /* its triangle box and centroid bounds */
+    int task;         /* a subtree built in parallel below the top */
+    uint32_t mid;     /* split point (0: a leaf) */
+    split_out so;     /* the halves' bounds */
+    int kid[2];       /* the halves' items */
+} top_item;
+
+typedef struct top_job {
+    build_ctx *c;
+    top_item *items;
+    const int *list;
+    int threads; /* for each split's binning */
+} top_job;
+
+/* Splits the items list[begin, end): their ranges are disjoint, so in any order. */
+static int top_split_run(void *ctx, int worker, uint32_t begin, uint32_t end)
 {
-    if (levels == 0 || end - begin < 4096) {
-        subtree_task *t = &tasks[(*ntasks)++];
-        memset(t, 0, sizeof *t);
-        t->node = node;
-        t->begin = begin;
-        t->end = end;
-        t->depth = depth;
-        t->box = *box;
-        t->cb = *cb;
-        t->ctx = c;
+    (void)worker;
+    top_job *j = ctx;
+    for (uint32_t i = begin; i < end; i++) {
+        top_item *t = &j->items[j->list[i]];
+        t->mid = split_range(j->c, t->begin, t->end, &t->box, &t->cb, j->threads, &t->so);
+    }
+    return 0;
+}
+
+/* Splits the top `levels` levels of index[0, n) (bounds *box, *cb) into
+ * items[0..): one level at a time, the nodes of a level side by side on the
+ * threads (a lone node bins on all of them). A range shorter than 4096 or at
+ * the last level becomes a task. The splits are those of a depth-first pass:
+ * each depends only on its own range. Returns the number of items. */
+static int top_split(build_ctx *c, uint32_t n, const aabb *box, const aabb *cb, int levels, top_item *items)
+{
+    int list[TOP_MAX_ITEMS], next[TOP_MAX_ITEMS], nlist = 1, nitems = 1;
+    memset(&items[0], 0, sizeof items[0]);
+    items[0] = (top_item){.begin = 0, .end = n, .depth = 1, .levels = levels, .box = *box, .cb = *cb};
+    list[0] = 0;
+    while (nlist > 0) {
+        int split[TOP_MAX_ITEMS], nsplit = 0, nnext = 0;
+        for (int i = 0; i < nlist; i++) {
+            top_item *t = &items[list[i]];
+            t->task = t->levels == 0 || t->end - t->begin < 4096;
+            if (!t->task)
+                split[nsplit++] = list[i];
+        }
+        top_job j = {c, items, split, nsplit == 1 ? c->threads : 1};
+        dp_parallel_for(nsplit == 1 ? 1 : c->threads, (uint32_t)nsplit, 1, top_split_run, &j);
+        for (int i = 0; i < nsplit; i++) {
+            top_item *t = &items[split[i]];
+            if (t->mid == 0)
+                continue;
+            assert(nitems + 2 <= TOP_MAX_ITEMS);
+            for (int h = 0; h < 2; h++) {
+                top_item *k = &items[nitems];
+                *k = (top_item){.begin = h ? t->mid : t->begin, .end = h ? t->end : t->mid, .depth = t->depth + 1,
+                                .levels = t->levels - 1, .box = t->so.box[h], .cb = t->so.cb[h]};
+                t->kid[h] = nitems;
+                next[nnext++] = nitems++;
+            }
+        }
+        memcpy(list, next, (size_t)nnext * sizeof *list);
+        nlist = nnext;
+    }
+    return nitems;
+}
+
+/* Numbers the top depth first from item `it` at nv->v[node], as the serial
+ * split did, recording the subtrees to build in parallel. */
+static void top_number(build_ctx *c, nodevec *nv, const top_item *items, int it, uint32_t node,
+                       subtree_task *tasks, int *ntasks, uint32_t *max_depth)
+{
+    const top_item *t = &items[it];
+    if (t->task) {
+        subtree_task *k = &tasks[(*ntasks)++];
+        memset(k, 0, sizeof *k);
+        k->node = node;
+        k->begin = t->begin;
+        k->end = t->end;
+        k->depth = t->depth;
+        k->box = t->box;
+        k->cb = t->cb;
+        k->ctx = c;
         return;
     }
-    set_box(&nv->v[node], box);
-    if (depth > *max_depth)
-        *max_depth = depth;
-    split_out so;
-    uint32_t mid = split_range(c, begin, end, box, cb, c->threads, &so);
-    if (mid == 0) {
-        nv->v[node].first = begin;
-        nv->v[node].count = end - begin;
-        return;
-    }
-    if (!nodevec_reserve(nv, 2)) {
-        c->oom = 1;
-        nv->v[node].first = begin;
-        nv->v[node].count = end - begin;
+    set_box(&nv->v[node], &t->box);
+    if (t->depth > *max_depth)
+        *max_depth = t->depth;
+    if (t->mid == 0 || !nodevec_reserve(nv, 2)) {
+        c->oom |= t->mid != 0;
+        nv->v[node].first = t->begin;
+        nv->v[node].count = t->end - t->begin;
         return;
     }
     uint32_t left = nv->n;
     nv->n += 2;
     nv->v[node].first = left;
     nv->v[node].count = 0;
-    build_top(c, nv, left, begin, mid, depth + 1, &so.box[0], &so.cb[0], levels - 1, tasks, ntasks, max_depth);
-    build_top(c, nv, left + 1, mid, end, depth + 1, &so.box[1], &so.cb[1], levels - 1, tasks, ntasks, max_depth);
+    top_number(c, nv, items, t->kid[0], left, tasks, ntasks, max_depth);
+    top_number(c, nv, items, t->kid[1], left + 1, tasks, ntasks, max_depth);
 }
 
 /* Builds subtrees [begin, end) of the task list. Returns 0 (never stops early). */
@@ -505,6 +572,28 @@ static int subtrees_run(void *ctx, int worker, uint32_t begin, uint32_t end)
     return 0;
 }
 
+
+typedef struct append_job {
+    const subtree_task *tasks;
+    bvh_node *nodes;
+} append_job;
+
+/* Copies subtrees [begin, end) of the task list into the tree at their bases. */
+static int append_run(void *ctx, int worker, uint32_t begin, uint32_t end)
+{
+    (void)worker;
+    append_job *j = ctx;
+    for (uint32_t i = begin; i < end; i++) {
+        const subtree_task *t = &j->tasks[i];
+        for (uint32_t k = 0; k < t->local.n; k++) {
+            bvh_node nd = t->local.v[k];
+            if (nd.count == 0)
+                nd.first += t->base;
+            j->nodes[k == 0 ? t->node : t->base + k] = nd;
+        }
+    }
+    return 0;
+}
 
 /* Triangle boxes and the identity permutation of [begin, end). */
 static int prelude_run(void *ctx, int worker, uint32_t begin, uint32_t end)
@@ -576,9 +665,12 @@ dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int thread
         int ntasks = 0;
         aabb box, cb;
         range_bounds(&c, 0, n, &box, &cb);
-        build_top(&c, &nv, 0, 0, n, 1, &box, &cb, levels, tasks, &ntasks, &max_depth);
+        top_item items[TOP_MAX_ITEMS];
+        top_split(&c, n, &box, &cb, levels, items);
+        top_number(&c, &nv, items, 0, 0, tasks, &ntasks, &max_depth);
         dp_parallel_for(threads, (uint32_t)ntasks, 1, subtrees_run, tasks);
-        /* Append each subtree's nodes in task order, relocating child indices. */
+        /* Append each subtree's nodes in task order (placed here, copied on the
+         * threads), relocating child indices. */
         for (int i = 0; i < ntasks && !c.oom; i++) {
             subtree_task *t = &tasks[i];
             uint32_t extra = t->local.n - 1;
@@ -586,19 +678,14 @@ dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int thread
                 c.oom = 1;
                 break;
             }
-            uint32_t base = nv.n - 1; /* local index k >= 1 goes to base + k */
-            for (uint32_t k = 0; k < t->local.n; k++) {
-                bvh_node nd = t->local.v[k];
-                if (nd.count == 0)
-                    nd.first += base;
-                if (k == 0)
-                    nv.v[t->node] = nd;
-                else
-                    nv.v[base + k] = nd;
-            }
+            t->base = nv.n - 1; /* local index k >= 1 goes to base + k */
             nv.n += extra;
             if (t->max_depth > max_depth)
                 max_depth = t->max_depth;
+        }
+        if (!c.oom) {
+            append_job aj = {tasks, nv.v};
+            dp_parallel_for(threads, (uint32_t)ntasks, 1, append_run, &aj);
         }
         for (int i = 0; i < ntasks; i++)
             free(tasks[i].local.v);
