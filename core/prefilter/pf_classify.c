@@ -100,17 +100,37 @@ typedef struct comp_sums {
     double *vol, *area;
 } comp_sums;
 
-/* Sums each component's triangles, signed volume, area and edges, resolves each
- * triangle's patch to its root, and leaves cs->two[c] = 1 for a closed solid
- * component, else 0. Returns the number of closed components. */
+/* Sums each component's triangles and edges (and, where those say closed, its
+ * signed volume and area), resolves each triangle's patch to its root, and
+ * leaves cs->two[c] = 1 for a closed solid component, else 0. Returns the
+ * number of closed components. */
 static long find_closed_components(const dp_bvh *bvh, const pf_edges *pe, uint32_t *parent, uint32_t *pparent,
                                    comp_sums *cs)
 {
     uint32_t n = bvh->ntris;
     for (uint32_t t = 0; t < n; t++) {
-        uint32_t c = find(parent, t);
-        cs->tris[c]++;
+        cs->tris[find(parent, t)]++;
         pparent[t] = find(pparent, t);
+    }
+    for (uint32_t e = 0; e < pe->nref; e++) {
+        if (!(pe->first[e] & 1))
+            continue;
+        uint32_t c = find(parent, e / 3);
+        cs->edges[c]++;
+        cs->two[c] += (pe->first[e] & 2) != 0;
+    }
+    /* Volume and area only where the edges already say closed (foliage's
+     * two-triangle cards never are): cs->two becomes that flag. */
+    uint32_t candidates = 0;
+    for (uint32_t c = 0; c < n; c++) {
+        cs->two[c] = cs->tris[c] >= CLOSED_MIN_TRIS && cs->edges[c] > 0 &&
+                     (double)cs->two[c] >= CLOSED_EDGE_SHARE * (double)cs->edges[c];
+        candidates += cs->two[c];
+    }
+    for (uint32_t t = 0; candidates && t < n; t++) {
+        uint32_t c = find(parent, t);
+        if (!cs->two[c])
+            continue;
         /* Signed volume by the divergence theorem, from a point on the component
          * (its root triangle's first vertex), so it does not depend on where the
          * component sits and is 0 for any flat piece whatever its winding. */
@@ -120,18 +140,9 @@ static long find_closed_components(const dp_bvh *bvh, const pf_edges *pe, uint32
         cs->vol[c] += (double)v3_dot(a, v3_cross(b, d)) / 6.0;
         cs->area[c] += 0.5 * (double)v3_len(v3_cross(v3_sub(b, a), v3_sub(d, a)));
     }
-    for (uint32_t e = 0; e < pe->nref; e++) {
-        if (!(pe->first[e] & 1))
-            continue;
-        uint32_t c = find(parent, e / 3);
-        cs->edges[c]++;
-        cs->two[c] += (pe->first[e] & 2) != 0;
-    }
     long closed = 0;
-    for (uint32_t c = 0; c < n; c++) {
-        int is_closed = cs->tris[c] >= CLOSED_MIN_TRIS && cs->edges[c] > 0 &&
-                        (double)cs->two[c] >= CLOSED_EDGE_SHARE * (double)cs->edges[c] &&
-                        fabs(cs->vol[c]) > SOLID_MIN_VOLUME_RATIO * pow(cs->area[c], 1.5);
+    for (uint32_t c = 0; candidates && c < n; c++) {
+        int is_closed = cs->two[c] && fabs(cs->vol[c]) > SOLID_MIN_VOLUME_RATIO * pow(cs->area[c], 1.5);
         cs->two[c] = (uint32_t)is_closed; /* reuse: component is closed */
         closed += is_closed;
     }
@@ -272,8 +283,10 @@ long pf_analyze(const dp_bvh *bvh, uint8_t *flags, uint32_t *patch, int hc, int 
     join_by_shared_edges(bvh->tris, &pe, n, parent, pparent);
     closed = find_closed_components(bvh, &pe, parent, pparent, &cs);
     /* The edge and triangle counts are spent: their arrays hold each component's
-     * first and last triangle from here. */
-    if (flags && flag_nodes_holding_solids(bvh, parent, cs.two, cs.vol, cs.area, cs.edges, cs.tris, hc, flags) != 0)
+     * first and last triangle from here. With no closed component no node holds
+     * one, and the flags stay as they are. */
+    if (flags && closed > 0 &&
+        flag_nodes_holding_solids(bvh, parent, cs.two, cs.vol, cs.area, cs.edges, cs.tris, hc, flags) != 0)
         closed = -1;
 out:
     pf_edges_free(&pe);
