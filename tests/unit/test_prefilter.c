@@ -404,150 +404,59 @@ TEST(auto_classification_stops_closed_meshes_leaking_and_keeps_foliage_fast)
     CHECK(sp_auto >= 0.9 * sp_tr);
 }
 
-TEST(chord_transmittance_is_one_minus_alpha_on_the_mean_chord_and_stays_in_unit_interval)
+/* Checks every node's stop bound against its definition, walked top-down
+ * along the heavy path (the child with more triangles, ties left): the
+ * smallest squared diagonal of a translucent node on it. Returns the number
+ * of nodes whose bound differs; *above counts those with a bound above the
+ * smallest over their whole subtree (the minority subtrees the heavy path
+ * leaves out). */
+static uint32_t stop_bound_errors(const dp_scene *s, uint32_t *above)
 {
-    const float cube[3] = {1, 1, 1};
-    const float a = 0.6f;
-    /* Along an axis every chord through a cube is the mean chord V / A_B = 1. */
-    CHECK_NEAR(pf_chord_ratio(cube, v3(1, 0, 0), 2.0f, 3.0f), 1.0, 1e-6);
-    CHECK_NEAR(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, v3(0, -3, 0), 1.0f, 1.0f + 1.0f / 3), 0.4, 1e-6);
-    /* The main diagonal: chord sqrt 3, mean chord 1 / sqrt 3, so (1 - a)^3. */
-    dp_vec3 diag = v3_norm(v3(1, 1, 1));
-    CHECK_NEAR(pf_chord_ratio(cube, diag, 5.0f, 5.0f + sqrtf(3.0f)), 3.0, 1e-5);
-    CHECK_NEAR(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 5.0f + sqrtf(3.0f)), 0.064, 1e-5);
-    /* Scale-free in the direction's length. */
-    CHECK_NEAR(pf_chord_ratio(cube, v3(2, 2, 2), 5.0f, 5.0f + 0.5f), 3.0, 1e-5);
-    /* A corner grazed over a short chord sees little of the node. */
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 5.01f) > 0.98f);
-    /* The paper's rule, and the cases that fall back to it or to the ends. */
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_FLAT, a, cube, diag, 5.0f, 5.0f + sqrtf(3.0f)) == 1.0f - a);
-    const float flat[3] = {1, 0, 1};
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, flat, diag, 5.0f, 5.5f) == 1.0f - a);
-    CHECK(isnan(pf_chord_ratio(flat, diag, 5.0f, 5.5f)));
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 4.0f) == 1.0f - a);
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, diag, NAN, 4.0f) == 1.0f - a);
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, 0.0f, cube, diag, 5.0f, 6.0f) == 1.0f);
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, 1.0f, cube, diag, 5.0f, 6.0f) == 0.0f);
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, 0.5f, cube, diag, 0.0f, 1e30f) == exp2f(-16.0f));
-    /* Hostile values: always a number in [0, 1]. */
-    const float vals[] = {0.0f, 1e-38f, 1e-7f, 0.5f, 1.0f, 3e38f, INFINITY, -1.0f, NAN};
-    const int nv = (int)(sizeof vals / sizeof vals[0]);
-    for (int i = 0; i < nv; i++)
-        for (int j = 0; j < nv; j++)
-            for (int k = 0; k < nv; k++) {
-                const float e[3] = {vals[i], vals[j], 1.0f};
-                float T = pf_stop_transmittance(PF_TRANSMIT_CHORD, vals[k] < 1.0f ? 0.7f : vals[k], e,
-                                                v3(vals[j], 1.0f, vals[k]), vals[i], vals[k]);
-                CHECK_MSG(T >= 0.0f && T <= 1.0f, "T = %g for %g %g %g", T, vals[i], vals[j], vals[k]);
-            }
-}
-
-TEST(chord_ratio_averages_to_one_over_the_lines_through_a_box)
-{
-    /* Cauchy: over lines of one direction spread uniformly across a convex
-     * body's outline, the mean chord is V / A_B. So the stop rule's exponent
-     * averages to 1 and a node's stored opacity stays its mean. */
-    const float bmin[3] = {-1.0f, -0.25f, -0.5f}, bmax[3] = {1.0f, 0.25f, 0.5f};
-    const float e[3] = {2.0f, 0.5f, 1.0f};
-    dp_rng r = dp_rng_make(11, 0, 0);
-    for (int dir = 0; dir < 8; dir++) {
-        dp_vec3 d = v3_norm(v3(dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f));
-        dp_vec3 u = v3_norm(v3_cross(d, fabsf(d.x) < 0.9f ? v3(1, 0, 0) : v3(0, 1, 0))), w = v3_cross(d, u);
-        double sum = 0;
-        int hits = 0;
-        for (int i = 0; i < 200000; i++) {
-            float pu = (dp_rng_float(&r) - 0.5f) * 3.0f, pw = (dp_rng_float(&r) - 0.5f) * 3.0f;
-            dp_ray ray;
-            memset(&ray, 0, sizeof ray);
-            ray.o = v3_add(v3_add(v3_mul(u, pu), v3_mul(w, pw)), v3_mul(d, -10.0f));
-            ray.d = d;
-            ray.tmax = 100;
-            float t0, t1;
-            if (!dp_ray_box(&ray, bmin, bmax, &t0, &t1))
-                continue;
-            float x = pf_chord_ratio(e, d, t0, t1);
-            CHECK(x >= 0.0f && x <= 16.0f);
-            sum += x;
-            hits++;
+    const dp_bvh *b = &s->bvh;
+    const dp_prefilter *pf = &s->pf;
+    uint32_t *tris = malloc(sizeof *tris * b->nnodes);
+    float *sub_min = malloc(sizeof *sub_min * b->nnodes);
+    for (uint32_t i = b->nnodes; i-- > 0;) { /* children after parents */
+        const bvh_node *nd = &b->nodes[i];
+        float self = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
+        tris[i] = bvh_is_leaf(nd) ? nd->count : tris[nd->first] + tris[nd->first + 1];
+        sub_min[i] = bvh_is_leaf(nd) ? self : fminf(self, fminf(sub_min[nd->first], sub_min[nd->first + 1]));
+    }
+    uint32_t bad = 0;
+    *above = 0;
+    for (uint32_t i = 0; i < b->nnodes; i++) {
+        float want = INFINITY;
+        for (uint32_t j = i;;) { /* the heavy path from i */
+            const bvh_node *nd = &b->nodes[j];
+            if (!(pf->flags[j] & PF_FLAG_OPAQUE))
+                want = fminf(want, bvh_node_d2(nd));
+            if (bvh_is_leaf(nd))
+                break;
+            j = tris[nd->first] >= tris[nd->first + 1] ? nd->first : nd->first + 1;
         }
-        CHECK(hits > 10000);
-        CHECK_NEAR(sum / hits, 1.0, 0.01);
+        bad += !(pf->stop_d2[i] == want && pf->stop_d2[i] >= sub_min[i]);
+        *above += pf->stop_d2[i] > sub_min[i];
     }
-}
-
-/* Mean of a render of s at `rays` rays in mode m (prefiltered with transmittance t). */
-static double mean_render(dp_scene *s, int effect, int mode, int transmit, int rays)
-{
-    dp_render_params p;
-    dp_render_defaults(s, &p);
-    p.effect = effect;
-    p.mode = mode;
-    p.traverse.transmittance = transmit;
-    p.width = p.height = 24;
-    p.spp = 4;
-    p.rays = rays;
-    p.threads = 2;
-    float *px = h_render(s, &p, NULL);
-    double m = 0;
-    for (int i = 0; i < 24 * 24; i++)
-        m += px[i];
-    free(px);
-    return m / (24 * 24);
-}
-
-TEST(chord_transmittance_removes_most_of_the_dark_bias_of_wide_rays_through_hair_and_grass)
-{
-    /* Wide rays stop at big nodes: composited flat, a node darkens a ray that
-     * grazes its corner as much as one through its middle, and rays leaving a
-     * surface next to a node mostly graze. The chord rule keeps the mean. */
-    const char *scenes[] = {
-        "{\"geometry\":[{\"procedural\":\"hair\",\"strands\":5000,\"seed\":5},"
-        "{\"procedural\":\"ground\",\"size\":8,\"y\":-1.2}],"
-        "\"camera\":{\"eye\":[0,1,4.5],\"look_at\":[0,-0.3,0],\"fov_deg\":45},\"effects\":[\"ao\"],"
-        "\"ao\":{\"distance\":1}}",
-        "{\"geometry\":[{\"procedural\":\"grass\",\"blades\":20000,\"size\":2,\"seed\":3,\"opacity\":0.85},"
-        "{\"procedural\":\"ground\",\"size\":4}],"
-        "\"camera\":{\"eye\":[0,0.8,1.2],\"look_at\":[0,0.1,0],\"fov_deg\":40},\"effects\":[\"ao\"],"
-        "\"ao\":{\"distance\":0.3}}"};
-    const char *names[] = {"hair", "grass"};
-    for (int i = 0; i < 2; i++) {
-        dp_scene *s = h_scene_pf(scenes[i]);
-        double ref = mean_render(s, DP_AO, DP_MODE_ORDINARY, PF_TRANSMIT_CHORD, 256);
-        double chord = mean_render(s, DP_AO, DP_MODE_PREFILTERED, PF_TRANSMIT_CHORD, 9) - ref;
-        double flat = mean_render(s, DP_AO, DP_MODE_PREFILTERED, PF_TRANSMIT_FLAT, 9) - ref;
-        printf("    %s AO, 9 rays, bias against ordinary at 256: chord %+.4f, flat %+.4f\n", names[i], chord, flat);
-        /* Measured: hair +0.0005 against -0.0102, grass -0.0142 against -0.0247
-         * (grass keeps part of its bias). */
-        CHECK_MSG(fabs(chord) < 0.65 * fabs(flat), "%s: chord %+.4f vs flat %+.4f", names[i], chord, flat);
-        if (i == 0)
-            CHECK_MSG(fabs(chord) < 0.003, "hair: chord bias %+.4f", chord);
-        dp_scene_free(s);
-    }
+    free(tris);
+    free(sub_min);
+    return bad;
 }
 
 /* Where no ray can stop (a closed mesh classified opaque, so every node below
  * its top is opaque), a prefiltered ray does exactly an ordinary ray's work:
  * the same node visits, triangle tests and image, bit for bit. And the stop
- * bound of every node is the smallest squared diagonal among the translucent
- * nodes of its subtree. */
+ * bound of every node is the smallest squared diagonal of a translucent node
+ * on its heavy path, so a subtree whose minority alone could stop is traced
+ * exactly too. */
 TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
 {
     dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":14}],"
                              "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,3,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
                              "\"effects\":[\"shadow\",\"ao\"]}");
-    const dp_bvh *b = &s->bvh;
     const dp_prefilter *pf = &s->pf;
     CHECK(pf->opaque_nodes > pf->translucent_nodes);
-    for (uint32_t i = b->nnodes; i-- > 0;) {
-        const bvh_node *nd = &b->nodes[i];
-        float self = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
-        float want = self;
-        if (!bvh_is_leaf(nd)) {
-            want = fminf(want, pf->stop_d2[nd->first]);
-            want = fminf(want, pf->stop_d2[nd->first + 1]);
-        }
-        CHECK(pf->stop_d2[i] == want);
-    }
+    uint32_t above;
+    CHECK(stop_bound_errors(s, &above) == 0);
     for (int effect = 0; effect < 2; effect++) {
         dp_render_params p;
         dp_render_defaults(s, &p);
@@ -569,6 +478,39 @@ TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
         free(o);
         free(q);
     }
+    dp_scene_free(s);
+}
+
+/* On a tree over a ground, the bounds follow the heavy path: some subtrees
+ * (a leaf cluster beside a larger one, the ground beside the tree) get a
+ * bound above their subtree's smallest, and wide AO rays still stop in the
+ * canopy, with the image within the prefiltered bias of the ordinary one. */
+TEST(stop_bounds_follow_the_heavy_path_and_wide_rays_still_stop)
+{
+    dp_scene *s = h_scene_pf(TREE(20000));
+    uint32_t above;
+    CHECK(stop_bound_errors(s, &above) == 0);
+    printf("    tree: %u of %u nodes bounded above their subtree's smallest\n", above, s->bvh.nnodes);
+    CHECK(above > 0);
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.effect = 1; /* ao */
+    p.width = 32;
+    p.height = 24;
+    p.spp = 4;
+    p.rays = 4;
+    p.threads = 2;
+    dp_render_stats so, sp;
+    p.mode = DP_MODE_ORDINARY;
+    float *o = h_render(s, &p, &so);
+    p.mode = DP_MODE_PREFILTERED;
+    float *q = h_render(s, &p, &sp);
+    printf("    ao, 4 rays: %.2f stops per ray, mean difference %+.4f\n",
+           (double)sp.terminated_at_nodes / (double)sp.occlusion_rays, mean_diff(q, o, 32 * 24));
+    CHECK(sp.terminated_at_nodes > sp.occlusion_rays / 2);
+    CHECK(fabs(mean_diff(q, o, 32 * 24)) < 0.02);
+    free(o);
+    free(q);
     dp_scene_free(s);
 }
 
