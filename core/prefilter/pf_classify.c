@@ -34,13 +34,6 @@
  * 9.4 (so they stay exactly as opaque as before), tube hair about 125. */
 #define SOLID_THICKNESS_SPAN 16.0
 
-static inline uint64_t mix(uint64_t z)
-{
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-    return z ^ (z >> 31);
-}
-
 static uint32_t find(uint32_t *parent, uint32_t x)
 {
     while (parent[x] != x) {

@@ -1,14 +1,14 @@
 /* pf_edges.c - shared edges by partitioned hashing, in parallel.
  *
- * One hash table over every vertex and edge of a 2M-triangle scene is 512 MB
- * of slots, each probe a cache miss, walked by one thread. Instead (as a
+ * One hash table over every vertex and edge of a 2M-triangle scene would be
+ * 512 MB of slots, each probe a cache miss, on one thread. So (as a
  * partitioned hash join does) the references are first split by the top bits
  * of their hash into buckets of about BUCKET_REFS, stably (a counting sort:
  * each bucket keeps triangle order), and every bucket is then matched on its
  * own in a small table that stays in cache, buckets in parallel. A bucket
  * holds every reference of any key it holds, so what each bucket finds (the
- * first and second triangle of an edge, its count) is what the one table
- * found, whatever thread runs it. The partition carries each reference's key
+ * first and second triangle of an edge, its count) is what one table over all
+ * would find, whatever thread runs it. The partition carries each reference's key
  * with it, so a bucket reads its references in a row instead of fetching
  * each one's triangle. Vertices weld by their exact bits (as memcmp compares
  * them); a welded vertex is named by a number unique across buckets (its
@@ -21,18 +21,12 @@
 #include <string.h>
 
 #include "core/util/parallel.h"
+#include "core/util/sampling.h"
 
 #define BUCKET_REFS 16384u  /* references per bucket, aimed at: its table (16 bytes a slot, under half full) fits L2 */
 #define MAX_BUCKET_BITS 14  /* at most 16384 buckets */
 #define CHUNK_REFS 65536u   /* references per partitioning work item, at least */
 #define MAX_CHUNKS 1024u
-
-static inline uint64_t mix(uint64_t z)
-{
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-    return z ^ (z >> 31);
-}
 
 /* A reference with its key: vertices, the position's bits (x, y in key, z)
  * | edges, the ends' numbers (key; z 0). As a table slot, id is the vertex's
@@ -82,7 +76,7 @@ static inline rec ref_rec(const edge_job *J, uint32_t r)
     return x;
 }
 
-static inline uint64_t rec_hash(const rec *x) { return mix(x->key ^ mix(x->z)); }
+static inline uint64_t rec_hash(const rec *x) { return dp_mix64(x->key ^ dp_mix64(x->z)); }
 
 static inline uint32_t bucket_of(const edge_job *J, uint64_t h)
 {
