@@ -447,7 +447,9 @@ static void build_local(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin
 static void *subtree_main(void *arg)
 {
     subtree_task *t = arg;
-    if (nodevec_reserve(&t->local, 1)) {
+    /* a binary tree over m triangles has at most 2m - 1 nodes: reserved at
+     * once, it never moves (pages never written stay unmapped) */
+    if (nodevec_reserve(&t->local, 2 * (t->end - t->begin) - 1)) {
         t->local.n = 1;
         build_local(t->ctx, &t->local, 0, t->begin, t->end, t->depth, &t->box, &t->cb, &t->max_depth);
     } else {
