@@ -218,6 +218,10 @@ static double shadow_mean(const dp_scene *s, dp_mode mode, float lambda, uint64_
     p.threads = 2;
     if (lambda > 0)
         p.traverse.lambda = lambda;
+    /* The cards float within their own size of the ground they shade: with
+     * shadow rays' default near (2 diagonals) no ray would stop at them, and
+     * these tests are about what a stop reads. */
+    p.traverse.near = 0.0f;
     dp_render_stats st;
     float *px = h_render(s, &p, &st);
     double sum = 0;

@@ -264,17 +264,23 @@ TEST(converged_prefiltered_renders_agree_with_ordinary_within_0_02)
         }
 }
 
+/* Per-pixel variance over seeds at 4 shadow rays: ordinary, prefiltered with
+ * near 0 (stops anywhere, the paper's rule) and with the default near (2 for
+ * shadow rays), which gives up part of the cut next to the origin for less
+ * bias (shadow_rays_do_not_stop_at_nodes_next_to_their_origin). */
 TEST(prefiltered_variance_across_seeds_is_lower_at_equal_rays)
 {
     dp_scene *s = h_scene_pf(TREE(100000));
     const int n = 24 * 24, seeds = 6;
-    double var[2];
-    for (int m = 0; m < 2; m++) {
+    double var[3];
+    for (int m = 0; m < 3; m++) {
         double *sum = calloc(n, sizeof *sum), *sq = calloc(n, sizeof *sq);
         for (int k = 0; k < seeds; k++) {
             dp_render_params p;
             dp_render_defaults(s, &p);
             p.mode = m == 0 ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
+            if (m == 1)
+                p.traverse.near = 0.0f;
             p.width = p.height = 24;
             p.spp = 1;
             p.rays = 4;
@@ -294,8 +300,10 @@ TEST(prefiltered_variance_across_seeds_is_lower_at_equal_rays)
         free(sum);
         free(sq);
     }
-    printf("    per-pixel variance, 4 rays: ordinary %.5f, prefiltered %.5f\n", var[0], var[1]);
+    printf("    per-pixel variance, 4 rays: ordinary %.5f, prefiltered %.5f (near 0), %.5f (default)\n", var[0], var[1],
+           var[2]);
     CHECK(var[1] < 0.5 * var[0]);
+    CHECK(var[2] < 0.6 * var[0]);
     dp_scene_free(s);
 }
 
