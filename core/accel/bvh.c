@@ -18,6 +18,7 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -128,7 +129,7 @@ typedef struct build_ctx {
     const dp_tri *tris; /* the input */
     dp_tri *out;       /* the triangles in leaf order (bvh->tris) */
     int threads;
-    int oom;
+    atomic_int oom;    /* set by any thread that runs out of memory */
 } build_ctx;
 
 typedef struct subtree_task {
@@ -431,7 +432,7 @@ static void build_local(build_ctx *c, nodevec *nv, uint32_t node, uint32_t begin
         return;
     }
     if (!nodevec_reserve(nv, 2)) {
-        c->oom = 1;
+        atomic_store(&c->oom, 1);
         nv->v[node].first = begin;
         nv->v[node].count = end - begin;
         return;
@@ -453,7 +454,7 @@ static void *subtree_main(void *arg)
         t->local.n = 1;
         build_local(t->ctx, &t->local, 0, t->begin, t->end, t->depth, &t->box, &t->cb, &t->max_depth);
     } else {
-        t->ctx->oom = 1;
+        atomic_store(&t->ctx->oom, 1);
     }
     return NULL;
 }
@@ -551,7 +552,8 @@ static void top_number(build_ctx *c, nodevec *nv, const top_item *items, int it,
     if (t->depth > *max_depth)
         *max_depth = t->depth;
     if (t->mid == 0 || !nodevec_reserve(nv, 2)) {
-        c->oom |= t->mid != 0;
+        if (t->mid != 0)
+            atomic_store(&c->oom, 1);
         nv->v[node].first = t->begin;
         nv->v[node].count = t->end - t->begin;
         return;
@@ -673,11 +675,11 @@ dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int thread
         dp_parallel_for(threads, (uint32_t)ntasks, 1, subtrees_run, tasks);
         /* Append each subtree's nodes in task order (placed here, copied on the
          * threads), relocating child indices. */
-        for (int i = 0; i < ntasks && !c.oom; i++) {
+        for (int i = 0; i < ntasks && !atomic_load(&c.oom); i++) {
             subtree_task *t = &tasks[i];
             uint32_t extra = t->local.n - 1;
             if (!nodevec_reserve(&nv, extra)) {
-                c.oom = 1;
+                atomic_store(&c.oom, 1);
                 break;
             }
             t->base = nv.n - 1; /* local index k >= 1 goes to base + k */
@@ -685,14 +687,14 @@ dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int thread
             if (t->max_depth > max_depth)
                 max_depth = t->max_depth;
         }
-        if (!c.oom) {
+        if (!atomic_load(&c.oom)) {
             append_job aj = {tasks, nv.v};
             dp_parallel_for(threads, (uint32_t)ntasks, 1, append_run, &aj);
         }
         for (int i = 0; i < ntasks; i++)
             free(tasks[i].local.v);
     }
-    if (c.oom)
+    if (atomic_load(&c.oom))
         goto oom;
     dp_parallel_for(threads, n, 65536, reorder_run, &c);
     bvh->nodes = nv.v;

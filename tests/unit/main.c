@@ -50,6 +50,15 @@ int t_failed(void) { return failed_here; }
 
 int t_lost(void) { return nlost; }
 
+static t_fn cleanups[8];
+static int ncleanups;
+
+void t_cleanup(t_fn fn)
+{
+    if (ncleanups < 8)
+        cleanups[ncleanups++] = fn;
+}
+
 
 int main(int argc, char **argv)
 {
@@ -74,6 +83,8 @@ int main(int argc, char **argv)
         if (pid == 0) {
             failed_here = 0;
             tests[i].fn();
+            while (ncleanups > 0)
+                cleanups[--ncleanups]();
             fflush(stdout);
             fflush(stderr);
             _exit(failed_here ? 1 : 0);

@@ -12,6 +12,9 @@ void t_fail(const char *file, int line, const char *fmt, ...) __attribute__((for
 int t_failed(void);
 /* Registrations refused because the registry was full (the run fails if any). */
 int t_lost(void);
+/* Runs fn when the current test's process ends, passed or failed (temporary
+ * files); at most 8 a test. */
+void t_cleanup(t_fn fn);
 
 #define TEST(name)                                                           \
     static void test_##name(void);                                           \

@@ -2,6 +2,9 @@
  * texels, mask vs blend, UV wrap and clamp, channels, camera rays, the exact
  * mean coverage of a UV triangle, the prefilter's estimate weighted by it,
  * and bad textures refused with the field named. */
+#define _XOPEN_SOURCE 700
+#include <errno.h>
+#include <ftw.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,16 +19,31 @@
 #include "helpers.h"
 #include "test.h"
 
-/* A fresh folder for this test's files (the test runs in its own process). */
+static char tmp_dir[64];
+
+static int remove_entry(const char *path, const struct stat *sb, int flag, struct FTW *ftw)
+{
+    (void)sb, (void)flag, (void)ftw;
+    return remove(path) != 0 && errno != ENOENT;
+}
+
+/* Removes the folder and everything in it (t_cleanup: when the test ends). */
+static void tmpdir_remove(void)
+{
+    nftw(tmp_dir, remove_entry, 8, FTW_DEPTH | FTW_PHYS);
+}
+
+/* A fresh folder for this test's files (the test runs in its own process),
+ * removed when it ends. */
 static const char *tmpdir(void)
 {
-    static char dir[64];
-    if (!dir[0]) {
-        snprintf(dir, sizeof dir, "/tmp/dapple_alpha_XXXXXX");
-        if (!mkdtemp(dir))
+    if (!tmp_dir[0]) {
+        snprintf(tmp_dir, sizeof tmp_dir, "/tmp/dapple_alpha_XXXXXX");
+        if (!mkdtemp(tmp_dir))
             abort();
+        t_cleanup(tmpdir_remove);
     }
-    return dir;
+    return tmp_dir;
 }
 
 /* Writes a w x h RGBA PNG named name in tmpdir whose alpha is a[i] (colour grey); returns its path. */
