@@ -46,14 +46,12 @@ const char *pf_transmittance_name(int t) { return t == PF_TRANSMIT_FLAT ? "flat"
 
 int pf_roulette_survives(uint64_t key, unsigned n, float T)
 {
-    uint64_t h = dp_mix64(key ^ (0x243f6a8885a308d3ull * (uint64_t)n));
-    return (float)(h >> 40) * 0x1.0p-24f * PF_ROULETTE_T < T;
+    return dp_unit_float(dp_mix64(key ^ (0x243f6a8885a308d3ull * (uint64_t)n))) * PF_ROULETTE_T < T;
 }
 
 float pf_blend_scale(uint64_t key, float band)
 {
-    uint64_t h = dp_mix64(key ^ 0x510e527fade682d1ull);
-    return 1.0f - (float)(h >> 40) * 0x1.0p-24f * band;
+    return 1.0f - dp_unit_float(dp_mix64(key ^ 0x510e527fade682d1ull)) * band;
 }
 
 /* The chord ratio l / lbar = (t1 - t0) |d| A_B(d / |d|) / V = (t1 - t0) sum_i |d_i| / e_i

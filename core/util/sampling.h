@@ -36,8 +36,12 @@ static inline uint64_t dp_rng_u64(dp_rng *r) { return dp_mix64(r->key + (++r->n)
 
 static inline uint32_t dp_rng_u32(dp_rng *r) { return (uint32_t)(dp_rng_u64(r) >> 32); }
 
-/* Uniform in [0, 1): 24 random mantissa bits, so 1.0f is never returned. */
-static inline float dp_rng_float(dp_rng *r) { return (float)(dp_rng_u64(r) >> 40) * 0x1.0p-24f; }
+/* A 64-bit hash as a float uniform in [0, 1): its top 24 bits, so 1.0f is
+ * never returned. */
+static inline float dp_unit_float(uint64_t h) { return (float)(h >> 40) * 0x1.0p-24f; }
+
+/* Uniform in [0, 1) from the stream (dp_unit_float of its next draw). */
+static inline float dp_rng_float(dp_rng *r) { return dp_unit_float(dp_rng_u64(r)); }
 
 /* Sample s of a correlated multi-jittered pattern of n points in [0,1)^2
  * (Kensler 2013, "Correlated Multi-Jittered Sampling"): stratified in 2D and in
