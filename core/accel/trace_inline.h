@@ -14,6 +14,7 @@
 #define DP_BOX_SSE 1 /* box_interval on four lanes (x, y, z, unused) */
 #endif
 
+#include "bvhw.h" /* BVHW_WIDTH: the wide node planes of ray_pre */
 #include "trace.h"
 
 /* pbrt's gamma(n) = n u / (1 - n u), u = 2^-24. */
@@ -28,6 +29,10 @@ typedef struct ray_pre {
     int kx, ky, kz;
     float sx, sy, sz;
     int neg[3];
+    /* Wide-node slab planes (bvhw_node, offsets in floats from the node): the
+     * entry plane of axis k is hi[k] where the direction is negative, else lo[k],
+     * and the exit plane the other; chosen once per ray, not per node visit. */
+    int wnear[3], wfar[3];
 #ifdef DP_BOX_SSE
     __m128 o4, inv4, neg4; /* o and inv by lane; neg4: all ones where the direction is negative */
 #endif
@@ -40,6 +45,8 @@ static inline void ray_prepare(const dp_ray *r, ray_pre *p)
     for (int i = 0; i < 3; i++) {
         p->inv[i] = 1.0f / d[i]; /* +-inf for a zero component; the slab test copes */
         p->neg[i] = signbit(d[i]) != 0;
+        p->wnear[i] = (p->neg[i] ? 3 * BVHW_WIDTH : 0) + i * BVHW_WIDTH;
+        p->wfar[i] = (p->neg[i] ? 0 : 3 * BVHW_WIDTH) + i * BVHW_WIDTH;
     }
 #ifdef DP_BOX_SSE
     p->o4 = _mm_setr_ps(r->o.x, r->o.y, r->o.z, 0.0f);

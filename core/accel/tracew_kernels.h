@@ -17,6 +17,7 @@
 
 #include <assert.h>
 #include <math.h>
+#include <stddef.h>
 
 #include "bvh.h"
 #include "isa.h"
@@ -51,6 +52,10 @@ _Static_assert(DP_ISA_SCALAR == 0 && DP_ISA_SSE2 == 1 && DP_ISA_AVX2 == 2 && DP_
 
 /* ---- children slab tests ---- */
 
+/* The W child planes at float offset off of node n (ray_pre.wnear, .wfar). */
+_Static_assert(offsetof(bvhw_node, lo) == 0 && offsetof(bvhw_node, hi) == 3 * W * sizeof(float), "slab plane offsets");
+static inline const float *nodew_plane(const bvhw_node *n, int off) { return (const float *)n + off; }
+
 /* Clamped to the ray's extent [0, tmax]: bit i set if child i is hit, with its
  * entry distance in tn[i]. Unclamped (raw): the intervals [t0[i], t1[i]]
  * (t0 < 0 with the origin inside); bit i set if the line meets child i within
@@ -63,8 +68,8 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
     for (int i = 0; i < W; i++) {
         float lo_t = raw ? -INFINITY : 0.0f, hi_t = raw ? INFINITY : tmax;
         for (int k = 0; k < 3; k++) {
-            float lo = ((r->neg[k] ? n->hi : n->lo)[k][i] - o[k]) * r->inv[k];
-            float hi = ((r->neg[k] ? n->lo : n->hi)[k][i] - o[k]) * r->inv[k];
+            float lo = (nodew_plane(n, r->wnear[k])[i] - o[k]) * r->inv[k];
+            float hi = (nodew_plane(n, r->wfar[k])[i] - o[k]) * r->inv[k];
             hi *= DP_SLAB_FAR_SCALE;
             lo_t = lo > lo_t ? lo : lo_t;
             hi_t = hi < hi_t ? hi : hi_t;
@@ -86,8 +91,8 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
         __m128 lo_t = raw ? _mm_set1_ps(-INFINITY) : zero, hi_t = raw ? _mm_set1_ps(INFINITY) : tmax4;
         for (int k = 0; k < 3; k++) {
             __m128 ok = _mm_set1_ps(o[k]), ik = _mm_set1_ps(r->inv[k]);
-            __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(&(r->neg[k] ? n->hi : n->lo)[k][c]), ok), ik);
-            __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(&(r->neg[k] ? n->lo : n->hi)[k][c]), ok), ik);
+            __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(nodew_plane(n, r->wnear[k]) + c), ok), ik);
+            __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(nodew_plane(n, r->wfar[k]) + c), ok), ik);
             hi = _mm_mul_ps(hi, scale);
             lo_t = _mm_max_ps(lo, lo_t);
             hi_t = _mm_min_ps(hi, hi_t);
@@ -110,8 +115,8 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
     __m256 lo_t = raw ? _mm256_set1_ps(-INFINITY) : zero, hi_t = raw ? _mm256_set1_ps(INFINITY) : tmax8;
     for (int k = 0; k < 3; k++) {
         __m256 ok = _mm256_set1_ps(o[k]), ik = _mm256_set1_ps(r->inv[k]);
-        __m256 lo = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps((r->neg[k] ? n->hi : n->lo)[k]), ok), ik);
-        __m256 hi = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps((r->neg[k] ? n->lo : n->hi)[k]), ok), ik);
+        __m256 lo = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(nodew_plane(n, r->wnear[k])), ok), ik);
+        __m256 hi = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(nodew_plane(n, r->wfar[k])), ok), ik);
         hi = _mm256_mul_ps(hi, scale);
         lo_t = _mm256_max_ps(lo, lo_t);
         hi_t = _mm256_min_ps(hi, hi_t);
@@ -366,29 +371,121 @@ static inline int push_sorted(const bvhw *w, uint32_t *stack, float *stack_t, in
     return sp;
 }
 
+#if TRACEW_ISA >= 2 && W == 8
+/* push_any's order: entry m lists the set bits of m from the highest down,
+ * one slot a nibble (generated: for each m, the slots i = 7..0 with bit i set,
+ * the first in bits 0-3). */
+static const uint32_t push_any_order[256] = {
+    0x00000000u, 0x00000000u, 0x00000001u, 0x00000001u, 0x00000002u, 0x00000002u, 0x00000012u, 0x00000012u,
+    0x00000003u, 0x00000003u, 0x00000013u, 0x00000013u, 0x00000023u, 0x00000023u, 0x00000123u, 0x00000123u,
+    0x00000004u, 0x00000004u, 0x00000014u, 0x00000014u, 0x00000024u, 0x00000024u, 0x00000124u, 0x00000124u,
+    0x00000034u, 0x00000034u, 0x00000134u, 0x00000134u, 0x00000234u, 0x00000234u, 0x00001234u, 0x00001234u,
+    0x00000005u, 0x00000005u, 0x00000015u, 0x00000015u, 0x00000025u, 0x00000025u, 0x00000125u, 0x00000125u,
+    0x00000035u, 0x00000035u, 0x00000135u, 0x00000135u, 0x00000235u, 0x00000235u, 0x00001235u, 0x00001235u,
+    0x00000045u, 0x00000045u, 0x00000145u, 0x00000145u, 0x00000245u, 0x00000245u, 0x00001245u, 0x00001245u,
+    0x00000345u, 0x00000345u, 0x00001345u, 0x00001345u, 0x00002345u, 0x00002345u, 0x00012345u, 0x00012345u,
+    0x00000006u, 0x00000006u, 0x00000016u, 0x00000016u, 0x00000026u, 0x00000026u, 0x00000126u, 0x00000126u,
+    0x00000036u, 0x00000036u, 0x00000136u, 0x00000136u, 0x00000236u, 0x00000236u, 0x00001236u, 0x00001236u,
+    0x00000046u, 0x00000046u, 0x00000146u, 0x00000146u, 0x00000246u, 0x00000246u, 0x00001246u, 0x00001246u,
+    0x00000346u, 0x00000346u, 0x00001346u, 0x00001346u, 0x00002346u, 0x00002346u, 0x00012346u, 0x00012346u,
+    0x00000056u, 0x00000056u, 0x00000156u, 0x00000156u, 0x00000256u, 0x00000256u, 0x00001256u, 0x00001256u,
+    0x00000356u, 0x00000356u, 0x00001356u, 0x00001356u, 0x00002356u, 0x00002356u, 0x00012356u, 0x00012356u,
+    0x00000456u, 0x00000456u, 0x00001456u, 0x00001456u, 0x00002456u, 0x00002456u, 0x00012456u, 0x00012456u,
+    0x00003456u, 0x00003456u, 0x00013456u, 0x00013456u, 0x00023456u, 0x00023456u, 0x00123456u, 0x00123456u,
+    0x00000007u, 0x00000007u, 0x00000017u, 0x00000017u, 0x00000027u, 0x00000027u, 0x00000127u, 0x00000127u,
+    0x00000037u, 0x00000037u, 0x00000137u, 0x00000137u, 0x00000237u, 0x00000237u, 0x00001237u, 0x00001237u,
+    0x00000047u, 0x00000047u, 0x00000147u, 0x00000147u, 0x00000247u, 0x00000247u, 0x00001247u, 0x00001247u,
+    0x00000347u, 0x00000347u, 0x00001347u, 0x00001347u, 0x00002347u, 0x00002347u, 0x00012347u, 0x00012347u,
+    0x00000057u, 0x00000057u, 0x00000157u, 0x00000157u, 0x00000257u, 0x00000257u, 0x00001257u, 0x00001257u,
+    0x00000357u, 0x00000357u, 0x00001357u, 0x00001357u, 0x00002357u, 0x00002357u, 0x00012357u, 0x00012357u,
+    0x00000457u, 0x00000457u, 0x00001457u, 0x00001457u, 0x00002457u, 0x00002457u, 0x00012457u, 0x00012457u,
+    0x00003457u, 0x00003457u, 0x00013457u, 0x00013457u, 0x00023457u, 0x00023457u, 0x00123457u, 0x00123457u,
+    0x00000067u, 0x00000067u, 0x00000167u, 0x00000167u, 0x00000267u, 0x00000267u, 0x00001267u, 0x00001267u,
+    0x00000367u, 0x00000367u, 0x00001367u, 0x00001367u, 0x00002367u, 0x00002367u, 0x00012367u, 0x00012367u,
+    0x00000467u, 0x00000467u, 0x00001467u, 0x00001467u, 0x00002467u, 0x00002467u, 0x00012467u, 0x00012467u,
+    0x00003467u, 0x00003467u, 0x00013467u, 0x00013467u, 0x00023467u, 0x00023467u, 0x00123467u, 0x00123467u,
+    0x00000567u, 0x00000567u, 0x00001567u, 0x00001567u, 0x00002567u, 0x00002567u, 0x00012567u, 0x00012567u,
+    0x00003567u, 0x00003567u, 0x00013567u, 0x00013567u, 0x00023567u, 0x00023567u, 0x00123567u, 0x00123567u,
+    0x00004567u, 0x00004567u, 0x00014567u, 0x00014567u, 0x00024567u, 0x00024567u, 0x00124567u, 0x00124567u,
+    0x00034567u, 0x00034567u, 0x00134567u, 0x00134567u, 0x00234567u, 0x00234567u, 0x01234567u, 0x01234567u,
+};
+#endif
+
+/* Pushes the children of mask in descending slot order, so the lowest slot
+ * is popped first, and starts loading each: the order of occlusion rays,
+ * whose product of crossings is the same in any order up to rounding and
+ * whose early end needs any blocking layer, not the nearest (Embree's any-hit
+ * traversal does not sort either). Without the sort's insertion loop the push
+ * has no data-dependent branch on the AVX paths (a permute by a table), and
+ * the lowest slot first met fewer nodes than the highest on grass AO (README). */
+static inline int push_any(const bvhw *w, uint32_t *stack, int sp, const bvhw_node *n, int mask)
+{
+    const int k = __builtin_popcount((unsigned)mask);
+    assert(sp + k <= BVHW_STACK); /* and the stack has W words of slack for the 8-word store */
+#if TRACEW_ISA >= 2 && W == 8
+    const __m256i idx = _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32((int)push_any_order[mask]),
+                                                           _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28)),
+                                         _mm256_set1_epi32(7));
+    _mm256_storeu_si256((__m256i *)(stack + sp),
+                        _mm256_permutevar8x32_epi32(_mm256_loadu_si256((const __m256i *)n->child), idx));
+#else
+    for (int j = sp; mask; j++) {
+        int i = 31 - __builtin_clz((unsigned)mask);
+        mask &= ~(1 << i);
+        stack[j] = n->child[i];
+    }
+#endif
+    for (int j = sp; j < sp + k; j++)
+        bvhw_prefetch(w, stack[j]);
+    return sp + k;
+}
+
+/* Bit i set where child slot i holds a leaf (or is empty: an empty slot's
+ * box misses every ray, so a hit mask never has it). */
+static inline int nodew_leaves(const bvhw_node *n)
+{
+#if TRACEW_ISA >= 2 && W == 8
+    return _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_loadu_si256((const __m256i *)n->child)));
+#else
+    int m = 0;
+    for (int i = 0; i < W; i++)
+        m |= (int)(n->child[i] >> 31) << i;
+    return m;
+#endif
+}
+
 /* The subtree under child word c traced as an ordinary ray traces it (every
- * crossing composited, children nearest first), into *T: the ordinary
- * transmittance traversal, and the prefiltered one's where no node below can
- * stop. Returns 1 when T fell below DP_T_CUTOFF (then *T = 0). */
+ * crossing composited) into *T: the ordinary transmittance traversal, and the
+ * prefiltered one's where no node below can stop. At each wide node the hit
+ * leaves are composited at once and only the inner children are pushed, so
+ * what is popped is always a node (no leaf-or-node branch a visit). Returns 1
+ * when T fell below DP_T_CUTOFF (then *T = 0). */
 static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pre *r, uint32_t skip, float tmax,
                                          float *T, uint64_t *visits, uint64_t *tests)
 {
-    uint32_t stack[BVHW_STACK];
+    if (bvhw_is_leaf(c)) {
+        (*visits)++;
+        return leafw_transmittance(w, c, r, skip, tmax, T, tests, 0);
+    }
+    uint32_t stack[BVHW_STACK + W];
     int sp = 0;
     stack[sp++] = c;
     while (sp > 0) {
-        uint32_t e = stack[--sp];
+        const bvhw_node *n = &w->nodes[stack[--sp]];
         (*visits)++;
-        if (bvhw_is_leaf(e)) {
-            if (leafw_transmittance(w, e, r, skip, tmax, T, tests, 0))
-                return 1;
-            continue;
-        }
-        const bvhw_node *n = &w->nodes[e];
         float tn[W];
         int m = nodew_clamped(n, r, tmax, tn);
-        if (m)
-            sp = push_sorted(w, stack, NULL, sp, n, m, tn);
+        int leaves = m & nodew_leaves(n);
+        sp = push_any(w, stack, sp, n, m & ~leaves);
+        for (int l = leaves; l; l &= l - 1)
+            bvhw_prefetch(w, n->child[__builtin_ctz((unsigned)l)]);
+        while (leaves) {
+            int i = __builtin_ctz((unsigned)leaves);
+            leaves &= leaves - 1;
+            (*visits)++;
+            if (leafw_transmittance(w, n->child[i], r, skip, tmax, T, tests, 0))
+                return 1;
+        }
     }
     return 0;
 }

@@ -193,31 +193,21 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             break;
         float c0[W], c1[W];
         int m = nodew_raw(n, &r, tmax, c0, c1) & ~skip;
-        /* Push by descending entry distance, so the nearest is popped first. */
-        int base = sp;
+        /* Pushed in descending slot order, the lowest popped first, as the
+         * ordinary traversal's push_any (a product of stops and crossings is
+         * the same in any order up to rounding): no sort. Each child's node or
+         * block starts loading, and the records it may stop at inside. */
         assert(sp + __builtin_popcount((unsigned)m) <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds it */
         while (m) {
-            int i = __builtin_ctz((unsigned)m);
-            m &= m - 1;
-            int j = sp++;
-            while (j > base && stack[j - 1].t0 < c0[i]) {
-                stack[j] = stack[j - 1];
-                j--;
-            }
-            stack[j] = (pf_entry){n->child[i], n->ref[i], c0[i], c1[i], child_d2(n, i)};
-        }
-        for (int i = base; i < sp; i++) {
-            uint32_t c = stack[i].child;
+            int i = 31 - __builtin_clz((unsigned)m);
+            m &= ~(1 << i);
+            uint32_t c = n->child[i];
+            stack[sp++] = (pf_entry){c, n->ref[i], c0[i], c1[i], child_d2(n, i)};
             bvhw_prefetch(w, c);
-            /* and the BVH2 nodes it may stop at inside (folded or packed) */
-            if (bvhw_is_leaf(c)) {
-                __builtin_prefetch(&w->sub[bvhw_leaf_first(c)]);
-            } else {
-                const char *f = (const char *)&w->folded[c];
-                __builtin_prefetch(f);
-                __builtin_prefetch(f + 64);
-                __builtin_prefetch(f + 128);
-            }
+            const char *f = bvhw_is_leaf(c) ? (const char *)&w->sub[bvhw_leaf_first(c)] : (const char *)&w->folded[c];
+            __builtin_prefetch(f);
+            __builtin_prefetch(f + 64);
+            __builtin_prefetch(f + 128);
         }
     }
     if (st) {
