@@ -89,6 +89,7 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
     int mask = 0;
     for (int c = 0; c < W; c += 4) {
         __m128 lo_t = raw ? _mm_set1_ps(-INFINITY) : zero, hi_t = raw ? _mm_set1_ps(INFINITY) : tmax4;
+#pragma GCC unroll 3
         for (int k = 0; k < 3; k++) {
             __m128 ok = _mm_set1_ps(o[k]), ik = _mm_set1_ps(r->inv[k]);
             __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(nodew_plane(n, r->wnear[k]) + c), ok), ik);
@@ -113,6 +114,7 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
     const float o[3] = {r->o.x, r->o.y, r->o.z};
     const __m256 scale = _mm256_set1_ps(DP_SLAB_FAR_SCALE), zero = _mm256_setzero_ps(), tmax8 = _mm256_set1_ps(tmax);
     __m256 lo_t = raw ? _mm256_set1_ps(-INFINITY) : zero, hi_t = raw ? _mm256_set1_ps(INFINITY) : tmax8;
+#pragma GCC unroll 3
     for (int k = 0; k < 3; k++) {
         __m256 ok = _mm256_set1_ps(o[k]), ik = _mm256_set1_ps(r->inv[k]);
         __m256 lo = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(nodew_plane(n, r->wnear[k])), ok), ik);
@@ -470,9 +472,14 @@ static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pr
     uint32_t stack[BVHW_STACK + W];
     int sp = 0;
     stack[sp++] = c;
-    while (sp > 0) {
+    /* T and the counters in locals: stores through T would otherwise make
+     * the compiler reload the ray's floats at every node. */
+    float t = *T;
+    uint64_t nv = 0, nt = 0;
+    int done = 0;
+    while (sp > 0 && !done) {
         const bvhw_node *n = &w->nodes[stack[--sp]];
-        (*visits)++;
+        nv++;
         float tn[W];
         int m = nodew_clamped(n, r, tmax, tn);
         int leaves = m & nodew_leaves(n);
@@ -482,12 +489,17 @@ static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pr
         while (leaves) {
             int i = __builtin_ctz((unsigned)leaves);
             leaves &= leaves - 1;
-            (*visits)++;
-            if (leafw_transmittance(w, n->child[i], r, skip, tmax, T, tests, 0))
-                return 1;
+            nv++;
+            if (leafw_transmittance(w, n->child[i], r, skip, tmax, &t, &nt, 0)) {
+                done = 1;
+                break;
+            }
         }
     }
-    return 0;
+    *T = t;
+    *visits += nv;
+    *tests += nt;
+    return done;
 }
 
 /* Starts loading what popping child word c will read: a wide node's two cache
