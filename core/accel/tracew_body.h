@@ -1,10 +1,10 @@
 /* tracew_body.h - the ordinary traversals (nearest hit, transmittance) over
  * the wide BVH, compiled once per ISA path by tracew_<isa>.c, which define
- * TRACEW_FN(name) to name the functions of that path. Children are visited
- * nearest first: for camera rays that shrinks tmax soonest, for occlusion rays
- * through an opaque or dense canopy it reaches the blocking layers first (a
- * transmittance product is the same in any order up to rounding, so one fixed
- * order keeps images reproducible). */
+ * TRACEW_FN(name) to name the functions of that path. A camera ray visits
+ * children nearest first, which shrinks tmax soonest; an occlusion ray in slot
+ * order (subtreew_transmittance, push_any), since a transmittance product is
+ * the same in any order up to rounding and one fixed order keeps images
+ * reproducible. */
 #include "trace.h"
 #include "tracew.h"
 #include "tracew_kernels.h"
