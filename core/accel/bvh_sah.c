@@ -50,10 +50,45 @@ typedef struct axis_bins {
 } axis_bins;
 _Static_assert(BVH_BINS <= 32, "one bit per bin in axis_bins.used");
 
+/* Ranges at least this long are binned without the first-use test (bin_chunk). */
+#define BIN_ALL_MIN 16u
+
 /* Bins index[begin, end) into ab (set up by bins_setup) on its valid axes. */
 static void bin_chunk(const build_ctx *c, uint32_t begin, uint32_t end, const pt4 *lo4, const pt4 *scale4,
                       axis_bins ab[3])
 {
+    if (end - begin >= BIN_ALL_MIN) {
+        /* Long enough that making every bin empty first costs less than the
+         * first-use test's mispredicted branches (callgrind's branch
+         * simulator, bush-small: 16 beat 32, 64 and 256), so the loop has no
+         * first-use branch, and an axis
+         * without extent (scale 0: every centroid in bin 0) is binned too and
+         * ignored by the split (valid = 0), so it has no axis branch either.
+         * The bins, counts and used bits are those of the lazy loop below. */
+        for (int axis = 0; axis < 3; axis++)
+            for (int b = 0; b < BVH_BINS; b++)
+                if (!(ab[axis].used & (1u << b))) {
+                    ab[axis].box[b] = aabb_empty();
+                    ab[axis].count[b] = 0;
+                }
+        uint32_t used[3] = {ab[0].used, ab[1].used, ab[2].used};
+        for (uint32_t i = begin; i < end; i++) {
+            const aabb *tb = &c->box[i];
+            pt4 cen = aabb_center(tb);
+            int bins[4];
+            bin_index4(&cen, lo4, scale4, bins);
+#pragma GCC unroll 3
+            for (int axis = 0; axis < 3; axis++) {
+                int b = bins[axis];
+                used[axis] |= 1u << b;
+                ab[axis].count[b]++;
+                aabb_merge(&ab[axis].box[b], tb);
+            }
+        }
+        for (int axis = 0; axis < 3; axis++)
+            ab[axis].used = ab[axis].valid ? used[axis] : 0;
+        return;
+    }
     const int valid[3] = {ab[0].valid, ab[1].valid, ab[2].valid};
     for (uint32_t i = begin; i < end; i++) {
         const aabb *tb = &c->box[i];
