@@ -298,6 +298,10 @@ dp_status bvhw_build(dp_bvh *bvh, int threads, dp_error *err)
     w.nnodes = c.next_node;
     w.nblocks = c.next_block;
     w.root_ref = 0;
+    for (int k = 0; k < 3; k++) {
+        w.root_box[k] = bvh->nodes[0].bmin[k];
+        w.root_box[3 + k] = bvh->nodes[0].bmax[k];
+    }
     assert(w.nnodes <= ninterior && w.nblocks <= nblocks);
     /* Packing leaves the arrays' ends unused: pages never touched are never
      * resident, so they are not copied to tighter arrays (bvh_bytes counts

@@ -13,6 +13,7 @@
 #ifndef DP_BVHW_H
 #define DP_BVHW_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -94,6 +95,34 @@ static inline void bvhw_block_triangle(const tri4_block *blocks, uint32_t lane_r
     t->alpha = b->alpha[l];
 }
 
+/* The box of the BVH2 node that holds lanes `mask` of block b (a bvhw_sub
+ * record's node: the BVH2 boxes are not kept once a scene is prepared): the
+ * float min/max of their vertices, which is how the builder forms every box
+ * (bvh_build.h), so the values are the node's. Only the sign of a zero can
+ * differ (where -0 and 0 tie, the builder's merge order picks one), and no
+ * result reads it: a slab distance from it differs only in its sign, a node
+ * entered at t0 = +-0 never stops (the stop rule asks t0 > 0), and an extent
+ * of +-0 is flat either way. box[6..7] are padding for box_interval's
+ * four-float loads. */
+static inline void bvhw_lanes_box(const tri4_block *b, unsigned mask, float box[8])
+{
+    for (int a = 0; a < 3; a++) {
+        float lo = INFINITY, hi = -INFINITY;
+        for (int l = 0; l < 4; l++) {
+            if (!(mask & (1u << l)))
+                continue;
+            for (int k = 0; k < 3; k++) {
+                float v = b->v[k][a][l];
+                lo = lo < v ? lo : v;
+                hi = hi > v ? hi : v;
+            }
+        }
+        box[a] = lo;
+        box[3 + a] = hi;
+    }
+    box[6] = box[7] = 0.0f;
+}
+
 typedef struct bvhw {
     bvhw_node *nodes;
     bvhw_folded *folded; /* per wide node */
@@ -103,6 +132,8 @@ typedef struct bvhw {
     uint32_t nblocks;
     uint32_t root;    /* child word of the whole tree (a leaf word for a one-leaf tree) */
     uint32_t root_ref;/* 0: the BVH2 root */
+    float root_box[8];/* the whole tree's box, the BVH2 root's: lo x y z, hi x y z (box_interval
+                       * reads four floats at each of root_box and root_box + 3) */
     const dp_alpha *alpha; /* the scene's alpha textures and leaf-order UVs (texture.h), owned by the
                             * scene; NULL when no triangle has one, and then no lookup is made */
 } bvhw;

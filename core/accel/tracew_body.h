@@ -17,7 +17,7 @@ float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_st
     const float tmax = ray->tmax;
     float T = 1.0f, tn;
     uint64_t visits = 0, tests = 0;
-    if (box_hit(&r, bvh->nodes[0].bmin, bvh->nodes[0].bmax, tmax, &tn))
+    if (box_hit(&r, w->root_box, w->root_box + 3, tmax, &tn))
         subtreew_transmittance(w, w->root, &r, ray->skip, tmax, &T, &visits, &tests);
     if (st) {
         st->node_visits += visits;
@@ -37,7 +37,7 @@ int TRACEW_FN(nearest)(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_tra
     uint32_t stack[BVHW_STACK];
     float stack_t[BVHW_STACK];
     int sp = 0;
-    if (box_hit(&r, bvh->nodes[0].bmin, bvh->nodes[0].bmax, tmax, &tn)) {
+    if (box_hit(&r, w->root_box, w->root_box + 3, tmax, &tn)) {
         stack[sp] = w->root;
         stack_t[sp++] = tn;
     }

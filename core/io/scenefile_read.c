@@ -333,6 +333,10 @@ static void point_arrays(dp_scene *s, unsigned char *p, const file_sections *fs,
     b->wide.nblocks = (uint32_t)fs->blocks->count;
     b->wide.root = wh->root;
     b->wide.root_ref = wh->root_ref;
+    for (int k = 0; k < 3; k++) {
+        b->wide.root_box[k] = b->nodes[0].bmin[k];
+        b->wide.root_box[3 + k] = b->nodes[0].bmax[k];
+    }
     dp_prefilter *pf = &s->pf;
     pf->nnodes = nn;
     pf->alpha8 = fs->pfa8->count ? p + fs->pfa8->offset : NULL;

@@ -13,14 +13,15 @@ typedef struct pf_entry {
     uint32_t child; /* wide child word */
     uint32_t ref;   /* the BVH2 node it stands for: opacities, flags, heights */
     float t0, t1;
+    float ext[3];   /* its box's extents (a stop's chord), the slot's: the BVH2 node's box bit for bit */
     float d2;       /* squared box diagonal */
 } pf_entry;
 
-/* Squared diagonal of child i's box. */
-static inline float child_d2(const bvhw_node *n, int i)
+/* The entry of a box lo, hi: its extents and squared diagonal (bvh_node_d2's
+ * operations, so the same bits). */
+static inline pf_entry pf_entry_of(uint32_t child, uint32_t ref, float t0, float t1, float dx, float dy, float dz)
 {
-    float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
-    return dx * dx + dy * dy + dz * dz;
+    return (pf_entry){child, ref, t0, t1, {dx, dy, dz}, dx * dx + dy * dy + dz * dz};
 }
 
 /* What the traversal of one ray carries. */
@@ -28,7 +29,6 @@ typedef struct pf_ray {
     const dp_prefilter *pf;
     const pf_traverse_params *tp;
     const dp_ray *ray;
-    const bvh_node *nodes;
     pf_lookup lk;     /* set at the first stop (lk_ready) */
     int lk_ready;
     uint64_t key;     /* the ray's: its roulette draws */
@@ -53,18 +53,16 @@ static inline __attribute__((always_inline)) int pf_small_enough(const pf_ray *q
     return t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach && d2 * q->near2 <= t0 * t0;
 }
 
-/* The rest of the stop rule at BVH2 node `ref`, for a node pf_small_enough
- * passed. Returns 0 if the ray descends (an opaque node, or one below
- * min_height); 1 if it stopped (*T composited); 2 if it stopped and the ray
- * ends: T fell below DP_T_CUTOFF, or below PF_ROULETTE_T and the roulette
+/* The rest of the stop rule at BVH2 node `ref` (box extents ext), for a node
+ * pf_small_enough passed. Returns 0 if the ray descends (an opaque node, or one
+ * below min_height); 1 if it stopped (*T composited); 2 if it stopped and the
+ * ray ends: T fell below DP_T_CUTOFF, or below PF_ROULETTE_T and the roulette
  * ended it (then *T = 0; a survivor carries PF_ROULETTE_T). Only then are the
- * opacities and the BVH2 box read. */
-static int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float *T)
+ * opacities read. */
+static int pf_stop_at(pf_ray *q, uint32_t ref, const float ext[3], float t0, float t1, float *T)
 {
     if ((q->pf->flags[ref] & PF_FLAG_OPAQUE) || (q->tp->min_height != 0 && q->pf->height[ref] < q->tp->min_height))
         return 0;
-    const bvh_node *nd = &q->nodes[ref];
-    const float ext[3] = {nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]};
     if (!q->lk_ready) { /* the direction's texel weights, at the ray's first stop only */
         pf_lookup_init(&q->lk, q->ray->d);
         q->lk_ready = 1;
@@ -99,12 +97,14 @@ static inline unsigned pf_candidates(const float *d2, int n, float far)
 }
 
 /* The stop rule at the BVH2 nodes inside an entry (folded into its wide node,
- * or packed into its leaf block), ancestors first: each candidate (cand, from
+ * with their boxes; or packed into its leaf block blk, box NULL: the boxes are
+ * the lanes', bvhw_lanes_box), ancestors first: each candidate (cand, from
  * pf_candidates) is tested exactly, and where one stops, the child slots or
  * lanes under it (its mask) are done. Returns the union of the masks stopped
  * at; *done = 1 when the ray ended (pf_stop_at returned 2). */
 static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const float (*box)[6],
-                          const float *d2, const uint8_t *mask, unsigned cand, float *T, uint64_t *stops, int *done)
+                          const tri4_block *blk, const float *d2, const uint8_t *mask, unsigned cand, float *T,
+                          uint64_t *stops, int *done)
 {
     int skip = 0;
     while (cand) { /* in order: ancestors first */
@@ -112,11 +112,14 @@ static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, cons
         cand &= cand - 1;
         if (mask[j] & skip)
             continue;
-        float x0, x1;
-        if (box ? !box_interval(r, box[j], box[j] + 3, &x0, &x1)
-                : !box_interval(r, q->nodes[ref[j]].bmin, q->nodes[ref[j]].bmax, &x0, &x1))
+        float x0, x1, lanes[8];
+        const float *bx = box ? box[j] : lanes;
+        if (!box)
+            bvhw_lanes_box(blk, mask[j], lanes);
+        if (!box_interval(r, bx, bx + 3, &x0, &x1))
             continue;
-        int fs = pf_small_enough(q, x0, x1, d2[j]) ? pf_stop_at(q, ref[j], x0, x1, T) : 0;
+        const float ext[3] = {bx[3] - bx[0], bx[4] - bx[1], bx[5] - bx[2]};
+        int fs = pf_small_enough(q, x0, x1, d2[j]) ? pf_stop_at(q, ref[j], ext, x0, x1, T) : 0;
         if (fs) {
             (*stops)++;
             skip |= mask[j];
@@ -139,7 +142,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     const bvhw *w = &bvh->wide;
     ray_pre r;
     ray_prepare(ray, &r);
-    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes, .key = key,
+    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .key = key,
                 .inv_lambda = tp->lambda > 0.0f ? pf_blend_scale(key, tp->band) / tp->lambda : 0.0f,
                 .near2 = tp->near > 0.0f ? tp->near * tp->near : 0.0f}; /* unresolved (PF_NEAR_EFFECT): 0 */
     const float tmax = ray->tmax;
@@ -147,14 +150,14 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     uint64_t visits = 0, tests = 0, stops = 0;
     pf_entry stack[BVHW_STACK];
     int sp = 0;
-    const bvh_node *nodes = bvh->nodes;
+    const float *rb = w->root_box;
     float t0, t1;
-    if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
-        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, bvh_node_d2(&nodes[0])};
+    if (box_interval(&r, rb, rb + 3, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
+        stack[sp++] = pf_entry_of(w->root, w->root_ref, t0, t1, rb[3] - rb[0], rb[4] - rb[1], rb[5] - rb[2]);
     while (sp > 0) {
         pf_entry e = stack[--sp];
         visits++;
-        int s = pf_small_enough(&q, e.t0, e.t1, e.d2) ? pf_stop_at(&q, e.ref, e.t0, e.t1, &T) : 0;
+        int s = pf_small_enough(&q, e.t0, e.t1, e.d2) ? pf_stop_at(&q, e.ref, e.ext, e.t0, e.t1, &T) : 0;
         stops += s != 0;
         if (s == 2)
             break;
@@ -174,8 +177,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
             unsigned cand = pf_candidates(sb->d2, sb->n, far);
-            int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, sb->ref, NULL, sb->d2, sb->mask, cand, &T, &stops,
-                                                            &done)
+            int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, sb->ref, NULL, &w->blocks[bvhw_leaf_first(e.child)],
+                                                            sb->d2, sb->mask, cand, &T, &stops, &done)
                                            : 0;
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
@@ -187,7 +190,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
         unsigned cand = pf_candidates(fo->d2, fo->n, far);
-        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, fo->box, fo->d2, fo->mask, cand, &T, &stops, &done)
+        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, fo->box, NULL, fo->d2, fo->mask, cand, &T, &stops,
+                                                   &done)
                                   : 0;
         if (done)
             break;
@@ -204,7 +208,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
                 stack[j] = stack[j - 1];
                 j--;
             }
-            stack[j] = (pf_entry){n->child[i], n->ref[i], c0[i], c1[i], child_d2(n, i)};
+            stack[j] = pf_entry_of(n->child[i], n->ref[i], c0[i], c1[i], n->hi[0][i] - n->lo[0][i],
+                                   n->hi[1][i] - n->lo[1][i], n->hi[2][i] - n->lo[2][i]);
         }
         for (int i = base; i < sp; i++) {
             uint32_t c = stack[i].child;

@@ -182,6 +182,62 @@ TEST(wide_tree_covers_every_triangle_once)
     dp_scene_free(s);
 }
 
+/* Box b (lo x y z, hi x y z) equals the BVH2 node's; *zero_signs counts
+ * bounds that differ only as 0 and -0 (bvhw_lanes_box says why none matters). */
+static int same_box(const float *b, const bvh_node *n, int *zero_signs)
+{
+    int same = 1;
+    for (int k = 0; k < 3; k++) {
+        same &= b[k] == n->bmin[k] && b[3 + k] == n->bmax[k];
+        *zero_signs += memcmp(&b[k], &n->bmin[k], sizeof(float)) != 0;
+        *zero_signs += memcmp(&b[3 + k], &n->bmax[k], sizeof(float)) != 0;
+    }
+    return same;
+}
+
+/* A prepared scene keeps no BVH2 nodes: the prefiltered traversal reads each
+ * stop candidate's box from the wide tree (a child slot, a folded record, the
+ * root box) or forms it from a packed block's lanes, and every one must be the
+ * BVH2 node's box, checked here on built trees that still have them. */
+TEST(wide_tree_holds_every_box_a_prefiltered_ray_reads)
+{
+    static const char *const json[] = {
+        "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":4000,\"seed\":3},"
+        "{\"procedural\":\"ground\",\"size\":6,\"divisions\":9},{\"procedural\":\"grass\",\"blades\":3000}]}",
+        "{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":20},{\"procedural\":\"hair\",\"strands\":200}]}"};
+    for (size_t j = 0; j < sizeof json / sizeof json[0]; j++) {
+        dp_scene *s = h_scene(json[j]);
+        const dp_bvh *b = &s->bvh;
+        const bvhw *w = &b->wide;
+        int zero_signs = 0;
+        uint32_t slots = 0, folded = 0, subs = 0;
+        CHECK(same_box(w->root_box, &b->nodes[0], &zero_signs));
+        for (uint32_t n = 0; n < w->nnodes; n++) {
+            const bvhw_node *wn = &w->nodes[n];
+            for (int i = 0; i < BVHW_WIDTH; i++) {
+                if (wn->child[i] == BVHW_EMPTY)
+                    continue;
+                float box[6] = {wn->lo[0][i], wn->lo[1][i], wn->lo[2][i], wn->hi[0][i], wn->hi[1][i], wn->hi[2][i]};
+                CHECK(same_box(box, &b->nodes[wn->ref[i]], &zero_signs));
+                slots++;
+            }
+            const bvhw_folded *f = &w->folded[n];
+            for (int i = 0; i < f->n; i++, folded++)
+                CHECK(same_box(f->box[i], &b->nodes[f->ref[i]], &zero_signs));
+        }
+        for (uint32_t k = 0; k < w->nblocks; k++)
+            for (int i = 0; i < w->sub[k].n; i++, subs++) {
+                float box[8];
+                bvhw_lanes_box(&w->blocks[k], w->sub[k].mask[i], box);
+                CHECK(same_box(box, &b->nodes[w->sub[k].ref[i]], &zero_signs));
+            }
+        printf("    %u slot, %u folded, %u packed boxes; %d bounds differ only in the sign of a zero\n", slots, folded,
+               subs, zero_signs);
+        CHECK(slots > 1000 && folded > 100 && subs > 1000);
+        dp_scene_free(s);
+    }
+}
+
 TEST(unknown_isa_name_is_refused_and_changes_nothing)
 {
     CHECK(dp_isa_select("scalar", NULL) == DP_OK);
