@@ -422,8 +422,16 @@ dp_status bvh_restore_triangles(dp_bvh *bvh, dp_error *err)
     return DP_OK;
 }
 
+void bvh_drop_nodes(dp_bvh *bvh)
+{
+    assert(bvh->ntris == 0 || bvh->wide.nblocks > 0);
+    free(bvh->nodes);
+    bvh->nodes = NULL;
+}
+
 size_t bvh_bytes(const dp_bvh *bvh)
 {
-    return (size_t)bvh->nnodes * sizeof(bvh_node) + (bvh->tris ? (size_t)bvh->ntris * sizeof(dp_tri) : 0) +
+    return (bvh->nodes ? (size_t)bvh->nnodes * sizeof(bvh_node) : 0) +
+           (bvh->tris ? (size_t)bvh->ntris * sizeof(dp_tri) : 0) +
            (size_t)bvh->wide.nnodes * (sizeof(bvhw_node) + sizeof(bvhw_folded)) + (size_t)bvh->wide.nblocks * (sizeof(tri4_block) + sizeof(bvhw_sub));
 }

@@ -68,10 +68,18 @@ void bvh_drop_triangles(dp_bvh *bvh);
  * or DP_ERR_NOMEM. */
 dp_status bvh_restore_triangles(dp_bvh *bvh, dp_error *err);
 
+/* Frees bvh->nodes once the prefilter has read them (nnodes and depth stay:
+ * the per-node arrays are indexed by BVH2 node). Renders read the wide tree
+ * only: its slots, folded records and root box hold the BVH2 boxes a
+ * prefiltered ray reads, and a packed block's inside nodes have their lanes'
+ * box (bvhw_lanes_box). The BVH2 traversals of trace.h, bvhw_build, pf_build
+ * and pf_stop_bounds need them: they cannot be brought back. */
+void bvh_drop_nodes(dp_bvh *bvh);
+
 /* Frees what bvh_build allocated and zeroes *bvh. */
 void bvh_free(dp_bvh *bvh);
 
-/* Resident bytes of nodes and triangles. */
+/* Resident bytes of the nodes and triangles it holds. */
 size_t bvh_bytes(const dp_bvh *bvh);
 
 static inline int bvh_is_leaf(const bvh_node *n) { return n->count != 0; }

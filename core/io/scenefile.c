@@ -102,7 +102,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     const dp_bvh *b = &s->bvh;
     const bvhw *w = &b->wide;
     const dp_prefilter *pf = &s->pf;
-    if (!b->nodes || !w->blocks || !pf->flags || pf->nnodes != b->nnodes)
+    if (!w->blocks || !pf->flags || !pf->stop_d2 || pf->nnodes != b->nnodes)
         return dp_fail(err, DP_ERR_INVALID, "scene", "the scene is not prefiltered yet");
     char *meta = meta_json(s);
     if (!meta)
@@ -117,11 +117,11 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
     }
     uint32_t nn = b->nnodes;
-    sf_wide_header wh = {w->root, w->root_ref, b->ntris, 0};
+    sf_wide_header wh = {w->root, w->root_ref, b->ntris, nn, {0}, {0}};
+    memcpy(wh.root_box, w->root_box, sizeof wh.root_box);
     /* The wide tree and the blocks as built: a reader maps them and renders at
      * once (no rebuild), and the blocks are the only copy of the triangles. */
     enc_part parts[] = {{SEC_META, 1, meta, strlen(meta)},
-                        {SEC_NODE, sizeof(bvh_node), b->nodes, nn},
                         {SEC_WHDR, sizeof wh, &wh, 1},
                         {SEC_WNOD, sizeof(bvhw_node), w->nodes, w->nnodes},
                         {SEC_WFLD, sizeof(bvhw_folded), w->folded, w->nnodes},
@@ -131,7 +131,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
                         {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},
                         {SEC_PFFL, 1, pf->flags, nn},
                         {SEC_PFHT, 1, pf->height, nn},
-                        {SEC_PFDG, sizeof(float), pf->diag, nn},
+                        {SEC_PFSD, sizeof(float), pf->stop_d2, nn},
                         {SEC_TXUV, sizeof(dp_tri_uv), al ? al->tri : NULL, al ? al->ntris : 0},
                         {SEC_TXMP, sizeof(sf_map), fmaps, nmaps},
                         {SEC_TXPX, 1, codes, ncodes}};

@@ -5,8 +5,8 @@
  * Self-describing, versioned and checksummed: a 128-byte header (magic, format
  * version, endianness marker, sizes, a SHA-256 tree checksum of everything
  * after the header, the scene id), a section table, and 64-byte aligned flat
- * arrays (the BVH2 nodes, the wide tree, its triangle blocks, the node
- * opacities, flags, heights, diagonals) that a reader maps and uses in place,
+ * arrays (the wide tree, its triangle blocks, the node opacities, flags,
+ * heights, stop bounds: what a render reads) that a reader maps and uses in place,
  * plus the scene's lights, camera, effects and prefilter settings as JSON in
  * the scene-description format. The layout: scenefile_format.h. */
 #ifndef DP_SCENEFILE_H
@@ -17,7 +17,7 @@
 #include "core/util/dp_error.h"
 #include "core/scene/scene.h"
 
-#define DP_SCENEFILE_VERSION 2
+#define DP_SCENEFILE_VERSION 3
 #define DP_SCENEFILE_ID_LEN 64 /* hex digits */
 
 /* Encodes a prepared scene (BVH and prefilter built) with the given id (up to
@@ -38,7 +38,7 @@ int dp_scenefile_content_id(const void *data, size_t len, char out[DP_SCENEFILE_
 
 /* Verifies a scene file held in memory: magic, version, endianness, sizes,
  * checksum, then every index and value a traversal relies on (child, block and
- * triangle ranges of both trees, depth, finite coordinates, opacities in
+ * triangle ranges of the wide tree, depth, finite coordinates, opacities in
  * [0, 1]), so a corrupted or hostile file is refused, never trusted; the scene
  * keeps one copy of the bytes and renders from it. Fills id (65 bytes: the id
  * written in the header) if non-NULL. Returns a ready scene, or NULL with err

@@ -1,4 +1,4 @@
-/* scenefile_format.h - the bytes of a prefiltered scene file (format version 2),
+/* scenefile_format.h - the bytes of a prefiltered scene file (format version 3),
  * shared by the writer (scenefile.c) and the reader (scenefile_read.c); core/io only.
  *
  * A 128-byte header, a table of up to SF_MAX_SECTIONS sections, then each
@@ -30,9 +30,10 @@
 
 #define SF_TAG(a, b, c, d) ((uint32_t)(a) | (uint32_t)(b) << 8 | (uint32_t)(c) << 16 | (uint32_t)(d) << 24)
 enum {
+    /* Version 2's NODE (BVH2 nodes) and PFDG (node diagonals) are gone: renders
+     * never read them (bvh_drop_nodes). Their tags are not to be reused. */
     SEC_META = SF_TAG('M', 'E', 'T', 'A'), /* the description and file facts, JSON */
-    SEC_NODE = SF_TAG('N', 'O', 'D', 'E'), /* BVH2 nodes (bvh_node) */
-    SEC_WHDR = SF_TAG('W', 'H', 'D', 'R'), /* the wide tree's root words and the triangle count (sf_wide_header) */
+    SEC_WHDR = SF_TAG('W', 'H', 'D', 'R'), /* the wide tree's root, root box and triangle count (sf_wide_header) */
     SEC_WNOD = SF_TAG('W', 'N', 'O', 'D'), /* wide nodes (bvhw_node) */
     SEC_WFLD = SF_TAG('W', 'F', 'L', 'D'), /* folded BVH2 nodes per wide node (bvhw_folded) */
     SEC_BLK4 = SF_TAG('B', 'L', 'K', '4'), /* triangle blocks (tri4_block): the only copy of the triangles */
@@ -41,7 +42,7 @@ enum {
     SEC_PFSH = SF_TAG('P', 'F', 'S', 'H'), /* sh6 coefficients, int16 */
     SEC_PFFL = SF_TAG('P', 'F', 'F', 'L'), /* PF_FLAG_* per node */
     SEC_PFHT = SF_TAG('P', 'F', 'H', 'T'), /* height per node */
-    SEC_PFDG = SF_TAG('P', 'F', 'D', 'G'), /* box diagonal per node, float */
+    SEC_PFSD = SF_TAG('P', 'F', 'S', 'D'), /* stop bound per node, float (dp_prefilter.stop_d2) */
     /* alpha textures (scenefile_alpha.h); empty in an untextured scene */
     SEC_TXUV = SF_TAG('T', 'X', 'U', 'V'), /* leaf-order UV records (dp_tri_uv) */
     SEC_TXMP = SF_TAG('T', 'X', 'M', 'P'), /* one sf_map per coverage map */
@@ -74,15 +75,17 @@ typedef struct sf_wide_header {
     uint32_t root;     /* bvhw.root */
     uint32_t root_ref; /* bvhw.root_ref (0) */
     uint32_t ntris;    /* triangles (lanes in use across the blocks) */
-    uint32_t reserved;
+    uint32_t nnodes;   /* BVH2 nodes: the length of every per-node array */
+    float root_box[6]; /* bvhw.root_box: lo x y z, hi x y z */
+    uint32_t reserved[2];
 } sf_wide_header;
 
 _Static_assert(sizeof(sf_header) == SF_HEADER_BYTES, "header layout");
 _Static_assert(sizeof(sf_section) == 32, "section layout");
-_Static_assert(sizeof(sf_wide_header) == 16, "wide header layout");
+_Static_assert(sizeof(sf_wide_header) == 48, "wide header layout");
 /* The arrays are written as the structs lie in memory: a change of layout is a
  * new format version (and these asserts say where). */
-_Static_assert(sizeof(bvh_node) == 32 && sizeof(tri4_block) == 176 && sizeof(bvhw_sub) == 56, "array layouts");
+_Static_assert(sizeof(tri4_block) == 176 && sizeof(bvhw_sub) == 56, "array layouts");
 _Static_assert(BVHW_WIDTH != 8 || (sizeof(bvhw_node) == 256 && sizeof(bvhw_folded) == 200), "wide layouts");
 
 /* The two-level checksum of data[0, n) (sf_header.checksum) on up to `threads`

@@ -4,9 +4,9 @@
  * Nothing in a file is trusted: the fingerprint (magic, byte order, version,
  * sizes, checksum) catches damage, and the structure checks catch a hostile
  * file that was resealed: every index a traversal follows stays inside its
- * array, every tree is a tree (children after their parent, one parent each, so
- * no cycle and no shared subtree) no deeper than the traversal stacks, the
- * leaves partition the triangles, and every value is finite and in range. Each
+ * array, the tree is a tree (children after their parent, one parent each, so
+ * no cycle and no shared subtree) no deeper than the traversal stacks, its
+ * leaves partition the blocks and their lanes the triangles, and every value is finite and in range. Each
  * check is one linear pass, so a 2M-triangle file is ready in a fraction of a
  * second; then the scene's arrays point into the file's bytes (a read-only
  * mapping that daemons on one machine share, or one copy of a received file). */
@@ -30,12 +30,12 @@
 /* The sections a scene file must have, each checked to lie inside the file. */
 typedef struct file_sections {
     sf_section secs[SF_MAX_SECTIONS];
-    const sf_section *meta, *nodes, *whdr, *wnodes, *folded, *blocks, *sub, *pfa8, *pfsh, *flags, *height, *diag;
+    const sf_section *meta, *whdr, *wnodes, *folded, *blocks, *sub, *pfa8, *pfsh, *flags, *height, *stop;
     const sf_section *txuv, *txmp, *txpx;
 } file_sections;
 
-static const uint32_t known_tags[] = {SEC_META, SEC_NODE, SEC_WHDR, SEC_WNOD, SEC_WFLD, SEC_BLK4, SEC_WSUB,
-                                      SEC_PFA8, SEC_PFSH, SEC_PFFL, SEC_PFHT, SEC_PFDG, SEC_TXUV, SEC_TXMP, SEC_TXPX};
+static const uint32_t known_tags[] = {SEC_META, SEC_WHDR, SEC_WNOD, SEC_WFLD, SEC_BLK4, SEC_WSUB, SEC_PFA8,
+                                      SEC_PFSH, SEC_PFFL, SEC_PFHT, SEC_PFSD, SEC_TXUV, SEC_TXMP, SEC_TXPX};
 
 /* Section `tag` if it lies inside the file with the expected element size, else NULL. */
 static const sf_section *find_section(const file_sections *fs, uint32_t n, uint32_t tag, uint32_t elem, size_t len)
@@ -62,8 +62,8 @@ static int check_fingerprint(const unsigned char *p, size_t len, sf_header *h, d
     if (h->endian != SF_ENDIAN_MARK)
         return BAD_RC("scene file has the wrong byte order");
     if (h->version != DP_SCENEFILE_VERSION)
-        return BAD_RC("scene file version %u is not supported (this build reads %d)", h->version,
-                      DP_SCENEFILE_VERSION);
+        return BAD_RC("scene file version %u is not supported (this build reads version %d only: prefilter the "
+                      "scene again to write one)", h->version, DP_SCENEFILE_VERSION);
     if (h->header_bytes != SF_HEADER_BYTES || h->file_bytes != len || h->nsections == 0 ||
         h->nsections > SF_MAX_SECTIONS || SF_HEADER_BYTES + (size_t)h->nsections * sizeof(sf_section) > len)
         return BAD_RC("scene file is truncated or its sizes are inconsistent (%zu bytes, header says %llu)", len,
@@ -88,7 +88,6 @@ static int locate_sections(const unsigned char *p, size_t len, const sf_header *
                 return BAD_RC("it has section %08x twice", fs->secs[i].tag);
     }
     fs->meta = find_section(fs, n, SEC_META, 1, len);
-    fs->nodes = find_section(fs, n, SEC_NODE, sizeof(bvh_node), len);
     fs->whdr = find_section(fs, n, SEC_WHDR, sizeof(sf_wide_header), len);
     fs->wnodes = find_section(fs, n, SEC_WNOD, sizeof(bvhw_node), len);
     fs->folded = find_section(fs, n, SEC_WFLD, sizeof(bvhw_folded), len);
@@ -98,72 +97,31 @@ static int locate_sections(const unsigned char *p, size_t len, const sf_header *
     fs->pfsh = find_section(fs, n, SEC_PFSH, sizeof(int16_t), len);
     fs->flags = find_section(fs, n, SEC_PFFL, 1, len);
     fs->height = find_section(fs, n, SEC_PFHT, 1, len);
-    fs->diag = find_section(fs, n, SEC_PFDG, sizeof(float), len);
+    fs->stop = find_section(fs, n, SEC_PFSD, sizeof(float), len);
     fs->txuv = find_section(fs, n, SEC_TXUV, sizeof(dp_tri_uv), len);
     fs->txmp = find_section(fs, n, SEC_TXMP, sizeof(sf_map), len);
     fs->txpx = find_section(fs, n, SEC_TXPX, 1, len);
-    if (!fs->meta || !fs->nodes || !fs->whdr || !fs->wnodes || !fs->folded || !fs->blocks || !fs->sub ||
-        !fs->pfa8 || !fs->pfsh || !fs->flags || !fs->height || !fs->diag || !fs->txuv || !fs->txmp || !fs->txpx ||
+    if (!fs->meta || !fs->whdr || !fs->wnodes || !fs->folded || !fs->blocks || !fs->sub || !fs->pfa8 ||
+        !fs->pfsh || !fs->flags || !fs->height || !fs->stop || !fs->txuv || !fs->txmp || !fs->txpx ||
         fs->whdr->count != 1)
         return BAD_RC("it lacks a section or a section lies outside the file");
     sf_wide_header wh;
     memcpy(&wh, p + fs->whdr->offset, sizeof wh);
-    uint64_t nn = fs->nodes->count;
+    uint64_t nn = wh.nnodes;
     if (wh.ntris == 0 || wh.ntris > DP_MAX_TRIANGLES || nn == 0 || nn > 2 * (uint64_t)wh.ntris)
         return BAD_RC("it holds %u triangles and %llu nodes", wh.ntris, (unsigned long long)nn);
-    if (fs->flags->count != nn || fs->height->count != nn || fs->diag->count != nn)
+    int box_ok = 1;
+    for (int k = 0; k < 3; k++)
+        box_ok &= isfinite(wh.root_box[k]) && isfinite(wh.root_box[3 + k]) && wh.root_box[k] <= wh.root_box[3 + k];
+    if (!box_ok)
+        return BAD_RC("its root box is not finite or not a box");
+    if (fs->flags->count != nn || fs->height->count != nn || fs->stop->count != nn)
         return BAD_RC("its node arrays disagree in length");
     if (fs->wnodes->count > nn || fs->folded->count != fs->wnodes->count || fs->blocks->count == 0 ||
         fs->blocks->count >= (1u << 28) || fs->sub->count != fs->blocks->count ||
         fs->blocks->count > (uint64_t)wh.ntris)
         return BAD_RC("its wide-tree arrays disagree in length");
     return 0;
-}
-
-/* Checks every BVH2 node: children after their parent (so no cycles) and of no
- * other parent (a tree, not a DAG), leaf ranges inside the triangles, disjoint
- * and covering them all, finite boxes, depth within the traversal stacks.
- * Returns 1 if valid (0 also out of memory). */
-static int nodes_valid(const bvh_node *nodes, uint32_t nn, uint32_t ntris, uint32_t *depth_out)
-{
-    uint8_t *depth = calloc(nn ? nn : 1, 1), *used = calloc(ntris ? ntris : 1, 1);
-    int ok = nn > 0 && depth && used;
-    if (!ok) {
-        free(depth);
-        free(used);
-        return 0;
-    }
-    depth[0] = 1;
-    uint32_t maxd = 1;
-    for (uint32_t i = 0; i < nn && ok; i++) {
-        const bvh_node *n = &nodes[i];
-        for (int k = 0; k < 3; k++)
-            ok &= isfinite(n->bmin[k]) && isfinite(n->bmax[k]) && n->bmin[k] <= n->bmax[k];
-        if (n->count > 0) {
-            ok &= n->first <= ntris && n->count <= ntris - n->first;
-            /* Leaves partition the triangles: overlapping ranges would let a
-             * small file cost O(ntris^2) triangle tests per ray. */
-            for (uint32_t t = n->first; ok && t < n->first + n->count; t++)
-                ok = !used[t]++;
-        } else {
-            ok &= n->first > i && n->first < nn - 1 && depth[i] > 0 && depth[i] < BVH_MAX_DEPTH;
-            /* One parent per node: children shared by two parents make a DAG whose
-             * traversal visits 2^depth nodes (81 nodes: days per ray). */
-            ok = ok && depth[n->first] == 0 && depth[n->first + 1] == 0;
-            if (ok)
-                depth[n->first] = depth[n->first + 1] = (uint8_t)(depth[i] + 1);
-            if (ok && depth[i] + 1u > maxd)
-                maxd = depth[i] + 1u;
-        }
-    }
-    for (uint32_t i = 0; i < nn && ok; i++)
-        ok &= depth[i] > 0; /* every node reached from the root */
-    for (uint32_t t = 0; t < ntris && ok; t++)
-        ok &= used[t] == 1; /* ... and every triangle in a leaf */
-    free(depth);
-    free(used);
-    *depth_out = maxd;
-    return ok;
 }
 
 /* Checks the blocks: a used lane holds a sound triangle (finite, not degenerate,
@@ -306,6 +264,9 @@ static void read_file_facts(dp_scene *s, const cJSON *meta, const cJSON *scj)
     const cJSON *fi = cJSON_GetObjectItemCaseSensitive(meta, "file");
     const cJSON *dd = cJSON_GetObjectItemCaseSensitive(fi, "degenerate_dropped");
     const cJSON *sc = cJSON_GetObjectItemCaseSensitive(fi, "solid_components");
+    const cJSON *bd = cJSON_GetObjectItemCaseSensitive(fi, "bvh_depth"); /* the summary's; nothing traverses the BVH2 */
+    if (cJSON_IsNumber(bd) && bd->valuedouble >= 0 && bd->valuedouble <= BVH_MAX_DEPTH)
+        s->bvh.depth = (uint32_t)bd->valuedouble;
     if (cJSON_IsNumber(dd) && dd->valuedouble >= 0 && dd->valuedouble < 4e9)
         s->geom.degenerate = (uint32_t)dd->valuedouble;
     if (cJSON_IsNumber(sc) && sc->valuedouble >= 0 && sc->valuedouble < 4e9)
@@ -320,10 +281,9 @@ static void read_file_facts(dp_scene *s, const cJSON *meta, const cJSON *scj)
 /* Points s's arrays into the file's bytes p and derives the counts. */
 static void point_arrays(dp_scene *s, unsigned char *p, const file_sections *fs, const sf_wide_header *wh)
 {
-    uint32_t nn = (uint32_t)fs->nodes->count;
+    uint32_t nn = wh->nnodes;
     dp_bvh *b = &s->bvh;
-    b->nodes = (bvh_node *)(p + fs->nodes->offset);
-    b->nnodes = nn;
+    b->nnodes = nn; /* the BVH2 nodes themselves are not in the file: renders never read them */
     b->ntris = wh->ntris;
     b->wide.nodes = (bvhw_node *)(p + fs->wnodes->offset);
     b->wide.folded = (bvhw_folded *)(p + fs->folded->offset);
@@ -333,17 +293,14 @@ static void point_arrays(dp_scene *s, unsigned char *p, const file_sections *fs,
     b->wide.nblocks = (uint32_t)fs->blocks->count;
     b->wide.root = wh->root;
     b->wide.root_ref = wh->root_ref;
-    for (int k = 0; k < 3; k++) {
-        b->wide.root_box[k] = b->nodes[0].bmin[k];
-        b->wide.root_box[3 + k] = b->nodes[0].bmax[k];
-    }
+    memcpy(b->wide.root_box, wh->root_box, sizeof wh->root_box);
     dp_prefilter *pf = &s->pf;
     pf->nnodes = nn;
     pf->alpha8 = fs->pfa8->count ? p + fs->pfa8->offset : NULL;
     pf->sh = fs->pfsh->count ? (int16_t *)(p + fs->pfsh->offset) : NULL;
     pf->flags = p + fs->flags->offset;
     pf->height = p + fs->height->offset;
-    pf->diag = (float *)(p + fs->diag->offset);
+    pf->stop_d2 = (float *)(p + fs->stop->offset);
     s->geom.count = wh->ntris; /* a prepared scene keeps only the blocks' copy */
 }
 
@@ -357,11 +314,9 @@ static const char *check_contents(dp_scene *s, const unsigned char *p, const fil
     dp_bvh *b = &s->bvh;
     dp_prefilter *pf = &s->pf;
     uint32_t nn = b->nnodes;
-    const char *why = blocks_valid(b->wide.blocks, b->wide.sub, b->wide.nblocks, b->ntris, nn, s);
     /* Before the description: its camera and AO defaults derive from the bounds
      * (a description without "camera" would get eye == look_at). */
-    if (!why && !nodes_valid(b->nodes, nn, b->ntris, &b->depth))
-        why = "the BVH's node indices, ranges or boxes are invalid";
+    const char *why = blocks_valid(b->wide.blocks, b->wide.sub, b->wide.nblocks, b->ntris, nn, s);
     if (!why)
         why = wide_valid(&b->wide, nn);
     if (!why && dp_scene_parse_meta(scj, s, merr) != DP_OK)
@@ -374,11 +329,12 @@ static const char *check_contents(dp_scene *s, const unsigned char *p, const fil
     if (!why)
         why = sf_alpha_check((const dp_tri_uv *)(p + fs->txuv->offset), fs->txuv->count,
                              (const sf_map *)(p + fs->txmp->offset), fs->txmp->count, fs->txpx->count, b->ntris);
-    /* +inf is what the prefilter stores for a box whose diagonal overflows float
-     * (coordinates near 3e38), so refusing it would refuse a scene's own file. */
+    /* +inf is what the prefilter stores for a subtree of opaque nodes or a box
+     * whose diagonal overflows float (coordinates near 3e38), so refusing it
+     * would refuse a scene's own file. */
     for (uint32_t i = 0; i < nn && !why; i++) {
-        if (!(pf->diag[i] >= 0.0f))
-            why = "a node diagonal is negative or NaN";
+        if (!(pf->stop_d2[i] >= 0.0f))
+            why = "a node's stop bound is negative or NaN";
         else if (pf->flags[i] & ~(PF_FLAG_OPAQUE | PF_FLAG_MEASURE))
             why = "a node has flags this build does not know";
         else if (pf->flags[i] & PF_FLAG_OPAQUE)
@@ -467,8 +423,7 @@ static dp_scene *adopt(unsigned char *p, size_t len, int mapped, char *id, dp_er
     s->info.opaque_nodes = s->pf.opaque_nodes;
     /* the textures: UV records and maps are copied (the pyramid is rebuilt), the rest stays mapped */
     if (sf_alpha_copy(s, (const dp_tri_uv *)(p + fs.txuv->offset), (uint32_t)fs.txuv->count,
-                      (const sf_map *)(p + fs.txmp->offset), (uint32_t)fs.txmp->count, p + fs.txpx->offset) != DP_OK ||
-        pf_stop_bounds(&s->pf, &s->bvh, NULL) != DP_OK) {
+                      (const sf_map *)(p + fs.txmp->offset), (uint32_t)fs.txmp->count, p + fs.txpx->offset) != DP_OK) {
         dp_scene_free(s);
         dp_fail(err, DP_ERR_NOMEM, "file", "out of memory loading a scene file of %zu bytes", len);
         return NULL;

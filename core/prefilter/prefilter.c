@@ -49,7 +49,7 @@ const char *pf_method_name(int method) { return method >= 0 && method < 3 ? meth
 size_t pf_bytes_per_node(int basis)
 {
     size_t b = basis == PF_SH6 ? PF_SH6_COEFFS * sizeof(int16_t) : basis == PF_DC ? 1 : PF_CUBE3_BYTES;
-    return b + 2 * sizeof(uint8_t) + 2 * sizeof(float);
+    return b + 2 * sizeof(uint8_t) + sizeof(float);
 }
 
 size_t pf_bytes(const dp_prefilter *pf) { return (size_t)pf->nnodes * pf_bytes_per_node(pf->params.basis); }
@@ -526,8 +526,7 @@ static void setup_dirs(pf_ctx *c, int k)
     }
 }
 
-/* Sets every node's height (0 for leaves, capped at 255), diagonal and triangle
- * range, counts the nodes of each height and lists them in c->order by height
+/* Sets every node's height (0 for leaves, capped at 255) and triangle range, counts the nodes of each height and lists them in c->order by height
  * (index order within one): level h is c->order[start[h] .. start[h + 1]). */
 static void sort_by_height(const dp_bvh *bvh, dp_prefilter *pf, pf_ctx *c, uint32_t counts[256], uint32_t start[257])
 {
@@ -535,9 +534,6 @@ static void sort_by_height(const dp_bvh *bvh, dp_prefilter *pf, pf_ctx *c, uint3
     /* Children have larger indices than parents, so a reverse sweep is bottom-up. */
     for (uint32_t i = nn; i-- > 0;) {
         const bvh_node *nd = &bvh->nodes[i];
-        dp_vec3 lo, hi;
-        node_box(nd, &lo, &hi);
-        pf->diag[i] = v3_len(v3_sub(hi, lo));
         if (bvh_is_leaf(nd) || (nd->count == 0 && nd->first == 0)) { /* leaf, or the empty tree */
             pf->height[i] = 0;
             c->tri_lo[i] = nd->first;
@@ -558,6 +554,27 @@ static void sort_by_height(const dp_bvh *bvh, dp_prefilter *pf, pf_ctx *c, uint3
     memcpy(fill, start, sizeof fill);
     for (uint32_t i = 0; i < nn; i++)
         c->order[fill[pf->height[i]]++] = i;
+}
+
+/* Fills pf->stop_d2 from the flags and bvh's boxes. Returns DP_OK or DP_ERR_NOMEM. */
+static dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *err)
+{
+    free(pf->stop_d2);
+    pf->stop_d2 = dp_alloc_big(((size_t)bvh->nnodes + 1) * sizeof *pf->stop_d2);
+    if (!pf->stop_d2)
+        return dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory for %u node bounds", bvh->nnodes);
+    /* Children have larger indices than parents: a reverse sweep is bottom-up. */
+    for (uint32_t i = bvh->nnodes; i-- > 0;) {
+        const bvh_node *nd = &bvh->nodes[i];
+        float m = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
+        if (!bvh_is_leaf(nd) && !(nd->count == 0 && nd->first == 0)) { /* not a leaf, not the empty tree */
+            float l = pf->stop_d2[nd->first], r = pf->stop_d2[nd->first + 1];
+            m = l < m ? l : m;
+            m = r < m ? r : m;
+        }
+        pf->stop_d2[i] = m;
+    }
+    return DP_OK;
 }
 
 dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p, int threads,
@@ -581,7 +598,6 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
         pf->alpha8 = dp_alloc_big((size_t)nn * per + 1); /* read at random by prefiltered rays: huge pages */
     pf->flags = dp_calloc_big((size_t)nn + 1, 1);
     pf->height = dp_alloc_big((size_t)nn + 1);
-    pf->diag = malloc(((size_t)nn + 1) * sizeof *pf->diag);
     c.tri_lo = malloc(((size_t)nn + 1) * sizeof *c.tri_lo);
     c.tri_hi = malloc(((size_t)nn + 1) * sizeof *c.tri_hi);
     c.order = malloc(((size_t)nn + 1) * sizeof *c.order);
@@ -592,7 +608,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
         setup_dirs(&c, p->samples);
     uint32_t counts[256] = {0};
     dp_status st = DP_OK;
-    if ((!pf->sh && !pf->alpha8) || !pf->flags || !pf->height || !pf->diag || !c.tri_lo || !c.tri_hi || !c.order ||
+    if ((!pf->sh && !pf->alpha8) || !pf->flags || !pf->height || !c.tri_lo || !c.tri_hi || !c.order ||
         !c.dirs || !c.dw) {
         st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory prefiltering %u nodes", nn);
         goto done;
@@ -653,27 +669,6 @@ void pf_free(dp_prefilter *pf)
     free(pf->sh);
     free(pf->flags);
     free(pf->height);
-    free(pf->diag);
     free(pf->stop_d2);
     memset(pf, 0, sizeof *pf);
-}
-
-dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *err)
-{
-    free(pf->stop_d2);
-    pf->stop_d2 = dp_alloc_big(((size_t)bvh->nnodes + 1) * sizeof *pf->stop_d2);
-    if (!pf->stop_d2)
-        return dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory for %u node bounds", bvh->nnodes);
-    /* Children have larger indices than parents: a reverse sweep is bottom-up. */
-    for (uint32_t i = bvh->nnodes; i-- > 0;) {
-        const bvh_node *nd = &bvh->nodes[i];
-        float m = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
-        if (!bvh_is_leaf(nd) && !(nd->count == 0 && nd->first == 0)) { /* not a leaf, not the empty tree */
-            float l = pf->stop_d2[nd->first], r = pf->stop_d2[nd->first + 1];
-            m = l < m ? l : m;
-            m = r < m ? r : m;
-        }
-        pf->stop_d2[i] = m;
-    }
-    return DP_OK;
 }

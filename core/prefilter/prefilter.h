@@ -45,10 +45,9 @@ typedef struct dp_prefilter {
     int16_t *sh;       /* sh6: 6 per node; NULL otherwise */
     uint8_t *flags;    /* PF_FLAG_* per node */
     uint8_t *height;   /* 0 for leaves */
-    float *diag;       /* box diagonal length per node */
     float *stop_d2;    /* per node: the smallest squared diagonal of a node in its subtree
                         * (itself included) that is not opaque, +inf if none: no cone
-                        * narrower than that can stop anywhere below (pf_stop_bounds) */
+                        * narrower than that can stop anywhere below (pf_build; a scene file holds it) */
     uint32_t translucent_nodes, opaque_nodes;
     uint32_t solid_components; /* closed connected pieces found by classification */
     uint32_t measured_nodes;   /* nodes whose opacity was measured by rays (this build; 0 once read from a file) */
@@ -64,10 +63,6 @@ void pf_default_params(pf_build_params *p);
 dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p, int threads,
                    const atomic_int *cancel, dp_error *err);
 
-/* Fills pf->stop_d2 from the flags and bvh's boxes (pf_build calls it; a scene
- * file read calls it once the flags are in). Returns DP_OK or DP_ERR_NOMEM. */
-dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *err);
-
 /* Parses "estimate", "measure", "auto"; returns -1 otherwise. */
 int pf_method_from_name(const char *name);
 const char *pf_method_name(int method);
@@ -78,7 +73,7 @@ void pf_free(dp_prefilter *pf);
 /* Resident bytes of the per-node arrays. */
 size_t pf_bytes(const dp_prefilter *pf);
 
-/* Bytes per node the chosen basis stores (27, 12 or 1) plus flags, height, diagonal, stop bound. */
+/* Bytes per node the chosen basis stores (27, 12 or 1) plus flags, height, stop bound. */
 size_t pf_bytes_per_node(int basis);
 
 /* Opacity of node n in the direction prepared in lk. */

@@ -21,8 +21,7 @@ void dp_scene_destroy(dp_scene *s)
         return;
     dp_trilist_free(&s->geom);
     if (s->backing) {
-        /* in the file's bytes: only bvh.tris and pf.stop_d2 are the scene's own */
-        s->bvh.nodes = NULL;
+        /* in the file's bytes: only bvh.tris is the scene's own */
         s->bvh.wide.nodes = NULL;
         s->bvh.wide.folded = NULL;
         s->bvh.wide.blocks = NULL;
@@ -31,7 +30,7 @@ void dp_scene_destroy(dp_scene *s)
         s->pf.sh = NULL;
         s->pf.flags = NULL;
         s->pf.height = NULL;
-        s->pf.diag = NULL;
+        s->pf.stop_d2 = NULL;
     }
     bvh_free(&s->bvh);
     pf_free(&s->pf);

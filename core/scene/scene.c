@@ -265,6 +265,8 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
 {
     if (cancel && atomic_load(cancel))
         return dp_fail(err, DP_ERR_CANCELLED, "", "scene preparation cancelled");
+    if (s->pf.flags) /* its build's arrays are gone (below) */
+        return dp_fail(err, DP_ERR_INVALID, "", "the scene is prepared already");
     dp_status st = s->bvh.nodes ? DP_OK : dp_scene_build(s, threads, err);
     if (st != DP_OK)
         return st;
@@ -278,9 +280,11 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
     s->info.translucent_nodes = s->pf.translucent_nodes;
     s->info.opaque_nodes = s->pf.opaque_nodes;
     s->info.measured_nodes = s->pf.measured_nodes;
-    /* A prepared scene renders from the wide tree's blocks: the loaded order and
-     * the BVH's leaf-order copy go (the count stays, for the summary). */
+    /* A prepared scene renders from the wide tree and its blocks: the loaded
+     * order, the BVH's leaf-order copy (the count stays, for the summary) and
+     * the BVH2 nodes go. */
     bvh_drop_triangles(&s->bvh);
+    bvh_drop_nodes(&s->bvh);
     free(s->geom.tris);
     s->geom.tris = NULL;
     free(s->geom.uv); /* the leaf-order copy (s->alpha.tri) stays */

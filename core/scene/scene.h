@@ -81,8 +81,10 @@ dp_scene *dp_scene_load_file(const char *path, dp_error *err);
 dp_status dp_scene_build(dp_scene *s, int threads, dp_error *err);
 
 /* Makes a parsed scene renderable: builds the BVH and prefilters it (node
- * opacities), filling s->info. `cancel` (optional) stops it early with
- * DP_ERR_CANCELLED. Returns DP_OK, DP_ERR_NOMEM or DP_ERR_CANCELLED. */
+ * opacities), filling s->info, then frees what renders never read (the loaded
+ * triangles, the BVH2 nodes). `cancel` (optional) stops it early with
+ * DP_ERR_CANCELLED. Returns DP_OK, DP_ERR_NOMEM, DP_ERR_CANCELLED, or
+ * DP_ERR_INVALID for a scene prepared already (once is all it takes). */
 dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, dp_error *err);
 
 /* Resident bytes of the scene: triangles, BVH, node opacities. */

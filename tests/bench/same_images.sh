@@ -9,7 +9,9 @@
 # ({shadow,ao} x {ordinary,prefiltered}) and two renders straight from the JSON
 # (the in-process build and prefilter). Images are PFM: raw floats, no metadata,
 # so timings stored in PNG/EXR metadata cannot differ where the pixels agree.
-# Prints one "ok NAME" / "FAIL NAME" line per output; exits 1 if any failed.
+# Prints one "ok NAME" / "FAIL NAME" line per output; exits 1 if any failed. A
+# scene file whose format version differs between the builds is not compared
+# (a "format NAME" line): the four renders of each build's own file still are.
 # ALL=1 adds the 2M-triangle bench bush (about a minute more per build).
 # Built binaries are kept in /tmp/dapple-same-images/bin/<commit> for reruns.
 set -uo pipefail
@@ -75,6 +77,16 @@ pass=0
 fail=0
 # check NAME: compares the two builds' outputs named NAME.
 check() {
+    local va vb
+    if [[ $1 == *.dapple ]] && [ -s "$work/a/$1" ] && [ -s "$work/b/$1" ]; then
+        # a scene file of another format version cannot be the same bytes: its renders are compared
+        va=$(od -An -tu4 -j8 -N4 "$work/a/$1" | tr -d ' ')
+        vb=$(od -An -tu4 -j8 -N4 "$work/b/$1" | tr -d ' ')
+        if [ "$va" != "$vb" ]; then
+            echo "format $1 (version $va -> $vb: not compared; its renders are)"
+            return
+        fi
+    fi
     if [ -s "$work/a/$1" ] && cmp -s "$work/a/$1" "$work/b/$1"; then
         echo "ok $1"
         pass=$((pass + 1))

@@ -401,7 +401,7 @@ int fz_scenefile(const uint8_t *data, size_t size)
     }
     FZ_CHECK(strlen(id) <= DP_SCENEFILE_ID_LEN);
     check_scene(s, DP_MAX_TRIANGLES);
-    FZ_CHECK(s->bvh.nodes && s->bvh.nnodes >= 1 && s->bvh.ntris == s->geom.count && s->pf.nnodes == s->bvh.nnodes);
+    FZ_CHECK(!s->bvh.nodes && s->bvh.wide.nblocks && s->bvh.nnodes >= 1 && s->bvh.ntris == s->geom.count && s->pf.nnodes == s->bvh.nnodes);
     render_small(s);
     check_file_round_trip(s, id); /* what decodes re-encodes, and decodes again */
     dp_scene_free(s);

@@ -33,6 +33,17 @@ dp_scene *h_scene_pf(const char *json)
     return s;
 }
 
+dp_scene *h_scene_pf_keep(const char *json)
+{
+    dp_scene *s = h_scene(json);
+    dp_error err;
+    if (pf_build(&s->pf, &s->bvh, &s->prefilter.build, 2, NULL, &err) != DP_OK) {
+        fprintf(stderr, "    h_scene_pf_keep: %s\n", err.message);
+        exit(3);
+    }
+    return s;
+}
+
 dp_error h_scene_error(const char *json, const dp_load_opts *opts)
 {
     dp_error err;

@@ -13,6 +13,10 @@ dp_scene *h_scene(const char *json);
 
 /* Parses and prepares (BVH and prefilter) a scene from JSON; aborts on failure. */
 dp_scene *h_scene_pf(const char *json);
+/* Built and prefiltered with the scene's settings, keeping what
+ * dp_scene_prepare frees (the BVH2 nodes, the triangles): for tests that check
+ * per-node data against the BVH2. Exits on error. */
+dp_scene *h_scene_pf_keep(const char *json);
 
 /* Parses a scene expecting failure; returns the error (scene freed if it loaded). */
 dp_error h_scene_error(const char *json, const dp_load_opts *opts);

@@ -419,9 +419,9 @@ TEST(auto_classification_stops_closed_meshes_leaking_and_keeps_foliage_fast)
  * nodes of its subtree. */
 TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
 {
-    dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":14}],"
-                             "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,3,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
-                             "\"effects\":[\"shadow\",\"ao\"]}");
+    dp_scene *s = h_scene_pf_keep("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":14}],"
+                                  "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,3,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+                                  "\"effects\":[\"shadow\",\"ao\"]}");
     const dp_bvh *b = &s->bvh;
     const dp_prefilter *pf = &s->pf;
     CHECK(pf->opaque_nodes > pf->translucent_nodes);
@@ -527,7 +527,7 @@ TEST(thin_closed_solids_are_aggregates_thick_ones_stay_opaque)
 {
     const char *tubes = "{\"geometry\":[{\"procedural\":\"hair\",\"profile\":\"tube\",\"sides\":3,\"strands\":1500,"
                         "\"segments\":8,\"radius\":0.8,\"seed\":3,\"opacity\":1}],\"effects\":[\"ao\"]}";
-    dp_scene *s = h_scene_pf(tubes);
+    dp_scene *s = h_scene_pf_keep(tubes);
     CHECK(s->pf.solid_components == 1500); /* every strand a closed tube */
     uint32_t opaque, measured, nodes;
     count_flags(s, 0, s->bvh.ntris, &opaque, &measured, &nodes);
@@ -551,9 +551,9 @@ TEST(thin_closed_solids_are_aggregates_thick_ones_stay_opaque)
     dp_scene_free(s);
 
     /* Both in one scene: the blob's leaves stay opaque, the strands' do not. */
-    s = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":48,\"transform\":{\"translate\":[4,0,0]}},"
-                   "{\"procedural\":\"hair\",\"profile\":\"tube\",\"sides\":4,\"strands\":1000,\"segments\":6,"
-                   "\"radius\":0.8,\"seed\":5,\"opacity\":1}],\"effects\":[\"ao\"]}");
+    s = h_scene_pf_keep("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":48,\"transform\":{\"translate\":[4,0,0]}},"
+                        "{\"procedural\":\"hair\",\"profile\":\"tube\",\"sides\":4,\"strands\":1000,\"segments\":6,"
+                        "\"radius\":0.8,\"seed\":5,\"opacity\":1}],\"effects\":[\"ao\"]}");
     CHECK(s->pf.solid_components == 1001);
     uint32_t blob_opaque = 0, blob_leaves = 0, hair_opaque = 0, hair_leaves = 0;
     for (uint32_t i = 0; i < s->bvh.nnodes; i++) {
@@ -649,4 +649,42 @@ TEST(auto_method_measures_stacked_and_crossed_cards_and_estimates_lone_ones)
         }
         dp_trilist_free(&l);
     }
+}
+
+/* A prepared scene keeps the wide tree, its blocks and the per-node arrays a
+ * render reads, nothing else (no BVH2 nodes, no triangle copies, no node
+ * diagonals): its bytes are exactly those arrays', it renders bit for bit as
+ * the same scene with the BVH2 kept, and it cannot be prepared twice. */
+TEST(prepared_scene_keeps_only_what_renders_read)
+{
+    const char *json = "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":3000,\"seed\":2},"
+                       "{\"procedural\":\"ground\",\"size\":8}],"
+                       "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,6,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+                       "\"effects\":[\"shadow\",\"ao\"]}";
+    dp_scene *s = h_scene_pf(json), *k = h_scene_pf_keep(json);
+    const dp_bvh *b = &s->bvh;
+    CHECK(!b->nodes && !b->tris && !s->geom.tris && k->bvh.nodes && k->bvh.tris);
+    CHECK(b->nnodes == k->bvh.nnodes && s->pf.nnodes == b->nnodes && b->wide.nblocks > 0);
+    CHECK(bvh_bytes(b) == (size_t)b->wide.nnodes * (sizeof(bvhw_node) + sizeof(bvhw_folded)) +
+                              (size_t)b->wide.nblocks * (sizeof(tri4_block) + sizeof(bvhw_sub)));
+    CHECK(bvh_bytes(&k->bvh) == bvh_bytes(b) + (size_t)b->nnodes * sizeof(bvh_node) + (size_t)b->ntris * sizeof(dp_tri));
+    CHECK(s->pf.params.basis == PF_CUBE3 && pf_bytes(&s->pf) == (size_t)b->nnodes * (PF_CUBE3_BYTES + 2 + sizeof(float)));
+    for (int effect = 0; effect < 2; effect++) {
+        dp_render_params p;
+        dp_render_defaults(s, &p);
+        p.effect = effect;
+        p.mode = DP_MODE_PREFILTERED;
+        p.width = p.height = 32;
+        dp_render_stats a_st, b_st;
+        float *a = h_render(s, &p, &a_st), *c = h_render(k, &p, &b_st);
+        CHECK(memcmp(a, c, sizeof(float) * 32 * 32) == 0);
+        CHECK(a_st.node_visits == b_st.node_visits && a_st.tri_tests == b_st.tri_tests &&
+              a_st.terminated_at_nodes == b_st.terminated_at_nodes && a_st.terminated_at_nodes > 0);
+        free(a);
+        free(c);
+    }
+    dp_error err;
+    CHECK(dp_scene_prepare(s, 2, NULL, &err) == DP_ERR_INVALID && strstr(err.message, "prepared already"));
+    dp_scene_free(k);
+    dp_scene_free(s);
 }

@@ -52,7 +52,18 @@ static void refused_after(const unsigned char *file, size_t len, void (*fn)(unsi
 }
 
 #define AT(buf, tag, type) ((type *)((buf) + section_of(buf, tag)->offset))
-static void bvh_root_outside(unsigned char *b) { AT(b, SEC_NODE, bvh_node)->first = 0x7fffffff; }
+static void root_box_nan(unsigned char *b) { AT(b, SEC_WHDR, sf_wide_header)->root_box[4] = NAN; }
+static void root_box_inside_out(unsigned char *b)
+{
+    sf_wide_header *h = AT(b, SEC_WHDR, sf_wide_header);
+    h->root_box[0] = h->root_box[3] + 1.0f;
+}
+static void node_count_beyond_triangles(unsigned char *b)
+{
+    sf_wide_header *h = AT(b, SEC_WHDR, sf_wide_header);
+    h->nnodes = 2 * h->ntris + 1;
+}
+static void stop_bound_nan(unsigned char *b) { AT(b, SEC_PFSD, float)[1] = NAN; }
 static void nan_vertex(unsigned char *b) { AT(b, SEC_BLK4, tri4_block)->v[1][1][0] = NAN; }
 static void opacity_of_two(unsigned char *b) { AT(b, SEC_BLK4, tri4_block)->alpha[0] = 2.0f; }
 static void lane_twice(unsigned char *b) { tri4_block *k = AT(b, SEC_BLK4, tri4_block); k[1].id[0] = k[0].id[0]; }
@@ -163,7 +174,10 @@ TEST(scene_file_refuses_corrupt_truncated_and_hostile_files)
     b[12] = 0x01, b[13] = 0x02, b[14] = 0x03, b[15] = 0x04;
     CHECK(!dp_scenefile_decode(b, len, NULL, &err) && strstr(err.message, "byte order"));
     /* Hostile but checksummed: each index and value a traversal follows. */
-    refused_after(buf, len, bvh_root_outside, "BVH");
+    refused_after(buf, len, root_box_nan, "root box");
+    refused_after(buf, len, root_box_inside_out, "root box");
+    refused_after(buf, len, node_count_beyond_triangles, "nodes");
+    refused_after(buf, len, stop_bound_nan, "stop bound");
     refused_after(buf, len, nan_vertex, "triangle");
     refused_after(buf, len, opacity_of_two, "opacity");
     refused_after(buf, len, lane_twice, "two lanes");
@@ -176,6 +190,35 @@ TEST(scene_file_refuses_corrupt_truncated_and_hostile_files)
     /* Unreadable path: an I/O error. */
     CHECK(!dp_scenefile_read("/nonexistent/scene.dapple", NULL, &err) && err.code == DP_ERR_IO);
     free(b);
+    free(buf);
+    dp_scene_free(s);
+}
+
+/* Version 3 dropped version 2's BVH2 nodes and node diagonals and moved the
+ * root box into the wide header: an older file, checksum intact, is refused by
+ * its version, named in the message, before any section is read. */
+TEST(scene_file_of_an_older_version_is_refused_naming_the_version)
+{
+    CHECK(DP_SCENEFILE_VERSION == 3);
+    dp_scene *s = h_scene_pf(SCENE);
+    unsigned char *buf;
+    size_t len;
+    dp_error err;
+    CHECK(dp_scenefile_encode(s, "x", &buf, &len, &err) == DP_OK);
+    sf_header h;
+    memcpy(&h, buf, sizeof h);
+    CHECK(h.version == 3);
+    for (uint32_t v = 1; v <= 2; v++) {
+        h.version = v;
+        memcpy(buf, &h, sizeof h);
+        reseal(buf, len);
+        char want[64];
+        snprintf(want, sizeof want, "scene file version %u is not supported", v);
+        CHECK(!dp_scenefile_decode(buf, len, NULL, &err));
+        CHECK_MSG(err.code == DP_ERR_INVALID && !strcmp(err.field, "file") && strstr(err.message, want) &&
+                      strstr(err.message, "reads version 3"),
+                  "got \"%s\"", err.message);
+    }
     free(buf);
     dp_scene_free(s);
 }
