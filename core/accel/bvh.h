@@ -84,11 +84,14 @@ size_t bvh_bytes(const dp_bvh *bvh);
 
 static inline int bvh_is_leaf(const bvh_node *n) { return n->count != 0; }
 
-/* Squared diagonal of the node's box (the prefiltered stop test's size). */
-static inline float bvh_node_d2(const bvh_node *n)
+/* Squared diagonal of the box lo, hi (the prefiltered stop test's size). */
+static inline float bvh_box_d2(const float lo[3], const float hi[3])
 {
-    float dx = n->bmax[0] - n->bmin[0], dy = n->bmax[1] - n->bmin[1], dz = n->bmax[2] - n->bmin[2];
+    float dx = hi[0] - lo[0], dy = hi[1] - lo[1], dz = hi[2] - lo[2];
     return dx * dx + dy * dy + dz * dz;
 }
+
+/* Squared diagonal of the node's box. */
+static inline float bvh_node_d2(const bvh_node *n) { return bvh_box_d2(n->bmin, n->bmax); }
 
 #endif

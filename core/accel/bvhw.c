@@ -163,10 +163,6 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2, int depth)
         for (int j = 0; j < fo.n; j++)
             if (fo.mask[j] & (1u << best))
                 fo.mask[j] |= (uint8_t)(1u << nk);
-        for (int k = 0; k < 3; k++) {
-            fo.box[fo.n][k] = nodes[open].bmin[k];
-            fo.box[fo.n][3 + k] = nodes[open].bmax[k];
-        }
         fo.ref[fo.n] = open;
         fo.d2[fo.n] = bvh_node_d2(&nodes[open]);
         fo.mask[fo.n] = (uint8_t)((1u << best) | (1u << nk));

@@ -16,6 +16,11 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#if defined(__SSE2__) && !defined(TRACEW_SCALAR)
+#include <xmmintrin.h>
+#include <emmintrin.h>
+#define DP_BVHW_SSE 1 /* the box helpers below on four lanes; TRACEW_SCALAR: the portable path */
+#endif
 
 #include "core/scene/texture.h"
 #include "core/scene/trilist.h"
@@ -48,11 +53,10 @@ typedef struct bvhw_node {
 /* The BVH2 nodes a wide node folded in (opened during the collapse), in the
  * order they were opened, so an ancestor comes before its descendants: the
  * prefiltered traversal may stop at one of them instead of at the children it
- * covers (mask: bit i for child slot i). Read only by prefiltered rays, so kept
- * beside the nodes, not in them. */
+ * covers (mask: bit i for child slot i; its box is theirs, bvhw_slots_box).
+ * Read only by prefiltered rays, so kept beside the nodes, not in them. */
 #define BVHW_FOLDED (BVHW_WIDTH - 2)
 typedef struct bvhw_folded {
-    float box[BVHW_FOLDED][6]; /* its box: lo x y z, hi x y z (read with the record, not from the BVH2) */
     float d2[BVHW_FOLDED];     /* squared box diagonal */
     uint32_t ref[BVHW_FOLDED]; /* the BVH2 node */
     uint8_t mask[BVHW_FOLDED]; /* the child slots under it */
@@ -95,32 +99,142 @@ static inline void bvhw_block_triangle(const tri4_block *blocks, uint32_t lane_r
     t->alpha = b->alpha[l];
 }
 
+#ifdef DP_BVHW_SSE
+/* All ones in lane i where bit i of m (4 bits) is set. */
+static inline __m128 bvhw_lane_mask(unsigned m)
+{
+    const __m128i bit = _mm_set_epi32(8, 4, 2, 1);
+    return _mm_castsi128_ps(_mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32((int)m), bit), bit));
+}
+/* x where mask, else y, lane by lane. */
+static inline __m128 bvhw_select(__m128 mask, __m128 x, __m128 y)
+{
+    return _mm_or_ps(_mm_and_ps(mask, x), _mm_andnot_ps(mask, y));
+}
+/* (min x, min y, min z, +inf) and (max ..., -inf) of per-axis lanes x, y, z:
+ * a transpose, so the box comes out in one register each (no scalar stores
+ * that a four-float load would then wait on). */
+static inline void bvhw_reduce_box(__m128 lx, __m128 ly, __m128 lz, __m128 hx, __m128 hy, __m128 hz, __m128 *lo,
+                                   __m128 *hi)
+{
+    __m128 lw = _mm_set1_ps(INFINITY), hw = _mm_set1_ps(-INFINITY);
+    _MM_TRANSPOSE4_PS(lx, ly, lz, lw);
+    _MM_TRANSPOSE4_PS(hx, hy, hz, hw);
+    *lo = _mm_min_ps(_mm_min_ps(lx, ly), _mm_min_ps(lz, lw));
+    *hi = _mm_max_ps(_mm_max_ps(hx, hy), _mm_max_ps(hz, hw));
+}
+
+/* The lanes of one axis of block b's three vertices (v: b->v[0][a]; the
+ * vertices are 12 floats apart) where `in`, their min and their max. */
+static inline void bvhw_lane_bounds(const float *v, __m128 in, __m128 *lo, __m128 *hi)
+{
+    const __m128 v0 = _mm_loadu_ps(v), v1 = _mm_loadu_ps(v + 12), v2 = _mm_loadu_ps(v + 24);
+    *lo = bvhw_select(in, _mm_min_ps(_mm_min_ps(v0, v1), v2), _mm_set1_ps(INFINITY));
+    *hi = bvhw_select(in, _mm_max_ps(_mm_max_ps(v0, v1), v2), _mm_set1_ps(-INFINITY));
+}
+
+/* bvhw_lanes_box (below) into registers: lo, hi = (x, y, z, unused). Written
+ * out axis by axis: a loop over arrays of registers kept them on the stack. */
+static inline void bvhw_lanes_box4(const tri4_block *b, unsigned mask, __m128 *lo, __m128 *hi)
+{
+    _Static_assert(sizeof b->v[0] == 12 * sizeof(float), "vertices 12 floats apart");
+    const __m128 in = bvhw_lane_mask(mask);
+    __m128 lx, ly, lz, hx, hy, hz;
+    bvhw_lane_bounds(b->v[0][0], in, &lx, &hx);
+    bvhw_lane_bounds(b->v[0][1], in, &ly, &hy);
+    bvhw_lane_bounds(b->v[0][2], in, &lz, &hz);
+    bvhw_reduce_box(lx, ly, lz, hx, hy, hz, lo, hi);
+}
+
+/* The slots of one axis (lo: n->lo[a], hi: n->hi[a]) where in0 (slots 0-3)
+ * and in1 (4-7), as four lanes each: their min and their max. */
+static inline void bvhw_slot_bounds(const float *lo, const float *hi, __m128 in0, __m128 in1, __m128 *l, __m128 *h)
+{
+    const __m128 inf = _mm_set1_ps(INFINITY), ninf = _mm_set1_ps(-INFINITY);
+    *l = bvhw_select(in0, _mm_loadu_ps(lo), inf);
+    *h = bvhw_select(in0, _mm_loadu_ps(hi), ninf);
+#if BVHW_WIDTH == 8
+    *l = _mm_min_ps(*l, bvhw_select(in1, _mm_loadu_ps(lo + 4), inf));
+    *h = _mm_max_ps(*h, bvhw_select(in1, _mm_loadu_ps(hi + 4), ninf));
+#else
+    (void)in1;
+#endif
+}
+
+/* bvhw_slots_box (below) into registers: lo, hi = (x, y, z, unused). */
+static inline void bvhw_slots_box4(const bvhw_node *n, unsigned mask, __m128 *lo, __m128 *hi)
+{
+    const __m128 in0 = bvhw_lane_mask(mask & 15u), in1 = bvhw_lane_mask((mask >> 4) & 15u);
+    __m128 lx, ly, lz, hx, hy, hz;
+    bvhw_slot_bounds(n->lo[0], n->hi[0], in0, in1, &lx, &hx);
+    bvhw_slot_bounds(n->lo[1], n->hi[1], in0, in1, &ly, &hy);
+    bvhw_slot_bounds(n->lo[2], n->hi[2], in0, in1, &lz, &hz);
+    bvhw_reduce_box(lx, ly, lz, hx, hy, hz, lo, hi);
+}
+#endif
+
 /* The box of the BVH2 node that holds lanes `mask` of block b (a bvhw_sub
  * record's node: the BVH2 boxes are not kept once a scene is prepared): the
  * float min/max of their vertices, which is how the builder forms every box
  * (bvh_build.h), so the values are the node's. Only the sign of a zero can
- * differ (where -0 and 0 tie, the builder's merge order picks one), and no
- * result reads it: a slab distance from it differs only in its sign, a node
- * entered at t0 = +-0 never stops (the stop rule asks t0 > 0), and an extent
- * of +-0 is flat either way. box[6..7] are padding for box_interval's
- * four-float loads. */
+ * differ (where -0 and 0 tie, the builder's merge order picks one, and so do
+ * the orders here), and no result reads it: a slab distance from it differs
+ * only in its sign, a node entered at t0 = +-0 never stops (the stop rule asks
+ * t0 > 0), and an extent of +-0 is flat either way. box[6..7] are padding for
+ * box_interval's four-float loads. Asked per stop candidate, so without a
+ * branch on the mask (it varies from call to call). */
 static inline void bvhw_lanes_box(const tri4_block *b, unsigned mask, float box[8])
 {
+#ifdef DP_BVHW_SSE
+    __m128 lo, hi;
+    bvhw_lanes_box4(b, mask, &lo, &hi);
+    _mm_storeu_ps(box, lo);
+    _mm_storeu_ps(box + 3, hi);
+#else
     for (int a = 0; a < 3; a++) {
         float lo = INFINITY, hi = -INFINITY;
         for (int l = 0; l < 4; l++) {
-            if (!(mask & (1u << l)))
-                continue;
+            const int in = (mask >> l) & 1u;
             for (int k = 0; k < 3; k++) {
-                float v = b->v[k][a][l];
-                lo = lo < v ? lo : v;
-                hi = hi > v ? hi : v;
+                float v = b->v[k][a][l], vl = in ? v : INFINITY, vh = in ? v : -INFINITY;
+                lo = lo < vl ? lo : vl;
+                hi = hi > vh ? hi : vh;
             }
         }
         box[a] = lo;
         box[3 + a] = hi;
     }
-    box[6] = box[7] = 0.0f;
+    box[6] = 0.0f;
+#endif
+    box[7] = 0.0f;
+}
+
+/* The box of a folded BVH2 node, mask its child slots of wide node n: the
+ * float min/max of their boxes, as the builder's box of a node is of its
+ * children's (bvhw_lanes_box says why only a zero's sign can differ, and why
+ * nothing reads it). */
+static inline void bvhw_slots_box(const bvhw_node *n, unsigned mask, float box[8])
+{
+#ifdef DP_BVHW_SSE
+    __m128 lo, hi;
+    bvhw_slots_box4(n, mask, &lo, &hi);
+    _mm_storeu_ps(box, lo);
+    _mm_storeu_ps(box + 3, hi);
+#else
+    for (int a = 0; a < 3; a++) {
+        float lo = INFINITY, hi = -INFINITY;
+        for (int i = 0; i < BVHW_WIDTH; i++) {
+            const int in = (mask >> i) & 1u;
+            float vl = in ? n->lo[a][i] : INFINITY, vh = in ? n->hi[a][i] : -INFINITY;
+            lo = lo < vl ? lo : vl;
+            hi = hi > vh ? hi : vh;
+        }
+        box[a] = lo;
+        box[3 + a] = hi;
+    }
+    box[6] = 0.0f;
+#endif
+    box[7] = 0.0f;
 }
 
 typedef struct bvhw {

@@ -146,17 +146,15 @@ static inline int tri_hit(const ray_pre *r, const dp_tri *tri, float tmax, dp_hi
     return h->t < tmax;
 }
 
-/* Raw slab interval [t0, t1] of the box (NaN-safe); 0 if the line misses it.
- * Reads four floats at bmin and at bmax (x, y, z and one it ignores). */
-static inline int box_interval(const ray_pre *r, const float bmin[3], const float bmax[3], float *t0, float *t1)
-{
 #ifdef DP_BOX_SSE
-    /* The same operations as the loop below, lane by lane, and the same order of
-     * the running max/min (max_ss(a, b) = a > b ? a : b keeps b for a NaN a), so
-     * the same bits. The fourth lane (whatever follows bmin and bmax in memory:
-     * every caller's boxes sit inside a larger record) is never read back. */
-    __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(bmin), r->o4), r->inv4);
-    __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(bmax), r->o4), r->inv4);
+/* box_interval (below) of the box held in registers: bmin, bmax = (x, y, z, ignored). */
+static inline int box_interval4(const ray_pre *r, __m128 bmin, __m128 bmax, float *t0, float *t1)
+{
+    /* The same operations as box_interval's loop, lane by lane, and the same
+     * order of the running max/min (max_ss(a, b) = a > b ? a : b keeps b for a
+     * NaN a), so the same bits. The fourth lane is never read back. */
+    __m128 lo = _mm_mul_ps(_mm_sub_ps(bmin, r->o4), r->inv4);
+    __m128 hi = _mm_mul_ps(_mm_sub_ps(bmax, r->o4), r->inv4);
     __m128 near = _mm_or_ps(_mm_andnot_ps(r->neg4, lo), _mm_and_ps(r->neg4, hi));
     __m128 far = _mm_mul_ps(_mm_or_ps(_mm_andnot_ps(r->neg4, hi), _mm_and_ps(r->neg4, lo)),
                             _mm_set1_ps(DP_SLAB_FAR_SCALE));
@@ -170,6 +168,16 @@ static inline int box_interval(const ray_pre *r, const float bmin[3], const floa
     *t0 = lo_t;
     *t1 = hi_t;
     return lo_t <= hi_t;
+}
+#endif
+
+/* Raw slab interval [t0, t1] of the box (NaN-safe); 0 if the line misses it.
+ * Reads four floats at bmin and at bmax (x, y, z and one it ignores: every
+ * caller's boxes sit inside a larger record). */
+static inline int box_interval(const ray_pre *r, const float bmin[3], const float bmax[3], float *t0, float *t1)
+{
+#ifdef DP_BOX_SSE
+    return box_interval4(r, _mm_loadu_ps(bmin), _mm_loadu_ps(bmax), t0, t1);
 #else
     const float o[3] = {r->o.x, r->o.y, r->o.z};
     float lo_t = -INFINITY, hi_t = INFINITY;

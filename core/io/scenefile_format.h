@@ -86,7 +86,7 @@ _Static_assert(sizeof(sf_wide_header) == 48, "wide header layout");
 /* The arrays are written as the structs lie in memory: a change of layout is a
  * new format version (and these asserts say where). */
 _Static_assert(sizeof(tri4_block) == 176 && sizeof(bvhw_sub) == 56, "array layouts");
-_Static_assert(BVHW_WIDTH != 8 || (sizeof(bvhw_node) == 256 && sizeof(bvhw_folded) == 200), "wide layouts");
+_Static_assert(BVHW_WIDTH != 8 || (sizeof(bvhw_node) == 256 && sizeof(bvhw_folded) == 56), "wide layouts");
 
 /* The two-level checksum of data[0, n) (sf_header.checksum) on up to `threads`
  * threads. Returns 0, or -1 if libcrypto failed. */

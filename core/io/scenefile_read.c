@@ -242,10 +242,7 @@ static const char *wide_valid(const bvhw *w, uint32_t nn)
         if (!why && f->n > BVHW_FOLDED)
             why = "a wide node folds too many BVH2 nodes";
         for (int j = 0; j < f->n && !why && j < BVHW_FOLDED; j++) {
-            int ok = f->ref[j] < nn && slots_fit(f->mask[j]) && !isnan(f->d2[j]);
-            for (int k = 0; k < 6; k++)
-                ok &= !isnan(f->box[j][k]);
-            if (!ok)
+            if (!(f->ref[j] < nn && slots_fit(f->mask[j]) && !isnan(f->d2[j])))
                 why = "a wide node's folded record is invalid";
         }
     }

@@ -13,15 +13,33 @@ typedef struct pf_entry {
     uint32_t child; /* wide child word */
     uint32_t ref;   /* the BVH2 node it stands for: opacities, flags, heights */
     float t0, t1;
-    float ext[3];   /* its box's extents (a stop's chord), the slot's: the BVH2 node's box bit for bit */
     float d2;       /* squared box diagonal */
+    uint32_t slot;  /* where its box is: wide node << 3 | child slot (fewer wide nodes than blocks, < 2^28), or
+                     * PF_ROOT_SLOT (bvhw.root_box) */
 } pf_entry;
+#define PF_ROOT_SLOT UINT32_MAX
+_Static_assert(BVHW_WIDTH <= 8, "a slot word holds the child slot in 3 bits");
 
-/* The entry of a box lo, hi: its extents and squared diagonal (bvh_node_d2's
- * operations, so the same bits). */
-static inline pf_entry pf_entry_of(uint32_t child, uint32_t ref, float t0, float t1, float dx, float dy, float dz)
+/* Squared diagonal of child i's box (bvh_node_d2's operations, so the same bits). */
+static inline float child_d2(const bvhw_node *n, int i)
 {
-    return (pf_entry){child, ref, t0, t1, {dx, dy, dz}, dx * dx + dy * dy + dz * dz};
+    float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
+    return dx * dx + dy * dy + dz * dz;
+}
+
+/* The extents of entry e's box (a stop's chord), read at a stop only: the
+ * slot's box is the BVH2 node's bit for bit, as the root box is the root's. */
+static inline void pf_entry_ext(const bvhw *w, const pf_entry *e, float ext[3])
+{
+    if (e->slot == PF_ROOT_SLOT) {
+        for (int k = 0; k < 3; k++)
+            ext[k] = w->root_box[3 + k] - w->root_box[k];
+        return;
+    }
+    const bvhw_node *n = &w->nodes[e->slot >> 3];
+    const unsigned i = e->slot & 7u;
+    for (int k = 0; k < 3; k++)
+        ext[k] = n->hi[k][i] - n->lo[k][i];
 }
 
 /* What the traversal of one ray carries. */
@@ -96,13 +114,13 @@ static inline unsigned pf_candidates(const float *d2, int n, float far)
 #endif
 }
 
-/* The stop rule at the BVH2 nodes inside an entry (folded into its wide node,
- * with their boxes; or packed into its leaf block blk, box NULL: the boxes are
- * the lanes', bvhw_lanes_box), ancestors first: each candidate (cand, from
+/* The stop rule at the BVH2 nodes inside an entry (folded into its wide node
+ * wn, their boxes its slots', bvhw_slots_box; or packed into its leaf block
+ * blk, wn NULL, their boxes the lanes', bvhw_lanes_box), ancestors first: each candidate (cand, from
  * pf_candidates) is tested exactly, and where one stops, the child slots or
  * lanes under it (its mask) are done. Returns the union of the masks stopped
  * at; *done = 1 when the ray ended (pf_stop_at returned 2). */
-static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const float (*box)[6],
+static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const bvhw_node *wn,
                           const tri4_block *blk, const float *d2, const uint8_t *mask, unsigned cand, float *T,
                           uint64_t *stops, int *done)
 {
@@ -112,13 +130,27 @@ static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, cons
         cand &= cand - 1;
         if (mask[j] & skip)
             continue;
-        float x0, x1, lanes[8];
-        const float *bx = box ? box[j] : lanes;
-        if (!box)
-            bvhw_lanes_box(blk, mask[j], lanes);
+        float x0, x1, ext[4];
+#if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
+        __m128 lo, hi; /* in registers: no scalar stores for box_interval's loads to wait on */
+        if (wn)
+            bvhw_slots_box4(wn, mask[j], &lo, &hi);
+        else
+            bvhw_lanes_box4(blk, mask[j], &lo, &hi);
+        if (!box_interval4(r, lo, hi, &x0, &x1))
+            continue;
+        _mm_storeu_ps(ext, _mm_sub_ps(hi, lo));
+#else
+        float bx[8];
+        if (wn)
+            bvhw_slots_box(wn, mask[j], bx);
+        else
+            bvhw_lanes_box(blk, mask[j], bx);
         if (!box_interval(r, bx, bx + 3, &x0, &x1))
             continue;
-        const float ext[3] = {bx[3] - bx[0], bx[4] - bx[1], bx[5] - bx[2]};
+        for (int k = 0; k < 3; k++)
+            ext[k] = bx[3 + k] - bx[k];
+#endif
         int fs = pf_small_enough(q, x0, x1, d2[j]) ? pf_stop_at(q, ref[j], ext, x0, x1, T) : 0;
         if (fs) {
             (*stops)++;
@@ -153,11 +185,16 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     const float *rb = w->root_box;
     float t0, t1;
     if (box_interval(&r, rb, rb + 3, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
-        stack[sp++] = pf_entry_of(w->root, w->root_ref, t0, t1, rb[3] - rb[0], rb[4] - rb[1], rb[5] - rb[2]);
+        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, bvh_box_d2(rb, rb + 3), PF_ROOT_SLOT};
     while (sp > 0) {
         pf_entry e = stack[--sp];
         visits++;
-        int s = pf_small_enough(&q, e.t0, e.t1, e.d2) ? pf_stop_at(&q, e.ref, e.ext, e.t0, e.t1, &T) : 0;
+        int s = 0;
+        if (pf_small_enough(&q, e.t0, e.t1, e.d2)) {
+            float ext[3];
+            pf_entry_ext(w, &e, ext);
+            s = pf_stop_at(&q, e.ref, ext, e.t0, e.t1, &T);
+        }
         stops += s != 0;
         if (s == 2)
             break;
@@ -190,7 +227,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
         unsigned cand = pf_candidates(fo->d2, fo->n, far);
-        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, fo->box, NULL, fo->d2, fo->mask, cand, &T, &stops,
+        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, n, NULL, fo->d2, fo->mask, cand, &T, &stops,
                                                    &done)
                                   : 0;
         if (done)
@@ -208,8 +245,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
                 stack[j] = stack[j - 1];
                 j--;
             }
-            stack[j] = pf_entry_of(n->child[i], n->ref[i], c0[i], c1[i], n->hi[0][i] - n->lo[0][i],
-                                   n->hi[1][i] - n->lo[1][i], n->hi[2][i] - n->lo[2][i]);
+            stack[j] = (pf_entry){n->child[i], n->ref[i], c0[i], c1[i], child_d2(n, i), e.child << 3 | (uint32_t)i};
         }
         for (int i = base; i < sp; i++) {
             uint32_t c = stack[i].child;

@@ -196,9 +196,10 @@ static int same_box(const float *b, const bvh_node *n, int *zero_signs)
 }
 
 /* A prepared scene keeps no BVH2 nodes: the prefiltered traversal reads each
- * stop candidate's box from the wide tree (a child slot, a folded record, the
- * root box) or forms it from a packed block's lanes, and every one must be the
- * BVH2 node's box, checked here on built trees that still have them. */
+ * stop candidate's box from the wide tree (a child slot, the root box) or forms
+ * it from the slots a folded node covers or the lanes a packed node holds, and
+ * every one must be the BVH2 node's box, checked here on built trees that
+ * still have them. */
 TEST(wide_tree_holds_every_box_a_prefiltered_ray_reads)
 {
     static const char *const json[] = {
@@ -222,8 +223,11 @@ TEST(wide_tree_holds_every_box_a_prefiltered_ray_reads)
                 slots++;
             }
             const bvhw_folded *f = &w->folded[n];
-            for (int i = 0; i < f->n; i++, folded++)
-                CHECK(same_box(f->box[i], &b->nodes[f->ref[i]], &zero_signs));
+            for (int i = 0; i < f->n; i++, folded++) {
+                float box[8];
+                bvhw_slots_box(wn, f->mask[i], box);
+                CHECK(same_box(box, &b->nodes[f->ref[i]], &zero_signs));
+            }
         }
         for (uint32_t k = 0; k < w->nblocks; k++)
             for (int i = 0; i < w->sub[k].n; i++, subs++) {
