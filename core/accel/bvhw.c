@@ -83,7 +83,6 @@ static void record_sub(collapse_ctx *c, bvhw_sub *sub, uint32_t top, uint32_t n2
         assert(sub->n < BVHW_SUB);
         uint32_t lane0 = c->sub_first[n2] - c->sub_first[top];
         sub->ref[sub->n] = n2;
-        sub->d2[sub->n] = bvh_node_d2(&nodes[n2]);
         sub->mask[sub->n] = (uint8_t)(((1u << c->sub_count[n2]) - 1) << lane0);
         sub->n++;
     }

@@ -69,8 +69,7 @@ typedef struct bvhw_folded {
 #define BVHW_PACK 4 /* a BVH2 subtree of at most this many triangles is one block */
 #define BVHW_SUB 6  /* nodes strictly inside a subtree of <= 4 triangles */
 typedef struct bvhw_sub {
-    float d2[BVHW_SUB];     /* squared box diagonal */
-    uint32_t ref[BVHW_SUB]; /* the BVH2 node */
+    uint32_t ref[BVHW_SUB]; /* the BVH2 node (its box and squared diagonal: its lanes', bvhw_lanes_box) */
     uint8_t mask[BVHW_SUB]; /* its lanes */
     uint8_t n;
 } bvhw_sub;

@@ -96,12 +96,12 @@ static int pf_stop_at(pf_ray *q, uint32_t ref, const float ext[3], float t0, flo
     return 1;
 }
 
-/* Bit j set where the inside node j (of n) is small enough for the cone
+/* Bit j set where the folded node j (of n) is small enough for the cone
  * somewhere in the entry's span (far: the cone's reach at its end). */
 static inline unsigned pf_candidates(const float *d2, int n, float far)
 {
-#if defined(DP_BOX_SSE) && BVHW_FOLDED == 6 && BVHW_SUB == 6
-    /* d2 holds 6 floats and the record's refs follow: lanes past n are masked off */
+#if defined(DP_BOX_SSE) && BVHW_FOLDED == 6
+    /* bvhw_folded's d2 holds 6 floats and its refs follow: lanes past n are masked off */
     const __m128 f2 = _mm_set1_ps(far * far);
     return (unsigned)(_mm_movemask_ps(_mm_cmplt_ps(_mm_loadu_ps(d2), f2)) |
                       _mm_movemask_ps(_mm_cmplt_ps(_mm_loadu_ps(d2 + 4), f2)) << 4) &
@@ -114,15 +114,17 @@ static inline unsigned pf_candidates(const float *d2, int n, float far)
 #endif
 }
 
-/* The stop rule at the BVH2 nodes inside an entry (folded into its wide node
- * wn, their boxes its slots', bvhw_slots_box; or packed into its leaf block
- * blk, wn NULL, their boxes the lanes', bvhw_lanes_box), ancestors first: each candidate (cand, from
- * pf_candidates) is tested exactly, and where one stops, the child slots or
- * lanes under it (its mask) are done. Returns the union of the masks stopped
+/* The stop rule at the BVH2 nodes inside an entry, ancestors first: folded
+ * into its wide node wn (their boxes its slots', bvhw_slots_box; candidates
+ * cand from pf_candidates over their squared diagonals d2), or packed into its
+ * leaf block blk (wn and d2 NULL: their boxes the lanes', bvhw_lanes_box, and
+ * their squared diagonals the boxes', tested against far as pf_candidates
+ * would). Each candidate is tested exactly, and where one stops, the child
+ * slots or lanes under it (its mask) are done. Returns the union of the masks stopped
  * at; *done = 1 when the ray ended (pf_stop_at returned 2). */
 static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const bvhw_node *wn,
-                          const tri4_block *blk, const float *d2, const uint8_t *mask, unsigned cand, float *T,
-                          uint64_t *stops, int *done)
+                          const tri4_block *blk, const float *d2, const uint8_t *mask, unsigned cand, float far,
+                          float *T, uint64_t *stops, int *done)
 {
     int skip = 0;
     while (cand) { /* in order: ancestors first */
@@ -137,8 +139,6 @@ static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, cons
             bvhw_slots_box4(wn, mask[j], &lo, &hi);
         else
             bvhw_lanes_box4(blk, mask[j], &lo, &hi);
-        if (!box_interval4(r, lo, hi, &x0, &x1))
-            continue;
         _mm_storeu_ps(ext, _mm_sub_ps(hi, lo));
 #else
         float bx[8];
@@ -146,12 +146,21 @@ static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, cons
             bvhw_slots_box(wn, mask[j], bx);
         else
             bvhw_lanes_box(blk, mask[j], bx);
-        if (!box_interval(r, bx, bx + 3, &x0, &x1))
-            continue;
         for (int k = 0; k < 3; k++)
             ext[k] = bx[3 + k] - bx[k];
 #endif
-        int fs = pf_small_enough(q, x0, x1, d2[j]) ? pf_stop_at(q, ref[j], ext, x0, x1, T) : 0;
+        /* a packed node's squared diagonal is its box's (bvh_box_d2's operations: the same bits) */
+        const float dj = d2 ? d2[j] : ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2];
+        if (!d2 && !(dj < far * far)) /* pf_candidates' test */
+            continue;
+#if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
+        if (!box_interval4(r, lo, hi, &x0, &x1))
+            continue;
+#else
+        if (!box_interval(r, bx, bx + 3, &x0, &x1))
+            continue;
+#endif
+        int fs = pf_small_enough(q, x0, x1, dj) ? pf_stop_at(q, ref[j], ext, x0, x1, T) : 0;
         if (fs) {
             (*stops)++;
             skip |= mask[j];
@@ -213,9 +222,9 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
-            unsigned cand = pf_candidates(sb->d2, sb->n, far);
+            unsigned cand = (1u << sb->n) - 1u; /* each tested for size as its box is formed */
             int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, sb->ref, NULL, &w->blocks[bvhw_leaf_first(e.child)],
-                                                            sb->d2, sb->mask, cand, &T, &stops, &done)
+                                                            NULL, sb->mask, cand, far, &T, &stops, &done)
                                            : 0;
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
@@ -227,7 +236,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
         unsigned cand = pf_candidates(fo->d2, fo->n, far);
-        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, n, NULL, fo->d2, fo->mask, cand, &T, &stops,
+        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, n, NULL, fo->d2, fo->mask, cand, far, &T, &stops,
                                                    &done)
                                   : 0;
         if (done)

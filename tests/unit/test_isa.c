@@ -233,7 +233,11 @@ TEST(wide_tree_holds_every_box_a_prefiltered_ray_reads)
             for (int i = 0; i < w->sub[k].n; i++, subs++) {
                 float box[8];
                 bvhw_lanes_box(&w->blocks[k], w->sub[k].mask[i], box);
-                CHECK(same_box(box, &b->nodes[w->sub[k].ref[i]], &zero_signs));
+                const bvh_node *nd = &b->nodes[w->sub[k].ref[i]];
+                CHECK(same_box(box, nd, &zero_signs));
+                /* and its squared diagonal, which the record no longer keeps, bit for bit */
+                float d2 = bvh_box_d2(box, box + 3), want = bvh_node_d2(nd);
+                CHECK(memcmp(&d2, &want, sizeof d2) == 0);
             }
         printf("    %u slot, %u folded, %u packed boxes; %d bounds differ only in the sign of a zero\n", slots, folded,
                subs, zero_signs);
