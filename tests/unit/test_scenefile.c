@@ -221,6 +221,11 @@ TEST(scene_file_of_an_older_version_is_refused_naming_the_version)
     }
     free(buf);
     dp_scene_free(s);
+    /* A real version-2 file, as 89b4b26 wrote it (`dappled prefilter` of a
+     * two-triangle ground, opacity 0.5): mapped, refused the same way. */
+    CHECK(!dp_scenefile_read(h_data("scenefile-v2.dapple"), NULL, &err));
+    CHECK_MSG(err.code == DP_ERR_INVALID && strstr(err.message, "scene file version 2 is not supported"), "got \"%s\"",
+              err.message);
 }
 
 TEST(cli_prefilter_writes_a_file_that_renders_like_the_json)
