@@ -83,7 +83,6 @@ static void record_sub(collapse_ctx *c, bvhw_sub *sub, uint32_t top, uint32_t n2
         assert(sub->n < BVHW_SUB);
         uint32_t lane0 = c->sub_first[n2] - c->sub_first[top];
         sub->ref[sub->n] = n2;
-        sub->d2[sub->n] = bvh_node_d2(&nodes[n2]);
         sub->mask[sub->n] = (uint8_t)(((1u << c->sub_count[n2]) - 1) << lane0);
         sub->n++;
     }
@@ -163,10 +162,6 @@ static uint32_t collapse(collapse_ctx *c, uint32_t n2, int depth)
         for (int j = 0; j < fo.n; j++)
             if (fo.mask[j] & (1u << best))
                 fo.mask[j] |= (uint8_t)(1u << nk);
-        for (int k = 0; k < 3; k++) {
-            fo.box[fo.n][k] = nodes[open].bmin[k];
-            fo.box[fo.n][3 + k] = nodes[open].bmax[k];
-        }
         fo.ref[fo.n] = open;
         fo.d2[fo.n] = bvh_node_d2(&nodes[open]);
         fo.mask[fo.n] = (uint8_t)((1u << best) | (1u << nk));
@@ -298,6 +293,10 @@ dp_status bvhw_build(dp_bvh *bvh, int threads, dp_error *err)
     w.nnodes = c.next_node;
     w.nblocks = c.next_block;
     w.root_ref = 0;
+    for (int k = 0; k < 3; k++) {
+        w.root_box[k] = bvh->nodes[0].bmin[k];
+        w.root_box[3 + k] = bvh->nodes[0].bmax[k];
+    }
     assert(w.nnodes <= ninterior && w.nblocks <= nblocks);
     /* Packing leaves the arrays' ends unused: pages never touched are never
      * resident, so they are not copied to tighter arrays (bvh_bytes counts

@@ -14,13 +14,32 @@ typedef struct pf_entry {
     uint32_t ref;   /* the BVH2 node it stands for: opacities, flags, heights */
     float t0, t1;
     float d2;       /* squared box diagonal */
+    uint32_t slot;  /* where its box is: wide node << 3 | child slot (fewer wide nodes than blocks, < 2^28), or
+                     * PF_ROOT_SLOT (bvhw.root_box) */
 } pf_entry;
+#define PF_ROOT_SLOT UINT32_MAX
+_Static_assert(BVHW_WIDTH <= 8, "a slot word holds the child slot in 3 bits");
 
-/* Squared diagonal of child i's box. */
+/* Squared diagonal of child i's box (bvh_node_d2's operations, so the same bits). */
 static inline float child_d2(const bvhw_node *n, int i)
 {
     float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
     return dx * dx + dy * dy + dz * dz;
+}
+
+/* The extents of entry e's box (a stop's chord), read at a stop only: the
+ * slot's box is the BVH2 node's bit for bit, as the root box is the root's. */
+static inline void pf_entry_ext(const bvhw *w, const pf_entry *e, float ext[3])
+{
+    if (e->slot == PF_ROOT_SLOT) {
+        for (int k = 0; k < 3; k++)
+            ext[k] = w->root_box[3 + k] - w->root_box[k];
+        return;
+    }
+    const bvhw_node *n = &w->nodes[e->slot >> 3];
+    const unsigned i = e->slot & 7u;
+    for (int k = 0; k < 3; k++)
+        ext[k] = n->hi[k][i] - n->lo[k][i];
 }
 
 /* What the traversal of one ray carries. */
@@ -28,7 +47,6 @@ typedef struct pf_ray {
     const dp_prefilter *pf;
     const pf_traverse_params *tp;
     const dp_ray *ray;
-    const bvh_node *nodes;
     pf_lookup lk;     /* set at the first stop (lk_ready) */
     int lk_ready;
     uint64_t key;     /* the ray's: its roulette draws */
@@ -53,18 +71,16 @@ static inline __attribute__((always_inline)) int pf_small_enough(const pf_ray *q
     return t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach && d2 * q->near2 <= t0 * t0;
 }
 
-/* The rest of the stop rule at BVH2 node `ref`, for a node pf_small_enough
- * passed. Returns 0 if the ray descends (an opaque node, or one below
- * min_height); 1 if it stopped (*T composited); 2 if it stopped and the ray
- * ends: T fell below DP_T_CUTOFF, or below PF_ROULETTE_T and the roulette
+/* The rest of the stop rule at BVH2 node `ref` (box extents ext), for a node
+ * pf_small_enough passed. Returns 0 if the ray descends (an opaque node, or one
+ * below min_height); 1 if it stopped (*T composited); 2 if it stopped and the
+ * ray ends: T fell below DP_T_CUTOFF, or below PF_ROULETTE_T and the roulette
  * ended it (then *T = 0; a survivor carries PF_ROULETTE_T). Only then are the
- * opacities and the BVH2 box read. */
-static int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float *T)
+ * opacities read. */
+static int pf_stop_at(pf_ray *q, uint32_t ref, const float ext[3], float t0, float t1, float *T)
 {
     if ((q->pf->flags[ref] & PF_FLAG_OPAQUE) || (q->tp->min_height != 0 && q->pf->height[ref] < q->tp->min_height))
         return 0;
-    const bvh_node *nd = &q->nodes[ref];
-    const float ext[3] = {nd->bmax[0] - nd->bmin[0], nd->bmax[1] - nd->bmin[1], nd->bmax[2] - nd->bmin[2]};
     if (!q->lk_ready) { /* the direction's texel weights, at the ray's first stop only */
         pf_lookup_init(&q->lk, q->ray->d);
         q->lk_ready = 1;
@@ -80,12 +96,12 @@ static int pf_stop_at(pf_ray *q, uint32_t ref, float t0, float t1, float *T)
     return 1;
 }
 
-/* Bit j set where the inside node j (of n) is small enough for the cone
+/* Bit j set where the folded node j (of n) is small enough for the cone
  * somewhere in the entry's span (far: the cone's reach at its end). */
 static inline unsigned pf_candidates(const float *d2, int n, float far)
 {
-#if defined(DP_BOX_SSE) && BVHW_FOLDED == 6 && BVHW_SUB == 6
-    /* d2 holds 6 floats and the record's refs follow: lanes past n are masked off */
+#if defined(DP_BOX_SSE) && BVHW_FOLDED == 6
+    /* bvhw_folded's d2 holds 6 floats and its refs follow: lanes past n are masked off */
     const __m128 f2 = _mm_set1_ps(far * far);
     return (unsigned)(_mm_movemask_ps(_mm_cmplt_ps(_mm_loadu_ps(d2), f2)) |
                       _mm_movemask_ps(_mm_cmplt_ps(_mm_loadu_ps(d2 + 4), f2)) << 4) &
@@ -98,13 +114,17 @@ static inline unsigned pf_candidates(const float *d2, int n, float far)
 #endif
 }
 
-/* The stop rule at the BVH2 nodes inside an entry (folded into its wide node,
- * or packed into its leaf block), ancestors first: each candidate (cand, from
- * pf_candidates) is tested exactly, and where one stops, the child slots or
- * lanes under it (its mask) are done. Returns the union of the masks stopped
+/* The stop rule at the BVH2 nodes inside an entry, ancestors first: folded
+ * into its wide node wn (their boxes its slots', bvhw_slots_box; candidates
+ * cand from pf_candidates over their squared diagonals d2), or packed into its
+ * leaf block blk (wn and d2 NULL: their boxes the lanes', bvhw_lanes_box, and
+ * their squared diagonals the boxes', tested against far as pf_candidates
+ * would). Each candidate is tested exactly, and where one stops, the child
+ * slots or lanes under it (its mask) are done. Returns the union of the masks stopped
  * at; *done = 1 when the ray ended (pf_stop_at returned 2). */
-static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const float (*box)[6],
-                          const float *d2, const uint8_t *mask, unsigned cand, float *T, uint64_t *stops, int *done)
+static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const bvhw_node *wn,
+                          const tri4_block *blk, const float *d2, const uint8_t *mask, unsigned cand, float far,
+                          float *T, uint64_t *stops, int *done)
 {
     int skip = 0;
     while (cand) { /* in order: ancestors first */
@@ -112,11 +132,35 @@ static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, cons
         cand &= cand - 1;
         if (mask[j] & skip)
             continue;
-        float x0, x1;
-        if (box ? !box_interval(r, box[j], box[j] + 3, &x0, &x1)
-                : !box_interval(r, q->nodes[ref[j]].bmin, q->nodes[ref[j]].bmax, &x0, &x1))
+        float x0, x1, ext[4];
+#if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
+        __m128 lo, hi; /* in registers: no scalar stores for box_interval's loads to wait on */
+        if (wn)
+            bvhw_slots_box4(wn, mask[j], &lo, &hi);
+        else
+            bvhw_lanes_box4(blk, mask[j], &lo, &hi);
+        _mm_storeu_ps(ext, _mm_sub_ps(hi, lo));
+#else
+        float bx[8];
+        if (wn)
+            bvhw_slots_box(wn, mask[j], bx);
+        else
+            bvhw_lanes_box(blk, mask[j], bx);
+        for (int k = 0; k < 3; k++)
+            ext[k] = bx[3 + k] - bx[k];
+#endif
+        /* a packed node's squared diagonal is its box's (bvh_box_d2's operations: the same bits) */
+        const float dj = d2 ? d2[j] : ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2];
+        if (!d2 && !(dj < far * far)) /* pf_candidates' test */
             continue;
-        int fs = pf_small_enough(q, x0, x1, d2[j]) ? pf_stop_at(q, ref[j], x0, x1, T) : 0;
+#if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
+        if (!box_interval4(r, lo, hi, &x0, &x1))
+            continue;
+#else
+        if (!box_interval(r, bx, bx + 3, &x0, &x1))
+            continue;
+#endif
+        int fs = pf_small_enough(q, x0, x1, dj) ? pf_stop_at(q, ref[j], ext, x0, x1, T) : 0;
         if (fs) {
             (*stops)++;
             skip |= mask[j];
@@ -139,7 +183,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     const bvhw *w = &bvh->wide;
     ray_pre r;
     ray_prepare(ray, &r);
-    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .nodes = bvh->nodes, .key = key,
+    pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .key = key,
                 .inv_lambda = tp->lambda > 0.0f ? pf_blend_scale(key, tp->band) / tp->lambda : 0.0f,
                 .near2 = tp->near > 0.0f ? tp->near * tp->near : 0.0f}; /* unresolved (PF_NEAR_EFFECT): 0 */
     const float tmax = ray->tmax;
@@ -147,14 +191,19 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     uint64_t visits = 0, tests = 0, stops = 0;
     pf_entry stack[BVHW_STACK];
     int sp = 0;
-    const bvh_node *nodes = bvh->nodes;
+    const float *rb = w->root_box;
     float t0, t1;
-    if (box_interval(&r, nodes[0].bmin, nodes[0].bmax, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
-        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, bvh_node_d2(&nodes[0])};
+    if (box_interval(&r, rb, rb + 3, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
+        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, bvh_box_d2(rb, rb + 3), PF_ROOT_SLOT};
     while (sp > 0) {
         pf_entry e = stack[--sp];
         visits++;
-        int s = pf_small_enough(&q, e.t0, e.t1, e.d2) ? pf_stop_at(&q, e.ref, e.t0, e.t1, &T) : 0;
+        int s = 0;
+        if (pf_small_enough(&q, e.t0, e.t1, e.d2)) {
+            float ext[3];
+            pf_entry_ext(w, &e, ext);
+            s = pf_stop_at(&q, e.ref, ext, e.t0, e.t1, &T);
+        }
         stops += s != 0;
         if (s == 2)
             break;
@@ -173,9 +222,9 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
-            unsigned cand = pf_candidates(sb->d2, sb->n, far);
-            int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, sb->ref, NULL, sb->d2, sb->mask, cand, &T, &stops,
-                                                            &done)
+            unsigned cand = (1u << sb->n) - 1u; /* each tested for size as its box is formed */
+            int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, sb->ref, NULL, &w->blocks[bvhw_leaf_first(e.child)],
+                                                            NULL, sb->mask, cand, far, &T, &stops, &done)
                                            : 0;
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
@@ -187,7 +236,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
         unsigned cand = pf_candidates(fo->d2, fo->n, far);
-        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, fo->box, fo->d2, fo->mask, cand, &T, &stops, &done)
+        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, n, NULL, fo->d2, fo->mask, cand, far, &T, &stops,
+                                                   &done)
                                   : 0;
         if (done)
             break;
@@ -202,12 +252,11 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             int i = 31 - __builtin_clz((unsigned)m);
             m &= ~(1 << i);
             uint32_t c = n->child[i];
-            stack[sp++] = (pf_entry){c, n->ref[i], c0[i], c1[i], child_d2(n, i)};
+            stack[sp++] = (pf_entry){c, n->ref[i], c0[i], c1[i], child_d2(n, i), e.child << 3 | (uint32_t)i};
             bvhw_prefetch(w, c);
             const char *f = bvhw_is_leaf(c) ? (const char *)&w->sub[bvhw_leaf_first(c)] : (const char *)&w->folded[c];
-            __builtin_prefetch(f);
-            __builtin_prefetch(f + 64);
-            __builtin_prefetch(f + 128);
+            __builtin_prefetch(f); /* a record is at most 64 bytes: its first and last byte's lines */
+            __builtin_prefetch(f + (bvhw_is_leaf(c) ? sizeof(bvhw_sub) : sizeof(bvhw_folded)) - 1);
         }
     }
     if (st) {
