@@ -9,6 +9,9 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <string.h>
 
 #include "core/prefilter/pf_coverage.h"
@@ -290,6 +293,11 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
     free(s->geom.uv); /* the leaf-order copy (s->alpha.tri) stays */
     s->geom.uv = NULL;
     s->geom.cap = 0;
+#ifdef __GLIBC__
+    /* and the memory the build freed goes back to the system: glibc keeps freed
+     * heap and thread-arena pages otherwise (33 MB of a daemon's 426 on the 2M bush) */
+    malloc_trim(0);
+#endif
     return DP_OK;
 }
 
