@@ -80,10 +80,10 @@ static void record_sub(collapse_ctx *c, bvhw_sub *sub, uint32_t top, uint32_t n2
 {
     const bvh_node *nodes = c->b2->nodes;
     if (n2 != top) {
-        assert(sub->n < BVHW_SUB);
+        assert(sub->n < BVHW_SUB && n2 - nodes[top].first < BVHW_SUB_SPAN); /* wide_leaf packs no other */
         uint32_t lane0 = c->sub_first[n2] - c->sub_first[top];
-        sub->ref[sub->n] = n2;
-        sub->mask[sub->n] = (uint8_t)(((1u << c->sub_count[n2]) - 1) << lane0);
+        sub->first = nodes[top].first;
+        sub->node[sub->n] = (uint8_t)((((1u << c->sub_count[n2]) - 1) << lane0) | (n2 - nodes[top].first) << 4);
         sub->n++;
     }
     if (!bvh_is_leaf(&nodes[n2])) {
@@ -113,10 +113,24 @@ static uint32_t emit_leaf(collapse_ctx *c, uint32_t n2)
     return BVHW_LEAF | (first << 3) | nb;
 }
 
-/* A BVH2 node the wide tree keeps whole as a leaf. */
+/* Nonzero if every node strictly under `top`, from n2 down, is numbered
+ * within BVHW_SUB_SPAN of top's first child (a bvhw_sub record's offsets). The
+ * builder numbers a subtree's nodes contiguously, children after their parent,
+ * so its trees always are; a tree of any other origin might not be. */
+static int inside_near(const bvh_node *nodes, uint32_t top, uint32_t n2)
+{
+    if (n2 != top && n2 - nodes[top].first >= BVHW_SUB_SPAN)
+        return 0;
+    return bvh_is_leaf(&nodes[n2]) ||
+           (inside_near(nodes, top, nodes[n2].first) && inside_near(nodes, top, nodes[n2].first + 1));
+}
+
+/* A BVH2 node the wide tree keeps whole as a leaf: a BVH2 leaf, or a subtree
+ * of at most BVHW_PACK triangles whose inside nodes a bvhw_sub can name. */
 static int wide_leaf(const collapse_ctx *c, uint32_t n2)
 {
-    return bvh_is_leaf(&c->b2->nodes[n2]) || c->sub_count[n2] <= BVHW_PACK;
+    const bvh_node *nodes = c->b2->nodes;
+    return bvh_is_leaf(&nodes[n2]) || (c->sub_count[n2] <= BVHW_PACK && inside_near(nodes, n2, n2));
 }
 
 /* Collapses the subtree under BVH2 node n2, a wide node at `depth` (or a

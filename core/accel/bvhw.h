@@ -68,11 +68,18 @@ typedef struct bvhw_folded {
  * tree, and then test only the other lanes. Beside the blocks, not in them. */
 #define BVHW_PACK 4 /* a BVH2 subtree of at most this many triangles is one block */
 #define BVHW_SUB 6  /* nodes strictly inside a subtree of <= 4 triangles */
+#define BVHW_SUB_SPAN 8 /* ... numbered within this many of the subtree's first child (bvhw.c packs no other) */
 typedef struct bvhw_sub {
-    uint32_t ref[BVHW_SUB]; /* the BVH2 node (its box and squared diagonal: its lanes', bvhw_lanes_box) */
-    uint8_t mask[BVHW_SUB]; /* its lanes */
+    uint32_t first;          /* the BVH2 index of the subtree root's first child */
+    uint8_t node[BVHW_SUB];  /* node j: its lanes (bits 0-3) | its BVH2 index - first (bits 4-6) */
     uint8_t n;
+    uint8_t reserved;
 } bvhw_sub;
+
+/* Node j of a packed block's records: its BVH2 index (its box and squared
+ * diagonal are its lanes', bvhw_lanes_box) and its lanes. */
+static inline uint32_t bvhw_sub_ref(const bvhw_sub *s, int j) { return s->first + (uint32_t)(s->node[j] >> 4); }
+static inline unsigned bvhw_sub_mask(const bvhw_sub *s, int j) { return s->node[j] & 15u; }
 
 /* Four triangles, structure of arrays. Unused lanes have id DP_NO_TRI. */
 typedef struct tri4_block {

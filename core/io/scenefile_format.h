@@ -85,7 +85,7 @@ _Static_assert(sizeof(sf_section) == 32, "section layout");
 _Static_assert(sizeof(sf_wide_header) == 48, "wide header layout");
 /* The arrays are written as the structs lie in memory: a change of layout is a
  * new format version (and these asserts say where). */
-_Static_assert(sizeof(tri4_block) == 176 && sizeof(bvhw_sub) == 32, "array layouts");
+_Static_assert(sizeof(tri4_block) == 176 && sizeof(bvhw_sub) == 12, "array layouts");
 _Static_assert(BVHW_WIDTH != 8 || (sizeof(bvhw_node) == 256 && sizeof(bvhw_folded) == 56), "wide layouts");
 
 /* The two-level checksum of data[0, n) (sf_header.checksum) on up to `threads`

@@ -168,7 +168,7 @@ static const char *blocks_valid(const tri4_block *blk, const bvhw_sub *sub, uint
         if (!why && sb->n > BVHW_SUB)
             why = "a block names too many stop candidates";
         for (int j = 0; j < sb->n && !why && j < BVHW_SUB; j++)
-            if (sb->ref[j] >= nn || sb->mask[j] > 15)
+            if (bvhw_sub_ref(sb, j) >= nn || bvhw_sub_mask(sb, j) == 0 || sb->node[j] > 127)
                 why = "a block's stop candidate is out of range";
     }
     for (uint32_t t = 0; t < ntris && !why; t++)

@@ -223,8 +223,14 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
             unsigned cand = (1u << sb->n) - 1u; /* each tested for size as its box is formed */
-            int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, sb->ref, NULL, &w->blocks[bvhw_leaf_first(e.child)],
-                                                            NULL, sb->mask, cand, far, &T, &stops, &done)
+            uint32_t ref[BVHW_SUB];
+            uint8_t mask[BVHW_SUB];
+            for (int j = 0; j < sb->n; j++) {
+                ref[j] = bvhw_sub_ref(sb, j);
+                mask[j] = (uint8_t)bvhw_sub_mask(sb, j);
+            }
+            int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, ref, NULL, &w->blocks[bvhw_leaf_first(e.child)],
+                                                            NULL, mask, cand, far, &T, &stops, &done)
                                            : 0;
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;

@@ -232,8 +232,8 @@ TEST(wide_tree_holds_every_box_a_prefiltered_ray_reads)
         for (uint32_t k = 0; k < w->nblocks; k++)
             for (int i = 0; i < w->sub[k].n; i++, subs++) {
                 float box[8];
-                bvhw_lanes_box(&w->blocks[k], w->sub[k].mask[i], box);
-                const bvh_node *nd = &b->nodes[w->sub[k].ref[i]];
+                bvhw_lanes_box(&w->blocks[k], bvhw_sub_mask(&w->sub[k], i), box);
+                const bvh_node *nd = &b->nodes[bvhw_sub_ref(&w->sub[k], i)];
                 CHECK(same_box(box, nd, &zero_signs));
                 /* and its squared diagonal, which the record no longer keeps, bit for bit */
                 float d2 = bvh_box_d2(box, box + 3), want = bvh_node_d2(nd);

@@ -64,6 +64,20 @@ static void node_count_beyond_triangles(unsigned char *b)
     h->nnodes = 2 * h->ntris + 1;
 }
 static void stop_bound_nan(unsigned char *b) { AT(b, SEC_PFSD, float)[1] = NAN; }
+static void packed_node_outside(unsigned char *b)
+{
+    bvhw_sub *s = AT(b, SEC_WSUB, bvhw_sub);
+    while (s->n == 0) /* the first block with stop records */
+        s++;
+    s->first = 0x7ffffff0;
+}
+static void packed_node_without_lanes(unsigned char *b)
+{
+    bvhw_sub *s = AT(b, SEC_WSUB, bvhw_sub);
+    while (s->n == 0)
+        s++;
+    s->node[0] &= 0xf0;
+}
 static void nan_vertex(unsigned char *b) { AT(b, SEC_BLK4, tri4_block)->v[1][1][0] = NAN; }
 static void opacity_of_two(unsigned char *b) { AT(b, SEC_BLK4, tri4_block)->alpha[0] = 2.0f; }
 static void lane_twice(unsigned char *b) { tri4_block *k = AT(b, SEC_BLK4, tri4_block); k[1].id[0] = k[0].id[0]; }
@@ -178,6 +192,8 @@ TEST(scene_file_refuses_corrupt_truncated_and_hostile_files)
     refused_after(buf, len, root_box_inside_out, "root box");
     refused_after(buf, len, node_count_beyond_triangles, "nodes");
     refused_after(buf, len, stop_bound_nan, "stop bound");
+    refused_after(buf, len, packed_node_outside, "stop candidate is out of range");
+    refused_after(buf, len, packed_node_without_lanes, "stop candidate is out of range");
     refused_after(buf, len, nan_vertex, "triangle");
     refused_after(buf, len, opacity_of_two, "opacity");
     refused_after(buf, len, lane_twice, "two lanes");
