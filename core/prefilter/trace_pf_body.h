@@ -260,6 +260,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             uint32_t c = n->child[i];
             stack[sp++] = (pf_entry){c, n->ref[i], c0[i], c1[i], child_d2(n, i), e.child << 3 | (uint32_t)i};
             bvhw_prefetch(w, c);
+            __builtin_prefetch(&pf->stop_d2[n->ref[i]]); /* read first when it is popped */
             const char *f = bvhw_is_leaf(c) ? (const char *)&w->sub[bvhw_leaf_first(c)] : (const char *)&w->folded[c];
             __builtin_prefetch(f); /* a record is at most 64 bytes: its first and last byte's lines */
             __builtin_prefetch(f + (bvhw_is_leaf(c) ? sizeof(bvhw_sub) : sizeof(bvhw_folded)) - 1);
