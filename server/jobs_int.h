@@ -94,6 +94,12 @@ void srv_ring_push_front(srv_jobs *j, srv_job *job);
  * against --max-request-rays. Returns 0, or -1 with err filled (too large,
  * naming rays). */
 int srv_job_layout(const srv_jobs *j, srv_job *job, dp_error *err);
+/* Drops finished async jobs past their time to live, the oldest finished
+ * ones beyond --max-jobs, and the oldest finished ones whose results would
+ * take the kept bytes past --max-result-bytes (jobs_table.c). Caller holds the lock. */
+void srv_jobs_sweep_locked(srv_jobs *j);
+/* Cancels job: stops its chunks (jobs_table.c); caller holds the lock. */
+void srv_job_cancel_locked(srv_jobs *j, srv_job *job, const char *why);
 /* Ends a cancelled job whose chunks have all returned; caller holds the lock,
  * which is released and re-taken around answering its connection. */
 void srv_job_finish_cancelled(srv_jobs *j, srv_job *job);
