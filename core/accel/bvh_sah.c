@@ -6,6 +6,7 @@
  * bvh.c, which schedules these splits over the tree. */
 #include "bvh_build.h"
 
+#include <assert.h>
 #include <string.h>
 
 #include "core/util/parallel.h"
@@ -61,17 +62,19 @@ static void bin_chunk(const build_ctx *c, uint32_t begin, uint32_t end, const pt
         /* Long enough that making every bin empty first costs less than the
          * first-use test's mispredicted branches (callgrind's branch
          * simulator, bush-small: 16 beat 32, 64 and 256), so the loop has no
-         * first-use branch, and an axis
-         * without extent (scale 0: every centroid in bin 0) is binned too and
-         * ignored by the split (valid = 0), so it has no axis branch either.
-         * The bins, counts and used bits are those of the lazy loop below. */
-        for (int axis = 0; axis < 3; axis++)
-            for (int b = 0; b < BVH_BINS; b++)
-                if (!(ab[axis].used & (1u << b))) {
-                    ab[axis].box[b] = aabb_empty();
-                    ab[axis].count[b] = 0;
-                }
-        uint32_t used[3] = {ab[0].used, ab[1].used, ab[2].used};
+         * first-use branch; and an axis without extent (scale 0: every
+         * centroid in bin 0) is binned too and ignored by the split (valid =
+         * 0), so it has no axis branch either. The bins, counts and used bits
+         * are those of the lazy loop below. bins_setup hands the bins over
+         * unused (bin_range copies them so for each chunk). */
+        uint32_t used[3] = {0, 0, 0};
+        for (int axis = 0; axis < 3; axis++) {
+            assert(ab[axis].used == 0);
+            for (int b = 0; b < BVH_BINS; b++) {
+                ab[axis].box[b] = aabb_empty();
+                ab[axis].count[b] = 0;
+            }
+        }
         for (uint32_t i = begin; i < end; i++) {
             const aabb *tb = &c->box[i];
             pt4 cen = aabb_center(tb);
