@@ -56,12 +56,21 @@ _Static_assert(DP_ISA_SCALAR == 0 && DP_ISA_SSE2 == 1 && DP_ISA_AVX2 == 2 && DP_
 _Static_assert(offsetof(bvhw_node, lo) == 0 && offsetof(bvhw_node, hi) == 3 * W * sizeof(float), "slab plane offsets");
 static inline const float *nodew_plane(const bvhw_node *n, int off) { return (const float *)n + off; }
 
+/* A node's slab distances before they are reduced over the axes: near[k][i]
+ * and far[k][i] (far scaled by DP_SLAB_FAR_SCALE) of child i on axis k, the
+ * values box_interval forms. The prefiltered traversal reads the intervals of
+ * unions of children from them (slots_interval). */
+typedef struct slab_axes {
+    float near[3][W], far[3][W];
+} slab_axes;
+
 /* Clamped to the ray's extent [0, tmax]: bit i set if child i is hit, with its
  * entry distance in tn[i]. Unclamped (raw): the intervals [t0[i], t1[i]]
  * (t0 < 0 with the origin inside); bit i set if the line meets child i within
  * the ray's extent (t1 >= 0, t0 <= tmax). */
 #if TRACEW_ISA == 0
-static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
+static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W],
+                             slab_axes *ax)
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
     int mask = 0;
@@ -71,6 +80,10 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
             float lo = (nodew_plane(n, r->wnear[k])[i] - o[k]) * r->inv[k];
             float hi = (nodew_plane(n, r->wfar[k])[i] - o[k]) * r->inv[k];
             hi *= DP_SLAB_FAR_SCALE;
+            if (ax) {
+                ax->near[k][i] = lo;
+                ax->far[k][i] = hi;
+            }
             lo_t = lo > lo_t ? lo : lo_t;
             hi_t = hi < hi_t ? hi : hi_t;
         }
@@ -82,7 +95,8 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
     return mask;
 }
 #elif TRACEW_ISA == 1 || W == 4
-static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
+static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W],
+                             slab_axes *ax)
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
     const __m128 scale = _mm_set1_ps(DP_SLAB_FAR_SCALE), zero = _mm_setzero_ps(), tmax4 = _mm_set1_ps(tmax);
@@ -95,6 +109,10 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
             __m128 lo = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(nodew_plane(n, r->wnear[k]) + c), ok), ik);
             __m128 hi = _mm_mul_ps(_mm_sub_ps(_mm_load_ps(nodew_plane(n, r->wfar[k]) + c), ok), ik);
             hi = _mm_mul_ps(hi, scale);
+            if (ax) {
+                _mm_storeu_ps(ax->near[k] + c, lo);
+                _mm_storeu_ps(ax->far[k] + c, hi);
+            }
             lo_t = _mm_max_ps(lo, lo_t);
             hi_t = _mm_min_ps(hi, hi_t);
         }
@@ -109,7 +127,8 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
     return mask;
 }
 #else /* AVX2 and AVX-512 (256-bit, VL), eight children in one operation */
-static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W])
+static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, int raw, float t0[W], float t1[W],
+                             slab_axes *ax)
 {
     const float o[3] = {r->o.x, r->o.y, r->o.z};
     const __m256 scale = _mm256_set1_ps(DP_SLAB_FAR_SCALE), zero = _mm256_setzero_ps(), tmax8 = _mm256_set1_ps(tmax);
@@ -120,6 +139,10 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
         __m256 lo = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(nodew_plane(n, r->wnear[k])), ok), ik);
         __m256 hi = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(nodew_plane(n, r->wfar[k])), ok), ik);
         hi = _mm256_mul_ps(hi, scale);
+        if (ax) {
+            _mm256_storeu_ps(ax->near[k], lo);
+            _mm256_storeu_ps(ax->far[k], hi);
+        }
         lo_t = _mm256_max_ps(lo, lo_t);
         hi_t = _mm256_min_ps(hi, hi_t);
     }
@@ -143,13 +166,65 @@ static inline int nodew_test(const bvhw_node *n, const ray_pre *r, float tmax, i
 static inline __attribute__((always_inline)) int nodew_clamped(const bvhw_node *n, const ray_pre *r, float tmax,
                                                                float tn[W])
 {
-    return nodew_test(n, r, tmax, 0, tn, NULL);
+    return nodew_test(n, r, tmax, 0, tn, NULL, NULL);
 }
 
+/* ax: where to keep the per-axis distances, or NULL. */
 static inline __attribute__((always_inline)) int nodew_raw(const bvhw_node *n, const ray_pre *r, float tmax,
-                                                           float t0[W], float t1[W])
+                                                           float t0[W], float t1[W], slab_axes *ax)
 {
-    return nodew_test(n, r, tmax, 1, t0, t1);
+    return nodew_test(n, r, tmax, 1, t0, t1, ax);
+}
+
+/* The raw slab interval [*t0, *t1] of the union of the child boxes in mask
+ * (nonzero), from their per-axis distances: 0 if the line misses it. The same
+ * bits as box_interval on the union box (bvhw_slots_box) but for the sign of
+ * a zero (no caller reads it: see bvhw_lanes_box): a union's plane is one of
+ * its children's, and (p - o) * inv is monotone in p, so on each axis the
+ * union's near distance is its children's least and its far one their
+ * greatest. A NaN distance (the origin on a plane the ray runs along) is what
+ * box_interval's running max (near) or min (far) skips, as -inf (+inf) would
+ * be: it is read as that, so where the union's plane is such a plane, so is
+ * the value taken. The axes are then reduced in box_interval's order. */
+static inline int slots_interval(const slab_axes *ax, unsigned mask, float *t0, float *t1)
+{
+    float lo_t = -INFINITY, hi_t = INFINITY;
+#if TRACEW_ISA >= 2 && W == 8
+    const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    const __m256 in = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int)mask), bit), bit));
+    const __m256 inf = _mm256_set1_ps(INFINITY), ninf = _mm256_set1_ps(-INFINITY);
+    for (int k = 0; k < 3; k++) {
+        /* max_ps(a, b) = a > b ? a : b: a NaN a gives -inf (min_ps: +inf) */
+        __m256 l = _mm256_blendv_ps(inf, _mm256_max_ps(_mm256_loadu_ps(ax->near[k]), ninf), in);
+        __m256 h = _mm256_blendv_ps(ninf, _mm256_min_ps(_mm256_loadu_ps(ax->far[k]), inf), in);
+        __m128 l4 = _mm_min_ps(_mm256_castps256_ps128(l), _mm256_extractf128_ps(l, 1));
+        __m128 h4 = _mm_max_ps(_mm256_castps256_ps128(h), _mm256_extractf128_ps(h, 1));
+        l4 = _mm_min_ps(l4, _mm_shuffle_ps(l4, l4, 0x4e));
+        h4 = _mm_max_ps(h4, _mm_shuffle_ps(h4, h4, 0x4e));
+        l4 = _mm_min_ps(l4, _mm_shuffle_ps(l4, l4, 0xb1));
+        h4 = _mm_max_ps(h4, _mm_shuffle_ps(h4, h4, 0xb1));
+        const float lk = _mm_cvtss_f32(l4), hk = _mm_cvtss_f32(h4);
+        lo_t = lk > lo_t ? lk : lo_t;
+        hi_t = hk < hi_t ? hk : hi_t;
+    }
+#else
+    for (int k = 0; k < 3; k++) {
+        float lk = INFINITY, hk = -INFINITY;
+        for (int i = 0; i < W; i++) {
+            if (!(mask >> i & 1u))
+                continue;
+            const float a = ax->near[k][i] > -INFINITY ? ax->near[k][i] : -INFINITY; /* NaN: -inf */
+            const float b = ax->far[k][i] < INFINITY ? ax->far[k][i] : INFINITY;     /* NaN: +inf */
+            lk = a < lk ? a : lk;
+            hk = b > hk ? b : hk;
+        }
+        lo_t = lk > lo_t ? lk : lo_t;
+        hi_t = hk < hi_t ? hk : hi_t;
+    }
+#endif
+    *t0 = lo_t;
+    *t1 = hi_t;
+    return lo_t <= hi_t;
 }
 
 /* ---- four triangles ---- */

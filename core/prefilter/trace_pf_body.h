@@ -154,16 +154,61 @@ static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, cons
         if (!d2 && !(dj < far * far)) /* pf_candidates' test */
             continue;
 #if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
-        if (!box_interval4(r, lo, hi, &x0, &x1))
-            continue;
+        const int met = box_interval4(r, lo, hi, &x0, &x1);
 #else
-        if (!box_interval(r, bx, bx + 3, &x0, &x1))
-            continue;
+        const int met = box_interval(r, bx, bx + 3, &x0, &x1);
 #endif
+        if (!met || x1 < 0.0f || x0 > q->ray->tmax) { /* nor is anything inside met within the ray */
+            skip |= mask[j];
+            continue;
+        }
         int fs = pf_small_enough(q, x0, x1, dj) ? pf_stop_at(q, ref[j], ext, x0, x1, T) : 0;
         if (fs) {
             (*stops)++;
             skip |= mask[j];
+            if (fs == 2) {
+                *done = 1;
+                break;
+            }
+        }
+    }
+    return skip;
+}
+
+/* pf_stop_inside for the BVH2 nodes folded into wide node wn (record fo;
+ * candidates cand), whose intervals come from the node's slab distances ax
+ * (slots_interval: no box is formed but at a stop, for its chord). */
+static int pf_stop_folded(pf_ray *q, const slab_axes *ax, const bvhw_node *wn, const bvhw_folded *fo, unsigned cand,
+                          float *T, uint64_t *stops, int *done)
+{
+    int skip = 0;
+    while (cand) { /* in order: ancestors first */
+        int j = __builtin_ctz(cand);
+        cand &= cand - 1;
+        if (fo->mask[j] & skip)
+            continue;
+        float x0, x1;
+        if (!slots_interval(ax, fo->mask[j], &x0, &x1) || x1 < 0.0f || x0 > q->ray->tmax) {
+            skip |= fo->mask[j]; /* nor is anything under it met within the ray: its children are not either */
+            continue;
+        }
+        if (!pf_small_enough(q, x0, x1, fo->d2[j]))
+            continue;
+        float ext[4];
+#if defined(DP_BVHW_SSE)
+        __m128 lo, hi;
+        bvhw_slots_box4(wn, fo->mask[j], &lo, &hi);
+        _mm_storeu_ps(ext, _mm_sub_ps(hi, lo));
+#else
+        float bx[8];
+        bvhw_slots_box(wn, fo->mask[j], bx);
+        for (int k = 0; k < 3; k++)
+            ext[k] = bx[3 + k] - bx[k];
+#endif
+        int fs = pf_stop_at(q, fo->ref[j], ext, x0, x1, T);
+        if (fs) {
+            (*stops)++;
+            skip |= fo->mask[j];
             if (fs == 2) {
                 *done = 1;
                 break;
@@ -242,13 +287,14 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
         unsigned cand = pf_candidates(fo->d2, fo->n, far);
-        int done = 0, skip = cand ? pf_stop_inside(&q, &r, fo->ref, n, NULL, fo->d2, fo->mask, cand, far, &T, &stops,
-                                                   &done)
-                                  : 0;
+        float c0[W], c1[W];
+        slab_axes ax;
+        /* two inlined copies: the one without candidates keeps no distances */
+        int m = cand ? nodew_raw(n, &r, tmax, c0, c1, &ax) : nodew_raw(n, &r, tmax, c0, c1, NULL);
+        int done = 0, skip = cand ? pf_stop_folded(&q, &ax, n, fo, cand, &T, &stops, &done) : 0;
         if (done)
             break;
-        float c0[W], c1[W];
-        int m = nodew_raw(n, &r, tmax, c0, c1) & ~skip;
+        m &= ~skip;
         /* Pushed in descending slot order, the lowest popped first, as the
          * ordinary traversal's push_any (a product of stops and crossings is
          * the same in any order up to rounding): no sort. Each child's node or
