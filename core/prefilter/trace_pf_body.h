@@ -20,11 +20,22 @@ typedef struct pf_entry {
 #define PF_ROOT_SLOT UINT32_MAX
 _Static_assert(BVHW_WIDTH <= 8, "a slot word holds the child slot in 3 bits");
 
-/* Squared diagonal of child i's box (bvh_node_d2's operations, so the same bits). */
-static inline float child_d2(const bvhw_node *n, int i)
+/* Squared diagonals of the children's boxes (bvh_node_d2's operations lane by
+ * lane, so the same bits), all W at once. */
+static inline void children_d2(const bvhw_node *n, float d2[W])
 {
-    float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
-    return dx * dx + dy * dy + dz * dz;
+#if TRACEW_ISA >= 2 && W == 8
+    const __m256 dx = _mm256_sub_ps(_mm256_load_ps(n->hi[0]), _mm256_load_ps(n->lo[0]));
+    const __m256 dy = _mm256_sub_ps(_mm256_load_ps(n->hi[1]), _mm256_load_ps(n->lo[1]));
+    const __m256 dz = _mm256_sub_ps(_mm256_load_ps(n->hi[2]), _mm256_load_ps(n->lo[2]));
+    _mm256_storeu_ps(d2, _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                                       _mm256_mul_ps(dz, dz)));
+#else
+    for (int i = 0; i < W; i++) {
+        float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
+        d2[i] = dx * dx + dy * dy + dz * dz;
+    }
+#endif
 }
 
 /* The extents of entry e's box (a stop's chord), read at a stop only: the
@@ -300,11 +311,13 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
          * the same in any order up to rounding): no sort. Each child's node or
          * block starts loading, and the records it may stop at inside. */
         assert(sp + __builtin_popcount((unsigned)m) <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds it */
+        float cd2[W];
+        children_d2(n, cd2);
         while (m) {
             int i = 31 - __builtin_clz((unsigned)m);
             m &= ~(1 << i);
             uint32_t c = n->child[i];
-            stack[sp++] = (pf_entry){c, n->ref[i], c0[i], c1[i], child_d2(n, i), e.child << 3 | (uint32_t)i};
+            stack[sp++] = (pf_entry){c, n->ref[i], c0[i], c1[i], cd2[i], e.child << 3 | (uint32_t)i};
             bvhw_prefetch(w, c);
             __builtin_prefetch(&pf->stop_d2[n->ref[i]]); /* read first when it is popped */
             const char *f = bvhw_is_leaf(c) ? (const char *)&w->sub[bvhw_leaf_first(c)] : (const char *)&w->folded[c];
