@@ -10,6 +10,8 @@
 #include <stdatomic.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
+#include <math.h>
 
 #include "core/accel/bvh.h"
 #include "core/util/dp_error.h"
@@ -117,14 +119,80 @@ typedef struct pf_traverse_params {
 int pf_transmittance_from_name(const char *name);
 const char *pf_transmittance_name(int t);
 
+/* The chord ratio l / lbar itself, capped to [0, 16]; NaN when it is undefined
+ * (a zero extent, a negative or NaN chord), where a stop composites flat.
+ * l / lbar = (t1 - t0) |d| A_B(d / |d|) / V = (t1 - t0) sum_i |d_i| / e_i
+ * (independent of |d|). A chord can be several mean chords long (a thin slab
+ * seen edge on), never unboundedly: the cap at 16, where (1 - alpha)^16 is
+ * already dark, also bounds what rounding can do to a nearly flat box.
+ * Inline, as the next two: they are a stop's cost, in every ISA path's loop. */
+static inline float pf_chord_ratio(const float e[3], dp_vec3 d, float t0, float t1)
+{
+    if (!(e[0] > 0.0f && e[1] > 0.0f && e[2] > 0.0f))
+        return NAN;
+    float x = (t1 - t0) * (fabsf(d.x) / e[0] + fabsf(d.y) / e[1] + fabsf(d.z) / e[2]);
+    if (!(x >= 0.0f))
+        return NAN;
+    return x < 16.0f ? x : 16.0f;
+}
+
+/* y^x for y in [2^-24, 1] (1 - alpha for a float alpha < 1) and x in [0, 16]:
+ * exp2(x log2 y), both computed here rather than by libm, so a stop costs no
+ * calls and gives the same bits on every path and every CPU (glibc picks its
+ * exp2f and log2f by the CPU at run time). In double, so the float result is
+ * within its last bit (test_pf_chord.c; libm's float formula is not: its
+ * exponent is rounded to a float first). log2 y = e + log2 m with m in
+ * [sqrt(1/2), sqrt 2), ln m = 2 atanh s, s = (m - 1) / (m + 1), |s| < 0.172,
+ * to s^11 (the rest below 1e-11 of it); 2^z = 2^n 2^f with |f| <= 1/2 and
+ * e^(f ln 2) to degree 8 (the rest below 3e-10). 0 below 2^-126 (T is cut off
+ * at 1e-4 long before). No data-dependent branch: m and f move by selects. */
+static inline float pf_pow_unit(float y, float x)
+{
+    uint32_t b;
+    memcpy(&b, &y, sizeof b);
+    int e = (int)(b >> 23) - 127;
+    b = (b & 0x007fffffu) | 0x3f800000u;
+    float mf;
+    memcpy(&mf, &b, sizeof mf);
+    const int up = mf > 1.41421356f;
+    const double m = up ? 0.5 * (double)mf : (double)mf;
+    e += up;
+    const double s = (m - 1.0) / (m + 1.0), s2 = s * s;
+    const double ln =
+        2.0 * s * (1.0 + s2 * (1.0 / 3.0 + s2 * (1.0 / 5.0 + s2 * (1.0 / 7.0 + s2 * (1.0 / 9.0 + s2 * (1.0 / 11.0))))));
+    const double z = (double)x * ((double)e + ln * 1.4426950408889634);
+    if (!(z > -126.0))
+        return 0.0f;
+    int n = (int)z; /* toward 0: z - n in (-1, 0] */
+    double f = z - (double)n;
+    const int down = f < -0.5;
+    f = down ? f + 1.0 : f;
+    n -= down;
+    const double u = f * 0.6931471805599453;
+    const double p =
+        1.0 + u * (1.0 + u * (1.0 / 2 + u * (1.0 / 6 + u * (1.0 / 24 + u * (1.0 / 120 + u * (1.0 / 720 +
+                                                                                       u * (1.0 / 5040 + u * (1.0 / 40320))))))));
+    const uint64_t sb = (uint64_t)(n + 1023) << 52;
+    double scale;
+    memcpy(&scale, &sb, sizeof scale);
+    return (float)(p * scale);
+}
+
 /* Transmittance of a stop at a node of opacity alpha whose box has extents
  * e[3], crossed by a ray of direction d over [t0, t1]: the rule above.
  * Always in [0, 1]. */
-float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, float t0, float t1);
-
-/* The chord ratio l / lbar itself, capped to [0, 16]; NaN when it is undefined
- * (a zero extent, a negative or NaN chord), where a stop composites flat. */
-float pf_chord_ratio(const float e[3], dp_vec3 d, float t0, float t1);
+static inline float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, float t0, float t1)
+{
+    if (!(alpha < 1.0f))
+        return 0.0f;
+    if (!(alpha > 0.0f))
+        return 1.0f;
+    float x = mode == PF_TRANSMIT_FLAT ? NAN : pf_chord_ratio(e, d, t0, t1);
+    if (!(x >= 0.0f)) /* flat mode, or undefined */
+        return 1.0f - alpha;
+    float T = pf_pow_unit(1.0f - alpha, x);
+    return T < 1.0f ? T : 1.0f;
+}
 
 /* Russian roulette after a stop: a prefiltered ray whose transmittance falls
  * below PF_ROULETTE_T at a node goes on with probability T / PF_ROULETTE_T,

@@ -54,34 +54,6 @@ float pf_blend_scale(uint64_t key, float band)
     return 1.0f - dp_unit_float(dp_mix64(key ^ 0x510e527fade682d1ull)) * band;
 }
 
-/* The chord ratio l / lbar = (t1 - t0) |d| A_B(d / |d|) / V = (t1 - t0) sum_i |d_i| / e_i
- * (independent of |d|). A chord can be several mean chords long (a thin slab
- * seen edge on), never unboundedly: the ratio is capped at 16, where
- * (1 - alpha)^16 is already dark, which also bounds what rounding can do to a
- * nearly flat box. */
-float pf_chord_ratio(const float e[3], dp_vec3 d, float t0, float t1)
-{
-    if (!(e[0] > 0.0f && e[1] > 0.0f && e[2] > 0.0f))
-        return NAN;
-    float x = (t1 - t0) * (fabsf(d.x) / e[0] + fabsf(d.y) / e[1] + fabsf(d.z) / e[2]);
-    if (!(x >= 0.0f))
-        return NAN;
-    return x < 16.0f ? x : 16.0f;
-}
-
-float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, float t0, float t1)
-{
-    if (!(alpha < 1.0f))
-        return 0.0f;
-    if (!(alpha > 0.0f))
-        return 1.0f;
-    float x = mode == PF_TRANSMIT_FLAT ? NAN : pf_chord_ratio(e, d, t0, t1);
-    if (!(x >= 0.0f)) /* flat mode, or undefined */
-        return 1.0f - alpha;
-    float T = exp2f(x * log2f(1.0f - alpha));
-    return T < 1.0f ? T : 1.0f;
-}
-
 /* The path's function, compiled from trace_pf_body.h by trace_pf_<isa>.c. */
 float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp,
                                 const dp_ray *ray, uint64_t key, dp_trace_stats *st)

@@ -13,6 +13,43 @@
 #include "helpers.h"
 #include "test.h"
 
+/* The power a stop takes, against pow in double: every 1 - alpha a float
+ * alpha in [0, 1) gives near 1 (2^-24 apart), a geometric grid down to 2^-24,
+ * and chords 0 to 16 (the cap). Within a float's last bit (2^-23 relative)
+ * while the exact value is above 2^-120, closer than libm's float formula
+ * exp2f(x * log2f(y)) was (its exponent is rounded to a float first); 0 once
+ * the exact value is below 2^-127; never above 1; exact where both are exact
+ * (powers of two to whole powers). */
+TEST(stop_power_is_within_a_float_bit_of_the_exact_power)
+{
+    double worst = 0.0, worst_libm = 0.0;
+    int checked = 0;
+    for (int i = 0; i <= 2000; i++) {
+        float y = i < 1000 ? 1.0f - (float)i * 0x1p-24f : exp2f(-24.0f * (float)(i - 1000) / 1000.0f);
+        for (int j = 0; j <= 160; j++) {
+            float x = j < 160 ? (float)j * 0.1f : 16.0f;
+            double want = pow((double)y, (double)x);
+            float got = pf_pow_unit(y, x), libm = exp2f(x * log2f(y));
+            CHECK(got >= 0.0f && got <= 1.0f);
+            if (want > 0x1p-120) {
+                double rel = fabs((double)got - want) / want, rl = fabs((double)libm - want) / want;
+                worst = rel > worst ? rel : worst;
+                worst_libm = rl > worst_libm ? rl : worst_libm;
+                checked++;
+            } else if (want < 0x1p-127) {
+                CHECK(got == 0.0f);
+            }
+        }
+    }
+    printf("    %d powers checked: worst relative error %.3g (libm's float formula: %.3g)\n", checked, worst,
+           worst_libm);
+    CHECK_MSG(worst <= 0x1p-23, "worst relative error %.3g", worst);
+    CHECK(pf_pow_unit(0.5f, 3.0f) == 0.125f);
+    CHECK(pf_pow_unit(0.25f, 2.0f) == 0.0625f);
+    CHECK(pf_pow_unit(1.0f, 16.0f) == 1.0f);
+    CHECK(pf_pow_unit(0.7f, 0.0f) == 1.0f);
+}
+
 TEST(chord_transmittance_is_one_minus_alpha_on_the_mean_chord_and_stays_in_unit_interval)
 {
     const float cube[3] = {1, 1, 1};
