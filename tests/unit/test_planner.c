@@ -276,9 +276,13 @@ TEST(mode_auto_picks_the_lower_error_at_equal_time_bush)
     check_auto("bush-small", DP_AO, 8, 1.1);
 }
 
+/* Close too where the build is slow: in the sanitizer build on an AMD EPYC
+ * VM ordinary got 20 to 36 rays in prefiltered's 16 rays' time (errors 0.0449
+ * to 0.0306 against prefiltered's 0.0415), so the same 20% as at 4 rays
+ * (below). */
 TEST(mode_auto_picks_the_lower_error_at_equal_time_hairball)
 {
-    check_auto("hair", DP_SHADOW, 16, 1.1);
+    check_auto("hair", DP_SHADOW, 16, 1.2);
 }
 
 /* The pilot's pixels are the full render's: a strided render on the same
@@ -547,7 +551,8 @@ TEST(pilot_design_prunes_and_scales_with_the_target)
  * rays and 0.0672 at 9, and the pilot's measured cost gave ordinary 6 to 9
  * rays in the same CPU time from run to run on one machine (an AMD EPYC VM,
  * the sanitizer build: a timing, not a bug). Either pick is then within the
- * pilot's precision; a pick that loses by more than 20% is not. */
+ * pilot's precision; a pick that loses by more than 20% is not. The bush's
+ * case is clear (0.023 against 0.041) and keeps 10%. */
 TEST(mode_auto_picks_the_lower_error_at_equal_time_hairball_4_rays)
 {
     check_auto("hair", DP_SHADOW, 4, 1.2);
