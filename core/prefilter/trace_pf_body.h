@@ -125,70 +125,81 @@ static inline unsigned pf_candidates(const float *d2, int n, float far)
 #endif
 }
 
-/* The stop rule at the BVH2 nodes inside an entry, ancestors first: folded
- * into its wide node wn (their boxes its slots', bvhw_slots_box; candidates
- * cand from pf_candidates over their squared diagonals d2), or packed into its
- * leaf block blk (wn and d2 NULL: their boxes the lanes', bvhw_lanes_box, and
- * their squared diagonals the boxes', tested against far as pf_candidates
- * would). Each candidate is tested exactly, and where one stops, the child
- * slots or lanes under it (its mask) are done. Returns the union of the masks stopped
- * at; *done = 1 when the ray ended (pf_stop_at returned 2). */
-static int pf_stop_inside(pf_ray *q, const ray_pre *r, const uint32_t *ref, const bvhw_node *wn,
-                          const tri4_block *blk, const float *d2, const uint8_t *mask, unsigned cand, float far,
+/* The stop rule at the BVH2 nodes inside an entry, ancestors first (below:
+ * packed into a leaf block, or folded into a wide node), once a candidate's
+ * raw interval [x0, x1] is known (met: the line meets its box). Where the ray
+ * does not meet it within [0, tmax], nothing inside it is met within the ray
+ * either, so the child slots or lanes under it (mask) are done (into *skip)
+ * and 1 is returned; else 0. */
+static inline int pf_candidate_out(const pf_ray *q, int met, float x0, float x1, unsigned mask, int *skip)
+{
+    if (met && !(x1 < 0.0f) && !(x0 > q->ray->tmax))
+        return 0;
+    *skip |= (int)mask;
+    return 1;
+}
+
+/* A stop at candidate ref (box extents ext) that pf_small_enough passed:
+ * counted, its mask done. Returns 1 when the ray ended (pf_stop_at returned 2). */
+static inline int pf_candidate_stop(pf_ray *q, uint32_t ref, const float ext[3], float x0, float x1, unsigned mask,
+                                    int *skip, float *T, uint64_t *stops)
+{
+    int fs = pf_stop_at(q, ref, ext, x0, x1, T);
+    if (fs) {
+        (*stops)++;
+        *skip |= (int)mask;
+    }
+    return fs == 2;
+}
+
+/* The BVH2 nodes packed into leaf block blk (record sb): their boxes are their
+ * lanes' (bvhw_lanes_box) and their squared diagonals the boxes', tested
+ * against far as pf_candidates would. Returns the lanes done; *done = 1 when
+ * the ray ended. */
+static int pf_stop_packed(pf_ray *q, const ray_pre *r, const bvhw_sub *sb, const tri4_block *blk, float far,
                           float *T, uint64_t *stops, int *done)
 {
     int skip = 0;
-    while (cand) { /* in order: ancestors first */
-        int j = __builtin_ctz(cand);
-        cand &= cand - 1;
-        if (mask[j] & skip)
+    for (unsigned cand = (1u << sb->n) - 1u; cand; cand &= cand - 1) { /* in order: ancestors first */
+        const int j = __builtin_ctz(cand);
+        const unsigned mask = bvhw_sub_mask(sb, j);
+        if (mask & (unsigned)skip)
             continue;
         float x0, x1, ext[4];
 #if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
         __m128 lo, hi; /* in registers: no scalar stores for box_interval's loads to wait on */
-        if (wn)
-            bvhw_slots_box4(wn, mask[j], &lo, &hi);
-        else
-            bvhw_lanes_box4(blk, mask[j], &lo, &hi);
+        bvhw_lanes_box4(blk, mask, &lo, &hi);
         _mm_storeu_ps(ext, _mm_sub_ps(hi, lo));
 #else
         float bx[8];
-        if (wn)
-            bvhw_slots_box(wn, mask[j], bx);
-        else
-            bvhw_lanes_box(blk, mask[j], bx);
+        bvhw_lanes_box(blk, mask, bx);
         for (int k = 0; k < 3; k++)
             ext[k] = bx[3 + k] - bx[k];
 #endif
-        /* a packed node's squared diagonal is its box's (bvh_box_d2's operations: the same bits) */
-        const float dj = d2 ? d2[j] : ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2];
-        if (!d2 && !(dj < far * far)) /* pf_candidates' test */
+        /* its squared diagonal is its box's (bvh_box_d2's operations: the same bits) */
+        const float dj = ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2];
+        if (!(dj < far * far)) /* pf_candidates' test */
             continue;
 #if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
         const int met = box_interval4(r, lo, hi, &x0, &x1);
 #else
         const int met = box_interval(r, bx, bx + 3, &x0, &x1);
 #endif
-        if (!met || x1 < 0.0f || x0 > q->ray->tmax) { /* nor is anything inside met within the ray */
-            skip |= mask[j];
+        if (pf_candidate_out(q, met, x0, x1, mask, &skip) || !pf_small_enough(q, x0, x1, dj))
             continue;
-        }
-        int fs = pf_small_enough(q, x0, x1, dj) ? pf_stop_at(q, ref[j], ext, x0, x1, T) : 0;
-        if (fs) {
-            (*stops)++;
-            skip |= mask[j];
-            if (fs == 2) {
-                *done = 1;
-                break;
-            }
+        if (pf_candidate_stop(q, bvhw_sub_ref(sb, j), ext, x0, x1, mask, &skip, T, stops)) {
+            *done = 1;
+            break;
         }
     }
     return skip;
 }
 
-/* pf_stop_inside for the BVH2 nodes folded into wide node wn (record fo;
- * candidates cand), whose intervals come from the node's slab distances ax
- * (slots_interval: no box is formed but at a stop, for its chord). */
+/* The BVH2 nodes folded into wide node wn (record fo; candidates cand from
+ * pf_candidates over their squared diagonals): their boxes are the unions of
+ * the slots under them (bvhw_slots_box), and their intervals come from the
+ * node's slab distances ax (slots_interval), so a box is formed only at a
+ * stop, for its chord. Returns the slots done; *done = 1 when the ray ended. */
 static int pf_stop_folded(pf_ray *q, const slab_axes *ax, const bvhw_node *wn, const bvhw_folded *fo, unsigned cand,
                           float *T, uint64_t *stops, int *done)
 {
@@ -199,11 +210,8 @@ static int pf_stop_folded(pf_ray *q, const slab_axes *ax, const bvhw_node *wn, c
         if (fo->mask[j] & skip)
             continue;
         float x0, x1;
-        if (!slots_interval(ax, fo->mask[j], &x0, &x1) || x1 < 0.0f || x0 > q->ray->tmax) {
-            skip |= fo->mask[j]; /* nor is anything under it met within the ray: its children are not either */
-            continue;
-        }
-        if (!pf_small_enough(q, x0, x1, fo->d2[j]))
+        const int met = slots_interval(ax, fo->mask[j], &x0, &x1);
+        if (pf_candidate_out(q, met, x0, x1, fo->mask[j], &skip) || !pf_small_enough(q, x0, x1, fo->d2[j]))
             continue;
         float ext[4];
 #if defined(DP_BVHW_SSE)
@@ -216,14 +224,9 @@ static int pf_stop_folded(pf_ray *q, const slab_axes *ax, const bvhw_node *wn, c
         for (int k = 0; k < 3; k++)
             ext[k] = bx[3 + k] - bx[k];
 #endif
-        int fs = pf_stop_at(q, fo->ref[j], ext, x0, x1, T);
-        if (fs) {
-            (*stops)++;
-            skip |= fo->mask[j];
-            if (fs == 2) {
-                *done = 1;
-                break;
-            }
+        if (pf_candidate_stop(q, fo->ref[j], ext, x0, x1, fo->mask[j], &skip, T, stops)) {
+            *done = 1;
+            break;
         }
     }
     return skip;
@@ -278,16 +281,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
-            unsigned cand = (1u << sb->n) - 1u; /* each tested for size as its box is formed */
-            uint32_t ref[BVHW_SUB];
-            uint8_t mask[BVHW_SUB];
-            for (int j = 0; j < sb->n; j++) {
-                ref[j] = bvhw_sub_ref(sb, j);
-                mask[j] = (uint8_t)bvhw_sub_mask(sb, j);
-            }
-            int done = 0, lane_skip = cand ? pf_stop_inside(&q, &r, ref, NULL, &w->blocks[bvhw_leaf_first(e.child)],
-                                                            NULL, mask, cand, far, &T, &stops, &done)
-                                           : 0;
+            int done = 0, lane_skip = pf_stop_packed(&q, &r, sb, &w->blocks[bvhw_leaf_first(e.child)], far, &T,
+                                                     &stops, &done);
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
             continue;

@@ -234,9 +234,9 @@ TEST(impossible_target_is_422_naming_target_rmse_with_the_floor)
 }
 
 /* Mode auto at the rays asked: the mode it picks has the lower true error of
- * prefiltered at those rays and ordinary in the same predicted time (within
- * 10%, the pilot's resolution), and ordinary's count is a full stratified grid. */
-/* tol: how much more error than the other mode auto's pick may have. */
+ * prefiltered at those rays and ordinary in the same predicted time (within a
+ * factor tol: 1.1, the pilot's resolution, where the modes are clearly apart;
+ * near ties below), and ordinary's count is a full stratified grid. */
 static void check_auto(const char *scene, int effect, int rays, double tol)
 {
     dp_scene *s = bench_scene(scene);
