@@ -22,8 +22,10 @@
 #include "core/util/parallel.h"
 #include "core/util/sampling.h"
 #include "core/accel/trace.h"
+#include "pf_outline.h"
 
 #define CHUNK 64 /* nodes per work item */
+_Static_assert(PF_TEXELS == PF_OUTLINE_DIRS, "composition's outlines are along the texel centres");
 
 void pf_default_params(pf_build_params *p)
 {
@@ -59,15 +61,6 @@ typedef struct pf_dir {
     dp_vec3 w, t, b;  /* direction and the plane basis normal to it */
     dp_vec3 at, ab;   /* |t|, |b|: box half-extent projections are dot(half, at), dot(half, ab) */
     float inv[3];     /* 1 / w for slab tests */
-    float axis_t[3], axis_b[3]; /* t and b by component: where each box axis projects */
-    /* Composition (centre directions only): an outline is the zonogon of the
-     * projected box axes u_a = (axis_t[a], axis_b[a]), the intersection of the
-     * slabs |m_k . (x - c)| <= sum_a h_a |m_k . u_a| with m_k normal to u_k. */
-    double m[3][2];   /* m_k */
-    double mu[3][3];  /* m_k . u_a */
-    double g[3][3];   /* |m_k . u_a| */
-    int sp, sq, sr;   /* two slabs spanning the plane, the third (-1: none) */
-    double minv[2][2];/* inverse of the rows m_sp, m_sq */
     pf_lookup lk;
 } pf_dir;
 
@@ -77,6 +70,7 @@ typedef struct pf_ctx {
                                 * dw[npad], z at dw[2 npad]; zero past PF_TEXELS k^2 */
     int npad;                  /* PF_TEXELS k^2 rounded up to a multiple of 4 */
     pf_dir centre[PF_TEXELS];  /* each texel's centre direction (composition) */
+    pf_outline outline;        /* composition's outline areas along them (pf_outline.h) */
     dp_prefilter *pf;
     const dp_bvh *bvh;
     const float *cov;          /* per leaf-order triangle: mean coverage of its alpha texture, or NULL */
@@ -215,166 +209,43 @@ static float estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     }
     for (int q = 0; q < np; q++)
         estimate_apply(c, pt[q].area, pt[q].alpha, inv_area, T, S);
+    /* Per direction, what it adds to its texel's opacity and summed coverage
+     * (0 where the box has no outline: adding 0 leaves a sum's bits as they
+     * are, so this equals skipping those directions); then the texels' sums,
+     * in double and in direction order. */
+    _Alignas(16) float sv[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    _Alignas(16) float uv[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+#if defined(__SSE2__)
+    for (int d = 0; d < c->npad; d += 4) {
+        __m128 pos = _mm_cmpgt_ps(_mm_load_ps(inv_area + d), zero);
+        _mm_store_ps(sv + d, _mm_and_ps(pos, _mm_sub_ps(one, _mm_load_ps(T + d))));
+        _mm_store_ps(uv + d, _mm_and_ps(pos, _mm_min_ps(_mm_load_ps(S + d), one)));
+    }
+#else
+    for (int d = 0; d < c->npad; d++) {
+        sv[d] = inv_area[d] > 0.0f ? 1.0f - T[d] : 0.0f;
+        uv[d] = inv_area[d] > 0.0f ? (S[d] < 1.0f ? S[d] : 1.0f) : 0.0f;
+    }
+#endif
     float gap = 0.0f;
     for (int tx = 0; tx < PF_TEXELS; tx++) {
-        double s = 0.0, u = 0.0;
-        for (int k = 0; k < kk; k++)
-            if (inv_area[tx * kk + k] > 0.0f) {
-                s += 1.0f - T[tx * kk + k];
-                u += S[tx * kk + k] < 1.0f ? S[tx * kk + k] : 1.0f;
+        const float *sk = sv + tx * kk, *uk = uv + tx * kk;
+        double s, u;
+        if (kk == 4) { /* the default 2 x 2: the loop below, unrolled */
+            s = (((double)sk[0] + sk[1]) + sk[2]) + sk[3];
+            u = (((double)uk[0] + uk[1]) + uk[2]) + uk[3];
+        } else {
+            s = u = 0.0;
+            for (int k = 0; k < kk; k++) {
+                s += sk[k];
+                u += uk[k];
             }
+        }
         alpha[tx] = (float)(s / kk);
         float g = (float)((u - s) / kk);
         gap = g > gap ? g : gap;
     }
     return gap;
-}
-
-/* The area of a box's outline along unit w: its faces' areas weighted by
- * |cos| (the projected area of the box; the hexagon's area in closed form). */
-/* A box in double precision, as composition reads it (once per node, not per texel). */
-typedef struct box_d {
-    double c[3], h[3], e[3]; /* centre, half extent, extent */
-} box_d;
-
-static inline box_d box_of(const bvh_node *n)
-{
-    box_d b;
-    for (int a = 0; a < 3; a++) {
-        b.c[a] = 0.5 * ((double)n->bmin[a] + n->bmax[a]);
-        b.h[a] = 0.5 * ((double)n->bmax[a] - n->bmin[a]);
-        b.e[a] = (double)n->bmax[a] - n->bmin[a];
-    }
-    return b;
-}
-
-static inline double box_proj_area(const box_d *b, dp_vec3 w)
-{
-    return fabs((double)w.x) * b->e[1] * b->e[2] + fabs((double)w.y) * b->e[0] * b->e[2] +
-           fabs((double)w.z) * b->e[0] * b->e[1];
-}
-
-/* Fills d->axis_t and d->axis_b: where each box axis projects on (t, b). */
-static void outline_setup(pf_dir *d)
-{
-    for (int a = 0; a < 3; a++) {
-        d->axis_t[a] = v3_get(d->t, a);
-        d->axis_b[a] = v3_get(d->b, a);
-    }
-}
-
-/* Fills the slab description of d (pf_dir) from d->axis_t and d->axis_b. */
-static void slab_setup(pf_dir *d)
-{
-    double len[3];
-    for (int k = 0; k < 3; k++) {
-        d->m[k][0] = -(double)d->axis_b[k];
-        d->m[k][1] = (double)d->axis_t[k];
-        len[k] = sqrt(d->m[k][0] * d->m[k][0] + d->m[k][1] * d->m[k][1]);
-    }
-    for (int k = 0; k < 3; k++)
-        for (int a = 0; a < 3; a++) {
-            d->mu[k][a] = d->m[k][0] * d->axis_t[a] + d->m[k][1] * d->axis_b[a];
-            d->g[k][a] = fabs(d->mu[k][a]);
-        }
-    /* the pair of axes whose normals are least parallel; the third slab only if
-     * its axis projects to a direction of its own */
-    double best = -1.0;
-    d->sp = 0;
-    d->sq = 1;
-    for (int p = 0; p < 3; p++)
-        for (int q = p + 1; q < 3; q++) {
-            double x = fabs(d->m[p][0] * d->m[q][1] - d->m[p][1] * d->m[q][0]);
-            if (x > best) {
-                best = x;
-                d->sp = p;
-                d->sq = q;
-            }
-        }
-    int r = 3 - d->sp - d->sq;
-    double xr_p = fabs(d->m[r][0] * d->m[d->sp][1] - d->m[r][1] * d->m[d->sp][0]);
-    double xr_q = fabs(d->m[r][0] * d->m[d->sq][1] - d->m[r][1] * d->m[d->sq][0]);
-    d->sr = len[r] > 1e-6 && xr_p > 1e-6 * len[r] && xr_q > 1e-6 * len[r] ? r : -1;
-    double a = d->m[d->sp][0], b = d->m[d->sp][1], c = d->m[d->sq][0], e = d->m[d->sq][1], det = a * e - b * c;
-    d->minv[0][0] = e / det;
-    d->minv[0][1] = -b / det;
-    d->minv[1][0] = -c / det;
-    d->minv[1][1] = a / det;
-}
-
-/* Slab k of a box's outline along d: [lo, hi] of m_k . x. */
-static inline void box_slab(const box_d *b, const pf_dir *d, int k, double *lo, double *hi)
-{
-    double s = 0.0, rho = 0.0;
-    for (int a = 0; a < 3; a++) {
-        s += b->c[a] * d->mu[k][a];
-        rho += b->h[a] * d->g[k][a];
-    }
-    *lo = s - rho;
-    *hi = s + rho;
-}
-
-/* Area of the overlap of two boxes' outlines along d. The outlines share their
- * edge directions, so their intersection is the intersection of three slabs
- * (each the overlap of the two boxes' slabs): the parallelogram of two of
- * them, clipped by the third. Zero as soon as one slab pair is apart (exact
- * separation). */
-static double outline_overlap(const box_d *b1, const box_d *b2, const pf_dir *d)
-{
-    double lo[3], hi[3];
-    const int ks[3] = {d->sp, d->sq, d->sr};
-    for (int i = 0; i < 3; i++) {
-        if (ks[i] < 0)
-            continue;
-        double l1, h1, l2, h2;
-        box_slab(b1, d, ks[i], &l1, &h1);
-        box_slab(b2, d, ks[i], &l2, &h2);
-        lo[i] = l1 > l2 ? l1 : l2;
-        hi[i] = h1 < h2 ? h1 : h2;
-        if (!(lo[i] < hi[i]))
-            return 0.0;
-    }
-    /* the parallelogram m_sp . x in [lo0, hi0], m_sq . x in [lo1, hi1], in cyclic order */
-    double x[2][8], y[2][8];
-    const double u[4] = {lo[0], hi[0], hi[0], lo[0]}, v[4] = {lo[1], lo[1], hi[1], hi[1]};
-    for (int i = 0; i < 4; i++) {
-        x[0][i] = d->minv[0][0] * u[i] + d->minv[0][1] * v[i];
-        y[0][i] = d->minv[1][0] * u[i] + d->minv[1][1] * v[i];
-    }
-    int n = 4, cur = 0;
-    if (d->sr >= 0) { /* clip by lo2 <= m_sr . x <= hi2 */
-        const double mx = d->m[d->sr][0], my = d->m[d->sr][1];
-        for (int side = 0; side < 2 && n > 0; side++) {
-            const double sgn = side ? -1.0 : 1.0, lim = side ? -hi[2] : lo[2];
-            int m = 0, nxt = cur ^ 1;
-            for (int i = 0; i < n; i++) {
-                int j = i + 1 == n ? 0 : i + 1;
-                double sp = sgn * (mx * x[cur][i] + my * y[cur][i]) - lim;
-                double sq = sgn * (mx * x[cur][j] + my * y[cur][j]) - lim;
-                if (sp >= 0.0) {
-                    x[nxt][m] = x[cur][i];
-                    y[nxt][m] = y[cur][i];
-                    m++;
-                }
-                if ((sp >= 0.0) != (sq >= 0.0)) {
-                    double f = sp / (sp - sq);
-                    x[nxt][m] = x[cur][i] + f * (x[cur][j] - x[cur][i]);
-                    y[nxt][m] = y[cur][i] + f * (y[cur][j] - y[cur][i]);
-                    m++;
-                }
-            }
-            n = m;
-            cur = nxt;
-        }
-    }
-    if (n < 3)
-        return 0.0;
-    double a = 0.0;
-    for (int i = 0; i < n; i++) {
-        int j = i + 1 == n ? 0 : i + 1;
-        a += x[cur][i] * y[cur][j] - x[cur][j] * y[cur][i];
-    }
-    return 0.5 * fabs(a);
 }
 
 /* Composition under independence, exactly: a line through the parent crosses
@@ -384,21 +255,32 @@ static double outline_overlap(const box_d *b1, const box_d *b2, const pf_dir *d)
 static void compose_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
 {
     const bvh_node *nd = &c->bvh->nodes[n];
-    const box_d bp = box_of(nd), b1 = box_of(&c->bvh->nodes[nd->first]), b2 = box_of(&c->bvh->nodes[nd->first + 1]);
+    const bvh_node *n1 = &c->bvh->nodes[nd->first], *n2 = n1 + 1;
+    const pf_box_d bp = pf_box_d_make(nd->bmin, nd->bmax), b1 = pf_box_d_make(n1->bmin, n1->bmax),
+                   b2 = pf_box_d_make(n2->bmin, n2->bmax);
+    _Alignas(16) double ap[PF_OUTLINE_LANES], a1[PF_OUTLINE_LANES], a2[PF_OUTLINE_LANES], a12[PF_OUTLINE_LANES];
+    pf_outline_areas(&c->outline, &bp, &b1, &b2, ap, a1, a2, a12);
+    const int cube3 = c->pf->params.basis == PF_CUBE3;
+    const uint8_t *t1 = cube3 ? c->pf->alpha8 + (size_t)nd->first * PF_CUBE3_BYTES : NULL;
+    const uint8_t *t2 = cube3 ? t1 + PF_CUBE3_BYTES : NULL;
     for (int tx = 0; tx < PF_TEXELS; tx++) {
-        const pf_dir *d = &c->centre[tx];
-        double ap = box_proj_area(&bp, d->w);
-        if (!(ap > 0.0)) {
+        if (!(ap[tx] > 0.0)) {
             alpha[tx] = 0.0f;
             continue;
         }
-        double a1 = box_proj_area(&b1, d->w), a2 = box_proj_area(&b2, d->w);
-        double a12 = outline_overlap(&b1, &b2, d);
         /* the overlap is at most each outline (rounding aside) */
-        a12 = a12 < a1 ? a12 : a1;
-        a12 = a12 < a2 ? a12 : a2;
-        double o1 = pf_node_alpha(c->pf, nd->first, &d->lk), o2 = pf_node_alpha(c->pf, nd->first + 1, &d->lk);
-        double a = (a1 * o1 + a2 * o2 - a12 * o1 * o2) / ap;
+        double o12 = a12[tx] < a1[tx] ? a12[tx] : a1[tx];
+        o12 = o12 < a2[tx] ? o12 : a2[tx];
+        double o1, o2;
+        if (t1) { /* cube3 at a texel's centre is that texel (the lookup's weights are 1 - 6e-8 and 6e-8 there) */
+            o1 = (float)t1[tx] * (1.0f / 255.0f);
+            o2 = (float)t2[tx] * (1.0f / 255.0f);
+        } else {
+            const pf_lookup *lk = &c->centre[tx].lk;
+            o1 = pf_node_alpha(c->pf, nd->first, lk);
+            o2 = pf_node_alpha(c->pf, nd->first + 1, lk);
+        }
+        double a = (a1[tx] * o1 + a2[tx] * o2 - o12 * o1 * o2) / ap[tx];
         alpha[tx] = (float)(a < 0.0 ? 0.0 : (a > 1.0 ? 1.0 : a));
     }
 }
@@ -516,14 +398,17 @@ static void setup_dirs(pf_ctx *c, int k)
         c->dw[c->npad + i] = w.y;
         c->dw[2 * c->npad + i] = w.z;
     }
+    dp_vec3 w[PF_TEXELS], t[PF_TEXELS], b[PF_TEXELS];
     for (int tx = 0; tx < PF_TEXELS; tx++) {
         pf_dir *d = &c->centre[tx];
         d->w = pf_texel_dir(tx, 0.5f, 0.5f);
         v3_basis(d->w, &d->t, &d->b);
-        outline_setup(d);
-        slab_setup(d);
         pf_lookup_init(&d->lk, d->w);
+        w[tx] = d->w;
+        t[tx] = d->t;
+        b[tx] = d->b;
     }
+    pf_outline_init(&c->outline, w, t, b);
 }
 
 /* Sets every node's height (0 for leaves, capped at 255) and triangle range, counts the nodes of each height and lists them in c->order by height
