@@ -47,7 +47,7 @@ static inline pf_box_d pf_box_d_make(const float lo[3], const float hi[3])
 
 /* What the areas need of each direction, by lane (pf_outline_init). */
 typedef struct pf_outline {
-    _Alignas(16) double mu[3][3][PF_OUTLINE_LANES]; /* (aligned: SSE2 loads pairs) slab slot i (0, 1: the pair spanning the plane; 2: the third), axis a: m_k . u_a */
+    _Alignas(32) double mu[3][3][PF_OUTLINE_LANES]; /* (aligned: vector loads) slab slot i (0, 1: the pair spanning the plane; 2: the third), axis a: m_k . u_a */
     double g[3][3][PF_OUTLINE_LANES];  /* |m_k . u_a| */
     double w[3][PF_OUTLINE_LANES];     /* |w| by component: an outline's area is its faces' areas weighted by these */
     double area_uv[PF_OUTLINE_LANES];  /* area of x per unit of u v: 1 / |det(m_p; m_q)| */

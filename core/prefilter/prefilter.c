@@ -22,7 +22,9 @@
 #include "core/util/parallel.h"
 #include "core/util/sampling.h"
 #include "core/accel/trace.h"
+#include "pf_kernels.h"
 #include "pf_outline.h"
+#include "core/accel/isa.h"
 
 #define CHUNK 64 /* nodes per work item */
 _Static_assert(PF_TEXELS == PF_OUTLINE_DIRS, "composition's outlines are along the texel centres");
@@ -68,7 +70,8 @@ typedef struct pf_ctx {
     pf_dir *dirs;              /* PF_TEXELS x k^2, texel-major */
     float *dw;                 /* their w by component, structure of arrays: x at dw[0], y at
                                 * dw[npad], z at dw[2 npad]; zero past PF_TEXELS k^2 */
-    int npad;                  /* PF_TEXELS k^2 rounded up to a multiple of 4 */
+    int npad;                  /* PF_TEXELS k^2 rounded up to a multiple of 8 */
+    int avx2;                  /* the AVX2 loops (pf_kernels.h): the active ISA path is AVX2 or wider */
     pf_dir centre[PF_TEXELS];  /* each texel's centre direction (composition) */
     pf_outline outline;        /* composition's outline areas along them (pf_outline.h) */
     dp_prefilter *pf;
@@ -105,6 +108,10 @@ static void store(dp_prefilter *pf, uint32_t n, const float alpha[PF_TEXELS])
  * (four at a time on x86-64: the same operations in the same order per lane). */
 static void estimate_apply(const pf_ctx *c, dp_vec3 area, float alpha, const float *inv_area, float *T, float *S)
 {
+    if (c->avx2) {
+        pf_estimate_apply_avx2(c->dw, c->npad, area, alpha, inv_area, T, S);
+        return;
+    }
     const float *wx = c->dw, *wy = c->dw + c->npad, *wz = c->dw + 2 * c->npad;
 #if defined(__SSE2__)
     const __m128 ax = _mm_set1_ps(area.x), ay = _mm_set1_ps(area.y), az = _mm_set1_ps(area.z);
@@ -143,9 +150,9 @@ static float estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     dp_vec3 lo, hi;
     node_box(nd, &lo, &hi);
     dp_vec3 e = v3_sub(hi, lo);
-    _Alignas(16) float T[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
-    _Alignas(16) float inv_area[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
-    _Alignas(16) float S[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    _Alignas(32) float T[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    _Alignas(32) float inv_area[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    _Alignas(32) float S[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
     const float *wx = c->dw, *wy = c->dw + c->npad, *wz = c->dw + 2 * c->npad;
 #if defined(__SSE2__)
     const __m128 ex = _mm_set1_ps(e.x), ey = _mm_set1_ps(e.y), ez = _mm_set1_ps(e.z), sign = _mm_set1_ps(-0.0f);
@@ -258,8 +265,8 @@ static void compose_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     const bvh_node *n1 = &c->bvh->nodes[nd->first], *n2 = n1 + 1;
     const pf_box_d bp = pf_box_d_make(nd->bmin, nd->bmax), b1 = pf_box_d_make(n1->bmin, n1->bmax),
                    b2 = pf_box_d_make(n2->bmin, n2->bmax);
-    _Alignas(16) double ap[PF_OUTLINE_LANES], a1[PF_OUTLINE_LANES], a2[PF_OUTLINE_LANES], a12[PF_OUTLINE_LANES];
-    pf_outline_areas(&c->outline, &bp, &b1, &b2, ap, a1, a2, a12);
+    _Alignas(32) double ap[PF_OUTLINE_LANES], a1[PF_OUTLINE_LANES], a2[PF_OUTLINE_LANES], a12[PF_OUTLINE_LANES];
+    (c->avx2 ? pf_outline_areas_avx2 : pf_outline_areas)(&c->outline, &bp, &b1, &b2, ap, a1, a2, a12);
     const int cube3 = c->pf->params.basis == PF_CUBE3;
     const uint8_t *t1 = cube3 ? c->pf->alpha8 + (size_t)nd->first * PF_CUBE3_BYTES : NULL;
     const uint8_t *t2 = cube3 ? t1 + PF_CUBE3_BYTES : NULL;
@@ -487,8 +494,9 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     c.tri_hi = malloc(((size_t)nn + 1) * sizeof *c.tri_hi);
     c.order = malloc(((size_t)nn + 1) * sizeof *c.order);
     c.dirs = malloc((size_t)PF_TEXELS * (size_t)(p->samples * p->samples) * sizeof *c.dirs);
-    c.npad = (PF_TEXELS * p->samples * p->samples + 3) & ~3;
-    c.dw = aligned_alloc(16, 3 * (size_t)c.npad * sizeof *c.dw);
+    c.npad = (PF_TEXELS * p->samples * p->samples + 7) & ~7;
+    c.dw = aligned_alloc(32, 3 * (size_t)c.npad * sizeof *c.dw);
+    c.avx2 = pf_kernels_avx2_built && dp_isa_active() >= DP_ISA_AVX2 && dp_isa_available(DP_ISA_AVX2);
     if (c.dirs && c.dw)
         setup_dirs(&c, p->samples);
     uint32_t counts[256] = {0};

@@ -260,3 +260,53 @@ TEST(unknown_isa_name_is_refused_and_changes_nothing)
             best = (dp_isa)i;
     CHECK(dp_isa_active() == best);
 }
+
+/* The prefilter's widest loops take the active path's vectors (AVX2 where it
+ * is AVX2 or wider, core/prefilter/pf_kernels.h): node opacities, flags and
+ * stop bounds are the same bytes on every path, for every basis and sample
+ * count, the estimate and measurement both (method auto on the tree's leaves,
+ * and on the hair's). */
+TEST(every_isa_path_prefilters_the_same_bytes)
+{
+    const char *json[] = {"{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":4000,\"seed\":3,\"opacity\":0.85}]}",
+                          "{\"geometry\":[{\"procedural\":\"hair\",\"strands\":200,\"seed\":5,\"opacity\":0.6}]}"};
+    int compared = 0;
+    for (int si = 0; si < 2; si++) {
+        dp_scene *s = h_scene(json[si]);
+        for (int basis = 0; basis < 3; basis++)
+            for (int samples = 2; samples <= 3; samples++) {
+                pf_build_params bp;
+                pf_default_params(&bp);
+                bp.basis = basis;
+                bp.samples = samples;
+                dp_prefilter ref = {0};
+                int have_ref = 0;
+                for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
+                    if (!dp_isa_available((dp_isa)isa))
+                        continue;
+                    CHECK(dp_isa_select(dp_isa_name((dp_isa)isa), NULL) == DP_OK);
+                    dp_prefilter pf;
+                    dp_error err;
+                    CHECK_MSG(pf_build(&pf, &s->bvh, &bp, 2, NULL, &err) == DP_OK, "%s", err.message);
+                    if (!have_ref) {
+                        ref = pf;
+                        have_ref = 1;
+                        CHECK(ref.measured_nodes > 0);
+                        continue;
+                    }
+                    size_t n = pf.nnodes;
+                    int same = basis == PF_SH6 ? !memcmp(ref.sh, pf.sh, n * PF_SH6_COEFFS * sizeof(int16_t))
+                                               : !memcmp(ref.alpha8, pf.alpha8, n * (basis == PF_CUBE3 ? PF_CUBE3_BYTES : 1));
+                    CHECK_MSG(same && !memcmp(ref.flags, pf.flags, n) && !memcmp(ref.stop_d2, pf.stop_d2, n * sizeof(float)),
+                              "scene %d basis %d samples %d: %s differs from %s", si, basis, samples,
+                              dp_isa_name((dp_isa)isa), dp_isa_name(DP_ISA_SCALAR));
+                    pf_free(&pf);
+                    compared++;
+                }
+                pf_free(&ref);
+            }
+        dp_scene_free(s);
+    }
+    /* every x86-64 has SSE2 beside the scalar path: at least one comparison per build */
+    CHECK(compared >= 12 || !dp_isa_available(DP_ISA_SSE2));
+}
