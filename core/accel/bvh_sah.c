@@ -211,18 +211,25 @@ static void best_split(const axis_bins *a, int axis, float *best, int *best_axis
     }
     acc = aabb_empty();
     cnt = 0;
-    for (uint32_t m = a->used; m; m &= m - 1) {
+    /* Every occupied bin but the highest has something above it (an occupied
+     * bin counts at least one triangle): the highest is no split, so it is
+     * not visited, and the running best is chosen without a branch. */
+    float b = *best;
+    int bin = -1;
+    uint32_t below_top = a->used ? a->used & ~(1u << (31 - __builtin_clz(a->used))) : 0u;
+    for (uint32_t m = below_top; m; m &= m - 1) {
         int q = __builtin_ctz(m);
         aabb_merge(&acc, &a->box[q]);
         cnt += a->count[q];
-        if (right_count[q] == 0)
-            continue;
         float cost = aabb_half_area(&acc) * (float)cnt + right_area[q] * (float)right_count[q];
-        if (cost < *best) {
-            *best = cost;
-            *best_axis = axis;
-            *best_bin = q;
-        }
+        int better = cost < b;
+        b = better ? cost : b;
+        bin = better ? q : bin;
+    }
+    if (bin >= 0) {
+        *best = b;
+        *best_axis = axis;
+        *best_bin = bin;
     }
 }
 
