@@ -325,3 +325,29 @@ oom:
     free(c.sub_count);
     return dp_fail(err, DP_ERR_NOMEM, "geometry", "out of memory building the wide BVH over %u triangles", bvh->ntris);
 }
+
+void bvhw_parts(const bvhw *w, uint32_t nbvh2, bvhw_part *parts)
+{
+    for (uint32_t i = 0; i < nbvh2; i++)
+        parts[i] = (bvhw_part){BVHW_EMPTY, 0};
+    if (w->root_ref < nbvh2 && w->root != BVHW_EMPTY)
+        parts[w->root_ref] = (bvhw_part){w->root, BVHW_PART_WHOLE};
+    for (uint32_t k = 0; k < w->nnodes; k++) {
+        const bvhw_node *n = &w->nodes[k];
+        for (int i = 0; i < BVHW_WIDTH; i++)
+            if (n->child[i] != BVHW_EMPTY && n->ref[i] < nbvh2)
+                parts[n->ref[i]] = (bvhw_part){n->child[i], BVHW_PART_WHOLE};
+        const bvhw_folded *f = &w->folded[k];
+        for (int j = 0; j < f->n; j++)
+            if (f->ref[j] < nbvh2)
+                parts[f->ref[j]] = (bvhw_part){k, f->mask[j]};
+    }
+    for (uint32_t b = 0; b < w->nblocks; b++) {
+        const bvhw_sub *s = &w->sub[b];
+        for (int j = 0; j < s->n; j++) {
+            uint32_t ref = bvhw_sub_ref(s, j);
+            if (ref < nbvh2)
+                parts[ref] = (bvhw_part){BVHW_LEAF | b << 3 | 1u, bvhw_sub_mask(s, j)};
+        }
+    }
+}

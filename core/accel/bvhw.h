@@ -258,4 +258,17 @@ typedef struct bvhw {
                             * scene; NULL when no triangle has one, and then no lookup is made */
 } bvhw;
 
+/* Where one BVH2 node is in the wide tree (bvhw_parts): a child word whole
+ * (mask BVHW_PART_WHOLE: a child slot's, or the root's), the slots in mask of
+ * wide node `word` (a node folded into it), or the lanes in mask of the one
+ * block leaf word `word` names (a node packed into it). word BVHW_EMPTY: none. */
+#define BVHW_PART_WHOLE 0xffffffffu
+typedef struct bvhw_part {
+    uint32_t word, mask;
+} bvhw_part;
+
+/* Fills parts[0, nbvh2) for the wide tree w collapsed from a BVH2 of nbvh2
+ * nodes (what the prefilter's measurement rays start from). */
+void bvhw_parts(const bvhw *w, uint32_t nbvh2, bvhw_part *parts);
+
 #endif

@@ -60,8 +60,13 @@ int dp_tracew_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trac
 float dp_tracew_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
 
-/* Same, for the BVH2 subtree under node `root` only (prefiltering measures nodes this way). */
+/* Same, for the BVH2 subtree under node `root` only, on the BVH2. */
 float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray *ray, dp_trace_stats *st);
+
+/* Same, on the wide tree, for the part of it that one BVH2 node is (bvhw.h's
+ * bvhw_part, from bvhw_parts: prefiltering measures nodes this way), on the
+ * active ISA path: the same bits on every path. */
+float dp_tracew_transmittance_part(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray);
 
 /* The ray's parameter interval [*t0, *t1] inside the box, unclamped (t0 < 0 when
  * the origin is inside, or behind). Returns 0 if the line misses the box. */

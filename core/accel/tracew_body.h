@@ -26,6 +26,42 @@ float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_st
     return T;
 }
 
+/* The transmittance through one BVH2 node's part of the wide tree (bvhw.h's
+ * bvhw_part: the prefilter's measurement rays): a child word whole, the
+ * hit slots in mask of a wide node (in slot order), or the lanes in mask of
+ * one block. Only the part's triangles are crossed. */
+float TRACEW_FN(transmittance_part)(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray)
+{
+    const bvhw *w = &bvh->wide;
+    ray_pre r;
+    ray_prepare(ray, &r);
+    const float tmax = ray->tmax;
+    float T = 1.0f;
+    uint64_t visits = 0, tests = 0;
+    if (mask == BVHW_PART_WHOLE) {
+        subtreew_transmittance(w, word, &r, ray->skip, tmax, &T, &visits, &tests);
+    } else if (bvhw_is_leaf(word)) {
+        /* the lanes to skip are the block's other triangles (leafw_transmittance
+         * counts its tests as the used lanes less those) */
+        const tri4_block *b = &w->blocks[bvhw_leaf_first(word)];
+        unsigned used = 0;
+        for (int l = 0; l < 4; l++)
+            used |= (unsigned)(b->id[l] != DP_NO_TRI) << l;
+        leafw_transmittance(w, word, &r, ray->skip, tmax, &T, &tests, (int)(~mask & used));
+    } else {
+        const bvhw_node *n = &w->nodes[word];
+        float tn[W];
+        int m = nodew_clamped(n, &r, tmax, tn) & (int)mask;
+        while (m) {
+            int i = __builtin_ctz((unsigned)m);
+            m &= m - 1;
+            if (subtreew_transmittance(w, n->child[i], &r, ray->skip, tmax, &T, &visits, &tests))
+                break;
+        }
+    }
+    return T;
+}
+
 int TRACEW_FN(nearest)(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st)
 {
     const bvhw *w = &bvh->wide;

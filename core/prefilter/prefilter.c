@@ -72,6 +72,7 @@ typedef struct pf_ctx {
                                 * dw[npad], z at dw[2 npad]; zero past PF_TEXELS k^2 */
     int npad;                  /* PF_TEXELS k^2 rounded up to a multiple of 8 */
     int avx2;                  /* the AVX2 loops (pf_kernels.h): the active ISA path is AVX2 or wider */
+    bvhw_part *parts;          /* each node's part of the wide tree (measurement rays), or NULL */
     pf_dir centre[PF_TEXELS];  /* each texel's centre direction (composition) */
     pf_outline outline;        /* composition's outline areas along them (pf_outline.h) */
     dp_prefilter *pf;
@@ -360,7 +361,11 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
             r.d = d->w;
             r.tmax = 2.0f * reach;
             r.skip = DP_NO_TRI;
-            sum += 1.0 - dp_trace_transmittance_from(c->bvh, n, &r, NULL);
+            /* on the wide tree where the node has its part there (every node of a built tree) */
+            const bvhw_part *part = c->parts ? &c->parts[n] : NULL;
+            float t = part && part->word != BVHW_EMPTY ? dp_tracew_transmittance_part(c->bvh, part->word, part->mask, &r)
+                                                       : dp_trace_transmittance_from(c->bvh, n, &r, NULL);
+            sum += 1.0 - t;
         }
         alpha[tx] = hits ? (float)(sum / hits) : 0.0f;
     }
@@ -523,6 +528,10 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     }
     if (p->classify == PF_CLASSIFY_OPAQUE)
         memset(pf->flags, PF_FLAG_OPAQUE, nn);
+    /* Measurement rays cross a node's triangles on the wide tree, several times
+     * faster than on the BVH2; without the map (no memory) they take the BVH2. */
+    if (bvh->wide.nblocks > 0 && (c.parts = malloc(((size_t)nn + 1) * sizeof *c.parts)) != NULL)
+        bvhw_parts(&bvh->wide, nn, c.parts);
     for (int h = 0; h < 256; h++) {
         if (!counts[h])
             continue;
@@ -548,6 +557,7 @@ done:
     free(c.dirs);
     free(c.dw);
     free(c.patch);
+    free(c.parts);
     if (st != DP_OK) {
         pf_free(pf);
         return st;

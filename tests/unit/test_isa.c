@@ -310,3 +310,65 @@ TEST(every_isa_path_prefilters_the_same_bytes)
     /* every x86-64 has SSE2 beside the scalar path: at least one comparison per build */
     CHECK(compared >= 12 || !dp_isa_available(DP_ISA_SSE2));
 }
+
+/* The prefilter's measurement rays cross one BVH2 node's triangles on the
+ * wide tree (bvhw_parts, dp_tracew_transmittance_part): every node has its
+ * part, and on every path lines through any node's box composite what the
+ * BVH2 subtree under it composites (opacity 1/2: every product is exact in
+ * any order, so exactly). Leaves packed into a block with a free lane, folded
+ * nodes and whole child slots all occur in these trees. */
+TEST(wide_part_of_every_bvh2_node_crosses_its_triangles_only)
+{
+    const char *json[] = {"{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":1500,\"seed\":9,\"opacity\":0.5},"
+                          "{\"procedural\":\"ground\",\"size\":6,\"divisions\":5,\"opacity\":0.5}]}",
+                          "{\"geometry\":[{\"procedural\":\"hair\",\"strands\":120,\"seed\":3,\"opacity\":0.5,"
+                          "\"profile\":\"tube\",\"sides\":3}]}"};
+    for (int si = 0; si < 2; si++) {
+        dp_scene *s = h_scene(json[si]);
+        CHECK(bvh_restore_triangles(&s->bvh, NULL) == DP_OK); /* the BVH2 traversals read them */
+        const uint32_t nn = s->bvh.nnodes;
+        bvhw_part *parts = malloc(nn * sizeof *parts);
+        CHECK(parts);
+        bvhw_parts(&s->bvh.wide, nn, parts);
+        int kinds[3] = {0, 0, 0};
+        for (uint32_t n = 0; n < nn; n++) {
+            CHECK_MSG(parts[n].word != BVHW_EMPTY, "scene %d: node %u has no part", si, n);
+            kinds[parts[n].mask == BVHW_PART_WHOLE ? 0 : bvhw_is_leaf(parts[n].word) ? 2 : 1]++;
+        }
+        CHECK_MSG(kinds[0] > 0 && kinds[1] > 0 && kinds[2] > 0, "scene %d: whole %d, folded %d, packed %d", si,
+                  kinds[0], kinds[1], kinds[2]);
+        for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
+            if (!dp_isa_available((dp_isa)isa))
+                continue;
+            CHECK(dp_isa_select(dp_isa_name((dp_isa)isa), NULL) == DP_OK);
+            dp_rng g = dp_rng_make(11, (uint64_t)isa, (uint64_t)si);
+            int crossings = 0;
+            for (uint32_t n = 0; n < nn; n++) {
+                const bvh_node *nd = &s->bvh.nodes[n];
+                for (int k = 0; k < 3; k++) {
+                    /* a line from outside the box through a point inside it */
+                    dp_vec3 in = v3(nd->bmin[0] + dp_rng_float(&g) * (nd->bmax[0] - nd->bmin[0]),
+                                    nd->bmin[1] + dp_rng_float(&g) * (nd->bmax[1] - nd->bmin[1]),
+                                    nd->bmin[2] + dp_rng_float(&g) * (nd->bmax[2] - nd->bmin[2]));
+                    dp_vec3 d = v3_norm(v3(dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f));
+                    if (k == 2)
+                        d = v3(0.0f, 1.0f, 0.0f); /* zero components */
+                    dp_ray r;
+                    memset(&r, 0, sizeof r);
+                    r.o = v3_sub(in, v3_mul(d, 10.0f));
+                    r.d = d;
+                    r.tmax = 20.0f;
+                    r.skip = DP_NO_TRI;
+                    float t2 = dp_trace_transmittance_from(&s->bvh, n, &r, NULL);
+                    float tw = dp_tracew_transmittance_part(&s->bvh, parts[n].word, parts[n].mask, &r);
+                    CHECK_MSG(t2 == tw, "scene %d %s node %u (part %x/%x): BVH2 %.9g, wide %.9g", si,
+                              dp_isa_name((dp_isa)isa), n, parts[n].word, parts[n].mask, t2, tw);
+                    crossings += t2 < 1.0f;
+                }
+            }
+            CHECK_MSG(crossings > (int)nn / 4, "scene %d: %d lines of %u crossed a triangle", si, crossings, 3 * nn);
+        }
+        free(parts);
+        dp_scene_free(s);
+    }
+}
