@@ -63,6 +63,7 @@ typedef struct pf_dir {
     dp_vec3 w, t, b;  /* direction and the plane basis normal to it */
     dp_vec3 at, ab;   /* |t|, |b|: box half-extent projections are dot(half, at), dot(half, ab) */
     float inv[3];     /* 1 / w for slab tests */
+    float cell_u, cell_v; /* its cell of the texel's k x k grid: s % k, s / k (sample s) */
     pf_lookup lk;
 } pf_dir;
 
@@ -318,6 +319,7 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
     dp_prefilter *pf = c->pf;
     const bvh_node *nd = &c->bvh->nodes[n];
     const int k = pf->params.samples, kk = k * k;
+    const float fk = (float)k;
     const int must_measure = (pf->flags[n] & PF_FLAG_MEASURE) != 0;
     float alpha[PF_TEXELS];
     if (!(pf->height[n] < pf->params.hc || bvh_is_leaf(nd) || must_measure)) { /* above h_c */
@@ -346,11 +348,11 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
          * missing the box are dropped; stratified passes repeat until k^2 lines
          * crossed it, so thin boxes are not judged from a line or two (or none,
          * which would read as fully transparent). */
-        for (int pass = 0, s = 0; hits < kk && pass < 16; s = (s + 1) % kk, pass += s == 0) {
+        for (int pass = 0, s = 0; hits < kk && pass < 16; s = s + 1 == kk ? 0 : s + 1, pass += s == 0) {
             const pf_dir *d = &c->dirs[tx * kk + s];
             float et = v3_dot(half, d->at), eb = v3_dot(half, d->ab);
-            float pt = et * (2.0f * (((float)(s % k) + dp_rng_float(&rng)) / (float)k) - 1.0f);
-            float pb = eb * (2.0f * (((float)(s / k) + dp_rng_float(&rng)) / (float)k) - 1.0f);
+            float pt = et * (2.0f * ((d->cell_u + dp_rng_float(&rng)) / fk) - 1.0f);
+            float pb = eb * (2.0f * ((d->cell_v + dp_rng_float(&rng)) / fk) - 1.0f);
             dp_vec3 o = v3_add(centre, v3_add(v3_add(v3_mul(d->t, pt), v3_mul(d->b, pb)), v3_mul(d->w, -reach)));
             if (!line_box(o, d->inv, nd))
                 continue; /* outside the box's outline: not a line through the box */
@@ -402,6 +404,8 @@ static void setup_dirs(pf_ctx *c, int k)
             d->inv[0] = 1.0f / d->w.x;
             d->inv[1] = 1.0f / d->w.y;
             d->inv[2] = 1.0f / d->w.z;
+            d->cell_u = (float)(s % k);
+            d->cell_v = (float)(s / k);
             pf_lookup_init(&d->lk, d->w);
         }
     for (int i = 0; i < c->npad; i++) {
