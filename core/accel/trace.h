@@ -63,10 +63,22 @@ int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trac
 /* Same, for the BVH2 subtree under node `root` only, on the BVH2. */
 float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray *ray, dp_trace_stats *st);
 
+/* What a ray's set-up takes from its direction alone (the reciprocals, the
+ * signs, the watertight test's shear), for many rays along one direction. */
+typedef struct dp_ray_dir {
+    float inv[3];
+    int neg[3];
+    int kx, ky, kz;
+    float sx, sy, sz;
+} dp_ray_dir;
+void dp_ray_dir_prepare(dp_vec3 d, dp_ray_dir *out);
+
 /* Same, on the wide tree, for the part of it that one BVH2 node is (bvhw.h's
  * bvhw_part, from bvhw_parts: prefiltering measures nodes this way), on the
- * active ISA path: the same bits on every path. */
-float dp_tracew_transmittance_part(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray);
+ * active ISA path: the same bits on every path. dir: ray->d's
+ * dp_ray_dir_prepare, or NULL (then it is computed). */
+float dp_tracew_transmittance_part(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray,
+                                   const dp_ray_dir *dir);
 
 /* The ray's parameter interval [*t0, *t1] inside the box, unclamped (t0 < 0 when
  * the origin is inside, or behind). Returns 0 if the line misses the box. */

@@ -38,21 +38,15 @@ typedef struct ray_pre {
 #endif
 } ray_pre;
 
-static inline void ray_prepare(const dp_ray *r, ray_pre *p)
+/* The part of ray_prepare that depends on the direction alone (trace.h's
+ * dp_ray_dir), so that many rays along one direction share it. */
+static inline void ray_dir_prepare(dp_vec3 dir, dp_ray_dir *p)
 {
-    p->o = r->o;
-    float d[3] = {r->d.x, r->d.y, r->d.z};
+    float d[3] = {dir.x, dir.y, dir.z};
     for (int i = 0; i < 3; i++) {
         p->inv[i] = 1.0f / d[i]; /* +-inf for a zero component; the slab test copes */
         p->neg[i] = signbit(d[i]) != 0;
-        p->wnear[i] = (p->neg[i] ? 3 * BVHW_WIDTH : 0) + i * BVHW_WIDTH;
-        p->wfar[i] = (p->neg[i] ? 0 : 3 * BVHW_WIDTH) + i * BVHW_WIDTH;
     }
-#ifdef DP_BOX_SSE
-    p->o4 = _mm_setr_ps(r->o.x, r->o.y, r->o.z, 0.0f);
-    p->inv4 = _mm_setr_ps(p->inv[0], p->inv[1], p->inv[2], 0.0f);
-    p->neg4 = _mm_castsi128_ps(_mm_setr_epi32(-p->neg[0], -p->neg[1], -p->neg[2], 0));
-#endif
     int kz = 0;
     if (fabsf(d[1]) > fabsf(d[kz]))
         kz = 1;
@@ -71,6 +65,36 @@ static inline void ray_prepare(const dp_ray *r, ray_pre *p)
     p->sx = d[kx] / d[kz];
     p->sy = d[ky] / d[kz];
     p->sz = 1.0f / d[kz];
+}
+
+/* A ray's set-up from its origin and its direction's (ray_dir_prepare). */
+static inline void ray_prepare_dir(const dp_ray *r, const dp_ray_dir *pd, ray_pre *p)
+{
+    p->o = r->o;
+    for (int i = 0; i < 3; i++) {
+        p->inv[i] = pd->inv[i];
+        p->neg[i] = pd->neg[i];
+        p->wnear[i] = (p->neg[i] ? 3 * BVHW_WIDTH : 0) + i * BVHW_WIDTH;
+        p->wfar[i] = (p->neg[i] ? 0 : 3 * BVHW_WIDTH) + i * BVHW_WIDTH;
+    }
+#ifdef DP_BOX_SSE
+    p->o4 = _mm_setr_ps(r->o.x, r->o.y, r->o.z, 0.0f);
+    p->inv4 = _mm_setr_ps(p->inv[0], p->inv[1], p->inv[2], 0.0f);
+    p->neg4 = _mm_castsi128_ps(_mm_setr_epi32(-p->neg[0], -p->neg[1], -p->neg[2], 0));
+#endif
+    p->kx = pd->kx;
+    p->ky = pd->ky;
+    p->kz = pd->kz;
+    p->sx = pd->sx;
+    p->sy = pd->sy;
+    p->sz = pd->sz;
+}
+
+static inline void ray_prepare(const dp_ray *r, ray_pre *p)
+{
+    dp_ray_dir pd;
+    ray_dir_prepare(r->d, &pd);
+    ray_prepare_dir(r, &pd, p);
 }
 
 /* Does the edge p -> q (sheared 2D coordinates) belong to a triangle whose

@@ -41,20 +41,21 @@ int dp_tracew_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trac
     }
 }
 
-float dp_tracew_transmittance_part(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray)
+float dp_tracew_transmittance_part(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray,
+                                   const dp_ray_dir *dir)
 {
     switch (dp_isa_active()) {
 #if defined(__x86_64__)
     case DP_ISA_AVX512: /* only chosen where dp_tracew_avx512_built */
-        return dp_tracew_transmittance_part_avx512(bvh, word, mask, ray);
+        return dp_tracew_transmittance_part_avx512(bvh, word, mask, ray, dir);
     case DP_ISA_AVX2: /* only chosen where dp_tracew_avx2_built */
-        return dp_tracew_transmittance_part_avx2(bvh, word, mask, ray);
+        return dp_tracew_transmittance_part_avx2(bvh, word, mask, ray, dir);
 #endif
 #if defined(__SSE2__)
     case DP_ISA_SSE2:
-        return dp_tracew_transmittance_part_sse2(bvh, word, mask, ray);
+        return dp_tracew_transmittance_part_sse2(bvh, word, mask, ray, dir);
 #endif
     default:
-        return dp_tracew_transmittance_part_scalar(bvh, word, mask, ray);
+        return dp_tracew_transmittance_part_scalar(bvh, word, mask, ray, dir);
     }
 }

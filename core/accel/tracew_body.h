@@ -30,11 +30,15 @@ float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_st
  * bvhw_part: the prefilter's measurement rays): a child word whole, the
  * hit slots in mask of a wide node (in slot order), or the lanes in mask of
  * one block. Only the part's triangles are crossed. */
-float TRACEW_FN(transmittance_part)(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray)
+float TRACEW_FN(transmittance_part)(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray,
+                                    const dp_ray_dir *dir)
 {
     const bvhw *w = &bvh->wide;
     ray_pre r;
-    ray_prepare(ray, &r);
+    if (dir)
+        ray_prepare_dir(ray, dir, &r);
+    else
+        ray_prepare(ray, &r);
     const float tmax = ray->tmax;
     float T = 1.0f;
     uint64_t visits = 0, tests = 0;

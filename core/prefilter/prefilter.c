@@ -64,6 +64,7 @@ typedef struct pf_dir {
     dp_vec3 at, ab;   /* |t|, |b|: box half-extent projections are dot(half, at), dot(half, ab) */
     float inv[3];     /* 1 / w for slab tests */
     float cell_u, cell_v; /* its cell of the texel's k x k grid: s % k, s / k (sample s) */
+    dp_ray_dir pre;   /* a measurement ray's set-up from w (every line along w shares it) */
     pf_lookup lk;
 } pf_dir;
 
@@ -365,7 +366,7 @@ static void prefilter_node(pf_ctx *c, uint32_t n)
             r.skip = DP_NO_TRI;
             /* on the wide tree where the node has its part there (every node of a built tree) */
             const bvhw_part *part = c->parts ? &c->parts[n] : NULL;
-            float t = part && part->word != BVHW_EMPTY ? dp_tracew_transmittance_part(c->bvh, part->word, part->mask, &r)
+            float t = part && part->word != BVHW_EMPTY ? dp_tracew_transmittance_part(c->bvh, part->word, part->mask, &r, &d->pre)
                                                        : dp_trace_transmittance_from(c->bvh, n, &r, NULL);
             sum += 1.0 - t;
         }
@@ -406,6 +407,7 @@ static void setup_dirs(pf_ctx *c, int k)
             d->inv[2] = 1.0f / d->w.z;
             d->cell_u = (float)(s % k);
             d->cell_v = (float)(s / k);
+            dp_ray_dir_prepare(d->w, &d->pre);
             pf_lookup_init(&d->lk, d->w);
         }
     for (int i = 0; i < c->npad; i++) {

@@ -360,7 +360,9 @@ TEST(wide_part_of_every_bvh2_node_crosses_its_triangles_only)
                     r.tmax = 20.0f;
                     r.skip = DP_NO_TRI;
                     float t2 = dp_trace_transmittance_from(&s->bvh, n, &r, NULL);
-                    float tw = dp_tracew_transmittance_part(&s->bvh, parts[n].word, parts[n].mask, &r);
+                    dp_ray_dir pre;
+                    dp_ray_dir_prepare(r.d, &pre);
+                    float tw = dp_tracew_transmittance_part(&s->bvh, parts[n].word, parts[n].mask, &r, k == 1 ? NULL : &pre);
                     CHECK_MSG(t2 == tw, "scene %d %s node %u (part %x/%x): BVH2 %.9g, wide %.9g", si,
                               dp_isa_name((dp_isa)isa), n, parts[n].word, parts[n].mask, t2, tw);
                     crossings += t2 < 1.0f;
