@@ -38,15 +38,29 @@ typedef struct ray_pre {
 #endif
 } ray_pre;
 
-/* The part of ray_prepare that depends on the direction alone (trace.h's
- * dp_ray_dir), so that many rays along one direction share it. */
-static inline void ray_dir_prepare(dp_vec3 dir, dp_ray_dir *p)
+/* What follows from the origin, the reciprocals and the signs (p->inv, p->neg set). */
+static inline __attribute__((always_inline)) void ray_plane_fields(const dp_ray *r, ray_pre *p)
 {
-    float d[3] = {dir.x, dir.y, dir.z};
+    p->o = r->o;
+    for (int i = 0; i < 3; i++) {
+        p->wnear[i] = (p->neg[i] ? 3 * BVHW_WIDTH : 0) + i * BVHW_WIDTH;
+        p->wfar[i] = (p->neg[i] ? 0 : 3 * BVHW_WIDTH) + i * BVHW_WIDTH;
+    }
+#ifdef DP_BOX_SSE
+    p->o4 = _mm_setr_ps(r->o.x, r->o.y, r->o.z, 0.0f);
+    p->inv4 = _mm_setr_ps(p->inv[0], p->inv[1], p->inv[2], 0.0f);
+    p->neg4 = _mm_castsi128_ps(_mm_setr_epi32(-p->neg[0], -p->neg[1], -p->neg[2], 0));
+#endif
+}
+
+static inline void ray_prepare(const dp_ray *r, ray_pre *p)
+{
+    float d[3] = {r->d.x, r->d.y, r->d.z};
     for (int i = 0; i < 3; i++) {
         p->inv[i] = 1.0f / d[i]; /* +-inf for a zero component; the slab test copes */
         p->neg[i] = signbit(d[i]) != 0;
     }
+    ray_plane_fields(r, p);
     int kz = 0;
     if (fabsf(d[1]) > fabsf(d[kz]))
         kz = 1;
@@ -67,34 +81,41 @@ static inline void ray_dir_prepare(dp_vec3 dir, dp_ray_dir *p)
     p->sz = 1.0f / d[kz];
 }
 
-/* A ray's set-up from its origin and its direction's (ray_dir_prepare). */
+/* The part of ray_prepare that depends on the direction alone (trace.h's
+ * dp_ray_dir), which many rays along one direction share: ray_prepare's own
+ * values, so a ray set up from it (ray_prepare_dir) is the same bits. */
+static inline void ray_dir_prepare(dp_vec3 dir, dp_ray_dir *out)
+{
+    dp_ray r = {.o = {0.0f, 0.0f, 0.0f}, .d = dir};
+    ray_pre p;
+    ray_prepare(&r, &p);
+    for (int i = 0; i < 3; i++) {
+        out->inv[i] = p.inv[i];
+        out->neg[i] = p.neg[i];
+    }
+    out->kx = p.kx;
+    out->ky = p.ky;
+    out->kz = p.kz;
+    out->sx = p.sx;
+    out->sy = p.sy;
+    out->sz = p.sz;
+}
+
+/* A ray's set-up from its origin and its direction's (ray_dir_prepare): what
+ * ray_prepare computes, without the divisions. */
 static inline void ray_prepare_dir(const dp_ray *r, const dp_ray_dir *pd, ray_pre *p)
 {
-    p->o = r->o;
     for (int i = 0; i < 3; i++) {
         p->inv[i] = pd->inv[i];
         p->neg[i] = pd->neg[i];
-        p->wnear[i] = (p->neg[i] ? 3 * BVHW_WIDTH : 0) + i * BVHW_WIDTH;
-        p->wfar[i] = (p->neg[i] ? 0 : 3 * BVHW_WIDTH) + i * BVHW_WIDTH;
     }
-#ifdef DP_BOX_SSE
-    p->o4 = _mm_setr_ps(r->o.x, r->o.y, r->o.z, 0.0f);
-    p->inv4 = _mm_setr_ps(p->inv[0], p->inv[1], p->inv[2], 0.0f);
-    p->neg4 = _mm_castsi128_ps(_mm_setr_epi32(-p->neg[0], -p->neg[1], -p->neg[2], 0));
-#endif
+    ray_plane_fields(r, p);
     p->kx = pd->kx;
     p->ky = pd->ky;
     p->kz = pd->kz;
     p->sx = pd->sx;
     p->sy = pd->sy;
     p->sz = pd->sz;
-}
-
-static inline void ray_prepare(const dp_ray *r, ray_pre *p)
-{
-    dp_ray_dir pd;
-    ray_dir_prepare(r->d, &pd);
-    ray_prepare_dir(r, &pd, p);
 }
 
 /* Does the edge p -> q (sheared 2D coordinates) belong to a triangle whose
