@@ -2,7 +2,8 @@
  * directions (pf_outline.h): the per-direction set-up, and the areas, two
  * directions at a time where SSE2 is there and one at a time elsewhere, with
  * the same operations in the same order (max and min as SSE2's maxpd and
- * minpd: x > y ? x : y, x < y ? x : y). */
+ * minpd: x > y ? x : y, x < y ? x : y); the vector loop is
+ * pf_outline_body.h's, shared with the AVX2 path. */
 #include "pf_outline.h"
 
 #include <math.h>
@@ -113,79 +114,36 @@ static void areas_lane(const pf_outline *o, int l, const pf_box_d *p, const pf_b
 }
 
 #if defined(__SSE2__)
-static inline __m128d sel_pd(__m128d m, __m128d a, __m128d b) { return _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, b)); }
-
-/* pf_trapezoid_cdf on two lanes: every case computed, then chosen in the scalar form's order. */
-static inline __m128d cdf_pd(__m128d a, __m128d b, __m128d x)
-{
-    const __m128d zero = _mm_setzero_pd(), one = _mm_set1_pd(1.0), two = _mm_set1_pd(2.0);
-    __m128d y = _mm_sub_pd(_mm_add_pd(a, b), x), two_ab = _mm_mul_pd(_mm_mul_pd(two, a), b);
-    __m128d q1 = _mm_div_pd(_mm_mul_pd(x, x), two_ab);
-    __m128d q2 = _mm_div_pd(_mm_sub_pd(_mm_mul_pd(two, x), a), _mm_mul_pd(two, b));
-    __m128d q3 = _mm_sub_pd(one, _mm_div_pd(_mm_mul_pd(y, y), two_ab));
-    __m128d r = sel_pd(_mm_cmple_pd(x, b), q2, q3);
-    r = sel_pd(_mm_cmplt_pd(x, a), q1, r);
-    r = sel_pd(_mm_cmpgt_pd(y, zero), r, one);
-    return sel_pd(_mm_cmpgt_pd(x, zero), r, zero);
-}
-
-static inline __m128d dot3_pd(const double v[3], const double *m0, const double *m1, const double *m2, int l)
-{
-    return _mm_add_pd(_mm_add_pd(_mm_mul_pd(_mm_set1_pd(v[0]), _mm_load_pd(m0 + l)),
-                                 _mm_mul_pd(_mm_set1_pd(v[1]), _mm_load_pd(m1 + l))),
-                      _mm_mul_pd(_mm_set1_pd(v[2]), _mm_load_pd(m2 + l)));
-}
-
-static inline __m128d face_area_pd(const pf_outline *o, const pf_box_d *b, int l)
-{
-    const double e[3] = {b->e12, b->e02, b->e01};
-    return _mm_add_pd(_mm_add_pd(_mm_mul_pd(_mm_load_pd(o->w[0] + l), _mm_set1_pd(e[0])),
-                                 _mm_mul_pd(_mm_load_pd(o->w[1] + l), _mm_set1_pd(e[1]))),
-                      _mm_mul_pd(_mm_load_pd(o->w[2] + l), _mm_set1_pd(e[2])));
-}
-#endif
-
+/* pf_outline_body.h on SSE2's two lanes */
+#define VD __m128d
+#define VD_LANES 2
+#define PF_OUTLINE_AREAS_FN pf_outline_areas
+static inline VD vd_load(const double *p) { return _mm_load_pd(p); }
+static inline void vd_store(double *p, VD v) { _mm_store_pd(p, v); }
+static inline VD vd_set1(double x) { return _mm_set1_pd(x); }
+static inline VD vd_zero(void) { return _mm_setzero_pd(); }
+static inline VD vd_add(VD a, VD b) { return _mm_add_pd(a, b); }
+static inline VD vd_sub(VD a, VD b) { return _mm_sub_pd(a, b); }
+static inline VD vd_mul(VD a, VD b) { return _mm_mul_pd(a, b); }
+static inline VD vd_div(VD a, VD b) { return _mm_div_pd(a, b); }
+static inline VD vd_min(VD a, VD b) { return _mm_min_pd(a, b); }
+static inline VD vd_max(VD a, VD b) { return _mm_max_pd(a, b); }
+static inline VD vd_and(VD a, VD b) { return _mm_and_pd(a, b); }
+static inline VD vd_or(VD a, VD b) { return _mm_or_pd(a, b); }
+static inline VD vd_andnot(VD a, VD b) { return _mm_andnot_pd(a, b); }
+static inline VD vd_gt(VD a, VD b) { return _mm_cmpgt_pd(a, b); }
+static inline VD vd_lt(VD a, VD b) { return _mm_cmplt_pd(a, b); }
+static inline VD vd_le(VD a, VD b) { return _mm_cmple_pd(a, b); }
+#include "pf_outline_body.h"
+#else
 void pf_outline_areas(const pf_outline *o, const pf_box_d *p, const pf_box_d *b1, const pf_box_d *b2,
                       double ap[PF_OUTLINE_LANES], double a1[PF_OUTLINE_LANES], double a2[PF_OUTLINE_LANES],
                       double a12[PF_OUTLINE_LANES])
 {
-#if defined(__SSE2__)
-    const __m128d zero = _mm_setzero_pd(), sign = _mm_set1_pd(-0.0);
-    for (int l = 0; l < PF_OUTLINE_LANES; l += 2) {
-        _mm_store_pd(ap + l, face_area_pd(o, p, l));
-        _mm_store_pd(a1 + l, face_area_pd(o, b1, l));
-        _mm_store_pd(a2 + l, face_area_pd(o, b2, l));
-        __m128d lo[3], hi[3];
-        for (int i = 0; i < 3; i++) {
-            __m128d s1 = dot3_pd(b1->c, o->mu[i][0], o->mu[i][1], o->mu[i][2], l);
-            __m128d r1 = dot3_pd(b1->h, o->g[i][0], o->g[i][1], o->g[i][2], l);
-            __m128d s2 = dot3_pd(b2->c, o->mu[i][0], o->mu[i][1], o->mu[i][2], l);
-            __m128d r2 = dot3_pd(b2->h, o->g[i][0], o->g[i][1], o->g[i][2], l);
-            lo[i] = _mm_max_pd(_mm_sub_pd(s1, r1), _mm_sub_pd(s2, r2));
-            hi[i] = _mm_min_pd(_mm_add_pd(s1, r1), _mm_add_pd(s2, r2));
-        }
-        __m128d du = _mm_sub_pd(hi[0], lo[0]), dv = _mm_sub_pd(hi[1], lo[1]), d2 = _mm_sub_pd(hi[2], lo[2]);
-        __m128d area = _mm_mul_pd(_mm_mul_pd(du, dv), _mm_load_pd(o->area_uv + l));
-        __m128d al = _mm_load_pd(o->alpha + l), be = _mm_load_pd(o->beta + l);
-        __m128d least = _mm_add_pd(_mm_add_pd(_mm_add_pd(_mm_mul_pd(al, lo[0]), _mm_mul_pd(be, lo[1])),
-                                              _mm_mul_pd(_mm_load_pd(o->alpha_neg + l), du)),
-                                   _mm_mul_pd(_mm_load_pd(o->beta_neg + l), dv));
-        __m128d wa = _mm_mul_pd(_mm_andnot_pd(sign, al), du), wb = _mm_mul_pd(_mm_andnot_pd(sign, be), dv);
-        __m128d a = _mm_min_pd(wa, wb), b = _mm_max_pd(wa, wb);
-        __m128d frac = _mm_max_pd(_mm_sub_pd(cdf_pd(a, b, _mm_sub_pd(hi[2], least)),
-                                             cdf_pd(a, b, _mm_sub_pd(lo[2], least))), zero);
-        __m128d cut = _mm_cmpgt_pd(_mm_load_pd(o->cut + l), zero);
-        __m128d v = sel_pd(cut, _mm_mul_pd(area, frac), area);
-        __m128d keep = _mm_and_pd(_mm_and_pd(_mm_cmpgt_pd(du, zero), _mm_cmpgt_pd(dv, zero)),
-                                  _mm_or_pd(_mm_andnot_pd(cut, _mm_castsi128_pd(_mm_set1_epi32(-1))),
-                                            _mm_cmpgt_pd(d2, zero)));
-        _mm_store_pd(a12 + l, _mm_and_pd(keep, v));
-    }
-#else
     for (int l = 0; l < PF_OUTLINE_LANES; l++)
         areas_lane(o, l, p, b1, b2, ap + l, a1 + l, a2 + l, a12 + l);
-#endif
 }
+#endif
 
 void pf_outline_areas_scalar(const pf_outline *o, const pf_box_d *p, const pf_box_d *b1, const pf_box_d *b2,
                              double ap[PF_OUTLINE_LANES], double a1[PF_OUTLINE_LANES], double a2[PF_OUTLINE_LANES],
