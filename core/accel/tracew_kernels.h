@@ -404,7 +404,7 @@ static inline __attribute__((always_inline)) int leafw_transmittance(const bvhw 
     return 0;
 }
 
-static inline void bvhw_prefetch(const bvhw *w, uint32_t c);
+static inline __attribute__((always_inline)) void bvhw_prefetch(const bvhw *w, uint32_t c);
 
 /* Pushes the children of mask onto the stack so the nearest is popped first
  * (ties: the higher slot first), and starts loading what each will read. The
@@ -579,7 +579,7 @@ static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pr
 
 /* Starts loading what popping child word c will read: a wide node's two cache
  * lines, or a leaf's first block. */
-static inline void bvhw_prefetch(const bvhw *w, uint32_t c)
+static inline __attribute__((always_inline)) void bvhw_prefetch(const bvhw *w, uint32_t c)
 {
     if (bvhw_is_leaf(c)) {
         const char *p = (const char *)&w->blocks[bvhw_leaf_first(c)];
