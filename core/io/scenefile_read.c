@@ -412,6 +412,11 @@ static dp_scene *adopt(unsigned char *p, size_t len, int mapped, char *id, dp_er
         dp_scene_free(s);
         return NULL;
     }
+    if (pf_wide_bounds(&s->pf, &s->bvh.wide, err) != DP_OK) {
+        cJSON_Delete(meta);
+        dp_scene_free(s);
+        return NULL;
+    }
     memcpy(s->file_sum, sj.sum, sizeof s->file_sum);
     read_file_facts(s, meta, scj);
     cJSON_Delete(meta);

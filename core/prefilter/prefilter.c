@@ -56,7 +56,11 @@ size_t pf_bytes_per_node(int basis)
     return b + 2 * sizeof(uint8_t) + sizeof(float);
 }
 
-size_t pf_bytes(const dp_prefilter *pf) { return (size_t)pf->nnodes * pf_bytes_per_node(pf->params.basis); }
+size_t pf_bytes(const dp_prefilter *pf)
+{
+    return (size_t)pf->nnodes * pf_bytes_per_node(pf->params.basis) +
+           (pf->stopw ? (size_t)pf->nwide * BVHW_WIDTH * sizeof *pf->stopw : 0);
+}
 
 /* One sample direction of a texel, with everything that depends only on it. */
 typedef struct pf_dir {
@@ -480,6 +484,20 @@ static dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *e
     return DP_OK;
 }
 
+dp_status pf_wide_bounds(dp_prefilter *pf, const bvhw *w, dp_error *err)
+{
+    free(pf->stopw);
+    pf->stopw = dp_alloc_big(((size_t)w->nnodes + 1) * BVHW_WIDTH * sizeof *pf->stopw);
+    if (!pf->stopw)
+        return dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory for %u wide node bounds", w->nnodes);
+    pf->nwide = w->nnodes;
+    for (uint32_t k = 0; k < w->nnodes; k++)
+        for (int i = 0; i < BVHW_WIDTH; i++)
+            pf->stopw[(size_t)k * BVHW_WIDTH + i] =
+                w->nodes[k].child[i] == BVHW_EMPTY ? INFINITY : pf->stop_d2[w->nodes[k].ref[i]];
+    return DP_OK;
+}
+
 dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p, int threads,
                    const atomic_int *cancel, dp_error *err)
 {
@@ -556,6 +574,8 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
             pf->translucent_nodes++;
     }
     st = pf_stop_bounds(pf, bvh, err);
+    if (st == DP_OK)
+        st = pf_wide_bounds(pf, &bvh->wide, err);
 done:
     free(c.tri_lo);
     free(c.tri_hi);
@@ -579,5 +599,6 @@ void pf_free(dp_prefilter *pf)
     free(pf->flags);
     free(pf->height);
     free(pf->stop_d2);
+    free(pf->stopw);
     memset(pf, 0, sizeof *pf);
 }

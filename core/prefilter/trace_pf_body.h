@@ -10,48 +10,9 @@
 #include "trace_pf_isa.h"
 
 typedef struct pf_entry {
-    uint32_t child; /* wide child word */
-    uint32_t ref;   /* the BVH2 node it stands for: opacities, flags, heights */
-    float t0, t1;
-    float d2;       /* squared box diagonal */
-    uint32_t slot;  /* where its box is: wide node << 3 | child slot (fewer wide nodes than blocks, < 2^28), or
-                     * PF_ROOT_SLOT (bvhw.root_box) */
+    uint32_t child; /* wide child word: a node or leaf under which a node may stop */
+    float far;      /* the cone's reach at the end of its span within the ray (pf_reach) */
 } pf_entry;
-#define PF_ROOT_SLOT UINT32_MAX
-_Static_assert(BVHW_WIDTH <= 8, "a slot word holds the child slot in 3 bits");
-
-/* Squared diagonals of the children's boxes (bvh_node_d2's operations lane by
- * lane, so the same bits), all W at once. */
-static inline void children_d2(const bvhw_node *n, float d2[W])
-{
-#if TRACEW_ISA >= 2 && W == 8
-    const __m256 dx = _mm256_sub_ps(_mm256_load_ps(n->hi[0]), _mm256_load_ps(n->lo[0]));
-    const __m256 dy = _mm256_sub_ps(_mm256_load_ps(n->hi[1]), _mm256_load_ps(n->lo[1]));
-    const __m256 dz = _mm256_sub_ps(_mm256_load_ps(n->hi[2]), _mm256_load_ps(n->lo[2]));
-    _mm256_storeu_ps(d2, _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
-                                       _mm256_mul_ps(dz, dz)));
-#else
-    for (int i = 0; i < W; i++) {
-        float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
-        d2[i] = dx * dx + dy * dy + dz * dz;
-    }
-#endif
-}
-
-/* The extents of entry e's box (a stop's chord), read at a stop only: the
- * slot's box is the BVH2 node's bit for bit, as the root box is the root's. */
-static inline void pf_entry_ext(const bvhw *w, const pf_entry *e, float ext[3])
-{
-    if (e->slot == PF_ROOT_SLOT) {
-        for (int k = 0; k < 3; k++)
-            ext[k] = w->root_box[3 + k] - w->root_box[k];
-        return;
-    }
-    const bvhw_node *n = &w->nodes[e->slot >> 3];
-    const unsigned i = e->slot & 7u;
-    for (int k = 0; k < 3; k++)
-        ext[k] = n->hi[k][i] - n->lo[k][i];
-}
 
 /* What the traversal of one ray carries. */
 typedef struct pf_ray {
@@ -80,6 +41,48 @@ static inline __attribute__((always_inline)) int pf_small_enough(const pf_ray *q
 {
     float reach = pf_reach(q, t0);
     return t0 > 0.0f && t1 < q->ray->tmax && d2 < reach * reach && d2 * q->near2 <= t0 * t0;
+}
+
+/* The stop rule's size tests for all W children of wide node n at once (hit
+ * mask m, raw intervals c0, c1, stop bounds sb: pf->stopw's for n), lane by
+ * lane the operations of pf_small_enough and of the subtree bound (pf_reach at
+ * the span's end within the ray, against the bound), so the same bits as one
+ * child at a time. Returns the children of m small enough to stop at; *below:
+ * those under which a node may stop; far: each child's reach at its span's end. */
+static inline unsigned pf_children(const pf_ray *q, const bvhw_node *n, const float *sb, const float c0[W],
+                                   const float c1[W], unsigned m, float far[W], unsigned *below)
+{
+    const dp_ray *ray = q->ray;
+#if TRACEW_ISA >= 2 && W == 8
+    const __m256 w0 = _mm256_set1_ps(ray->cone.width0), sp = _mm256_set1_ps(ray->cone.spread);
+    const __m256 il = _mm256_set1_ps(q->inv_lambda), tmax = _mm256_set1_ps(ray->tmax);
+    const __m256 t0 = _mm256_loadu_ps(c0), t1 = _mm256_loadu_ps(c1);
+    /* the squared diagonal: bvh_node_d2's operations */
+    const __m256 dx = _mm256_sub_ps(_mm256_load_ps(n->hi[0]), _mm256_load_ps(n->lo[0]));
+    const __m256 dy = _mm256_sub_ps(_mm256_load_ps(n->hi[1]), _mm256_load_ps(n->lo[1]));
+    const __m256 dz = _mm256_sub_ps(_mm256_load_ps(n->hi[2]), _mm256_load_ps(n->lo[2]));
+    const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
+    const __m256 reach = _mm256_mul_ps(_mm256_add_ps(w0, _mm256_mul_ps(sp, t0)), il);
+    __m256 small = _mm256_and_ps(_mm256_cmp_ps(t0, _mm256_setzero_ps(), _CMP_GT_OQ), _mm256_cmp_ps(t1, tmax, _CMP_LT_OQ));
+    small = _mm256_and_ps(small, _mm256_cmp_ps(d2, _mm256_mul_ps(reach, reach), _CMP_LT_OQ));
+    small = _mm256_and_ps(small, _mm256_cmp_ps(_mm256_mul_ps(d2, _mm256_set1_ps(q->near2)), _mm256_mul_ps(t0, t0),
+                                               _CMP_LE_OQ));
+    /* min_ps(a, b) = a < b ? a : b: the span's end within the ray */
+    const __m256 fr = _mm256_mul_ps(_mm256_add_ps(w0, _mm256_mul_ps(sp, _mm256_min_ps(t1, tmax))), il);
+    _mm256_storeu_ps(far, fr);
+    *below = m & (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(_mm256_load_ps(sb), _mm256_mul_ps(fr, fr), _CMP_LT_OQ));
+    return m & (unsigned)_mm256_movemask_ps(small);
+#else
+    unsigned small = 0, bl = 0;
+    for (int i = 0; i < W; i++) {
+        const float dx = n->hi[0][i] - n->lo[0][i], dy = n->hi[1][i] - n->lo[1][i], dz = n->hi[2][i] - n->lo[2][i];
+        small |= (unsigned)pf_small_enough(q, c0[i], c1[i], dx * dx + dy * dy + dz * dz) << i;
+        far[i] = pf_reach(q, c1[i] < ray->tmax ? c1[i] : ray->tmax);
+        bl |= (unsigned)(sb[i] < far[i] * far[i]) << i;
+    }
+    *below = m & bl;
+    return m & small;
+#endif
 }
 
 /* The rest of the stop rule at BVH2 node `ref` (box extents ext), for a node
@@ -235,11 +238,17 @@ static int pf_stop_folded(pf_ray *q, const slab_axes *ax, const bvhw_node *wn, c
 /* The cone traversal over the wide tree (one body for every ISA path). Stop
  * candidates are the BVH2 nodes of the wide tree's children and those folded
  * into each wide node (bvhw_folded), ancestors first, so a ray can stop at any
- * BVH2 level, as on the binary tree. */
+ * BVH2 level, as on the binary tree. A wide node's children are judged all at
+ * once (pf_children): those small enough are stopped at there, those under
+ * which nothing can stop are traced as an ordinary ray traces them, and only
+ * the rest are pushed. In a node: its folded nodes' stops, then its children's
+ * stops, then its ordinary children, then (popped, lowest slot first) the rest
+ * (a product of stops and crossings is the same in any order up to rounding). */
 float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_params *tp, const dp_ray *ray,
                   uint64_t key, dp_trace_stats *st)
 {
     const bvhw *w = &bvh->wide;
+    assert(pf->stopw && pf->nwide == w->nnodes); /* pf_build and the scene-file reader fill it */
     ray_pre r;
     ray_prepare(ray, &r);
     pf_ray q = {.pf = pf, .tp = tp, .ray = ray, .key = key,
@@ -252,36 +261,30 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     int sp = 0;
     const float *rb = w->root_box;
     float t0, t1;
-    if (box_interval(&r, rb, rb + 3, &t0, &t1) && t1 >= 0.0f && t0 <= tmax)
-        stack[sp++] = (pf_entry){w->root, w->root_ref, t0, t1, bvh_box_d2(rb, rb + 3), PF_ROOT_SLOT};
-    while (sp > 0) {
-        pf_entry e = stack[--sp];
-        visits++;
+    if (box_interval(&r, rb, rb + 3, &t0, &t1) && t1 >= 0.0f && t0 <= tmax) {
+        /* the root, as pf_children judges a child */
         int s = 0;
-        if (pf_small_enough(&q, e.t0, e.t1, e.d2)) {
-            float ext[3];
-            pf_entry_ext(w, &e, ext);
-            s = pf_stop_at(&q, e.ref, ext, e.t0, e.t1, &T);
+        if (pf_small_enough(&q, t0, t1, bvh_box_d2(rb, rb + 3))) {
+            const float ext[3] = {rb[3] - rb[0], rb[4] - rb[1], rb[5] - rb[2]};
+            s = pf_stop_at(&q, w->root_ref, ext, t0, t1, &T);
         }
-        stops += s != 0;
-        if (s == 2)
-            break;
-        if (s == 1)
-            continue;
-        /* No node below is translucent and small enough for the cone anywhere in
-         * this entry's span (opaque solids, narrow cones near the origin): the
-         * subtree costs what an ordinary ray costs. */
-        const float far = pf_reach(&q, e.t1 < tmax ? e.t1 : tmax);
-        if (!(pf->stop_d2[e.ref] < far * far)) {
-            visits--; /* counted again as the subtree's root */
-            if (subtreew_transmittance(w, e.child, &r, ray->skip, tmax, &T, &visits, &tests))
-                break;
-            continue;
+        const float far = pf_reach(&q, t1 < tmax ? t1 : tmax);
+        if (s) {
+            visits++;
+            stops++;
+        } else if (pf->stop_d2[w->root_ref] < far * far) {
+            stack[sp++] = (pf_entry){w->root, far};
+        } else {
+            subtreew_transmittance(w, w->root, &r, ray->skip, tmax, &T, &visits, &tests);
         }
+    }
+    while (sp > 0) {
+        const pf_entry e = stack[--sp];
+        visits++;
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
-            int done = 0, lane_skip = pf_stop_packed(&q, &r, sb, &w->blocks[bvhw_leaf_first(e.child)], far, &T,
+            int done = 0, lane_skip = pf_stop_packed(&q, &r, sb, &w->blocks[bvhw_leaf_first(e.child)], e.far, &T,
                                                      &stops, &done);
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
@@ -292,32 +295,62 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
          * This is part of the wide node's visit, as its children's box tests are. */
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
-        unsigned cand = pf_candidates(fo->d2, fo->n, far);
+        unsigned cand = pf_candidates(fo->d2, fo->n, e.far);
         float c0[W], c1[W];
         slab_axes ax;
         /* two inlined copies: the one without candidates keeps no distances */
-        int m = cand ? nodew_raw(n, &r, tmax, c0, c1, &ax) : nodew_raw(n, &r, tmax, c0, c1, NULL);
+        unsigned m = (unsigned)(cand ? nodew_raw(n, &r, tmax, c0, c1, &ax) : nodew_raw(n, &r, tmax, c0, c1, NULL));
         int done = 0, skip = cand ? pf_stop_folded(&q, &ax, n, fo, cand, &T, &stops, &done) : 0;
         if (done)
             break;
-        m &= ~skip;
+        m &= ~(unsigned)skip;
+        float far[W];
+        unsigned below, small = m ? pf_children(&q, n, &pf->stopw[(size_t)e.child * W], c0, c1, m, far, &below) : 0;
+        while (small) { /* rare: the children small enough, lowest slot first */
+            const int i = __builtin_ctz(small);
+            small &= small - 1;
+            const float ext[3] = {n->hi[0][i] - n->lo[0][i], n->hi[1][i] - n->lo[1][i], n->hi[2][i] - n->lo[2][i]};
+            const int s = pf_stop_at(&q, n->ref[i], ext, c0[i], c1[i], &T);
+            if (s) {
+                visits++;
+                stops++;
+                m &= ~(1u << i);
+                if (s == 2) {
+                    done = 1;
+                    break;
+                }
+            }
+        }
+        if (done)
+            break;
+        /* No node below these is translucent and small enough for the cone
+         * anywhere in its span (opaque solids, narrow cones near the origin):
+         * each subtree costs what an ordinary ray costs. */
+        for (unsigned o = m & ~below; o; o &= o - 1)
+            if (subtreew_transmittance(w, n->child[__builtin_ctz(o)], &r, ray->skip, tmax, &T, &visits, &tests)) {
+                done = 1;
+                break;
+            }
+        if (done)
+            break;
         /* Pushed in descending slot order, the lowest popped first, as the
-         * ordinary traversal's push_any (a product of stops and crossings is
-         * the same in any order up to rounding): no sort. Each child's node or
-         * block starts loading, and the records it may stop at inside. */
-        assert(sp + __builtin_popcount((unsigned)m) <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds it */
-        float cd2[W];
-        children_d2(n, cd2);
+         * ordinary traversal's push_any: no sort. Each child's node or block
+         * starts loading, and the records it may stop at inside. */
+        m &= below;
+        assert(sp + __builtin_popcount(m) <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds it */
         while (m) {
-            int i = 31 - __builtin_clz((unsigned)m);
-            m &= ~(1 << i);
-            uint32_t c = n->child[i];
-            stack[sp++] = (pf_entry){c, n->ref[i], c0[i], c1[i], cd2[i], e.child << 3 | (uint32_t)i};
+            const int i = 31 - __builtin_clz(m);
+            m &= ~(1u << i);
+            const uint32_t c = n->child[i];
+            stack[sp++] = (pf_entry){c, far[i]};
             bvhw_prefetch(w, c);
-            __builtin_prefetch(&pf->stop_d2[n->ref[i]]); /* read first when it is popped */
-            const char *f = bvhw_is_leaf(c) ? (const char *)&w->sub[bvhw_leaf_first(c)] : (const char *)&w->folded[c];
-            __builtin_prefetch(f); /* a record is at most 64 bytes: its first and last byte's lines */
-            __builtin_prefetch(f + (bvhw_is_leaf(c) ? sizeof(bvhw_sub) : sizeof(bvhw_folded)) - 1);
+            if (bvhw_is_leaf(c)) {
+                __builtin_prefetch(&w->sub[bvhw_leaf_first(c)]);
+            } else { /* a record is at most 64 bytes: its first and last byte's lines */
+                __builtin_prefetch(&w->folded[c]);
+                __builtin_prefetch((const char *)&w->folded[c] + sizeof(bvhw_folded) - 1);
+                __builtin_prefetch(&pf->stopw[(size_t)c * W]);
+            }
         }
     }
     if (st) {

@@ -435,6 +435,14 @@ TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
         }
         CHECK(pf->stop_d2[i] == want);
     }
+    /* the wide nodes' copy, a slot's bound its BVH2 node's (+inf where empty) */
+    CHECK(pf->stopw && pf->nwide == b->wide.nnodes);
+    for (uint32_t k = 0; k < b->wide.nnodes; k++)
+        for (int i = 0; i < BVHW_WIDTH; i++) {
+            const bvhw_node *n = &b->wide.nodes[k];
+            const float sw = pf->stopw[(size_t)k * BVHW_WIDTH + i];
+            CHECK(n->child[i] == BVHW_EMPTY ? sw == INFINITY : sw == pf->stop_d2[n->ref[i]]);
+        }
     for (int effect = 0; effect < 2; effect++) {
         dp_render_params p;
         dp_render_defaults(s, &p);
@@ -668,7 +676,9 @@ TEST(prepared_scene_keeps_only_what_renders_read)
     CHECK(bvh_bytes(b) == (size_t)b->wide.nnodes * (sizeof(bvhw_node) + sizeof(bvhw_folded)) +
                               (size_t)b->wide.nblocks * (sizeof(tri4_block) + sizeof(bvhw_sub)));
     CHECK(bvh_bytes(&k->bvh) == bvh_bytes(b) + (size_t)b->nnodes * sizeof(bvh_node) + (size_t)b->ntris * sizeof(dp_tri));
-    CHECK(s->pf.params.basis == PF_CUBE3 && pf_bytes(&s->pf) == (size_t)b->nnodes * (PF_CUBE3_BYTES + 2 + sizeof(float)));
+    CHECK(s->pf.params.basis == PF_CUBE3 && s->pf.nwide == b->wide.nnodes &&
+          pf_bytes(&s->pf) == (size_t)b->nnodes * (PF_CUBE3_BYTES + 2 + sizeof(float)) +
+                                  (size_t)b->wide.nnodes * BVHW_WIDTH * sizeof(float));
     for (int effect = 0; effect < 2; effect++) {
         dp_render_params p;
         dp_render_defaults(s, &p);

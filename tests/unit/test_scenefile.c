@@ -134,6 +134,9 @@ TEST(scene_file_round_trip_renders_identically)
     CHECK(r->prefilter.build.basis == PF_SH6 && r->prefilter.traverse.lambda == 1.5f);
     CHECK(r->prefilter.traverse.transmittance == PF_TRANSMIT_FLAT);
     CHECK(r->bvh.nnodes == s->bvh.nnodes && r->pf.translucent_nodes == s->pf.translucent_nodes);
+    /* the wide nodes' stop bounds are not in the file: the reader derives them */
+    CHECK(r->pf.stopw != s->pf.stopw && r->pf.nwide == s->bvh.wide.nnodes &&
+          !memcmp(r->pf.stopw, s->pf.stopw, (size_t)r->pf.nwide * BVHW_WIDTH * sizeof(float)));
     for (int e = 0; e < 2; e++) {
         dp_render_params p;
         dp_render_defaults(s, &p);
