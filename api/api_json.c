@@ -115,6 +115,7 @@ cJSON *api_scene_summary(const api_scene_view *v)
         cJSON_AddStringToObject(pf, "method", pf_method_name(pp->build.method));
         cJSON_AddNumberToObject(pf, "measured_nodes", ss.prepare.measured_nodes);
         cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));
+        cJSON_AddStringToObject(pf, "stop_levels", pf_stop_levels_name(pp->traverse.stop_levels));
         cJSON_AddBoolToObject(o, "all_opaque", ss.all_opaque);
         cJSON_AddNumberToObject(o, "textured_triangles", ss.textured_triangles);
         cJSON *at = cJSON_AddArrayToObject(o, "alpha_textures");

@@ -82,6 +82,8 @@ static char *meta_json(const dp_scene *s)
     cJSON_AddNumberToObject(pf, "band", fmin(pp->traverse.band, 0.99));
     cJSON_AddNumberToObject(pf, "min_height", pp->traverse.min_height);
     cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));
+    if (pp->traverse.stop_levels != PF_STOP_ALL) /* so a default scene's file stays readable by earlier builds */
+        cJSON_AddStringToObject(pf, "stop_levels", pf_stop_levels_name(pp->traverse.stop_levels));
     cJSON *f = cJSON_AddObjectToObject(root, "file");
     cJSON_AddNumberToObject(f, "degenerate_dropped", s->geom.degenerate);
     cJSON_AddNumberToObject(f, "bvh_depth", s->bvh.depth);

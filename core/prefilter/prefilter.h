@@ -105,6 +105,13 @@ static inline float pf_node_alpha(const dp_prefilter *pf, uint32_t n, const pf_l
  * either mode. */
 enum { PF_TRANSMIT_CHORD = 0, PF_TRANSMIT_FLAT = 1 };
 
+/* Where a ray may stop: PF_STOP_ALL, at any BVH2 level (the wide tree's
+ * children, the levels folded into its nodes and the nodes packed into its
+ * blocks); PF_STOP_WIDE, at the wide tree's children only, so sizes step by
+ * about 2x in diagonal between the levels a ray chooses from, and a node's
+ * visit makes no stop test inside it (README, "Which levels a ray stops at"). */
+enum { PF_STOP_ALL = 0, PF_STOP_WIDE = 1 };
+
 /* Traversal-time parameters: they change which nodes a ray stops at and how it
  * composites them, not the data. */
 typedef struct pf_traverse_params {
@@ -115,6 +122,7 @@ typedef struct pf_traverse_params {
     int transmittance; /* PF_TRANSMIT_CHORD or PF_TRANSMIT_FLAT */
     float near;        /* stop only at a node at least near x its diagonal from the origin (t0 >= near d);
                         * PF_NEAR_EFFECT: the effect's default (pf_near_for_effect) */
+    int stop_levels;   /* PF_STOP_ALL or PF_STOP_WIDE */
 } pf_traverse_params;
 
 /* near's default: shadow rays keep clear of the nodes next to their origin
@@ -127,6 +135,9 @@ typedef struct pf_traverse_params {
 /* Parses "chord", "flat"; returns -1 otherwise. */
 int pf_transmittance_from_name(const char *name);
 const char *pf_transmittance_name(int t);
+/* "all" / "wide" and back (-1 for another name). */
+int pf_stop_levels_from_name(const char *name);
+const char *pf_stop_levels_name(int l);
 
 /* The chord ratio l / lbar itself, capped to [0, 16]; NaN when it is undefined
  * (a zero extent, a negative or NaN chord), where a stop composites flat.
@@ -226,7 +237,7 @@ float pf_blend_scale(uint64_t key, float band);
  * effect; dp_trace_transmittance_pf takes tp->near as given (unset: 0). */
 float pf_near_for_effect(const pf_traverse_params *t, int shadow);
 
-/* Defaults: lambda 1, band 0.5, min_height 0, chord transmittance, near by effect. */
+/* Defaults: lambda 1, band 0.5, min_height 0, chord transmittance, near by effect, stops at all levels. */
 void pf_default_traverse(pf_traverse_params *t);
 
 /* Prefiltered transmittance (trace_pf.c): traverses like the ordinary query but

@@ -26,6 +26,7 @@ void pf_default_traverse(pf_traverse_params *t)
     t->min_height = 0;
     t->transmittance = PF_TRANSMIT_CHORD;
     t->near = PF_NEAR_EFFECT;
+    t->stop_levels = PF_STOP_ALL;
 }
 
 float pf_near_for_effect(const pf_traverse_params *t, int shadow)
@@ -43,6 +44,17 @@ int pf_transmittance_from_name(const char *name)
 }
 
 const char *pf_transmittance_name(int t) { return t == PF_TRANSMIT_FLAT ? "flat" : "chord"; }
+
+int pf_stop_levels_from_name(const char *name)
+{
+    if (!strcmp(name, "all"))
+        return PF_STOP_ALL;
+    if (!strcmp(name, "wide"))
+        return PF_STOP_WIDE;
+    return -1;
+}
+
+const char *pf_stop_levels_name(int l) { return l == PF_STOP_WIDE ? "wide" : "all"; }
 
 int pf_roulette_survives(uint64_t key, unsigned n, float T)
 {

@@ -284,8 +284,10 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
-            int done = 0, lane_skip = pf_stop_packed(&q, &r, sb, &w->blocks[bvhw_leaf_first(e.child)], e.far, &T,
-                                                     &stops, &done);
+            int done = 0, lane_skip = tp->stop_levels == PF_STOP_WIDE
+                                          ? 0
+                                          : pf_stop_packed(&q, &r, sb, &w->blocks[bvhw_leaf_first(e.child)], e.far,
+                                                           &T, &stops, &done);
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
             continue;
@@ -295,7 +297,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
          * This is part of the wide node's visit, as its children's box tests are. */
         const bvhw_node *n = &w->nodes[e.child];
         const bvhw_folded *fo = &w->folded[e.child];
-        unsigned cand = pf_candidates(fo->d2, fo->n, e.far);
+        unsigned cand = tp->stop_levels == PF_STOP_WIDE ? 0u : pf_candidates(fo->d2, fo->n, e.far);
         float c0[W], c1[W];
         slab_axes ax;
         /* two inlined copies: the one without candidates keeps no distances */

@@ -96,11 +96,11 @@ dp_status dp_camera_parse(const cJSON *c, const char *pf, const dp_camera *def, 
 
 static const char *const AO_KEYS[] = {"distance", NULL};
 static const char *const PF_KEYS[] = {"basis", "classify", "method", "hc", "samples", "lambda", "band",
-                                      "min_height", "transmittance", "near", NULL};
+                                      "min_height", "transmittance", "near", "stop_levels", NULL};
 
 static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_error *err)
 {
-    char method[16], transmit[16];
+    char method[16], transmit[16], levels[16];
     pf_default_params(&out->build);
     pf_default_traverse(&out->traverse);
     snprintf(out->basis, sizeof out->basis, "cube3");
@@ -117,6 +117,9 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
     if ((out->traverse.transmittance = pf_transmittance_from_name(transmit)) < 0)
         return dp_fail(err, DP_ERR_INVALID, "prefilter.transmittance",
                        "prefilter.transmittance must be chord or flat");
+    TRY(dp_json_str(pf, "stop_levels", "all", levels, sizeof levels, "prefilter", err));
+    if ((out->traverse.stop_levels = pf_stop_levels_from_name(levels)) < 0)
+        return dp_fail(err, DP_ERR_INVALID, "prefilter.stop_levels", "prefilter.stop_levels must be all or wide");
     const char *k = out->classify;
     if ((out->build.basis = pf_basis_from_name(out->basis)) < 0)
         return dp_fail(err, DP_ERR_INVALID, "prefilter.basis", "prefilter.basis must be cube3, sh6 or dc");

@@ -54,7 +54,8 @@ static void render_usage(FILE *f)
             "  --min-height N    lowest node height a ray may stop at\n"
             "  --near K          stop only at nodes K or more diagonals from the ray's origin, 0..16\n"
             "                    (default: 2 for shadow rays, 0 for AO rays)\n"
-            "  --transmittance T chord | flat: a stop composites (1 - alpha)^(chord / mean chord), or 1 - alpha\n");
+            "  --transmittance T chord | flat: a stop composites (1 - alpha)^(chord / mean chord), or 1 - alpha\n"
+            "  --stop-levels S   all | wide: stop at any BVH2 level, or at the wide tree's children only\n");
 }
 
 /* The flags that take a value. Those before F_NREQUEST are fields of the render
@@ -90,6 +91,7 @@ enum {
     F_MIN_HEIGHT,
     F_NEAR,
     F_TRANSMITTANCE,
+    F_STOP_LEVELS,
     F_ISA,
     F_NVALUES,
     F_FORCE = F_NVALUES,
@@ -131,6 +133,7 @@ static const struct {
     [F_MIN_HEIGHT] = {"min-height", NULL},
     [F_NEAR] = {"near", NULL},
     [F_TRANSMITTANCE] = {"transmittance", NULL},
+    [F_STOP_LEVELS] = {"stop-levels", NULL},
     [F_ISA] = {"isa", NULL},
 };
 
@@ -284,6 +287,9 @@ static int render_own_settings(const render_args *a, dp_scene *s, int prepared, 
         return bad("prefilter.near", "must be a number in [0, 16]");
     if (tr && (p->traverse.transmittance = pf_transmittance_from_name(tr)) < 0)
         return bad("prefilter.transmittance", "must be chord or flat");
+    const char *lv = a->value[F_STOP_LEVELS];
+    if (lv && (p->traverse.stop_levels = pf_stop_levels_from_name(lv)) < 0)
+        return bad("prefilter.stop_levels", "must be all or wide");
     return 0;
 }
 
@@ -459,6 +465,7 @@ static char *settings_text(const dp_scene *s, const dp_render_params *p)
     cJSON_AddNumberToObject(pf, "min_height", p->traverse.min_height);
     cJSON_AddNumberToObject(pf, "near", as_g(pf_near_for_effect(&p->traverse, p->effect == DP_SHADOW)));
     cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(p->traverse.transmittance));
+    cJSON_AddStringToObject(pf, "stop_levels", pf_stop_levels_name(p->traverse.stop_levels));
     char *text = o && pf ? cJSON_PrintUnformatted(o) : NULL;
     cJSON_Delete(o);
     return text;

@@ -98,12 +98,12 @@ else
     sweep oak-textured oak-textured.json shadow 64 48 $R 576 $closed
     sweep blob blob.json shadow 64 48 $R 576 $closed
     sweep buddha buddha.json shadow 64 48 $R 576 $closed
-    sweep tube-hair tube-hair.json shadow 64 48 $R 576 $closed
+    sweep tube-hair tube-hair.json shadow 64 48 $R 576 $closed,cube3-wide
     sweep stacked-cards cards.json shadow 64 48 $R 576 $methods
 fi
 
 # --- 1b. prefilter settings: each of lambda, band and h_c moved from its default ---
-settings=ordinary,cube3,cube3-lambda=0.5,cube3-lambda=2,cube3-band=0,cube3-band=0.9,cube3-hc=1,cube3-hc=4
+settings=ordinary,cube3,cube3-lambda=0.5,cube3-lambda=2,cube3-band=0,cube3-band=0.9,cube3-hc=1,cube3-hc=4,cube3-wide
 if ! stage settings; then
     say "settings: kept from the last run"
 elif [ -n "$QUICK" ]; then

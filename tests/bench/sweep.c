@@ -77,6 +77,8 @@ static int variant_options(const char *name, pf_build_params *bp, pf_traverse_pa
             tp->min_height = (int)v;
         else if (!strcmp(opt, "flat") && !eq)
             tp->transmittance = PF_TRANSMIT_FLAT;
+        else if (!strcmp(opt, "wide") && !eq)
+            tp->stop_levels = PF_STOP_WIDE;
         else
             return -1;
         o = strchr(o, '-');
@@ -187,7 +189,7 @@ static int ref_fingerprint(const dp_scene *s, const sweep_args *a, const char *t
     params_for(s, a, DP_MODE_ORDINARY, 4, &p);
     p.width = 16, p.height = 12, p.spp = 4;
     float px[16 * 12];
-    bh_ours o = {s, NULL, {0, 0, 0, PF_TRANSMIT_CHORD, 0}};
+    bh_ours o = {s, NULL, {0, 0, 0, PF_TRANSMIT_CHORD, 0, PF_STOP_ALL}};
     bh_tracer tr;
     bh_ours_tracer(&o, &tr);
     dp_error err;
@@ -222,7 +224,7 @@ static int reference_half(const dp_scene *s, const sweep_args *a, const char *pa
     }
     dp_render_params p;
     params_for(s, a, DP_MODE_ORDINARY, a->ref_rays, &p);
-    bh_ours o = {s, NULL, {0, 0, 0, PF_TRANSMIT_CHORD, 0}};
+    bh_ours o = {s, NULL, {0, 0, 0, PF_TRANSMIT_CHORD, 0, PF_STOP_ALL}};
     bh_tracer tr;
     bh_ours_tracer(&o, &tr);
     bh_stats st;

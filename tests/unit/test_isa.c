@@ -28,11 +28,13 @@ TEST(every_isa_path_renders_identical_images)
     for (size_t si = 0; si < sizeof scenes / sizeof scenes[0]; si++) {
         dp_scene *s = h_scene_pf(scenes[si]);
         for (int effect = 0; effect < 2; effect++)
-            for (int mode = 0; mode < 2; mode++) {
+            for (int mode = 0; mode < 3; mode++) { /* prefiltered, ordinary, prefiltered at the wide levels only */
                 dp_render_params p;
                 dp_render_defaults(s, &p);
                 p.effect = effect;
-                p.mode = mode ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
+                p.mode = mode == 1 ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
+                if (mode == 2)
+                    p.traverse.stop_levels = PF_STOP_WIDE;
                 p.width = 24;
                 p.height = 18;
                 p.spp = 2;

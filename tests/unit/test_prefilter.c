@@ -10,12 +10,13 @@
 #include "helpers.h"
 #include "test.h"
 
-#define TREE(leaves)                                                                                       \
+#define TREE_WITH(leaves, extra)                                                                           \
     "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":" #leaves ",\"seed\":7},"                           \
     "{\"procedural\":\"ground\",\"size\":20}],"                                                             \
     "\"lights\":[{\"type\":\"rect\",\"corner\":[-3,9,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"                    \
     "\"camera\":{\"eye\":[1.5,9,1.5],\"look_at\":[1.5,0,0.5],\"up\":[0,0,-1],\"fov_deg\":40},"              \
-    "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":2}}"
+    "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":2}" extra "}"
+#define TREE(leaves) TREE_WITH(leaves, "")
 
 static double mean_abs_diff(const float *a, const float *b, int n)
 {
@@ -253,9 +254,10 @@ TEST(converged_prefiltered_renders_agree_with_ordinary_within_0_02)
         "{\"procedural\":\"ground\",\"size\":8,\"y\":-1.2}],"
         "\"lights\":[{\"type\":\"sphere\",\"center\":[2,4,1],\"radius\":0.7}],"
         "\"camera\":{\"eye\":[0,1,4.5],\"look_at\":[0,-0.3,0],\"fov_deg\":45},\"effects\":[\"shadow\",\"ao\"],"
-        "\"ao\":{\"distance\":1}}"};
-    const char *names[] = {"tree", "grass", "hair"};
-    for (int i = 0; i < 3; i++)
+        "\"ao\":{\"distance\":1}}",
+        TREE_WITH(20000, ",\"prefilter\":{\"stop_levels\":\"wide\"}")};
+    const char *names[] = {"tree", "grass", "hair", "tree, stop_levels wide"};
+    for (int i = 0; i < 4; i++)
         for (int e = 0; e < 2; e++) {
             double mae;
             converged_pair(scenes[i], e, &mae);
@@ -696,5 +698,47 @@ TEST(prepared_scene_keeps_only_what_renders_read)
     dp_error err;
     CHECK(dp_scene_prepare(s, 2, NULL, &err) == DP_ERR_INVALID && strstr(err.message, "prepared already"));
     dp_scene_free(k);
+    dp_scene_free(s);
+}
+
+/* stop_levels wide: a ray stops only at the wide tree's children, so it never
+ * reads the stop records inside a wide node (the folded BVH2 levels, the nodes
+ * packed into a block). Spoiling those records (every folded node as small as
+ * a point, no packed node) changes the default render and leaves the wide one
+ * bit for bit; the wide render still stops, and agrees with ordinary
+ * (converged_prefiltered_renders_agree_with_ordinary_within_0_02). */
+TEST(wide_stop_levels_stop_only_at_the_wide_trees_children)
+{
+    dp_scene *s = h_scene_pf(TREE(3000));
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    CHECK(p.traverse.stop_levels == PF_STOP_ALL);
+    p.width = 24;
+    p.height = 18;
+    p.spp = 2;
+    p.rays = 4;
+    p.threads = 2;
+    const size_t n = 24 * 18;
+    dp_render_stats st_all, st_wide;
+    float *all = h_render(s, &p, &st_all);
+    p.traverse.stop_levels = PF_STOP_WIDE;
+    float *wide = h_render(s, &p, &st_wide);
+    CHECK(st_all.terminated_at_nodes > 0 && st_wide.terminated_at_nodes > 0);
+    CHECK(memcmp(all, wide, sizeof(float) * n) != 0);
+    bvhw *w = &s->bvh.wide;
+    for (uint32_t k = 0; k < w->nnodes; k++)
+        for (int j = 0; j < w->folded[k].n; j++)
+            w->folded[k].d2[j] = 0.0f;
+    for (uint32_t b = 0; b < w->nblocks; b++)
+        w->sub[b].n = 0;
+    float *wide2 = h_render(s, &p, NULL);
+    CHECK_MSG(!memcmp(wide, wide2, sizeof(float) * n), "a wide-only render read a record inside a wide node");
+    p.traverse.stop_levels = PF_STOP_ALL;
+    float *all2 = h_render(s, &p, NULL);
+    CHECK(memcmp(all, all2, sizeof(float) * n) != 0);
+    free(all);
+    free(wide);
+    free(wide2);
+    free(all2);
     dp_scene_free(s);
 }

@@ -86,6 +86,10 @@ TEST(loader_rejects_bad_scenes_naming_the_field)
                  "prefilter.transmittance");
     EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"transmittance\":1}}", DP_ERR_INVALID,
                  "prefilter.transmittance");
+    EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"stop_levels\":\"deep\"}}", DP_ERR_INVALID,
+                 "prefilter.stop_levels");
+    EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"stop_levels\":2}}", DP_ERR_INVALID,
+                 "prefilter.stop_levels");
     EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"near\":-1}}", DP_ERR_INVALID, "prefilter.near");
     EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"near\":17}}", DP_ERR_INVALID, "prefilter.near");
     EXPECT_ERROR("{\"geometry\":[" QUAD "],\"prefilter\":{\"near\":\"far\"}}", DP_ERR_INVALID, "prefilter.near");
