@@ -17,7 +17,8 @@ static const char *SCENE = "{\"name\":\"filetest\",\"geometry\":[{\"procedural\"
                            "{\"type\":\"distant\",\"direction\":[0.3,-1,0.2],\"angle_deg\":2}],"
                            "\"camera\":{\"eye\":[0,3,10],\"look_at\":[0,2,0],\"fov_deg\":40},"
                            "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":1.5},"
-                           "\"prefilter\":{\"basis\":\"sh6\",\"lambda\":1.5,\"transmittance\":\"flat\"}}";
+                           "\"prefilter\":{\"basis\":\"sh6\",\"lambda\":1.5,\"transmittance\":\"flat\","
+                           "\"stop_levels\":\"wide\"}}";
 
 /* Recomputes the header checksum after a deliberate edit (a hostile, well-formed file). */
 static void reseal(unsigned char *buf, size_t len) { CHECK(dp_scenefile_seal(buf, len) == 0); }
@@ -133,6 +134,7 @@ TEST(scene_file_round_trip_renders_identically)
     CHECK(r->nlights == 2 && r->neffects == 2 && r->ao_distance == 1.5f);
     CHECK(r->prefilter.build.basis == PF_SH6 && r->prefilter.traverse.lambda == 1.5f);
     CHECK(r->prefilter.traverse.transmittance == PF_TRANSMIT_FLAT);
+    CHECK(r->prefilter.traverse.stop_levels == PF_STOP_WIDE);
     CHECK(r->bvh.nnodes == s->bvh.nnodes && r->pf.translucent_nodes == s->pf.translucent_nodes);
     /* the wide nodes' stop bounds are not in the file: the reader derives them */
     CHECK(r->pf.stopw != s->pf.stopw && r->pf.nwide == s->bvh.wide.nnodes &&
