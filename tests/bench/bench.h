@@ -67,7 +67,8 @@ bh_diff bh_compare(const float *test, const float *ref, size_t n);
 /* Parses "1,4,9" into out[] (at most BH_MAX_LIST positive ints). Returns the count, or -1 if malformed. */
 int bh_parse_ints(const char *s, int *out);
 
-/* Splits "a,b,c" into out[] (pointers into buf, which is overwritten). Returns the count. */
+/* Splits "a,b,c" into out[] (pointers into buf, which is overwritten). Returns the count, or -1 if there are
+ * more than max items. */
 int bh_split(char *buf, char **out, int max);
 
 /* Writes s as a JSON string literal (with quotes) to f. */

@@ -309,8 +309,11 @@ int bh_parse_ints(const char *s, int *out)
 int bh_split(char *buf, char **out, int max)
 {
     int n = 0;
-    for (char *tok = strtok(buf, ","); tok && n < max; tok = strtok(NULL, ","))
+    for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
+        if (n == max)
+            return -1; /* a longer list is refused, not cut short */
         out[n++] = tok;
+    }
     return n;
 }
 

@@ -22,7 +22,7 @@
 #include "core/util/hash.h"
 #include "core/io/image.h"
 
-#define MAX_VARIANTS 8
+#define MAX_VARIANTS 12
 #define REF_LIGHT_SEED 0x5eed0000u /* + 1, + 2: the two reference halves */
 
 typedef struct sweep_args {
@@ -126,7 +126,10 @@ static int parse_args(int argc, char **argv, sweep_args *a)
             return -1;
         }
     }
-    a->nmodes = bh_split(a->modes_buf, a->modes, MAX_VARIANTS);
+    if ((a->nmodes = bh_split(a->modes_buf, a->modes, MAX_VARIANTS)) < 0) {
+        fprintf(stderr, "sweep: at most %d modes\n", MAX_VARIANTS);
+        return -1;
+    }
     if (!a->ref_name)
         a->ref_name = a->name;
     if (!a->scene || !a->name || !a->out || a->effect < 0 || a->nrays < 1 || a->width < 1 || a->height < 1 ||
