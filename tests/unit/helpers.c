@@ -1,6 +1,7 @@
 /* helpers.c - test fixtures. */
 #include "helpers.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -109,4 +110,20 @@ const char *h_tmpfile(const char *suffix, const char *text)
     }
     close(fd);
     return b;
+}
+
+double h_mean_diff(const float *a, const float *b, int n)
+{
+    double s = 0;
+    for (int i = 0; i < n; i++)
+        s += (double)a[i] - b[i];
+    return s / n;
+}
+
+double h_mean_abs_diff(const float *a, const float *b, int n)
+{
+    double s = 0;
+    for (int i = 0; i < n; i++)
+        s += fabs((double)a[i] - b[i]);
+    return s / n;
 }

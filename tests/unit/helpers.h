@@ -33,4 +33,18 @@ const char *h_data(const char *rel);
 /* Writes text to a new temporary file with the given suffix; returns its path (static buffer rotation). */
 const char *h_tmpfile(const char *suffix, const char *text);
 
+/* The procedural tree of `leaves` leaves over a ground plane, lit by a rect
+ * light, seen from above; extra: more members of the scene object (",\"prefilter\":{...}"). */
+#define H_TREE_WITH(leaves, extra)                                                                         \
+    "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":" #leaves ",\"seed\":7},"                           \
+    "{\"procedural\":\"ground\",\"size\":20}],"                                                             \
+    "\"lights\":[{\"type\":\"rect\",\"corner\":[-3,9,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"                    \
+    "\"camera\":{\"eye\":[1.5,9,1.5],\"look_at\":[1.5,0,0.5],\"up\":[0,0,-1],\"fov_deg\":40},"              \
+    "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":2}" extra "}"
+#define H_TREE(leaves) H_TREE_WITH(leaves, "")
+
+/* Mean of a[i] - b[i], and of |a[i] - b[i]|, over n values. */
+double h_mean_diff(const float *a, const float *b, int n);
+double h_mean_abs_diff(const float *a, const float *b, int n);
+
 #endif
