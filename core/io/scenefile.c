@@ -104,7 +104,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
     const dp_bvh *b = &s->bvh;
     const bvhw *w = &b->wide;
     const dp_prefilter *pf = &s->pf;
-    if (!w->blocks || !pf->flags || !pf->stop_d2 || pf->nnodes != b->nnodes)
+    if (!w->blocks || !pf->flags || !pf->stopw || pf->nwide != w->nnodes || pf->nnodes != b->nnodes)
         return dp_fail(err, DP_ERR_INVALID, "scene", "the scene is not prefiltered yet");
     char *meta = meta_json(s);
     if (!meta)
@@ -119,7 +119,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
         return dp_fail(err, DP_ERR_NOMEM, "scene", "out of memory encoding the scene");
     }
     uint32_t nn = b->nnodes;
-    sf_wide_header wh = {w->root, w->root_ref, b->ntris, nn, {0}, {0}};
+    sf_wide_header wh = {w->root, w->root_ref, b->ntris, nn, {0}, pf->root_stop_d2, 0};
     memcpy(wh.root_box, w->root_box, sizeof wh.root_box);
     /* The wide tree and the blocks as built: a reader maps them and renders at
      * once (no rebuild), and the blocks are the only copy of the triangles. */
@@ -133,7 +133,7 @@ dp_status dp_scenefile_encode(const dp_scene *s, const char *id, unsigned char *
                         {SEC_PFSH, sizeof(int16_t), pf->sh, pf->sh ? (uint64_t)nn * PF_SH6_COEFFS : 0},
                         {SEC_PFFL, 1, pf->flags, nn},
                         {SEC_PFHT, 1, pf->height, nn},
-                        {SEC_PFSD, sizeof(float), pf->stop_d2, nn},
+                        {SEC_PFSW, BVHW_WIDTH * sizeof(float), pf->stopw, w->nnodes},
                         {SEC_TXUV, sizeof(dp_tri_uv), al ? al->tri : NULL, al ? al->ntris : 0},
                         {SEC_TXMP, sizeof(sf_map), fmaps, nmaps},
                         {SEC_TXPX, 1, codes, ncodes}};

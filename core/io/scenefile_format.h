@@ -1,4 +1,4 @@
-/* scenefile_format.h - the bytes of a prefiltered scene file (format version 3),
+/* scenefile_format.h - the bytes of a prefiltered scene file (format version 4),
  * shared by the writer (scenefile.c) and the reader (scenefile_read.c); core/io only.
  *
  * A 128-byte header, a table of up to SF_MAX_SECTIONS sections, then each
@@ -42,7 +42,9 @@ enum {
     SEC_PFSH = SF_TAG('P', 'F', 'S', 'H'), /* sh6 coefficients, int16 */
     SEC_PFFL = SF_TAG('P', 'F', 'F', 'L'), /* PF_FLAG_* per node */
     SEC_PFHT = SF_TAG('P', 'F', 'H', 'T'), /* height per node */
-    SEC_PFSD = SF_TAG('P', 'F', 'S', 'D'), /* stop bound per node, float (dp_prefilter.stop_d2) */
+    /* Version 3's PFSD (every BVH2 node's stop bound) is gone: renders read only
+     * the wide tree's children's (PFSW) and the root's (sf_wide_header). */
+    SEC_PFSW = SF_TAG('P', 'F', 'S', 'W'), /* stop bounds per wide node, BVHW_WIDTH floats (dp_prefilter.stopw) */
     /* alpha textures (scenefile_alpha.h); empty in an untextured scene */
     SEC_TXUV = SF_TAG('T', 'X', 'U', 'V'), /* leaf-order UV records (dp_tri_uv) */
     SEC_TXMP = SF_TAG('T', 'X', 'M', 'P'), /* one sf_map per coverage map */
@@ -77,7 +79,8 @@ typedef struct sf_wide_header {
     uint32_t ntris;    /* triangles (lanes in use across the blocks) */
     uint32_t nnodes;   /* BVH2 nodes: the length of every per-node array */
     float root_box[6]; /* bvhw.root_box: lo x y z, hi x y z */
-    uint32_t reserved[2];
+    float root_stop_d2;/* dp_prefilter.root_stop_d2 */
+    uint32_t reserved;
 } sf_wide_header;
 
 _Static_assert(sizeof(sf_header) == SF_HEADER_BYTES, "header layout");

@@ -35,7 +35,7 @@ typedef struct file_sections {
 } file_sections;
 
 static const uint32_t known_tags[] = {SEC_META, SEC_WHDR, SEC_WNOD, SEC_WFLD, SEC_BLK4, SEC_WSUB, SEC_PFA8,
-                                      SEC_PFSH, SEC_PFFL, SEC_PFHT, SEC_PFSD, SEC_TXUV, SEC_TXMP, SEC_TXPX};
+                                      SEC_PFSH, SEC_PFFL, SEC_PFHT, SEC_PFSW, SEC_TXUV, SEC_TXMP, SEC_TXPX};
 
 /* Section `tag` if it lies inside the file with the expected element size, else NULL. */
 static const sf_section *find_section(const file_sections *fs, uint32_t n, uint32_t tag, uint32_t elem, size_t len)
@@ -97,7 +97,7 @@ static int locate_sections(const unsigned char *p, size_t len, const sf_header *
     fs->pfsh = find_section(fs, n, SEC_PFSH, sizeof(int16_t), len);
     fs->flags = find_section(fs, n, SEC_PFFL, 1, len);
     fs->height = find_section(fs, n, SEC_PFHT, 1, len);
-    fs->stop = find_section(fs, n, SEC_PFSD, sizeof(float), len);
+    fs->stop = find_section(fs, n, SEC_PFSW, BVHW_WIDTH * sizeof(float), len);
     fs->txuv = find_section(fs, n, SEC_TXUV, sizeof(dp_tri_uv), len);
     fs->txmp = find_section(fs, n, SEC_TXMP, sizeof(sf_map), len);
     fs->txpx = find_section(fs, n, SEC_TXPX, 1, len);
@@ -115,11 +115,13 @@ static int locate_sections(const unsigned char *p, size_t len, const sf_header *
         box_ok &= isfinite(wh.root_box[k]) && isfinite(wh.root_box[3 + k]) && wh.root_box[k] <= wh.root_box[3 + k];
     if (!box_ok)
         return BAD_RC("its root box is not finite or not a box");
-    if (fs->flags->count != nn || fs->height->count != nn || fs->stop->count != nn)
+    if (fs->flags->count != nn || fs->height->count != nn)
         return BAD_RC("its node arrays disagree in length");
+    if (!(wh.root_stop_d2 >= 0.0f))
+        return BAD_RC("its root's stop bound is negative or NaN");
     if (fs->wnodes->count > nn || fs->folded->count != fs->wnodes->count || fs->blocks->count == 0 ||
         fs->blocks->count >= (1u << 28) || fs->sub->count != fs->blocks->count ||
-        fs->blocks->count > (uint64_t)wh.ntris)
+        fs->blocks->count > (uint64_t)wh.ntris || fs->stop->count != fs->wnodes->count)
         return BAD_RC("its wide-tree arrays disagree in length");
     return 0;
 }
@@ -297,7 +299,9 @@ static void point_arrays(dp_scene *s, unsigned char *p, const file_sections *fs,
     pf->sh = fs->pfsh->count ? (int16_t *)(p + fs->pfsh->offset) : NULL;
     pf->flags = p + fs->flags->offset;
     pf->height = p + fs->height->offset;
-    pf->stop_d2 = (float *)(p + fs->stop->offset);
+    pf->stopw = (float *)(p + fs->stop->offset);
+    pf->nwide = (uint32_t)fs->stop->count;
+    pf->root_stop_d2 = wh->root_stop_d2;
     s->geom.count = wh->ntris; /* a prepared scene keeps only the blocks' copy */
 }
 
@@ -329,10 +333,11 @@ static const char *check_contents(dp_scene *s, const unsigned char *p, const fil
     /* +inf is what the prefilter stores for a subtree of opaque nodes or a box
      * whose diagonal overflows float (coordinates near 3e38), so refusing it
      * would refuse a scene's own file. */
-    for (uint32_t i = 0; i < nn && !why; i++) {
-        if (!(pf->stop_d2[i] >= 0.0f))
+    for (size_t i = 0; i < (size_t)pf->nwide * BVHW_WIDTH && !why; i++)
+        if (!(pf->stopw[i] >= 0.0f))
             why = "a node's stop bound is negative or NaN";
-        else if (pf->flags[i] & ~(PF_FLAG_OPAQUE | PF_FLAG_MEASURE))
+    for (uint32_t i = 0; i < nn && !why; i++) {
+        if (pf->flags[i] & ~(PF_FLAG_OPAQUE | PF_FLAG_MEASURE))
             why = "a node has flags this build does not know";
         else if (pf->flags[i] & PF_FLAG_OPAQUE)
             pf->opaque_nodes++;
@@ -408,11 +413,6 @@ static dp_scene *adopt(unsigned char *p, size_t len, int mapped, char *id, dp_er
         why = sj.rc != 0 ? "cannot compute its checksum (libcrypto)" : "checksum mismatch: the file is corrupted";
     if (why) {
         dp_fail(err, DP_ERR_INVALID, "file", "scene file rejected: %s", why);
-        cJSON_Delete(meta);
-        dp_scene_free(s);
-        return NULL;
-    }
-    if (pf_wide_bounds(&s->pf, &s->bvh.wide, err) != DP_OK) {
         cJSON_Delete(meta);
         dp_scene_free(s);
         return NULL;

@@ -53,7 +53,7 @@ const char *pf_method_name(int method) { return method >= 0 && method < 3 ? meth
 size_t pf_bytes_per_node(int basis)
 {
     size_t b = basis == PF_SH6 ? PF_SH6_COEFFS * sizeof(int16_t) : basis == PF_DC ? 1 : PF_CUBE3_BYTES;
-    return b + 2 * sizeof(uint8_t) + sizeof(float);
+    return b + 2 * sizeof(uint8_t);
 }
 
 size_t pf_bytes(const dp_prefilter *pf)
@@ -463,38 +463,36 @@ static void sort_by_height(const dp_bvh *bvh, dp_prefilter *pf, pf_ctx *c, uint3
         c->order[fill[pf->height[i]]++] = i;
 }
 
-/* Fills pf->stop_d2 from the flags and bvh's boxes. Returns DP_OK or DP_ERR_NOMEM. */
+/* Fills pf->stopw and pf->root_stop_d2 (prefilter.h) from the flags and
+ * bvh's boxes: every node's stop bound, bottom-up, of which the wide tree's
+ * children and root are kept. Returns DP_OK or DP_ERR_NOMEM. */
 static dp_status pf_stop_bounds(dp_prefilter *pf, const dp_bvh *bvh, dp_error *err)
 {
-    free(pf->stop_d2);
-    pf->stop_d2 = dp_alloc_big(((size_t)bvh->nnodes + 1) * sizeof *pf->stop_d2);
-    if (!pf->stop_d2)
+    const bvhw *w = &bvh->wide;
+    float *d2 = malloc(((size_t)bvh->nnodes + 1) * sizeof *d2);
+    free(pf->stopw);
+    pf->stopw = dp_alloc_big(((size_t)w->nnodes + 1) * BVHW_WIDTH * sizeof *pf->stopw);
+    if (!d2 || !pf->stopw) {
+        free(d2);
         return dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory for %u node bounds", bvh->nnodes);
+    }
     /* Children have larger indices than parents: a reverse sweep is bottom-up. */
     for (uint32_t i = bvh->nnodes; i-- > 0;) {
         const bvh_node *nd = &bvh->nodes[i];
         float m = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
         if (!bvh_is_leaf(nd) && !(nd->count == 0 && nd->first == 0)) { /* not a leaf, not the empty tree */
-            float l = pf->stop_d2[nd->first], r = pf->stop_d2[nd->first + 1];
+            float l = d2[nd->first], r = d2[nd->first + 1];
             m = l < m ? l : m;
             m = r < m ? r : m;
         }
-        pf->stop_d2[i] = m;
+        d2[i] = m;
     }
-    return DP_OK;
-}
-
-dp_status pf_wide_bounds(dp_prefilter *pf, const bvhw *w, dp_error *err)
-{
-    free(pf->stopw);
-    pf->stopw = dp_alloc_big(((size_t)w->nnodes + 1) * BVHW_WIDTH * sizeof *pf->stopw);
-    if (!pf->stopw)
-        return dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory for %u wide node bounds", w->nnodes);
     pf->nwide = w->nnodes;
     for (uint32_t k = 0; k < w->nnodes; k++)
         for (int i = 0; i < BVHW_WIDTH; i++)
-            pf->stopw[(size_t)k * BVHW_WIDTH + i] =
-                w->nodes[k].child[i] == BVHW_EMPTY ? INFINITY : pf->stop_d2[w->nodes[k].ref[i]];
+            pf->stopw[(size_t)k * BVHW_WIDTH + i] = w->nodes[k].child[i] == BVHW_EMPTY ? INFINITY : d2[w->nodes[k].ref[i]];
+    pf->root_stop_d2 = bvh->nnodes > 0 ? d2[w->root_ref] : INFINITY;
+    free(d2);
     return DP_OK;
 }
 
@@ -574,8 +572,6 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
             pf->translucent_nodes++;
     }
     st = pf_stop_bounds(pf, bvh, err);
-    if (st == DP_OK)
-        st = pf_wide_bounds(pf, &bvh->wide, err);
 done:
     free(c.tri_lo);
     free(c.tri_hi);
@@ -598,7 +594,6 @@ void pf_free(dp_prefilter *pf)
     free(pf->sh);
     free(pf->flags);
     free(pf->height);
-    free(pf->stop_d2);
     free(pf->stopw);
     memset(pf, 0, sizeof *pf);
 }

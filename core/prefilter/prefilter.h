@@ -47,13 +47,16 @@ typedef struct dp_prefilter {
     int16_t *sh;       /* sh6: 6 per node; NULL otherwise */
     uint8_t *flags;    /* PF_FLAG_* per node */
     uint8_t *height;   /* 0 for leaves */
-    float *stop_d2;    /* per node: the smallest squared diagonal of a node in its subtree
-                        * (itself included) that is not opaque, +inf if none: no cone
-                        * narrower than that can stop anywhere below (pf_build; a scene file holds it) */
-    float *stopw;      /* per wide node, W floats: stop_d2 of the BVH2 node each child slot stands
-                        * for (+inf for an empty slot), so a traversal tests all of a node's
-                        * children at once; derived from stop_d2 (pf_wide_bounds), not in the file */
+    /* A node's stop bound: the smallest squared diagonal of a node in its
+     * subtree (itself included) that is not opaque, +inf if none: no cone
+     * narrower than that can stop anywhere below. Traversal reads it only for
+     * the wide tree's children and its root, so only those are kept (pf_build
+     * computes every node's and keeps these; a scene file holds these). */
+    float *stopw;      /* per wide node, W floats: the stop bound of the BVH2 node each child slot
+                        * stands for (+inf for an empty slot), so a traversal tests all of a node's
+                        * children at once */
     uint32_t nwide;    /* wide nodes stopw covers */
+    float root_stop_d2;/* the stop bound of the wide tree's root (bvhw.root_ref) */
     uint32_t translucent_nodes, opaque_nodes;
     uint32_t solid_components; /* closed connected pieces found by classification */
     uint32_t measured_nodes;   /* nodes whose opacity was measured by rays (this build; 0 once read from a file) */
@@ -74,17 +77,12 @@ int pf_method_from_name(const char *name);
 const char *pf_method_name(int method);
 
 /* Frees the arrays and zeroes *pf. */
-/* Fills pf->stopw from pf->stop_d2 and the wide tree w (pf_build calls it; a
- * scene file's reader too, once the file's arrays are checked). Returns DP_OK
- * or DP_ERR_NOMEM. */
-dp_status pf_wide_bounds(dp_prefilter *pf, const bvhw *w, dp_error *err);
-
 void pf_free(dp_prefilter *pf);
 
 /* Resident bytes of the per-node arrays (stopw's included). */
 size_t pf_bytes(const dp_prefilter *pf);
 
-/* Bytes per BVH2 node the chosen basis stores (27, 12 or 1) plus flags, height, stop bound. */
+/* Bytes per BVH2 node the chosen basis stores (27, 12 or 1) plus flags and height. */
 size_t pf_bytes_per_node(int basis);
 
 /* Opacity of node n in the direction prepared in lk. */

@@ -272,7 +272,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         if (s) {
             visits++;
             stops++;
-        } else if (pf->stop_d2[w->root_ref] < far * far) {
+        } else if (pf->root_stop_d2 < far * far) {
             stack[sp++] = (pf_entry){w->root, far};
         } else {
             subtreew_transmittance(w, w->root, &r, ray->skip, tmax, &T, &visits, &tests);

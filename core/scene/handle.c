@@ -30,7 +30,7 @@ void dp_scene_destroy(dp_scene *s)
         s->pf.sh = NULL;
         s->pf.flags = NULL;
         s->pf.height = NULL;
-        s->pf.stop_d2 = NULL;
+        s->pf.stopw = NULL;
     }
     bvh_free(&s->bvh);
     pf_free(&s->pf);

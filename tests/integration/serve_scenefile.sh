@@ -52,12 +52,12 @@ check "put_wrong_content_type_415" is_error 415 unsupported_media_type Content-T
 head -c 1100000 /dev/zero >"$T_TMP/big"
 put_file "$B_URL/v1/scenes/$ID/prefiltered" "$T_TMP/big"
 check "put_over_max_file_bytes_413" is_error 413 too_large body
-# A file of format version 2 (the version sits in the header, outside the checksum).
-cp "$FILE" "$T_TMP/v2"
-printf '\002' | dd of="$T_TMP/v2" bs=1 seek=8 conv=notrunc 2>/dev/null
-put_file "$B_URL/v1/scenes/$CID/prefiltered" "$T_TMP/v2"
-check "put_version_2_file_400" is_error 400 bad_request file
-check "put_version_2_file_names_the_version" grep -q 'scene file version 2 is not supported (this build reads version 3' "$BODY"
+# A file of format version 3, the one before (the version sits in the header, outside the checksum).
+cp "$FILE" "$T_TMP/v3"
+printf '\003' | dd of="$T_TMP/v3" bs=1 seek=8 conv=notrunc 2>/dev/null
+put_file "$B_URL/v1/scenes/$CID/prefiltered" "$T_TMP/v3"
+check "put_version_3_file_400" is_error 400 bad_request file
+check "put_version_3_file_names_the_version" grep -q 'scene file version 3 is not supported (this build reads version 4' "$BODY"
 req GET "$B_URL/v1/scenes"
 check "refused_files_changed_nothing" grep -q '"scenes":\[\]' "$BODY"
 

@@ -335,24 +335,26 @@ TEST(prefiltered_rays_cost_an_ordinary_ray_where_no_node_can_stop)
     const dp_bvh *b = &s->bvh;
     const dp_prefilter *pf = &s->pf;
     CHECK(pf->opaque_nodes > pf->translucent_nodes);
+    /* Every node's stop bound, bottom-up: the least squared diagonal of a
+     * translucent node in its subtree; the prefilter keeps the wide tree's
+     * children's (+inf where a slot is empty) and the root's. */
+    float *d2 = malloc(b->nnodes * sizeof *d2);
+    CHECK(d2 != NULL);
     for (uint32_t i = b->nnodes; i-- > 0;) {
         const bvh_node *nd = &b->nodes[i];
-        float self = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
-        float want = self;
-        if (!bvh_is_leaf(nd)) {
-            want = fminf(want, pf->stop_d2[nd->first]);
-            want = fminf(want, pf->stop_d2[nd->first + 1]);
-        }
-        CHECK(pf->stop_d2[i] == want);
+        d2[i] = (pf->flags[i] & PF_FLAG_OPAQUE) ? INFINITY : bvh_node_d2(nd);
+        if (!bvh_is_leaf(nd))
+            d2[i] = fminf(d2[i], fminf(d2[nd->first], d2[nd->first + 1]));
     }
-    /* the wide nodes' copy, a slot's bound its BVH2 node's (+inf where empty) */
+    CHECK(pf->root_stop_d2 == d2[b->wide.root_ref]);
     CHECK(pf->stopw && pf->nwide == b->wide.nnodes);
     for (uint32_t k = 0; k < b->wide.nnodes; k++)
         for (int i = 0; i < BVHW_WIDTH; i++) {
             const bvhw_node *n = &b->wide.nodes[k];
             const float sw = pf->stopw[(size_t)k * BVHW_WIDTH + i];
-            CHECK(n->child[i] == BVHW_EMPTY ? sw == INFINITY : sw == pf->stop_d2[n->ref[i]]);
+            CHECK(n->child[i] == BVHW_EMPTY ? sw == INFINITY : sw == d2[n->ref[i]]);
         }
+    free(d2);
     for (int effect = 0; effect < 2; effect++) {
         dp_render_params p;
         dp_render_defaults(s, &p);
@@ -396,7 +398,7 @@ TEST(prepared_scene_keeps_only_what_renders_read)
                               (size_t)b->wide.nblocks * (sizeof(tri4_block) + sizeof(bvhw_sub)));
     CHECK(bvh_bytes(&k->bvh) == bvh_bytes(b) + (size_t)b->nnodes * sizeof(bvh_node) + (size_t)b->ntris * sizeof(dp_tri));
     CHECK(s->pf.params.basis == PF_CUBE3 && s->pf.nwide == b->wide.nnodes &&
-          pf_bytes(&s->pf) == (size_t)b->nnodes * (PF_CUBE3_BYTES + 2 + sizeof(float)) +
+          pf_bytes(&s->pf) == (size_t)b->nnodes * (PF_CUBE3_BYTES + 2) +
                                   (size_t)b->wide.nnodes * BVHW_WIDTH * sizeof(float));
     for (int effect = 0; effect < 2; effect++) {
         dp_render_params p;

@@ -64,7 +64,9 @@ static void node_count_beyond_triangles(unsigned char *b)
     sf_wide_header *h = AT(b, SEC_WHDR, sf_wide_header);
     h->nnodes = 2 * h->ntris + 1;
 }
-static void stop_bound_nan(unsigned char *b) { AT(b, SEC_PFSD, float)[1] = NAN; }
+static void stop_bound_nan(unsigned char *b) { AT(b, SEC_PFSW, float)[1] = NAN; }
+static void stop_bound_negative(unsigned char *b) { AT(b, SEC_PFSW, float)[BVHW_WIDTH + 2] = -1.0f; }
+static void root_stop_bound_nan(unsigned char *b) { AT(b, SEC_WHDR, sf_wide_header)->root_stop_d2 = NAN; }
 static void packed_node_outside(unsigned char *b)
 {
     bvhw_sub *s = AT(b, SEC_WSUB, bvhw_sub);
@@ -136,9 +138,10 @@ TEST(scene_file_round_trip_renders_identically)
     CHECK(r->prefilter.traverse.transmittance == PF_TRANSMIT_FLAT);
     CHECK(r->prefilter.traverse.stop_levels == PF_STOP_WIDE);
     CHECK(r->bvh.nnodes == s->bvh.nnodes && r->pf.translucent_nodes == s->pf.translucent_nodes);
-    /* the wide nodes' stop bounds are not in the file: the reader derives them */
+    /* the stop bounds a render reads: the wide nodes' children's and the root's */
     CHECK(r->pf.stopw != s->pf.stopw && r->pf.nwide == s->bvh.wide.nnodes &&
           !memcmp(r->pf.stopw, s->pf.stopw, (size_t)r->pf.nwide * BVHW_WIDTH * sizeof(float)));
+    CHECK(r->pf.root_stop_d2 == s->pf.root_stop_d2 && isfinite(r->pf.root_stop_d2));
     for (int e = 0; e < 2; e++) {
         dp_render_params p;
         dp_render_defaults(s, &p);
@@ -197,6 +200,8 @@ TEST(scene_file_refuses_corrupt_truncated_and_hostile_files)
     refused_after(buf, len, root_box_inside_out, "root box");
     refused_after(buf, len, node_count_beyond_triangles, "nodes");
     refused_after(buf, len, stop_bound_nan, "stop bound");
+    refused_after(buf, len, stop_bound_negative, "stop bound");
+    refused_after(buf, len, root_stop_bound_nan, "root's stop bound");
     refused_after(buf, len, packed_node_outside, "stop candidate is out of range");
     refused_after(buf, len, packed_node_without_lanes, "stop candidate is out of range");
     refused_after(buf, len, nan_vertex, "triangle");
@@ -216,11 +221,12 @@ TEST(scene_file_refuses_corrupt_truncated_and_hostile_files)
 }
 
 /* Version 3 dropped version 2's BVH2 nodes and node diagonals and moved the
- * root box into the wide header: an older file, checksum intact, is refused by
+ * root box into the wide header; version 4 keeps the stop bounds of the wide
+ * tree's children and root only. An older file, checksum intact, is refused by
  * its version, named in the message, before any section is read. */
 TEST(scene_file_of_an_older_version_is_refused_naming_the_version)
 {
-    CHECK(DP_SCENEFILE_VERSION == 3);
+    CHECK(DP_SCENEFILE_VERSION == 4);
     dp_scene *s = h_scene_pf(SCENE);
     unsigned char *buf;
     size_t len;
@@ -228,8 +234,8 @@ TEST(scene_file_of_an_older_version_is_refused_naming_the_version)
     CHECK(dp_scenefile_encode(s, "x", &buf, &len, &err) == DP_OK);
     sf_header h;
     memcpy(&h, buf, sizeof h);
-    CHECK(h.version == 3);
-    for (uint32_t v = 1; v <= 2; v++) {
+    CHECK(h.version == 4);
+    for (uint32_t v = 1; v <= 3; v++) {
         h.version = v;
         memcpy(buf, &h, sizeof h);
         reseal(buf, len);
@@ -237,7 +243,7 @@ TEST(scene_file_of_an_older_version_is_refused_naming_the_version)
         snprintf(want, sizeof want, "scene file version %u is not supported", v);
         CHECK(!dp_scenefile_decode(buf, len, NULL, &err));
         CHECK_MSG(err.code == DP_ERR_INVALID && !strcmp(err.field, "file") && strstr(err.message, want) &&
-                      strstr(err.message, "reads version 3"),
+                      strstr(err.message, "reads version 4"),
                   "got \"%s\"", err.message);
     }
     free(buf);
