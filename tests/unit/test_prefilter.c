@@ -2,11 +2,13 @@
  * opacities against analytic values, agreement with ordinary renders, lower
  * variance, bounded cost growth, the stop bounds and stop levels (the
  * classification and the per-node method: test_pf_classify.c). */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "core/prefilter/prefilter.h"
+#include "core/prefilter/trace_pf_isa.h"
 #include "core/util/sampling.h"
 #include "helpers.h"
 #include "test.h"
@@ -43,6 +45,42 @@ TEST(narrow_cones_give_ordinary_results_exactly)
     CHECK(memcmp(ord, pf, sizeof(float) * 24 * 24) == 0);
     free(ord);
     free(pf);
+    dp_scene_free(s);
+}
+
+/* A ray whose cone, at its widest within the ray, is narrower than every
+ * translucent node (the root's stop bound) is handed to the ordinary
+ * traversal before the cone is set up (dp_trace_transmittance_pf): the same
+ * transmittance, visits and tests as the prefiltered loop itself gives it. */
+TEST(rays_too_narrow_to_stop_anywhere_skip_the_prefiltered_loop_exactly)
+{
+    dp_scene *s = h_scene_pf(H_TREE(5000));
+    const float bound = s->pf.root_stop_d2;
+    CHECK(isfinite(bound) && bound > 0.0f);
+    pf_traverse_params tp = s->prefilter.traverse;
+    dp_rng r = dp_rng_make(5, 0, 0);
+    int narrow = 0, stopped = 0;
+    for (int i = 0; i < 20000; i++) {
+        dp_ray ray;
+        memset(&ray, 0, sizeof ray);
+        ray.o = v3(dp_rng_float(&r) * 4 - 2, dp_rng_float(&r) * 0.5f, dp_rng_float(&r) * 4 - 2);
+        ray.d = v3_norm(v3(dp_rng_float(&r) - 0.5f, 1.0f, dp_rng_float(&r) - 0.5f));
+        ray.tmax = 20;
+        ray.skip = DP_NO_TRI;
+        /* reach at tmax from 1/8 to 1024 times the smallest translucent diagonal */
+        ray.cone.spread = sqrtf(bound) * exp2f(dp_rng_float(&r) * 13 - 3) / ray.tmax;
+        const float wmax = ray.cone.spread * ray.tmax / tp.lambda;
+        narrow += !(bound < wmax * wmax);
+        dp_trace_stats a = {0}, b = {0};
+        float ta = dp_trace_transmittance_pf(&s->bvh, &s->pf, &tp, &ray, (uint64_t)i, &a);
+        float tb = pf_transmittance_scalar(&s->bvh, &s->pf, &tp, &ray, (uint64_t)i, &b);
+        CHECK_MSG(ta == tb && a.node_visits == b.node_visits && a.tri_tests == b.tri_tests &&
+                      a.terminated_at_nodes == b.terminated_at_nodes,
+                  "ray %d: %g against the loop's %g", i, ta, tb);
+        stopped += b.terminated_at_nodes > 0;
+    }
+    printf("    %d of 20000 rays too narrow to stop anywhere, %d stopped at a node\n", narrow, stopped);
+    CHECK(narrow > 1000 && stopped > 1000 && narrow + stopped < 20000);
     dp_scene_free(s);
 }
 
