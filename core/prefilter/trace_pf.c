@@ -74,15 +74,21 @@ float dp_trace_transmittance_pf(const dp_bvh *bvh, const dp_prefilter *pf, const
         return 1.0f;
     assert(bvh->wide.nblocks); /* bvh_build and the scene-file reader always build it */
     /* The widest the cone gets within the ray: its reach at tmax with the
-     * blend's largest scale (1). Where even that is below the root's stop
-     * bound (every node opaque, or the cone narrower than every translucent
-     * node wherever the ray goes), no node can stop and the ray is an
-     * ordinary one: the ordinary traversal, without the cone's set-up (the
-     * prefiltered loop would come to the same: the same bits, visits and
-     * tests). */
-    const float wmax = tp->lambda > 0.0f ? (ray->cone.width0 + ray->cone.spread * ray->tmax) / tp->lambda : 0.0f;
-    if (!(pf->root_stop_d2 < wmax * wmax))
-        return dp_trace_transmittance(bvh, ray, st);
+     * blend's largest scale (1; band <= 0.99 keeps it in (0, 1]). Where even
+     * that is below the root's stop bound (every node opaque, or the cone
+     * narrower than every translucent node wherever the ray goes), no node
+     * can stop and the ray is an ordinary one: the ordinary traversal,
+     * without the cone's set-up (the prefiltered loop would come to the same:
+     * the same bits, visits and tests). Only for a cone that does not shrink
+     * (width0, spread >= 0; a NaN fails that), and a spread of 0 adds nothing
+     * even where tmax is infinite (0 x inf would be NaN); an infinite or NaN
+     * reach never passes the test. */
+    const dp_cone *cn = &ray->cone;
+    if (tp->lambda > 0.0f && cn->width0 >= 0.0f && cn->spread >= 0.0f) {
+        const float wmax = (cn->width0 + (cn->spread > 0.0f ? cn->spread * ray->tmax : 0.0f)) / tp->lambda;
+        if (pf->root_stop_d2 >= wmax * wmax)
+            return dp_trace_transmittance(bvh, ray, st);
+    }
     switch (dp_isa_active()) {
 #if defined(__x86_64__)
     case DP_ISA_AVX512:

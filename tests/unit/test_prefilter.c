@@ -65,11 +65,17 @@ TEST(rays_too_narrow_to_stop_anywhere_skip_the_prefiltered_loop_exactly)
         memset(&ray, 0, sizeof ray);
         ray.o = v3(dp_rng_float(&r) * 4 - 2, dp_rng_float(&r) * 0.5f, dp_rng_float(&r) * 4 - 2);
         ray.d = v3_norm(v3(dp_rng_float(&r) - 0.5f, 1.0f, dp_rng_float(&r) - 0.5f));
-        ray.tmax = 20;
         ray.skip = DP_NO_TRI;
-        /* reach at tmax from 1/8 to 1024 times the smallest translucent diagonal */
-        ray.cone.spread = sqrtf(bound) * exp2f(dp_rng_float(&r) * 13 - 3) / ray.tmax;
-        const float wmax = ray.cone.spread * ray.tmax / tp.lambda;
+        /* reach at tmax from 1/8 to 1024 times the smallest translucent
+         * diagonal; every fourth ray unbounded (tmax infinite) with a cone
+         * that does not grow, whose reach is its width0 */
+        const float reach = sqrtf(bound) * exp2f(dp_rng_float(&r) * 13 - 3);
+        ray.tmax = i % 4 ? 20.0f : INFINITY;
+        if (i % 4)
+            ray.cone.spread = reach / ray.tmax;
+        else
+            ray.cone.width0 = reach;
+        const float wmax = reach / tp.lambda;
         narrow += !(bound < wmax * wmax);
         dp_trace_stats a = {0}, b = {0};
         float ta = dp_trace_transmittance_pf(&s->bvh, &s->pf, &tp, &ray, (uint64_t)i, &a);
