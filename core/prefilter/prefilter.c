@@ -242,7 +242,39 @@ static float estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     }
 #endif
     float gap = 0.0f;
-    for (int tx = 0; tx < PF_TEXELS; tx++) {
+    int tx = 0;
+#if defined(__SSE2__)
+    if (kk == 4) {
+        /* The default 2 x 2, two texels at a time: lane j holds texel tx + j,
+         * its four samples summed in double in the scalar loop's order, so the
+         * same bits (a sixth of the prefilter's instructions went to these
+         * sums one texel at a time). */
+        const __m128d quarter = _mm_set1_pd(4.0);
+        __m128 g2 = _mm_setzero_ps();
+        for (; tx + 2 <= PF_TEXELS; tx += 2) {
+            const __m128 sa = _mm_load_ps(sv + tx * 4), sb = _mm_load_ps(sv + tx * 4 + 4);
+            const __m128 ua = _mm_load_ps(uv + tx * 4), ub = _mm_load_ps(uv + tx * 4 + 4);
+            /* (a0 b0 a1 b1) and (a2 b2 a3 b3) */
+            const __m128 s01 = _mm_unpacklo_ps(sa, sb), s23 = _mm_unpackhi_ps(sa, sb);
+            const __m128 u01 = _mm_unpacklo_ps(ua, ub), u23 = _mm_unpackhi_ps(ua, ub);
+            __m128d s = _mm_add_pd(_mm_cvtps_pd(s01), _mm_cvtps_pd(_mm_movehl_ps(s01, s01)));
+            s = _mm_add_pd(_mm_add_pd(s, _mm_cvtps_pd(s23)), _mm_cvtps_pd(_mm_movehl_ps(s23, s23)));
+            __m128d u = _mm_add_pd(_mm_cvtps_pd(u01), _mm_cvtps_pd(_mm_movehl_ps(u01, u01)));
+            u = _mm_add_pd(_mm_add_pd(u, _mm_cvtps_pd(u23)), _mm_cvtps_pd(_mm_movehl_ps(u23, u23)));
+            const __m128 a = _mm_cvtpd_ps(_mm_div_pd(s, quarter));
+            const __m128 g = _mm_cvtpd_ps(_mm_div_pd(_mm_sub_pd(u, s), quarter));
+            alpha[tx] = _mm_cvtss_f32(a);
+            alpha[tx + 1] = _mm_cvtss_f32(_mm_shuffle_ps(a, a, 1));
+            /* gap = g > gap ? g : gap, texel by texel in order: max_ps(g, gap) is that per lane,
+             * and the lanes' maxima are combined the same way below */
+            g2 = _mm_max_ps(g, g2);
+        }
+        const float g0 = _mm_cvtss_f32(g2), g1 = _mm_cvtss_f32(_mm_shuffle_ps(g2, g2, 1));
+        gap = g0 > gap ? g0 : gap;
+        gap = g1 > gap ? g1 : gap;
+    }
+#endif
+    for (; tx < PF_TEXELS; tx++) {
         const float *sk = sv + tx * kk, *uk = uv + tx * kk;
         double s, u;
         if (kk == 4) { /* the default 2 x 2: the loop below, unrolled */
