@@ -26,6 +26,34 @@ void pf_estimate_apply_avx2(const float *dw, int npad, dp_vec3 area, float alpha
     }
 }
 
+void pf_estimate_setup_avx2(const float *dw, int npad, dp_vec3 e, float *inv_area, float *T, float *S)
+{
+    const float *wx = dw, *wy = dw + npad, *wz = dw + 2 * npad;
+    const __m256 ex = _mm256_set1_ps(e.x), ey = _mm256_set1_ps(e.y), ez = _mm256_set1_ps(e.z);
+    const __m256 sign = _mm256_set1_ps(-0.0f), one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
+    for (int d = 0; d < npad; d += 8) {
+        __m256 awx = _mm256_andnot_ps(sign, _mm256_load_ps(wx + d)), awy = _mm256_andnot_ps(sign, _mm256_load_ps(wy + d)),
+               awz = _mm256_andnot_ps(sign, _mm256_load_ps(wz + d));
+        __m256 box_area = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(awx, ey), ez),
+                                                      _mm256_mul_ps(_mm256_mul_ps(awy, ex), ez)),
+                                        _mm256_mul_ps(_mm256_mul_ps(awz, ex), ey));
+        __m256 pos = _mm256_cmp_ps(box_area, zero, _CMP_GT_OQ);
+        _mm256_store_ps(inv_area + d, _mm256_and_ps(pos, _mm256_div_ps(one, box_area)));
+        _mm256_store_ps(T + d, one);
+        _mm256_store_ps(S + d, zero);
+    }
+}
+
+void pf_estimate_finish_avx2(int npad, const float *inv_area, const float *T, const float *S, float *sv, float *uv)
+{
+    const __m256 one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
+    for (int d = 0; d < npad; d += 8) {
+        __m256 pos = _mm256_cmp_ps(_mm256_load_ps(inv_area + d), zero, _CMP_GT_OQ);
+        _mm256_store_ps(sv + d, _mm256_and_ps(pos, _mm256_sub_ps(one, _mm256_load_ps(T + d))));
+        _mm256_store_ps(uv + d, _mm256_and_ps(pos, _mm256_min_ps(_mm256_load_ps(S + d), one)));
+    }
+}
+
 /* pf_outline_body.h on AVX2's four lanes (pf_outline.c's SSE2 loop is the same body) */
 #define VD __m256d
 #define VD_LANES 4
@@ -62,5 +90,15 @@ void pf_outline_areas_avx2(const pf_outline *o, const pf_box_d *p, const pf_box_
                            double a12[PF_OUTLINE_LANES])
 {
     pf_outline_areas(o, p, b1, b2, ap, a1, a2, a12);
+}
+
+void pf_estimate_setup_avx2(const float *dw, int npad, dp_vec3 e, float *inv_area, float *T, float *S)
+{
+    (void)dw, (void)npad, (void)e, (void)inv_area, (void)T, (void)S;
+}
+
+void pf_estimate_finish_avx2(int npad, const float *inv_area, const float *T, const float *S, float *sv, float *uv)
+{
+    (void)npad, (void)inv_area, (void)T, (void)S, (void)sv, (void)uv;
 }
 #endif

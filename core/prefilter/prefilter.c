@@ -164,7 +164,9 @@ static float estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
 #if defined(__SSE2__)
     const __m128 ex = _mm_set1_ps(e.x), ey = _mm_set1_ps(e.y), ez = _mm_set1_ps(e.z), sign = _mm_set1_ps(-0.0f);
     const __m128 one = _mm_set1_ps(1.0f), zero = _mm_setzero_ps();
-    for (int d = 0; d < c->npad; d += 4) {
+    if (c->avx2)
+        pf_estimate_setup_avx2(c->dw, c->npad, e, inv_area, T, S);
+    for (int d = 0; d < c->npad && !c->avx2; d += 4) {
         __m128 awx = _mm_andnot_ps(sign, _mm_load_ps(wx + d)), awy = _mm_andnot_ps(sign, _mm_load_ps(wy + d)),
                awz = _mm_andnot_ps(sign, _mm_load_ps(wz + d));
         __m128 box_area = _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(awx, ey), ez), _mm_mul_ps(_mm_mul_ps(awy, ex), ez)),
@@ -227,10 +229,12 @@ static float estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
      * (0 where the box has no outline: adding 0 leaves a sum's bits as they
      * are, so this equals skipping those directions); then the texels' sums,
      * in double and in direction order. */
-    _Alignas(16) float sv[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
-    _Alignas(16) float uv[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    _Alignas(32) float sv[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
+    _Alignas(32) float uv[PF_TEXELS * PF_MAX_SAMPLES * PF_MAX_SAMPLES];
 #if defined(__SSE2__)
-    for (int d = 0; d < c->npad; d += 4) {
+    if (c->avx2)
+        pf_estimate_finish_avx2(c->npad, inv_area, T, S, sv, uv);
+    for (int d = 0; d < c->npad && !c->avx2; d += 4) {
         __m128 pos = _mm_cmpgt_ps(_mm_load_ps(inv_area + d), zero);
         _mm_store_ps(sv + d, _mm_and_ps(pos, _mm_sub_ps(one, _mm_load_ps(T + d))));
         _mm_store_ps(uv + d, _mm_and_ps(pos, _mm_min_ps(_mm_load_ps(S + d), one)));
