@@ -313,7 +313,30 @@ static void compose_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     const int cube3 = c->pf->params.basis == PF_CUBE3;
     const uint8_t *t1 = cube3 ? c->pf->alpha8 + (size_t)nd->first * PF_CUBE3_BYTES : NULL;
     const uint8_t *t2 = cube3 ? t1 + PF_CUBE3_BYTES : NULL;
-    for (int tx = 0; tx < PF_TEXELS; tx++) {
+    int tx = 0;
+#if defined(__SSE2__)
+    if (t1) {
+        /* cube3, two texels at a time: the loop below lane by lane (min_pd(a,
+         * b) is a < b ? a : b; the clamp by selects, so a NaN stays one; a
+         * texel without an outline computed, then masked to 0) */
+        const __m128d zero = _mm_setzero_pd(), one = _mm_set1_pd(1.0);
+        const __m128 s255 = _mm_set1_ps(1.0f / 255.0f);
+        for (; tx + 2 <= PF_TEXELS; tx += 2) {
+            const __m128d p = _mm_load_pd(ap + tx), x1 = _mm_load_pd(a1 + tx), x2 = _mm_load_pd(a2 + tx);
+            const __m128d o12 = _mm_min_pd(_mm_min_pd(_mm_load_pd(a12 + tx), x1), x2);
+            const __m128d o1 = _mm_cvtps_pd(_mm_mul_ps(_mm_set_ps(0.0f, 0.0f, (float)t1[tx + 1], (float)t1[tx]), s255));
+            const __m128d o2 = _mm_cvtps_pd(_mm_mul_ps(_mm_set_ps(0.0f, 0.0f, (float)t2[tx + 1], (float)t2[tx]), s255));
+            __m128d a = _mm_sub_pd(_mm_add_pd(_mm_mul_pd(x1, o1), _mm_mul_pd(x2, o2)), _mm_mul_pd(_mm_mul_pd(o12, o1), o2));
+            a = _mm_div_pd(a, p);
+            const __m128d lt = _mm_cmplt_pd(a, zero), gt = _mm_cmpgt_pd(a, one);
+            a = _mm_andnot_pd(lt, _mm_or_pd(_mm_and_pd(gt, one), _mm_andnot_pd(gt, a))); /* a < 0 ? 0 : a > 1 ? 1 : a */
+            const __m128 f = _mm_cvtpd_ps(_mm_and_pd(_mm_cmpgt_pd(p, zero), a));
+            alpha[tx] = _mm_cvtss_f32(f);
+            alpha[tx + 1] = _mm_cvtss_f32(_mm_shuffle_ps(f, f, 1));
+        }
+    }
+#endif
+    for (; tx < PF_TEXELS; tx++) {
         if (!(ap[tx] > 0.0)) {
             alpha[tx] = 0.0f;
             continue;
