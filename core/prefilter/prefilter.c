@@ -166,17 +166,18 @@ static float estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     const __m128 one = _mm_set1_ps(1.0f), zero = _mm_setzero_ps();
     if (c->avx2)
         pf_estimate_setup_avx2(c->dw, c->npad, e, inv_area, T, S);
-    for (int d = 0; d < c->npad && !c->avx2; d += 4) {
-        __m128 awx = _mm_andnot_ps(sign, _mm_load_ps(wx + d)), awy = _mm_andnot_ps(sign, _mm_load_ps(wy + d)),
-               awz = _mm_andnot_ps(sign, _mm_load_ps(wz + d));
-        __m128 box_area = _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(awx, ey), ez), _mm_mul_ps(_mm_mul_ps(awy, ex), ez)),
-                                     _mm_mul_ps(_mm_mul_ps(awz, ex), ey));
-        __m128 pos = _mm_cmpgt_ps(box_area, zero);
-        /* 1 / 0 is inf in a lane the mask then clears (floating-point exceptions stay masked) */
-        _mm_store_ps(inv_area + d, _mm_and_ps(pos, _mm_div_ps(one, box_area)));
-        _mm_store_ps(T + d, one);
-        _mm_store_ps(S + d, zero);
-    }
+    else
+        for (int d = 0; d < c->npad; d += 4) {
+            __m128 awx = _mm_andnot_ps(sign, _mm_load_ps(wx + d)), awy = _mm_andnot_ps(sign, _mm_load_ps(wy + d)),
+                   awz = _mm_andnot_ps(sign, _mm_load_ps(wz + d));
+            __m128 box_area = _mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_mul_ps(awx, ey), ez), _mm_mul_ps(_mm_mul_ps(awy, ex), ez)),
+                                         _mm_mul_ps(_mm_mul_ps(awz, ex), ey));
+            __m128 pos = _mm_cmpgt_ps(box_area, zero);
+            /* 1 / 0 is inf in a lane the mask then clears (floating-point exceptions stay masked) */
+            _mm_store_ps(inv_area + d, _mm_and_ps(pos, _mm_div_ps(one, box_area)));
+            _mm_store_ps(T + d, one);
+            _mm_store_ps(S + d, zero);
+        }
 #else
     for (int d = 0; d < c->npad; d++) {
         dp_vec3 aw = v3_abs(v3(wx[d], wy[d], wz[d]));
@@ -234,11 +235,12 @@ static float estimate_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
 #if defined(__SSE2__)
     if (c->avx2)
         pf_estimate_finish_avx2(c->npad, inv_area, T, S, sv, uv);
-    for (int d = 0; d < c->npad && !c->avx2; d += 4) {
-        __m128 pos = _mm_cmpgt_ps(_mm_load_ps(inv_area + d), zero);
-        _mm_store_ps(sv + d, _mm_and_ps(pos, _mm_sub_ps(one, _mm_load_ps(T + d))));
-        _mm_store_ps(uv + d, _mm_and_ps(pos, _mm_min_ps(_mm_load_ps(S + d), one)));
-    }
+    else
+        for (int d = 0; d < c->npad; d += 4) {
+            __m128 pos = _mm_cmpgt_ps(_mm_load_ps(inv_area + d), zero);
+            _mm_store_ps(sv + d, _mm_and_ps(pos, _mm_sub_ps(one, _mm_load_ps(T + d))));
+            _mm_store_ps(uv + d, _mm_and_ps(pos, _mm_min_ps(_mm_load_ps(S + d), one)));
+        }
 #else
     for (int d = 0; d < c->npad; d++) {
         sv[d] = inv_area[d] > 0.0f ? 1.0f - T[d] : 0.0f;
