@@ -11,7 +11,10 @@
 #   make clean
 
 # libcrypto (OpenSSL): SHA-256 for scene ids and scene-file checksums (core/util/hash.c).
+# OpenImageIO is linked into one module, build/libdapple_oiio.so (core/io/image_oiio.h),
+# that core loads when a process first needs an image; no program links it.
 PKGS       := OpenImageIO libmicrohttpd libcjson assimp libcrypto
+LINK_PKGS  := libmicrohttpd libcjson assimp libcrypto
 # libcurl: the `dapple` client's HTTP, and dappled's one client file (server/peer.c, --peer).
 CLIENT_PKGS := libcurl
 DEB_PKGS   := pkg-config g++ make libopenimageio-dev libmicrohttpd-dev libcjson-dev libassimp-dev curl \
@@ -30,7 +33,8 @@ OPT        := -O2
 endif
 
 PKG_CFLAGS  = $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
-PKG_LIBS    = $(shell pkg-config --libs $(PKGS) 2>/dev/null)
+PKG_LIBS    = $(shell pkg-config --libs $(LINK_PKGS) 2>/dev/null)
+OIIO_LIBS   = $(shell pkg-config --libs OpenImageIO 2>/dev/null)
 # -ffp-contract=off: the watertight intersection relies on a*b - c*d being
 # exactly the negation of c*d - a*b; fused multiply-adds would break that.
 # No -DNDEBUG, in any build: assert() checks the invariants (job-state counts,
@@ -38,20 +42,23 @@ PKG_LIBS    = $(shell pkg-config --libs $(PKGS) 2>/dev/null)
 COMMON     := $(OPT) -g -Wall -Wextra -pthread -ffp-contract=off -MMD -MP $(SANFLAGS)
 CFLAGS_ALL  = -std=c11 -D_DEFAULT_SOURCE -I. $(COMMON) $(PKG_CFLAGS) $(CFLAGS)
 CXXFLAGS_ALL = -std=c++17 -I. $(COMMON) $(PKG_CFLAGS) $(CXXFLAGS)
-LDLIBS_ALL  = $(PKG_LIBS) -lstdc++ -lm -pthread $(SANFLAGS) $(LDLIBS)
+LDLIBS_ALL  = $(PKG_LIBS) -lstdc++ -lm -ldl -pthread $(SANFLAGS) $(LDLIBS)
 
 CORE_C     := $(wildcard core/*.c core/*/*.c)
-CORE_CXX   := $(wildcard core/*.cpp core/*/*.cpp)
+CORE_CXX   := $(filter-out core/io/image_oiio.cpp,$(wildcard core/*.cpp core/*/*.cpp))
 SERVER_C   := $(wildcard server/*.c server/*/*.c)
 API_C      := $(wildcard api/*.c)
 TEST_C     := $(wildcard tests/unit/*.c) tests/fuzz/fz_entry.c
 CORE_OBJ   := $(CORE_C:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o)
+# The OpenImageIO module: image_oiio.cpp with its own hidden copy of dp_error.c.
+OIIO_MOD   := $(BUILD)/libdapple_oiio.so
+OIIO_OBJ   := $(BUILD)/pic/core/io/image_oiio.o $(BUILD)/pic/core/util/dp_error.o
 SERVER_OBJ := $(SERVER_C:%.c=$(BUILD)/%.o)
 API_OBJ    := $(API_C:%.c=$(BUILD)/%.o)
 TEST_OBJ   := $(TEST_C:%.c=$(BUILD)/%.o)
 
-# dapple-compare (behind `dapple compare`) is the one client program that links
-# OpenImageIO: ~220 shared libraries, 0.2 s of start-up that no other command pays.
+# dapple-compare (behind `dapple compare`) is the one client program that reads
+# images (through the OpenImageIO module, as dappled does).
 COMPARE_C  := clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/cmd_assemble.c \
               clients/dapple/common.c
 CLIENT_C   := $(filter-out clients/dapple/compare_main.c clients/dapple/cmd_compare.c clients/dapple/cmd_assemble.c,\
@@ -72,7 +79,7 @@ PORT       ?= 8080
 
 .PHONY: all deps test-deps run test bench bench-deps clean
 
-all: $(DAPPLED) $(DAPPLE) $(DAPPLE_CMP) $(TESTBIN) $(IMGSTAT)
+all: $(DAPPLED) $(DAPPLE) $(DAPPLE_CMP) $(TESTBIN) $(IMGSTAT) $(OIIO_MOD)
 
 deps:
 	@missing=""; \
@@ -91,6 +98,18 @@ $(BUILD)/libdapple_core.a: $(CORE_OBJ)
 	@mkdir -p $(@D)
 	ar rcs $@ $^
 
+# Beside the binaries, where core/io/image.c looks for it first.
+$(OIIO_MOD): $(OIIO_OBJ)
+	$(CXX) -shared -o $@ $^ $(OIIO_LIBS) -lstdc++ -lm -pthread $(SANFLAGS)
+
+$(BUILD)/pic/%.o: %.cpp
+	@mkdir -p $(@D)
+	$(CXX) $(CXXFLAGS_ALL) -fPIC -fvisibility=hidden -c $< -o $@
+
+$(BUILD)/pic/%.o: %.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_ALL) -fPIC -fvisibility=hidden -c $< -o $@
+
 $(DAPPLED): $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $(SERVER_OBJ) $(API_OBJ) $(WEB_OBJ) $(BUILD)/libdapple_core.a $(CLIENT_LIBS) $(LDLIBS_ALL)
 
@@ -107,11 +126,11 @@ $(WEB_OBJ): $(BUILD)/gen/web_page.c
 
 # The `dapple` client: libcurl, cJSON, and core's scene-file reader for `dapple
 # scene push` (from libdapple_core.a). --as-needed: none of the server's libraries
-# it does not call (OpenImageIO, libmicrohttpd) is loaded at its start.
+# it does not call (libmicrohttpd) is loaded at its start.
 $(DAPPLE): $(CLIENT_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ -Wl,--as-needed $(CLIENT_OBJ) $(BUILD)/libdapple_core.a $(CLIENT_LIBS) $(LDLIBS_ALL)
 
-# dapple-compare: core's image reader (OpenImageIO).
+# dapple-compare: core's image reader (the OpenImageIO module).
 $(DAPPLE_CMP): $(COMPARE_OBJ) $(BUILD)/libdapple_core.a
 	$(CC) -o $@ $(COMPARE_OBJ) $(BUILD)/libdapple_core.a $(LDLIBS_ALL)
 
@@ -198,7 +217,7 @@ EMBREE_CFLAGS  = $(if $(EMBREE_OK),-DDP_HAVE_EMBREE $(shell pkg-config --cflags 
 EMBREE_LIBS    = $(if $(EMBREE_OK),$(shell pkg-config --libs embree3 2>/dev/null || echo -lembree3))
 
 bench: deps bench-deps
-	@$(MAKE) --no-print-directory $(DAPPLED) $(BENCHBIN) $(HTTPLOAD)
+	@$(MAKE) --no-print-directory $(DAPPLED) $(BENCHBIN) $(HTTPLOAD) $(OIIO_MOD)
 	DAPPLED=$(abspath $(DAPPLED)) BENCH=$(abspath $(BENCHBIN)) HTTPLOAD=$(abspath $(HTTPLOAD)) \
 	  QUICK=$(QUICK) BENCH_ONLY=$(BENCH_ONLY) BENCH_OUT=$(abspath $(BUILD))/bench bash tests/bench/run.sh
 
@@ -240,4 +259,4 @@ clean:
 
 include tests/fuzz/fuzz.mk
 
--include $(CORE_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(CLIENT_OBJ:.o=.d) $(COMPARE_OBJ:.o=.d) $(WEB_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)
+-include $(CORE_OBJ:.o=.d) $(OIIO_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(CLIENT_OBJ:.o=.d) $(COMPARE_OBJ:.o=.d) $(WEB_OBJ:.o=.d) $(API_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(BENCH_OBJ:.o=.d)

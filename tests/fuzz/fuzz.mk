@@ -4,8 +4,9 @@
 #   make fuzz-smoke   the same for ~10 s each with a fixed seed (CI)
 #   make fuzz-build   only build them
 #
-# The core, api and fuzz sources are compiled with clang (core/io/image.cpp with
-# clang++: the render-request target needs its format names) into
+# The core, api and fuzz sources are compiled with clang (core/io/image_oiio.cpp
+# with clang++, linked in: image.c is built with DP_IMAGE_LINKED, so a texture a
+# fuzzed scene names is decoded as dappled decodes it, without the module) into
 # build/fuzz/obj, apart from the gcc build in build/. Needs clang and
 # libclang-rt-14-dev (libFuzzer, ASan, UBSan runtimes): `make fuzz-deps`
 # apt-gets them as root.
@@ -23,7 +24,7 @@ FZ_SAN       := -fsanitize=address,undefined -fno-sanitize-recover=undefined -fn
 FZ_COMMON    := -O1 -g -Wall -Wextra -pthread -ffp-contract=off -MMD -MP $(FZ_SAN) -fsanitize=fuzzer-no-link
 FZ_CFLAGS     = -std=c11 -D_DEFAULT_SOURCE -I. $(FZ_COMMON) $(PKG_CFLAGS)
 FZ_CXXFLAGS   = -std=c++17 -I. $(FZ_COMMON) $(PKG_CFLAGS)
-FZ_LIB_SRC   := $(CORE_C) $(CORE_CXX) $(API_C) tests/fuzz/fz_entry.c
+FZ_LIB_SRC   := $(CORE_C) $(CORE_CXX) core/io/image_oiio.cpp $(API_C) tests/fuzz/fz_entry.c
 FZ_LIB_OBJ   := $(patsubst %.cpp,$(FZ_OBJDIR)/%.o,$(FZ_LIB_SRC:%.c=$(FZ_OBJDIR)/%.o))
 
 .PHONY: fuzz fuzz-smoke fuzz-build fuzz-deps
@@ -53,7 +54,9 @@ $(FZ_BUILD)/libfz.a: $(FZ_LIB_OBJ)
 	ar rcs $@ $^
 
 $(FZ_BUILD)/fuzz_%: $(FZ_OBJDIR)/tests/fuzz/fuzz_%.o $(FZ_BUILD)/libfz.a
-	$(FZ_CXX) -fsanitize=fuzzer $(FZ_SAN) -o $@ $< $(FZ_BUILD)/libfz.a $(PKG_LIBS) -lm -pthread
+	$(FZ_CXX) -fsanitize=fuzzer $(FZ_SAN) -o $@ $< $(FZ_BUILD)/libfz.a $(OIIO_LIBS) $(PKG_LIBS) -lm -pthread
+
+$(FZ_OBJDIR)/core/io/image.o: FZ_CFLAGS += -DDP_IMAGE_LINKED
 
 $(FZ_OBJDIR)/%_avx2.o: ISAFLAGS = $(ISA_AVX2)
 $(FZ_OBJDIR)/%_avx512.o: ISAFLAGS = $(ISA_AVX512)

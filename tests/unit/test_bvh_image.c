@@ -112,6 +112,70 @@ TEST(images_round_trip_with_metadata)
     CHECK(dp_image_write("/nonexistent-dir/x.png", DP_IMG_PNG, 6, 4, 1, px, NULL, 0, &err) == DP_ERR_IO);
 }
 
+/* Whether this process has a library whose path contains `name` mapped (/proc/self/maps). */
+static int mapped(const char *name)
+{
+    FILE *f = fopen("/proc/self/maps", "r");
+    char line[1024];
+    int found = 0;
+    while (f && !found && fgets(line, sizeof line, f))
+        found = strstr(line, name) != NULL;
+    if (f)
+        fclose(f);
+    return found;
+}
+
+/* PFM is written without the OpenImageIO module, which is loaded only by the
+ * first image that needs it; without the module every other image call fails
+ * with DP_ERR_IO naming why, and nothing else is lost. (Each test is its own
+ * process, so the module is not loaded yet here.) */
+TEST(only_images_that_need_it_load_the_openimageio_module)
+{
+    CHECK(!mapped("libOpenImageIO"));
+    CHECK(setenv("DAPPLE_IMAGE_MODULE", "/nonexistent-dir/libdapple_oiio.so", 1) == 0);
+    float px[3 * 2] = {0.0f, 0.25f, 0.5f, 0.75f, 1.0f, 2.0f};
+    unsigned char *mem;
+    size_t len;
+    dp_error err;
+    CHECK(dp_image_encode(DP_IMG_PFM, 3, 2, 1, px, NULL, 0, &mem, &len, &err) == DP_OK);
+    /* header, then the rows bottom to top */
+    const char *hdr = "Pf\n3 2\n-1.0\n";
+    CHECK(len == strlen(hdr) + sizeof px && memcmp(mem, hdr, strlen(hdr)) == 0);
+    CHECK(memcmp(mem + strlen(hdr), px + 3, 3 * sizeof(float)) == 0 && memcmp(mem + strlen(hdr) + 12, px, 12) == 0);
+    free(mem);
+    CHECK(dp_image_encode(DP_IMG_PNG, 3, 2, 1, px, NULL, 0, &mem, &len, &err) == DP_ERR_IO);
+    CHECK(mem == NULL && len == 0 && strcmp(err.field, "output") == 0);
+    CHECK_MSG(strstr(err.message, "OpenImageIO") && strstr(err.message, "/nonexistent-dir/libdapple_oiio.so"),
+              "message: %s", err.message);
+    float *back = (float *)1;
+    int w, h, c;
+    CHECK(dp_image_read("/tmp/x.png", &w, &h, &c, &back, &err) == DP_ERR_IO && back == NULL);
+    CHECK(strcmp(err.field, "input") == 0);
+    float *values = (float *)1;
+    CHECK(dp_image_decode_channel("x", 1, "a.png", -1, 1, 64, 4096, &w, &h, &values, "geometry[0].alpha_texture",
+                                  &err) == DP_ERR_IO);
+    CHECK(values == NULL && strcmp(err.field, "geometry[0].alpha_texture") == 0);
+    /* a bad image is still refused before the module is asked */
+    CHECK(dp_image_encode(DP_IMG_PNG, 0, 2, 1, px, NULL, 0, &mem, &len, &err) == DP_ERR_INVALID);
+    CHECK(!mapped("libOpenImageIO"));
+}
+
+/* Found beside the running binary (as the build puts it), the module is
+ * loaded by the first PNG and stays. */
+TEST(the_openimageio_module_beside_the_binary_is_loaded_by_the_first_png)
+{
+    CHECK(unsetenv("DAPPLE_IMAGE_MODULE") == 0);
+    CHECK(!mapped("libOpenImageIO"));
+    float px[4] = {0.0f, 0.5f, 1.0f, 0.25f};
+    unsigned char *mem;
+    size_t len;
+    dp_error err;
+    CHECK(dp_image_encode(DP_IMG_PNG, 2, 2, 1, px, NULL, 0, &mem, &len, &err) == DP_OK);
+    CHECK(len > 8 && memcmp(mem, "\x89PNG", 4) == 0);
+    free(mem);
+    CHECK(mapped("libdapple_oiio.so") && mapped("libOpenImageIO"));
+}
+
 /* Runs a shell command, capturing stdout+stderr into out; returns the exit status. */
 static int run(const char *cmd, char *out, size_t n)
 {

@@ -1,16 +1,15 @@
-/* image.cpp - the C interface of image.h over OpenImageIO 2.4.
+/* image_oiio.cpp - the OpenImageIO module (image_oiio.h): PNG, EXR and TIFF
+ * encoding and every image read, over OpenImageIO 2.4, built into
+ * build/libdapple_oiio.so and loaded by core/io/image.c on first use.
  *
  * The project's only C++: OIIO is a C++ library, so every exception and OIIO type
- * stays on this side of the extern "C" line. Every file is encoded in memory first
- * and then written by us, because OIIO 2.4's PNG writer ignores failed writes (a
- * full disk gives a truncated file and success) and so that encode and write give
- * the same bytes. PFM is built by hand: OIIO 2.4's pnm writer cannot write PFM. */
-#include "image.h"
+ * stays on this side of the extern "C" line. Files are encoded in memory (image.c
+ * writes them); the caller's image is already checked (image.c's check()). */
+#include "image_oiio.h"
 
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
 
-#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -22,7 +21,6 @@
 #include <vector>
 
 #include <strings.h>
-#include <sys/stat.h>
 #include <unistd.h>
 
 using namespace OIIO;
@@ -35,7 +33,7 @@ struct Img {
     int w, h, c, nmeta;
     const float *px;
     const dp_kv *meta;
-    size_t n; /* samples: w * h * c, set by check() */
+    size_t n; /* samples: w * h * c */
 };
 
 /* Linear value to an 8-bit sRGB code; NaN and negatives give 0. */
@@ -65,43 +63,6 @@ const float *srgb_decode_table()
 
 /* Alpha channel index for a channel count, or -1; alpha never gets the sRGB curve. */
 int alpha_index(int c) { return c == 4 ? 3 : c == 2 ? 1 : -1; }
-
-/* Validates the caller's image; fills im.n. Errors are DP_ERR_INVALID on field "output". */
-dp_status check(Img &im, dp_error *err)
-{
-    if (im.fmt < DP_IMG_PNG || im.fmt >= DP_IMG_UNKNOWN)
-        return dp_fail(err, DP_ERR_INVALID, "output", "unknown image format %d", (int)im.fmt);
-    if (im.w <= 0 || im.h <= 0 || im.c < 1 || im.c > 4 || !im.px)
-        return dp_fail(err, DP_ERR_INVALID, "output", "bad image %dx%d, %d channels", im.w, im.h, im.c);
-    if (im.fmt == DP_IMG_PFM && im.c != 1 && im.c != 3)
-        return dp_fail(err, DP_ERR_INVALID, "output", "PFM holds 1 or 3 channels, not %d", im.c);
-    if ((size_t)im.w > SIZE_MAX / sizeof(float) / 4 / (size_t)im.h)
-        return dp_fail(err, DP_ERR_INVALID, "output", "image %dx%d is too large", im.w, im.h);
-    if (im.nmeta < 0 || (im.nmeta > 0 && !im.meta))
-        return dp_fail(err, DP_ERR_INVALID, "output", "bad metadata list");
-    for (int i = 0; i < im.nmeta; i++)
-        if (!im.meta[i].key || !im.meta[i].key[0] || !im.meta[i].value)
-            return dp_fail(err, DP_ERR_INVALID, "output", "metadata entry %d lacks key or value", i);
-    im.n = (size_t)im.w * (size_t)im.h * (size_t)im.c;
-    return DP_OK;
-}
-
-/* The whole PFM file: rows bottom to top as the format demands, host byte order (the sign of
- * the scale line says which). No metadata: PFM has nowhere to put it. */
-std::vector<unsigned char> pfm_bytes(const Img &im)
-{
-    const uint16_t probe = 1;
-    bool little = *(const unsigned char *)&probe == 1;
-    char hdr[64];
-    int len = snprintf(hdr, sizeof hdr, "%s\n%d %d\n%s\n", im.c == 1 ? "Pf" : "PF", im.w, im.h,
-                       little ? "-1.0" : "1.0");
-    size_t row = (size_t)im.w * (size_t)im.c * sizeof(float);
-    std::vector<unsigned char> out((size_t)len + row * (size_t)im.h);
-    memcpy(out.data(), hdr, (size_t)len);
-    for (int y = 0; y < im.h; y++)
-        memcpy(out.data() + len + row * (size_t)y, im.px + (size_t)(im.h - 1 - y) * im.w * im.c, row);
-    return out;
-}
 
 /* Writes through a created OIIO writer to name, or to proxy if non-NULL. */
 dp_status write_oiio(ImageOutput &out, const std::string &name, const Img &im, Filesystem::IOProxy *proxy,
@@ -156,10 +117,6 @@ struct TempFile {
  * else through a mkstemp file in /tmp that is always removed. */
 dp_status encode_bytes(const Img &im, std::vector<unsigned char> &bytes, dp_error *err)
 {
-    if (im.fmt == DP_IMG_PFM) {
-        bytes = pfm_bytes(im);
-        return DP_OK;
-    }
     auto io = ImageOutput::create(im.fmt == DP_IMG_PNG ? "png" : im.fmt == DP_IMG_EXR ? "openexr" : "tiff");
     if (!io)
         return dp_fail(err, DP_ERR_IO, "output", "no writer: %s", OIIO::geterror().c_str());
@@ -197,84 +154,15 @@ dp_status caught(dp_error *err, const char *field)
     }
 }
 
-} // namespace
-
-/* Name to format, case-insensitive. */
-dp_image_format dp_image_format_from_name(const char *name)
+/* PNG, EXR or TIFF bytes of a checked image (image_oiio.h). */
+dp_status oiio_encode(dp_image_format fmt, int width, int height, int channels, const float *pixels,
+                      const dp_kv *meta, int nmeta, unsigned char **out, size_t *outlen, dp_error *err)
 {
-    static const struct { const char *name; dp_image_format fmt; } names[] = {
-        {"png", DP_IMG_PNG}, {"exr", DP_IMG_EXR}, {"tiff", DP_IMG_TIFF}, {"tif", DP_IMG_TIFF}, {"pfm", DP_IMG_PFM}};
-    for (const auto &n : names)
-        if (name && !strcasecmp(name, n.name))
-            return n.fmt;
-    return DP_IMG_UNKNOWN;
-}
-
-/* Only the last path component's extension counts, so "a.png/b" is unknown. */
-dp_image_format dp_image_format_from_path(const char *path)
-{
-    if (!path)
-        return DP_IMG_UNKNOWN;
-    const char *slash = strrchr(path, '/');
-    const char *dot = strrchr(slash ? slash + 1 : path, '.');
-    return dot ? dp_image_format_from_name(dot + 1) : DP_IMG_UNKNOWN;
-}
-
-/* MIME type; a generic one for DP_IMG_UNKNOWN so that callers never get NULL. */
-const char *dp_image_mime(dp_image_format fmt)
-{
-    switch (fmt) {
-    case DP_IMG_PNG: return "image/png";
-    case DP_IMG_EXR: return "image/x-exr";
-    case DP_IMG_TIFF: return "image/tiff";
-    case DP_IMG_PFM: return "image/x-portable-floatmap";
-    default: return "application/octet-stream";
-    }
-}
-
-/* On failure removes the file once opened, unless it is not a regular file (say /dev/stdout). */
-dp_status dp_image_write(const char *path, dp_image_format fmt, int width, int height, int channels,
-                         const float *pixels, const dp_kv *meta, int nmeta, dp_error *err)
-{
-    Img im = {fmt, width, height, channels, nmeta, pixels, meta, 0};
+    Img im = {fmt, width, height, channels, nmeta, pixels, meta, (size_t)width * (size_t)height * (size_t)channels};
     try {
         std::vector<unsigned char> bytes;
-        dp_status st;
-        if (!path || !path[0])
-            return dp_fail(err, DP_ERR_INVALID, "output", "no output path");
-        if ((st = check(im, err)) != DP_OK || (st = encode_bytes(im, bytes, err)) != DP_OK)
-            return st;
-        FILE *f = fopen(path, "wb");
-        if (!f)
-            return dp_fail(err, DP_ERR_IO, "output", "cannot open %s: %s", path, strerror(errno));
-        struct stat sb;
-        bool regular = fstat(fileno(f), &sb) == 0 && S_ISREG(sb.st_mode);
-        bool ok = fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size() && fflush(f) == 0;
-        int e = errno; // fclose of a failed stream may overwrite the useful errno
-        if (fclose(f) == 0 && ok)
-            return DP_OK;
-        st = dp_fail(err, DP_ERR_IO, "output", "cannot write %s: %s", path, strerror(ok ? errno : e));
-        if (regular)
-            unlink(path);
-        return st;
-    } catch (...) {
-        return caught(err, "output");
-    }
-}
-
-/* Exactly the bytes dp_image_write puts in the file. */
-dp_status dp_image_encode(dp_image_format fmt, int width, int height, int channels, const float *pixels,
-                          const dp_kv *meta, int nmeta, unsigned char **out, size_t *outlen, dp_error *err)
-{
-    Img im = {fmt, width, height, channels, nmeta, pixels, meta, 0};
-    try {
-        std::vector<unsigned char> bytes;
-        dp_status st;
-        if (!out || !outlen)
-            return dp_fail(err, DP_ERR_INVALID, "output", "no output buffer");
-        *out = nullptr;
-        *outlen = 0;
-        if ((st = check(im, err)) != DP_OK || (st = encode_bytes(im, bytes, err)) != DP_OK)
+        dp_status st = encode_bytes(im, bytes, err);
+        if (st != DP_OK)
             return st;
         if (!(*out = (unsigned char *)malloc(bytes.size())))
             return dp_fail(err, DP_ERR_NOMEM, "output", "out of memory for %zu bytes", bytes.size());
@@ -287,8 +175,7 @@ dp_status dp_image_encode(dp_image_format fmt, int width, int height, int channe
 }
 
 /* Reads subimage 0 as float; only 8-bit PNG is taken as sRGB-encoded, other input as linear. */
-dp_status dp_image_read(const char *path, int *width, int *height, int *channels, float **pixels,
-                        dp_error *err)
+dp_status oiio_read(const char *path, int *width, int *height, int *channels, float **pixels, dp_error *err)
 {
     float *px = nullptr;
     try {
@@ -336,9 +223,9 @@ dp_status dp_image_read(const char *path, int *width, int *height, int *channels
 }
 
 /* One channel of an image in memory; see image.h. */
-dp_status dp_image_decode_channel(const void *data, size_t size, const char *name, int channel, int need_alpha,
-                                  unsigned max_side, size_t max_texels, int *w, int *h, float **values,
-                                  const char *field, dp_error *err)
+dp_status oiio_decode_channel(const void *data, size_t size, const char *name, int channel, int need_alpha,
+                              unsigned max_side, size_t max_texels, int *w, int *h, float **values, const char *field,
+                              dp_error *err)
 {
     float *px = nullptr;
     try {
@@ -403,7 +290,7 @@ dp_status dp_image_decode_channel(const void *data, size_t size, const char *nam
 
 /* Exact (case-sensitive) key; non-string attributes come formatted by OIIO. A value that does not
  * fit is DP_ERR_INVALID rather than silently cut (buf still holds the truncated text). */
-dp_status dp_image_read_meta(const char *path, const char *key, char *buf, size_t bufsize, dp_error *err)
+dp_status oiio_read_meta(const char *path, const char *key, char *buf, size_t bufsize, dp_error *err)
 {
     try {
         if (!path || !key || !buf || bufsize == 0)
@@ -424,4 +311,13 @@ dp_status dp_image_read_meta(const char *path, const char *key, char *buf, size_
     } catch (...) {
         return caught(err, "input");
     }
+}
+
+} // namespace
+
+/* The module's entry point (image_oiio.h); the only symbol it exports. */
+extern "C" __attribute__((visibility("default"))) const dp_oiio_api *dp_oiio_module(void)
+{
+    static const dp_oiio_api api = {DP_OIIO_ABI, oiio_encode, oiio_read, oiio_decode_channel, oiio_read_meta};
+    return &api;
 }
