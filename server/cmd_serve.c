@@ -402,6 +402,18 @@ static int parse_flags(int argc, char **argv, srv_config *c)
     return -1;
 }
 
+/* The image module's load, off the threads that answer requests (and joined
+ * at exit, so that no load is under way while the process ends). */
+static void *preload_images(void *arg)
+{
+    (void)arg;
+    dp_thread_background(10);
+    if (!dp_image_preload())
+        srv_log("warn", NULL, "image support (OpenImageIO) is not available: PNG, EXR and TIFF answers and "
+                              "textures will fail; PFM and JSON work");
+    return NULL;
+}
+
 /* Maps a start-up prefiltered scene file and lists it ready under its content
  * id (as a PUT would). Returns 0 or -1 (logged). */
 static int load_prefiltered(srv *s, const char *path)
@@ -559,6 +571,8 @@ int srv_cmd_serve(int argc, char **argv)
     int v6 = strchr(s->cfg.host, ':') != NULL;
     printf("dappled: listening on http://%s%s%s:%d\n", v6 ? "[" : "", s->cfg.host, v6 ? "]" : "", s->port);
     fflush(stdout);
+    pthread_t preload;
+    const int preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
     if (!s->cfg.no_default_scene)
         load_default(s);
     for (int i = 0; i < s->cfg.nscenes; i++)
@@ -569,6 +583,8 @@ int srv_cmd_serve(int argc, char **argv)
         ;
     srv_log("info", NULL, "signal %d: shutting down (drain %.1f s)", sig, s->cfg.drain_seconds);
     drain(s, &sigs);
+    if (preloading)
+        pthread_join(preload, NULL);
     rc = 0;
 out:
     if (s->watch && srv_watch_count(s->watch) > 0) {

@@ -135,6 +135,16 @@ static const dp_oiio_api *oiio_api(dp_error *err, const char *field)
 }
 #endif
 
+int dp_image_preload(void)
+{
+#ifdef DP_IMAGE_LINKED
+    return 1;
+#else
+    pthread_once(&oiio_once, oiio_load);
+    return oiio_loaded != NULL;
+#endif
+}
+
 /* ---- writing ---- */
 
 /* Validates the caller's image. Errors are DP_ERR_INVALID on field "output". */

@@ -29,6 +29,14 @@ typedef struct dp_kv {
     const char *value;
 } dp_kv;
 
+/* Loads the OpenImageIO module (core/io/image_oiio.h) now rather than at the
+ * first image that needs it, which is where every other call here loads it
+ * (PFM output never does). A daemon calls it from a background thread at
+ * start, so that its first PNG answer does not wait the 0.4-0.5 s the load
+ * takes. Returns 1 if the module is loaded; 0 if it cannot be, and then the
+ * calls that need it fail naming why. Safe from any thread, any number of times. */
+int dp_image_preload(void);
+
 /* Parses "png", "exr", "tiff"/"tif", "pfm" (case-insensitive). Returns DP_IMG_UNKNOWN otherwise. */
 dp_image_format dp_image_format_from_name(const char *name);
 

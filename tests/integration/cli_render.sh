@@ -65,6 +65,20 @@ check "cli_render_with_equals_succeeds" [ -s "$T_TMP/eq.pfm" ]
 "$DAPPLED" render "$SCENE" --output-file "$T_TMP/sp.pfm" --effect shadow --width 40 --height 30 --spp 2 \
     --rays 4 --seed 7 --light 0 --threads 1 >/dev/null 2>>"$T_TMP/cli.err"
 check "cli_equals_and_space_forms_render_the_same" cmp -s "$T_TMP/eq.pfm" "$T_TMP/sp.pfm"
+# OpenImageIO's module and its ~260 libraries load only for an image that
+# needs them (README, Set-up): the loader's own log (LD_DEBUG) says which.
+LD_DEBUG=files "$DAPPLED" render "$SCENE" -o "$T_TMP/ld.pfm" --width=8 --height=8 --spp=1 --rays=1 \
+    >/dev/null 2>"$T_TMP/ld-pfm.err"
+check "pfm_render_loads_no_openimageio" bash -c "[ -s '$T_TMP/ld.pfm' ] && ! grep -q 'file=libOpenImageIO' '$T_TMP/ld-pfm.err'"
+LD_DEBUG=files "$DAPPLED" prefilter "$SCENE" -o "$T_TMP/ld.dapple" >/dev/null 2>"$T_TMP/ld-pf.err"
+check "prefilter_loads_no_openimageio" bash -c "[ -s '$T_TMP/ld.dapple' ] && ! grep -q 'file=libOpenImageIO' '$T_TMP/ld-pf.err'"
+LD_DEBUG=files "$DAPPLED" render "$SCENE" -o "$T_TMP/ld.png" --width=8 --height=8 --spp=1 --rays=1 \
+    >/dev/null 2>"$T_TMP/ld-png.err"
+check "png_render_loads_the_module_beside_dappled" bash -c "grep -q 'file=/.*/libdapple_oiio.so .*dynamically loaded by' '$T_TMP/ld-png.err' && grep -q 'file=libOpenImageIO' '$T_TMP/ld-png.err'"
+rc=0
+DAPPLE_IMAGE_MODULE=/nonexistent/libdapple_oiio.so "$DAPPLED" render "$SCENE" -o "$T_TMP/nomod.png" --width=8 \
+    --height=8 --spp=1 --rays=1 >/dev/null 2>"$T_TMP/nomod.err" || rc=$?
+check "png_without_the_module_exits_1_naming_it" bash -c "[ $rc = 1 ] && grep -q 'OpenImageIO) is not available: /nonexistent/libdapple_oiio.so' '$T_TMP/nomod.err' && [ ! -e '$T_TMP/nomod.png' ]"
 CODE=$(curl -s -o "$T_TMP/http.pfm" -w '%{http_code}' -H 'Content-Type: application/json' \
     --data-binary "{\"scene\":\"small\",$R,\"format\":\"pfm\"}" "$S_URL/v1/renders")
 check "http_pfm_render_200" [ "$CODE" = 200 ]

@@ -44,13 +44,12 @@ check post_wait_new_scene_201_ready [ "$CODE" = 201 -a "$(jget state)" = ready ]
 req GET "$U/v1/scenes"
 check list_has_three_scenes [ "$CODE" = 200 -a "$(grep -o '"state":"ready"' "$BODY" | wc -l)" = 3 ]
 
-# Renders. OpenImageIO's module (and its libraries) is loaded by the first
-# image that needs it, not at start: a PFM or JSON render does not.
-post_json "$U/v1/renders" '{"scene":"small","effect":"shadow","width":8,"height":8,"spp":1,"rays":1,"format":"pfm"}'
-check render_pfm_before_any_png [ "$CODE" = 200 ] && check pfm_render_loads_no_openimageio bash -c "! grep -q libOpenImageIO /proc/$S_PID/maps"
+# Renders. The daemon loads OpenImageIO's module (and its libraries) in the
+# background once it listens, with no request asking (README, Set-up).
+for i in $(seq 1 200); do grep -q libdapple_oiio.so /proc/$S_PID/maps && break; sleep 0.05; done
+check daemon_loads_the_openimageio_module_by_itself bash -c "grep -q libdapple_oiio.so /proc/$S_PID/maps && grep -q libOpenImageIO /proc/$S_PID/maps"
 post_json "$U/v1/renders" '{"scene":"small","effect":"shadow","width":32,"height":24,"spp":1,"rays":4}'
 check render_post_png [ "$CODE" = 200 ] && check render_png_magic is_png "$BODY"
-check png_render_loaded_the_openimageio_module bash -c "grep -q libdapple_oiio.so /proc/$S_PID/maps && grep -q libOpenImageIO /proc/$S_PID/maps"
 check render_content_type_png grep -qi '^content-type: image/png' "$HDRS"
 STATS=$(header X-Dapple-Stats)
 check stats_header_fields bash -c "for k in render_seconds camera_rays shadow_rays node_visits triangle_tests terminated_at_nodes plan; do echo '$STATS' | grep -q \"\\\"\$k\\\":\" || exit 1; done"
