@@ -2,7 +2,11 @@
  * or source file contains argv[1], else $DAPPLE_TEST_FILTER) each in a forked
  * child, prints one line per test and closes with "N passed, N failed". A
  * filter that matches no test, or a test that did not fit in the registry,
- * fails the run: a typo or a full table must not pass for a green suite. */
+ * fails the run: a typo or a full table must not pass for a green suite.
+ * The OpenImageIO module is loaded once before the forks (each child would
+ * otherwise load it again: 0.45 s a test that touches an image); a TEST_FRESH
+ * test runs in the runner executed anew ($DAPPLE_TEST_FRESH names it), which
+ * loads nothing first. */
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -11,6 +15,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "core/io/image.h"
 #include "test.h"
 
 #define MAX_TESTS 1024
@@ -18,6 +23,7 @@
 static struct {
     const char *name, *file;
     t_fn fn;
+    int fresh; /* TEST_FRESH */
 } tests[MAX_TESTS];
 static int ntests;
 static int nlost; /* registrations past MAX_TESTS */
@@ -32,18 +38,15 @@ void t_register(const char *name, const char *file, t_fn fn)
     tests[ntests].name = name;
     tests[ntests].file = file;
     tests[ntests].fn = fn;
+    tests[ntests].fresh = 0;
     ntests++;
 }
 
-void t_fail(const char *file, int line, const char *fmt, ...)
+void t_register_fresh(const char *name, const char *file, t_fn fn)
 {
-    va_list ap;
-    va_start(ap, fmt);
-    fprintf(stderr, "    %s:%d: ", file, line);
-    vfprintf(stderr, fmt, ap);
-    fprintf(stderr, "\n");
-    va_end(ap);
-    failed_here = 1;
+    t_register(name, file, fn);
+    if (ntests > 0 && tests[ntests - 1].fn == fn)
+        tests[ntests - 1].fresh = 1;
 }
 
 int t_failed(void) { return failed_here; }
@@ -60,13 +63,45 @@ void t_cleanup(t_fn fn)
 }
 
 
+/* Runs test i in this process; its exit status. */
+static int run_here(int i)
+{
+    failed_here = 0;
+    tests[i].fn();
+    while (ncleanups > 0)
+        cleanups[--ncleanups]();
+    fflush(stdout);
+    fflush(stderr);
+    return failed_here ? 1 : 0;
+}
+
+void t_fail(const char *file, int line, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "    %s:%d: ", file, line);
+    vfprintf(stderr, fmt, ap);
+    fprintf(stderr, "\n");
+    va_end(ap);
+    failed_here = 1;
+}
+
 int main(int argc, char **argv)
 {
+    const char *fresh = getenv("DAPPLE_TEST_FRESH");
+    if (fresh) { /* the runner executed anew for one TEST_FRESH test */
+        for (int i = 0; i < ntests; i++)
+            if (tests[i].fresh && !strcmp(tests[i].name, fresh))
+                return run_here(i);
+        fprintf(stderr, "no TEST_FRESH test named \"%s\"\n", fresh);
+        return 1;
+    }
     const char *filter = argc > 1 ? argv[1] : getenv("DAPPLE_TEST_FILTER");
     if (filter && !filter[0])
         filter = NULL;
     int passed = 0, failed = 0, matched = 0;
     setvbuf(stdout, NULL, _IOLBF, 0);
+    (void)dp_image_preload(); /* a failure shows in the tests that need it */
     if (nlost) {
         printf("FAIL registry: %d tests past MAX_TESTS (%d) were not registered\n", nlost, MAX_TESTS);
         failed++;
@@ -81,13 +116,13 @@ int main(int argc, char **argv)
         fflush(stderr);
         pid_t pid = fork();
         if (pid == 0) {
-            failed_here = 0;
-            tests[i].fn();
-            while (ncleanups > 0)
-                cleanups[--ncleanups]();
-            fflush(stdout);
-            fflush(stderr);
-            _exit(failed_here ? 1 : 0);
+            if (tests[i].fresh) {
+                setenv("DAPPLE_TEST_FRESH", tests[i].name, 1);
+                execv("/proc/self/exe", argv);
+                fprintf(stderr, "    cannot execute the runner again for %s\n", tests[i].name);
+                _exit(1);
+            }
+            _exit(run_here(i));
         }
         int status = 0;
         waitpid(pid, &status, 0);

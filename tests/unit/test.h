@@ -8,6 +8,10 @@
 
 typedef void (*t_fn)(void);
 void t_register(const char *name, const char *file, t_fn fn);
+/* A test that needs a process of its own from the start (TEST_FRESH): the
+ * runner executes itself for it instead of forking, so it sees nothing the
+ * runner loaded first (the OpenImageIO module, main.c). */
+void t_register_fresh(const char *name, const char *file, t_fn fn);
 void t_fail(const char *file, int line, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 int t_failed(void);
 /* Registrations refused because the registry was full (the run fails if any). */
@@ -21,6 +25,14 @@ void t_cleanup(t_fn fn);
     __attribute__((constructor)) static void register_##name(void)           \
     {                                                                        \
         t_register(#name, __FILE__, test_##name);                            \
+    }                                                                        \
+    static void test_##name(void)
+
+#define TEST_FRESH(name)                                                     \
+    static void test_##name(void);                                           \
+    __attribute__((constructor)) static void register_##name(void)           \
+    {                                                                        \
+        t_register_fresh(#name, __FILE__, test_##name);                      \
     }                                                                        \
     static void test_##name(void)
 

@@ -127,9 +127,9 @@ static int mapped(const char *name)
 
 /* PFM is written without the OpenImageIO module, which is loaded only by the
  * first image that needs it; without the module every other image call fails
- * with DP_ERR_IO naming why, and nothing else is lost. (Each test is its own
- * process, so the module is not loaded yet here.) */
-TEST(only_images_that_need_it_load_the_openimageio_module)
+ * with DP_ERR_IO naming why, and nothing else is lost. (A fresh process: the
+ * runner loads the module before it forks the other tests.) */
+TEST_FRESH(only_images_that_need_it_load_the_openimageio_module)
 {
     CHECK(!mapped("libOpenImageIO"));
     CHECK(setenv("DAPPLE_IMAGE_MODULE", "/nonexistent-dir/libdapple_oiio.so", 1) == 0);
@@ -162,7 +162,7 @@ TEST(only_images_that_need_it_load_the_openimageio_module)
 
 /* Found beside the running binary (as the build puts it), the module is
  * loaded by the first PNG and stays. */
-TEST(the_openimageio_module_beside_the_binary_is_loaded_by_the_first_png)
+TEST_FRESH(the_openimageio_module_beside_the_binary_is_loaded_by_the_first_png)
 {
     CHECK(unsetenv("DAPPLE_IMAGE_MODULE") == 0);
     CHECK(!mapped("libOpenImageIO"));
