@@ -135,15 +135,7 @@ static const dp_oiio_api *oiio_api(dp_error *err, const char *field)
 }
 #endif
 
-int dp_image_preload(void)
-{
-#ifdef DP_IMAGE_LINKED
-    return 1;
-#else
-    pthread_once(&oiio_once, oiio_load);
-    return oiio_loaded != NULL;
-#endif
-}
+int dp_image_preload(void) { return oiio_api(NULL, "") != NULL; }
 
 /* ---- writing ---- */
 

@@ -2,7 +2,7 @@
  * encoding and every image read, over OpenImageIO 2.4, built into
  * build/libdapple_oiio.so and loaded by core/io/image.c on first use.
  *
- * The project's only C++: OIIO is a C++ library, so every exception and OIIO type
+ * OIIO is a C++ library, so every exception and OIIO type
  * stays on this side of the extern "C" line. Files are encoded in memory (image.c
  * writes them); the caller's image is already checked (image.c's check()). */
 #include "image_oiio.h"

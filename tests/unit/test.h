@@ -20,21 +20,17 @@ int t_lost(void);
  * files); at most 8 a test. */
 void t_cleanup(t_fn fn);
 
-#define TEST(name)                                                           \
+/* A test function and the constructor that registers it with `reg`. */
+#define T_DEFINE(name, reg)                                                  \
     static void test_##name(void);                                           \
     __attribute__((constructor)) static void register_##name(void)           \
     {                                                                        \
-        t_register(#name, __FILE__, test_##name);                            \
+        reg(#name, __FILE__, test_##name);                                   \
     }                                                                        \
     static void test_##name(void)
 
-#define TEST_FRESH(name)                                                     \
-    static void test_##name(void);                                           \
-    __attribute__((constructor)) static void register_##name(void)           \
-    {                                                                        \
-        t_register_fresh(#name, __FILE__, test_##name);                      \
-    }                                                                        \
-    static void test_##name(void)
+#define TEST(name) T_DEFINE(name, t_register)
+#define TEST_FRESH(name) T_DEFINE(name, t_register_fresh)
 
 #define CHECK(cond)                                          \
     do {                                                     \
