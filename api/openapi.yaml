@@ -411,7 +411,7 @@ components:
             band: {type: number, minimum: 0, maximum: 0.99}
             min_height: {type: integer, minimum: 0, maximum: 255}
             near: {type: number, minimum: 0, maximum: 16, description: "extension: a ray stops only at nodes at least this many box diagonals from its origin (t0 >= near * diagonal); unset: 2 for shadow rays, 0 for AO rays (README, Stops near the origin)."}
-            transmittance: {type: string, enum: [chord, flat], default: chord, description: "Extension: how a stop composites a node (README, Prefiltered occlusion)."}
+            transmittance: {type: string, enum: [gradient, chord, flat], default: gradient, description: "Extension: how a stop composites a node (README, Prefiltered occlusion)."}
             stop_levels: {type: string, enum: [all, wide], default: all, description: "Extension: a ray may stop at any BVH2 level (all) or only at the wide tree's children (wide; README, Which levels a ray stops at)."}
     SceneSummary:
       type: object
@@ -445,7 +445,7 @@ components:
             opaque_nodes: {type: integer}
             method: {type: string, enum: [estimate, measure, auto]}
             measured_nodes: {type: integer, description: "nodes measured by rays in this daemon's prefilter (0 for a scene read from a file)"}
-            transmittance: {type: string, enum: [chord, flat]}
+            transmittance: {type: string, enum: [gradient, chord, flat]}
             stop_levels: {type: string, enum: [all, wide]}
         all_opaque: {type: boolean}
         textured_triangles: {type: integer, description: "Extension: triangles that read an alpha texture"}

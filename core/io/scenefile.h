@@ -17,7 +17,7 @@
 #include "core/util/dp_error.h"
 #include "core/scene/scene.h"
 
-#define DP_SCENEFILE_VERSION 4
+#define DP_SCENEFILE_VERSION 5
 #define DP_SCENEFILE_ID_LEN 64 /* hex digits */
 
 /* Encodes a prepared scene (BVH and prefilter built) with the given id (up to

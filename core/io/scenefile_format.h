@@ -1,4 +1,4 @@
-/* scenefile_format.h - the bytes of a prefiltered scene file (format version 4),
+/* scenefile_format.h - the bytes of a prefiltered scene file (format version 5),
  * shared by the writer (scenefile.c) and the reader (scenefile_read.c); core/io only.
  *
  * A 128-byte header, a table of up to SF_MAX_SECTIONS sections, then each
@@ -38,8 +38,8 @@ enum {
     SEC_WFLD = SF_TAG('W', 'F', 'L', 'D'), /* folded BVH2 nodes per wide node (bvhw_folded) */
     SEC_BLK4 = SF_TAG('B', 'L', 'K', '4'), /* triangle blocks (tri4_block): the only copy of the triangles */
     SEC_WSUB = SF_TAG('W', 'S', 'U', 'B'), /* BVH2 nodes inside each block (bvhw_sub) */
-    SEC_PFA8 = SF_TAG('P', 'F', 'A', '8'), /* cube3/dc opacities, 8-bit */
-    SEC_PFSH = SF_TAG('P', 'F', 'S', 'H'), /* sh6 coefficients, int16 */
+    SEC_PFA8 = SF_TAG('P', 'F', 'A', '8'), /* cube3/dc records: 8-bit opacities and the gradient (version 5 on) */
+    SEC_PFSH = SF_TAG('P', 'F', 'S', 'H'), /* sh6 records, int16: coefficients and the gradient (version 5 on) */
     SEC_PFFL = SF_TAG('P', 'F', 'F', 'L'), /* PF_FLAG_* per node */
     SEC_PFHT = SF_TAG('P', 'F', 'H', 'T'), /* height per node */
     /* Version 3's PFSD (every BVH2 node's stop bound) is gone: renders read only

@@ -115,7 +115,7 @@ static int locate_sections(const unsigned char *p, size_t len, const sf_header *
         box_ok &= isfinite(wh.root_box[k]) && isfinite(wh.root_box[3 + k]) && wh.root_box[k] <= wh.root_box[3 + k];
     if (!box_ok)
         return BAD_RC("its root box is not finite or not a box");
-    if (fs->flags->count != nn || fs->height->count != nn)
+    if (fs->flags->count != nn || fs->height->count != nn )
         return BAD_RC("its node arrays disagree in length");
     if (!(wh.root_stop_d2 >= 0.0f))
         return BAD_RC("its root's stop bound is negative or NaN");
@@ -324,8 +324,9 @@ static const char *check_contents(dp_scene *s, const unsigned char *p, const fil
         why = merr->message;
     int basis = s->prefilter.build.basis;
     const uint64_t na = fs->pfa8->count, ns = fs->pfsh->count;
-    if (!why && (basis == PF_SH6 ? (ns != (uint64_t)nn * PF_SH6_COEFFS || na != 0)
-                                 : (na != (uint64_t)nn * (basis == PF_CUBE3 ? 27 : 1) || ns != 0)))
+    /* any bytes are a gradient (pf_grad_weight clamps) */
+    if (!why && (basis == PF_SH6 ? (ns != (uint64_t)nn * PF_SH6_STRIDE || na != 0)
+                                 : (na != (uint64_t)nn * pf_a8_stride(basis) || ns != 0)))
         why = "the node opacities do not match the basis";
     if (!why)
         why = sf_alpha_check((const dp_tri_uv *)(p + fs->txuv->offset), fs->txuv->count,

@@ -52,7 +52,7 @@ const char *pf_method_name(int method) { return method >= 0 && method < 3 ? meth
 
 size_t pf_bytes_per_node(int basis)
 {
-    size_t b = basis == PF_SH6 ? PF_SH6_COEFFS * sizeof(int16_t) : basis == PF_DC ? 1 : PF_CUBE3_BYTES;
+    size_t b = basis == PF_SH6 ? PF_SH6_STRIDE * sizeof(int16_t) : pf_a8_stride(basis);
     return b + 2 * sizeof(uint8_t);
 }
 
@@ -87,6 +87,7 @@ typedef struct pf_ctx {
     uint32_t *tri_lo, *tri_hi; /* each subtree's contiguous triangle range */
     uint32_t *patch;           /* flat patch id per triangle (estimate method) */
     uint32_t *order;           /* node indices sorted by height */
+    float (*cen)[4];           /* per node: its blocking's weight and centroid in its box's units (node_grad) */
     uint32_t level_begin;      /* the current level's first slot in order */
     atomic_uint measured;      /* nodes measured by rays */
     const atomic_int *cancel;
@@ -102,9 +103,9 @@ static void node_box(const bvh_node *n, dp_vec3 *lo, dp_vec3 *hi)
 static void store(dp_prefilter *pf, uint32_t n, const float alpha[PF_TEXELS])
 {
     switch (pf->params.basis) {
-    case PF_SH6: pf_fit_sh6(alpha, pf->sh + (size_t)n * PF_SH6_COEFFS); break;
-    case PF_DC: pf->alpha8[n] = pf_fit_dc(alpha); break;
-    default: pf_fit_cube3(alpha, pf->alpha8 + (size_t)n * PF_CUBE3_BYTES); break;
+    case PF_SH6: pf_fit_sh6(alpha, pf->sh + (size_t)n * PF_SH6_STRIDE); break;
+    case PF_DC: pf->alpha8[(size_t)n * PF_DC_STRIDE] = pf_fit_dc(alpha); break;
+    default: pf_fit_cube3(alpha, pf->alpha8 + (size_t)n * PF_CUBE3_STRIDE); break;
     }
 }
 
@@ -313,8 +314,8 @@ static void compose_node(const pf_ctx *c, uint32_t n, float alpha[PF_TEXELS])
     _Alignas(32) double ap[PF_OUTLINE_LANES], a1[PF_OUTLINE_LANES], a2[PF_OUTLINE_LANES], a12[PF_OUTLINE_LANES];
     (c->avx2 ? pf_outline_areas_avx2 : pf_outline_areas)(&c->outline, &bp, &b1, &b2, ap, a1, a2, a12);
     const int cube3 = c->pf->params.basis == PF_CUBE3;
-    const uint8_t *t1 = cube3 ? c->pf->alpha8 + (size_t)nd->first * PF_CUBE3_BYTES : NULL;
-    const uint8_t *t2 = cube3 ? t1 + PF_CUBE3_BYTES : NULL;
+    const uint8_t *t1 = cube3 ? c->pf->alpha8 + (size_t)nd->first * PF_CUBE3_STRIDE : NULL;
+    const uint8_t *t2 = cube3 ? t1 + PF_CUBE3_STRIDE : NULL;
     int tx = 0;
 #if defined(__SSE2__)
     if (t1) {
@@ -378,12 +379,58 @@ static inline int line_box(dp_vec3 o, const float inv[3], const bvh_node *n)
     return t0 <= t1;
 }
 
+static inline float v3_at(dp_vec3 v, int k) { return k == 0 ? v.x : k == 1 ? v.y : v.z; }
+
+/* Node n's gradient (prefilter.h, PF_GRAD_BYTES): the weight (area x opacity x
+ * mean coverage) of its triangles and their centroid in units of its box (0 to
+ * 1 per axis), from its triangles at a leaf and from its children's (a lower
+ * level, done) above; then the int8 offsets of that centroid from the centre. */
+static void node_grad(pf_ctx *c, uint32_t n)
+{
+    const bvh_node *nd = &c->bvh->nodes[n];
+    double w = 0.0, m[3] = {0.0, 0.0, 0.0}; /* moments about the box's low corner */
+    if (bvh_is_leaf(nd)) {
+        for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
+            const dp_tri *t = &c->bvh->tris[i];
+            const dp_vec3 cr = v3_cross(v3_sub(t->v[1], t->v[0]), v3_sub(t->v[2], t->v[0]));
+            const double a = 0.5 * (double)v3_len(cr) * t->alpha * (c->cov ? c->cov[i] : 1.0f);
+            w += a;
+            for (int k = 0; k < 3; k++)
+                m[k] += a * (((double)v3_at(t->v[0], k) + v3_at(t->v[1], k) + v3_at(t->v[2], k)) / 3.0 - nd->bmin[k]);
+        }
+    } else {
+        for (uint32_t ch = nd->first; ch < nd->first + 2; ch++) {
+            const bvh_node *cn = &c->bvh->nodes[ch];
+            const double cw = c->cen[ch][0];
+            w += cw;
+            for (int k = 0; k < 3; k++)
+                m[k] += cw * ((double)cn->bmin[k] - nd->bmin[k] +
+                              (double)c->cen[ch][1 + k] * ((double)cn->bmax[k] - cn->bmin[k]));
+        }
+    }
+    double u[3], sum = 0.0;
+    c->cen[n][0] = (float)w;
+    for (int k = 0; k < 3; k++) {
+        const double e = (double)nd->bmax[k] - nd->bmin[k];
+        double cu = w > 0.0 && e > 0.0 ? m[k] / (w * e) : 0.5;
+        cu = cu < 0.0 ? 0.0 : (cu > 1.0 ? 1.0 : cu);
+        c->cen[n][1 + k] = (float)cu;
+        u[k] = (cu - 0.5) * 6.0; /* the offset in units of e / 6 */
+        sum += fabs(u[k]);
+    }
+    const double scale = sum > 1.0 ? 1.0 / sum : 1.0;
+    int8_t *g = pf_node_grad(c->pf, n);
+    for (int k = 0; k < 3; k++)
+        g[k] = (int8_t)lrint(u[k] * scale * PF_GRAD_SCALE);
+}
+
 /* Estimates, measures or composes the 27 texels of node n. The sample directions are the
  * same for every node (precomputed); the ray positions are jittered per node. */
 static void prefilter_node(pf_ctx *c, uint32_t n)
 {
     dp_prefilter *pf = c->pf;
     const bvh_node *nd = &c->bvh->nodes[n];
+    node_grad(c, n);
     const int k = pf->params.samples, kk = k * k;
     const float fk = (float)k;
     const int must_measure = (pf->flags[n] & PF_FLAG_MEASURE) != 0;
@@ -565,7 +612,7 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     pf->params = *p;
     uint32_t nn = bvh->nnodes;
     pf->nnodes = nn;
-    size_t per = p->basis == PF_CUBE3 ? PF_CUBE3_BYTES : 1;
+    size_t per = pf_a8_stride(p->basis);
     pf_ctx c;
     memset(&c, 0, sizeof c);
     c.pf = pf;
@@ -573,11 +620,12 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
     c.cov = bvh->wide.alpha ? bvh->wide.alpha->mean_cov : NULL;
     c.cancel = cancel;
     if (p->basis == PF_SH6)
-        pf->sh = dp_alloc_big((size_t)nn * PF_SH6_COEFFS * sizeof *pf->sh + 1);
+        pf->sh = dp_calloc_big((size_t)nn * PF_SH6_STRIDE + 1, sizeof *pf->sh); /* the spare stays 0 */
     else
         pf->alpha8 = dp_alloc_big((size_t)nn * per + 1); /* read at random by prefiltered rays: huge pages */
     pf->flags = dp_calloc_big((size_t)nn + 1, 1);
     pf->height = dp_alloc_big((size_t)nn + 1);
+    c.cen = malloc(((size_t)nn + 1) * sizeof *c.cen);
     c.tri_lo = malloc(((size_t)nn + 1) * sizeof *c.tri_lo);
     c.tri_hi = malloc(((size_t)nn + 1) * sizeof *c.tri_hi);
     c.order = malloc(((size_t)nn + 1) * sizeof *c.order);
@@ -589,8 +637,8 @@ dp_status pf_build(dp_prefilter *pf, const dp_bvh *bvh, const pf_build_params *p
         setup_dirs(&c, p->samples);
     uint32_t counts[256] = {0};
     dp_status st = DP_OK;
-    if ((!pf->sh && !pf->alpha8) || !pf->flags || !pf->height || !c.tri_lo || !c.tri_hi || !c.order ||
-        !c.dirs || !c.dw) {
+    if ((!pf->sh && !pf->alpha8) || !pf->flags || !pf->height || !c.cen || !c.tri_lo || !c.tri_hi ||
+        !c.order || !c.dirs || !c.dw) {
         st = dp_fail(err, DP_ERR_NOMEM, "prefilter", "out of memory prefiltering %u nodes", nn);
         goto done;
     }
@@ -637,6 +685,7 @@ done:
     free(c.tri_lo);
     free(c.tri_hi);
     free(c.order);
+    free(c.cen);
     free(c.dirs);
     free(c.dw);
     free(c.patch);

@@ -43,8 +43,9 @@ typedef struct pf_build_params {
 typedef struct dp_prefilter {
     pf_build_params params;
     uint32_t nnodes;
-    uint8_t *alpha8;   /* cube3: 27 per node; dc: 1 per node; NULL for sh6 */
-    int16_t *sh;       /* sh6: 6 per node; NULL otherwise */
+    uint8_t *alpha8;   /* per node, cube3: 27 texels and its gradient (PF_CUBE3_STRIDE bytes); dc: 1 and
+                        * its gradient (PF_DC_STRIDE); NULL for sh6 */
+    int16_t *sh;       /* sh6, per node: 6 coefficients, then its gradient (PF_SH6_STRIDE int16); NULL otherwise */
     uint8_t *flags;    /* PF_FLAG_* per node */
     uint8_t *height;   /* 0 for leaves */
     /* A node's stop bound: the smallest squared diagonal of a node in its
@@ -82,26 +83,59 @@ void pf_free(dp_prefilter *pf);
 /* Resident bytes of the per-node arrays (stopw's included). */
 size_t pf_bytes(const dp_prefilter *pf);
 
-/* Bytes per BVH2 node the chosen basis stores (27, 12 or 1) plus flags and height. */
+/* Bytes per BVH2 node the chosen basis stores (27, 12 or 1) plus flags, height and gradient. */
 size_t pf_bytes_per_node(int basis);
+
+/* A node's record holds its opacity and, right after, its gradient
+ * (PF_GRAD_BYTES, below): a stop reads both, and from one place they come in
+ * one or two cache lines (a separate array cost the bush's prefiltered shadow
+ * rays 20-28% more CPU, a miss per stop). */
+#define PF_GRAD_BYTES 3
+#define PF_CUBE3_STRIDE (PF_CUBE3_BYTES + PF_GRAD_BYTES) /* bytes */
+#define PF_DC_STRIDE (1 + PF_GRAD_BYTES)                 /* bytes */
+#define PF_SH6_STRIDE 8 /* int16: the 6 coefficients, then the gradient's bytes and one spare (0) */
+
+/* Bytes of alpha8 per node for basis cube3 or dc. */
+static inline size_t pf_a8_stride(int basis) { return basis == PF_DC ? PF_DC_STRIDE : PF_CUBE3_STRIDE; }
+
+/* Node n's gradient (PF_GRAD_BYTES int8, pf_grad_weight), in its record. */
+static inline int8_t *pf_node_grad(const dp_prefilter *pf, uint32_t n)
+{
+    switch (pf->params.basis) {
+    case PF_SH6: return (int8_t *)(pf->sh + (size_t)n * PF_SH6_STRIDE + PF_SH6_COEFFS);
+    case PF_DC: return (int8_t *)(pf->alpha8 + (size_t)n * PF_DC_STRIDE + 1);
+    default: return (int8_t *)(pf->alpha8 + (size_t)n * PF_CUBE3_STRIDE + PF_CUBE3_BYTES);
+    }
+}
 
 /* Opacity of node n in the direction prepared in lk. */
 static inline float pf_node_alpha(const dp_prefilter *pf, uint32_t n, const pf_lookup *lk)
 {
     switch (pf->params.basis) {
-    case PF_SH6: return pf_eval_sh6(pf->sh + (size_t)n * PF_SH6_COEFFS, lk);
-    case PF_DC: return pf_eval_dc(pf->alpha8[n]);
-    default: return pf_eval_cube3(pf->alpha8 + (size_t)n * PF_CUBE3_BYTES, lk);
+    case PF_SH6: return pf_eval_sh6(pf->sh + (size_t)n * PF_SH6_STRIDE, lk);
+    case PF_DC: return pf_eval_dc(pf->alpha8[(size_t)n * PF_DC_STRIDE]);
+    default: return pf_eval_cube3(pf->alpha8 + (size_t)n * PF_CUBE3_STRIDE, lk);
     }
 }
 
 /* How a stop composites a node: PF_TRANSMIT_CHORD, T *= (1 - alpha)^(l / lbar)
  * with l the ray's chord through the box and lbar = V / A_B(w) the mean chord
  * (Cauchy), so a ray grazing a corner sees less of the node than one through its
- * middle (the node as an exponential medium, as foliage is); PF_TRANSMIT_FLAT,
- * T *= 1 - alpha, the paper's. Flat boxes (a zero extent) composite flat in
- * either mode. */
-enum { PF_TRANSMIT_CHORD = 0, PF_TRANSMIT_FLAT = 1 };
+ * middle (the node as an exponential medium, as foliage is); PF_TRANSMIT_GRADIENT
+ * (the default), the same with the chord weighted by the node's density at the
+ * chord's midpoint over its mean (pf_grad_weight): a linear fit of where in the
+ * box its triangles block, so a ray through the dense base of grass blades sees
+ * more of the node than one through their tips; PF_TRANSMIT_FLAT, T *= 1 -
+ * alpha, the paper's. Flat boxes (a zero extent) composite flat in every mode. */
+enum { PF_TRANSMIT_CHORD = 0, PF_TRANSMIT_FLAT = 1, PF_TRANSMIT_GRADIENT = 2 };
+
+/* A node's gradient: 3 int8 in its record, u_a = g_a / 127 for the axes a. The
+ * node's triangles' blocking (area x opacity x mean coverage) has its centroid
+ * at offset c_a from the box's centre; a density linear in position with that
+ * centroid is rho(p) = rho0 (1 + sum_a u_a (2 (p_a - lo_a) / e_a - 1)) with
+ * u_a = c_a / (e_a / 6) (e / 6: the largest offset a linear density that stays
+ * >= 0 has), scaled down so that sum |u_a| <= 1 (rho >= 0 in the whole box). */
+#define PF_GRAD_SCALE 127.0f
 
 /* Where a ray may stop: PF_STOP_ALL, at any BVH2 level (the wide tree's
  * children, the levels folded into its nodes and the nodes packed into its
@@ -130,7 +164,7 @@ typedef struct pf_traverse_params {
 #define PF_NEAR_SHADOW 2.0f
 #define PF_NEAR_MAX 16.0
 
-/* Parses "chord", "flat"; returns -1 otherwise. */
+/* Parses "chord", "flat", "gradient"; returns -1 otherwise. */
 int pf_transmittance_from_name(const char *name);
 const char *pf_transmittance_name(int t);
 /* "all" / "wide" and back (-1 for another name). */
@@ -196,10 +230,32 @@ static inline float pf_pow_unit(float y, float x)
     return (float)(p * scale);
 }
 
-/* Transmittance of a stop at a node of opacity alpha whose box has extents
- * e[3], crossed by a ray of direction d over [t0, t1]: the rule above.
+/* The density weight of the gradient rule: rho at the midpoint of the ray's
+ * chord (o + d (t0 + t1) / 2, clamped into the box lo + [0, e]) over rho0, for
+ * a node of gradient g (PF_GRAD_BYTES), >= 0 (a NaN place counts as the
+ * box's low face). */
+static inline float pf_grad_weight(const int8_t g[PF_GRAD_BYTES], const float lo[3], const float e[3], dp_vec3 o,
+                                   dp_vec3 d, float t0, float t1)
+{
+    /* 2 s - 1 = (2 m - 2 lo - e) / e for the midpoint's place s in [0, 1] along an axis */
+    const float t2 = t0 + t1; /* 2 tm */
+    float r[3] = {(2.0f * o.x + d.x * t2 - (2.0f * lo[0] + e[0])) / e[0],
+                  (2.0f * o.y + d.y * t2 - (2.0f * lo[1] + e[1])) / e[1],
+                  (2.0f * o.z + d.z * t2 - (2.0f * lo[2] + e[2])) / e[2]};
+    float f = PF_GRAD_SCALE;
+    for (int a = 0; a < 3; a++) {
+        const float c = r[a] > -1.0f ? (r[a] < 1.0f ? r[a] : 1.0f) : -1.0f; /* e[a] > 0: pf_chord_ratio checked */
+        f += (float)g[a] * c;
+    }
+    f *= 1.0f / PF_GRAD_SCALE;
+    return f > 0.0f ? f : 0.0f;
+}
+
+/* Transmittance of a stop at a node of opacity alpha whose box is lo + [0, e]
+ * (gradient g), crossed by a ray o + t d over [t0, t1]: the rule above.
  * Always in [0, 1]. */
-static inline float pf_stop_transmittance(int mode, float alpha, const float e[3], dp_vec3 d, float t0, float t1)
+static inline float pf_stop_transmittance(int mode, float alpha, const float lo[3], const float e[3],
+                                          const int8_t g[PF_GRAD_BYTES], dp_vec3 o, dp_vec3 d, float t0, float t1)
 {
     if (!(alpha < 1.0f))
         return 0.0f;
@@ -208,6 +264,10 @@ static inline float pf_stop_transmittance(int mode, float alpha, const float e[3
     float x = mode == PF_TRANSMIT_FLAT ? NAN : pf_chord_ratio(e, d, t0, t1);
     if (!(x >= 0.0f)) /* flat mode, or undefined */
         return 1.0f - alpha;
+    if (mode == PF_TRANSMIT_GRADIENT) {
+        x *= pf_grad_weight(g, lo, e, o, d, t0, t1);
+        x = x < 16.0f ? x : 16.0f;
+    }
     float T = pf_pow_unit(1.0f - alpha, x);
     return T < 1.0f ? T : 1.0f;
 }
@@ -235,7 +295,7 @@ float pf_blend_scale(uint64_t key, float band);
  * effect; dp_trace_transmittance_pf takes tp->near as given (unset: 0). */
 float pf_near_for_effect(const pf_traverse_params *t, int shadow);
 
-/* Defaults: lambda 1, band 0.5, min_height 0, chord transmittance, near by effect, stops at all levels. */
+/* Defaults: lambda 1, band 0.5, min_height 0, gradient transmittance, near by effect, stops at all levels. */
 void pf_default_traverse(pf_traverse_params *t);
 
 /* Prefiltered transmittance (trace_pf.c): traverses like the ordinary query but

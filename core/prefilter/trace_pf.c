@@ -24,7 +24,7 @@ void pf_default_traverse(pf_traverse_params *t)
     t->lambda = 1.0f;
     t->band = 0.5f;
     t->min_height = 0;
-    t->transmittance = PF_TRANSMIT_CHORD;
+    t->transmittance = PF_TRANSMIT_GRADIENT;
     t->near = PF_NEAR_EFFECT;
     t->stop_levels = PF_STOP_ALL;
 }
@@ -40,10 +40,15 @@ int pf_transmittance_from_name(const char *name)
         return PF_TRANSMIT_CHORD;
     if (!strcmp(name, "flat"))
         return PF_TRANSMIT_FLAT;
+    if (!strcmp(name, "gradient"))
+        return PF_TRANSMIT_GRADIENT;
     return -1;
 }
 
-const char *pf_transmittance_name(int t) { return t == PF_TRANSMIT_FLAT ? "flat" : "chord"; }
+const char *pf_transmittance_name(int t)
+{
+    return t == PF_TRANSMIT_FLAT ? "flat" : t == PF_TRANSMIT_GRADIENT ? "gradient" : "chord";
+}
 
 int pf_stop_levels_from_name(const char *name)
 {

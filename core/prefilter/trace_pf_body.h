@@ -85,13 +85,13 @@ static inline unsigned pf_children(const pf_ray *q, const bvhw_node *n, const fl
 #endif
 }
 
-/* The rest of the stop rule at BVH2 node `ref` (box extents ext), for a node
+/* The rest of the stop rule at BVH2 node `ref` (box lo + [0, ext]), for a node
  * pf_small_enough passed. Returns 0 if the ray descends (an opaque node, or one
  * below min_height); 1 if it stopped (*T composited); 2 if it stopped and the
  * ray ends: T fell below DP_T_CUTOFF, or below PF_ROULETTE_T and the roulette
  * ended it (then *T = 0; a survivor carries PF_ROULETTE_T). Only then are the
  * opacities read. */
-static int pf_stop_at(pf_ray *q, uint32_t ref, const float ext[3], float t0, float t1, float *T)
+static int pf_stop_at(pf_ray *q, uint32_t ref, const float lo[3], const float ext[3], float t0, float t1, float *T)
 {
     if ((q->pf->flags[ref] & PF_FLAG_OPAQUE) || (q->tp->min_height != 0 && q->pf->height[ref] < q->tp->min_height))
         return 0;
@@ -99,7 +99,8 @@ static int pf_stop_at(pf_ray *q, uint32_t ref, const float ext[3], float t0, flo
         pf_lookup_init(&q->lk, q->ray->d);
         q->lk_ready = 1;
     }
-    *T *= pf_stop_transmittance(q->tp->transmittance, pf_node_alpha(q->pf, ref, &q->lk), ext, q->ray->d, t0, t1);
+    *T *= pf_stop_transmittance(q->tp->transmittance, pf_node_alpha(q->pf, ref, &q->lk), lo, ext,
+                                pf_node_grad(q->pf, ref), q->ray->o, q->ray->d, t0, t1);
     if (*T < PF_ROULETTE_T) {
         if (*T < DP_T_CUTOFF || !pf_roulette_survives(q->key, ++q->roulettes, *T)) {
             *T = 0.0f;
@@ -142,12 +143,12 @@ static inline int pf_candidate_out(const pf_ray *q, int met, float x0, float x1,
     return 1;
 }
 
-/* A stop at candidate ref (box extents ext) that pf_small_enough passed:
+/* A stop at candidate ref (box lo + [0, ext]) that pf_small_enough passed:
  * counted, its mask done. Returns 1 when the ray ended (pf_stop_at returned 2). */
-static inline int pf_candidate_stop(pf_ray *q, uint32_t ref, const float ext[3], float x0, float x1, unsigned mask,
-                                    int *skip, float *T, uint64_t *stops)
+static inline int pf_candidate_stop(pf_ray *q, uint32_t ref, const float lo[3], const float ext[3], float x0, float x1,
+                                    unsigned mask, int *skip, float *T, uint64_t *stops)
 {
-    int fs = pf_stop_at(q, ref, ext, x0, x1, T);
+    int fs = pf_stop_at(q, ref, lo, ext, x0, x1, T);
     if (fs) {
         (*stops)++;
         *skip |= (int)mask;
@@ -168,7 +169,7 @@ static int pf_stop_packed(pf_ray *q, const ray_pre *r, const bvhw_sub *sb, const
         const unsigned mask = bvhw_sub_mask(sb, j);
         if (mask & (unsigned)skip)
             continue;
-        float x0, x1, ext[4];
+        float x0, x1, ext[4], bl[4];
 #if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
         __m128 lo, hi; /* in registers: no scalar stores for box_interval's loads to wait on */
         bvhw_lanes_box4(blk, mask, &lo, &hi);
@@ -190,7 +191,12 @@ static int pf_stop_packed(pf_ray *q, const ray_pre *r, const bvhw_sub *sb, const
 #endif
         if (pf_candidate_out(q, met, x0, x1, mask, &skip) || !pf_small_enough(q, x0, x1, dj))
             continue;
-        if (pf_candidate_stop(q, bvhw_sub_ref(sb, j), ext, x0, x1, mask, &skip, T, stops)) {
+#if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
+        _mm_storeu_ps(bl, lo); /* a stop's only: its gradient's box */
+#else
+        memcpy(bl, bx, 3 * sizeof *bl);
+#endif
+        if (pf_candidate_stop(q, bvhw_sub_ref(sb, j), bl, ext, x0, x1, mask, &skip, T, stops)) {
             *done = 1;
             break;
         }
@@ -216,18 +222,21 @@ static int pf_stop_folded(pf_ray *q, const slab_axes *ax, const bvhw_node *wn, c
         const int met = slots_interval(ax, fo->mask[j], &x0, &x1);
         if (pf_candidate_out(q, met, x0, x1, fo->mask[j], &skip) || !pf_small_enough(q, x0, x1, fo->d2[j]))
             continue;
-        float ext[4];
+        float ext[4], bl[4];
 #if defined(DP_BVHW_SSE)
         __m128 lo, hi;
         bvhw_slots_box4(wn, fo->mask[j], &lo, &hi);
         _mm_storeu_ps(ext, _mm_sub_ps(hi, lo));
+        _mm_storeu_ps(bl, lo);
 #else
         float bx[8];
         bvhw_slots_box(wn, fo->mask[j], bx);
-        for (int k = 0; k < 3; k++)
+        for (int k = 0; k < 3; k++) {
             ext[k] = bx[3 + k] - bx[k];
+            bl[k] = bx[k];
+        }
 #endif
-        if (pf_candidate_stop(q, fo->ref[j], ext, x0, x1, fo->mask[j], &skip, T, stops)) {
+        if (pf_candidate_stop(q, fo->ref[j], bl, ext, x0, x1, fo->mask[j], &skip, T, stops)) {
             *done = 1;
             break;
         }
@@ -266,7 +275,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         int s = 0;
         if (pf_small_enough(&q, t0, t1, bvh_box_d2(rb, rb + 3))) {
             const float ext[3] = {rb[3] - rb[0], rb[4] - rb[1], rb[5] - rb[2]};
-            s = pf_stop_at(&q, w->root_ref, ext, t0, t1, &T);
+            s = pf_stop_at(&q, w->root_ref, rb, ext, t0, t1, &T);
         }
         const float far = pf_reach(&q, t1 < tmax ? t1 : tmax);
         if (s) {
@@ -312,7 +321,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             const int i = __builtin_ctz(small);
             small &= small - 1;
             const float ext[3] = {n->hi[0][i] - n->lo[0][i], n->hi[1][i] - n->lo[1][i], n->hi[2][i] - n->lo[2][i]};
-            const int s = pf_stop_at(&q, n->ref[i], ext, c0[i], c1[i], &T);
+            const float bl[3] = {n->lo[0][i], n->lo[1][i], n->lo[2][i]};
+            const int s = pf_stop_at(&q, n->ref[i], bl, ext, c0[i], c1[i], &T);
             if (s) {
                 visits++;
                 stops++;

@@ -113,10 +113,10 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
     TRY(dp_json_str(pf, "basis", "cube3", out->basis, sizeof out->basis, "prefilter", err));
     TRY(dp_json_str(pf, "classify", "auto", out->classify, sizeof out->classify, "prefilter", err));
     TRY(dp_json_str(pf, "method", "auto", method, sizeof method, "prefilter", err));
-    TRY(dp_json_str(pf, "transmittance", "chord", transmit, sizeof transmit, "prefilter", err));
+    TRY(dp_json_str(pf, "transmittance", "gradient", transmit, sizeof transmit, "prefilter", err));
     if ((out->traverse.transmittance = pf_transmittance_from_name(transmit)) < 0)
         return dp_fail(err, DP_ERR_INVALID, "prefilter.transmittance",
-                       "prefilter.transmittance must be chord or flat");
+                       "prefilter.transmittance must be chord, flat or gradient");
     TRY(dp_json_str(pf, "stop_levels", "all", levels, sizeof levels, "prefilter", err));
     if ((out->traverse.stop_levels = pf_stop_levels_from_name(levels)) < 0)
         return dp_fail(err, DP_ERR_INVALID, "prefilter.stop_levels", "prefilter.stop_levels must be all or wide");

@@ -54,7 +54,9 @@ static void render_usage(FILE *f)
             "  --min-height N    lowest node height a ray may stop at\n"
             "  --near K          stop only at nodes K or more diagonals from the ray's origin, 0..16\n"
             "                    (default: 2 for shadow rays, 0 for AO rays)\n"
-            "  --transmittance T chord | flat: a stop composites (1 - alpha)^(chord / mean chord), or 1 - alpha\n"
+            "  --transmittance T gradient | chord | flat: a stop composites (1 - alpha)^(chord / mean chord), the chord\n"
+            "                    weighted by the node's density where the ray crosses it (gradient, default), or\n"
+            "                    unweighted (chord), or 1 - alpha (flat)\n"
             "  --stop-levels S   all | wide: stop at any BVH2 level, or at the wide tree's children only\n");
 }
 
@@ -286,7 +288,7 @@ static int render_own_settings(const render_args *a, dp_scene *s, int prepared, 
     if (near && (parse_float(near, &p->traverse.near) || !(p->traverse.near >= 0) || p->traverse.near > PF_NEAR_MAX))
         return bad("prefilter.near", "must be a number in [0, 16]");
     if (tr && (p->traverse.transmittance = pf_transmittance_from_name(tr)) < 0)
-        return bad("prefilter.transmittance", "must be chord or flat");
+        return bad("prefilter.transmittance", "must be chord, flat or gradient");
     const char *lv = a->value[F_STOP_LEVELS];
     if (lv && (p->traverse.stop_levels = pf_stop_levels_from_name(lv)) < 0)
         return bad("prefilter.stop_levels", "must be all or wide");

@@ -44,7 +44,7 @@ typedef struct variant {
 } variant;
 
 /* A prefiltered variant's name: BASIS[-OPTION]..., options translucent,
- * measure, flat (the paper's T *= 1 - alpha at a stop), hc=N, samples=K,
+ * measure, flat (the paper's T *= 1 - alpha at a stop), chord (no gradient), hc=N, samples=K,
  * lambda=X, band=X, near=X, min_height=N over the scene's
  * own settings (cube3-lambda=2-hc=3). Returns 0, or -1 for an unknown option. */
 static int variant_options(const char *name, pf_build_params *bp, pf_traverse_params *tp)
@@ -77,6 +77,8 @@ static int variant_options(const char *name, pf_build_params *bp, pf_traverse_pa
             tp->min_height = (int)v;
         else if (!strcmp(opt, "flat") && !eq)
             tp->transmittance = PF_TRANSMIT_FLAT;
+        else if (!strcmp(opt, "chord") && !eq)
+            tp->transmittance = PF_TRANSMIT_CHORD;
         else if (!strcmp(opt, "wide") && !eq)
             tp->stop_levels = PF_STOP_WIDE;
         else

@@ -21,7 +21,7 @@ check index_page_is_html [ "$CODE" = 200 ] && grep -q '<form' "$BODY" && check i
 # Scenes.
 req GET "$U/v1/scenes/small"
 ID=$(jget id)
-check scene_by_name_has_summary_fields bash -c "grep -q '\"state\":\"ready\"' $BODY && grep -q '\"triangles\":[1-9]' $BODY && grep -q '\"bvh_nodes\":[1-9]' $BODY && grep -q '\"bounds\":{\"min\":\[' $BODY && grep -q '\"prefilter\":{\"basis\":\"cube3\",\"classify\":\"auto\",\"seconds\"' $BODY && grep -q '\"translucent_nodes\"' $BODY && grep -q '\"transmittance\":\"chord\"' $BODY && grep -q '\"load_seconds\"' $BODY && grep -q '\"build_seconds\"' $BODY && grep -q '\"lights\":\[{\"type\":\"rect\"' $BODY && grep -q '\"effects\":\[\"shadow\",\"ao\"\]' $BODY && grep -q '\"camera\":{\"eye\"' $BODY"
+check scene_by_name_has_summary_fields bash -c "grep -q '\"state\":\"ready\"' $BODY && grep -q '\"triangles\":[1-9]' $BODY && grep -q '\"bvh_nodes\":[1-9]' $BODY && grep -q '\"bounds\":{\"min\":\[' $BODY && grep -q '\"prefilter\":{\"basis\":\"cube3\",\"classify\":\"auto\",\"seconds\"' $BODY && grep -q '\"translucent_nodes\"' $BODY && grep -q '\"transmittance\":\"gradient\"' $BODY && grep -q '\"load_seconds\"' $BODY && grep -q '\"build_seconds\"' $BODY && grep -q '\"lights\":\[{\"type\":\"rect\"' $BODY && grep -q '\"effects\":\[\"shadow\",\"ao\"\]' $BODY && grep -q '\"camera\":{\"eye\"' $BODY"
 check scene_id_is_sha256_hex bash -c "[[ '$ID' =~ ^[0-9a-f]{64}$ ]]"
 req GET "$U/v1/scenes/$ID"
 check scene_by_id [ "$CODE" = 200 -a "$(jget name)" = small ]

@@ -57,7 +57,7 @@ cp "$FILE" "$T_TMP/v3"
 printf '\003' | dd of="$T_TMP/v3" bs=1 seek=8 conv=notrunc 2>/dev/null
 put_file "$B_URL/v1/scenes/$CID/prefiltered" "$T_TMP/v3"
 check "put_version_3_file_400" is_error 400 bad_request file
-check "put_version_3_file_names_the_version" grep -q 'scene file version 3 is not supported (this build reads version 4' "$BODY"
+check "put_version_3_file_names_the_version" grep -q 'scene file version 3 is not supported (this build reads version 5' "$BODY"
 req GET "$B_URL/v1/scenes"
 check "refused_files_changed_nothing" grep -q '"scenes":\[\]' "$BODY"
 

@@ -297,8 +297,8 @@ TEST(every_isa_path_prefilters_the_same_bytes)
                         continue;
                     }
                     size_t n = pf.nnodes;
-                    int same = basis == PF_SH6 ? !memcmp(ref.sh, pf.sh, n * PF_SH6_COEFFS * sizeof(int16_t))
-                                               : !memcmp(ref.alpha8, pf.alpha8, n * (basis == PF_CUBE3 ? PF_CUBE3_BYTES : 1));
+                    int same = basis == PF_SH6 ? !memcmp(ref.sh, pf.sh, n * PF_SH6_STRIDE * sizeof(int16_t))
+                                               : !memcmp(ref.alpha8, pf.alpha8, n * pf_a8_stride(basis));
                     CHECK_MSG(same && !memcmp(ref.flags, pf.flags, n) && ref.nwide == pf.nwide &&
                                   ref.root_stop_d2 == pf.root_stop_d2 &&
                                   !memcmp(ref.stopw, pf.stopw, (size_t)pf.nwide * BVHW_WIDTH * sizeof(float)),

@@ -50,31 +50,40 @@ TEST(stop_power_is_within_a_float_bit_of_the_exact_power)
     CHECK(pf_pow_unit(0.7f, 0.0f) == 1.0f);
 }
 
+/* pf_stop_transmittance for a box at the origin with no gradient (where the
+ * gradient rule is the chord rule). */
+static float stop_T(int mode, float alpha, const float e[3], dp_vec3 d, float t0, float t1)
+{
+    static const float lo[3] = {0, 0, 0};
+    static const int8_t g[PF_GRAD_BYTES] = {0, 0, 0};
+    return pf_stop_transmittance(mode, alpha, lo, e, g, v3(0, 0, 0), d, t0, t1);
+}
+
 TEST(chord_transmittance_is_one_minus_alpha_on_the_mean_chord_and_stays_in_unit_interval)
 {
     const float cube[3] = {1, 1, 1};
     const float a = 0.6f;
     /* Along an axis every chord through a cube is the mean chord V / A_B = 1. */
     CHECK_NEAR(pf_chord_ratio(cube, v3(1, 0, 0), 2.0f, 3.0f), 1.0, 1e-6);
-    CHECK_NEAR(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, v3(0, -3, 0), 1.0f, 1.0f + 1.0f / 3), 0.4, 1e-6);
+    CHECK_NEAR(stop_T(PF_TRANSMIT_CHORD, a, cube, v3(0, -3, 0), 1.0f, 1.0f + 1.0f / 3), 0.4, 1e-6);
     /* The main diagonal: chord sqrt 3, mean chord 1 / sqrt 3, so (1 - a)^3. */
     dp_vec3 diag = v3_norm(v3(1, 1, 1));
     CHECK_NEAR(pf_chord_ratio(cube, diag, 5.0f, 5.0f + sqrtf(3.0f)), 3.0, 1e-5);
-    CHECK_NEAR(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 5.0f + sqrtf(3.0f)), 0.064, 1e-5);
+    CHECK_NEAR(stop_T(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 5.0f + sqrtf(3.0f)), 0.064, 1e-5);
     /* Scale-free in the direction's length. */
     CHECK_NEAR(pf_chord_ratio(cube, v3(2, 2, 2), 5.0f, 5.0f + 0.5f), 3.0, 1e-5);
     /* A corner grazed over a short chord sees little of the node. */
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 5.01f) > 0.98f);
+    CHECK(stop_T(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 5.01f) > 0.98f);
     /* The paper's rule, and the cases that fall back to it or to the ends. */
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_FLAT, a, cube, diag, 5.0f, 5.0f + sqrtf(3.0f)) == 1.0f - a);
+    CHECK(stop_T(PF_TRANSMIT_FLAT, a, cube, diag, 5.0f, 5.0f + sqrtf(3.0f)) == 1.0f - a);
     const float flat[3] = {1, 0, 1};
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, flat, diag, 5.0f, 5.5f) == 1.0f - a);
+    CHECK(stop_T(PF_TRANSMIT_CHORD, a, flat, diag, 5.0f, 5.5f) == 1.0f - a);
     CHECK(isnan(pf_chord_ratio(flat, diag, 5.0f, 5.5f)));
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 4.0f) == 1.0f - a);
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, a, cube, diag, NAN, 4.0f) == 1.0f - a);
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, 0.0f, cube, diag, 5.0f, 6.0f) == 1.0f);
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, 1.0f, cube, diag, 5.0f, 6.0f) == 0.0f);
-    CHECK(pf_stop_transmittance(PF_TRANSMIT_CHORD, 0.5f, cube, diag, 0.0f, 1e30f) == exp2f(-16.0f));
+    CHECK(stop_T(PF_TRANSMIT_CHORD, a, cube, diag, 5.0f, 4.0f) == 1.0f - a);
+    CHECK(stop_T(PF_TRANSMIT_CHORD, a, cube, diag, NAN, 4.0f) == 1.0f - a);
+    CHECK(stop_T(PF_TRANSMIT_CHORD, 0.0f, cube, diag, 5.0f, 6.0f) == 1.0f);
+    CHECK(stop_T(PF_TRANSMIT_CHORD, 1.0f, cube, diag, 5.0f, 6.0f) == 0.0f);
+    CHECK(stop_T(PF_TRANSMIT_CHORD, 0.5f, cube, diag, 0.0f, 1e30f) == exp2f(-16.0f));
     /* Hostile values: always a number in [0, 1]. */
     const float vals[] = {0.0f, 1e-38f, 1e-7f, 0.5f, 1.0f, 3e38f, INFINITY, -1.0f, NAN};
     const int nv = (int)(sizeof vals / sizeof vals[0]);
@@ -82,7 +91,7 @@ TEST(chord_transmittance_is_one_minus_alpha_on_the_mean_chord_and_stays_in_unit_
         for (int j = 0; j < nv; j++)
             for (int k = 0; k < nv; k++) {
                 const float e[3] = {vals[i], vals[j], 1.0f};
-                float T = pf_stop_transmittance(PF_TRANSMIT_CHORD, vals[k] < 1.0f ? 0.7f : vals[k], e,
+                float T = stop_T(PF_TRANSMIT_CHORD, vals[k] < 1.0f ? 0.7f : vals[k], e,
                                                 v3(vals[j], 1.0f, vals[k]), vals[i], vals[k]);
                 CHECK_MSG(T >= 0.0f && T <= 1.0f, "T = %g for %g %g %g", T, vals[i], vals[j], vals[k]);
             }
@@ -141,11 +150,14 @@ static double mean_render(dp_scene *s, int effect, int mode, int transmit, int r
     return m / (24 * 24);
 }
 
-TEST(chord_transmittance_removes_most_of_the_dark_bias_of_wide_rays_through_hair_and_grass)
+TEST(chord_and_gradient_transmittance_remove_the_dark_bias_of_wide_rays_through_hair_and_grass)
 {
     /* Wide rays stop at big nodes: composited flat, a node darkens a ray that
      * grazes its corner as much as one through its middle, and rays leaving a
-     * surface next to a node mostly graze. The chord rule keeps the mean. */
+     * surface next to a node mostly graze. The chord rule keeps the mean. In
+     * grass the blades taper, so a node's blocking lies low and every node a
+     * ray crosses near the ground blocks it more than one it crosses high: the
+     * gradient rule weights each chord by that, which the chord rule cannot. */
     const char *scenes[] = {
         "{\"geometry\":[{\"procedural\":\"hair\",\"strands\":5000,\"seed\":5},"
         "{\"procedural\":\"ground\",\"size\":8,\"y\":-1.2}],"
@@ -161,12 +173,17 @@ TEST(chord_transmittance_removes_most_of_the_dark_bias_of_wide_rays_through_hair
         double ref = mean_render(s, DP_AO, DP_MODE_ORDINARY, PF_TRANSMIT_CHORD, 256);
         double chord = mean_render(s, DP_AO, DP_MODE_PREFILTERED, PF_TRANSMIT_CHORD, 9) - ref;
         double flat = mean_render(s, DP_AO, DP_MODE_PREFILTERED, PF_TRANSMIT_FLAT, 9) - ref;
-        printf("    %s AO, 9 rays, bias against ordinary at 256: chord %+.4f, flat %+.4f\n", names[i], chord, flat);
+        double grad = mean_render(s, DP_AO, DP_MODE_PREFILTERED, PF_TRANSMIT_GRADIENT, 9) - ref;
+        printf("    %s AO, 9 rays, bias against ordinary at 256: gradient %+.4f, chord %+.4f, flat %+.4f\n", names[i],
+               grad, chord, flat);
         /* Measured: hair +0.0005 against -0.0102, grass -0.0142 against -0.0247
-         * (grass keeps part of its bias). */
+         * (grass keeps part of its bias with the chord rule). */
         CHECK_MSG(fabs(chord) < 0.65 * fabs(flat), "%s: chord %+.4f vs flat %+.4f", names[i], chord, flat);
         if (i == 0)
-            CHECK_MSG(fabs(chord) < 0.003, "hair: chord bias %+.4f", chord);
+            CHECK_MSG(fabs(chord) < 0.003 && fabs(grad) < 0.003, "hair: chord bias %+.4f, gradient %+.4f", chord,
+                      grad);
+        else
+            CHECK_MSG(fabs(grad) < 0.5 * fabs(chord), "grass: gradient %+.4f vs chord %+.4f", grad, chord);
         dp_scene_free(s);
     }
 }

@@ -193,9 +193,9 @@ TEST(prefilter_is_identical_across_thread_counts)
         CHECK(pf_build(&a, &s->bvh, &bp, 1, NULL, &err) == DP_OK);
         CHECK(pf_build(&b, &s->bvh, &bp, 3, NULL, &err) == DP_OK);
         if (basis == PF_SH6)
-            CHECK(memcmp(a.sh, b.sh, a.nnodes * PF_SH6_COEFFS * sizeof(int16_t)) == 0);
+            CHECK(memcmp(a.sh, b.sh, a.nnodes * PF_SH6_STRIDE * sizeof(int16_t)) == 0);
         else
-            CHECK(memcmp(a.alpha8, b.alpha8, a.nnodes * (basis == PF_CUBE3 ? PF_CUBE3_BYTES : 1)) == 0);
+            CHECK(memcmp(a.alpha8, b.alpha8, a.nnodes * pf_a8_stride(basis)) == 0);
         CHECK(memcmp(a.flags, b.flags, a.nnodes) == 0);
         pf_free(&a);
         pf_free(&b);
@@ -442,7 +442,7 @@ TEST(prepared_scene_keeps_only_what_renders_read)
                               (size_t)b->wide.nblocks * (sizeof(tri4_block) + sizeof(bvhw_sub)));
     CHECK(bvh_bytes(&k->bvh) == bvh_bytes(b) + (size_t)b->nnodes * sizeof(bvh_node) + (size_t)b->ntris * sizeof(dp_tri));
     CHECK(s->pf.params.basis == PF_CUBE3 && s->pf.nwide == b->wide.nnodes &&
-          pf_bytes(&s->pf) == (size_t)b->nnodes * (PF_CUBE3_BYTES + 2) +
+          pf_bytes(&s->pf) == (size_t)b->nnodes * (PF_CUBE3_STRIDE + 2) +
                                   (size_t)b->wide.nnodes * BVHW_WIDTH * sizeof(float));
     for (int effect = 0; effect < 2; effect++) {
         dp_render_params p;

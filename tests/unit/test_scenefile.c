@@ -222,11 +222,12 @@ TEST(scene_file_refuses_corrupt_truncated_and_hostile_files)
 
 /* Version 3 dropped version 2's BVH2 nodes and node diagonals and moved the
  * root box into the wide header; version 4 keeps the stop bounds of the wide
- * tree's children and root only. An older file, checksum intact, is refused by
- * its version, named in the message, before any section is read. */
+ * tree's children and root only; version 5 adds each node's gradient (PFGR).
+ * An older file, checksum intact, is refused by its version, named in the
+ * message, before any section is read. */
 TEST(scene_file_of_an_older_version_is_refused_naming_the_version)
 {
-    CHECK(DP_SCENEFILE_VERSION == 4);
+    CHECK(DP_SCENEFILE_VERSION == 5);
     dp_scene *s = h_scene_pf(SCENE);
     unsigned char *buf;
     size_t len;
@@ -234,8 +235,8 @@ TEST(scene_file_of_an_older_version_is_refused_naming_the_version)
     CHECK(dp_scenefile_encode(s, "x", &buf, &len, &err) == DP_OK);
     sf_header h;
     memcpy(&h, buf, sizeof h);
-    CHECK(h.version == 4);
-    for (uint32_t v = 1; v <= 3; v++) {
+    CHECK(h.version == 5);
+    for (uint32_t v = 1; v <= 4; v++) {
         h.version = v;
         memcpy(buf, &h, sizeof h);
         reseal(buf, len);
@@ -243,7 +244,7 @@ TEST(scene_file_of_an_older_version_is_refused_naming_the_version)
         snprintf(want, sizeof want, "scene file version %u is not supported", v);
         CHECK(!dp_scenefile_decode(buf, len, NULL, &err));
         CHECK_MSG(err.code == DP_ERR_INVALID && !strcmp(err.field, "file") && strstr(err.message, want) &&
-                      strstr(err.message, "reads version 4"),
+                      strstr(err.message, "reads version 5"),
                   "got \"%s\"", err.message);
     }
     free(buf);
@@ -276,4 +277,37 @@ TEST(cli_prefilter_writes_a_file_that_renders_like_the_json)
     unlink(a);
     unlink(b);
     unlink(json);
+}
+
+/* The fuzz target's seeds (tests/fuzz/corpus/scenefile: a control byte, then
+ * a file; bit 0 of the byte reseals it, fz_scenefile) must be files this build
+ * reads: a seed of an older format version stops at the version check and
+ * leads the fuzzer to no structure check at all. Written anew with each
+ * format version (`dappled prefilter` of a small scene). */
+TEST(fuzz_seeds_for_scene_files_are_of_the_current_version_and_decode)
+{
+    const char *seeds[] = {"a.resealed", "b.resealed", "c.raw", "c.resealed"};
+    for (size_t i = 0; i < sizeof seeds / sizeof seeds[0]; i++) {
+        char rel[128];
+        snprintf(rel, sizeof rel, "../fuzz/corpus/scenefile/%s", seeds[i]);
+        FILE *f = fopen(h_data(rel), "rb");
+        CHECK_MSG(f, "no seed %s", rel);
+        if (!f)
+            continue;
+        unsigned char *buf = malloc(65536);
+        size_t n = fread(buf, 1, 65536, f);
+        fclose(f);
+        CHECK_MSG(n > 1 + sizeof(sf_header) && n < 65536, "%s: %zu bytes (the fuzz target reads 64 KiB at most)",
+                  seeds[i], n);
+        sf_header h;
+        memcpy(&h, buf + 1, sizeof h);
+        CHECK_MSG(h.version == DP_SCENEFILE_VERSION, "%s is version %u", seeds[i], h.version);
+        if (buf[0] & 1)
+            CHECK(dp_scenefile_seal(buf + 1, n - 1) == 0);
+        dp_error err;
+        dp_scene *s = dp_scenefile_decode(buf + 1, n - 1, NULL, &err);
+        CHECK_MSG(s, "%s: %s", seeds[i], err.message);
+        dp_scene_free(s);
+        free(buf);
+    }
 }
