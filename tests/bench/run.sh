@@ -103,7 +103,7 @@ else
 fi
 
 # --- 1b. prefilter settings: each of lambda, band and h_c moved from its default ---
-settings=ordinary,cube3,cube3-lambda=0.5,cube3-lambda=2,cube3-band=0,cube3-band=0.9,cube3-hc=1,cube3-hc=4,cube3-wide
+settings=ordinary,cube3,cube3-chord,cube3-lambda=0.7,cube3-lambda=0.5,cube3-lambda=2,cube3-band=0,cube3-band=0.9,cube3-hc=1,cube3-hc=4,cube3-wide
 if ! stage settings; then
     say "settings: kept from the last run"
 elif [ -n "$QUICK" ]; then
