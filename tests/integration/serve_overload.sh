@@ -76,7 +76,9 @@ check render_answered_after_overload [ "$CODE" = 200 -a $(( $(ms) - t0 )) -lt 20
 req GET "$U/metrics"
 check metrics_count_queue_waits grep -q '^dapple_queue_waits_total{outcome="admitted"} [1-9]' "$BODY"
 stop_server "$S_PID"
-check overload_server_exits_0 [ $? = 0 ]
+rc=$?
+check overload_server_exits_0 [ $rc = 0 ]
+[ $rc = 0 ] || sed -n '1,60p' "$S_LOG" | sed 's/^/# server: /' # a sanitizer's report, if any
 
 # The waiting room: a sync render waits its --queue-wait for the one slot, then 503.
 start_server W --no-default-scene --workers 1 --queue 1 --queue-wait 0.4 || exit 1
