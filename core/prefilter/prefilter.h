@@ -83,7 +83,8 @@ void pf_free(dp_prefilter *pf);
 /* Resident bytes of the per-node arrays (stopw's included). */
 size_t pf_bytes(const dp_prefilter *pf);
 
-/* Bytes per BVH2 node: the chosen basis's record (opacities and gradient: cube3 30, sh6 16, dc 4) plus flags and height. */
+/* Bytes per BVH2 node: the chosen basis's record (opacities and gradient: cube3 30, sh6 16,
+ * dc 4) plus flags and height. */
 size_t pf_bytes_per_node(int basis);
 
 /* A node's record holds its opacity and, right after, its gradient
