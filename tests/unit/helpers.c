@@ -127,3 +127,15 @@ double h_mean_abs_diff(const float *a, const float *b, int n)
         s += fabs((double)a[i] - b[i]);
     return s / n;
 }
+
+int h_line_across_box(dp_rng *r, dp_vec3 c, dp_vec3 d, float side, float back, const float lo[3], const float hi[3],
+                      dp_ray *ray, float *t0, float *t1)
+{
+    dp_vec3 u = v3_norm(v3_cross(d, fabsf(d.x) < 0.9f ? v3(1, 0, 0) : v3(0, 1, 0))), w = v3_cross(d, u);
+    float pu = (dp_rng_float(r) - 0.5f) * side, pw = (dp_rng_float(r) - 0.5f) * side;
+    memset(ray, 0, sizeof *ray);
+    ray->o = v3_add(c, v3_add(v3_add(v3_mul(u, pu), v3_mul(w, pw)), v3_mul(d, -back)));
+    ray->d = d;
+    ray->tmax = 100;
+    return dp_ray_box(ray, lo, hi, t0, t1);
+}

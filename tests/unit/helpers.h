@@ -6,6 +6,7 @@
 #include "core/scene/scene.h"
 #include "core/scene/scene_impl.h" /* tests read a scene's inside */
 #include "core/accel/trace.h"
+#include "core/util/sampling.h"
 
 /* Parses and builds a scene's BVH from JSON (no prefilter: its renders are
  * ordinary whatever the mode); aborts the test process on failure. */
@@ -42,6 +43,14 @@ const char *h_tmpfile(const char *suffix, const char *text);
     "\"camera\":{\"eye\":[1.5,9,1.5],\"look_at\":[1.5,0,0.5],\"up\":[0,0,-1],\"fov_deg\":40},"              \
     "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":2}" extra "}"
 #define H_TREE(leaves) H_TREE_WITH(leaves, "")
+
+/* A line of unit direction d through a uniform point of the square of side
+ * `side` centred on c in the plane normal to d, starting `back` before that
+ * plane (two draws from r); its interval across the box lo..hi in *t0, *t1.
+ * Returns whether it crosses the box: lines of one direction spread uniformly
+ * across the box's outline, as the chord-rule tests need. */
+int h_line_across_box(dp_rng *r, dp_vec3 c, dp_vec3 d, float side, float back, const float lo[3], const float hi[3],
+                      dp_ray *ray, float *t0, float *t1);
 
 /* Mean of a[i] - b[i], and of |a[i] - b[i]|, over n values. */
 double h_mean_diff(const float *a, const float *b, int n);

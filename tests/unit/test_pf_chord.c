@@ -107,18 +107,12 @@ TEST(chord_ratio_averages_to_one_over_the_lines_through_a_box)
     dp_rng r = dp_rng_make(11, 0, 0);
     for (int dir = 0; dir < 8; dir++) {
         dp_vec3 d = v3_norm(v3(dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f));
-        dp_vec3 u = v3_norm(v3_cross(d, fabsf(d.x) < 0.9f ? v3(1, 0, 0) : v3(0, 1, 0))), w = v3_cross(d, u);
         double sum = 0;
         int hits = 0;
         for (int i = 0; i < 200000; i++) {
-            float pu = (dp_rng_float(&r) - 0.5f) * 3.0f, pw = (dp_rng_float(&r) - 0.5f) * 3.0f;
             dp_ray ray;
-            memset(&ray, 0, sizeof ray);
-            ray.o = v3_add(v3_add(v3_mul(u, pu), v3_mul(w, pw)), v3_mul(d, -10.0f));
-            ray.d = d;
-            ray.tmax = 100;
             float t0, t1;
-            if (!dp_ray_box(&ray, bmin, bmax, &t0, &t1))
+            if (!h_line_across_box(&r, v3(0, 0, 0), d, 3.0f, 10.0f, bmin, bmax, &ray, &t0, &t1))
                 continue;
             float x = pf_chord_ratio(e, d, t0, t1);
             CHECK(x >= 0.0f && x <= 16.0f);

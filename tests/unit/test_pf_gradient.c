@@ -48,20 +48,14 @@ TEST(gradient_rule_is_the_chord_rule_without_a_gradient_and_keeps_a_node_mean)
     dp_rng r = dp_rng_make(11, 0, 0);
     for (int dir = 0; dir < 24; dir++) {
         dp_vec3 d = v3_norm(v3(dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f, dp_rng_float(&r) - 0.5f));
-        dp_vec3 u = v3_norm(v3_cross(d, fabsf(d.x) < 0.9f ? v3(1, 0, 0) : v3(0, 1, 0))), w = v3_cross(d, u);
         dp_vec3 c = v3(lo[0] + 0.5f * e[0], lo[1] + 0.5f * e[1], lo[2] + 0.5f * e[2]);
         double sum_x = 0, sum_xf = 0;
         int hits = 0;
         for (int i = 0; i < 100000; i++) {
-            /* the box lies within 0.76 of c */
-            float pu = (dp_rng_float(&r) - 0.5f) * 1.6f, pw = (dp_rng_float(&r) - 0.5f) * 1.6f;
             dp_ray ray;
-            memset(&ray, 0, sizeof ray);
-            ray.o = v3_add(c, v3_add(v3_add(v3_mul(u, pu), v3_mul(w, pw)), v3_mul(d, -5.0f)));
-            ray.d = d;
-            ray.tmax = 100;
             float t0, t1;
-            if (!dp_ray_box(&ray, lo, hi, &t0, &t1))
+            /* the box lies within 0.76 of c */
+            if (!h_line_across_box(&r, c, d, 1.6f, 5.0f, lo, hi, &ray, &t0, &t1))
                 continue;
             float x = pf_chord_ratio(e, d, t0, t1);
             float f = pf_grad_weight(g, lo, e, ray.o, d, t0, t1);

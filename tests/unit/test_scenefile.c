@@ -5,6 +5,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "core/util/fileio.h"
 #include "core/util/hash.h"
 #include "core/io/scenefile.h"
 #include "core/io/scenefile_format.h"
@@ -290,13 +291,14 @@ TEST(fuzz_seeds_for_scene_files_are_of_the_current_version_and_decode)
     for (size_t i = 0; i < sizeof seeds / sizeof seeds[0]; i++) {
         char rel[128];
         snprintf(rel, sizeof rel, "../fuzz/corpus/scenefile/%s", seeds[i]);
-        FILE *f = fopen(h_data(rel), "rb");
-        CHECK_MSG(f, "no seed %s", rel);
-        if (!f)
+        char *raw;
+        size_t n;
+        dp_error err;
+        const int read = dp_read_file(h_data(rel), (size_t)1 << 20, "seed", &raw, &n, &err) == DP_OK;
+        CHECK_MSG(read, "no seed %s: %s", rel, err.message);
+        if (!read)
             continue;
-        unsigned char *buf = malloc(65536);
-        size_t n = fread(buf, 1, 65536, f);
-        fclose(f);
+        unsigned char *buf = (unsigned char *)raw;
         CHECK_MSG(n > 1 + sizeof(sf_header) && n < 65536, "%s: %zu bytes (the fuzz target reads 64 KiB at most)",
                   seeds[i], n);
         sf_header h;
@@ -304,7 +306,6 @@ TEST(fuzz_seeds_for_scene_files_are_of_the_current_version_and_decode)
         CHECK_MSG(h.version == DP_SCENEFILE_VERSION, "%s is version %u", seeds[i], h.version);
         if (buf[0] & 1)
             CHECK(dp_scenefile_seal(buf + 1, n - 1) == 0);
-        dp_error err;
         dp_scene *s = dp_scenefile_decode(buf + 1, n - 1, NULL, &err);
         CHECK_MSG(s, "%s: %s", seeds[i], err.message);
         dp_scene_free(s);
