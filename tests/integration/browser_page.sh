@@ -19,7 +19,7 @@ fi
 SCN="$T_TMP/small.json"
 echo "$SCENE_SMALL" >"$SCN"
 start_server S --workers 2 || exit 1
-for i in $(seq 1 600); do req GET "$S_URL/readyz"; [ "$CODE" = 200 ] && break; sleep 0.1; done
+wait_ready "$S_URL" 600 0.1
 check default_scene_ready_for_the_browser [ "$CODE" = 200 ]
 SHOT="$(dirname "$DAPPLED")/page.png"
 CHROMIUM=$CHROMIUM timeout 180 node "$here/browser/page.test.js" "$S_URL" "$SCN" "$SHOT"

@@ -10,7 +10,7 @@
 SCENE="$T_TMP/small.json"
 printf '%s\n' "$SCENE_SMALL" >"$SCENE"
 start_server S --no-default-scene --workers=2 --scene="$SCENE" || exit 1
-for i in $(seq 1 200); do req GET "$S_URL/readyz"; [ "$CODE" = 200 ] && break; sleep 0.05; done
+wait_ready "$S_URL" 200
 check "serve_takes_flag_equals_value" [ "$CODE" = 200 ]
 
 # cli_field FLAGS...: the field named by `dappled render` refusing FLAGS (exit 2).

@@ -12,7 +12,7 @@ DAPPLE=${DAPPLE:-$(dirname "$DAPPLED")/dapple}
 SCN="$T_TMP/small.json"
 echo "$SCENE_SMALL" >"$SCN"
 start_server S --no-default-scene --workers 2 --scene "$SCN" || exit 1
-for i in $(seq 1 200); do req GET "$S_URL/readyz"; [ "$CODE" = 200 ] && break; sleep 0.05; done
+wait_ready "$S_URL" 200
 export DAPPLE_SERVER=$S_URL
 unset DAPPLE_TOKEN
 OUT="$T_TMP/out"

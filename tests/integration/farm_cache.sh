@@ -81,7 +81,7 @@ check "the_other_scenes_file_is_untouched" bash -c "[ -s '$CACHE/$OTHER.dapple' 
 start_server F --no-default-scene --workers 2 --scene "$T_TMP/good.dapple" || exit 1
 # /healthz answers before a start-up scene is loaded; /readyz once it is (a
 # slow machine or a sanitizer build may still be verifying the file here)
-for _ in $(seq 1 600); do req GET "$F_URL/readyz"; [ "$CODE" = 200 ] && break; sleep 0.05; done
+wait_ready "$F_URL" 600
 req GET "$F_URL/v1/scenes/small"
 check "scene_file_at_start_up_is_ready" grep -q '"state":"ready"' "$BODY"
 check "scene_file_at_start_up_source_is_file" grep -q '"source":"file"' "$BODY"

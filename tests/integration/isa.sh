@@ -46,7 +46,7 @@ check "isa_serve_refuses_unknown_path" [ "$rc" = 2 ]
 start_server S --no-default-scene --workers 1 --isa scalar --scene "$SCENE" || exit 1
 req GET "$S_URL/healthz"
 check "isa_healthz_reports_the_path" [ "$(jget isa)" = scalar ]
-for _ in $(seq 1 200); do req GET "$S_URL/readyz"; [ "$CODE" = 200 ] && break; sleep 0.05; done
+wait_ready "$S_URL" 200
 req GET "$S_URL/v1/render?scene=small&width=8&height=8&spp=1&rays=2"
 check "isa_render_stats_report_the_path" grep -qi '^X-Dapple-Stats:.*"isa":"scalar"' "$HDRS"
 t_done

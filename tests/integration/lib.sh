@@ -74,6 +74,19 @@ stop_server() {
     return $rc
 }
 
+# wait_ready URL TRIES [SECONDS]: asks URL/readyz up to TRIES times, SECONDS
+# (default 0.05) apart, until it answers 200 (its start-up scenes are loaded:
+# /healthz answers before); CODE holds the last answer.
+wait_ready() {
+    local u=$1 n=$2 pause=${3:-0.05} _
+    for _ in $(seq 1 "$n"); do
+        req GET "$u/readyz"
+        [ "$CODE" = 200 ] && return 0
+        sleep "$pause"
+    done
+    return 1
+}
+
 # req METHOD URL [curl args...]: sets CODE; body in $BODY, headers in $HDRS.
 BODY="$T_TMP/body"
 HDRS="$T_TMP/headers"

@@ -12,7 +12,7 @@ U=$S_URL
 
 req GET "$U/healthz"
 check healthz_200_with_status_version_uptime [ "$CODE" = 200 -a "$(jget status)" = ok -a -n "$(jget version)" -a -n "$(jget uptime_s)" ]
-for i in $(seq 1 100); do req GET "$U/readyz"; [ "$CODE" = 200 ] && break; sleep 0.05; done
+wait_ready "$U" 100
 check readyz_200_once_startup_scene_ready [ "$CODE" = 200 ]
 
 req GET "$U/"

@@ -31,7 +31,7 @@ fi
 SCN="$T_TMP/small.json"
 echo "$SCENE_SMALL" >"$SCN"
 start_server S --no-default-scene --workers 2 --scene "$SCN" || exit 1
-for i in $(seq 1 200); do req GET "$S_URL/readyz"; [ "$CODE" = 200 ] && break; sleep 0.05; done
+wait_ready "$S_URL" 200
 export DAPPLE_SERVER=$S_URL
 n=0
 # vg NAME WANT_STATUS ARGS...: dapple ARGS under memcheck exits WANT_STATUS, log clean.
