@@ -24,6 +24,7 @@
 #include "core/accel/trace.h"
 #include "pf_kernels.h"
 #include "pf_outline.h"
+#include "pf_grad.h"
 #include "core/accel/isa.h"
 
 #define CHUNK 64 /* nodes per work item */
@@ -87,7 +88,7 @@ typedef struct pf_ctx {
     uint32_t *tri_lo, *tri_hi; /* each subtree's contiguous triangle range */
     uint32_t *patch;           /* flat patch id per triangle (estimate method) */
     uint32_t *order;           /* node indices sorted by height */
-    float (*cen)[4];           /* per node: its blocking's weight and centroid in its box's units (node_grad) */
+    float (*cen)[4];           /* per node: its blocking's weight and centroid in its box's units (pf_node_grad_build) */
     uint32_t level_begin;      /* the current level's first slot in order */
     atomic_uint measured;      /* nodes measured by rays */
     const atomic_int *cancel;
@@ -379,58 +380,13 @@ static inline int line_box(dp_vec3 o, const float inv[3], const bvh_node *n)
     return t0 <= t1;
 }
 
-static inline float v3_at(dp_vec3 v, int k) { return k == 0 ? v.x : k == 1 ? v.y : v.z; }
-
-/* Node n's gradient (prefilter.h, PF_GRAD_BYTES): the weight (area x opacity x
- * mean coverage) of its triangles and their centroid in units of its box (0 to
- * 1 per axis), from its triangles at a leaf and from its children's (a lower
- * level, done) above; then the int8 offsets of that centroid from the centre. */
-static void node_grad(pf_ctx *c, uint32_t n)
-{
-    const bvh_node *nd = &c->bvh->nodes[n];
-    double w = 0.0, m[3] = {0.0, 0.0, 0.0}; /* moments about the box's low corner */
-    if (bvh_is_leaf(nd)) {
-        for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
-            const dp_tri *t = &c->bvh->tris[i];
-            const dp_vec3 cr = v3_cross(v3_sub(t->v[1], t->v[0]), v3_sub(t->v[2], t->v[0]));
-            const double a = 0.5 * (double)v3_len(cr) * t->alpha * (c->cov ? c->cov[i] : 1.0f);
-            w += a;
-            for (int k = 0; k < 3; k++)
-                m[k] += a * (((double)v3_at(t->v[0], k) + v3_at(t->v[1], k) + v3_at(t->v[2], k)) / 3.0 - nd->bmin[k]);
-        }
-    } else {
-        for (uint32_t ch = nd->first; ch < nd->first + 2; ch++) {
-            const bvh_node *cn = &c->bvh->nodes[ch];
-            const double cw = c->cen[ch][0];
-            w += cw;
-            for (int k = 0; k < 3; k++)
-                m[k] += cw * ((double)cn->bmin[k] - nd->bmin[k] +
-                              (double)c->cen[ch][1 + k] * ((double)cn->bmax[k] - cn->bmin[k]));
-        }
-    }
-    double u[3], sum = 0.0;
-    c->cen[n][0] = (float)w;
-    for (int k = 0; k < 3; k++) {
-        const double e = (double)nd->bmax[k] - nd->bmin[k];
-        double cu = w > 0.0 && e > 0.0 ? m[k] / (w * e) : 0.5;
-        cu = cu < 0.0 ? 0.0 : (cu > 1.0 ? 1.0 : cu);
-        c->cen[n][1 + k] = (float)cu;
-        u[k] = (cu - 0.5) * 6.0; /* the offset in units of e / 6 */
-        sum += fabs(u[k]);
-    }
-    const double scale = sum > 1.0 ? 1.0 / sum : 1.0;
-    int8_t *g = pf_node_grad(c->pf, n);
-    for (int k = 0; k < 3; k++)
-        g[k] = (int8_t)lrint(u[k] * scale * PF_GRAD_SCALE);
-}
-
 /* Estimates, measures or composes the 27 texels of node n. The sample directions are the
  * same for every node (precomputed); the ray positions are jittered per node. */
 static void prefilter_node(pf_ctx *c, uint32_t n)
 {
     dp_prefilter *pf = c->pf;
     const bvh_node *nd = &c->bvh->nodes[n];
-    node_grad(c, n);
+    pf_node_grad_build(c->bvh, c->cov, c->cen, pf, n);
     const int k = pf->params.samples, kk = k * k;
     const float fk = (float)k;
     const int must_measure = (pf->flags[n] & PF_FLAG_MEASURE) != 0;
