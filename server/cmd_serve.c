@@ -577,6 +577,7 @@ int srv_cmd_serve(int argc, char **argv)
         load_default(s);
     for (int i = 0; i < s->cfg.nscenes; i++)
         load_file(s, s->cfg.scenes[i]);
+    srv_registry_startup_given(s->reg);
 
     int sig = 0;
     while (sigwait(&sigs, &sig) != 0)

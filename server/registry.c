@@ -18,7 +18,15 @@ srv_registry *srv_registry_new(srv *s)
     pthread_mutex_init(&r->lock, NULL);
     pthread_cond_init(&r->loads_done, NULL);
     r->srv = s;
+    r->startup_open = 1;
     return r;
+}
+
+void srv_registry_startup_given(srv_registry *r)
+{
+    pthread_mutex_lock(&r->lock);
+    r->startup_open = 0;
+    pthread_mutex_unlock(&r->lock);
 }
 
 int srv_registry_free(srv_registry *r, double timeout_s)
@@ -207,6 +215,9 @@ int srv_registry_ready(srv_registry *r, char *why, size_t n)
     } else if (r->startup_pending) {
         ready = 0;
         snprintf(why, n, "%d start-up scene(s) still loading", r->startup_pending);
+    } else if (r->startup_open) {
+        ready = 0;
+        snprintf(why, n, "start-up scenes not yet loading");
     }
     for (srv_scene *sc = r->list; sc && ready; sc = sc->next)
         if (sc->listed && sc->startup && sc->state != SC_READY) {

@@ -199,6 +199,7 @@ struct srv_registry {
     int alive;            /* scenes not yet freed */
     int loads;            /* load threads running */
     int startup_pending;  /* start-up loads not yet registered or failed */
+    int startup_open;     /* the start-up scenes are still being handed to loaders (srv_registry_startup_given) */
     int startup_failed;
     char startup_error[512];
 };
@@ -241,6 +242,9 @@ void srv_registry_get(srv_registry *r, const char *id_or_name, api_response *res
 void srv_registry_delete(srv_registry *r, const char *id_or_name, api_response *resp);
 /* 1 when every start-up scene is ready; else 0 with a reason in why. */
 int srv_registry_ready(srv_registry *r, char *why, size_t n);
+/* Every start-up scene has been handed to a loader: until then (from
+ * srv_registry_new on; the server listens before it loads them) not ready. */
+void srv_registry_startup_given(srv_registry *r);
 /* Counts for /metrics: scenes listed, resident bytes. */
 void srv_registry_stats(srv_registry *r, int *scenes, size_t *bytes, int *by_state);
 /* Asks every preparation in progress to stop. */
