@@ -245,6 +245,64 @@ void bvh_range_bounds(const build_ctx *c, uint32_t begin, uint32_t end, aabb *bo
     }
 }
 
+/* Partitions index[begin, end) (and its boxes) so that the triangles whose
+ * centroid falls in a bin <= bin of `axis` come first; returns where the rest
+ * begin, and the centroid bounds of each side in *lcb and *rcb. Without a
+ * branch on the side (a centroid's side is a coin toss to the branch
+ * predictor, and its mispredictions were most of the build's time): element
+ * k is swapped with the first of the right side and the boundary moves on if
+ * it is a left one, so [begin, i) stays left and [i, k) right. Which side
+ * each triangle goes to is the branching loop's, so the tree is the same; only
+ * the order within a side differs. A side's bounds take a point of the other
+ * side as +-FLT_MAX, which no min or max picks over a finite centroid. */
+static uint32_t partition(build_ctx *c, uint32_t begin, uint32_t end, float lo, float scale, int axis, int bin,
+                          aabb *lcb, aabb *rcb)
+{
+    aabb *box = c->box;
+    uint32_t *index = c->index;
+    uint32_t i = begin;
+#if defined(__SSE2__)
+    __m128 llo = _mm_set1_ps(FLT_MAX), lhi = _mm_set1_ps(-FLT_MAX), rlo = llo, rhi = lhi;
+    const __m128 big = _mm_set1_ps(FLT_MAX), nbig = _mm_set1_ps(-FLT_MAX);
+    for (uint32_t k = begin; k < end; k++) {
+        const aabb tb = box[k];
+        pt4 cen = aabb_center(&tb);
+        const int left = bin_index((cen.v[axis] - lo) * scale) <= bin;
+        const __m128 m = _mm_castsi128_ps(_mm_set1_epi32(-left)), p = _mm_load_ps(cen.v);
+        llo = _mm_min_ps(llo, _mm_or_ps(_mm_and_ps(m, p), _mm_andnot_ps(m, big)));
+        lhi = _mm_max_ps(lhi, _mm_or_ps(_mm_and_ps(m, p), _mm_andnot_ps(m, nbig)));
+        rlo = _mm_min_ps(rlo, _mm_or_ps(_mm_andnot_ps(m, p), _mm_and_ps(m, big)));
+        rhi = _mm_max_ps(rhi, _mm_or_ps(_mm_andnot_ps(m, p), _mm_and_ps(m, nbig)));
+        const uint32_t t = index[k];
+        box[k] = box[i];
+        index[k] = index[i];
+        box[i] = tb;
+        index[i] = t;
+        i += (uint32_t)left;
+    }
+    _mm_store_ps(lcb->lo, llo);
+    _mm_store_ps(lcb->hi, lhi);
+    _mm_store_ps(rcb->lo, rlo);
+    _mm_store_ps(rcb->hi, rhi);
+#else
+    *lcb = aabb_empty();
+    *rcb = aabb_empty();
+    for (uint32_t k = begin; k < end; k++) {
+        const aabb tb = box[k];
+        pt4 cen = aabb_center(&tb);
+        const int left = bin_index((cen.v[axis] - lo) * scale) <= bin;
+        aabb_grow(left ? lcb : rcb, &cen);
+        const uint32_t t = index[k];
+        box[k] = box[i];
+        index[k] = index[i];
+        box[i] = tb;
+        index[i] = t;
+        i += (uint32_t)left;
+    }
+#endif
+    return i;
+}
+
 /* Chooses a split of index[begin, end) (triangle box *box, centroid bounds
  * *cb) and partitions it, filling *out with the halves' bounds (the merges of
  * their bins and of their centroids: min and max, so the same as a pass over
@@ -279,34 +337,13 @@ uint32_t bvh_split_range(build_ctx *c, uint32_t begin, uint32_t end, const aabb 
         mid = begin + n / 2;
     } else {
         const axis_bins *a = &ab[best_axis];
-        const float lo = a->lo, scale = a->scale;
-        aabb lcb = aabb_empty(), rcb = aabb_empty();
-        uint32_t i = begin, j = end;
-        while (i < j) {
-            pt4 cen = aabb_center(&c->box[i]);
-            int b = bin_index((cen.v[best_axis] - lo) * scale);
-            if (b <= best_bin) {
-                aabb_grow(&lcb, &cen);
-                i++;
-            } else {
-                aabb_grow(&rcb, &cen);
-                j--;
-                uint32_t t = c->index[i];
-                c->index[i] = c->index[j];
-                c->index[j] = t;
-                aabb tb = c->box[i];
-                c->box[i] = c->box[j];
-                c->box[j] = tb;
-            }
-        }
+        uint32_t i = partition(c, begin, end, a->lo, a->scale, best_axis, best_bin, &out->cb[0], &out->cb[1]);
         if (i != begin && i != end) {
             out->box[0] = out->box[1] = aabb_empty();
             for (uint32_t m = a->used; m; m &= m - 1) {
                 int q = __builtin_ctz(m);
                 aabb_merge(&out->box[q > best_bin], &a->box[q]);
             }
-            out->cb[0] = lcb;
-            out->cb[1] = rcb;
             return i;
         }
         mid = begin + n / 2;
