@@ -277,6 +277,34 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
 dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, uint32_t **leaf_src,
                          dp_error *err)
 {
+    dp_status st = bvh_build_binary(bvh, tris, n, threads, leaf_src, err);
+    if (st != DP_OK)
+        return st;
+    st = bvh_build_wide(bvh, threads, err);
+    if (st != DP_OK && leaf_src) {
+        free(*leaf_src);
+        *leaf_src = NULL;
+    }
+    return st;
+}
+
+dp_status bvh_build_wide(dp_bvh *bvh, int threads, dp_error *err)
+{
+    double t0 = dp_now_seconds();
+    dp_status st = bvhw_build(bvh, threads, err);
+    if (st != DP_OK) {
+        free(bvh->nodes);
+        free(bvh->tris);
+        memset(bvh, 0, sizeof *bvh);
+        return st;
+    }
+    bvh->build_seconds += dp_now_seconds() - t0;
+    return DP_OK;
+}
+
+dp_status bvh_build_binary(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, uint32_t **leaf_src,
+                           dp_error *err)
+{
     double t0 = dp_now_seconds();
     memset(bvh, 0, sizeof *bvh);
     build_ctx c = {0};
@@ -351,17 +379,6 @@ dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int thread
         *leaf_src = c.index;
     else
         free(c.index);
-    dp_status ws = bvhw_build(bvh, threads, err);
-    if (ws != DP_OK) {
-        if (leaf_src) {
-            free(*leaf_src);
-            *leaf_src = NULL;
-        }
-        free(bvh->nodes);
-        free(bvh->tris);
-        memset(bvh, 0, sizeof *bvh);
-        return ws;
-    }
     bvh->build_seconds = dp_now_seconds() - t0;
     return DP_OK;
 oom:

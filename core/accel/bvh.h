@@ -46,6 +46,14 @@ dp_status bvh_build(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, dp
 dp_status bvh_build_perm(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, uint32_t **leaf_src,
                          dp_error *err);
 
+/* bvh_build_perm in its two steps, for a caller that frees the input in
+ * between (the wide tree then reuses its memory): the BVH2 and the leaf-order
+ * copy of the triangles (bvh->wide empty), then the wide tree over them (on
+ * failure the whole tree is freed and *bvh zeroed). build_seconds is their sum. */
+dp_status bvh_build_binary(dp_bvh *bvh, const dp_tri *tris, uint32_t n, int threads, uint32_t **leaf_src,
+                           dp_error *err);
+dp_status bvh_build_wide(dp_bvh *bvh, int threads, dp_error *err);
+
 /* Builds bvh->wide from the BVH2 nodes and triangles with up to `threads`
  * threads (bvh_build calls it). Deterministic: the same BVH2 gives the same
  * wide tree, whatever the thread count. Returns DP_OK or DP_ERR_NOMEM (then

@@ -256,7 +256,18 @@ dp_scene *dp_scene_load_file(const char *path, dp_error *err)
 dp_status dp_scene_build(dp_scene *s, int threads, dp_error *err)
 {
     uint32_t *leaf_src = NULL;
-    dp_status st = bvh_build_perm(&s->bvh, s->geom.tris, s->geom.count, threads, s->geom.uv ? &leaf_src : NULL, err);
+    dp_status st = bvh_build_binary(&s->bvh, s->geom.tris, s->geom.count, threads, s->geom.uv ? &leaf_src : NULL,
+                                    err);
+    if (st == DP_OK) {
+        /* The BVH holds its own leaf-order copy: the loaded order goes now (the
+         * count stays, for the summary), so the wide tree's arrays are built
+         * in memory the process has touched already. Faulting fresh pages in
+         * was a sixth of the bush's build on the AMD VM. */
+        free(s->geom.tris);
+        s->geom.tris = NULL;
+        s->geom.cap = 0;
+        st = bvh_build_wide(&s->bvh, threads, err);
+    }
     if (st == DP_OK)
         st = dp_scene_alpha_attach(&s->alpha, &s->geom, leaf_src, &s->bvh, err);
     free(leaf_src);
@@ -283,13 +294,11 @@ dp_status dp_scene_prepare(dp_scene *s, int threads, const atomic_int *cancel, d
     s->info.translucent_nodes = s->pf.translucent_nodes;
     s->info.opaque_nodes = s->pf.opaque_nodes;
     s->info.measured_nodes = s->pf.measured_nodes;
-    /* A prepared scene renders from the wide tree and its blocks: the loaded
-     * order, the BVH's leaf-order copy (the count stays, for the summary) and
-     * the BVH2 nodes go. */
+    /* A prepared scene renders from the wide tree and its blocks: the BVH's
+     * leaf-order copy and the BVH2 nodes go (the loaded order went once the
+     * BVH2 was built, dp_scene_build). */
     bvh_drop_triangles(&s->bvh);
     bvh_drop_nodes(&s->bvh);
-    free(s->geom.tris);
-    s->geom.tris = NULL;
     free(s->geom.uv); /* the leaf-order copy (s->alpha.tri) stays */
     s->geom.uv = NULL;
     s->geom.cap = 0;

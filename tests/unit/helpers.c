@@ -7,7 +7,7 @@
 #include <string.h>
 #include <unistd.h>
 
-dp_scene *h_scene(const char *json)
+dp_scene *h_scene_loaded(const char *json)
 {
     dp_error err;
     dp_error_clear(&err);
@@ -16,6 +16,14 @@ dp_scene *h_scene(const char *json)
         fprintf(stderr, "    h_scene: %s: %s\n", err.field, err.message);
         exit(3);
     }
+    return s;
+}
+
+dp_scene *h_scene(const char *json)
+{
+    dp_error err;
+    dp_error_clear(&err);
+    dp_scene *s = h_scene_loaded(json);
     if (dp_scene_build(s, 2, &err) != DP_OK) {
         fprintf(stderr, "    h_scene build: %s\n", err.message);
         exit(3);

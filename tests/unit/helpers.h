@@ -11,6 +11,10 @@
 /* Parses and builds a scene's BVH from JSON (no prefilter: its renders are
  * ordinary whatever the mode); aborts the test process on failure. */
 dp_scene *h_scene(const char *json);
+/* Parses a scene from JSON and loads its triangles, in the loaded order
+ * (s->geom.tris; dp_scene_build frees them once the BVH has its own copy);
+ * aborts on failure. */
+dp_scene *h_scene_loaded(const char *json);
 
 /* Parses and prepares (BVH and prefilter) a scene from JSON; aborts on failure. */
 dp_scene *h_scene_pf(const char *json);

@@ -25,7 +25,7 @@ TEST(build_is_the_same_bytes_for_any_thread_count)
 {
     /* over 65536 triangles (the top is partitioned and binned on the threads)
      * and deep enough for many collapse tasks */
-    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":60000,\"seed\":5},"
+    dp_scene *s = h_scene_loaded("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":60000,\"seed\":5},"
                           "{\"procedural\":\"ground\",\"size\":4}],\"effects\":[\"ao\"]}");
     CHECK(s->geom.count > 100000);
     dp_bvh one;

@@ -56,8 +56,8 @@ TEST(bvh_covers_every_triangle_once_and_boxes_nest)
     CHECK(b->ntris > 65536);
     dp_bvh one, three;
     dp_error err;
-    CHECK(bvh_build(&one, s->geom.tris, s->geom.count, 1, &err) == DP_OK);
-    CHECK(bvh_build(&three, s->geom.tris, s->geom.count, 3, &err) == DP_OK);
+    CHECK(bvh_build(&one, b->tris, b->ntris, 1, &err) == DP_OK);
+    CHECK(bvh_build(&three, b->tris, b->ntris, 3, &err) == DP_OK);
     CHECK(one.nnodes == three.nnodes);
     CHECK(memcmp(one.nodes, three.nodes, one.nnodes * sizeof(bvh_node)) == 0);
     CHECK(memcmp(one.tris, three.tris, one.ntris * sizeof(dp_tri)) == 0);

@@ -112,7 +112,7 @@ TEST(degenerate_triangles_are_dropped_and_counted)
 
 TEST(transform_is_scale_rotate_translate)
 {
-    dp_scene *s = h_scene("{\"geometry\":[{\"triangles\":[1,0,0, 0,1,0, 0,0,1],"
+    dp_scene *s = h_scene_loaded("{\"geometry\":[{\"triangles\":[1,0,0, 0,1,0, 0,0,1],"
                           "\"transform\":{\"scale\":2,\"rotate_deg\":[0,90,0],\"translate\":[10,0,0]}}],"
                           "\"effects\":[\"ao\"]}");
     const dp_tri *t = &s->geom.tris[0];
@@ -129,18 +129,18 @@ TEST(procedural_generators_are_deterministic_and_sized)
 {
     const char *json = "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":1000,\"seed\":9,\"branches\":0}],"
                        "\"effects\":[\"ao\"]}";
-    dp_scene *a = h_scene(json), *b = h_scene(json);
+    dp_scene *a = h_scene_loaded(json), *b = h_scene_loaded(json);
     CHECK(a->geom.count == b->geom.count);
     CHECK(memcmp(a->geom.tris, b->geom.tris, a->geom.count * sizeof(dp_tri)) == 0);
     /* Trunk: 8 sides x 2 triangles; then 2 triangles per leaf. */
     CHECK(a->geom.count == 16 + 2 * 1000);
-    dp_scene *c = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":1000,\"seed\":10,\"branches\":0}],"
+    dp_scene *c = h_scene_loaded("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":1000,\"seed\":10,\"branches\":0}],"
                           "\"effects\":[\"ao\"]}");
     CHECK(memcmp(a->geom.tris, c->geom.tris, a->geom.count * sizeof(dp_tri)) != 0);
     /* Leaves have the item's opacity, wood is opaque. */
     CHECK(a->geom.tris[0].alpha == 1.0f);
     CHECK(a->geom.tris[a->geom.count - 1].alpha == 0.85f);
-    dp_scene *g = h_scene("{\"geometry\":[{\"procedural\":\"grass\",\"blades\":100,\"segments\":3},"
+    dp_scene *g = h_scene_loaded("{\"geometry\":[{\"procedural\":\"grass\",\"blades\":100,\"segments\":3},"
                           "{\"procedural\":\"hair\",\"strands\":50,\"segments\":4},"
                           "{\"procedural\":\"blob\",\"resolution\":10}],\"effects\":[\"ao\"]}");
     /* grass: 2 quads + tip per blade; hair: one quad per segment; blob: 2*10*20 - 2*20 poles. */
@@ -154,7 +154,7 @@ TEST(procedural_generators_are_deterministic_and_sized)
 
 TEST(blob_is_closed_every_edge_shared_twice)
 {
-    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":12}],\"effects\":[\"ao\"]}");
+    dp_scene *s = h_scene_loaded("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":12}],\"effects\":[\"ao\"]}");
     /* Count each undirected edge (by exact vertex coordinates): a closed manifold has each exactly twice. */
     uint32_t n = s->geom.count;
     int bad = 0;

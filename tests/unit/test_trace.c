@@ -100,7 +100,7 @@ TEST(closed_mesh_never_leaks_under_a_million_rays)
     dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":200,\"displacement\":0.3,"
                           "\"opacity\":0.5,\"seed\":3}],\"effects\":[\"ao\"]}");
     dp_rng r = dp_rng_make(99, 0, 0);
-    const dp_trilist *g = &s->geom;
+    const dp_bvh *g = &s->bvh; /* its leaf-order triangles: the loaded order went with the build */
     long bad = 0;
     for (int i = 0; i < 1000000; i++) {
         dp_vec3 o = v3((dp_rng_float(&r) - 0.5f) * 0.4f, (dp_rng_float(&r) - 0.5f) * 0.4f,
@@ -108,7 +108,7 @@ TEST(closed_mesh_never_leaks_under_a_million_rays)
         dp_vec3 d;
         if (i % 4 == 0) {
             /* Aim exactly at a vertex or an edge midpoint: the hardest cases. */
-            const dp_tri *t = &g->tris[dp_rng_u32(&r) % g->count];
+            const dp_tri *t = &g->tris[dp_rng_u32(&r) % g->ntris];
             dp_vec3 target = (i % 8 == 0) ? t->v[0] : v3_mul(v3_add(t->v[0], t->v[1]), 0.5f);
             d = v3_norm(v3_sub(target, o));
         } else {
