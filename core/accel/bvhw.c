@@ -26,6 +26,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+uint64_t bvhw_lag_bytes = BVHW_LAG_BYTES;
+
 /* Wide nodes at this depth (the root's children are at 1) root the parallel tasks. */
 #define COLLAPSE_SPLIT_DEPTH 2
 #define COLLAPSE_MAX_TASKS (BVHW_WIDTH * BVHW_WIDTH)

@@ -258,6 +258,14 @@ typedef struct bvhw {
                             * scene; NULL when no triangle has one, and then no lookup is made */
 } bvhw;
 
+/* A tree with at least this many bytes of wide nodes and blocks does not stay
+ * in the cache (the AMD VM's L3 is 32 MiB): its ordinary traversal composites
+ * leaves a few node visits after their blocks were asked for
+ * (tracew_kernels.h, subtreew_lagged). BVHW_LAG_BYTES, 64 MiB; tests set it
+ * to 0 to run that path on small trees. */
+#define BVHW_LAG_BYTES ((uint64_t)64 << 20)
+extern uint64_t bvhw_lag_bytes;
+
 /* Where one BVH2 node is in the wide tree (bvhw_parts): a child word whole
  * (mask BVHW_PART_WHOLE: a child slot's, or the root's), the slots in mask of
  * wide node `word` (a node folded into it), or the lanes in mask of the one

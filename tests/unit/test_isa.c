@@ -1,6 +1,7 @@
 /* test_isa.c - the 4-wide BVH and its ISA paths: every path renders the same
  * bits, and the wide traversals agree exactly with the BVH2 they were collapsed
  * from where the answer does not depend on the order of crossings. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -109,6 +110,95 @@ TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
         }
         CHECK(crossings > 1000);
     }
+    dp_scene_free(s);
+}
+
+/* A tree too large for the cache composites its leaves a few node visits
+ * late (bvhw_lag_bytes, tracew_kernels.h's subtreew_lagged). Forced on a small
+ * tree: with opacity 1/2 every product is exact, so the BVH2's transmittance
+ * bit for bit on every path, the same triangles tested as the plain loop, and
+ * at least its node visits (an opaque crossing ends the ray at most a few
+ * visits later). */
+TEST(leaves_composited_late_give_the_same_transmittance_on_every_path)
+{
+    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":2000,\"seed\":9,\"opacity\":0.5},"
+                          "{\"procedural\":\"ground\",\"size\":6,\"divisions\":5,\"opacity\":0.5},"
+                          "{\"procedural\":\"blob\",\"resolution\":10}],\"effects\":[\"ao\"]}");
+    CHECK(bvh_restore_triangles(&s->bvh, NULL) == DP_OK);
+    CHECK(bvhw_lag_bytes == BVHW_LAG_BYTES);
+    int opaque = 0, crossings = 0;
+    for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
+        if (!dp_isa_available((dp_isa)isa))
+            continue;
+        CHECK(dp_isa_select(dp_isa_name((dp_isa)isa), NULL) == DP_OK);
+        dp_rng g = dp_rng_make(11, (uint64_t)isa, 0);
+        for (int i = 0; i < 20000; i++) {
+            dp_ray r;
+            memset(&r, 0, sizeof r);
+            r.o = v3(6.0f * dp_rng_float(&g) - 3.0f, 4.0f * dp_rng_float(&g) - 0.5f, 6.0f * dp_rng_float(&g) - 3.0f);
+            r.d = v3(dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f);
+            r.tmax = 1e30f;
+            r.skip = DP_NO_TRI;
+            dp_trace_stats plain = {0}, late = {0};
+            float t2 = dp_trace_transmittance_from(&s->bvh, 0, &r, NULL);
+            float tp = dp_tracew_transmittance(&s->bvh, &r, &plain);
+            bvhw_lag_bytes = 0;
+            float tl = dp_tracew_transmittance(&s->bvh, &r, &late);
+            bvhw_lag_bytes = BVHW_LAG_BYTES;
+            CHECK_MSG(t2 == tp && t2 == tl, "%s ray %d: BVH2 %.9g, wide %.9g, late %.9g", dp_isa_name((dp_isa)isa), i,
+                      t2, tp, tl);
+            if (tp > 0.0f)
+                CHECK(late.tri_tests == plain.tri_tests);
+            CHECK(late.node_visits >= plain.node_visits);
+            opaque += tp == 0.0f;
+            crossings += tp < 1.0f;
+        }
+    }
+    CHECK(opaque > 100 && crossings > 1000);
+    CHECK(dp_isa_select("auto", NULL) == DP_OK);
+    dp_scene_free(s);
+}
+
+/* Renders with late leaves on every path: the same bits on each, and within
+ * the rounding of the product's order of the plain loop's image. */
+TEST(leaves_composited_late_render_the_same_image_on_every_path)
+{
+    dp_scene *s = h_scene_pf(scenes[0]);
+    for (int mode = 0; mode < 2; mode++) {
+        dp_render_params p;
+        dp_render_defaults(s, &p);
+        p.effect = DP_SHADOW;
+        p.mode = mode ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
+        p.width = 24;
+        p.height = 18;
+        p.spp = 2;
+        p.rays = 9;
+        p.threads = 2;
+        dp_render_stats st;
+        float *plain = h_render(s, &p, &st), *first = NULL;
+        bvhw_lag_bytes = 0;
+        for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
+            if (!dp_isa_available((dp_isa)isa))
+                continue;
+            CHECK(dp_isa_select(dp_isa_name((dp_isa)isa), NULL) == DP_OK);
+            float *img = h_render(s, &p, &st);
+            if (!first) {
+                first = img;
+                double worst = 0.0;
+                for (int i = 0; i < 24 * 18; i++)
+                    worst = fabs((double)img[i] - plain[i]) > worst ? fabs((double)img[i] - plain[i]) : worst;
+                CHECK_MSG(worst <= 1e-6, "mode %d: late leaves differ by %.3g", mode, worst);
+                continue;
+            }
+            CHECK_MSG(!memcmp(first, img, sizeof(float) * 24 * 18), "mode %d: %s differs", mode,
+                      dp_isa_name((dp_isa)isa));
+            free(img);
+        }
+        bvhw_lag_bytes = BVHW_LAG_BYTES;
+        free(first);
+        free(plain);
+    }
+    CHECK(dp_isa_select("auto", NULL) == DP_OK);
     dp_scene_free(s);
 }
 
