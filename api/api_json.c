@@ -116,6 +116,10 @@ cJSON *api_scene_summary(const api_scene_view *v)
         cJSON_AddNumberToObject(pf, "measured_nodes", ss.prepare.measured_nodes);
         cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));
         cJSON_AddStringToObject(pf, "stop_levels", pf_stop_levels_name(pp->traverse.stop_levels));
+        if (pp->traverse.lambda == PF_LAMBDA_AUTO)
+            cJSON_AddStringToObject(pf, "lambda", "auto");
+        else
+            cJSON_AddNumberToObject(pf, "lambda", pp->traverse.lambda);
         cJSON_AddBoolToObject(o, "all_opaque", ss.all_opaque);
         cJSON_AddNumberToObject(o, "textured_triangles", ss.textured_triangles);
         cJSON *at = cJSON_AddArrayToObject(o, "alpha_textures");
@@ -178,6 +182,8 @@ cJSON *api_stats_json(const dp_render_stats *st, const dp_plan *plan, const dp_r
     cJSON_AddNumberToObject(pl, "rays_per_sample", plan->rays_per_sample);
     cJSON_AddBoolToObject(pl, "any_hit", plan->any_hit);
     cJSON_AddBoolToObject(pl, "prefiltered", plan->prefiltered);
+    if (plan->prefiltered && st->lambda > 0.0f) /* prefilter.lambda "auto": the one chosen */
+        cJSON_AddNumberToObject(pl, "lambda", api_json_fixed(st->lambda, 3));
     cJSON_AddStringToObject(pl, "skipped", plan->notes);
     return o;
 }

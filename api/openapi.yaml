@@ -407,7 +407,11 @@ components:
             method: {type: string, enum: [estimate, measure, auto], description: "auto (extension): the estimate where the pieces' arrangement cannot move it by more than 0.05, rays elsewhere (README, Prefiltered occlusion)."}
             hc: {type: integer, minimum: 0, maximum: 16}
             samples: {type: integer, minimum: 1, maximum: 16}
-            lambda: {type: number, minimum: 0, maximum: 64}
+            lambda:
+              description: "A number, or (extension) \"auto\": each effect's lambda chosen among 1, 0.7 and 0.5 by a calibration render of the scene at its first render (README, Choosing lambda per scene); a render's stats name the one chosen (plan.lambda)."
+              oneOf:
+                - {type: number, minimum: 0, maximum: 64}
+                - {type: string, enum: [auto]}
             band: {type: number, minimum: 0, maximum: 0.99}
             min_height: {type: integer, minimum: 0, maximum: 255}
             near: {type: number, minimum: 0, maximum: 16, description: "extension: a ray stops only at nodes at least this many box diagonals from its origin (t0 >= near * diagonal); unset: 2 for shadow rays, 0 for AO rays (README, Stops near the origin)."}
@@ -447,6 +451,11 @@ components:
             measured_nodes: {type: integer, description: "nodes measured by rays in this daemon's prefilter (0 for a scene read from a file)"}
             transmittance: {type: string, enum: [gradient, chord, flat]}
             stop_levels: {type: string, enum: [all, wide]}
+            lambda:
+              description: "Extension: the scene's prefilter.lambda, a number or \"auto\"."
+              oneOf:
+                - {type: number}
+                - {type: string, enum: [auto]}
         all_opaque: {type: boolean}
         textured_triangles: {type: integer, description: "Extension: triangles that read an alpha texture"}
         alpha_textures:
@@ -631,6 +640,7 @@ components:
             rays_per_sample: {type: integer}
             any_hit: {type: boolean}
             prefiltered: {type: boolean}
+            lambda: {type: number, description: "Extension: the lambda the prefiltered rays stopped by (with prefilter.lambda \"auto\", the one chosen); absent when no ray could stop."}
             skipped: {type: string}
             planner: {$ref: "#/components/schemas/Planner"}
     JobStatus:

@@ -78,7 +78,10 @@ static char *meta_json(const dp_scene *s)
     cJSON_AddStringToObject(pf, "method", pf_method_name(pp->build.method));
     cJSON_AddNumberToObject(pf, "hc", pp->build.hc);
     cJSON_AddNumberToObject(pf, "samples", pp->build.samples);
-    cJSON_AddNumberToObject(pf, "lambda", pp->traverse.lambda);
+    if (pp->traverse.lambda == PF_LAMBDA_AUTO)
+        cJSON_AddStringToObject(pf, "lambda", "auto");
+    else
+        cJSON_AddNumberToObject(pf, "lambda", pp->traverse.lambda);
     cJSON_AddNumberToObject(pf, "band", fmin(pp->traverse.band, 0.99));
     cJSON_AddNumberToObject(pf, "min_height", pp->traverse.min_height);
     cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));

@@ -374,6 +374,7 @@ static dp_scene *adopt(unsigned char *p, size_t len, int mapped, char *id, dp_er
         return NULL;
     }
     atomic_init(&s->refs, 1);
+    pthread_mutex_init(&s->lambda_lock, NULL);
     dp_trilist_init(&s->geom);
     s->backing = p;
     s->backing_bytes = len;

@@ -145,10 +145,33 @@ enum { PF_TRANSMIT_CHORD = 0, PF_TRANSMIT_FLAT = 1, PF_TRANSMIT_GRADIENT = 2 };
  * visit makes no stop test inside it (README, "Which levels a ray stops at"). */
 enum { PF_STOP_ALL = 0, PF_STOP_WIDE = 1 };
 
+/* prefilter.lambda "auto": each effect's lambda is chosen among
+ * PF_LAMBDA_CANDIDATES by a calibration render of the scene (core/render/
+ * lambda_auto.h), at the first render that asks for it. */
+#define PF_LAMBDA_AUTO (-1.0f)
+#define PF_LAMBDA_NCAND 3
+
+/* One effect's calibration (lambda_auto.c): for each candidate lambda, on the
+ * same camera samples and two independent sets of light samples, the image's
+ * per-pixel noise variance, its mean and per-pixel systematic difference from
+ * lambda 1, and a cost per occlusion ray. */
+typedef struct pf_lambda_cal {
+    int valid;           /* measured (else: not yet, or it could not be) */
+    int spp, rays;       /* the calibration render's */
+    float lambda[PF_LAMBDA_NCAND];
+    double noise2[PF_LAMBDA_NCAND]; /* mean over pixels of (x1 - x2)^2 / 2 */
+    double shift[PF_LAMBDA_NCAND];  /* mean over pixels of x - x(lambda 1) */
+    double sys2[PF_LAMBDA_NCAND];   /* mean of (x1 - a1)(x2 - a2), >= 0: the part of that difference the
+                                     * light samples do not average away */
+    double cost[PF_LAMBDA_NCAND];   /* (node visits + tests / 2 + 3 stops) per occlusion ray */
+    double seconds;      /* wall time of the calibration */
+} pf_lambda_cal;
+
 /* Traversal-time parameters: they change which nodes a ray stops at and how it
  * composites them, not the data. */
 typedef struct pf_traverse_params {
-    float lambda;     /* stop at a node whose diagonal is <= the cone width at entry / lambda (0: never) */
+    float lambda;     /* stop at a node whose diagonal is <= the cone width at entry / lambda (0: never;
+                       * PF_LAMBDA_AUTO: chosen per effect, resolved by dp_render) */
     float band;       /* blend over r = diag / (lambda w) in (1 - band, 1): stop with probability (1 - r) / band
                        * (one draw per ray: pf_blend_scale) */
     int min_height;   /* never stop below this node height (0: leaves may stop) */

@@ -4,6 +4,7 @@
  * camera sample), so a pixel's value does not depend on which thread rendered
  * it, on the tile size, or on whether it was rendered as part of a tile window. */
 #include "render.h"
+#include "lambda_auto.h"
 
 #include <float.h>
 #include <math.h>
@@ -171,7 +172,7 @@ void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan)
         note(plan, "node opacities unused: unwidened shadow rays are too narrow to stop at a node");
     else if (s->pf.nnodes == 0)
         note(plan, "node opacities unused: the scene is not prefiltered");
-    else if (!(p->traverse.lambda > 0.0f))
+    else if (!(p->traverse.lambda > 0.0f) && p->traverse.lambda != PF_LAMBDA_AUTO)
         note(plan, "node opacities unused: lambda is 0");
     else if (s->pf.translucent_nodes == 0)
         note(plan, "node opacities unused: every node is classified opaque");
@@ -332,7 +333,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
         n = v3_mul(n, -1.0f);
     float w0 = hit.t * ray.cone.spread; /* camera footprint at the hit (DESIGN.md "Cones") */
 
-    dp_rng lr = dp_rng_make(p->seed, pixel, 0x6c6974000000ull + (uint64_t)s);
+    dp_rng lr = dp_rng_make(p->light_seed ? p->light_seed : p->seed, pixel, 0x6c6974000000ull + (uint64_t)s);
     uint32_t pattern = dp_rng_u32(&lr);
     uint64_t key = dp_rng_u64(&lr); /* each ray's blending decisions: key + k */
     int nrays = job->plan.rays_per_sample;
@@ -485,6 +486,8 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     job.traverse.near = pf_near_for_effect(&p->traverse, p->effect == DP_SHADOW);
     cam_setup(&p->camera, p->width, p->height, &job.cam);
     dp_render_plan(s, p, &job.plan);
+    if (job.plan.prefiltered && p->traverse.lambda == PF_LAMBDA_AUTO)
+        job.traverse.lambda = dp_lambda_auto(s, p);
     dp_render_window(p, &job.wx, &job.wy, &job.ww, &job.wh);
     job.tile = p->tile_size > 0 ? p->tile_size : 32;
     job.tiles_x = (job.ww + job.tile - 1) / job.tile;
@@ -494,6 +497,7 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     dp_parallel_for(p->threads, (uint32_t)job.ntiles, 1, render_tiles, &job);
     pthread_mutex_destroy(&job.lock);
     job.total.render_seconds = dp_now_seconds() - t0;
+    job.total.lambda = job.plan.prefiltered ? job.traverse.lambda : 0.0f;
     if (p->estimate_error && job.plan.rays_per_sample >= 2) {
         job.total.half_rays[0] = (job.plan.rays_per_sample + 1) / 2;
         job.total.half_rays[1] = job.plan.rays_per_sample / 2;
@@ -526,6 +530,8 @@ void dp_render_stats_add(dp_render_stats *a, const dp_render_stats *b)
     a->occlusion_node_visits += b->occlusion_node_visits;
     a->occlusion_tri_tests += b->occlusion_tri_tests;
     a->terminated_at_nodes += b->terminated_at_nodes;
+    if (!(a->lambda > 0.0f))
+        a->lambda = b->lambda;
     a->tiles += b->tiles;
     a->cpu_seconds += b->cpu_seconds;
     a->pixels += b->pixels;

@@ -37,6 +37,9 @@ typedef struct dp_render_params {
     float ao_distance; /* > 0 */
     int tile_x, tile_y, tile_w, tile_h; /* window to render; tile_w == 0: whole image */
     uint64_t seed;
+    uint64_t light_seed; /* 0: seed. Else the light and hemisphere samples' streams (and the prefiltered
+                          * blending's) are keyed by it, the camera samples still by seed: the same pixels
+                          * with independent ray noise (lambda_auto.c's calibration) */
     dp_output output;
     int threads;       /* 0: one */
     int tile_size;     /* scheduling tile side in pixels; 0: 32 */
@@ -85,6 +88,8 @@ typedef struct dp_render_stats {
      * from each half of its rays alone, and the halves' ray counts per sample. */
     double half_diff2;
     int half_rays[2];
+    float lambda;                   /* the lambda prefiltered rays stopped by (prefilter.lambda "auto":
+                                     * the one chosen); 0 for a render that stops at no node */
 } dp_render_stats;
 
 /* Fills p with the defaults for scene s: its first effect, prefiltered, 256x256,

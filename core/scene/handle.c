@@ -39,6 +39,7 @@ void dp_scene_destroy(dp_scene *s)
         dp_unmap_file(s->backing, s->backing_bytes);
     else
         free(s->backing);
+    pthread_mutex_destroy(&s->lambda_lock);
     free(s);
 }
 

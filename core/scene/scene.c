@@ -223,6 +223,7 @@ dp_scene *dp_scene_parse(const char *json, size_t len, const dp_load_opts *opts,
         return NULL;
     }
     atomic_init(&s->refs, 1);
+    pthread_mutex_init(&s->lambda_lock, NULL);
     dp_trilist_init(&s->geom);
     dp_status st = parse_scene(root, opts, s, err);
     cJSON_Delete(root);

@@ -4,6 +4,7 @@
 #ifndef DP_SCENE_IMPL_H
 #define DP_SCENE_IMPL_H
 
+#include <pthread.h>
 #include <stdatomic.h>
 
 #include "core/accel/bvh.h"
@@ -29,6 +30,10 @@ struct dp_scene {
     double load_seconds;
     dp_prepare_info info;
     atomic_int refs;         /* references held (dp_scene_retain / dp_scene_release) */
+    /* prefilter.lambda "auto": each effect's calibration, measured at its first
+     * render (core/render/lambda_auto.c), under lambda_lock. */
+    pthread_mutex_t lambda_lock;
+    pf_lambda_cal lambda_cal[2];
     /* A scene read from a scene file: its tree and prefilter arrays point into
      * these bytes (core/io/scenefile_read.c) and are never freed one by one. */
     void *backing;

@@ -138,7 +138,15 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
     double lambda, band, near;
     TRY(dp_json_int(pf, "hc", out->build.hc, 0, PF_MAX_HC, &hc, "prefilter", err));
     TRY(dp_json_int(pf, "samples", out->build.samples, 1, PF_MAX_SAMPLES, &samples, "prefilter", err));
-    TRY(dp_json_num(pf, "lambda", out->traverse.lambda, 0.0, 64.0, &lambda, "prefilter", err));
+    const cJSON *lj = cJSON_GetObjectItemCaseSensitive(pf, "lambda");
+    if (cJSON_IsString(lj)) { /* "auto": chosen per effect by a calibration (core/render/lambda_auto.h) */
+        if (strcmp(lj->valuestring, "auto") != 0)
+            return dp_fail(err, DP_ERR_INVALID, "prefilter.lambda",
+                           "prefilter.lambda must be a number in [0, 64] or \"auto\"");
+        lambda = PF_LAMBDA_AUTO;
+    } else {
+        TRY(dp_json_num(pf, "lambda", out->traverse.lambda, 0.0, 64.0, &lambda, "prefilter", err));
+    }
     TRY(dp_json_num(pf, "band", out->traverse.band, 0.0, 0.99, &band, "prefilter", err));
     TRY(dp_json_int(pf, "min_height", out->traverse.min_height, 0, 255, &minh, "prefilter", err));
     TRY(dp_json_num(pf, "near", out->traverse.near, 0.0, PF_NEAR_MAX, &near, "prefilter", err));

@@ -49,7 +49,8 @@ static void render_usage(FILE *f)
             "  --pf-method M     estimate | measure | auto (how nodes below h_c get their opacity)\n"
             "  --hc N            correlation height, 0..16\n"
             "  --pf-samples K    K x K rays or directions per texel, 1..16\n"
-            "  --lambda L        stop at nodes smaller than the cone width / L, 0..64 (0: never)\n"
+            "  --lambda L        stop at nodes smaller than the cone width / L, 0..64 (0: never), or auto:\n"
+            "                    chosen per scene and effect by a calibration render (README)\n"
             "  --band B          blending band, 0..0.99\n"
             "  --min-height N    lowest node height a ray may stop at\n"
             "  --near K          stop only at nodes K or more diagonals from the ray's origin, 0..16\n"
@@ -280,8 +281,10 @@ static int render_own_settings(const render_args *a, dp_scene *s, int prepared, 
         p->traverse.min_height = (int)v;
     }
     const char *lambda = a->value[F_LAMBDA], *band = a->value[F_BAND], *tr = a->value[F_TRANSMITTANCE];
-    if (lambda && (parse_float(lambda, &p->traverse.lambda) || p->traverse.lambda < 0 || p->traverse.lambda > 64))
-        return bad("prefilter.lambda", "must be a number in [0, 64]");
+    if (lambda && !strcmp(lambda, "auto"))
+        p->traverse.lambda = PF_LAMBDA_AUTO;
+    else if (lambda && (parse_float(lambda, &p->traverse.lambda) || p->traverse.lambda < 0 || p->traverse.lambda > 64))
+        return bad("prefilter.lambda", "must be a number in [0, 64] or auto");
     if (band && (parse_float(band, &p->traverse.band) || p->traverse.band < 0 || p->traverse.band > 0.99f))
         return bad("prefilter.band", "must be a number in [0, 0.99]");
     const char *near = a->value[F_NEAR];
@@ -415,6 +418,8 @@ static char *stats_text(const dp_scene *s, const api_render_req *r, const dp_pla
     cJSON_AddNumberToObject(o, "terminations_per_occlusion_ray",
                             api_json_fixed(per_ray(st->terminated_at_nodes, orays), 3));
     cJSON_AddBoolToObject(o, "prefiltered", plan->prefiltered);
+    if (plan->prefiltered && st->lambda > 0.0f) /* the one prefilter.lambda "auto" chose, or the one asked */
+        cJSON_AddNumberToObject(o, "lambda", api_json_fixed(st->lambda, 3));
     cJSON_AddStringToObject(o, "effect", dp_effect_name(p->effect));
     cJSON_AddNumberToObject(o, "rays_per_sample", plan->rays_per_sample);
     cJSON_AddStringToObject(o, "plan", plan->notes);
@@ -462,7 +467,10 @@ static char *settings_text(const dp_scene *s, const dp_render_params *p)
     cJSON_AddStringToObject(pf, "classify", pp->classify);
     cJSON_AddNumberToObject(pf, "hc", bp->hc);
     cJSON_AddNumberToObject(pf, "samples", bp->samples);
-    cJSON_AddNumberToObject(pf, "lambda", as_g(p->traverse.lambda));
+    if (p->traverse.lambda == PF_LAMBDA_AUTO)
+        cJSON_AddStringToObject(pf, "lambda", "auto");
+    else
+        cJSON_AddNumberToObject(pf, "lambda", as_g(p->traverse.lambda));
     cJSON_AddNumberToObject(pf, "band", as_g(p->traverse.band));
     cJSON_AddNumberToObject(pf, "min_height", p->traverse.min_height);
     cJSON_AddNumberToObject(pf, "near", as_g(pf_near_for_effect(&p->traverse, p->effect == DP_SHADOW)));

@@ -69,10 +69,10 @@ sweep() {
         --spp 25 --rays "$6" --ref-rays "$7" --modes "$8" --threads "$threads" --seed 1 --ref-name "${9:-$1}" \
         --ref-dir "$ref" --images "$out/img" --out "$out/${10:-sweep}.jsonl"
 }
-all=ordinary,cube3,cube3-flat,sh6,dc,embree
-closed=ordinary,cube3,cube3-flat,sh6,dc,cube3-translucent,embree
+all=ordinary,cube3,cube3-flat,sh6,dc,cube3-lambda=auto,embree
+closed=ordinary,cube3,cube3-flat,sh6,dc,cube3-translucent,cube3-lambda=auto,embree
 # stacked cards: the default per-node method (auto) against the estimate and measurement everywhere
-methods=ordinary,cube3,cube3-estimate,cube3-measure,embree
+methods=ordinary,cube3,cube3-estimate,cube3-measure,cube3-lambda=auto,embree
 if ! stage sweep; then
     say "sweep: kept from the last run"
 elif [ -n "$QUICK" ]; then
@@ -103,7 +103,7 @@ else
 fi
 
 # --- 1b. prefilter settings: each of lambda, band and h_c moved from its default ---
-settings=ordinary,cube3,cube3-chord,cube3-lambda=0.7,cube3-lambda=0.5,cube3-lambda=2,cube3-band=0,cube3-band=0.9,cube3-hc=1,cube3-hc=4,cube3-wide
+settings=ordinary,cube3,cube3-chord,cube3-lambda=auto,cube3-lambda=0.7,cube3-lambda=0.5,cube3-lambda=2,cube3-band=0,cube3-band=0.9,cube3-hc=1,cube3-hc=4,cube3-wide
 if ! stage settings; then
     say "settings: kept from the last run"
 elif [ -n "$QUICK" ]; then

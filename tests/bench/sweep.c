@@ -12,6 +12,7 @@
  * every mode. Their difference gives the reference's own noise, which is
  * reported and subtracted in quadrature (rmse_corrected). */
 #include "bench.h"
+#include "core/render/lambda_auto.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -45,7 +46,8 @@ typedef struct variant {
 
 /* A prefiltered variant's name: BASIS[-OPTION]..., options translucent,
  * measure, flat (the paper's T *= 1 - alpha at a stop), chord (no gradient), hc=N, samples=K,
- * lambda=X, band=X, near=X, min_height=N over the scene's
+ * lambda=X (or lambda=auto: one such variant a sweep, as the calibration is
+ * kept in the scene), band=X, near=X, min_height=N over the scene's
  * own settings (cube3-lambda=2-hc=3). Returns 0, or -1 for an unknown option. */
 static int variant_options(const char *name, pf_build_params *bp, pf_traverse_params *tp)
 {
@@ -68,7 +70,7 @@ static int variant_options(const char *name, pf_build_params *bp, pf_traverse_pa
         else if (!strcmp(opt, "samples") && eq)
             bp->samples = (int)v;
         else if (!strcmp(opt, "lambda") && eq)
-            tp->lambda = (float)v;
+            tp->lambda = !strcmp(eq + 1, "auto") ? PF_LAMBDA_AUTO : (float)v;
         else if (!strcmp(opt, "band") && eq)
             tp->band = (float)v;
         else if (!strcmp(opt, "near") && eq)
@@ -304,12 +306,32 @@ static int setup_variants(dp_scene *s, const sweep_args *a, variant *v, bh_embre
                 fprintf(stderr, "sweep: prefilter %s: %s\n", x->name, err.message);
                 return -1;
             }
+            /* lambda auto: calibrated here, before any render is timed (a one-time
+             * cost per scene and effect, as prefiltering is), on this variant's opacities */
+            pf_lambda_cal cal;
+            memset(&cal, 0, sizeof cal);
+            if (x->tp.lambda == PF_LAMBDA_AUTO) {
+                s->pf = x->pf;
+                dp_status cs = dp_lambda_calibrate(s, a->effect, a->threads, &cal, &err);
+                memset(&s->pf, 0, sizeof s->pf);
+                if (cs != DP_OK) {
+                    fprintf(stderr, "sweep: lambda calibration %s: %s\n", x->name, err.message);
+                    return -1;
+                }
+                s->lambda_cal[a->effect == DP_SHADOW ? 1 : 0] = cal;
+                fprintf(stderr, "sweep %s: %s: lambda %.2f at 9 rays (calibration %.2f s)\n", a->name, x->name,
+                        dp_lambda_choose(&cal, a->spp, 9), cal.seconds);
+            }
             fprintf(out, "{\"kind\":\"prefilter\",\"scene\":");
             bh_json_str(out, a->name);
             fprintf(out, ",\"variant\":\"%s\",\"seconds\":%.6f,\"bytes\":%zu,\"nodes\":%u,\"translucent_nodes\":%u,"
-                         "\"opaque_nodes\":%u,\"solid_components\":%u,\"measured_nodes\":%u}\n",
+                         "\"opaque_nodes\":%u,\"solid_components\":%u,\"measured_nodes\":%u",
                     x->name, x->pf.seconds, pf_bytes(&x->pf), x->pf.nnodes, x->pf.translucent_nodes,
                     x->pf.opaque_nodes, x->pf.solid_components, x->pf.measured_nodes);
+            if (cal.valid)
+                fprintf(out, ",\"lambda_calibration_seconds\":%.6f,\"lambda_at_9_rays\":%.2f", cal.seconds,
+                        dp_lambda_choose(&cal, a->spp, 9));
+            fprintf(out, "}\n");
         }
         n++;
     }

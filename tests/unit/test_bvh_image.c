@@ -217,6 +217,13 @@ TEST(cli_render_writes_image_and_prints_stats_line)
     CHECK(dp_image_read_meta(img, "dapple:settings", meta, sizeof meta, &err) == DP_OK);
     CHECK(strstr(meta, "\"rays\":4"));
     unlink(img);
+    /* --lambda auto: the stats line says which lambda the calibration chose */
+    snprintf(cmd, sizeof cmd, "%s render %s -o %s --width 40 --height 30 --spp 2 --rays 4 --threads 2 --lambda auto 2>&1",
+             bin, scene, img);
+    CHECK_MSG(run(cmd, out, sizeof out) == 0, "%s", out);
+    const char *lam = strstr(out, "\"lambda\":");
+    CHECK_MSG(lam && (atof(lam + 9) == 1.0 || atof(lam + 9) == 0.7 || atof(lam + 9) == 0.5), "%s", out);
+    unlink(img);
     /* Bad input: a clear message naming the field, non-zero exit, no file. */
     const char *bad[][2] = {{"--width 0", "width"},        {"--spp 5000", "spp"},      {"--mode fast", "mode"},
                             {"--effect fog", "effect"},    {"--tile 30,0,20,10", "tile"}, {"--bogus 1", "--bogus"},

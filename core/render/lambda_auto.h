@@ -1,0 +1,50 @@
+/* lambda_auto.h - prefilter.lambda "auto": the stop rule's lambda chosen per
+ * scene and effect by measurement.
+ *
+ * Stopping at larger nodes (lambda < 1) trades noise for a systematic error:
+ * on the 2M bush lambda 0.7 renders a lower RMSE in less time, on grass it
+ * darkens the image, on tube hair it costs more than it saves (README,
+ * "Choosing lambda per scene"). A calibration renders a small image of the
+ * scene's own camera at each candidate lambda, twice, on the same camera
+ * samples and independent light samples, and so measures without a
+ * reference what each candidate changes: its noise, its mean shift and its
+ * per-pixel systematic difference from lambda 1 (the part two independent
+ * sets of light samples agree on), and its cost per ray. A render then takes
+ * the candidate of least predicted error x cost at its own rays:
+ *     E(lambda) = (sys2 + noise2 x calibration rays / render rays) x cost,
+ * among those whose mean moves less than PF_LAMBDA_SHIFT_MAX, if it beats
+ * lambda 1 by PF_LAMBDA_GAIN; else lambda 1. Deterministic: fixed seeds, a
+ * cost counted in node visits, tests and stops, not in seconds, and the
+ * scene's own camera whatever the request's. */
+#ifndef DP_LAMBDA_AUTO_H
+#define DP_LAMBDA_AUTO_H
+
+#include "core/render/render.h"
+
+#define PF_LAMBDA_CAL_W 32
+#define PF_LAMBDA_CAL_H 24
+#define PF_LAMBDA_CAL_SPP 16
+#define PF_LAMBDA_CAL_RAYS 4
+#define PF_LAMBDA_SHIFT_MAX 0.001 /* a candidate may move the image's mean by at most this */
+#define PF_LAMBDA_GAIN 0.95       /* ... and must predict at most this x lambda 1's error x cost */
+
+/* The candidates, lambda 1 first. */
+extern const float pf_lambda_candidates[PF_LAMBDA_NCAND];
+
+/* Measures effect's calibration on prepared scene s with `threads` threads.
+ * Returns DP_OK, or the render's error (out->valid stays 0). */
+dp_status dp_lambda_calibrate(const dp_scene *s, int effect, int threads, pf_lambda_cal *out, dp_error *err);
+
+/* The candidate a render of spp x rays samples takes by cal (1 when cal is not valid). */
+float dp_lambda_choose(const pf_lambda_cal *cal, int spp, int rays);
+
+/* The lambda of render p on s (its traverse.lambda PF_LAMBDA_AUTO): the
+ * effect's calibration, measured at the first such render and kept in the
+ * scene (under its lambda_lock), then dp_lambda_choose. 1 if the calibration
+ * fails. */
+float dp_lambda_auto(const dp_scene *s, const dp_render_params *p);
+
+/* The effect's calibration once measured (*out zeroed otherwise). */
+void dp_lambda_calibration(const dp_scene *s, int effect, pf_lambda_cal *out);
+
+#endif

@@ -1,0 +1,201 @@
+/* test_lambda_auto.c - prefilter.lambda "auto" (core/render/lambda_auto.h):
+ * the choice from a calibration (analytic records), the calibration itself
+ * (deterministic across thread counts, no reference needed), renders that use
+ * it (the chosen lambda's image bit for bit), and the setting's parsing. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "core/io/scenefile.h"
+#include "core/render/lambda_auto.h"
+#include "helpers.h"
+#include "test.h"
+
+/* A calibration at 4 x 4 samples: lambda 1 with noise^2 n0 and cost 1, and the
+ * other candidates as given. */
+static pf_lambda_cal cal_of(double n0, const double noise2[2], const double sys2[2], const double shift[2],
+                            const double cost[2])
+{
+    pf_lambda_cal c;
+    memset(&c, 0, sizeof c);
+    c.valid = 1;
+    c.spp = 4;
+    c.rays = 4;
+    for (int k = 0; k < PF_LAMBDA_NCAND; k++)
+        c.lambda[k] = pf_lambda_candidates[k];
+    c.noise2[0] = n0;
+    c.cost[0] = 1.0;
+    for (int k = 1; k < PF_LAMBDA_NCAND; k++) {
+        c.noise2[k] = noise2[k - 1];
+        c.sys2[k] = sys2[k - 1];
+        c.shift[k] = shift[k - 1];
+        c.cost[k] = cost[k - 1];
+    }
+    return c;
+}
+
+TEST(lambda_choice_weighs_noise_at_the_render_rays_against_systematic_error_and_cost)
+{
+    CHECK(pf_lambda_candidates[0] == 1.0f && pf_lambda_candidates[1] == 0.7f && pf_lambda_candidates[2] == 0.5f);
+    /* less noise, no systematic error, cheaper: the smallest lambda */
+    pf_lambda_cal c = cal_of(1e-4, (double[]){8e-5, 6e-5}, (double[]){0, 0}, (double[]){0, 0}, (double[]){0.9, 0.8});
+    CHECK(dp_lambda_choose(&c, 4, 4) == 0.5f);
+    /* a systematic error, which many samples expose (N = spp x rays, noise^2 x 16 / N): at N = 16,
+     * E(0.5) = (2e-6 + 6e-5) 0.8 = 4.96e-5 beats E(0.7) = 7.2e-5 and 1e-4; at N = 400, E(0.7) = 2.88e-6
+     * beats E(0.5) = 3.52e-6; with a systematic error for 0.7 too (1e-6), at N = 3200 both lose to
+     * lambda 1's 5e-7 */
+    c = cal_of(1e-4, (double[]){8e-5, 6e-5}, (double[]){0, 2e-6}, (double[]){0, 0}, (double[]){0.9, 0.8});
+    CHECK(dp_lambda_choose(&c, 4, 4) == 0.5f);
+    CHECK(dp_lambda_choose(&c, 16, 25) == 0.7f);
+    c.sys2[1] = 1e-6;
+    CHECK(dp_lambda_choose(&c, 64, 50) == 1.0f);
+    /* a mean shift past PF_LAMBDA_SHIFT_MAX rules a candidate out, whatever its error */
+    c = cal_of(1e-4, (double[]){1e-5, 1e-5}, (double[]){0, 0}, (double[]){-0.0011, 0.0011}, (double[]){1, 1});
+    CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
+    c.shift[1] = -0.0009;
+    CHECK(dp_lambda_choose(&c, 4, 4) == 0.7f);
+    /* cost counts: less noise bought by 30% more work is no gain at 0.9 x the noise */
+    c = cal_of(1e-4, (double[]){9e-5, 9e-5}, (double[]){0, 0}, (double[]){0, 0}, (double[]){1.3, 1.3});
+    CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
+    /* a gain under 5% keeps lambda 1 (PF_LAMBDA_GAIN) */
+    c = cal_of(1e-4, (double[]){9.6e-5, 9.7e-5}, (double[]){0, 0}, (double[]){0, 0}, (double[]){1, 1});
+    CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
+    c.noise2[1] = 9.4e-5;
+    CHECK(dp_lambda_choose(&c, 4, 4) == 0.7f);
+    /* no calibration, or no noise to remove (an opaque scene): lambda 1 */
+    c.valid = 0;
+    CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
+    c = cal_of(0.0, (double[]){0, 0}, (double[]){0, 0}, (double[]){0, 0}, (double[]){1, 1});
+    CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
+}
+
+static const char *const FOLIAGE =
+    "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":30000,\"seed\":4,\"opacity\":0.85,\"branches\":0},"
+    "{\"procedural\":\"ground\",\"size\":8}],"
+    "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,6,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+    "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":0.6},\"prefilter\":{\"lambda\":\"auto\"}}";
+
+/* On free-floating leaves stopping at larger nodes removes noise at little
+ * systematic cost, so the calibration picks lambda < 1, the same with 1 and 3
+ * threads (fixed seeds, costs in counts, not seconds); a render asking "auto"
+ * is the chosen lambda's render bit for bit and reports it. */
+TEST(lambda_auto_calibrates_once_per_effect_and_renders_as_the_lambda_it_chose)
+{
+    dp_scene *s = h_scene_pf(FOLIAGE);
+    CHECK(s->prefilter.traverse.lambda == PF_LAMBDA_AUTO);
+    dp_error err;
+    pf_lambda_cal one, three;
+    CHECK(dp_lambda_calibrate(s, DP_SHADOW, 1, &one, &err) == DP_OK);
+    CHECK(dp_lambda_calibrate(s, DP_SHADOW, 3, &three, &err) == DP_OK);
+    CHECK(one.valid && three.valid);
+    for (int k = 0; k < PF_LAMBDA_NCAND; k++)
+        CHECK(one.noise2[k] == three.noise2[k] && one.sys2[k] == three.sys2[k] && one.shift[k] == three.shift[k] &&
+              one.cost[k] == three.cost[k]);
+    printf("    foliage shadow: noise %.5f / %.5f / %.5f, sys %.5f / %.5f, shift %+.5f / %+.5f, cost %.1f / %.1f / "
+           "%.1f\n",
+           sqrt(one.noise2[0]), sqrt(one.noise2[1]), sqrt(one.noise2[2]), sqrt(one.sys2[1]), sqrt(one.sys2[2]),
+           one.shift[1], one.shift[2], one.cost[0], one.cost[1], one.cost[2]);
+    /* stopping higher: less noise and less work a ray */
+    CHECK(one.noise2[2] < one.noise2[1] && one.noise2[1] < one.noise2[0]);
+    CHECK(one.cost[2] < one.cost[0]);
+    const float chosen = dp_lambda_choose(&one, 2, 9);
+    CHECK_MSG(chosen < 1.0f, "chose %g", chosen);
+
+    pf_lambda_cal none;
+    dp_lambda_calibration(s, DP_SHADOW, &none);
+    CHECK(!none.valid); /* nothing measured before a render asks */
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.effect = DP_SHADOW;
+    p.width = 24;
+    p.height = 18;
+    p.spp = 2;
+    p.rays = 9;
+    p.threads = 2;
+    dp_render_stats st;
+    float *autoimg = h_render(s, &p, &st);
+    CHECK(st.lambda == chosen);
+    dp_lambda_calibration(s, DP_SHADOW, &none);
+    CHECK(none.valid && none.noise2[0] == one.noise2[0]); /* kept in the scene */
+    p.traverse.lambda = chosen;
+    float *fixed = h_render(s, &p, &st);
+    CHECK(!memcmp(autoimg, fixed, sizeof(float) * 24 * 18));
+    CHECK(st.lambda == chosen);
+    p.traverse.lambda = 1.0f;
+    float *one_img = h_render(s, &p, &st);
+    CHECK(memcmp(autoimg, one_img, sizeof(float) * 24 * 18) != 0);
+    /* AO has its own calibration */
+    dp_lambda_calibration(s, DP_AO, &none);
+    CHECK(!none.valid);
+    p.effect = DP_AO;
+    p.traverse.lambda = PF_LAMBDA_AUTO;
+    free(h_render(s, &p, &st));
+    dp_lambda_calibration(s, DP_AO, &none);
+    CHECK(none.valid && st.lambda > 0.0f);
+    /* ordinary mode never calibrates nor reports a lambda */
+    p.mode = DP_MODE_ORDINARY;
+    free(h_render(s, &p, &st));
+    CHECK(st.lambda == 0.0f);
+    free(autoimg);
+    free(fixed);
+    free(one_img);
+    dp_scene_free(s);
+}
+
+/* The bench's grass (AO from the ground into tapered blades): lambda 0.7
+ * would darken the image (README, "Choosing lambda per scene"), which the
+ * calibration sees as a mean shift, so auto keeps lambda 1 and the bias
+ * within the gradient rule's. An opaque closed mesh has no ray noise to
+ * remove: lambda 1 (its image is the ordinary one either way). */
+TEST(lambda_auto_keeps_1_where_a_larger_stop_shifts_the_image_or_nothing_is_translucent)
+{
+    dp_error err;
+    dp_scene *g = dp_scene_load_file("tests/bench/scenes/grass.json", &err);
+    CHECK_MSG(g, "%s", err.message);
+    CHECK(dp_scene_prepare(g, 2, NULL, &err) == DP_OK);
+    pf_lambda_cal c;
+    CHECK(dp_lambda_calibrate(g, DP_AO, 2, &c, &err) == DP_OK);
+    printf("    grass AO: shift %+.5f / %+.5f (the limit %g)\n", c.shift[1], c.shift[2], PF_LAMBDA_SHIFT_MAX);
+    CHECK(c.shift[1] < -PF_LAMBDA_SHIFT_MAX && c.shift[2] < c.shift[1]);
+    CHECK(dp_lambda_choose(&c, 25, 9) == 1.0f);
+    dp_scene_free(g);
+    dp_scene *b = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":12}],"
+                             "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,3,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+                             "\"effects\":[\"shadow\"],\"prefilter\":{\"lambda\":\"auto\"}}");
+    CHECK(dp_lambda_calibrate(b, DP_SHADOW, 2, &c, &err) == DP_OK);
+    CHECK(dp_lambda_choose(&c, 4, 9) == 1.0f);
+    dp_scene_free(b);
+}
+
+TEST(lambda_auto_is_parsed_kept_in_scene_files_and_anything_else_refused)
+{
+    const char *bad[] = {"\"Auto\"", "\"fast\"", "\"\"", "-1", "65", "true"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        char json[256];
+        snprintf(json, sizeof json, "{\"geometry\":[{\"triangles\":[0,0,0, 1,0,0, 0,1,0]}],\"effects\":[\"ao\"],"
+                                    "\"prefilter\":{\"lambda\":%s}}",
+                 bad[i]);
+        dp_error err;
+        dp_error_clear(&err);
+        dp_scene *s = dp_scene_parse(json, strlen(json), NULL, &err);
+        CHECK_MSG(!s && !strcmp(err.field, "prefilter.lambda"), "lambda %s: field '%s'", bad[i], err.field);
+        dp_scene_free(s);
+    }
+    /* a scene file of an "auto" scene reads back "auto" */
+    dp_scene *s = h_scene_pf(FOLIAGE);
+    char path[] = "/tmp/dapple_lambda_auto_XXXXXX";
+    int fd = mkstemp(path);
+    CHECK(fd >= 0);
+    close(fd);
+    dp_error err;
+    CHECK(dp_scenefile_write(s, "lambda-auto", path, &err) == DP_OK);
+    dp_scene *r = dp_scenefile_read(path, NULL, &err);
+    CHECK_MSG(r, "%s", err.message);
+    if (r)
+        CHECK(r->prefilter.traverse.lambda == PF_LAMBDA_AUTO);
+    unlink(path);
+    dp_scene_free(r);
+    dp_scene_free(s);
+}
