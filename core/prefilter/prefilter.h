@@ -157,6 +157,7 @@ enum { PF_STOP_ALL = 0, PF_STOP_WIDE = 1 };
  * lambda 1, and a cost per occlusion ray. */
 typedef struct pf_lambda_cal {
     int valid;           /* measured (else: not yet, or it could not be) */
+    int tried;           /* a calibration ran (valid or not): a failed one is not run again per render */
     int spp, rays;       /* the calibration render's */
     float lambda[PF_LAMBDA_NCAND];
     double noise2[PF_LAMBDA_NCAND]; /* mean over pixels of (x1 - x2)^2 / 2 */

@@ -100,11 +100,12 @@ float dp_lambda_auto(const dp_scene *s, const dp_render_params *p)
      * their lambda, so they do not come back here). */
     dp_scene *w = (dp_scene *)s;
     pthread_mutex_lock(&w->lambda_lock);
-    if (!w->lambda_cal[e].valid) {
+    if (!w->lambda_cal[e].tried) {
         dp_error err;
         pf_lambda_cal cal;
-        if (dp_lambda_calibrate(s, p->effect, p->threads, &cal, &err) == DP_OK)
-            w->lambda_cal[e] = cal;
+        (void)dp_lambda_calibrate(s, p->effect, p->threads, &cal, &err); /* on failure valid stays 0: lambda 1 */
+        cal.tried = 1;
+        w->lambda_cal[e] = cal;
     }
     const pf_lambda_cal cal = w->lambda_cal[e];
     pthread_mutex_unlock(&w->lambda_lock);

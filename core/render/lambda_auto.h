@@ -41,7 +41,7 @@ float dp_lambda_choose(const pf_lambda_cal *cal, int spp, int rays);
 /* The lambda of render p on s (its traverse.lambda PF_LAMBDA_AUTO): the
  * effect's calibration, measured at the first such render and kept in the
  * scene (under its lambda_lock), then dp_lambda_choose. 1 if the calibration
- * fails. */
+ * failed (out of memory); a failed one is not run again. */
 float dp_lambda_auto(const dp_scene *s, const dp_render_params *p);
 
 /* The effect's calibration once measured (*out zeroed otherwise). */

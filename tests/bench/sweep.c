@@ -318,6 +318,7 @@ static int setup_variants(dp_scene *s, const sweep_args *a, variant *v, bh_embre
                     fprintf(stderr, "sweep: lambda calibration %s: %s\n", x->name, err.message);
                     return -1;
                 }
+                cal.tried = 1;
                 s->lambda_cal[a->effect == DP_SHADOW ? 1 : 0] = cal;
                 fprintf(stderr, "sweep %s: %s: lambda %.2f at 9 rays (calibration %.2f s)\n", a->name, x->name,
                         dp_lambda_choose(&cal, a->spp, 9), cal.seconds);
@@ -403,7 +404,7 @@ static int identity_check(dp_scene *s, const sweep_args *a, variant *v, int nv, 
     for (int pass = 0; pass < 2; pass++) {
         variant *pv = NULL;
         for (int i = 0; i < nv && !pv; i++)
-            if (v[i].kind == 1)
+            if (v[i].kind == 1 && v[i].tp.lambda != PF_LAMBDA_AUTO) /* the harness's tracer takes a lambda as given */
                 pv = &v[i];
         if (pass == 1 && !pv)
             break;

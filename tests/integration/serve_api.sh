@@ -128,6 +128,17 @@ check deleted_scene_404 is_error 404 not_found
 req DELETE "$U/v1/scenes/opaque"
 check delete_again_404 is_error 404 not_found
 
+# prefilter.lambda "auto": the summary keeps "auto", a render's statistics name
+# the lambda the scene's calibration chose (1, 0.7 or 0.5), the same again.
+AUTO=$(echo "$SCENE_SMALL" | sed 's/"name":"small"/"name":"auto","prefilter":{"lambda":"auto"}/')
+post_json "$U/v1/scenes?wait=1" "$AUTO"
+check lambda_auto_scene_ready_summary_says_auto [ "$CODE" = 201 ] && grep -q '"lambda":"auto"' "$BODY"
+post_json "$U/v1/renders" '{"scene":"auto","effect":"shadow","width":32,"height":24,"spp":2,"rays":9,"format":"json"}'
+L1=$(header X-Dapple-Stats | grep -o '"lambda":[0-9.]*' | cut -d: -f2)
+check lambda_auto_render_names_its_lambda bash -c "[ '$CODE' = 200 ] && case '$L1' in 1|0.7|0.5) exit 0;; *) exit 1;; esac"
+post_json "$U/v1/renders" '{"scene":"auto","effect":"shadow","width":32,"height":24,"spp":2,"rays":9,"format":"json"}'
+check lambda_auto_second_render_same_lambda [ "$(header X-Dapple-Stats | grep -o '"lambda":[0-9.]*' | cut -d: -f2)" = "$L1" ]
+
 # Request log: one JSON line per request.
 check log_line_per_request grep -q '"msg":"request","method":"GET","path":"/healthz","status":200,"ms":[0-9.]*,"bytes":[0-9]*' "$S_LOG"
 stop_server "$S_PID"
