@@ -532,7 +532,7 @@ static inline int nodew_leaves(const bvhw_node *n)
 }
 
 /* Trees of at least bvhw_lag_bytes (bvhw.h) of wide nodes and blocks
- * composite their leaves BVHW_LEAF_LAG visits late (subtreew_lagged). */
+ * composite their leaves BVHW_LEAF_LAG visits late (subtreew_loop). */
 #define BVHW_LEAF_LAG 3
 
 static inline int bvhw_leaf_lag(const bvhw *w)
@@ -540,77 +540,23 @@ static inline int bvhw_leaf_lag(const bvhw *w)
     return (uint64_t)w->nblocks * sizeof(tri4_block) + (uint64_t)w->nnodes * sizeof(bvhw_node) >= bvhw_lag_bytes;
 }
 
-/* subtreew_transmittance's loop for a tree that does not stay in the cache:
- * the hit leaves of a node are composited BVHW_LEAF_LAG node visits later,
- * so the blocks bvhw_prefetch asked for have arrived. Composited at once, the
- * first load of a block waited on memory for a fifth of an ordinary ray's
- * traversal of the 2M bush (perf); 1, 2, 3, 4 and 6 visits late took 1.02,
- * 0.93, 0.82-0.90, 0.83-0.88 and 0.85 of the plain loop's CPU time (320x240,
- * 4 spp, 9 shadow rays, one thread, alternated runs). On trees that stay in
- * the cache it cost 5-20% (grass AO, tube hair), so they keep the plain loop.
- * The order of the crossings changes (the product's rounding); the set does
- * not, and an opaque crossing still ends the ray, at most BVHW_LEAF_LAG node
- * visits later. */
-static inline int subtreew_lagged(const bvhw *w, uint32_t c, const ray_pre *r, uint32_t skip, float tmax, float *T,
-                           uint64_t *visits, uint64_t *tests)
+/* subtreew_transmittance's loop: the hit leaves of a node are composited lag
+ * node visits after its test, from a ring of lag + 1 leaf lists (lag 0: at
+ * once, from the node).
+ * lag is a constant at each call, so each copy is compiled for its own.
+ * BVHW_LEAF_LAG on a tree that does not stay in the cache, so the blocks
+ * bvhw_prefetch asked for have arrived: composited at once, the first load of
+ * a block waited on memory for a fifth of an ordinary ray's traversal of the
+ * 2M bush (perf); 1, 2, 3, 4 and 6 visits late took 1.02, 0.93, 0.82-0.90,
+ * 0.83-0.88 and 0.85 of the plain loop's CPU time (320x240, 4 spp, 9 shadow
+ * rays, one thread, alternated runs). On trees that stay in the cache it cost
+ * 5-20% (grass AO, tube hair), so they composite at once. The order of the
+ * crossings changes (the product's rounding); the set does not, and an opaque
+ * crossing still ends the ray, at most BVHW_LEAF_LAG node visits later. */
+static inline __attribute__((always_inline)) int subtreew_loop(const bvhw *w, uint32_t c, const ray_pre *r,
+                                                               uint32_t skip, float tmax, float *T, uint64_t *visits,
+                                                               uint64_t *tests, const int lag)
 {
-    uint32_t stack[BVHW_STACK + W];
-    int sp = 0;
-    stack[sp++] = c;
-    float t = *T;
-    uint64_t nv = 0, nt = 0;
-    int done = 0;
-    uint32_t pend[BVHW_LEAF_LAG][W]; /* the hit leaves of the last BVHW_LEAF_LAG nodes, in slot order */
-    int npend[BVHW_LEAF_LAG] = {0}, old = 0;
-    while (sp > 0 && !done) {
-        const bvhw_node *n = &w->nodes[stack[--sp]];
-        nv++;
-        float tn[W];
-        int m = nodew_clamped(n, r, tmax, tn);
-        int leaves = m & nodew_leaves(n);
-        sp = push_any(w, stack, sp, n, m & ~leaves);
-        for (int l = leaves; l; l &= l - 1)
-            bvhw_prefetch(w, n->child[__builtin_ctz((unsigned)l)]);
-        for (int k = 0; k < npend[old]; k++) {
-            nv++;
-            if (leafw_transmittance(w, pend[old][k], r, skip, tmax, &t, &nt, 0)) {
-                done = 1;
-                break;
-            }
-        }
-        npend[old] = 0;
-        for (; leaves; leaves &= leaves - 1)
-            pend[old][npend[old]++] = n->child[__builtin_ctz((unsigned)leaves)];
-        old = old + 1 < BVHW_LEAF_LAG ? old + 1 : 0;
-    }
-    /* the last nodes' leaves, oldest first */
-    for (int q = 0; q < BVHW_LEAF_LAG && !done; q++, old = old + 1 < BVHW_LEAF_LAG ? old + 1 : 0)
-        for (int k = 0; k < npend[old] && !done; k++) {
-            nv++;
-            done = leafw_transmittance(w, pend[old][k], r, skip, tmax, &t, &nt, 0);
-        }
-    *T = t;
-    *visits += nv;
-    *tests += nt;
-    return done;
-}
-
-/* The subtree under child word c traced as an ordinary ray traces it (every
- * crossing composited) into *T: the ordinary transmittance traversal, and the
- * prefiltered one's where no node below can stop. At each wide node the hit
- * leaves are composited at once and only the inner children are pushed, so
- * what is popped is always a node (no leaf-or-node branch a visit); on a
- * tree that does not stay in the cache they are composited a few visits late
- * (subtreew_lagged). Returns 1 when T fell below DP_T_CUTOFF (then *T = 0). */
-static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pre *r, uint32_t skip, float tmax,
-                                         float *T, uint64_t *visits, uint64_t *tests)
-{
-    if (bvhw_is_leaf(c)) {
-        (*visits)++;
-        return leafw_transmittance(w, c, r, skip, tmax, T, tests, 0);
-    }
-    if (bvhw_leaf_lag(w))
-        return subtreew_lagged(w, c, r, skip, tmax, T, visits, tests);
     uint32_t stack[BVHW_STACK + W];
     int sp = 0;
     stack[sp++] = c;
@@ -619,6 +565,9 @@ static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pr
     float t = *T;
     uint64_t nv = 0, nt = 0;
     int done = 0;
+    const int ring = lag + 1;
+    uint32_t pend[BVHW_LEAF_LAG + 1][W]; /* leaf lists, in slot order; pend[cur] is this visit's */
+    int npend[BVHW_LEAF_LAG + 1] = {0}, cur = 0;
     while (sp > 0 && !done) {
         const bvhw_node *n = &w->nodes[stack[--sp]];
         nv++;
@@ -628,20 +577,59 @@ static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pr
         sp = push_any(w, stack, sp, n, m & ~leaves);
         for (int l = leaves; l; l &= l - 1)
             bvhw_prefetch(w, n->child[__builtin_ctz((unsigned)l)]);
-        while (leaves) {
-            int i = __builtin_ctz((unsigned)leaves);
-            leaves &= leaves - 1;
+        if (lag == 0) { /* at once, from the node (a copy through the ring cost 4.8% of grass AO's instructions) */
+            for (; leaves; leaves &= leaves - 1) {
+                nv++;
+                if (leafw_transmittance(w, n->child[__builtin_ctz((unsigned)leaves)], r, skip, tmax, &t, &nt, 0)) {
+                    done = 1;
+                    break;
+                }
+            }
+            continue;
+        }
+        for (; leaves; leaves &= leaves - 1)
+            pend[cur][npend[cur]++] = n->child[__builtin_ctz((unsigned)leaves)];
+        /* the oldest list, lag visits old; its slot is the next visit's */
+        cur = cur + 1 < ring ? cur + 1 : 0;
+        for (int k = 0; k < npend[cur]; k++) {
             nv++;
-            if (leafw_transmittance(w, n->child[i], r, skip, tmax, &t, &nt, 0)) {
+            if (leafw_transmittance(w, pend[cur][k], r, skip, tmax, &t, &nt, 0)) {
                 done = 1;
                 break;
             }
+        }
+        npend[cur] = 0;
+    }
+    /* the last nodes' leaves, oldest first */
+    for (int q = 1; q < ring && !done; q++) {
+        const int s = (cur + q) % ring;
+        for (int k = 0; k < npend[s] && !done; k++) {
+            nv++;
+            done = leafw_transmittance(w, pend[s][k], r, skip, tmax, &t, &nt, 0);
         }
     }
     *T = t;
     *visits += nv;
     *tests += nt;
     return done;
+}
+
+/* The subtree under child word c traced as an ordinary ray traces it (every
+ * crossing composited) into *T: the ordinary transmittance traversal, and the
+ * prefiltered one's where no node below can stop. Only the inner children of
+ * a wide node are pushed, so what is popped is always a node (no leaf-or-node
+ * branch a visit); its hit leaves are composited at once, or on a tree that
+ * does not stay in the cache a few visits late (subtreew_loop). Returns 1 when
+ * T fell below DP_T_CUTOFF (then *T = 0). */
+static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pre *r, uint32_t skip, float tmax,
+                                         float *T, uint64_t *visits, uint64_t *tests)
+{
+    if (bvhw_is_leaf(c)) {
+        (*visits)++;
+        return leafw_transmittance(w, c, r, skip, tmax, T, tests, 0);
+    }
+    return bvhw_leaf_lag(w) ? subtreew_loop(w, c, r, skip, tmax, T, visits, tests, BVHW_LEAF_LAG)
+                            : subtreew_loop(w, c, r, skip, tmax, T, visits, tests, 0);
 }
 
 /* Starts loading what popping child word c will read: a wide node's two cache
