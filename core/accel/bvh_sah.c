@@ -7,6 +7,7 @@
 #include "bvh_build.h"
 
 #include <assert.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "core/util/parallel.h"
@@ -264,15 +265,23 @@ static uint32_t partition(build_ctx *c, uint32_t begin, uint32_t end, float lo, 
 #if defined(__SSE2__)
     __m128 llo = _mm_set1_ps(FLT_MAX), lhi = _mm_set1_ps(-FLT_MAX), rlo = llo, rhi = lhi;
     const __m128 big = _mm_set1_ps(FLT_MAX), nbig = _mm_set1_ps(-FLT_MAX);
+#else
+    *lcb = aabb_empty();
+    *rcb = aabb_empty();
+#endif
     for (uint32_t k = begin; k < end; k++) {
         const aabb tb = box[k];
         pt4 cen = aabb_center(&tb);
         const int left = bin_index((cen.v[axis] - lo) * scale) <= bin;
+#if defined(__SSE2__)
         const __m128 m = _mm_castsi128_ps(_mm_set1_epi32(-left)), p = _mm_load_ps(cen.v);
         llo = _mm_min_ps(llo, _mm_or_ps(_mm_and_ps(m, p), _mm_andnot_ps(m, big)));
         lhi = _mm_max_ps(lhi, _mm_or_ps(_mm_and_ps(m, p), _mm_andnot_ps(m, nbig)));
         rlo = _mm_min_ps(rlo, _mm_or_ps(_mm_andnot_ps(m, p), _mm_and_ps(m, big)));
         rhi = _mm_max_ps(rhi, _mm_or_ps(_mm_andnot_ps(m, p), _mm_and_ps(m, nbig)));
+#else
+        aabb_grow(left ? lcb : rcb, &cen);
+#endif
         const uint32_t t = index[k];
         box[k] = box[i];
         index[k] = index[i];
@@ -280,25 +289,11 @@ static uint32_t partition(build_ctx *c, uint32_t begin, uint32_t end, float lo, 
         index[i] = t;
         i += (uint32_t)left;
     }
+#if defined(__SSE2__)
     _mm_store_ps(lcb->lo, llo);
     _mm_store_ps(lcb->hi, lhi);
     _mm_store_ps(rcb->lo, rlo);
     _mm_store_ps(rcb->hi, rhi);
-#else
-    *lcb = aabb_empty();
-    *rcb = aabb_empty();
-    for (uint32_t k = begin; k < end; k++) {
-        const aabb tb = box[k];
-        pt4 cen = aabb_center(&tb);
-        const int left = bin_index((cen.v[axis] - lo) * scale) <= bin;
-        aabb_grow(left ? lcb : rcb, &cen);
-        const uint32_t t = index[k];
-        box[k] = box[i];
-        index[k] = index[i];
-        box[i] = tb;
-        index[i] = t;
-        i += (uint32_t)left;
-    }
 #endif
     return i;
 }
