@@ -71,6 +71,19 @@ TEST(every_isa_path_renders_identical_images)
            dp_isa_available(DP_ISA_AVX512) ? ", avx512" : "");
 }
 
+/* A ray from a random point of the box [-half, half] x [-0.5, 3.5] x [-half,
+ * half] in a random direction (not normalised), unbounded, skipping nothing. */
+static dp_ray random_ray(dp_rng *g, float half)
+{
+    dp_ray r;
+    memset(&r, 0, sizeof r);
+    r.o = v3(2.0f * half * dp_rng_float(g) - half, 4.0f * dp_rng_float(g) - 0.5f, 2.0f * half * dp_rng_float(g) - half);
+    r.d = v3(dp_rng_float(g) - 0.5f, dp_rng_float(g) - 0.5f, dp_rng_float(g) - 0.5f);
+    r.tmax = 1e30f;
+    r.skip = DP_NO_TRI;
+    return r;
+}
+
 /* With every opacity 1/2 a product of (1 - alpha) is a power of two, exact in
  * any order: the wide tree must give the BVH2's transmittance bit for bit, and
  * the same nearest hit, on every path. */
@@ -88,14 +101,9 @@ TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
         dp_rng g = dp_rng_make(7, (uint64_t)isa, 0);
         int crossings = 0;
         for (int i = 0; i < 20000; i++) {
-            dp_ray r;
-            memset(&r, 0, sizeof r);
-            r.o = v3(6.0f * dp_rng_float(&g) - 3.0f, 4.0f * dp_rng_float(&g) - 0.5f, 6.0f * dp_rng_float(&g) - 3.0f);
-            r.d = v3(dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f);
+            dp_ray r = random_ray(&g, 3.0f);
             if (i % 7 == 0) /* axis-aligned rays, zero components */
                 r.d = v3(0.0f, i % 2 ? 1.0f : -1.0f, 0.0f);
-            r.tmax = 1e30f;
-            r.skip = DP_NO_TRI;
             float t2 = dp_trace_transmittance_from(&s->bvh, 0, &r, NULL);
             float t4 = dp_tracew_transmittance(&s->bvh, &r, NULL);
             CHECK_MSG(t2 == t4, "%s ray %d: BVH2 %.9g, wide %.9g", dp_isa_name((dp_isa)isa), i, t2, t4);
@@ -114,7 +122,7 @@ TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
 }
 
 /* A tree too large for the cache composites its leaves a few node visits
- * late (bvhw_lag_bytes, tracew_kernels.h's subtreew_lagged). Forced on a small
+ * late (bvhw_lag_bytes, tracew_kernels.h's subtreew_loop). Forced on a small
  * tree: with opacity 1/2 every product is exact, so the BVH2's transmittance
  * bit for bit on every path, the same triangles tested as the plain loop, and
  * at least its node visits (an opaque crossing ends the ray at most a few
@@ -133,12 +141,7 @@ TEST(leaves_composited_late_give_the_same_transmittance_on_every_path)
         CHECK(dp_isa_select(dp_isa_name((dp_isa)isa), NULL) == DP_OK);
         dp_rng g = dp_rng_make(11, (uint64_t)isa, 0);
         for (int i = 0; i < 20000; i++) {
-            dp_ray r;
-            memset(&r, 0, sizeof r);
-            r.o = v3(6.0f * dp_rng_float(&g) - 3.0f, 4.0f * dp_rng_float(&g) - 0.5f, 6.0f * dp_rng_float(&g) - 3.0f);
-            r.d = v3(dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f);
-            r.tmax = 1e30f;
-            r.skip = DP_NO_TRI;
+            dp_ray r = random_ray(&g, 3.0f);
             dp_trace_stats plain = {0}, late = {0};
             float t2 = dp_trace_transmittance_from(&s->bvh, 0, &r, NULL);
             float tp = dp_tracew_transmittance(&s->bvh, &r, &plain);
@@ -229,12 +232,7 @@ TEST(wide_build_keeps_subtrees_whose_triangles_are_out_of_order)
     dp_rng g = dp_rng_make(11, 0, 0);
     int crossings = 0;
     for (int i = 0; i < 5000; i++) {
-        dp_ray r;
-        memset(&r, 0, sizeof r);
-        r.o = v3(4.0f * dp_rng_float(&g) - 2.0f, 4.0f * dp_rng_float(&g) - 0.5f, 4.0f * dp_rng_float(&g) - 2.0f);
-        r.d = v3(dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f, dp_rng_float(&g) - 0.5f);
-        r.tmax = 1e30f;
-        r.skip = DP_NO_TRI;
+        dp_ray r = random_ray(&g, 2.0f);
         float t2 = dp_trace_transmittance_from(b, 0, &r, NULL), tw = dp_tracew_transmittance(b, &r, NULL);
         CHECK_MSG(t2 == tw, "ray %d: BVH2 %.9g, wide %.9g", i, t2, tw);
         crossings += t2 < 1.0f;
