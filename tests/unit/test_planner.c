@@ -127,6 +127,15 @@ TEST(estimated_rmse_agrees_with_true_noise_hairball)
     check_estimate("hair", DP_SHADOW);
 }
 
+/* CPU seconds of a fixed render of the frame (ordinary, 16 rays): the
+ * machine's speed at that moment. */
+static double probe_cpu(const dp_scene *s, const dp_render_params *p)
+{
+    dp_render_stats st;
+    free(render_halves(s, p, DP_MODE_ORDINARY, 16, &st));
+    return st.cpu_seconds;
+}
+
 /* The planner's renders for targets E (and a budget T): the image's true error
  * within [0.7, 1.3] E; pilot and render CPU seconds within 30% of T. */
 static void check_targets(const char *scene, int effect, const double *targets, int nt)
@@ -155,19 +164,33 @@ static void check_targets(const char *scene, int effect, const double *targets, 
         }
         dp_error err;
         const api_render_req asked = r;
-        CHECK_MSG(api_render_plan_goal(s, &r, 0, &err) == DP_OK, "%s: %s", err.field, err.message);
         dp_render_stats st;
-        float *px = h_render(s, &r.params, &st);
-        /* CPU seconds of pilot and render are measured minutes apart: on a
-         * shared machine either can run slower (caches, frequency). A budget
-         * missed once is planned and rendered again, and the second try counts. */
-        if (i == nt && fabs((st.cpu_seconds + r.autoplan.pilot_cpu_s) / budget_s - 1.0) > 0.3) {
-            printf("    %s budget: spent %.4f s of %.3f s; once more\n", scene, st.cpu_seconds + r.autoplan.pilot_cpu_s,
-                   budget_s);
-            free(px);
-            r = asked;
+        float *px = NULL;
+        if (i < nt) {
             CHECK_MSG(api_render_plan_goal(s, &r, 0, &err) == DP_OK, "%s: %s", err.field, err.message);
             px = h_render(s, &r.params, &st);
+        } else {
+            /* The plan prices rays by the pilot's CPU seconds, and the render
+             * spends them seconds later: on a shared machine the speed can
+             * change in between (neighbours, caches, frequency; a CI run once
+             * saw the same render 1.6x slower than its pilot). So a try counts
+             * only where a fixed probe render takes the same CPU time, within
+             * 15%, before the pilot and after the render; a steady try that
+             * misses the budget fails, and up to five tries find one. */
+            int steady = 0;
+            for (int k = 0; k < 5 && !steady; k++) {
+                double before = probe_cpu(s, &p);
+                r = asked;
+                CHECK_MSG(api_render_plan_goal(s, &r, 0, &err) == DP_OK, "%s: %s", err.field, err.message);
+                free(px);
+                px = h_render(s, &r.params, &st);
+                double after = probe_cpu(s, &p), drift = after / before;
+                steady = drift <= 1.15 && drift >= 1.0 / 1.15;
+                printf("    %s budget: spent %.4f s of %.3f s; probe %.4f s before, %.4f s after%s\n", scene,
+                       st.cpu_seconds + r.autoplan.pilot_cpu_s, budget_s, before, after,
+                       steady ? "" : ": the machine's speed moved, once more");
+            }
+            CHECK_MSG(steady, "%s: the machine's speed moved by over 15%% around each of five tries", scene);
         }
         double tru = true_rmse(px, ref, rn2), est = dp_render_estimated_rmse(&st);
         free(px);
