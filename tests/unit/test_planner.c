@@ -195,9 +195,9 @@ static void check_targets(const char *scene, int effect, const double *targets, 
         double tru = true_rmse(px, ref, rn2), est = dp_render_estimated_rmse(&st);
         free(px);
         const dp_autoplan *ap = &r.autoplan;
-        printf("    %s %s: %s at %d rays: true %.5f, predicted %.5f, estimated noise %.5f; cpu %.4f s + pilot %.4f s\n",
-               scene, i < nt ? "target" : "budget", ap->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered",
-               ap->rays, tru, ap->predicted_rmse, est, st.cpu_seconds, ap->pilot_cpu_s);
+        printf("    %s %s: %s at %d rays: true %.5f, predicted %.5f, estimated noise %.5f; cpu %.4f s (predicted %.4f s) + "
+               "pilot %.4f s\n", scene, i < nt ? "target" : "budget", ap->mode == DP_MODE_ORDINARY ? "ordinary" :
+               "prefiltered", ap->rays, tru, ap->predicted_rmse, est, st.cpu_seconds, ap->predicted_cpu_s, ap->pilot_cpu_s);
         if (i < nt) {
             CHECK_MSG(tru >= 0.7 * targets[i] && tru <= 1.3 * targets[i], "%s: target %.4f gave %.5f (%s at %d rays)",
                       scene, targets[i], tru, ap->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", ap->rays);
