@@ -408,7 +408,7 @@ components:
             hc: {type: integer, minimum: 0, maximum: 16}
             samples: {type: integer, minimum: 1, maximum: 16}
             lambda:
-              description: "A number, or (extension) \"auto\": each effect's lambda chosen among 1, 0.7 and 0.5 by a calibration render of the scene at its first render (README, Choosing lambda per scene); a render's stats name the one chosen (plan.lambda)."
+              description: "A number, or (extension) \"auto\", the default: each effect's lambda chosen among 1, 0.7 and 0.5 by a calibration render of the scene at its first render (README, Choosing lambda per scene); a render's stats name the one chosen (plan.lambda). 1 is the paper's rule."
               oneOf:
                 - {type: number, minimum: 0, maximum: 64}
                 - {type: string, enum: [auto]}

@@ -103,6 +103,7 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
     char method[16], transmit[16], levels[16];
     pf_default_params(&out->build);
     pf_default_traverse(&out->traverse);
+    out->traverse.lambda = PF_LAMBDA_AUTO; /* a scene's default: chosen per effect (core/render/lambda_auto.h) */
     snprintf(out->basis, sizeof out->basis, "cube3");
     snprintf(out->classify, sizeof out->classify, "auto");
     if (!pf)
@@ -144,8 +145,10 @@ static dp_status parse_prefilter(const cJSON *pf, dp_prefilter_params *out, dp_e
             return dp_fail(err, DP_ERR_INVALID, "prefilter.lambda",
                            "prefilter.lambda must be a number in [0, 64] or \"auto\"");
         lambda = PF_LAMBDA_AUTO;
+    } else if (lj) {
+        TRY(dp_json_num(pf, "lambda", 1.0, 0.0, 64.0, &lambda, "prefilter", err));
     } else {
-        TRY(dp_json_num(pf, "lambda", out->traverse.lambda, 0.0, 64.0, &lambda, "prefilter", err));
+        lambda = PF_LAMBDA_AUTO;
     }
     TRY(dp_json_num(pf, "band", out->traverse.band, 0.0, 0.99, &band, "prefilter", err));
     TRY(dp_json_int(pf, "min_height", out->traverse.min_height, 0, 255, &minh, "prefilter", err));

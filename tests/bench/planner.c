@@ -19,6 +19,7 @@
 
 #include "bench.h"
 #include "core/render/planner.h"
+#include "core/render/lambda_auto.h"
 #include "report.h"
 
 #define PL_MAX_GRID 40
@@ -104,6 +105,12 @@ int bh_cmd_planner(int argc, char **argv)
     dp_render_defaults(s, &p);
     p.effect = dp_effect_from_name(effect);
     p.width = w, p.height = h, p.spp = spp, p.threads = threads;
+    if (p.traverse.lambda == PF_LAMBDA_AUTO) { /* the default lambda's calibration, before any timing */
+        dp_render_params c = p;
+        c.mode = DP_MODE_PREFILTERED;
+        c.rays = 9;
+        dp_lambda_auto(s, &c);
+    }
     dp_render_params q = p;
     q.mode = DP_MODE_ORDINARY;
     q.rays = ref_rays;

@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "core/util/clock.h"
+#include "core/render/lambda_auto.h"
 
 #define SCALE_MAX_EFFECTS 2
 
@@ -105,6 +106,13 @@ static void time_effect(dp_scene *s, const scale_args *a, int effect, bh_embree 
     bh_tracer to;
     bh_ours_tracer(&o, &to);
     double cam = camera_only(s, &p, &to, px);
+    /* The scene's default lambda "auto" is calibrated before the timing, a
+     * one-time cost per scene and effect as prefiltering is. */
+    if (p.traverse.lambda == PF_LAMBDA_AUTO) {
+        dp_render_params q = p;
+        q.mode = DP_MODE_PREFILTERED;
+        dp_lambda_auto(s, &q);
+    }
     const char *en = dp_effect_name(effect);
     for (int mode = 0; mode < 2; mode++) {
         p.mode = mode == 0 ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;

@@ -298,6 +298,10 @@ static int setup_variants(dp_scene *s, const sweep_args *a, variant *v, bh_embre
             x->bp = s->prefilter.build;
             x->bp.basis = pf_basis_from_name(base);
             x->tp = s->prefilter.traverse;
+            /* A scene's default lambda is "auto": a variant traces lambda 1
+             * unless it names one (cube3-lambda=auto is the default's row). */
+            if (x->tp.lambda == PF_LAMBDA_AUTO)
+                x->tp.lambda = 1.0f;
             if (x->bp.basis < 0 || variant_options(x->name, &x->bp, &x->tp) != 0) {
                 fprintf(stderr, "sweep: unknown mode %s\n", x->name);
                 return -1;
@@ -417,7 +421,7 @@ static int identity_check(dp_scene *s, const sweep_args *a, variant *v, int nv, 
             goto done;
         dp_render_params p;
         params_for(s, a, pass ? DP_MODE_PREFILTERED : DP_MODE_ORDINARY, 4, &p);
-        bh_ours o = {s, pass ? &pv->pf : NULL, p.traverse};
+        bh_ours o = {s, pass ? &pv->pf : NULL, pass ? pv->tp : p.traverse};
         o.tp.near = pf_near_for_effect(&p.traverse, p.effect == DP_SHADOW); /* as dp_render resolves it */
         bh_tracer tr;
         bh_ours_tracer(&o, &tr);

@@ -147,3 +147,11 @@ int h_line_across_box(dp_rng *r, dp_vec3 c, dp_vec3 d, float side, float back, c
     ray->tmax = 100;
     return dp_ray_box(ray, lo, hi, t0, t1);
 }
+
+pf_traverse_params h_traverse(const dp_scene *s)
+{
+    pf_traverse_params tp = s->prefilter.traverse;
+    if (tp.lambda == PF_LAMBDA_AUTO)
+        tp.lambda = 1.0f;
+    return tp;
+}

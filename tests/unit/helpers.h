@@ -23,6 +23,11 @@ dp_scene *h_scene_pf(const char *json);
  * per-node data against the BVH2. Exits on error. */
 dp_scene *h_scene_pf_keep(const char *json);
 
+/* The scene's prefiltered traversal settings for a direct call of the
+ * tracers, which take lambda as given: a scene's "auto" (the default,
+ * resolved per render by dp_render) becomes 1. */
+pf_traverse_params h_traverse(const dp_scene *s);
+
 /* Parses a scene expecting failure; returns the error (scene freed if it loaded). */
 dp_error h_scene_error(const char *json, const dp_load_opts *opts);
 

@@ -145,8 +145,9 @@ TEST(single_triangle_scene_renders_in_both_modes)
     r.d = v3(0, 1, 0);
     r.tmax = INFINITY;
     r.skip = DP_NO_TRI;
+    const pf_traverse_params tp = h_traverse(s);
     CHECK(dp_trace_transmittance(&s->bvh, &r, NULL) == 1.0f - a);
-    CHECK(dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &r, 1, NULL) == 1.0f - a);
+    CHECK(dp_trace_transmittance_pf(&s->bvh, &s->pf, &tp, &r, 1, NULL) == 1.0f - a);
     /* An enormous cone stops at the root, crossed whole: its box is flat, so the
      * chord rule is undefined and the stop keeps 1 - alpha(node, d) exactly. */
     r.cone.width0 = 1e30f;
@@ -154,7 +155,7 @@ TEST(single_triangle_scene_renders_in_both_modes)
     pf_lookup_init(&lk, r.d);
     float alpha = pf_node_alpha(&s->pf, 0, &lk);
     CHECK(alpha > 0.0f && alpha < 1.0f);
-    CHECK(dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &r, 1, NULL) == 1.0f - alpha);
+    CHECK(dp_trace_transmittance_pf(&s->bvh, &s->pf, &tp, &r, 1, NULL) == 1.0f - alpha);
     dp_scene_free(s);
 }
 
@@ -222,6 +223,7 @@ TEST(zero_and_enormous_ray_cones_give_exact_transmittance)
     dp_scene *s = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":5000},"
                              "{\"procedural\":\"ground\",\"size\":10}],\"effects\":[\"ao\"]}");
     dp_rng r = dp_rng_make(4, 4, 4);
+    const pf_traverse_params tp = h_traverse(s);
     /* A zero cone and one whose width squared underflows to 0 never stop at a node:
      * the ordinary transmittance, bit for bit. Enormous cones stop at the first
      * translucent node crossed whole, with certainty (r = 0, no random draw): all
@@ -240,7 +242,7 @@ TEST(zero_and_enormous_ray_cones_give_exact_transmittance)
         for (int c = 0; c < 5; c++) {
             ray.cone.width0 = widths[c][0];
             ray.cone.spread = widths[c][1];
-            t[c] = dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &ray, (uint64_t)i, NULL);
+            t[c] = dp_trace_transmittance_pf(&s->bvh, &s->pf, &tp, &ray, (uint64_t)i, NULL);
             CHECK_MSG(t[c] >= 0.0f && t[c] <= 1.0f, "cone %d ray %d: T %g", c, i, t[c]);
         }
         CHECK_MSG(t[0] == ordinary && t[1] == ordinary, "ray %d: T %.9g, %.9g, ordinary %.9g", i, t[0], t[1],

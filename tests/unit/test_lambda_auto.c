@@ -169,7 +169,7 @@ TEST(lambda_auto_keeps_1_where_a_larger_stop_shifts_the_image_or_nothing_is_tran
     dp_scene_free(b);
 }
 
-TEST(lambda_auto_is_parsed_kept_in_scene_files_and_anything_else_refused)
+TEST(lambda_auto_is_the_default_parsed_kept_in_scene_files_and_anything_else_refused)
 {
     const char *bad[] = {"\"Auto\"", "\"fast\"", "\"\"", "-1", "65", "true"};
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
@@ -182,6 +182,22 @@ TEST(lambda_auto_is_parsed_kept_in_scene_files_and_anything_else_refused)
         dp_scene *s = dp_scene_parse(json, strlen(json), NULL, &err);
         CHECK_MSG(!s && !strcmp(err.field, "prefilter.lambda"), "lambda %s: field '%s'", bad[i], err.field);
         dp_scene_free(s);
+    }
+    /* "auto" is the default: a prefilter block without lambda, or none at all;
+     * a number named is kept */
+    const char *blocks[] = {"", ",\"prefilter\":{}", ",\"prefilter\":{\"band\":0.5}", ",\"prefilter\":{\"lambda\":1}",
+                            ",\"prefilter\":{\"lambda\":0}"};
+    const float want[] = {PF_LAMBDA_AUTO, PF_LAMBDA_AUTO, PF_LAMBDA_AUTO, 1.0f, 0.0f};
+    for (int i = 0; i < 5; i++) {
+        char json[256];
+        snprintf(json, sizeof json, "{\"geometry\":[{\"triangles\":[0,0,0, 1,0,0, 0,1,0]}],\"effects\":[\"ao\"]%s}",
+                 blocks[i]);
+        dp_error err;
+        dp_scene *d = dp_scene_parse(json, strlen(json), NULL, &err);
+        CHECK_MSG(d, "%s: %s", blocks[i], err.message);
+        if (d)
+            CHECK_MSG(d->prefilter.traverse.lambda == want[i], "%s: lambda %g", blocks[i], d->prefilter.traverse.lambda);
+        dp_scene_free(d);
     }
     /* a scene file of an "auto" scene reads back "auto" */
     dp_scene *s = h_scene_pf(FOLIAGE);

@@ -17,6 +17,7 @@
 TEST(narrow_cones_give_ordinary_results_exactly)
 {
     dp_scene *s = h_scene_pf(H_TREE(5000));
+    const pf_traverse_params tp = h_traverse(s);
     /* Rays with no cone never stop at a node: bit-identical transmittance. */
     dp_rng r = dp_rng_make(3, 0, 0);
     for (int i = 0; i < 20000; i++) {
@@ -28,7 +29,7 @@ TEST(narrow_cones_give_ordinary_results_exactly)
         ray.skip = DP_NO_TRI;
         dp_trace_stats st = {0};
         float a = dp_trace_transmittance(&s->bvh, &ray, NULL);
-        float b = dp_trace_transmittance_pf(&s->bvh, &s->pf, &s->prefilter.traverse, &ray, (uint64_t)i, &st);
+        float b = dp_trace_transmittance_pf(&s->bvh, &s->pf, &tp, &ray, (uint64_t)i, &st);
         CHECK_MSG(a == b, "ray %d: ordinary %g prefiltered %g", i, a, b);
         CHECK(st.terminated_at_nodes == 0);
     }
@@ -57,7 +58,7 @@ TEST(rays_too_narrow_to_stop_anywhere_skip_the_prefiltered_loop_exactly)
     dp_scene *s = h_scene_pf(H_TREE(5000));
     const float bound = s->pf.root_stop_d2;
     CHECK(isfinite(bound) && bound > 0.0f);
-    pf_traverse_params tp = s->prefilter.traverse;
+    pf_traverse_params tp = h_traverse(s);
     dp_rng r = dp_rng_make(5, 0, 0);
     int narrow = 0, stopped = 0;
     for (int i = 0; i < 20000; i++) {
