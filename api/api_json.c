@@ -116,10 +116,25 @@ cJSON *api_scene_summary(const api_scene_view *v)
         cJSON_AddNumberToObject(pf, "measured_nodes", ss.prepare.measured_nodes);
         cJSON_AddStringToObject(pf, "transmittance", pf_transmittance_name(pp->traverse.transmittance));
         cJSON_AddStringToObject(pf, "stop_levels", pf_stop_levels_name(pp->traverse.stop_levels));
-        if (pp->traverse.lambda == PF_LAMBDA_AUTO)
+        if (pp->traverse.lambda == PF_LAMBDA_AUTO) {
             cJSON_AddStringToObject(pf, "lambda", "auto");
-        else
+            /* what each calibrated effect's render at the scene's default spp and rays takes */
+            cJSON *ch = NULL;
+            dp_render_params dp;
+            dp_render_defaults(s, &dp);
+            for (int i = 0; i < dp_scene_effect_count(s); i++) {
+                pf_lambda_cal cal;
+                dp_lambda_calibration(s, dp_scene_effect(s, i), &cal);
+                if (!cal.tried)
+                    continue;
+                if (!ch)
+                    ch = cJSON_AddObjectToObject(pf, "lambda_chosen");
+                cJSON_AddNumberToObject(ch, dp_effect_name(dp_scene_effect(s, i)),
+                                        api_json_fixed(dp_lambda_choose(&cal, dp.spp, dp.rays), 3));
+            }
+        } else {
             cJSON_AddNumberToObject(pf, "lambda", pp->traverse.lambda);
+        }
         cJSON_AddBoolToObject(o, "all_opaque", ss.all_opaque);
         cJSON_AddNumberToObject(o, "textured_triangles", ss.textured_triangles);
         cJSON *at = cJSON_AddArrayToObject(o, "alpha_textures");

@@ -456,6 +456,10 @@ components:
               oneOf:
                 - {type: number}
                 - {type: string, enum: [auto]}
+            lambda_chosen:
+              type: object
+              description: "Extension, with lambda \"auto\": per declared effect whose prefiltered renders it calibrated (while preparing the scene), the lambda a render at the scene's default spp and rays takes; a render at other rays may take another (its stats name it)."
+              additionalProperties: {type: number}
         all_opaque: {type: boolean}
         textured_triangles: {type: integer, description: "Extension: triangles that read an alpha texture"}
         alpha_textures:

@@ -21,6 +21,7 @@
 #include "core/scene/default_scene.h" /* the built-in `default` scene */
 #include "core/render/render.h"       /* dp_render_params, dp_render_validate, dp_render_plan, dp_render */
 #include "core/render/planner.h"      /* dp_pilot_run, dp_plan_choose: target_rmse, time_budget_ms, mode auto */
+#include "core/render/lambda_auto.h"  /* prefilter.lambda "auto": calibrations, dp_lambda_auto_prepare */
 #include "core/io/image.h"            /* writing and encoding images */
 #include "core/io/scenefile.h"        /* prefiltered scene files */
 

@@ -267,7 +267,11 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
 
     double t1 = dp_now_seconds();
     dp_status st = from_file ? DP_OK : dp_scene_prepare(s, r->srv->cfg.workers, &sc->cancel, &err);
-    double t_prep = dp_now_seconds() - t1;
+    /* prefilter.lambda "auto" (the default): each declared effect's calibration
+     * is part of preparing, so that no render waits for one */
+    double t2 = dp_now_seconds();
+    int calibrated = st == DP_OK ? dp_lambda_auto_prepare(s, r->srv->cfg.workers) : 0;
+    double t_lambda = dp_now_seconds() - t2, t_prep = dp_now_seconds() - t1;
 
     pthread_mutex_lock(&r->lock);
     sc->prepare_seconds = t_prep;
@@ -295,6 +299,8 @@ static void load_scene(srv_registry *r, srv_load *ld, srv_scene *sc)
         cJSON_AddNumberToObject(extra, "triangles", ss.triangles);
         cJSON_AddNumberToObject(extra, "load_s", api_json_fixed(t_load, 3));
         cJSON_AddNumberToObject(extra, "prepare_s", api_json_fixed(t_prep, 3));
+        if (calibrated > 0)
+            cJSON_AddNumberToObject(extra, "lambda_calibration_s", api_json_fixed(t_lambda, 3));
         cJSON_AddStringToObject(extra, "source", source);
         srv_log("info", extra, "scene ready (%s)", ld->label);
         if (!from_file || peer_bytes)

@@ -112,6 +112,29 @@ float dp_lambda_auto(const dp_scene *s, const dp_render_params *p)
     return dp_lambda_choose(&cal, p->spp, p->rays);
 }
 
+int dp_lambda_auto_prepare(const dp_scene *s, int threads)
+{
+    int n = 0;
+    for (int i = 0; i < dp_scene_effect_count(s); i++) {
+        dp_render_params p;
+        dp_render_defaults(s, &p);
+        p.effect = dp_scene_effect(s, i);
+        p.mode = DP_MODE_PREFILTERED;
+        p.threads = threads;
+        dp_plan plan;
+        dp_render_plan(s, &p, &plan);
+        if (!plan.prefiltered || p.traverse.lambda != PF_LAMBDA_AUTO)
+            continue;
+        pf_lambda_cal cal;
+        dp_lambda_calibration(s, p.effect, &cal);
+        if (cal.tried)
+            continue;
+        dp_lambda_auto(s, &p);
+        n++;
+    }
+    return n;
+}
+
 void dp_lambda_calibration(const dp_scene *s, int effect, pf_lambda_cal *out)
 {
     dp_scene *w = (dp_scene *)s;

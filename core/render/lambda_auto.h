@@ -44,6 +44,13 @@ float dp_lambda_choose(const pf_lambda_cal *cal, int spp, int rays);
  * failed (out of memory); a failed one is not run again. */
 float dp_lambda_auto(const dp_scene *s, const dp_render_params *p);
 
+/* Calibrates, with `threads` threads, every effect s declares whose
+ * prefiltered renders take lambda "auto" (the default), as the first such
+ * render would; already measured ones are not measured again. A server calls
+ * it while it prepares a scene, so that no render waits for a calibration.
+ * Returns how many effects it calibrated now. */
+int dp_lambda_auto_prepare(const dp_scene *s, int threads);
+
 /* The effect's calibration once measured (*out zeroed otherwise). */
 void dp_lambda_calibration(const dp_scene *s, int effect, pf_lambda_cal *out);
 

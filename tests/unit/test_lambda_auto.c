@@ -215,3 +215,39 @@ TEST(lambda_auto_is_the_default_parsed_kept_in_scene_files_and_anything_else_ref
     dp_scene_free(r);
     dp_scene_free(s);
 }
+
+/* What a server runs while it prepares a scene: each declared effect whose
+ * prefiltered renders take "auto" is calibrated once, as its first render
+ * would be (that render then takes the same lambda); one that names a lambda,
+ * or declares an effect that never stops at a node, is not. */
+TEST(lambda_auto_prepare_calibrates_each_declared_auto_effect_once)
+{
+    dp_scene *s = h_scene_pf(FOLIAGE);
+    CHECK(dp_lambda_auto_prepare(s, 2) == 2);
+    pf_lambda_cal c[2];
+    dp_lambda_calibration(s, DP_SHADOW, &c[0]);
+    dp_lambda_calibration(s, DP_AO, &c[1]);
+    CHECK(c[0].valid && c[1].valid);
+    CHECK(dp_lambda_auto_prepare(s, 2) == 0); /* measured already */
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.effect = DP_SHADOW;
+    p.width = 16;
+    p.height = 12;
+    dp_render_stats st;
+    free(h_render(s, &p, &st));
+    CHECK(st.lambda == dp_lambda_choose(&c[0], p.spp, p.rays));
+    dp_scene_free(s);
+    /* a lambda named: nothing to calibrate; an AO-only scene: only AO */
+    const char *fixed = "{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":2000,\"seed\":4}],"
+                        "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,6,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
+                        "\"effects\":[\"shadow\",\"ao\"],\"prefilter\":{\"lambda\":1}}";
+    s = h_scene_pf(fixed);
+    CHECK(dp_lambda_auto_prepare(s, 2) == 0);
+    dp_scene_free(s);
+    s = h_scene_pf("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":2000,\"seed\":4}],\"effects\":[\"ao\"]}");
+    CHECK(dp_lambda_auto_prepare(s, 2) == 1);
+    dp_lambda_calibration(s, DP_SHADOW, &c[0]);
+    CHECK(!c[0].tried);
+    dp_scene_free(s);
+}
