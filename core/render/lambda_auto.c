@@ -33,6 +33,7 @@ dp_status dp_lambda_calibrate(const dp_scene *s, int effect, int threads, pf_lam
     p.threads = threads;
     p.tile_size = 8;
     dp_status st = DP_OK;
+    int measured = 0;
     for (int k = 0; k < PF_LAMBDA_NCAND && st == DP_OK; k++) {
         p.traverse.lambda = pf_lambda_candidates[k];
         out->lambda[k] = pf_lambda_candidates[k];
@@ -45,22 +46,31 @@ dp_status dp_lambda_calibrate(const dp_scene *s, int effect, int threads, pf_lam
                     3.0 * (double)rs.terminated_at_nodes;
             rays += (double)rs.occlusion_rays;
         }
+        if (st != DP_OK)
+            break;
         out->cost[k] = rays > 0.0 ? work / rays : 0.0;
+        const float *a1 = img, *a2 = img + n, *x1 = img + 2 * (size_t)k * n, *x2 = x1 + n;
+        double v = 0.0, m = 0.0, d = 0.0;
+        for (size_t i = 0; i < n; i++) {
+            const double e1 = (double)x1[i] - a1[i], e2 = (double)x2[i] - a2[i];
+            v += ((double)x1[i] - x2[i]) * ((double)x1[i] - x2[i]) / 2.0;
+            m += (e1 + e2) / 2.0;
+            d += e1 * e2;
+        }
+        out->noise2[k] = v / (double)n;
+        out->shift[k] = m / (double)n;
+        out->sys2[k] = d > 0.0 ? d / (double)n : 0.0;
+        measured = k + 1;
+        /* Stopping higher moves the mean further (on every bench scene): past
+         * the limit here, every smaller candidate is past it too, so they are
+         * not rendered (their shift stays NaN: never chosen). */
+        if (k > 0 && !(fabs(out->shift[k]) <= PF_LAMBDA_SHIFT_MAX))
+            break;
     }
     if (st == DP_OK) {
-        const float *a1 = img, *a2 = img + n;
-        for (int k = 0; k < PF_LAMBDA_NCAND; k++) {
-            const float *x1 = img + 2 * (size_t)k * n, *x2 = x1 + n;
-            double v = 0.0, m = 0.0, d = 0.0;
-            for (size_t i = 0; i < n; i++) {
-                const double e1 = (double)x1[i] - a1[i], e2 = (double)x2[i] - a2[i];
-                v += ((double)x1[i] - x2[i]) * ((double)x1[i] - x2[i]) / 2.0;
-                m += (e1 + e2) / 2.0;
-                d += e1 * e2;
-            }
-            out->noise2[k] = v / (double)n;
-            out->shift[k] = m / (double)n;
-            out->sys2[k] = d > 0.0 ? d / (double)n : 0.0;
+        for (int k = measured; k < PF_LAMBDA_NCAND; k++) {
+            out->lambda[k] = pf_lambda_candidates[k];
+            out->shift[k] = NAN;
         }
         out->spp = PF_LAMBDA_CAL_SPP;
         out->rays = PF_LAMBDA_CAL_RAYS;

@@ -100,6 +100,8 @@ TEST(lambda_auto_calibrates_once_per_effect_and_renders_as_the_lambda_it_chose)
     /* stopping higher: less noise and less work a ray */
     CHECK(one.noise2[2] < one.noise2[1] && one.noise2[1] < one.noise2[0]);
     CHECK(one.cost[2] < one.cost[0]);
+    /* and a larger shift, which the calibration's pruning takes for granted */
+    CHECK(fabs(one.shift[2]) >= fabs(one.shift[1]));
     const float chosen = dp_lambda_choose(&one, 2, 9);
     CHECK_MSG(chosen < 1.0f, "chose %g", chosen);
 
@@ -157,8 +159,9 @@ TEST(lambda_auto_keeps_1_where_a_larger_stop_shifts_the_image_or_nothing_is_tran
     CHECK(dp_scene_prepare(g, 2, NULL, &err) == DP_OK);
     pf_lambda_cal c;
     CHECK(dp_lambda_calibrate(g, DP_AO, 2, &c, &err) == DP_OK);
-    printf("    grass AO: shift %+.5f / %+.5f (the limit %g)\n", c.shift[1], c.shift[2], PF_LAMBDA_SHIFT_MAX);
-    CHECK(c.shift[1] < -PF_LAMBDA_SHIFT_MAX && c.shift[2] < c.shift[1]);
+    printf("    grass AO: shift %+.5f at 0.7 (the limit %g)\n", c.shift[1], PF_LAMBDA_SHIFT_MAX);
+    /* past the limit at 0.7: 0.5 (which moves it further) is not rendered */
+    CHECK(c.shift[1] < -PF_LAMBDA_SHIFT_MAX && isnan(c.shift[2]));
     CHECK(dp_lambda_choose(&c, 25, 9) == 1.0f);
     dp_scene_free(g);
     dp_scene *b = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":12}],"

@@ -342,8 +342,10 @@ static void visits_per_wide_ray(int leaves, double v[2])
              "{\"procedural\":\"ground\",\"size\":20}],"
              "\"lights\":[{\"type\":\"rect\",\"corner\":[-3,9,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
              "\"camera\":{\"eye\":[1.5,9,1.5],\"look_at\":[1.5,0,0.5],\"up\":[0,0,-1],\"fov_deg\":40},"
-             "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":2}}",
+             "\"effects\":[\"shadow\",\"ao\"],\"ao\":{\"distance\":2},\"prefilter\":{\"lambda\":1}}",
              leaves);
+    /* lambda 1 on both sizes: "auto" could choose differently for each, and
+     * the ratio would then measure the choice, not the tree */
     dp_scene *s = h_scene_pf(json);
     for (int e = 0; e < 2; e++) {
         dp_render_params p;
