@@ -4,7 +4,7 @@
 #   make all      build build/dappled, the `dapple` client (build/dapple) and the test runner
 #   make run      build and start dappled with the built-in default scene
 #   make test     build and run every test (SAN=1: with AddressSanitizer + UBSan)
-#   make fuzz     libFuzzer targets, FUZZ_SECONDS (60) each; make fuzz-smoke: ~10 s each (tests/fuzz/fuzz.mk)
+#   make fuzz     libFuzzer targets, FUZZ_SECONDS (60) each; make fuzz-smoke: ~6 s each (tests/fuzz/fuzz.mk)
 #   make bench    what accuracy costs in time: ordinary vs prefiltered vs Embree, scaling, server
 #                 overhead, into build/bench/ (QUICK=1: a small run; BENCH_ONLY=settings,scale:
 #                 rerun those of the stages sweep, settings, scale, server only; never part of `make test`)

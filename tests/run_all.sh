@@ -33,15 +33,25 @@ run() {
 }
 run "$DAPPLE_TESTBIN" ${DAPPLE_TEST_FILTER:-}
 if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
-    # The hard cases and the traversal tests again on every path this machine
-    # runs, each forced by DAPPLE_ISA (the run above took the best one by
-    # default): every ISA path keeps every property.
+    # The hard cases and the traversal tests again on every other path this
+    # machine runs, each forced by DAPPLE_ISA: every ISA path keeps every
+    # property. The run above took the best path (the default) or the one
+    # DAPPLE_ISA named, so that one is not run again.
+    paths=""
     for isa in scalar sse2 avx2 avx512; do
         # `dappled render --isa` refuses (exit 2) a path this build or CPU cannot run
         rc=0
         "$DAPPLED" render /nonexistent.json --isa "$isa" -o /nonexistent/probe.pfm >/dev/null 2>&1 || rc=$?
         if [ "$rc" -eq 2 ]; then
             echo "# $isa: not available here"
+            continue
+        fi
+        paths="$paths $isa"
+    done
+    taken=${DAPPLE_ISA:-${paths##* }}
+    for isa in $paths; do
+        if [ "$isa" = "$taken" ]; then
+            echo "# $isa: the path of the run above"
             continue
         fi
         for f in test_hardcases.c test_trace.c test_alpha.c; do

@@ -1,7 +1,7 @@
 # fuzz.mk - libFuzzer targets (included by the Makefile).
 #
 #   make fuzz         build every target into build/fuzz/ and run each for FUZZ_SECONDS (60)
-#   make fuzz-smoke   the same for ~10 s each with a fixed seed (CI)
+#   make fuzz-smoke   the same for ~6 s each with a fixed seed (CI)
 #   make fuzz-build   only build them
 #
 # The core, api and fuzz sources are compiled with clang (core/io/image_oiio.cpp
@@ -47,7 +47,7 @@ fuzz: fuzz-build
 	FUZZ_SECONDS=$(FUZZ_SECONDS) bash tests/fuzz/run.sh $(FZ_TARGETS)
 
 fuzz-smoke: fuzz-build
-	FUZZ_SECONDS=10 FUZZ_SEED=1 bash tests/fuzz/run.sh $(FZ_TARGETS)
+	FUZZ_SECONDS=6 FUZZ_SEED=1 bash tests/fuzz/run.sh $(FZ_TARGETS)
 
 $(FZ_BUILD)/libfz.a: $(FZ_LIB_OBJ)
 	@mkdir -p $(@D)

@@ -244,9 +244,8 @@ TEST(basis_reconstructions_stay_in_unit_interval)
 }
 
 /* Converged renders (256 rays) of prefiltered and ordinary (512 rays) modes. */
-static void converged_pair(const char *json, int effect, double *mae)
+static void converged_pair(const dp_scene *s, int effect, double *mae)
 {
-    dp_scene *s = h_scene_pf(json);
     dp_render_params p;
     dp_render_defaults(s, &p);
     p.effect = effect;
@@ -261,7 +260,6 @@ static void converged_pair(const char *json, int effect, double *mae)
     *mae = h_mean_abs_diff(pf, ord, 400);
     free(pf);
     free(ord);
-    dp_scene_free(s);
 }
 
 TEST(converged_prefiltered_renders_agree_with_ordinary_within_0_02)
@@ -280,13 +278,16 @@ TEST(converged_prefiltered_renders_agree_with_ordinary_within_0_02)
         "\"ao\":{\"distance\":1}}",
         H_TREE_WITH(20000, ",\"prefilter\":{\"stop_levels\":\"wide\"}")};
     const char *names[] = {"tree", "grass", "hair", "tree, stop_levels wide"};
-    for (int i = 0; i < 4; i++)
+    for (int i = 0; i < 4; i++) {
+        dp_scene *s = h_scene_pf(scenes[i]);
         for (int e = 0; e < 2; e++) {
             double mae;
-            converged_pair(scenes[i], e, &mae);
+            converged_pair(s, e, &mae);
             printf("    %s %s: MAE %.4f\n", names[i], dp_effect_name(e), mae);
             CHECK_MSG(mae <= 0.02, "%s %s: MAE %.4f > 0.02", names[i], dp_effect_name(e), mae);
         }
+        dp_scene_free(s);
+    }
 }
 
 /* Per-pixel variance over seeds at 4 shadow rays: ordinary, prefiltered with
