@@ -197,8 +197,10 @@ cJSON *api_stats_json(const dp_render_stats *st, const dp_plan *plan, const dp_r
     cJSON_AddNumberToObject(pl, "rays_per_sample", plan->rays_per_sample);
     cJSON_AddBoolToObject(pl, "any_hit", plan->any_hit);
     cJSON_AddBoolToObject(pl, "prefiltered", plan->prefiltered);
-    if (plan->prefiltered && st->lambda > 0.0f) /* prefilter.lambda "auto": the one chosen */
+    if (plan->prefiltered && st->lambda > 0.0f) { /* prefilter.lambda "auto": the one chosen, and its band */
         cJSON_AddNumberToObject(pl, "lambda", api_json_fixed(st->lambda, 3));
+        cJSON_AddNumberToObject(pl, "band", api_json_fixed(st->band, 3));
+    }
     cJSON_AddStringToObject(pl, "skipped", plan->notes);
     return o;
 }

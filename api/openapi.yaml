@@ -645,6 +645,7 @@ components:
             any_hit: {type: boolean}
             prefiltered: {type: boolean}
             lambda: {type: number, description: "Extension: the lambda the prefiltered rays stopped by (with prefilter.lambda \"auto\", the one chosen); absent when no ray could stop."}
+            band: {type: number, description: "Extension: the blending band they stopped by (with prefilter.lambda \"auto\" below lambda 1: half the scene's); absent when no ray could stop."}
             skipped: {type: string}
             planner: {$ref: "#/components/schemas/Planner"}
     JobStatus:

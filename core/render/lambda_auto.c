@@ -81,10 +81,10 @@ dp_status dp_lambda_calibrate(const dp_scene *s, int effect, int threads, pf_lam
     return st;
 }
 
-float dp_lambda_choose(const pf_lambda_cal *cal, int spp, int rays)
+int dp_lambda_choice(const pf_lambda_cal *cal, int spp, int rays)
 {
     if (!cal->valid || spp < 1 || rays < 1)
-        return 1.0f;
+        return 0;
     /* light noise goes as 1 / (camera samples x rays); the systematic part does not */
     const double scale = (double)cal->spp * cal->rays / ((double)spp * rays);
     const double base = cal->noise2[0] * scale * cal->cost[0];
@@ -99,10 +99,16 @@ float dp_lambda_choose(const pf_lambda_cal *cal, int spp, int rays)
             best_e = e;
         }
     }
-    return best > 0 && best_e <= PF_LAMBDA_GAIN * base ? cal->lambda[best] : 1.0f;
+    return best > 0 && best_e <= PF_LAMBDA_GAIN * base ? best : 0;
 }
 
-float dp_lambda_auto(const dp_scene *s, const dp_render_params *p)
+float dp_lambda_choose(const pf_lambda_cal *cal, int spp, int rays)
+{
+    const int k = dp_lambda_choice(cal, spp, rays);
+    return k > 0 ? cal->lambda[k] : 1.0f;
+}
+
+float dp_lambda_auto(const dp_scene *s, const dp_render_params *p, float *band)
 {
     const int e = p->effect == DP_SHADOW ? 1 : 0;
     /* The calibrations are the one part of a scene a render writes: a cache,
@@ -119,7 +125,10 @@ float dp_lambda_auto(const dp_scene *s, const dp_render_params *p)
     }
     const pf_lambda_cal cal = w->lambda_cal[e];
     pthread_mutex_unlock(&w->lambda_lock);
-    return dp_lambda_choose(&cal, p->spp, p->rays);
+    const int k = dp_lambda_choice(&cal, p->spp, p->rays);
+    if (band)
+        *band = k > 0 ? p->traverse.band * PF_LAMBDA_AUTO_BAND : p->traverse.band;
+    return k > 0 ? cal.lambda[k] : 1.0f;
 }
 
 int dp_lambda_auto_prepare(const dp_scene *s, int threads)
@@ -139,7 +148,7 @@ int dp_lambda_auto_prepare(const dp_scene *s, int threads)
         dp_lambda_calibration(s, p.effect, &cal);
         if (cal.tried)
             continue;
-        dp_lambda_auto(s, &p);
+        dp_lambda_auto(s, &p, NULL);
         n++;
     }
     return n;

@@ -31,18 +31,31 @@
 /* The candidates, lambda 1 first. */
 extern const float pf_lambda_candidates[PF_LAMBDA_NCAND];
 
+/* Where "auto" chooses a lambda below 1, its render blends over this times
+ * the band (prefilter.band): on the bush and the hairball, lambda 0.7 with
+ * band 0.25 rendered 12-17% less error^2 x time than with 0.5, on two camera
+ * seeds each, and the stacked cards 15% less (README, "Choosing lambda per
+ * scene"). The calibration cannot judge the band itself: it measures each
+ * candidate's difference from lambda 1 at the full band, and a narrower band
+ * differs more from that even where it is nearer the truth (given the band as
+ * candidates, it kept 0.5 on every bench scene). */
+#define PF_LAMBDA_AUTO_BAND 0.5f
+
 /* Measures effect's calibration on prepared scene s with `threads` threads.
  * Returns DP_OK, or the render's error (out->valid stays 0). */
 dp_status dp_lambda_calibrate(const dp_scene *s, int effect, int threads, pf_lambda_cal *out, dp_error *err);
 
-/* The candidate a render of spp x rays samples takes by cal (1 when cal is not valid). */
+/* The candidate a render of spp x rays samples takes by cal: its index (0,
+ * lambda 1, when cal is not valid), and its lambda. */
+int dp_lambda_choice(const pf_lambda_cal *cal, int spp, int rays);
 float dp_lambda_choose(const pf_lambda_cal *cal, int spp, int rays);
 
 /* The lambda of render p on s (its traverse.lambda PF_LAMBDA_AUTO): the
  * effect's calibration, measured at the first such render and kept in the
- * scene (under its lambda_lock), then dp_lambda_choose. 1 if the calibration
- * failed (out of memory); a failed one is not run again. */
-float dp_lambda_auto(const dp_scene *s, const dp_render_params *p);
+ * scene (under its lambda_lock), then dp_lambda_choice; *band (if not NULL)
+ * gets p's band, times PF_LAMBDA_AUTO_BAND below lambda 1. 1 (and p's band)
+ * if the calibration failed (out of memory); a failed one is not run again. */
+float dp_lambda_auto(const dp_scene *s, const dp_render_params *p, float *band);
 
 /* Calibrates, with `threads` threads, every effect s declares whose
  * prefiltered renders take lambda "auto" (the default), as the first such

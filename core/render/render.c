@@ -487,7 +487,7 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     cam_setup(&p->camera, p->width, p->height, &job.cam);
     dp_render_plan(s, p, &job.plan);
     if (job.plan.prefiltered && p->traverse.lambda == PF_LAMBDA_AUTO)
-        job.traverse.lambda = dp_lambda_auto(s, p);
+        job.traverse.lambda = dp_lambda_auto(s, p, &job.traverse.band);
     dp_render_window(p, &job.wx, &job.wy, &job.ww, &job.wh);
     job.tile = p->tile_size > 0 ? p->tile_size : 32;
     job.tiles_x = (job.ww + job.tile - 1) / job.tile;
@@ -498,6 +498,7 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     pthread_mutex_destroy(&job.lock);
     job.total.render_seconds = dp_now_seconds() - t0;
     job.total.lambda = job.plan.prefiltered ? job.traverse.lambda : 0.0f;
+    job.total.band = job.plan.prefiltered ? job.traverse.band : 0.0f;
     if (p->estimate_error && job.plan.rays_per_sample >= 2) {
         job.total.half_rays[0] = (job.plan.rays_per_sample + 1) / 2;
         job.total.half_rays[1] = job.plan.rays_per_sample / 2;
@@ -530,8 +531,10 @@ void dp_render_stats_add(dp_render_stats *a, const dp_render_stats *b)
     a->occlusion_node_visits += b->occlusion_node_visits;
     a->occlusion_tri_tests += b->occlusion_tri_tests;
     a->terminated_at_nodes += b->terminated_at_nodes;
-    if (!(a->lambda > 0.0f))
+    if (!(a->lambda > 0.0f)) {
         a->lambda = b->lambda;
+        a->band = b->band;
+    }
     a->tiles += b->tiles;
     a->cpu_seconds += b->cpu_seconds;
     a->pixels += b->pixels;

@@ -90,6 +90,7 @@ typedef struct dp_render_stats {
     int half_rays[2];
     float lambda;                   /* the lambda prefiltered rays stopped by (prefilter.lambda "auto":
                                      * the one chosen); 0 for a render that stops at no node */
+    float band;                     /* and the blending band (with "auto": the chosen candidate's) */
 } dp_render_stats;
 
 /* Fills p with the defaults for scene s: its first effect, prefiltered, 256x256,

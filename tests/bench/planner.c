@@ -109,7 +109,7 @@ int bh_cmd_planner(int argc, char **argv)
         dp_render_params c = p;
         c.mode = DP_MODE_PREFILTERED;
         c.rays = 9;
-        dp_lambda_auto(s, &c);
+        dp_lambda_auto(s, &c, NULL);
     }
     dp_render_params q = p;
     q.mode = DP_MODE_ORDINARY;

@@ -111,7 +111,7 @@ static void time_effect(dp_scene *s, const scale_args *a, int effect, bh_embree 
     if (p.traverse.lambda == PF_LAMBDA_AUTO) {
         dp_render_params q = p;
         q.mode = DP_MODE_PREFILTERED;
-        dp_lambda_auto(s, &q);
+        dp_lambda_auto(s, &q, NULL);
     }
     const char *en = dp_effect_name(effect);
     for (int mode = 0; mode < 2; mode++) {

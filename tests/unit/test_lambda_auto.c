@@ -119,13 +119,19 @@ TEST(lambda_auto_calibrates_once_per_effect_and_renders_as_the_lambda_it_chose)
     dp_render_stats st;
     float *autoimg = h_render(s, &p, &st);
     CHECK(st.lambda == chosen);
+    /* below lambda 1, half the scene's band */
+    const int ck = dp_lambda_choice(&one, 2, 9);
+    const float band = ck > 0 ? p.traverse.band * PF_LAMBDA_AUTO_BAND : p.traverse.band;
+    CHECK(ck > 0 && one.lambda[ck] == chosen && st.band == band && band == 0.25f);
     dp_lambda_calibration(s, DP_SHADOW, &none);
     CHECK(none.valid && none.noise2[0] == one.noise2[0]); /* kept in the scene */
     p.traverse.lambda = chosen;
+    p.traverse.band = band;
     float *fixed = h_render(s, &p, &st);
     CHECK(!memcmp(autoimg, fixed, sizeof(float) * 24 * 18));
     CHECK(st.lambda == chosen);
     p.traverse.lambda = 1.0f;
+    p.traverse.band = 0.5f;
     float *one_img = h_render(s, &p, &st);
     CHECK(memcmp(autoimg, one_img, sizeof(float) * 24 * 18) != 0);
     /* AO has its own calibration */
