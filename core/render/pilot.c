@@ -357,10 +357,12 @@ static double refine_gain(const dp_pilot *pl, const dp_render_params *p, const d
     return ea > 0.0 ? b.predicted_cpu_s * fmax(0.0, 1.0 - (b.predicted_rmse / ea) * (b.predicted_rmse / ea)) : 0.0;
 }
 
-dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, const dp_goal *goal, uint64_t max_rays,
+dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *req, const dp_goal *goal, uint64_t max_rays,
                        dp_pilot *pl, dp_error *err)
 {
     memset(pl, 0, sizeof *pl);
+    dp_render_params fixed = *req;
+    const dp_render_params *p = &fixed;
     pilot_grid g;
     grid_make(p, &g);
     pl->frame_pixels = (uint64_t)g.w * (uint64_t)g.h;
@@ -370,6 +372,15 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *p, const dp_go
     dp_plan plan;
     dp_render_plan(s, &pq, &plan);
     pl->has_prefiltered = plan.prefiltered;
+    /* prefilter.lambda "auto" plans and renders at lambda 1: auto's choice
+     * moves with the rays (the error curve a plan reads must be one stop
+     * rule's), and at the lambda it chose for the pilot's rays (0.5 on the
+     * hairball at 1 spp) the pilot's bias guard made a target of 0.05 render
+     * 0.034, under the 0.7 x target the planner promises */
+    if (fixed.traverse.lambda == PF_LAMBDA_AUTO)
+        fixed.traverse.lambda = 1.0f;
+    pl->lambda = fixed.traverse.lambda;
+    pl->band = fixed.traverse.band;
     const int planned = goal && goal->kind != DP_GOAL_NONE;
     float *buf = NULL;
     pilot_img ref = {0}, img = {0};

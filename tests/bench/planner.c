@@ -147,6 +147,8 @@ int bh_cmd_planner(int argc, char **argv)
         if (ps == DP_OK) {
             q.mode = ap.mode;
             q.rays = ap.rays;
+            q.traverse.lambda = ap.lambda; /* the plan's stop rule (lambda "auto" plans at 1) */
+            q.traverse.band = ap.band;
             if (dp_render(s, &q, px, &st, &err) != DP_OK)
                 goto fail;
             double e = true_rmse(px, ref, n, rn * rn);
@@ -183,6 +185,8 @@ int bh_cmd_planner(int argc, char **argv)
             goto fail;
         q.mode = ap.mode;
         q.rays = ap.rays;
+        q.traverse.lambda = ap.lambda;
+        q.traverse.band = ap.band;
         if (dp_render(s, &q, px, &st, &err) != DP_OK)
             goto fail;
         double e = true_rmse(px, ref, n, rn * rn);

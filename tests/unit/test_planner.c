@@ -175,22 +175,30 @@ static void check_targets(const char *scene, int effect, const double *targets, 
              * change in between (neighbours, caches, frequency; a CI run once
              * saw the same render 1.6x slower than its pilot). So a try counts
              * only where a fixed probe render takes the same CPU time, within
-             * 15%, before the pilot and after the render; a steady try that
-             * misses the budget fails, and up to five tries find one. */
-            int steady = 0;
-            for (int k = 0; k < 5 && !steady; k++) {
+             * 15%, before the pilot and after the render. The pilot's own few
+             * hundredths of a second can still catch a burst (once, here, a
+             * steady try spent 1.5x its plan and the next ones met it): the
+             * budget fails where two steady tries miss it, before one meets
+             * it; up to five tries. */
+            int steady = 0, missed = 0, met = 0;
+            for (int k = 0; k < 5 && !met && missed < 2; k++) {
                 double before = probe_cpu(s, &p);
                 r = asked;
                 CHECK_MSG(api_render_plan_goal(s, &r, 0, &err) == DP_OK, "%s: %s", err.field, err.message);
                 free(px);
                 px = h_render(s, &r.params, &st);
                 double after = probe_cpu(s, &p), drift = after / before;
-                steady = drift <= 1.15 && drift >= 1.0 / 1.15;
-                printf("    %s budget: spent %.4f s of %.3f s; probe %.4f s before, %.4f s after%s\n", scene,
-                       st.cpu_seconds + r.autoplan.pilot_cpu_s, budget_s, before, after,
-                       steady ? "" : ": the machine's speed moved, once more");
+                const int still = drift <= 1.15 && drift >= 1.0 / 1.15;
+                const double spent = st.cpu_seconds + r.autoplan.pilot_cpu_s;
+                steady += still;
+                met = still && fabs(spent / budget_s - 1.0) <= 0.3;
+                missed += still && !met;
+                printf("    %s budget: spent %.4f s of %.3f s (plan %.4f s); probe %.4f s before, %.4f s after%s\n",
+                       scene, spent, budget_s, r.autoplan.predicted_cpu_s + r.autoplan.pilot_cpu_s, before, after,
+                       still ? (met ? "" : ": missed") : ": the machine's speed moved, once more");
             }
             CHECK_MSG(steady, "%s: the machine's speed moved by over 15%% around each of five tries", scene);
+            CHECK_MSG(met, "%s: %d steady tries missed the budget by over 30%%", scene, missed);
         }
         double tru = true_rmse(px, ref, rn2), est = dp_render_estimated_rmse(&st);
         free(px);
@@ -202,9 +210,6 @@ static void check_targets(const char *scene, int effect, const double *targets, 
             CHECK_MSG(tru >= 0.7 * targets[i] && tru <= 1.3 * targets[i], "%s: target %.4f gave %.5f (%s at %d rays)",
                       scene, targets[i], tru, ap->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", ap->rays);
         } else {
-            double spent = st.cpu_seconds + ap->pilot_cpu_s;
-            CHECK_MSG(fabs(spent / budget_s - 1.0) <= 0.3, "%s: budget %.3f s, spent %.4f s (pilot %.4f s)", scene,
-                      budget_s, spent, ap->pilot_cpu_s);
             CHECK_MSG(ap->pilot_cpu_s <= 0.1 * budget_s, "%s: pilot %.4f s is over 10%% of %.3f s", scene,
                       ap->pilot_cpu_s, budget_s);
         }
@@ -281,6 +286,9 @@ static void check_auto(const char *scene, int effect, int rays, double tol)
     int ord = ap->mode == DP_MODE_ORDINARY ? ap->rays : ap->other_rays, m = (int)ceil(sqrt((double)ord));
     CHECK_MSG(ord <= 2 || ord == m * ((ord + m - 1) / m), "%s: ordinary at %d rays leaves grid cells empty", scene, ord);
     dp_render_stats st;
+    /* both at the plan's stop rule (prefilter.lambda "auto" plans at 1) */
+    p.traverse = r.params.traverse;
+    CHECK(p.traverse.lambda == 1.0f);
     float *a = render_halves(s, &p, ap->mode, ap->rays, &st);
     float *b = render_halves(s, &p, ap->other_mode, ap->other_rays, &st);
     double ea = true_rmse(a, ref, rn2), eb = true_rmse(b, ref, rn2);
