@@ -33,10 +33,12 @@ dp_status dp_lambda_calibrate(const dp_scene *s, int effect, int threads, pf_lam
     p.threads = threads;
     p.tile_size = 8;
     dp_status st = DP_OK;
-    int measured = 0;
+    for (int k = 0; k < PF_LAMBDA_NCAND; k++) {
+        out->lambda[k] = pf_lambda_candidates[k];
+        out->shift[k] = NAN; /* until measured: a candidate not rendered is never chosen */
+    }
     for (int k = 0; k < PF_LAMBDA_NCAND && st == DP_OK; k++) {
         p.traverse.lambda = pf_lambda_candidates[k];
-        out->lambda[k] = pf_lambda_candidates[k];
         double work = 0.0, rays = 0.0;
         for (int j = 0; j < 2 && st == DP_OK; j++) {
             dp_render_stats rs;
@@ -60,18 +62,13 @@ dp_status dp_lambda_calibrate(const dp_scene *s, int effect, int threads, pf_lam
         out->noise2[k] = v / (double)n;
         out->shift[k] = m / (double)n;
         out->sys2[k] = d > 0.0 ? d / (double)n : 0.0;
-        measured = k + 1;
         /* Stopping higher moves the mean further (on every bench scene): past
          * the limit here, every smaller candidate is past it too, so they are
-         * not rendered (their shift stays NaN: never chosen). */
+         * not rendered (their shift stays NaN). */
         if (k > 0 && !(fabs(out->shift[k]) <= PF_LAMBDA_SHIFT_MAX))
             break;
     }
     if (st == DP_OK) {
-        for (int k = measured; k < PF_LAMBDA_NCAND; k++) {
-            out->lambda[k] = pf_lambda_candidates[k];
-            out->shift[k] = NAN;
-        }
         out->spp = PF_LAMBDA_CAL_SPP;
         out->rays = PF_LAMBDA_CAL_RAYS;
         out->valid = 1;

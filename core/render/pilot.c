@@ -380,7 +380,6 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *req, const dp_
     if (fixed.traverse.lambda == PF_LAMBDA_AUTO)
         fixed.traverse.lambda = 1.0f;
     pl->lambda = fixed.traverse.lambda;
-    pl->band = fixed.traverse.band;
     const int planned = goal && goal->kind != DP_GOAL_NONE;
     float *buf = NULL;
     pilot_img ref = {0}, img = {0};

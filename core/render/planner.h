@@ -56,7 +56,7 @@ typedef struct dp_pilot {
     uint64_t refined_from;/* > 0: the points were measured again on more pixels than these (the bias decided) */
     int pf_pruned;        /* prefiltered was not piloted: its noise alone, from the scout, cost too much */
     double scout_vp, scout_cp; /* then its scout: N x noise^2 and CPU seconds per pixel and ray, at 16 rays */
-    float lambda, band;   /* the stop rule of every prefiltered point: the request's, or 1 where it asks
+    float lambda;         /* the lambda of every prefiltered point: the request's, or 1 where it asks
                            * prefilter.lambda "auto" (dp_pilot_run), and the render's */
 } dp_pilot;
 
@@ -82,7 +82,7 @@ typedef struct dp_autoplan {
     dp_mode other_mode;
     int other_rays;
     double other_rmse, other_cpu_s;
-    float lambda, band;      /* the pilot's stop rule (dp_pilot): the render's, so that it is the one planned */
+    float lambda;            /* the pilot's lambda (dp_pilot): the render's, so that it is the one planned */
     char why[256];           /* why this plan won, header-safe */
 } dp_autoplan;
 

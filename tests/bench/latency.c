@@ -67,8 +67,7 @@ int bh_cmd_latency(int argc, char **argv)
     int rc = 1;
     if (!px || !ms)
         goto done;
-    if (p.mode == DP_MODE_PREFILTERED && p.traverse.lambda == PF_LAMBDA_AUTO)
-        dp_lambda_auto(s, &p, NULL); /* the default lambda's calibration: once per scene and effect, before the timing */
+    dp_lambda_auto_prepare(s, threads); /* the default lambda's calibrations: once per scene and effect, before the timing */
     for (int i = 0; i < requests; i++) {
         double t0 = dp_now_seconds();
         if (dp_render(s, &p, px, NULL, &err) != DP_OK) {

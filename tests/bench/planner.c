@@ -105,12 +105,7 @@ int bh_cmd_planner(int argc, char **argv)
     dp_render_defaults(s, &p);
     p.effect = dp_effect_from_name(effect);
     p.width = w, p.height = h, p.spp = spp, p.threads = threads;
-    if (p.traverse.lambda == PF_LAMBDA_AUTO) { /* the default lambda's calibration, before any timing */
-        dp_render_params c = p;
-        c.mode = DP_MODE_PREFILTERED;
-        c.rays = 9;
-        dp_lambda_auto(s, &c, NULL);
-    }
+    dp_lambda_auto_prepare(s, threads); /* the default lambda's calibrations, before any timing */
     dp_render_params q = p;
     q.mode = DP_MODE_ORDINARY;
     q.rays = ref_rays;
@@ -147,8 +142,7 @@ int bh_cmd_planner(int argc, char **argv)
         if (ps == DP_OK) {
             q.mode = ap.mode;
             q.rays = ap.rays;
-            q.traverse.lambda = ap.lambda; /* the plan's stop rule (lambda "auto" plans at 1) */
-            q.traverse.band = ap.band;
+            q.traverse.lambda = ap.lambda; /* the plan's (lambda "auto" plans at 1) */
             if (dp_render(s, &q, px, &st, &err) != DP_OK)
                 goto fail;
             double e = true_rmse(px, ref, n, rn * rn);
@@ -186,7 +180,6 @@ int bh_cmd_planner(int argc, char **argv)
         q.mode = ap.mode;
         q.rays = ap.rays;
         q.traverse.lambda = ap.lambda;
-        q.traverse.band = ap.band;
         if (dp_render(s, &q, px, &st, &err) != DP_OK)
             goto fail;
         double e = true_rmse(px, ref, n, rn * rn);

@@ -108,11 +108,7 @@ static void time_effect(dp_scene *s, const scale_args *a, int effect, bh_embree 
     double cam = camera_only(s, &p, &to, px);
     /* The scene's default lambda "auto" is calibrated before the timing, a
      * one-time cost per scene and effect as prefiltering is. */
-    if (p.traverse.lambda == PF_LAMBDA_AUTO) {
-        dp_render_params q = p;
-        q.mode = DP_MODE_PREFILTERED;
-        dp_lambda_auto(s, &q, NULL);
-    }
+    dp_lambda_auto_prepare(s, a->threads);
     const char *en = dp_effect_name(effect);
     for (int mode = 0; mode < 2; mode++) {
         p.mode = mode == 0 ? DP_MODE_ORDINARY : DP_MODE_PREFILTERED;
