@@ -200,6 +200,8 @@ cJSON *api_stats_json(const dp_render_stats *st, const dp_plan *plan, const dp_r
     if (plan->prefiltered && st->lambda > 0.0f) { /* prefilter.lambda "auto": the one chosen, and its band */
         cJSON_AddNumberToObject(pl, "lambda", api_json_fixed(st->lambda, 3));
         cJSON_AddNumberToObject(pl, "band", api_json_fixed(st->band, 3));
+    } else if (plan->no_stops) { /* "auto" chose to stop nowhere */
+        cJSON_AddNumberToObject(pl, "lambda", 0);
     }
     cJSON_AddStringToObject(pl, "skipped", plan->notes);
     return o;

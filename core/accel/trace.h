@@ -41,6 +41,10 @@ typedef struct dp_trace_stats {
     uint64_t node_visits;
     uint64_t tri_tests;
     uint64_t terminated_at_nodes;
+    uint64_t cone_visits; /* of node_visits, those the prefiltered traversal judged itself (the
+                           * rest an ordinary traversal's, below nodes where no stop can happen) */
+    uint64_t stop_candidates; /* BVH2 nodes folded into wide nodes or packed into blocks whose interval
+                               * a prefiltered ray formed to judge a stop there */
 } dp_trace_stats;
 
 /* Nearest hit with every triangle opaque. Returns 1 and fills *hit, or 0 on a miss. */

@@ -154,7 +154,8 @@ enum { PF_STOP_ALL = 0, PF_STOP_WIDE = 1 };
 /* One effect's calibration (lambda_auto.c): for each candidate lambda, on the
  * same camera samples and two independent sets of light samples, the image's
  * per-pixel noise variance, its mean and per-pixel systematic difference from
- * lambda 1, and a cost per occlusion ray. */
+ * lambda 1, and a cost per occlusion ray (pf_lambda_work); and the same for
+ * the exact render (no stops: the ordinary traversal). */
 typedef struct pf_lambda_cal {
     int valid;           /* measured (else: not yet, or it could not be) */
     int tried;           /* a calibration ran (valid or not): a failed one is not run again per render */
@@ -164,7 +165,8 @@ typedef struct pf_lambda_cal {
     double shift[PF_LAMBDA_NCAND];  /* mean over pixels of x - x(lambda 1) */
     double sys2[PF_LAMBDA_NCAND];   /* mean of (x1 - a1)(x2 - a2), >= 0: the part of that difference the
                                      * light samples do not average away */
-    double cost[PF_LAMBDA_NCAND];   /* (node visits + tests / 2 + 3 stops) per occlusion ray */
+    double cost[PF_LAMBDA_NCAND];   /* work per occlusion ray (pf_lambda_work) */
+    double exact_noise2, exact_cost; /* the exact render's (exact_cost 0: not measured) */
     double seconds;      /* wall time of the calibration */
 } pf_lambda_cal;
 

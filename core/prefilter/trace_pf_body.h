@@ -161,7 +161,7 @@ static inline int pf_candidate_stop(pf_ray *q, uint32_t ref, const float lo[3], 
  * against far as pf_candidates would. Returns the lanes done; *done = 1 when
  * the ray ended. */
 static int pf_stop_packed(pf_ray *q, const ray_pre *r, const bvhw_sub *sb, const tri4_block *blk, float far,
-                          float *T, uint64_t *stops, int *done)
+                          float *T, uint64_t *stops, uint64_t *cands, int *done)
 {
     int skip = 0;
     for (unsigned cand = (1u << sb->n) - 1u; cand; cand &= cand - 1) { /* in order: ancestors first */
@@ -182,6 +182,7 @@ static int pf_stop_packed(pf_ray *q, const ray_pre *r, const bvhw_sub *sb, const
 #endif
         /* its squared diagonal is its box's (bvh_box_d2's operations: the same bits) */
         const float dj = ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2];
+        (*cands)++; /* its box formed */
         if (!(dj < far * far)) /* pf_candidates' test */
             continue;
 #if defined(DP_BOX_SSE) && defined(DP_BVHW_SSE)
@@ -210,7 +211,7 @@ static int pf_stop_packed(pf_ray *q, const ray_pre *r, const bvhw_sub *sb, const
  * node's slab distances ax (slots_interval), so a box is formed only at a
  * stop, for its chord. Returns the slots done; *done = 1 when the ray ended. */
 static int pf_stop_folded(pf_ray *q, const slab_axes *ax, const bvhw_node *wn, const bvhw_folded *fo, unsigned cand,
-                          float *T, uint64_t *stops, int *done)
+                          float *T, uint64_t *stops, uint64_t *cands, int *done)
 {
     int skip = 0;
     while (cand) { /* in order: ancestors first */
@@ -219,6 +220,7 @@ static int pf_stop_folded(pf_ray *q, const slab_axes *ax, const bvhw_node *wn, c
         if (fo->mask[j] & skip)
             continue;
         float x0, x1;
+        (*cands)++; /* its interval formed */
         const int met = slots_interval(ax, fo->mask[j], &x0, &x1);
         if (pf_candidate_out(q, met, x0, x1, fo->mask[j], &skip) || !pf_small_enough(q, x0, x1, fo->d2[j]))
             continue;
@@ -265,7 +267,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
                 .near2 = tp->near > 0.0f ? tp->near * tp->near : 0.0f}; /* unresolved (PF_NEAR_EFFECT): 0 */
     const float tmax = ray->tmax;
     float T = 1.0f;
-    uint64_t visits = 0, tests = 0, stops = 0;
+    uint64_t visits = 0, tests = 0, stops = 0, cone = 0, cands = 0; /* cone: visits judged here; cands: folded
+                                                                 * or packed nodes' boxes formed */
     pf_entry stack[BVHW_STACK];
     int sp = 0;
     const float *rb = w->root_box;
@@ -280,6 +283,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         const float far = pf_reach(&q, t1 < tmax ? t1 : tmax);
         if (s) {
             visits++;
+            cone++;
             stops++;
         } else if (pf->root_stop_d2 < far * far) {
             stack[sp++] = (pf_entry){w->root, far};
@@ -290,13 +294,14 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     while (sp > 0) {
         const pf_entry e = stack[--sp];
         visits++;
+        cone++;
         if (bvhw_is_leaf(e.child)) {
             /* The BVH2 nodes packed into the block: where one stops, its lanes are done. */
             const bvhw_sub *sb = &w->sub[bvhw_leaf_first(e.child)];
             int done = 0, lane_skip = tp->stop_levels == PF_STOP_WIDE
                                           ? 0
                                           : pf_stop_packed(&q, &r, sb, &w->blocks[bvhw_leaf_first(e.child)], e.far,
-                                                           &T, &stops, &done);
+                                                           &T, &stops, &cands, &done);
             if (done || leafw_transmittance(w, e.child, &r, ray->skip, tmax, &T, &tests, lane_skip))
                 break;
             continue;
@@ -311,7 +316,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
         slab_axes ax;
         /* two inlined copies: the one without candidates keeps no distances */
         unsigned m = (unsigned)(cand ? nodew_raw(n, &r, tmax, c0, c1, &ax) : nodew_raw(n, &r, tmax, c0, c1, NULL));
-        int done = 0, skip = cand ? pf_stop_folded(&q, &ax, n, fo, cand, &T, &stops, &done) : 0;
+        int done = 0, skip = cand ? pf_stop_folded(&q, &ax, n, fo, cand, &T, &stops, &cands, &done) : 0;
         if (done)
             break;
         m &= ~(unsigned)skip;
@@ -325,6 +330,7 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
             const int s = pf_stop_at(&q, n->ref[i], bl, ext, c0[i], c1[i], &T);
             if (s) {
                 visits++;
+                cone++;
                 stops++;
                 m &= ~(1u << i);
                 if (s == 2) {
@@ -367,6 +373,8 @@ float TRACE_PF_FN(const dp_bvh *bvh, const dp_prefilter *pf, const pf_traverse_p
     }
     if (st) {
         st->node_visits += visits;
+        st->cone_visits += cone;
+        st->stop_candidates += cands;
         st->tri_tests += tests;
         st->terminated_at_nodes += stops;
     }

@@ -366,20 +366,21 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *req, const dp_
     pilot_grid g;
     grid_make(p, &g);
     pl->frame_pixels = (uint64_t)g.w * (uint64_t)g.h;
+    /* prefilter.lambda "auto" plans and renders at lambda 1: auto's choice
+     * moves with the rays (the error curve a plan reads must be one stop
+     * rule's), and at the lambda it chose for the pilot's rays (0.5 on the
+     * hairball at 1 spp) the pilot's bias guard made a target of 0.05 render
+     * 0.034, under the 0.7 x target the planner promises; whether stops pay
+     * at all is the plan's to judge, mode against mode */
+    if (fixed.traverse.lambda == PF_LAMBDA_AUTO)
+        fixed.traverse.lambda = 1.0f;
+    pl->lambda = fixed.traverse.lambda;
     dp_render_params pq = *p;
     pq.mode = DP_MODE_PREFILTERED;
     pq.rays = PF_RAYS[0];
     dp_plan plan;
     dp_render_plan(s, &pq, &plan);
     pl->has_prefiltered = plan.prefiltered;
-    /* prefilter.lambda "auto" plans and renders at lambda 1: auto's choice
-     * moves with the rays (the error curve a plan reads must be one stop
-     * rule's), and at the lambda it chose for the pilot's rays (0.5 on the
-     * hairball at 1 spp) the pilot's bias guard made a target of 0.05 render
-     * 0.034, under the 0.7 x target the planner promises */
-    if (fixed.traverse.lambda == PF_LAMBDA_AUTO)
-        fixed.traverse.lambda = 1.0f;
-    pl->lambda = fixed.traverse.lambda;
     const int planned = goal && goal->kind != DP_GOAL_NONE;
     float *buf = NULL;
     pilot_img ref = {0}, img = {0};

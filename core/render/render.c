@@ -146,6 +146,9 @@ static void note(dp_plan *plan, const char *text)
     snprintf(plan->notes + n, sizeof plan->notes - n, "%s%s", n ? "; " : "", text);
 }
 
+/* The plan's note where prefilter.lambda "auto" chose to stop nowhere. */
+#define PLAN_NO_GAIN "node opacities unused: lambda auto measured no gain from stops at these rays"
+
 void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan)
 {
     memset(plan, 0, sizeof *plan);
@@ -176,6 +179,10 @@ void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan)
         note(plan, "node opacities unused: lambda is 0");
     else if (s->pf.translucent_nodes == 0)
         note(plan, "node opacities unused: every node is classified opaque");
+    else if (p->traverse.lambda == PF_LAMBDA_AUTO && !dp_lambda_auto_stops(s, p)) {
+        plan->no_stops = 1;
+        note(plan, PLAN_NO_GAIN);
+    }
     else
         plan->prefiltered = 1;
 }
@@ -463,6 +470,8 @@ static int render_tiles(void *arg, int worker, uint32_t begin, uint32_t end)
         job->total.occlusion_node_visits += ts.node_visits;
         job->total.occlusion_tri_tests += ts.tri_tests;
         job->total.terminated_at_nodes += ts.terminated_at_nodes;
+        job->total.occlusion_cone_visits += ts.cone_visits;
+        job->total.occlusion_stop_candidates += ts.stop_candidates;
         job->total.cpu_seconds += st.cpu_seconds;
         job->total.pixels += st.pixels;
         job->total.half_diff2 += st.half_diff2;
@@ -486,8 +495,14 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     job.traverse.near = pf_near_for_effect(&p->traverse, p->effect == DP_SHADOW);
     cam_setup(&p->camera, p->width, p->height, &job.cam);
     dp_render_plan(s, p, &job.plan);
-    if (job.plan.prefiltered && p->traverse.lambda == PF_LAMBDA_AUTO)
-        job.traverse.lambda = dp_lambda_auto(s, p, &job.traverse.band);
+    if (job.plan.prefiltered && p->traverse.lambda == PF_LAMBDA_AUTO) {
+        job.traverse.lambda = dp_lambda_auto(s, p, &job.traverse.band); /* calibrates at the first */
+        if (!(job.traverse.lambda > 0.0f)) { /* the calibration: no stops, ordinary rays */
+            job.plan.prefiltered = 0;
+            job.plan.no_stops = 1;
+            note(&job.plan, PLAN_NO_GAIN);
+        }
+    }
     dp_render_window(p, &job.wx, &job.wy, &job.ww, &job.wh);
     job.tile = p->tile_size > 0 ? p->tile_size : 32;
     job.tiles_x = (job.ww + job.tile - 1) / job.tile;
@@ -531,6 +546,8 @@ void dp_render_stats_add(dp_render_stats *a, const dp_render_stats *b)
     a->occlusion_node_visits += b->occlusion_node_visits;
     a->occlusion_tri_tests += b->occlusion_tri_tests;
     a->terminated_at_nodes += b->terminated_at_nodes;
+    a->occlusion_cone_visits += b->occlusion_cone_visits;
+    a->occlusion_stop_candidates += b->occlusion_stop_candidates;
     if (!(a->lambda > 0.0f)) {
         a->lambda = b->lambda;
         a->band = b->band;

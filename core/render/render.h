@@ -68,6 +68,7 @@ typedef struct dp_plan {
     int rays_per_sample; /* occlusion rays actually traced per camera sample */
     int any_hit;         /* every triangle opaque: first hit ends an occlusion ray */
     int prefiltered;     /* occlusion rays stop at prefiltered nodes */
+    int no_stops;        /* prefilter.lambda "auto" measured no gain from stops at these rays: ordinary rays */
     char light_kind[16]; /* "rect", "sphere", "point", "distant", or "" for ao */
     char notes[384];     /* what was skipped and why, '; '-separated */
 } dp_plan;
@@ -81,6 +82,10 @@ typedef struct dp_render_stats {
     uint64_t occlusion_node_visits; /* shadow and AO rays only */
     uint64_t occlusion_tri_tests;
     uint64_t terminated_at_nodes;
+    uint64_t occlusion_cone_visits; /* of occlusion_node_visits, those the prefiltered traversal judged
+                                     * itself (a stop's size test for every child); the rest cost what an
+                                     * ordinary ray's visit costs */
+    uint64_t occlusion_stop_candidates; /* folded or packed BVH2 nodes a stop was judged at */
     int tiles;
     double cpu_seconds;             /* CPU time of the rendering threads, summed over tiles */
     uint64_t pixels;                /* pixels rendered */

@@ -351,13 +351,13 @@ static int render_run(dp_scene *s, api_render_req *r, int prepared, float **px, 
         fprintf(stderr, "dappled render: out of memory for a %dx%d image\n", ww, wh);
         return 1;
     }
-    dp_render_plan(s, p, plan);
     if (dp_render(s, p, *px, st, &err) != DP_OK) {
         fprintf(stderr, "dappled render: %s\n", err.message);
         free(*px);
         *px = NULL;
         return 1;
     }
+    dp_render_plan(s, p, plan); /* after: the render calibrated lambda "auto" if it had to */
     return 0;
 }
 
@@ -395,6 +395,8 @@ static char *stats_text(const dp_scene *s, const api_render_req *r, const dp_pla
     cJSON_AddNumberToObject(o, "occlusion_node_visits", (double)st->occlusion_node_visits);
     cJSON_AddNumberToObject(o, "occlusion_triangle_tests", (double)st->occlusion_tri_tests);
     cJSON_AddNumberToObject(o, "terminated_at_nodes", (double)st->terminated_at_nodes);
+    cJSON_AddNumberToObject(o, "cone_node_visits", (double)st->occlusion_cone_visits);
+    cJSON_AddNumberToObject(o, "stop_candidates", (double)st->occlusion_stop_candidates);
     cJSON_AddNumberToObject(o, "triangles", ss.triangles);
     cJSON_AddNumberToObject(o, "degenerate_dropped", ss.degenerate);
     cJSON_AddNumberToObject(o, "alpha_textures", ss.alpha_textures);
@@ -421,6 +423,8 @@ static char *stats_text(const dp_scene *s, const api_render_req *r, const dp_pla
     if (plan->prefiltered && st->lambda > 0.0f) { /* the one prefilter.lambda "auto" chose, or the one asked */
         cJSON_AddNumberToObject(o, "lambda", api_json_fixed(st->lambda, 3));
         cJSON_AddNumberToObject(o, "band", api_json_fixed(st->band, 3));
+    } else if (plan->no_stops) { /* "auto" chose to stop nowhere */
+        cJSON_AddNumberToObject(o, "lambda", 0);
     }
     cJSON_AddStringToObject(o, "effect", dp_effect_name(p->effect));
     cJSON_AddNumberToObject(o, "rays_per_sample", plan->rays_per_sample);

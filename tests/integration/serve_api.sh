@@ -131,18 +131,19 @@ check delete_again_404 is_error 404 not_found
 # prefilter.lambda "auto": the summary keeps "auto", and once ready names what
 # each declared effect's calibration (part of preparing) chose at the scene's
 # default spp and rays; a render's statistics name the lambda the calibration
-# chose (1, 0.7 or 0.5), the same again. A scene that names no lambda is "auto".
+# chose (1, 0.7 or 0.5, or 0 where stops do not pay), the same again. A scene
+# that names no lambda is "auto".
 AUTO=$(echo "$SCENE_SMALL" | sed 's/"name":"small"/"name":"auto","prefilter":{"lambda":"auto"}/')
 post_json "$U/v1/scenes?wait=1" "$AUTO"
 check lambda_auto_scene_ready_summary_says_auto [ "$CODE" = 201 ] && grep -q '"lambda":"auto"' "$BODY"
-check lambda_auto_ready_scene_names_the_chosen_lambdas grep -Eq '"lambda_chosen":\{"shadow":(1|0\.7|0\.5),"ao":(1|0\.7|0\.5)\}' "$BODY"
+check lambda_auto_ready_scene_names_the_chosen_lambdas grep -Eq '"lambda_chosen":\{"shadow":(1|0\.7|0\.5|0),"ao":(1|0\.7|0\.5|0)\}' "$BODY"
 check lambda_auto_calibration_logged grep -q '"msg":"scene ready.*"lambda_calibration_s":[0-9.]*' "$S_LOG"
 DEF=$(echo "$SCENE_SMALL" | sed 's/"name":"small"/"name":"default-lambda"/')
 post_json "$U/v1/scenes?wait=1" "$DEF"
 check lambda_default_is_auto bash -c "[ '$CODE' = 201 ] && grep -q '\"lambda\":\"auto\",\"lambda_chosen\":{' '$BODY'"
 post_json "$U/v1/renders" '{"scene":"auto","effect":"shadow","width":32,"height":24,"spp":2,"rays":9,"format":"json"}'
 L1=$(header X-Dapple-Stats | grep -o '"lambda":[0-9.]*' | cut -d: -f2)
-check lambda_auto_render_names_its_lambda bash -c "[ '$CODE' = 200 ] && case '$L1' in 1|0.7|0.5) exit 0;; *) exit 1;; esac"
+check lambda_auto_render_names_its_lambda bash -c "[ '$CODE' = 200 ] && case '$L1' in 1|0.7|0.5|0) exit 0;; *) exit 1;; esac"
 post_json "$U/v1/renders" '{"scene":"auto","effect":"shadow","width":32,"height":24,"spp":2,"rays":9,"format":"json"}'
 check lambda_auto_second_render_same_lambda [ "$(header X-Dapple-Stats | grep -o '"lambda":[0-9.]*' | cut -d: -f2)" = "$L1" ]
 

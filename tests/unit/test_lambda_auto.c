@@ -69,6 +69,29 @@ TEST(lambda_choice_weighs_noise_at_the_render_rays_against_systematic_error_and_
     CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
     c = cal_of(0.0, (double[]){0, 0}, (double[]){0, 0}, (double[]){0, 0}, (double[]){1, 1});
     CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
+    /* the exact render measured too: the candidate chosen must predict at most
+     * PF_LAMBDA_STOP_GAIN x its noise^2 x cost, at any rays, or no stops */
+    CHECK(PF_LAMBDA_STOP_GAIN == 0.8);
+    c = cal_of(1e-4, (double[]){8e-5, 6e-5}, (double[]){0, 2e-6}, (double[]){0, 0}, (double[]){0.9, 0.8});
+    c.exact_noise2 = 1e-4;
+    c.exact_cost = 0.6; /* 0.8 x 6e-5 = 4.8e-5 = 0.5's 6e-5 x 0.8: stops pay (just) */
+    CHECK(dp_lambda_choice(&c, 4, 4) == 2 && dp_lambda_choose(&c, 4, 4) == 0.5f);
+    c.exact_cost = 0.59;
+    CHECK(dp_lambda_choice(&c, 4, 4) == PF_LAMBDA_NO_STOPS && dp_lambda_choose(&c, 4, 4) == 0.0f);
+    /* at N = 400 the choice is 0.7 (above): 8e-5 x 0.9 = 7.2e-5 against 0.8 x 1e-4 x 0.9 */
+    c.exact_cost = 0.9;
+    CHECK(dp_lambda_choose(&c, 16, 25) == 0.7f);
+    c.exact_cost = 0.89;
+    CHECK(dp_lambda_choose(&c, 16, 25) == 0.0f);
+    /* the same noise for more work (nothing stops: an opaque solid, cones too narrow) */
+    c = cal_of(1e-4, (double[]){1e-4, 1e-4}, (double[]){0, 0}, (double[]){0, 0}, (double[]){1, 1});
+    c.exact_noise2 = 1e-4;
+    c.exact_cost = 0.97;
+    for (int n = 1; n <= 4096; n *= 4)
+        CHECK(dp_lambda_choose(&c, 1, n) == 0.0f);
+    /* no exact render measured (exact_cost 0): the candidates alone */
+    c.exact_cost = 0.0;
+    CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
 }
 
 static const char *const FOLIAGE =
@@ -102,8 +125,11 @@ TEST(lambda_auto_calibrates_once_per_effect_and_renders_as_the_lambda_it_chose)
     CHECK(one.cost[2] < one.cost[0]);
     /* and a larger shift, which the calibration's pruning takes for granted */
     CHECK(fabs(one.shift[2]) >= fabs(one.shift[1]));
+    /* and stops pay: the exact render's noise^2 x cost is several times theirs */
+    CHECK(one.exact_cost > 0.0 && one.noise2[1] * one.cost[1] < 0.5 * one.exact_noise2 * one.exact_cost);
+    CHECK(one.exact_noise2 == three.exact_noise2 && one.exact_cost == three.exact_cost);
     const float chosen = dp_lambda_choose(&one, 2, 9);
-    CHECK_MSG(chosen < 1.0f, "chose %g", chosen);
+    CHECK_MSG(chosen > 0.0f && chosen < 1.0f, "chose %g", chosen);
 
     pf_lambda_cal none;
     dp_lambda_calibration(s, DP_SHADOW, &none);
@@ -154,10 +180,39 @@ TEST(lambda_auto_calibrates_once_per_effect_and_renders_as_the_lambda_it_chose)
 
 /* The bench's grass (AO from the ground into tapered blades): lambda 0.7
  * would darken the image (README, "Choosing lambda per scene"), which the
- * calibration sees as a mean shift, so auto keeps lambda 1 and the bias
- * within the gradient rule's. An opaque closed mesh has no ray noise to
- * remove: lambda 1 (its image is the ordinary one either way). */
-TEST(lambda_auto_keeps_1_where_a_larger_stop_shifts_the_image_or_nothing_is_translucent)
+ * calibration sees as a mean shift (0.5 is then not rendered), and at lambda
+ * 1 the noise its stops remove does not pay for their work: auto stops
+ * nowhere, and the render is the ordinary one bit for bit, its plan saying
+ * why. An opaque closed mesh has no node to stop at: the same. */
+static void check_no_stops(dp_scene *s, int effect, const pf_lambda_cal *c)
+{
+    CHECK(dp_lambda_choose(c, 25, 9) == 0.0f && dp_lambda_choose(c, 4, 100) == 0.0f);
+    CHECK(c->exact_cost > 0.0 && !(c->noise2[0] * c->cost[0] <= PF_LAMBDA_STOP_GAIN * c->exact_noise2 * c->exact_cost));
+    s->lambda_cal[effect == DP_SHADOW ? 1 : 0] = *c; /* as the first render would have measured it */
+    s->lambda_cal[effect == DP_SHADOW ? 1 : 0].tried = 1;
+    dp_render_params p;
+    dp_render_defaults(s, &p);
+    p.effect = effect;
+    p.width = 20;
+    p.height = 15;
+    p.spp = 2;
+    p.rays = 9;
+    p.threads = 2;
+    CHECK(p.traverse.lambda == PF_LAMBDA_AUTO && p.mode == DP_MODE_PREFILTERED);
+    dp_plan plan;
+    dp_render_plan(s, &p, &plan);
+    CHECK(!plan.prefiltered && plan.no_stops && strstr(plan.notes, "lambda auto measured no gain"));
+    dp_render_stats st;
+    float *a = h_render(s, &p, &st);
+    CHECK(st.lambda == 0.0f && st.terminated_at_nodes == 0);
+    p.mode = DP_MODE_ORDINARY;
+    float *o = h_render(s, &p, &st);
+    CHECK(a && o && !memcmp(a, o, sizeof(float) * 20 * 15));
+    free(a);
+    free(o);
+}
+
+TEST(lambda_auto_stops_nowhere_where_stops_do_not_pay_and_keeps_the_shift_limit)
 {
     dp_error err;
     dp_scene *g = dp_scene_load_file("tests/bench/scenes/grass.json", &err);
@@ -165,16 +220,18 @@ TEST(lambda_auto_keeps_1_where_a_larger_stop_shifts_the_image_or_nothing_is_tran
     CHECK(dp_scene_prepare(g, 2, NULL, &err) == DP_OK);
     pf_lambda_cal c;
     CHECK(dp_lambda_calibrate(g, DP_AO, 2, &c, &err) == DP_OK);
-    printf("    grass AO: shift %+.5f at 0.7 (the limit %g)\n", c.shift[1], PF_LAMBDA_SHIFT_MAX);
+    printf("    grass AO: shift %+.5f at 0.7 (the limit %g); noise^2 x cost at 1: %.3g, exact: %.3g\n", c.shift[1],
+           PF_LAMBDA_SHIFT_MAX, c.noise2[0] * c.cost[0], c.exact_noise2 * c.exact_cost);
     /* past the limit at 0.7: 0.5 (which moves it further) is not rendered */
     CHECK(c.shift[1] < -PF_LAMBDA_SHIFT_MAX && isnan(c.shift[2]));
-    CHECK(dp_lambda_choose(&c, 25, 9) == 1.0f);
+    check_no_stops(g, DP_AO, &c);
     dp_scene_free(g);
     dp_scene *b = h_scene_pf("{\"geometry\":[{\"procedural\":\"blob\",\"resolution\":12}],"
                              "\"lights\":[{\"type\":\"rect\",\"corner\":[-1,3,-1],\"u\":[2,0,0],\"v\":[0,0,2]}],"
                              "\"effects\":[\"shadow\"],\"prefilter\":{\"lambda\":\"auto\"}}");
     CHECK(dp_lambda_calibrate(b, DP_SHADOW, 2, &c, &err) == DP_OK);
-    CHECK(dp_lambda_choose(&c, 4, 9) == 1.0f);
+    CHECK(c.noise2[0] == c.exact_noise2); /* nothing stopped: lambda 1's image is the exact one */
+    check_no_stops(b, DP_SHADOW, &c);
     dp_scene_free(b);
 }
 

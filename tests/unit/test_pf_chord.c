@@ -124,7 +124,8 @@ TEST(chord_ratio_averages_to_one_over_the_lines_through_a_box)
     }
 }
 
-/* Mean of a render of s at `rays` rays in mode m (prefiltered with transmittance t). */
+/* Mean of a render of s at `rays` rays in mode m (prefiltered with transmittance t, at lambda 1: the
+ * rule under test stops there, where "auto" may choose to stop nowhere). */
 static double mean_render(dp_scene *s, int effect, int mode, int transmit, int rays)
 {
     dp_render_params p;
@@ -132,6 +133,7 @@ static double mean_render(dp_scene *s, int effect, int mode, int transmit, int r
     p.effect = effect;
     p.mode = mode;
     p.traverse.transmittance = transmit;
+    p.traverse.lambda = 1.0f;
     p.width = p.height = 24;
     p.spp = 4;
     p.rays = rays;

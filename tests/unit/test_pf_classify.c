@@ -13,7 +13,7 @@
 static double leak(const char *json, const char *classify, uint64_t *visits)
 {
     char buf[4096];
-    snprintf(buf, sizeof buf, "%.*s,\"prefilter\":{\"classify\":\"%s\"}}", (int)strlen(json) - 1, json, classify);
+    snprintf(buf, sizeof buf, "%.*s,\"prefilter\":{\"classify\":\"%s\",\"lambda\":1}}", (int)strlen(json) - 1, json, classify);
     dp_scene *s = h_scene_pf(buf);
     dp_render_params p;
     dp_render_defaults(s, &p);
