@@ -408,7 +408,7 @@ components:
             hc: {type: integer, minimum: 0, maximum: 16}
             samples: {type: integer, minimum: 1, maximum: 16}
             lambda:
-              description: "A number, or (extension) \"auto\", the default: each effect's lambda chosen among 1, 0.7 and 0.5 by a calibration render of the scene at its first render (README, Choosing lambda per scene); a render's stats name the one chosen (plan.lambda). 1 is the paper's rule."
+              description: "A number, or (extension) \"auto\", the default: each effect's lambda chosen among 1, 0.7 and 0.5 by a calibration render of the scene at its first render, or 0 (no stops: ordinary rays, the ordinary image) where stopping does not pay (README, Choosing lambda per scene); a render's stats name the one chosen (plan.lambda). 1 is the paper's rule."
               oneOf:
                 - {type: number, minimum: 0, maximum: 64}
                 - {type: string, enum: [auto]}
@@ -458,7 +458,7 @@ components:
                 - {type: string, enum: [auto]}
             lambda_chosen:
               type: object
-              description: "Extension, with lambda \"auto\": per declared effect whose prefiltered renders it calibrated (while preparing the scene), the lambda a render at the scene's default spp and rays takes; a render at other rays may take another (its stats name it)."
+              description: "Extension, with lambda \"auto\": per declared effect whose prefiltered renders it calibrated (while preparing the scene), the lambda a render at the scene's default spp and rays takes (0: no stops, ordinary rays); a render at other rays may take another (its stats name it)."
               additionalProperties: {type: number}
         all_opaque: {type: boolean}
         textured_triangles: {type: integer, description: "Extension: triangles that read an alpha texture"}
@@ -644,7 +644,7 @@ components:
             rays_per_sample: {type: integer}
             any_hit: {type: boolean}
             prefiltered: {type: boolean}
-            lambda: {type: number, description: "Extension: the lambda the prefiltered rays stopped by (with prefilter.lambda \"auto\", the one chosen); absent when no ray could stop."}
+            lambda: {type: number, description: "Extension: the lambda the prefiltered rays stopped by (with prefilter.lambda \"auto\", the one chosen; 0 where auto chose to stop nowhere, prefiltered false); absent when no ray could stop."}
             band: {type: number, description: "Extension: the blending band they stopped by (with prefilter.lambda \"auto\" below lambda 1: half the scene's); absent when no ray could stop."}
             skipped: {type: string}
             planner: {$ref: "#/components/schemas/Planner"}

@@ -134,9 +134,10 @@ int dp_lambda_choice(const pf_lambda_cal *cal, int spp, int rays)
     if (!(best > 0 && best_e <= PF_LAMBDA_GAIN * base))
         best = 0;
     /* Stopping must pay against the exact render: noise x cost at any rays
-     * (both scale alike), with PF_LAMBDA_STOP_GAIN's margin. */
+     * (both scale alike), with PF_LAMBDA_STOP_GAIN's margin (strictly: with
+     * no noise to remove, no stops). */
     if (cal->exact_cost > 0.0 &&
-        !(cal->noise2[best] * cal->cost[best] <= PF_LAMBDA_STOP_GAIN * cal->exact_noise2 * cal->exact_cost))
+        !(cal->noise2[best] * cal->cost[best] < PF_LAMBDA_STOP_GAIN * cal->exact_noise2 * cal->exact_cost))
         return PF_LAMBDA_NO_STOPS;
     return best;
 }

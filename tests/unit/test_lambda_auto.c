@@ -74,12 +74,12 @@ TEST(lambda_choice_weighs_noise_at_the_render_rays_against_systematic_error_and_
     CHECK(PF_LAMBDA_STOP_GAIN == 0.8);
     c = cal_of(1e-4, (double[]){8e-5, 6e-5}, (double[]){0, 2e-6}, (double[]){0, 0}, (double[]){0.9, 0.8});
     c.exact_noise2 = 1e-4;
-    c.exact_cost = 0.6; /* 0.8 x 6e-5 = 4.8e-5 = 0.5's 6e-5 x 0.8: stops pay (just) */
+    c.exact_cost = 0.61; /* 0.8 x 6.1e-5 = 4.88e-5 against 0.5's 6e-5 x 0.8: stops pay (just) */
     CHECK(dp_lambda_choice(&c, 4, 4) == 2 && dp_lambda_choose(&c, 4, 4) == 0.5f);
     c.exact_cost = 0.59;
     CHECK(dp_lambda_choice(&c, 4, 4) == PF_LAMBDA_NO_STOPS && dp_lambda_choose(&c, 4, 4) == 0.0f);
-    /* at N = 400 the choice is 0.7 (above): 8e-5 x 0.9 = 7.2e-5 against 0.8 x 1e-4 x 0.9 */
-    c.exact_cost = 0.9;
+    /* at N = 400 the choice is 0.7 (above): 8e-5 x 0.9 = 7.2e-5 against 0.8 x 1e-4 x 0.91 */
+    c.exact_cost = 0.91;
     CHECK(dp_lambda_choose(&c, 16, 25) == 0.7f);
     c.exact_cost = 0.89;
     CHECK(dp_lambda_choose(&c, 16, 25) == 0.0f);
@@ -89,6 +89,10 @@ TEST(lambda_choice_weighs_noise_at_the_render_rays_against_systematic_error_and_
     c.exact_cost = 0.97;
     for (int n = 1; n <= 4096; n *= 4)
         CHECK(dp_lambda_choose(&c, 1, n) == 0.0f);
+    /* no noise at all (every pixel lit or in full shadow): nothing to gain, no stops */
+    c = cal_of(0.0, (double[]){0, 0}, (double[]){0, 0}, (double[]){0, 0}, (double[]){1, 1});
+    c.exact_cost = 0.97;
+    CHECK(dp_lambda_choose(&c, 4, 4) == 0.0f);
     /* no exact render measured (exact_cost 0): the candidates alone */
     c.exact_cost = 0.0;
     CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
