@@ -133,11 +133,12 @@ int dp_lambda_choice(const pf_lambda_cal *cal, int spp, int rays)
     }
     if (!(best > 0 && best_e <= PF_LAMBDA_GAIN * base))
         best = 0;
-    /* Stopping must pay against the exact render: noise x cost at any rays
-     * (both scale alike), with PF_LAMBDA_STOP_GAIN's margin (strictly: with
-     * no noise to remove, no stops). */
-    if (cal->exact_cost > 0.0 &&
-        !(cal->noise2[best] * cal->cost[best] < PF_LAMBDA_STOP_GAIN * cal->exact_noise2 * cal->exact_cost))
+    /* Stopping must pay against the exact render, with PF_LAMBDA_STOP_GAIN's
+     * margin (strictly: with no noise to remove, no stops): noise x cost,
+     * which scale alike with the rays, plus what the candidate adds to
+     * lambda 1's systematic error (0 at lambda 1). */
+    if (cal->exact_cost > 0.0 && !((cal->sys2[best] + cal->noise2[best] * scale) * cal->cost[best] <
+                                   PF_LAMBDA_STOP_GAIN * cal->exact_noise2 * scale * cal->exact_cost))
         return PF_LAMBDA_NO_STOPS;
     return best;
 }

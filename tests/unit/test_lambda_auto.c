@@ -70,13 +70,15 @@ TEST(lambda_choice_weighs_noise_at_the_render_rays_against_systematic_error_and_
     c = cal_of(0.0, (double[]){0, 0}, (double[]){0, 0}, (double[]){0, 0}, (double[]){1, 1});
     CHECK(dp_lambda_choose(&c, 4, 4) == 1.0f);
     /* the exact render measured too: the candidate chosen must predict at most
-     * PF_LAMBDA_STOP_GAIN x its noise^2 x cost, at any rays, or no stops */
+     * PF_LAMBDA_STOP_GAIN x its noise^2 x cost, its systematic error against
+     * lambda 1 included, or no stops */
     CHECK(PF_LAMBDA_STOP_GAIN == 0.8);
     c = cal_of(1e-4, (double[]){8e-5, 6e-5}, (double[]){0, 2e-6}, (double[]){0, 0}, (double[]){0.9, 0.8});
     c.exact_noise2 = 1e-4;
-    c.exact_cost = 0.61; /* 0.8 x 6.1e-5 = 4.88e-5 against 0.5's 6e-5 x 0.8: stops pay (just) */
+    c.exact_cost = 0.63; /* 0.8 x 6.3e-5 = 5.04e-5 against 0.5's (2e-6 + 6e-5) x 0.8 = 4.96e-5: stops pay */
     CHECK(dp_lambda_choice(&c, 4, 4) == 2 && dp_lambda_choose(&c, 4, 4) == 0.5f);
-    c.exact_cost = 0.59;
+    c.exact_cost = 0.61; /* 4.88e-5: they would without 0.5's systematic error, not with it */
+    CHECK(dp_lambda_choose(&c, 4, 4) == 0.0f);
     CHECK(dp_lambda_choice(&c, 4, 4) == PF_LAMBDA_NO_STOPS && dp_lambda_choose(&c, 4, 4) == 0.0f);
     /* at N = 400 the choice is 0.7 (above): 8e-5 x 0.9 = 7.2e-5 against 0.8 x 1e-4 x 0.91 */
     c.exact_cost = 0.91;
