@@ -36,8 +36,7 @@ dp_status api_render_plan_goal(const dp_scene *s, api_render_req *r, uint64_t ma
         return st;
     p->mode = ap->mode;
     p->rays = ap->rays;
-    p->traverse.lambda = ap->lambda; /* prefilter.lambda "auto": the stop rule the pilot fixed */
-    p->traverse.band = ap->band;
+    p->traverse.lambda = ap->lambda; /* prefilter.lambda "auto": the one the pilot fixed */
     if (p->rays < 2 && p->estimate_error)
         p->rays = 2; /* the halves need two; the plan's cost is that of one more ray */
     return dp_render_validate(s, p, 1, err);

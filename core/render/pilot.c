@@ -15,7 +15,6 @@
  * CPU seconds per pixel, linear in N between the points and extrapolated along
  * the nearest segment. */
 #include "planner.h"
-#include "lambda_auto.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -236,7 +235,6 @@ void dp_pilot_design(dp_pilot *pl, const dp_render_params *p, const dp_goal *g, 
         np = g->kind == DP_GOAL_AUTO_MODE ? p->rays : fmin(DP_MAX_RAYS, fmax(PF_RAYS[0], sc->vp / e2));
         cp = fp * sc->cp * (1.0 + np);
     }
-    pl->pf_rays = np;
     int ord_in = g->fixed_mode != DP_MODE_PREFILTERED || !pl->has_prefiltered;
     int pf_in = have_pf;
     /* Not where ordinary cannot reach E at all: then prefiltered's floor may be the smaller error. */
@@ -368,27 +366,15 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *req, const dp_
     pilot_grid g;
     grid_make(p, &g);
     pl->frame_pixels = (uint64_t)g.w * (uint64_t)g.h;
-    /* prefilter.lambda "auto": the scout renders at lambda 1, and every
-     * prefiltered point and the render at the lambda auto takes for the rays
-     * the scout predicts for the goal (below), one stop rule for the whole
-     * error curve a plan reads (auto's choice moves with the rays; at the
-     * lambda it chose for each pilot point's own rays, 0.5 on the hairball at
-     * 1 spp, the bias guard made a target of 0.05 render 0.034, under the
-     * 0.7 x target the planner promises); where auto would stop nowhere, at
-     * lambda 1: whether stops pay is then the plan's to judge, mode against
-     * mode. Only for a target or mode auto, whose rays the scout predicts,
-     * and where those are within the prefiltered points the pilot measures
-     * (at most 64): past them the plan takes the last point's bias, and below
-     * lambda 1 the bias does not fall with the rays as lambda 1's does; a
-     * budget buys rays the scout cannot predict (bush-small AO, 1 spp: its
-     * budget at lambda 0.7 bought 313 rays, predicted 0.0040 and rendered
-     * 0.0060, where ordinary at 446 rendered 0.0048). The accuracy curve (no
-     * goal) and budgets are lambda 1's. */
-    const int lambda_auto = fixed.traverse.lambda == PF_LAMBDA_AUTO;
-    if (lambda_auto)
+    /* prefilter.lambda "auto" plans and renders at lambda 1: auto's choice
+     * moves with the rays (the error curve a plan reads must be one stop
+     * rule's), and at the lambda it chose for the pilot's rays (0.5 on the
+     * hairball at 1 spp) the pilot's bias guard made a target of 0.05 render
+     * 0.034, under the 0.7 x target the planner promises; whether stops pay
+     * at all is the plan's to judge, mode against mode */
+    if (fixed.traverse.lambda == PF_LAMBDA_AUTO)
         fixed.traverse.lambda = 1.0f;
     pl->lambda = fixed.traverse.lambda;
-    pl->band = fixed.traverse.band;
     dp_render_params pq = *p;
     pq.mode = DP_MODE_PREFILTERED;
     pq.rays = PF_RAYS[0];
@@ -435,17 +421,6 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *req, const dp_
             scout_take(&st, &sc.vp, &sc.cp);
         }
         dp_pilot_design(pl, p, goal, &sc, &ref_rays, &npf, &want);
-        if (lambda_auto && goal->kind != DP_GOAL_TIME_BUDGET && npf > 0 && pl->pf_rays >= 1.0 &&
-            pl->pf_rays <= PF_RAYS[npf - 1]) {
-            dp_render_params q = *req;
-            q.mode = DP_MODE_PREFILTERED;
-            q.rays = (int)fmin(DP_MAX_RAYS, lround(pl->pf_rays));
-            float band, lam = dp_lambda_auto(s, &q, &band); /* calibrates the effect if it must */
-            if (lam > 0.0f && lam < 1.0f) {
-                fixed.traverse.lambda = pl->lambda = lam;
-                fixed.traverse.band = pl->band = band;
-            }
-        }
         units = (1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (ref_rays > ORD_RAYS ? 1.0 + ref_rays : 0.0);
         for (int i = 0; i < npf; i++)
             units += 1.0 + PF_RAYS[i];

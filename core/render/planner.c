@@ -198,7 +198,6 @@ dp_status dp_plan_choose(const dp_pilot *pl, const dp_render_params *p, const dp
     memset(o, 0, sizeof *o);
     o->goal = g->kind;
     o->lambda = pl->lambda;
-    o->band = pl->band;
     o->pilot_cpu_s = pl->cpu_seconds;
     o->pilot_pixels = pl->pixels;
     int nmax = max_rays(pl, p, g);

@@ -56,10 +56,8 @@ typedef struct dp_pilot {
     uint64_t refined_from;/* > 0: the points were measured again on more pixels than these (the bias decided) */
     int pf_pruned;        /* prefiltered was not piloted: its noise alone, from the scout, cost too much */
     double scout_vp, scout_cp; /* then its scout: N x noise^2 and CPU seconds per pixel and ray, at 16 rays */
-    float lambda, band;   /* the stop rule of every prefiltered point and of the render: the request's;
-                           * where it asks prefilter.lambda "auto", the one auto takes at the rays the
-                           * scout predicts for the goal (dp_pilot_run) */
-    double pf_rays;       /* those rays: prefiltered's for the goal from the scout's noise alone (0: none) */
+    float lambda;         /* the lambda of every prefiltered point: the request's, or 1 where it asks
+                           * prefilter.lambda "auto" (dp_pilot_run), and the render's */
 } dp_pilot;
 
 typedef enum dp_goal_kind { DP_GOAL_NONE = 0, DP_GOAL_TARGET_RMSE, DP_GOAL_TIME_BUDGET, DP_GOAL_AUTO_MODE } dp_goal_kind;
@@ -84,7 +82,7 @@ typedef struct dp_autoplan {
     dp_mode other_mode;
     int other_rays;
     double other_rmse, other_cpu_s;
-    float lambda, band;      /* the pilot's stop rule (dp_pilot): the render's, so that it is the one planned */
+    float lambda;            /* the pilot's lambda (dp_pilot): the render's, so that it is the one planned */
     char why[256];           /* why this plan won, header-safe */
 } dp_autoplan;
 

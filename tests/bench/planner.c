@@ -142,8 +142,7 @@ int bh_cmd_planner(int argc, char **argv)
         if (ps == DP_OK) {
             q.mode = ap.mode;
             q.rays = ap.rays;
-            q.traverse.lambda = ap.lambda; /* the plan's stop rule (lambda "auto": the pilot's) */
-            q.traverse.band = ap.band;
+            q.traverse.lambda = ap.lambda; /* the plan's (lambda "auto" plans at 1) */
             if (dp_render(s, &q, px, &st, &err) != DP_OK)
                 goto fail;
             double e = true_rmse(px, ref, n, rn * rn);
@@ -181,7 +180,6 @@ int bh_cmd_planner(int argc, char **argv)
         q.mode = ap.mode;
         q.rays = ap.rays;
         q.traverse.lambda = ap.lambda;
-        q.traverse.band = ap.band;
         if (dp_render(s, &q, px, &st, &err) != DP_OK)
             goto fail;
         double e = true_rmse(px, ref, n, rn * rn);

@@ -203,10 +203,9 @@ static void check_targets(const char *scene, int effect, const double *targets, 
         double tru = true_rmse(px, ref, rn2), est = dp_render_estimated_rmse(&st);
         free(px);
         const dp_autoplan *ap = &r.autoplan;
-        printf("    %s %s: %s at %d rays (lambda %g): true %.5f, predicted %.5f, estimated noise %.5f; cpu %.4f s "
-               "(predicted %.4f s) + pilot %.4f s\n", scene, i < nt ? "target" : "budget",
-               ap->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", ap->rays, ap->lambda, tru, ap->predicted_rmse,
-               est, st.cpu_seconds, ap->predicted_cpu_s, ap->pilot_cpu_s);
+        printf("    %s %s: %s at %d rays: true %.5f, predicted %.5f, estimated noise %.5f; cpu %.4f s (predicted %.4f s) + "
+               "pilot %.4f s\n", scene, i < nt ? "target" : "budget", ap->mode == DP_MODE_ORDINARY ? "ordinary" :
+               "prefiltered", ap->rays, tru, ap->predicted_rmse, est, st.cpu_seconds, ap->predicted_cpu_s, ap->pilot_cpu_s);
         if (i < nt) {
             CHECK_MSG(tru >= 0.7 * targets[i] && tru <= 1.3 * targets[i], "%s: target %.4f gave %.5f (%s at %d rays)",
                       scene, targets[i], tru, ap->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", ap->rays);
@@ -287,9 +286,9 @@ static void check_auto(const char *scene, int effect, int rays, double tol)
     int ord = ap->mode == DP_MODE_ORDINARY ? ap->rays : ap->other_rays, m = (int)ceil(sqrt((double)ord));
     CHECK_MSG(ord <= 2 || ord == m * ((ord + m - 1) / m), "%s: ordinary at %d rays leaves grid cells empty", scene, ord);
     dp_render_stats st;
-    /* both at the plan's stop rule (prefilter.lambda "auto": the one the pilot fixed) */
+    /* both at the plan's stop rule (prefilter.lambda "auto" plans at 1) */
     p.traverse = r.params.traverse;
-    CHECK(p.traverse.lambda == ap->lambda && p.traverse.band == ap->band && ap->lambda > 0.0f && ap->lambda <= 1.0f);
+    CHECK(p.traverse.lambda == 1.0f);
     float *a = render_halves(s, &p, ap->mode, ap->rays, &st);
     float *b = render_halves(s, &p, ap->other_mode, ap->other_rays, &st);
     double ea = true_rmse(a, ref, rn2), eb = true_rmse(b, ref, rn2);
