@@ -251,6 +251,11 @@ cJSON *api_health_json(const char *version, double uptime_s);
  * unchanged), so that a cJSON number carries the value a fixed-point field had. */
 double api_json_fixed(double v, int decimals);
 
+/* Adds to o the stop rule a render used: "lambda" and "band" where its rays
+ * stopped by prefilter.lambda (the one "auto" chose, or the one asked), "lambda"
+ * 0 where "auto" chose to stop nowhere; nothing where no ray could stop. */
+void api_json_add_stop_rule(cJSON *o, const dp_plan *plan, const dp_render_stats *st);
+
 /* Prints obj compactly into a malloc'ed string with every byte a header may
  * carry (control characters escaped by JSON already). Returns NULL out of memory. */
 char *api_json_compact(const cJSON *obj);

@@ -168,6 +168,16 @@ cJSON *api_scene_summary(const api_scene_view *v)
     return o;
 }
 
+void api_json_add_stop_rule(cJSON *o, const dp_plan *plan, const dp_render_stats *st)
+{
+    if (plan->prefiltered && st->lambda > 0.0f) {
+        cJSON_AddNumberToObject(o, "lambda", api_json_fixed(st->lambda, 3));
+        cJSON_AddNumberToObject(o, "band", api_json_fixed(st->band, 3));
+    } else if (plan->no_stops) {
+        cJSON_AddNumberToObject(o, "lambda", 0);
+    }
+}
+
 cJSON *api_stats_json(const dp_render_stats *st, const dp_plan *plan, const dp_render_params *p, double wall_s)
 {
     cJSON *o = cJSON_CreateObject();
@@ -197,12 +207,7 @@ cJSON *api_stats_json(const dp_render_stats *st, const dp_plan *plan, const dp_r
     cJSON_AddNumberToObject(pl, "rays_per_sample", plan->rays_per_sample);
     cJSON_AddBoolToObject(pl, "any_hit", plan->any_hit);
     cJSON_AddBoolToObject(pl, "prefiltered", plan->prefiltered);
-    if (plan->prefiltered && st->lambda > 0.0f) { /* prefilter.lambda "auto": the one chosen, and its band */
-        cJSON_AddNumberToObject(pl, "lambda", api_json_fixed(st->lambda, 3));
-        cJSON_AddNumberToObject(pl, "band", api_json_fixed(st->band, 3));
-    } else if (plan->no_stops) { /* "auto" chose to stop nowhere */
-        cJSON_AddNumberToObject(pl, "lambda", 0);
-    }
+    api_json_add_stop_rule(pl, plan, st);
     cJSON_AddStringToObject(pl, "skipped", plan->notes);
     return o;
 }

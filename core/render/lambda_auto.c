@@ -41,6 +41,16 @@ static dp_status cal_pair(const dp_scene *s, dp_render_params *p, float *x, size
     return DP_OK;
 }
 
+/* The mean over n pixels of (x1 - x2)^2 / 2, x2 n after x1: the noise
+ * variance of one image of the pair. */
+static double pair_noise2(const float *x1, size_t n)
+{
+    double v = 0.0;
+    for (size_t i = 0; i < n; i++)
+        v += ((double)x1[i] - x1[n + i]) * ((double)x1[i] - x1[n + i]) / 2.0;
+    return v / (double)n;
+}
+
 /* The mean over n pixels of (x1 - a1)(x2 - a2), x2 and a2 n after x1 and a1:
  * the square of x's systematic difference from a, the part of it two
  * independent sets of light samples agree on (clamped at 0). */
@@ -77,24 +87,18 @@ dp_status dp_lambda_calibrate(const dp_scene *s, int effect, int threads, pf_lam
     /* The exact render (ordinary traversal: no stops) on the same samples. */
     p.mode = DP_MODE_ORDINARY;
     dp_status st = cal_pair(s, &p, exact, n, &out->exact_cost, err);
-    if (st == DP_OK) {
-        double v = 0.0;
-        for (size_t i = 0; i < n; i++)
-            v += ((double)exact[i] - exact[n + i]) * ((double)exact[i] - exact[n + i]) / 2.0;
-        out->exact_noise2 = v / (double)n;
-    }
+    if (st == DP_OK)
+        out->exact_noise2 = pair_noise2(exact, n);
     p.mode = DP_MODE_PREFILTERED;
     for (int k = 0; k < PF_LAMBDA_NCAND && st == DP_OK; k++) {
         p.traverse.lambda = pf_lambda_candidates[k];
         float *x = img + 2 * (size_t)k * n;
         if ((st = cal_pair(s, &p, x, n, &out->cost[k], err)) != DP_OK)
             break;
-        double v = 0.0, m = 0.0;
-        for (size_t i = 0; i < n; i++) {
-            v += ((double)x[i] - x[n + i]) * ((double)x[i] - x[n + i]) / 2.0;
+        double m = 0.0;
+        for (size_t i = 0; i < n; i++)
             m += ((double)x[i] - img[i] + (double)x[n + i] - img[n + i]) / 2.0;
-        }
-        out->noise2[k] = v / (double)n;
+        out->noise2[k] = pair_noise2(x, n);
         out->shift[k] = m / (double)n;
         out->sys2[k] = sys_diff2(x, img, n);
         /* Stopping higher moves the mean further (on every bench scene): past

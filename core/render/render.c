@@ -146,8 +146,13 @@ static void note(dp_plan *plan, const char *text)
     snprintf(plan->notes + n, sizeof plan->notes - n, "%s%s", n ? "; " : "", text);
 }
 
-/* The plan's note where prefilter.lambda "auto" chose to stop nowhere. */
-#define PLAN_NO_GAIN "node opacities unused: lambda auto measured no gain from stops at these rays"
+/* Plan for prefilter.lambda "auto" having chosen to stop nowhere: ordinary rays. */
+static void plan_no_stops(dp_plan *plan)
+{
+    plan->prefiltered = 0;
+    plan->no_stops = 1;
+    note(plan, "node opacities unused: lambda auto measured no gain from stops at these rays");
+}
 
 void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan)
 {
@@ -179,10 +184,8 @@ void dp_render_plan(const dp_scene *s, const dp_render_params *p, dp_plan *plan)
         note(plan, "node opacities unused: lambda is 0");
     else if (s->pf.translucent_nodes == 0)
         note(plan, "node opacities unused: every node is classified opaque");
-    else if (p->traverse.lambda == PF_LAMBDA_AUTO && !dp_lambda_auto_stops(s, p)) {
-        plan->no_stops = 1;
-        note(plan, PLAN_NO_GAIN);
-    }
+    else if (p->traverse.lambda == PF_LAMBDA_AUTO && !dp_lambda_auto_stops(s, p))
+        plan_no_stops(plan);
     else
         plan->prefiltered = 1;
 }
@@ -497,11 +500,8 @@ dp_status dp_render(const dp_scene *s, const dp_render_params *p, float *pixels,
     dp_render_plan(s, p, &job.plan);
     if (job.plan.prefiltered && p->traverse.lambda == PF_LAMBDA_AUTO) {
         job.traverse.lambda = dp_lambda_auto(s, p, &job.traverse.band); /* calibrates at the first */
-        if (!(job.traverse.lambda > 0.0f)) { /* the calibration: no stops, ordinary rays */
-            job.plan.prefiltered = 0;
-            job.plan.no_stops = 1;
-            note(&job.plan, PLAN_NO_GAIN);
-        }
+        if (!(job.traverse.lambda > 0.0f)) /* the calibration: no stops, ordinary rays */
+            plan_no_stops(&job.plan);
     }
     dp_render_window(p, &job.wx, &job.wy, &job.ww, &job.wh);
     job.tile = p->tile_size > 0 ? p->tile_size : 32;

@@ -420,12 +420,7 @@ static char *stats_text(const dp_scene *s, const api_render_req *r, const dp_pla
     cJSON_AddNumberToObject(o, "terminations_per_occlusion_ray",
                             api_json_fixed(per_ray(st->terminated_at_nodes, orays), 3));
     cJSON_AddBoolToObject(o, "prefiltered", plan->prefiltered);
-    if (plan->prefiltered && st->lambda > 0.0f) { /* the one prefilter.lambda "auto" chose, or the one asked */
-        cJSON_AddNumberToObject(o, "lambda", api_json_fixed(st->lambda, 3));
-        cJSON_AddNumberToObject(o, "band", api_json_fixed(st->band, 3));
-    } else if (plan->no_stops) { /* "auto" chose to stop nowhere */
-        cJSON_AddNumberToObject(o, "lambda", 0);
-    }
+    api_json_add_stop_rule(o, plan, st);
     cJSON_AddStringToObject(o, "effect", dp_effect_name(p->effect));
     cJSON_AddNumberToObject(o, "rays_per_sample", plan->rays_per_sample);
     cJSON_AddStringToObject(o, "plan", plan->notes);
