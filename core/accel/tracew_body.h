@@ -91,8 +91,9 @@ int TRACEW_FN(nearest)(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_tra
             const tri4_block *b = &w->blocks[bvhw_leaf_first(c)];
             for (uint32_t k = bvhw_leaf_count(c); k > 0; k--, b++) {
                 tri4_hits h;
-                tests += (uint64_t)tri4_count(b);
-                int m = tri4(b, &r, tmax, &h);
+                int ntri;
+                int m = tri4(b, &r, tmax, &h, &ntri);
+                tests += (uint64_t)ntri;
                 int best = -1;
                 while (m) { /* the nearest lane, the first on a tie */
                     int l = __builtin_ctz((unsigned)m);

@@ -270,7 +270,7 @@ static inline int tri4_scalar(const tri4_block *b, const ray_pre *r, float tmax,
 static inline __m128 abs4(__m128 x) { return _mm_andnot_ps(_mm_set1_ps(-0.0f), x); }
 static inline __m128 max4(__m128 a, __m128 b) { return _mm_max_ps(a, b); }
 
-static inline int tri4_sse2(const tri4_block *b, const ray_pre *r, float tmax, tri4_hits *h)
+static inline int tri4_sse2(const tri4_block *b, const ray_pre *r, float tmax, tri4_hits *h, int *ntri)
 {
     const int kx = r->kx, ky = r->ky, kz = r->kz;
     const float o[3] = {r->o.x, r->o.y, r->o.z};
@@ -279,6 +279,7 @@ static inline int tri4_sse2(const tri4_block *b, const ray_pre *r, float tmax, t
     const __m128 zero = _mm_setzero_ps();
     __m128i ids = _mm_loadu_si128((const __m128i *)b->id);
     __m128 valid = _mm_castsi128_ps(_mm_xor_si128(_mm_cmpeq_epi32(ids, _mm_set1_epi32(-1)), _mm_set1_epi32(-1)));
+    *ntri = __builtin_popcount((unsigned)_mm_movemask_ps(valid));
     /* Vertices relative to the origin, in the ray's permuted axes. */
     __m128 a_x = _mm_sub_ps(_mm_load_ps(b->v[0][kx]), ox), a_y = _mm_sub_ps(_mm_load_ps(b->v[0][ky]), oy),
            a_z = _mm_sub_ps(_mm_load_ps(b->v[0][kz]), oz);
@@ -355,19 +356,22 @@ static inline int tri4_sse2(const tri4_block *b, const ray_pre *r, float tmax, t
 }
 #endif
 
-static inline __attribute__((always_inline)) int tri4(const tri4_block *b, const ray_pre *r, float tmax, tri4_hits *h)
-{
-#if DP_HAVE_SSE2
-    return tri4_sse2(b, r, tmax, h);
-#else
-    return tri4_scalar(b, r, tmax, h);
-#endif
-}
-
 /* Number of real triangles in a block. */
 static inline int tri4_count(const tri4_block *b)
 {
     return (b->id[0] != DP_NO_TRI) + (b->id[1] != DP_NO_TRI) + (b->id[2] != DP_NO_TRI) + (b->id[3] != DP_NO_TRI);
+}
+
+/* The hit lanes of block b; *ntri: its number of triangles (the tests made). */
+static inline __attribute__((always_inline)) int tri4(const tri4_block *b, const ray_pre *r, float tmax, tri4_hits *h,
+                                                      int *ntri)
+{
+#if DP_HAVE_SSE2
+    return tri4_sse2(b, r, tmax, h, ntri);
+#else
+    *ntri = tri4_count(b);
+    return tri4_scalar(b, r, tmax, h);
+#endif
 }
 
 /* Composites a leaf's blocks into *T (all but triangle `skip` and the first
@@ -380,11 +384,17 @@ static inline __attribute__((always_inline)) int leafw_transmittance(const bvhw 
     const tri4_block *b = &w->blocks[bvhw_leaf_first(leaf)];
     for (uint32_t k = bvhw_leaf_count(leaf); k > 0; k--, b++, lane_skip = 0) {
         tri4_hits h;
-        int n = tri4_count(b) - __builtin_popcount((unsigned)lane_skip);
-        if (n <= 0) /* every lane already composited at a node (prefiltered rays only) */
-            continue;
+        int n, m;
+        if (lane_skip) { /* prefiltered rays only: lanes already composited at a node */
+            const int left = tri4_count(b) - __builtin_popcount((unsigned)lane_skip);
+            if (left <= 0)
+                continue;
+            m = tri4(b, r, tmax, &h, &n) & ~lane_skip;
+            n = left;
+        } else {
+            m = tri4(b, r, tmax, &h, &n);
+        }
         *tests += (uint64_t)n;
-        int m = tri4(b, r, tmax, &h) & ~lane_skip;
         while (m) {
             int l = __builtin_ctz((unsigned)m);
             m &= m - 1;
@@ -405,6 +415,7 @@ static inline __attribute__((always_inline)) int leafw_transmittance(const bvhw 
 }
 
 static inline __attribute__((always_inline)) void bvhw_prefetch(const bvhw *w, uint32_t c);
+static inline __attribute__((always_inline)) void bvhw_prefetch_node(const bvhw *w, uint32_t c);
 
 /* Pushes the children of mask onto the stack so the nearest is popped first
  * (ties: the higher slot first), and starts loading what each will read. The
@@ -512,8 +523,8 @@ static inline int push_any(const bvhw *w, uint32_t *stack, int sp, const bvhw_no
         stack[j] = n->child[i];
     }
 #endif
-    for (int j = sp; j < sp + k; j++)
-        bvhw_prefetch(w, stack[j]);
+    for (int j = sp; j < sp + k; j++) /* only inner nodes are pushed (subtreew_loop) */
+        bvhw_prefetch_node(w, stack[j]);
     return sp + k;
 }
 
@@ -575,8 +586,9 @@ static inline __attribute__((always_inline)) int subtreew_loop(const bvhw *w, ui
         int m = nodew_clamped(n, r, tmax, tn);
         int leaves = m & nodew_leaves(n);
         sp = push_any(w, stack, sp, n, m & ~leaves);
-        for (int l = leaves; l; l &= l - 1)
-            bvhw_prefetch(w, n->child[__builtin_ctz((unsigned)l)]);
+        if (lag)
+            for (int l = leaves; l; l &= l - 1)
+                bvhw_prefetch(w, n->child[__builtin_ctz((unsigned)l)]);
         if (lag == 0) { /* at once, from the node (a copy through the ring cost 4.8% of grass AO's instructions) */
             for (; leaves; leaves &= leaves - 1) {
                 nv++;
@@ -642,10 +654,16 @@ static inline __attribute__((always_inline)) void bvhw_prefetch(const bvhw *w, u
         __builtin_prefetch(p + 64);
         __builtin_prefetch(p + 128);
     } else {
-        const char *p = (const char *)&w->nodes[c];
-        __builtin_prefetch(p);
-        __builtin_prefetch(p + 64);
+        bvhw_prefetch_node(w, c);
     }
+}
+
+/* Starts loading wide node c's planes (its first two cache lines). */
+static inline __attribute__((always_inline)) void bvhw_prefetch_node(const bvhw *w, uint32_t c)
+{
+    const char *p = (const char *)&w->nodes[c];
+    __builtin_prefetch(p);
+    __builtin_prefetch(p + 64);
 }
 
 
