@@ -56,6 +56,11 @@ void bh_ours_tracer(bh_ours *o, bh_tracer *tr);
 dp_status bh_render(const dp_scene *s, const dp_render_params *p, uint64_t light_seed, const bh_tracer *tr,
                     float *pixels, bh_stats *st, dp_error *err);
 
+/* frac[pixel]: the share of the pixel's camera samples (p's camera, size, spp
+ * and seed: bh_render's camera rays) that hit scene s, whose BVH is built. The
+ * sweep's aggregate pixels: where camera rays meet the aggregate itself. */
+void bh_camera_coverage(const dp_scene *s, const dp_render_params *p, float *frac);
+
 /* Image differences of test against ref over n pixels. */
 typedef struct bh_diff {
     double rmse, bias, mae, max;

@@ -115,24 +115,32 @@ static void light_sample(const dp_light *l, dp_vec3 x, float u, float v, int n, 
     }
 }
 
-/* Visibility of camera sample s of pixel (px, py); counts occlusion rays in *nocc. */
-static float shade(const job *j, int px, int py, int s, uint64_t *nocc)
+/* Camera sample s of pixel (px, py). */
+static void camera_ray(const job *j, int px, int py, int s, dp_ray *ray)
 {
     const dp_render_params *p = j->p;
-    const bh_tracer *tr = j->tr;
     uint32_t pixel = (uint32_t)py * (uint32_t)p->width + (uint32_t)px;
     dp_rng pr = dp_rng_make(p->seed, pixel, 0x63616d);
     float sx, sy;
     dp_cmj((uint32_t)s, (uint32_t)p->spp, dp_rng_u32(&pr), &sx, &sy);
     float nx = (2.0f * ((float)px + sx) / (float)p->width - 1.0f) * j->tan_half * j->aspect;
     float ny = (1.0f - 2.0f * ((float)py + sy) / (float)p->height) * j->tan_half;
+    ray->o = j->eye;
+    ray->d = v3_norm(v3_add(j->fwd, v3_add(v3_mul(j->right, nx), v3_mul(j->up, ny))));
+    ray->tmax = INFINITY;
+    ray->skip = DP_NO_TRI;
+    ray->cone.width0 = 0.0f;
+    ray->cone.spread = 2.0f * j->tan_half / ((float)p->height * sqrtf((float)p->spp));
+}
+
+/* Visibility of camera sample s of pixel (px, py); counts occlusion rays in *nocc. */
+static float shade(const job *j, int px, int py, int s, uint64_t *nocc)
+{
+    const dp_render_params *p = j->p;
+    const bh_tracer *tr = j->tr;
+    uint32_t pixel = (uint32_t)py * (uint32_t)p->width + (uint32_t)px;
     dp_ray ray;
-    ray.o = j->eye;
-    ray.d = v3_norm(v3_add(j->fwd, v3_add(v3_mul(j->right, nx), v3_mul(j->up, ny))));
-    ray.tmax = INFINITY;
-    ray.skip = DP_NO_TRI;
-    ray.cone.width0 = 0.0f;
-    ray.cone.spread = 2.0f * j->tan_half / ((float)p->height * sqrtf((float)p->spp));
+    camera_ray(j, px, py, s, &ray);
     dp_hit hit;
     if (!tr->nearest(tr->ctx, &ray, &hit))
         return 1.0f;
@@ -212,6 +220,37 @@ static void *worker(void *arg)
     return NULL;
 }
 
+/* The camera of p, as dp_render sets it up. */
+static void job_camera(job *j, const dp_render_params *p)
+{
+    const dp_camera *c = &p->camera;
+    j->eye = c->eye;
+    j->fwd = v3_norm(v3_sub(c->look_at, c->eye));
+    j->right = v3_norm(v3_cross(j->fwd, c->up));
+    j->up = v3_cross(j->right, j->fwd);
+    j->tan_half = tanf(0.5f * c->fov_deg * PI_F / 180.0f);
+    j->aspect = (float)p->width / (float)p->height;
+}
+
+void bh_camera_coverage(const dp_scene *s, const dp_render_params *p, float *frac)
+{
+    job j;
+    memset(&j, 0, sizeof j);
+    j.p = p;
+    job_camera(&j, p);
+    for (int y = 0; y < p->height; y++)
+        for (int x = 0; x < p->width; x++) {
+            int hits = 0;
+            for (int k = 0; k < p->spp; k++) {
+                dp_ray ray;
+                dp_hit hit;
+                camera_ray(&j, x, y, k, &ray);
+                hits += dp_trace_nearest(&s->bvh, &ray, &hit, NULL);
+            }
+            frac[(size_t)y * (size_t)p->width + (size_t)x] = (float)hits / (float)p->spp;
+        }
+}
+
 dp_status bh_render(const dp_scene *s, const dp_render_params *p, uint64_t light_seed, const bh_tracer *tr,
                     float *pixels, bh_stats *st, dp_error *err)
 {
@@ -238,13 +277,7 @@ dp_status bh_render(const dp_scene *s, const dp_render_params *p, uint64_t light
     j.tr = tr;
     j.light_seed = light_seed;
     j.nrays = plan.rays_per_sample;
-    const dp_camera *c = &p->camera;
-    j.eye = c->eye;
-    j.fwd = v3_norm(v3_sub(c->look_at, c->eye));
-    j.right = v3_norm(v3_cross(j.fwd, c->up));
-    j.up = v3_cross(j.right, j.fwd);
-    j.tan_half = tanf(0.5f * c->fov_deg * PI_F / 180.0f);
-    j.aspect = (float)p->width / (float)p->height;
+    job_camera(&j, p);
     j.pixels = pixels;
     atomic_init(&j.next_row, 0);
     atomic_init(&j.camera_rays, 0);

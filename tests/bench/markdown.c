@@ -146,6 +146,101 @@ static void bias_table(FILE *f, const cJSON *arr)
     fprintf(f, "\n");
 }
 
+/* The split record of (scene, variant) at `rays`, or NULL. */
+static const cJSON *split_at(const cJSON *arr, const char *scene, const char *variant, int rays)
+{
+    const cJSON *o;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (!strcmp(rp_str(o, "kind"), "split") && !strcmp(rp_str(o, "scene"), scene) &&
+            !strcmp(rp_str(o, "variant"), variant) && rp_num(o, "rays") == rays)
+            return o;
+    }
+    return NULL;
+}
+
+/* Field k of the sweep record of (scene, variant) at `rays`, or NAN. */
+static double sweep_at(const cJSON *arr, const char *scene, const char *variant, int rays, const char *k)
+{
+    const cJSON *o;
+    cJSON_ArrayForEach(o, arr)
+    {
+        if (!strcmp(rp_str(o, "kind"), "sweep") && !strcmp(rp_str(o, "scene"), scene) &&
+            !strcmp(rp_str(o, "variant"), variant) && rp_num(o, "rays") == rays)
+            return rp_num(o, k);
+    }
+    return NAN;
+}
+
+/* Where the error is (sweep "split" records at 9 rays): the pixels whose camera
+ * samples all meet the aggregate, some of them (its silhouette), or none (the
+ * ground), each class's share of ordinary's squared error, how much each
+ * variant cuts it, and the ceiling that leaves: the speed-up over ordinary if
+ * the variant's ground pixels were exact at no cost, the rest as it leaves them. */
+static void split_table(FILE *f, const cJSON *arr)
+{
+    const char *scenes[RP_MAX], *vars[RP_MAX];
+    int ns = rp_distinct(arr, "split", NULL, "scene", scenes, RP_MAX), rows = 0;
+    for (int s = 0; s < ns; s++) {
+        const cJSON *sc = rp_find(arr, "scene", scenes[s], NULL), *o = split_at(arr, scenes[s], "ordinary", 9);
+        if (!sc || !o)
+            continue;
+        const char *cls[3] = {"aggregate", "edge", "rest"};
+        double px[3], eo[3], tot = 0.0;
+        for (int k = 0; k < 3; k++) {
+            char key[32];
+            snprintf(key, sizeof key, "%s_pixels", cls[k]);
+            px[k] = rp_num(sc, key);
+            snprintf(key, sizeof key, "mse_%s", cls[k]);
+            eo[k] = px[k] * rp_num(o, key);
+            tot += eo[k];
+        }
+        if (!(tot > 0.0))
+            continue;
+        if (rows++ == 0)
+            fprintf(f, "### Where the error is\n\nAt 9 rays, each pixel classed by its camera samples: all on the "
+                       "aggregate (the scene without its ground: occlusion rays start inside it, where cones are "
+                       "too narrow to stop at nodes), some (its silhouette), none (the ground). Shares of "
+                       "ordinary's squared error; a variant's cut is ordinary's mean squared error over its own on "
+                       "those pixels (reference noise removed). Ceiling: the equal-RMSE speed-up over ordinary if "
+                       "the variant made every ground pixel exact at no extra cost and left the others as it "
+                       "does.\n\n| scene | pixels: aggregate / edge / ground | ordinary's squared error: "
+                       "aggregate / edge / ground | variant | stops per ray | its cut: aggregate / edge / ground | "
+                       "its CPU / ordinary's | ceiling |\n|---|---|---|---|---|---|---|---|\n");
+        int nv = rp_distinct(arr, "split", scenes[s], "variant", vars, RP_MAX);
+        for (int v = 0; v < nv; v++) {
+            const cJSON *x = split_at(arr, scenes[s], vars[v], 9);
+            if (!x || (strcmp(vars[v], "cube3") && strncmp(vars[v], "cube3-lambda=", 13)))
+                continue; /* the default basis, at lambda 1 and as each lambda row has it */
+            double cut[3], left = 0.0;
+            for (int k = 0; k < 3; k++) {
+                char key[32];
+                snprintf(key, sizeof key, "mse_%s", cls[k]);
+                double m = rp_num(x, key);
+                cut[k] = m > 0.0 ? rp_num(o, key) / m : NAN;
+                if (k < 2)
+                    left += px[k] * m;
+            }
+            fprintf(f, "| %s | %.0f / %.0f / %.0f | %.0f%% / %.0f%% / %.0f%% | %s | ", scenes[s], px[0], px[1], px[2],
+                    100.0 * eo[0] / tot, 100.0 * eo[1] / tot, 100.0 * eo[2] / tot, vars[v]);
+            rp_num_print(f, sweep_at(arr, scenes[s], vars[v], 9, "terminated_at_nodes") /
+                                sweep_at(arr, scenes[s], vars[v], 9, "occlusion_rays"));
+            fprintf(f, " | ");
+            for (int k = 0; k < 3; k++) {
+                rp_num_print(f, cut[k]);
+                fprintf(f, k < 2 ? " / " : " | ");
+            }
+            rp_num_print(f, sweep_at(arr, scenes[s], vars[v], 9, "cpu_seconds") /
+                                sweep_at(arr, scenes[s], "ordinary", 9, "cpu_seconds"));
+            fprintf(f, " | ");
+            rp_num_print(f, left > 0.0 ? tot / left : NAN);
+            fprintf(f, "x |\n");
+        }
+    }
+    if (rows)
+        fprintf(f, "\n");
+}
+
 /* Reference settings, cost and their own noise against the smallest RMSE measured. */
 static void reference_table(FILE *f, const cJSON *arr)
 {
@@ -465,6 +560,7 @@ void rp_markdown(FILE *f, const cJSON *meta, const cJSON *arr, const cJSON *deri
     fprintf(f, "![RMSE against CPU seconds, log-log, per scene](%saccuracy.png)\n\n", img);
     sweep_tables(f, arr);
     bias_table(f, arr);
+    split_table(f, arr);
     reference_table(f, arr);
     peer_table(f, arr, derived);
     prefilter_table(f, arr);

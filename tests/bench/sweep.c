@@ -14,6 +14,7 @@
 #include "bench.h"
 #include "core/render/lambda_auto.h"
 
+#include <cjson/cJSON.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -443,6 +444,82 @@ done:
     return rc;
 }
 
+/* Where the error is: agg[i] = SPLIT_AGGREGATE for the pixels whose camera
+ * samples all meet the aggregate itself (the scene without its "ground"
+ * entries, traced with the sweep's camera samples), SPLIT_EDGE where some do,
+ * SPLIT_REST where none does (the ground, and the sky). On the aggregate a
+ * shading point's occlusion rays start inside it, with cones too narrow to stop
+ * at any node nearby. Fills count[] per class; returns 1, 0 for a scene
+ * without a ground (no split is reported), -1 on an error. */
+enum { SPLIT_REST, SPLIT_EDGE, SPLIT_AGGREGATE, SPLIT_CLASSES };
+static int aggregate_pixels(const dp_scene *s, const sweep_args *a, const char *text, size_t len, unsigned char *agg,
+                            long count[SPLIT_CLASSES])
+{
+    cJSON *root = cJSON_ParseWithLength(text, len);
+    cJSON *geo = root ? cJSON_GetObjectItemCaseSensitive(root, "geometry") : NULL;
+    int dropped = 0;
+    for (cJSON *g = geo ? geo->child : NULL, *next; g; g = next) {
+        next = g->next;
+        const cJSON *kind = cJSON_GetObjectItemCaseSensitive(g, "procedural");
+        if (cJSON_IsString(kind) && !strcmp(kind->valuestring, "ground")) {
+            cJSON_Delete(cJSON_DetachItemViaPointer(geo, g));
+            dropped++;
+        }
+    }
+    char *alone = dropped ? cJSON_PrintUnformatted(root) : NULL;
+    cJSON_Delete(root);
+    if (!dropped)
+        return 0;
+    char dir[BH_PATH];
+    snprintf(dir, sizeof dir, "%s", a->scene);
+    char *slash = strrchr(dir, '/');
+    if (slash)
+        *slash = 0;
+    else
+        snprintf(dir, sizeof dir, ".");
+    dp_load_opts opts = {dir, 0, 0};
+    dp_error err;
+    dp_scene *g = alone ? dp_scene_parse(alone, strlen(alone), &opts, &err) : NULL;
+    free(alone);
+    size_t n = (size_t)a->width * (size_t)a->height;
+    float *frac = malloc(n * sizeof *frac);
+    int rc = -1;
+    if (g && frac && dp_scene_build(g, a->threads, &err) == DP_OK) {
+        dp_render_params p;
+        params_for(s, a, DP_MODE_ORDINARY, 1, &p); /* the whole scene's camera */
+        bh_camera_coverage(g, &p, frac);
+        for (int c = 0; c < SPLIT_CLASSES; c++)
+            count[c] = 0;
+        for (size_t i = 0; i < n; i++) {
+            agg[i] = frac[i] == 1.0f ? SPLIT_AGGREGATE : frac[i] > 0.0f ? SPLIT_EDGE : SPLIT_REST;
+            count[agg[i]]++;
+        }
+        rc = 1;
+    } else {
+        fprintf(stderr, "sweep: the aggregate alone: %s\n", g || alone ? err.message : "out of memory");
+    }
+    free(frac);
+    dp_scene_free(g);
+    return rc;
+}
+
+/* The mean squared error of px against ref over the pixels where agg[i] ==
+ * which, less the reference's own noise there (var[i]: the variance of pixel
+ * i's reference, from its two halves). */
+static double region_mse(const float *px, const float *ref, const float *var, const unsigned char *agg, int which,
+                         size_t n)
+{
+    double sum = 0.0;
+    size_t k = 0;
+    for (size_t i = 0; i < n; i++)
+        if (agg[i] == which) {
+            double d = (double)px[i] - ref[i];
+            sum += d * d - var[i];
+            k++;
+        }
+    return k ? fmax(0.0, sum / (double)k) : NAN;
+}
+
 /* Peer check at a->peer_rays: Embree's image against ours with the same rays, and
  * ours with independent light samples (the noise level); writes a "peer" record. */
 static void peer_check(dp_scene *s, const sweep_args *a, bh_embree *emb, const float *ref, FILE *out)
@@ -502,7 +579,10 @@ int bh_cmd_sweep(int argc, char **argv)
     dp_scene *s = text ? dp_scene_load_file(a.scene, &err) : NULL;
     size_t n = (size_t)a.width * (size_t)a.height;
     float *ref = malloc(n * sizeof *ref), *half[2] = {malloc(n * sizeof(float)), malloc(n * sizeof(float))};
-    float *px = malloc(n * sizeof *px);
+    float *px = malloc(n * sizeof *px), *refvar = malloc(n * sizeof *refvar);
+    unsigned char *agg = malloc(n);
+    long nsplit[SPLIT_CLASSES] = {0};
+    int split = 0;
     variant v[MAX_VARIANTS];
     int nv = 0;
     bh_embree *emb = NULL;
@@ -533,6 +613,9 @@ int bh_cmd_sweep(int argc, char **argv)
     }
     for (size_t i = 0; i < n; i++)
         ref[i] = 0.5f * (half[0][i] + half[1][i]);
+    /* per pixel, the variance of the reference's mean: (h0 - h1)^2 / 4 estimates it */
+    for (size_t i = 0; i < n && refvar; i++)
+        refvar[i] = 0.25f * (half[0][i] - half[1][i]) * (half[0][i] - half[1][i]);
     bh_diff hd = bh_compare(half[0], half[1], n);
     double ref_sigma = hd.rmse / 2.0; /* RMSE of the mean of two independent halves */
     save_png(&a, "reference", 2 * a.ref_rays, ref);
@@ -540,6 +623,8 @@ int bh_cmd_sweep(int argc, char **argv)
             cached[0] && cached[1] ? "cached" : "rendered", ref_seconds, ref_sigma);
 
     if (identity_check(s, &a, v, nv, out) != 0)
+        goto done;
+    if (!refvar || !agg || (split = aggregate_pixels(s, &a, text, len, agg, nsplit)) < 0)
         goto done;
     for (int r = 0; r < a.nrays; r++) {
         for (int k = 0; k < nv; k++) {
@@ -558,6 +643,14 @@ int bh_cmd_sweep(int argc, char **argv)
                     v[k].name, a.rays[r], st.cpu, st.wall, (unsigned long long)st.rs.camera_rays,
                     (unsigned long long)st.rs.occlusion_rays, (unsigned long long)st.rs.occlusion_node_visits,
                     (unsigned long long)st.rs.terminated_at_nodes, d.rmse, corr, d.bias, d.mae, d.max);
+            if (split) { /* mean squared errors per class, the reference's noise removed */
+                fprintf(out, "{\"kind\":\"split\",\"scene\":");
+                bh_json_str(out, a.name);
+                fprintf(out, ",\"variant\":\"%s\",\"rays\":%d,\"mse_aggregate\":%.6g,\"mse_edge\":%.6g,"
+                             "\"mse_rest\":%.6g}\n",
+                        v[k].name, a.rays[r], region_mse(px, ref, refvar, agg, SPLIT_AGGREGATE, n),
+                        region_mse(px, ref, refvar, agg, SPLIT_EDGE, n), region_mse(px, ref, refvar, agg, SPLIT_REST, n));
+            }
             fprintf(stderr, "  %-12s rays %4d  %8.3f cpu-s %7.3f s  rmse %.5f  bias %+.5f\n", v[k].name, a.rays[r],
                     st.cpu, st.wall, d.rmse, d.bias);
             if (a.rays[r] == 9)
@@ -573,11 +666,13 @@ int bh_cmd_sweep(int argc, char **argv)
     fprintf(out, ",\"effect\":\"%s\",\"width\":%d,\"height\":%d,\"spp\":%d,\"threads\":%d,\"seed\":%llu,"
                  "\"triangles\":%u,\"bvh_nodes\":%u,\"load_seconds\":%.6f,\"build_seconds\":%.6f,\"bvh_bytes\":%zu,"
                  "\"ref_rays\":%d,\"ref_total_rays\":%d,\"ref_seconds\":%.3f,\"ref_cached\":%s,"
-                 "\"ref_halves_rmse\":%.6g,\"ref_noise_rmse\":%.6g,\"all_opaque\":%s}\n",
+                 "\"ref_halves_rmse\":%.6g,\"ref_noise_rmse\":%.6g,\"all_opaque\":%s,\"pixels\":%zu,"
+                 "\"aggregate_pixels\":%ld,\"edge_pixels\":%ld,\"rest_pixels\":%ld}\n",
             dp_effect_name(a.effect), a.width, a.height, a.spp, a.threads, (unsigned long long)a.seed, s->bvh.ntris,
             s->bvh.nnodes, s->load_seconds, s->bvh.build_seconds, bvh_bytes(&s->bvh), a.ref_rays, 2 * a.ref_rays,
             ref_seconds, cached[0] && cached[1] ? "true" : "false", hd.rmse, ref_sigma,
-            s->bvh.all_opaque ? "true" : "false");
+            s->bvh.all_opaque ? "true" : "false", n, split ? nsplit[SPLIT_AGGREGATE] : 0L,
+            split ? nsplit[SPLIT_EDGE] : 0L, split ? nsplit[SPLIT_REST] : (long)n);
     rc = 0;
 done:
     for (int k = 0; k < nv; k++)
@@ -589,6 +684,8 @@ done:
     free(half[0]);
     free(half[1]);
     free(px);
+    free(refvar);
+    free(agg);
     fclose(out);
     return rc;
 }
