@@ -83,6 +83,17 @@ float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stat
     return dp_tracew_transmittance(bvh, ray, st);
 }
 
+void dp_trace_transmittance2(const dp_bvh *bvh, const dp_ray *ray0, const dp_ray *ray1, float T[2],
+                             dp_trace_stats *st)
+{
+    if (bvh->ntris == 0) {
+        T[0] = T[1] = 1.0f;
+        return;
+    }
+    assert(bvh->wide.nblocks);
+    dp_tracew_transmittance2(bvh, ray0, ray1, T, st);
+}
+
 void dp_ray_dir_prepare(dp_vec3 d, dp_ray_dir *out) { ray_dir_prepare(d, out); }
 
 float dp_trace_transmittance_from(const dp_bvh *bvh, uint32_t root, const dp_ray *ray, dp_trace_stats *st)

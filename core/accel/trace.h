@@ -56,12 +56,20 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
  * when the tree is all opaque. */
 float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 
+/* Two rays' transmittances at once (T[0] for ray0, T[1] for ray1), each the
+ * bits dp_trace_transmittance gives it: their traversals interleaved, so one
+ * waits on memory while the other works (tracew_kernels.h, subtreew_walks). */
+void dp_trace_transmittance2(const dp_bvh *bvh, const dp_ray *ray0, const dp_ray *ray1, float T[2],
+                             dp_trace_stats *st);
+
 /* The same queries on the wide tree (bvh->wide, tracew.c) on the active ISA
  * path, which dp_trace_nearest and dp_trace_transmittance call (a non-empty
  * tree always has its wide tree), and the nearest hit on the BVH2, which
  * tests hold the wide traversal to. */
 int dp_tracew_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
 float dp_tracew_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
+void dp_tracew_transmittance2(const dp_bvh *bvh, const dp_ray *ray0, const dp_ray *ray1, float T[2],
+                              dp_trace_stats *st);
 int dp_trace2_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st);
 
 /* Same, for the BVH2 subtree under node `root` only, on the BVH2. */

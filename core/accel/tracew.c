@@ -23,6 +23,28 @@ float dp_tracew_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_sta
     }
 }
 
+void dp_tracew_transmittance2(const dp_bvh *bvh, const dp_ray *ray0, const dp_ray *ray1, float T[2],
+                              dp_trace_stats *st)
+{
+    switch (dp_isa_active()) {
+#if defined(__x86_64__)
+    case DP_ISA_AVX512: /* only chosen where dp_tracew_avx512_built */
+        dp_tracew_transmittance2_avx512(bvh, ray0, ray1, T, st);
+        return;
+    case DP_ISA_AVX2: /* only chosen where dp_tracew_avx2_built */
+        dp_tracew_transmittance2_avx2(bvh, ray0, ray1, T, st);
+        return;
+#endif
+#if defined(__SSE2__)
+    case DP_ISA_SSE2:
+        dp_tracew_transmittance2_sse2(bvh, ray0, ray1, T, st);
+        return;
+#endif
+    default:
+        dp_tracew_transmittance2_scalar(bvh, ray0, ray1, T, st);
+    }
+}
+
 int dp_tracew_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st)
 {
     switch (dp_isa_active()) {

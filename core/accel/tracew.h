@@ -8,6 +8,8 @@
 
 #define TRACEW_DECLARE(suffix)                                                                          \
     float dp_tracew_transmittance_##suffix(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st); \
+    void dp_tracew_transmittance2_##suffix(const dp_bvh *bvh, const dp_ray *ray0, const dp_ray *ray1, float T[2], \
+                                           dp_trace_stats *st); \
     int dp_tracew_nearest_##suffix(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace_stats *st); \
     float dp_tracew_transmittance_part_##suffix(const dp_bvh *bvh, uint32_t word, uint32_t mask, const dp_ray *ray, \
                                                 const dp_ray_dir *dir);

@@ -26,6 +26,36 @@ float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_st
     return T;
 }
 
+void TRACEW_FN(transmittance2)(const dp_bvh *bvh, const dp_ray *ray0, const dp_ray *ray1, float T[2],
+                               dp_trace_stats *st)
+{
+    const bvhw *w = &bvh->wide;
+    if (bvhw_is_leaf(w->root)) { /* a one-leaf tree: nothing to overlap */
+        T[0] = TRACEW_FN(transmittance)(bvh, ray0, st);
+        T[1] = TRACEW_FN(transmittance)(bvh, ray1, st);
+        return;
+    }
+    ray_pre r0, r1;
+    ray_prepare(ray0, &r0);
+    ray_prepare(ray1, &r1);
+    float tn;
+    /* a ray that misses the whole tree keeps T = 1; a walk starts only where T > 0 */
+    const int in0 = box_hit(&r0, w->root_box, w->root_box + 3, ray0->tmax, &tn);
+    const int in1 = box_hit(&r1, w->root_box, w->root_box + 3, ray1->tmax, &tn);
+    T[0] = (float)in0;
+    T[1] = (float)in1;
+    uint64_t visits = 0, tests = 0;
+    subtreew_walks(w, w->root, &r0, &r1, ray0->skip, ray1->skip, ray0->tmax, ray1->tmax, T, &visits, &tests);
+    if (!in0)
+        T[0] = 1.0f;
+    if (!in1)
+        T[1] = 1.0f;
+    if (st) {
+        st->node_visits += visits;
+        st->tri_tests += tests;
+    }
+}
+
 /* The transmittance through one BVH2 node's part of the wide tree (bvhw.h's
  * bvhw_part: the prefilter's measurement rays): a child word whole, the
  * hit slots in mask of a wide node (in slot order), or the lanes in mask of

@@ -644,6 +644,127 @@ static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pr
                             : subtreew_loop(w, c, r, skip, tmax, T, visits, tests, 0);
 }
 
+/* One ray's walk in subtreew_walks: subtreew_loop's locals (its stack, its
+ * ring of leaf lists, its transmittance so far and its counters). */
+typedef struct walkw {
+    uint32_t stack[BVHW_STACK + W];
+    int sp, done, cur;
+    float t;
+    uint64_t nv, nt;
+    uint32_t pend[BVHW_LEAF_LAG + 1][W];
+    int npend[BVHW_LEAF_LAG + 1];
+} walkw;
+
+static inline __attribute__((always_inline)) void walkw_start(walkw *a, uint32_t c, float t)
+{
+    a->sp = t > 0.0f;
+    a->stack[0] = c;
+    a->done = a->cur = 0;
+    a->t = t;
+    a->nv = a->nt = 0;
+    for (int k = 0; k <= BVHW_LEAF_LAG; k++)
+        a->npend[k] = 0;
+}
+
+/* One pass of subtreew_loop's loop for walk a (lag: a constant at each call):
+ * a node popped and tested, its inner children pushed, its hit leaves (or
+ * those of lag visits ago) composited. A walk whose transmittance ends has sp 0
+ * and done 1. */
+static inline __attribute__((always_inline)) void walkw_step(const bvhw *w, walkw *a, const ray_pre *r, uint32_t skip,
+                                                             float tmax, const int lag)
+{
+    const bvhw_node *n = &w->nodes[a->stack[--a->sp]];
+    a->nv++;
+    float tn[W];
+    int m = nodew_clamped(n, r, tmax, tn);
+    int leaves = m & nodew_leaves(n);
+    a->sp = push_any(w, a->stack, a->sp, n, m & ~leaves);
+    if (lag == 0) {
+        for (; leaves; leaves &= leaves - 1) {
+            a->nv++;
+            if (leafw_transmittance(w, n->child[__builtin_ctz((unsigned)leaves)], r, skip, tmax, &a->t, &a->nt, 0)) {
+                a->sp = 0;
+                a->done = 1;
+                return;
+            }
+        }
+        return;
+    }
+    for (int l = leaves; l; l &= l - 1)
+        bvhw_prefetch(w, n->child[__builtin_ctz((unsigned)l)]);
+    const int ring = lag + 1;
+    int cur = a->cur;
+    for (; leaves; leaves &= leaves - 1)
+        a->pend[cur][a->npend[cur]++] = n->child[__builtin_ctz((unsigned)leaves)];
+    cur = cur + 1 < ring ? cur + 1 : 0;
+    a->cur = cur;
+    for (int k = 0; k < a->npend[cur]; k++) {
+        a->nv++;
+        if (leafw_transmittance(w, a->pend[cur][k], r, skip, tmax, &a->t, &a->nt, 0)) {
+            a->sp = 0;
+            a->done = 1;
+            return;
+        }
+    }
+    a->npend[cur] = 0;
+}
+
+/* subtreew_loop's end for a walk whose stack ran out: the last nodes' leaves, oldest first. */
+static inline __attribute__((always_inline)) void walkw_drain(const bvhw *w, walkw *a, const ray_pre *r, uint32_t skip,
+                                                              float tmax, const int lag)
+{
+    const int ring = lag + 1;
+    for (int q = 1; q < ring && !a->done; q++) {
+        const int s = (a->cur + q) % ring;
+        for (int k = 0; k < a->npend[s] && !a->done; k++) {
+            a->nv++;
+            a->done = leafw_transmittance(w, a->pend[s][k], r, skip, tmax, &a->t, &a->nt, 0);
+        }
+    }
+}
+
+/* subtreew_walks at one lag. */
+static inline __attribute__((always_inline)) void walks_at(const bvhw *w, walkw *a, walkw *b, const ray_pre *ra,
+                                                           const ray_pre *rb, uint32_t sa, uint32_t sb, float ta,
+                                                           float tb, const int lag)
+{
+    while (a->sp > 0 && b->sp > 0) {
+        walkw_step(w, a, ra, sa, ta, lag);
+        walkw_step(w, b, rb, sb, tb, lag);
+    }
+    while (a->sp > 0)
+        walkw_step(w, a, ra, sa, ta, lag);
+    while (b->sp > 0)
+        walkw_step(w, b, rb, sb, tb, lag);
+    if (lag) {
+        walkw_drain(w, a, ra, sa, ta, lag);
+        walkw_drain(w, b, rb, sb, tb, lag);
+    }
+}
+
+/* Two rays' ordinary transmittances through the tree under inner node c,
+ * their walks interleaved a node visit each: the two dependency chains of
+ * loads (a node's planes, then the child it pushes) overlap, where one ray's
+ * walk waits on each in turn. Each walk is subtreew_loop's, operation for
+ * operation and at its lag, so each T has the bits a single ray's traversal
+ * gives it. T[i]: in, 1 to walk ray i (0: none); out, its transmittance.
+ * Four walks at once measured no faster than two (cards and scopia, 16 rays). */
+static inline void subtreew_walks(const bvhw *w, uint32_t c, const ray_pre *ra, const ray_pre *rb, uint32_t sa,
+                                  uint32_t sb, float ta, float tb, float T[2], uint64_t *visits, uint64_t *tests)
+{
+    walkw a, b;
+    walkw_start(&a, c, T[0]);
+    walkw_start(&b, c, T[1]);
+    if (bvhw_leaf_lag(w))
+        walks_at(w, &a, &b, ra, rb, sa, sb, ta, tb, BVHW_LEAF_LAG);
+    else
+        walks_at(w, &a, &b, ra, rb, sa, sb, ta, tb, 0);
+    T[0] = a.done ? 0.0f : a.t;
+    T[1] = b.done ? 0.0f : b.t;
+    *visits += a.nv + b.nv;
+    *tests += a.nt + b.nt;
+}
+
 /* Starts loading what popping child word c will read: a wide node's two cache
  * lines, or a leaf's first block. */
 static inline __attribute__((always_inline)) void bvhw_prefetch(const bvhw *w, uint32_t c)

@@ -300,14 +300,43 @@ static void ray_stratum(int halves, int k, int nrays, uint32_t pattern, uint32_t
     dp_cmj((uint32_t)(k >> 1), (uint32_t)nh, h ? pattern_b : pattern, u, v);
 }
 
+/* A camera sample's ordinary occlusion rays, traced two at a time
+ * (dp_trace_transmittance2): one is held until the next comes. */
+typedef struct ray_queue {
+    dp_ray held;
+    float *acc; /* where the held ray's transmittance goes; NULL: none held */
+} ray_queue;
+
 /* Traces one occlusion ray (prefiltered when the plan says so; key seeds its
- * blending) and adds its transmittance to *acc. */
-static void add_ray(const render_job *job, const dp_ray *occ, uint64_t key, float *acc, dp_trace_stats *ts)
+ * blending) and adds its transmittance to *acc. An ordinary ray waits in q
+ * for a second; each is added to its sum in the order the rays came, so every
+ * sum has the bits of a one-by-one trace. */
+static void add_ray(const render_job *job, const dp_ray *occ, uint64_t key, float *acc, ray_queue *q,
+                    dp_trace_stats *ts)
 {
     const dp_scene *sc = job->s;
-    *acc += job->plan.prefiltered
-                ? dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &job->traverse, occ, key, ts)
-                : dp_trace_transmittance(&sc->bvh, occ, ts);
+    if (job->plan.prefiltered) {
+        *acc += dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &job->traverse, occ, key, ts);
+        return;
+    }
+    if (!q->acc) {
+        q->held = *occ;
+        q->acc = acc;
+        return;
+    }
+    float T[2];
+    dp_trace_transmittance2(&sc->bvh, &q->held, occ, T, ts);
+    *q->acc += T[0];
+    *acc += T[1];
+    q->acc = NULL;
+}
+
+/* Traces the ray q still holds, if any. */
+static void flush_rays(const render_job *job, ray_queue *q, dp_trace_stats *ts)
+{
+    if (q->acc)
+        *q->acc += dp_trace_transmittance(&job->s->bvh, &q->held, ts);
+    q->acc = NULL;
 }
 
 /* Value of one camera sample; with estimate_error (halves), *ha and *hb are the
@@ -350,6 +379,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     const int halves = p->estimate_error && nrays >= 2;
     uint32_t pattern_b = halves ? dp_rng_u32(&lr) : 0; /* drawn last: the other streams stay as they were */
     float sum = 0.0f, half[2] = {0.0f, 0.0f};
+    ray_queue q = {.acc = NULL};
     dp_ray occ;
     occ.skip = hit.tri;
     occ.cone.width0 = w0;
@@ -366,7 +396,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             occ.d = v3_add(v3_add(v3_mul(t, l.x), v3_mul(b, l.y)), v3_mul(n, l.z));
             occ.o = dp_offset_origin(x, xerr, n, occ.d);
             occ.tmax = p->ao_distance;
-            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, ts);
+            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, &q, ts);
         }
     } else {
         const dp_light *l = &sc->lights[p->light];
@@ -388,9 +418,10 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             }
             occ.d = dir;
             occ.tmax = dist;
-            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, ts);
+            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, &q, ts);
         }
     }
+    flush_rays(job, &q, ts);
     st->occlusion_rays += (uint64_t)nrays;
     if (halves)
         sum = half[0] + half[1];

@@ -28,6 +28,10 @@ typedef struct bh_tracer {
     int (*nearest)(void *ctx, const dp_ray *ray, dp_hit *hit);
     /* Transmittance along the ray; `key` seeds prefiltered blending (ignored otherwise). */
     float (*transmittance)(void *ctx, const dp_ray *ray, uint64_t key);
+    /* Optional (batch > 1): up to `batch` ordinary rays at once, T[i] for rays[i]. A
+     * camera sample's occlusion rays go in batches of that many, in order. */
+    int batch;
+    void (*transmittance_n)(void *ctx, const dp_ray *rays, int n, float *T);
 } bh_tracer;
 
 typedef struct bh_stats {
@@ -45,7 +49,8 @@ typedef struct bh_ours {
 
 /* harness.c */
 
-/* Fills *tr with our tracer over o (ordinary when o->pf is NULL). */
+/* Fills *tr with our tracer over o (ordinary when o->pf is NULL: then two
+ * rays at once, as dp_render traces them, dp_trace_transmittance2). */
 void bh_ours_tracer(bh_ours *o, bh_tracer *tr);
 
 /* Renders p's visibility image (p->output must be visibility, whole image) with
@@ -106,6 +111,10 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, 
  * with a filter that multiplies transmittance and rejects every hit, counting
  * each triangle once per ray, for occlusion rays. */
 void bh_embree_tracer(bh_embree *e, bh_tracer *tr);
+
+/* Embree's packet queries (rtcOccluded4 or rtcOccluded8, width 4 or 8): a
+ * camera sample's occlusion rays in packets of that many, with the same filter. */
+void bh_embree_packet_tracer(bh_embree *e, int width, bh_tracer *tr);
 
 /* Occlusion hits Embree reported more than once for one ray (spatial splits), so far. */
 uint64_t bh_embree_duplicates(const bh_embree *e);

@@ -37,9 +37,16 @@ struct bh_embree {
     char error[256];
 };
 
+/* What the filter finds first in its context: whether it is one ray's
+ * (occ_ctx) or a packet's (occ_packet). */
+typedef struct occ_head {
+    struct RTCIntersectContext ctx;
+    int packet;
+} occ_head;
+
 /* Per-ray state handed to the filter through the intersect context (first member). */
 typedef struct occ_ctx {
-    struct RTCIntersectContext ctx;
+    occ_head head;
     const bh_embree *e;
     float T;
     uint32_t skip;
@@ -67,19 +74,60 @@ static bool on_memory(void *user, ssize_t bytes, bool post)
     return true;
 }
 
+/* A packet's state (rtcOccluded4 / rtcOccluded8): each lane's, and its ray
+ * (the filter finds a hit's lane by its ray's origin and direction, as Embree
+ * may hand it a packet's lanes or one ray at a time). */
+#define PACKET_MAX 8
+typedef struct occ_packet {
+    occ_head head;
+    int n;
+    float org[PACKET_MAX][3], dir[PACKET_MAX][3];
+    occ_ctx lane[PACKET_MAX];
+} occ_packet;
+
+static void occ_composite(occ_ctx *oc, const struct RTCFilterFunctionNArguments *args, unsigned i);
+
+/* Field f of ray i of an N-wide SOA ray (RTCRayN): 0-2 the origin, 4-6 the
+ * direction (rtcore_ray.h's RTCRayN_* accessors are C++ only). */
+static float ray_n(const struct RTCRayN *ray, unsigned N, unsigned i, unsigned f) { return ((const float *)ray)[f * N + i]; }
+
 /* The occlusion filter: composite each new triangle once, reject, stop below the cutoff. */
 static void occ_filter(const struct RTCFilterFunctionNArguments *args)
 {
-    occ_ctx *oc = (occ_ctx *)args->context;
+    const occ_head *h = (const occ_head *)args->context;
     const unsigned N = args->N;
-    const unsigned *prim = (const unsigned *)args->hit + 5 * N; /* SOA: Ng_x, Ng_y, Ng_z, u, v, primID */
     for (unsigned i = 0; i < N; i++) {
         if (args->valid[i] == 0)
             continue;
+        occ_ctx *oc = (occ_ctx *)args->context;
+        if (h->packet) { /* the lane whose ray this is */
+            occ_packet *pk = (occ_packet *)args->context;
+            oc = NULL;
+            for (int k = 0; k < pk->n && !oc; k++)
+                if (ray_n(args->ray, N, i, 4) == pk->dir[k][0] && ray_n(args->ray, N, i, 5) == pk->dir[k][1] &&
+                    ray_n(args->ray, N, i, 6) == pk->dir[k][2] && ray_n(args->ray, N, i, 0) == pk->org[k][0] &&
+                    ray_n(args->ray, N, i, 1) == pk->org[k][1] && ray_n(args->ray, N, i, 2) == pk->org[k][2])
+                    oc = &pk->lane[k];
+            if (!oc) { /* not one of ours: leave the hit rejected */
+                args->valid[i] = 0;
+                continue;
+            }
+        }
+        occ_composite(oc, args, i);
+    }
+}
+
+/* Hit i of the filter's arguments for ray state oc: rejected, composited once
+ * (its triangle's first report), or accepted once T falls below the cutoff. */
+static void occ_composite(occ_ctx *oc, const struct RTCFilterFunctionNArguments *args, unsigned i)
+{
+    const unsigned N = args->N;
+    const unsigned *prim = (const unsigned *)args->hit + 5 * N; /* SOA: Ng_x, Ng_y, Ng_z, u, v, primID */
+    {
         uint32_t id = prim[i];
         args->valid[i] = 0;
         if (id == oc->skip)
-            continue;
+            return;
         int dup = 0;
         for (int k = 0; k < oc->nseen; k++)
             if (oc->seen[k] == id) {
@@ -88,7 +136,7 @@ static void occ_filter(const struct RTCFilterFunctionNArguments *args)
             }
         if (dup) {
             oc->duplicates++;
-            continue;
+            return;
         }
         if (oc->nseen < SEEN_MAX)
             oc->seen[oc->nseen++] = id;
@@ -154,7 +202,8 @@ static float emb_transmittance(void *ctx, const dp_ray *ray, uint64_t key)
     bh_embree *e = ctx;
     (void)key;
     occ_ctx oc;
-    rtcInitIntersectContext(&oc.ctx);
+    rtcInitIntersectContext(&oc.head.ctx);
+    oc.head.packet = 0;
     oc.e = e;
     oc.T = 1.0f;
     oc.skip = ray->skip;
@@ -167,13 +216,50 @@ static float emb_transmittance(void *ctx, const dp_ray *ray, uint64_t key)
     r.tnear = 0.0f;
     r.tfar = ray->tmax;
     r.mask = 0xffffffffu;
-    rtcOccluded1(e->scene, &oc.ctx, &r);
+    rtcOccluded1(e->scene, &oc.head.ctx, &r);
     if (oc.duplicates)
         atomic_fetch_add(&e->duplicates, oc.duplicates);
     if (oc.nseen == SEEN_MAX)
         atomic_fetch_add(&e->overflow, 1);
     return r.tfar == -INFINITY ? 0.0f : oc.T;
 }
+
+/* The packet queries: rays[0..n) in the first lanes of a K-wide packet (K
+ * = 4, 8), the others invalid; T[i] as emb_transmittance gives it. */
+#define EMB_PACKET(K)                                                                                            \
+    static void emb_transmittance##K(void *ctx, const dp_ray *rays, int n, float *T)                             \
+    {                                                                                                            \
+        bh_embree *e = ctx;                                                                                      \
+        occ_packet pk;                                                                                           \
+        rtcInitIntersectContext(&pk.head.ctx);                                                                   \
+        pk.head.packet = 1;                                                                                      \
+        pk.n = n;                                                                                                \
+        struct RTCRay##K r;                                                                                      \
+        memset(&r, 0, sizeof r);                                                                                 \
+        int valid[K];                                                                                            \
+        for (int i = 0; i < K; i++) {                                                                            \
+            valid[i] = i < n ? -1 : 0;                                                                           \
+            if (i >= n)                                                                                          \
+                continue;                                                                                        \
+            const dp_ray *y = &rays[i];                                                                          \
+            occ_ctx *oc = &pk.lane[i];                                                                           \
+            oc->e = e, oc->T = 1.0f, oc->skip = y->skip, oc->nseen = 0, oc->duplicates = 0;                      \
+            pk.org[i][0] = r.org_x[i] = y->o.x, pk.org[i][1] = r.org_y[i] = y->o.y;                              \
+            pk.org[i][2] = r.org_z[i] = y->o.z;                                                                  \
+            pk.dir[i][0] = r.dir_x[i] = y->d.x, pk.dir[i][1] = r.dir_y[i] = y->d.y;                              \
+            pk.dir[i][2] = r.dir_z[i] = y->d.z;                                                                  \
+            r.tnear[i] = 0.0f, r.tfar[i] = y->tmax, r.mask[i] = 0xffffffffu;                                     \
+        }                                                                                                        \
+        rtcOccluded##K(valid, e->scene, &pk.head.ctx, &r);                                                       \
+        for (int i = 0; i < n; i++) {                                                                            \
+            const occ_ctx *oc = &pk.lane[i];                                                                     \
+            if (oc->duplicates)                                                                                  \
+                atomic_fetch_add(&e->duplicates, oc->duplicates);                                                \
+            T[i] = r.tfar[i] == -INFINITY ? 0.0f : oc->T;                                                        \
+        }                                                                                                        \
+    }
+EMB_PACKET(4)
+EMB_PACKET(8)
 
 int bh_embree_available(void) { return 1; }
 
@@ -258,10 +344,19 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, 
 
 void bh_embree_tracer(bh_embree *e, bh_tracer *tr)
 {
+    memset(tr, 0, sizeof *tr);
     tr->name = "embree";
     tr->ctx = e;
     tr->nearest = emb_nearest;
     tr->transmittance = emb_transmittance;
+}
+
+void bh_embree_packet_tracer(bh_embree *e, int width, bh_tracer *tr)
+{
+    bh_embree_tracer(e, tr);
+    tr->name = width == 8 ? "embree8" : "embree4";
+    tr->batch = width == 8 ? 8 : 4;
+    tr->transmittance_n = width == 8 ? emb_transmittance8 : emb_transmittance4;
 }
 
 uint64_t bh_embree_duplicates(const bh_embree *e) { return e ? atomic_load(&e->duplicates) : 0; }
@@ -299,6 +394,12 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, 
 void bh_embree_tracer(bh_embree *e, bh_tracer *tr)
 {
     (void)e;
+    memset(tr, 0, sizeof *tr);
+}
+
+void bh_embree_packet_tracer(bh_embree *e, int width, bh_tracer *tr)
+{
+    (void)e, (void)width;
     memset(tr, 0, sizeof *tr);
 }
 

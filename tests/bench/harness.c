@@ -36,12 +36,58 @@ static float ours_transmittance(void *ctx, const dp_ray *ray, uint64_t key)
     return dp_trace_transmittance(&o->s->bvh, ray, NULL);
 }
 
+/* Our ordinary transmittance, two rays at once (n <= 2). */
+static void ours_transmittance_n(void *ctx, const dp_ray *rays, int n, float *T)
+{
+    const bh_ours *o = ctx;
+    if (n == 2)
+        dp_trace_transmittance2(&o->s->bvh, &rays[0], &rays[1], T, NULL);
+    else
+        T[0] = dp_trace_transmittance(&o->s->bvh, &rays[0], NULL);
+}
+
 void bh_ours_tracer(bh_ours *o, bh_tracer *tr)
 {
+    memset(tr, 0, sizeof *tr);
     tr->name = o->pf ? "ours-prefiltered" : "ours-ordinary";
     tr->ctx = o;
     tr->nearest = ours_nearest;
     tr->transmittance = ours_transmittance;
+    if (!o->pf) {
+        tr->batch = 2;
+        tr->transmittance_n = ours_transmittance_n;
+    }
+}
+
+/* A camera sample's occlusion rays waiting for a full batch (bh_tracer.batch). */
+typedef struct ray_batch {
+    dp_ray ray[16];
+    int n;
+    float sum;
+} ray_batch;
+
+/* Traces a ray (now, or in batches: flush_batch) and adds its T to b->sum, in order. */
+static void trace_ray(const bh_tracer *tr, ray_batch *b, const dp_ray *ray, uint64_t key);
+
+static void flush_batch(const bh_tracer *tr, ray_batch *b)
+{
+    float T[16];
+    if (b->n)
+        tr->transmittance_n(tr->ctx, b->ray, b->n, T);
+    for (int i = 0; i < b->n; i++)
+        b->sum += T[i];
+    b->n = 0;
+}
+
+static void trace_ray(const bh_tracer *tr, ray_batch *b, const dp_ray *ray, uint64_t key)
+{
+    if (tr->batch <= 1) {
+        b->sum += tr->transmittance(tr->ctx, ray, key);
+        return;
+    }
+    b->ray[b->n++] = *ray;
+    if (b->n == tr->batch)
+        flush_batch(tr, b);
 }
 
 typedef struct job {
@@ -154,7 +200,7 @@ static float shade(const job *j, int px, int py, int s, uint64_t *nocc)
     uint32_t pattern = dp_rng_u32(&lr);
     uint64_t key = dp_rng_u64(&lr);
     const int nrays = j->nrays;
-    float sum = 0.0f;
+    ray_batch batch = {.n = 0, .sum = 0.0f};
     dp_ray occ;
     occ.skip = hit.tri;
     occ.cone.width0 = w0;
@@ -170,7 +216,7 @@ static float shade(const job *j, int px, int py, int s, uint64_t *nocc)
             occ.d = v3_add(v3_add(v3_mul(t, l.x), v3_mul(b, l.y)), v3_mul(n, l.z));
             occ.o = dp_offset_origin(x, xerr, n, occ.d);
             occ.tmax = p->ao_distance;
-            sum += tr->transmittance(tr->ctx, &occ, key + (uint64_t)k);
+            trace_ray(tr, &batch, &occ, key + (uint64_t)k);
         }
     } else {
         const dp_light *l = &j->s->lights[p->light];
@@ -192,11 +238,13 @@ static float shade(const job *j, int px, int py, int s, uint64_t *nocc)
             }
             occ.d = dir;
             occ.tmax = dist;
-            sum += tr->transmittance(tr->ctx, &occ, key + (uint64_t)k);
+            trace_ray(tr, &batch, &occ, key + (uint64_t)k);
         }
     }
+    if (tr->batch > 1)
+        flush_batch(tr, &batch);
     *nocc += (uint64_t)nrays;
-    return sum / (float)nrays;
+    return batch.sum / (float)nrays;
 }
 
 /* A render thread: takes rows from the shared counter until none are left. */

@@ -521,12 +521,15 @@ static double region_mse(const float *px, const float *ref, const float *var, co
 }
 
 /* Peer check at a->peer_rays: Embree's image against ours with the same rays, and
- * ours with independent light samples (the noise level); writes a "peer" record. */
+ * ours with independent light samples (the noise level); Embree's packet
+ * queries (4 and 8 rays) timed as well, its best being the peer's speed;
+ * writes a "peer" record. */
 static void peer_check(dp_scene *s, const sweep_args *a, bh_embree *emb, const float *ref, FILE *out)
 {
     size_t n = (size_t)a->width * (size_t)a->height;
     float *ours = malloc(n * sizeof *ours), *ours2 = malloc(n * sizeof *ours2), *em = malloc(n * sizeof *em);
-    if (!ours || !ours2 || !em)
+    float *pk = malloc(n * sizeof *pk);
+    if (!ours || !ours2 || !em || !pk)
         goto done;
     dp_render_params p;
     params_for(s, a, DP_MODE_ORDINARY, a->peer_rays, &p);
@@ -540,6 +543,18 @@ static void peer_check(dp_scene *s, const sweep_args *a, bh_embree *emb, const f
         bh_render(s, &p, a->seed, &te, em, &se, &err) != DP_OK ||
         bh_render(s, &p, a->seed + 7777, &to, ours2, &so2, &err) != DP_OK)
         goto done;
+    /* Embree's packet queries on the same rays: its best is the peer's figure */
+    bh_stats sp[2];
+    double rp[2];
+    bh_diff dp[2];
+    for (int k = 0; k < 2; k++) {
+        bh_tracer tp;
+        bh_embree_packet_tracer(emb, k ? 8 : 4, &tp);
+        if (bh_render(s, &p, a->seed, &tp, pk, &sp[k], &err) != DP_OK)
+            goto done;
+        dp[k] = bh_compare(pk, ours, n);
+        rp[k] = (double)(sp[k].camera_rays + sp[k].occlusion_rays) / sp[k].cpu_seconds;
+    }
     bh_diff de = bh_compare(em, ours, n), dn = bh_compare(ours2, ours, n);
     bh_diff dre = bh_compare(em, ref, n), dro = bh_compare(ours, ref, n);
     double ro = (double)(so.camera_rays + so.occlusion_rays) / so.cpu_seconds;
@@ -550,15 +565,21 @@ static void peer_check(dp_scene *s, const sweep_args *a, bh_embree *emb, const f
                  "\"rmse_embree_vs_ref\":%.6g,\"rmse_ours_vs_ref\":%.6g,\"ours_cpu_seconds\":%.6f,\"ours2_cpu_seconds\":%.6f,"
                  "\"embree_cpu_seconds\":%.6f,\"ours_wall_seconds\":%.6f,\"embree_wall_seconds\":%.6f,"
                  "\"ours_rays_per_cpu_second\":%.1f,\"embree_rays_per_cpu_second\":%.1f,"
-                 "\"camera_rays\":%llu,\"occlusion_rays\":%llu,\"embree_duplicate_hits\":%llu}\n",
+                 "\"camera_rays\":%llu,\"occlusion_rays\":%llu,\"embree_duplicate_hits\":%llu,"
+                 "\"embree4_cpu_seconds\":%.6f,\"embree4_rays_per_cpu_second\":%.1f,\"rmse_embree4_vs_ours\":%.6g,"
+                 "\"embree8_cpu_seconds\":%.6f,\"embree8_rays_per_cpu_second\":%.1f,\"rmse_embree8_vs_ours\":%.6g,"
+                 "\"embree_best_rays_per_cpu_second\":%.1f,\"embree_best\":\"%s\"}\n",
             a->peer_rays, de.rmse, de.max, dn.rmse, dre.rmse, dro.rmse, so.cpu_seconds, so2.cpu_seconds, se.cpu_seconds,
             so.seconds, se.seconds, ro, re,
             (unsigned long long)so.camera_rays, (unsigned long long)so.occlusion_rays,
-            (unsigned long long)bh_embree_duplicates(emb));
+            (unsigned long long)bh_embree_duplicates(emb), sp[0].cpu_seconds, rp[0], dp[0].rmse, sp[1].cpu_seconds,
+            rp[1], dp[1].rmse, fmax(re, fmax(rp[0], rp[1])),
+            re >= rp[0] && re >= rp[1] ? "rtcOccluded1" : rp[0] >= rp[1] ? "rtcOccluded4" : "rtcOccluded8");
 done:
     free(ours);
     free(ours2);
     free(em);
+    free(pk);
 }
 
 int bh_cmd_sweep(int argc, char **argv)

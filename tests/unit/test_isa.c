@@ -162,6 +162,54 @@ TEST(leaves_composited_late_give_the_same_transmittance_on_every_path)
     dp_scene_free(s);
 }
 
+/* Two rays traced at once (dp_trace_transmittance2: their walks interleaved)
+ * give each the bits, node visits and triangle tests of its own trace, on every
+ * path, compositing at once and late: opacity 0.85, so the products' rounding
+ * would show any change of order; rays that miss the tree, that end on the
+ * blob, that skip a triangle, and pairs where one ends long before the other. */
+TEST(two_rays_at_once_give_each_its_own_bits_on_every_path)
+{
+    dp_scene *s = h_scene("{\"geometry\":[{\"procedural\":\"tree\",\"leaves\":2000,\"seed\":9,\"opacity\":0.85},"
+                          "{\"procedural\":\"ground\",\"size\":6,\"divisions\":5,\"opacity\":0.7},"
+                          "{\"procedural\":\"blob\",\"resolution\":10}],\"effects\":[\"ao\"]}");
+    int pairs = 0, missed = 0, ended = 0, partial = 0;
+    for (int lag = 0; lag < 2; lag++)
+        for (int isa = 0; isa < DP_ISA_COUNT; isa++) {
+            if (!dp_isa_available((dp_isa)isa))
+                continue;
+            CHECK(dp_isa_select(dp_isa_name((dp_isa)isa), NULL) == DP_OK);
+            bvhw_lag_bytes = lag ? 0 : BVHW_LAG_BYTES;
+            dp_rng g = dp_rng_make(13, (uint64_t)isa, (uint64_t)lag);
+            for (int i = 0; i < 10000; i++) {
+                dp_ray r[2] = {random_ray(&g, 3.0f), random_ray(&g, 3.0f)};
+                if (i % 5 == 0) /* outside the scene, pointing away */
+                    r[i % 2].o = v3(0.0f, 50.0f, 0.0f), r[i % 2].d = v3(0.0f, 1.0f, 0.0f);
+                if (i % 11 == 0) /* a short ray beside a long one */
+                    r[1].tmax = 0.05f;
+                if (i % 3 == 0)
+                    r[0].skip = (uint32_t)(dp_rng_u32(&g) % s->bvh.ntris);
+                dp_trace_stats one = {0}, two = {0};
+                float t0 = dp_trace_transmittance(&s->bvh, &r[0], &one);
+                float t1 = dp_trace_transmittance(&s->bvh, &r[1], &one);
+                float T[2] = {-1.0f, -1.0f};
+                dp_trace_transmittance2(&s->bvh, &r[0], &r[1], T, &two);
+                CHECK_MSG(T[0] == t0 && T[1] == t1, "%s lag %d pair %d: %.9g %.9g, one by one %.9g %.9g",
+                          dp_isa_name((dp_isa)isa), lag, i, T[0], T[1], t0, t1);
+                CHECK(two.node_visits == one.node_visits && two.tri_tests == one.tri_tests);
+                pairs++;
+                missed += t0 == 1.0f || t1 == 1.0f;
+                ended += t0 == 0.0f || t1 == 0.0f;
+                partial += (t0 > 0.0f && t0 < 1.0f) + (t1 > 0.0f && t1 < 1.0f);
+            }
+        }
+    bvhw_lag_bytes = BVHW_LAG_BYTES;
+    CHECK(dp_isa_select("auto", NULL) == DP_OK);
+    CHECK(missed > 1000 && ended > 1000 && partial > 1000);
+    printf("    %d pairs (%d with a ray through nothing, %d with one ending opaque, %d partial crossings)\n", pairs,
+           missed, ended, partial);
+    dp_scene_free(s);
+}
+
 /* Renders with late leaves on every path: the same bits on each, and within
  * the rounding of the product's order of the plain loop's image. */
 TEST(leaves_composited_late_render_the_same_image_on_every_path)
