@@ -282,10 +282,14 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
 {
     fprintf(f, "### Embree 3 on the same rays (ordinary mode)\n\nSame triangles (primID = our index), same camera and "
                "occlusion rays through the same integrator; Embree's occlusion filter multiplies transmittance and "
-               "rejects hits, counting a triangle once per ray. Rays = camera + occlusion rays.\n\n"
+               "rejects hits, counting a triangle once per ray. Rays = camera + occlusion rays. Ours traces a "
+               "camera sample's occlusion rays two at a time, as `dp_render` does; Embree one at a time "
+               "(rtcOccluded1) and in packets of 4 and 8 (rtcOccluded4/8), its best of the three being the "
+               "figure.\n\n"
                "| scene | triangles | BVH build s: ours / Embree | resident bytes per triangle: ours (BVH + "
-               "triangles) / Embree | rays per CPU-second: ours / Embree | ours / Embree | RMSE(Embree - ours) | "
-               "noise level | duplicate hits |\n|---|---|---|---|---|---|---|---|---|\n");
+               "triangles) / Embree | rays per CPU-second: ours / Embree 1 / 4 / 8 | ours / Embree's best | ours "
+               "/ Embree 1 | RMSE(Embree - ours) | noise level | duplicate hits |\n"
+               "|---|---|---|---|---|---|---|---|---|---|\n");
     const cJSON *o;
     cJSON_ArrayForEach(o, arr)
     {
@@ -308,6 +312,12 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
         rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second"));
         fprintf(f, " / ");
         rp_num_print(f, rp_num(o, "embree_rays_per_cpu_second"));
+        fprintf(f, " / ");
+        rp_num_print(f, rp_num(o, "embree4_rays_per_cpu_second"));
+        fprintf(f, " / ");
+        rp_num_print(f, rp_num(o, "embree8_rays_per_cpu_second"));
+        fprintf(f, " | ");
+        rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second") / peer_embree_best(o));
         fprintf(f, " | ");
         rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second"));
         fprintf(f, " | ");
@@ -320,7 +330,9 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
     if (ps) {
         fprintf(f, "\nGeometric mean over the %.0f scenes: ours / Embree = ", rp_num(ps, "scenes"));
         rp_num_print(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree"));
-        fprintf(f, " in rays per CPU-second; BVH build seconds ours / Embree = ");
+        fprintf(f, " in rays per CPU-second (Embree's best query; ");
+        rp_num_print(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree1"));
+        fprintf(f, " against rtcOccluded1); BVH build seconds ours / Embree = ");
         rp_num_print(f, rp_num(ps, "build_seconds_ours_over_embree"));
         fprintf(f, ".\n");
     }

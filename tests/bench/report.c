@@ -227,18 +227,26 @@ static void scaling_ratios(const cJSON *arr, cJSON *derived)
 }
 
 /* Adds the geometric means over scenes of ours / Embree (rays per CPU second, BVH build seconds). */
+double peer_embree_best(const cJSON *peer)
+{
+    double b = rp_num(peer, "embree_best_rays_per_cpu_second");
+    return isfinite(b) ? b : rp_num(peer, "embree_rays_per_cpu_second");
+}
+
 static void peer_summary(const cJSON *arr, cJSON *derived)
 {
-    double lr = 0, lb = 0;
+    double lr = 0, lr1 = 0, lb = 0;
     int n = 0, nb = 0;
     const cJSON *o;
     cJSON_ArrayForEach(o, arr)
     {
         if (strcmp(rp_str(o, "kind"), "peer"))
             continue;
-        double r = rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second");
-        if (isfinite(r) && r > 0) {
+        double r = rp_num(o, "ours_rays_per_cpu_second") / peer_embree_best(o),
+               r1 = rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second");
+        if (isfinite(r) && r > 0 && isfinite(r1) && r1 > 0) {
             lr += log(r);
+            lr1 += log(r1);
             n++;
         }
         const char *sn = rp_str(o, "scene");
@@ -254,6 +262,7 @@ static void peer_summary(const cJSON *arr, cJSON *derived)
     cJSON *r = cJSON_AddObjectToObject(derived, "peer");
     cJSON_AddNumberToObject(r, "scenes", n);
     cJSON_AddNumberToObject(r, "rays_per_cpu_second_ours_over_embree", exp(lr / n));
+    cJSON_AddNumberToObject(r, "rays_per_cpu_second_ours_over_embree1", exp(lr1 / n));
     if (nb)
         cJSON_AddNumberToObject(r, "build_seconds_ours_over_embree", exp(lb / nb));
 }

@@ -41,6 +41,10 @@ double rp_rmse_at_time(const rp_point *p, int n, double t);
 /* Distinct values of string field k over records of kind (and scene), in order. Returns the count. */
 int rp_distinct(const cJSON *arr, const char *kind, const char *scene, const char *k, const char **out, int max);
 
+/* A peer record's Embree rays per CPU-second: its best query (a record from
+ * before packets were timed: rtcOccluded1's). */
+double peer_embree_best(const cJSON *peer);
+
 /* Writes the Markdown report; image links are prefixed with img. */
 void rp_markdown(FILE *f, const cJSON *meta, const cJSON *arr, const cJSON *derived, const char *img);
 
