@@ -89,6 +89,8 @@ static double camera_only(const dp_scene *s, const dp_render_params *p, const bh
 {
     bh_tracer t = *tr;
     t.transmittance = no_occlusion;
+    t.batch = 0; /* one by one, through no_occlusion */
+    t.transmittance_n = NULL;
     bh_stats st;
     dp_error err;
     return bh_render(s, p, p->seed, &t, px, &st, &err) == DP_OK ? st.cpu_seconds : NAN;
