@@ -45,7 +45,10 @@ void TRACEW_FN(transmittance2)(const dp_bvh *bvh, const dp_ray *ray0, const dp_r
     T[0] = (float)in0;
     T[1] = (float)in1;
     uint64_t visits = 0, tests = 0;
-    subtreew_walks(w, w->root, &r0, &r1, ray0->skip, ray1->skip, ray0->tmax, ray1->tmax, T, &visits, &tests);
+    if (bvhw_leaf_lag(w))
+        subtreew_walks(w, w->root, &r0, &r1, ray0->skip, ray1->skip, ray0->tmax, ray1->tmax, T, &visits, &tests);
+    else
+        subtreew_packet2(w, w->root, &r0, &r1, ray0->skip, ray1->skip, ray0->tmax, ray1->tmax, T, &visits, &tests);
     if (!in0)
         T[0] = 1.0f;
     if (!in1)

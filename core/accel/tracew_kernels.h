@@ -742,27 +742,98 @@ static inline __attribute__((always_inline)) void walks_at(const bvhw *w, walkw 
     }
 }
 
-/* Two rays' ordinary transmittances through the tree under inner node c,
- * their walks interleaved a node visit each: the two dependency chains of
- * loads (a node's planes, then the child it pushes) overlap, where one ray's
- * walk waits on each in turn. Each walk is subtreew_loop's, operation for
- * operation and at its lag, so each T has the bits a single ray's traversal
- * gives it. T[i]: in, 1 to walk ray i (0: none); out, its transmittance.
- * Four walks at once measured no faster than two (cards and scopia, 16 rays). */
+/* Two rays' ordinary transmittances through the tree under inner node c of a
+ * tree that composites late (bvhw_leaf_lag), their walks interleaved a node
+ * visit each: the two dependency chains of loads (a node's planes, then the
+ * child it pushes) overlap, where one ray's walk waits on each in turn. Each
+ * walk is subtreew_loop's, operation for operation and at its lag, so each T
+ * has the bits a single ray's traversal gives it. T[i]: in, 1 to walk ray i
+ * (0: none); out, its transmittance. On trees that composite at once the
+ * shared stack of subtreew_packet2 is faster (cards 0.497 -> 0.461 s, scopia
+ * 0.377 -> 0.339, grass 1.150 -> 1.088); four walks at once measured no
+ * faster than two (cards and scopia, 16 rays). */
 static inline void subtreew_walks(const bvhw *w, uint32_t c, const ray_pre *ra, const ray_pre *rb, uint32_t sa,
                                   uint32_t sb, float ta, float tb, float T[2], uint64_t *visits, uint64_t *tests)
 {
     walkw a, b;
     walkw_start(&a, c, T[0]);
     walkw_start(&b, c, T[1]);
-    if (bvhw_leaf_lag(w))
-        walks_at(w, &a, &b, ra, rb, sa, sb, ta, tb, BVHW_LEAF_LAG);
-    else
-        walks_at(w, &a, &b, ra, rb, sa, sb, ta, tb, 0);
+    walks_at(w, &a, &b, ra, rb, sa, sb, ta, tb, BVHW_LEAF_LAG);
     T[0] = a.done ? 0.0f : a.t;
     T[1] = b.done ? 0.0f : b.t;
     *visits += a.nv + b.nv;
     *tests += a.nt + b.nt;
+}
+
+/* Two rays through the tree under inner node c of a tree that composites at
+ * once (!bvhw_leaf_lag) sharing one stack (a packet of two): each node is
+ * fetched and popped once for both, tested against the rays whose bit its
+ * entry carries, its hit children pushed with the bits of the rays that hit
+ * them. A ray's own nodes come off in its own order (the preorder of its hit
+ * tree, children lowest slot first) and its leaves in slot order at each, so
+ * each T has the bits, visits and tests of a single ray's traversal. A ray
+ * whose T ends drops out (its bit cleared at every later pop). T[i]: in, 1 to
+ * trace ray i (0: none); out, its transmittance. A camera sample's rays share
+ * their origin, so the two walks share most nodes near it. Measured against a
+ * loop over up to 8 rays' bits (same stack): 4 and 8 rays at once were level
+ * with two on shadow rays (cards 0.467 / 0.446 against 0.459 s, scopia 0.347 /
+ * 0.330 against 0.348) and slower on AO's hemisphere (grass 1.164 / 1.213
+ * against 1.141), so two. */
+static inline void subtreew_packet2(const bvhw *w, uint32_t c, const ray_pre *ra, const ray_pre *rb, uint32_t sa,
+                                    uint32_t sb, float ta, float tb, float T[2], uint64_t *visits, uint64_t *tests)
+{
+    uint32_t stack[BVHW_STACK * 2 + W];
+    uint8_t bits[BVHW_STACK * 2 + W];
+    int sp = 0;
+    unsigned alive = (T[0] > 0.0f) | (unsigned)(T[1] > 0.0f) << 1;
+    float t[2] = {T[0], T[1]};
+    uint64_t nv = 0, nt = 0;
+    if (alive) {
+        stack[0] = c;
+        bits[0] = (uint8_t)alive;
+        sp = 1;
+    }
+    while (sp > 0 && alive) {
+        --sp;
+        const unsigned who = bits[sp] & alive;
+        if (!who)
+            continue;
+        const bvhw_node *n = &w->nodes[stack[sp]];
+        float tn[W];
+        int m0 = 0, m1 = 0;
+        if (who & 1u) {
+            nv++;
+            m0 = nodew_clamped(n, ra, ta, tn);
+        }
+        if (who & 2u) {
+            nv++;
+            m1 = nodew_clamped(n, rb, tb, tn);
+        }
+        const int lf = nodew_leaves(n), inner = (m0 | m1) & ~lf;
+        /* inner children, descending slot order (the lowest popped first) */
+        for (int q = inner; q;) {
+            const int i = 31 - __builtin_clz((unsigned)q);
+            q &= ~(1 << i);
+            stack[sp] = n->child[i];
+            bits[sp++] = (uint8_t)((m0 >> i & 1) | (m1 >> i & 1) << 1);
+            bvhw_prefetch_node(w, n->child[i]);
+        }
+        /* each ray's hit leaves, in slot order */
+        for (int l = m0 & lf; l && (alive & 1u); l &= l - 1) {
+            nv++;
+            if (leafw_transmittance(w, n->child[__builtin_ctz((unsigned)l)], ra, sa, ta, &t[0], &nt, 0))
+                alive &= ~1u;
+        }
+        for (int l = m1 & lf; l && (alive & 2u); l &= l - 1) {
+            nv++;
+            if (leafw_transmittance(w, n->child[__builtin_ctz((unsigned)l)], rb, sb, tb, &t[1], &nt, 0))
+                alive &= ~2u;
+        }
+    }
+    T[0] = t[0];
+    T[1] = t[1];
+    *visits += nv;
+    *tests += nt;
 }
 
 /* Starts loading what popping child word c will read: a wide node's two cache
