@@ -57,8 +57,10 @@ int dp_trace_nearest(const dp_bvh *bvh, const dp_ray *ray, dp_hit *hit, dp_trace
 float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st);
 
 /* Two rays' transmittances at once (T[0] for ray0, T[1] for ray1), each the
- * bits dp_trace_transmittance gives it: their traversals interleaved, so one
- * waits on memory while the other works (tracew_kernels.h, subtreew_walks). */
+ * bits, visits and tests dp_trace_transmittance gives it: one stack for both
+ * where the tree stays in the cache (each node fetched once), their walks
+ * taking turns where it composites late (one waits on memory while the other
+ * works): tracew_kernels.h, subtreew_packet2 and subtreew_walks. */
 void dp_trace_transmittance2(const dp_bvh *bvh, const dp_ray *ray0, const dp_ray *ray1, float T[2],
                              dp_trace_stats *st);
 

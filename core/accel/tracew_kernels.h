@@ -644,8 +644,9 @@ static inline int subtreew_transmittance(const bvhw *w, uint32_t c, const ray_pr
                             : subtreew_loop(w, c, r, skip, tmax, T, visits, tests, 0);
 }
 
-/* One ray's walk in subtreew_walks: subtreew_loop's locals (its stack, its
- * ring of leaf lists, its transmittance so far and its counters). */
+/* One ray's walk in subtreew_walks: subtreew_loop's locals at BVHW_LEAF_LAG
+ * (its stack, its ring of leaf lists, its transmittance so far and its
+ * counters); walkw_step is that loop's lagged pass, step by step. */
 typedef struct walkw {
     uint32_t stack[BVHW_STACK + W];
     int sp, done, cur;
@@ -666,12 +667,11 @@ static inline __attribute__((always_inline)) void walkw_start(walkw *a, uint32_t
         a->npend[k] = 0;
 }
 
-/* One pass of subtreew_loop's loop for walk a (lag: a constant at each call):
- * a node popped and tested, its inner children pushed, its hit leaves (or
- * those of lag visits ago) composited. A walk whose transmittance ends has sp 0
- * and done 1. */
+/* One pass of subtreew_loop's loop at BVHW_LEAF_LAG for walk a: a node
+ * popped and tested, its inner children pushed, the hit leaves of BVHW_LEAF_LAG
+ * visits ago composited. A walk whose transmittance ends has sp 0 and done 1. */
 static inline __attribute__((always_inline)) void walkw_step(const bvhw *w, walkw *a, const ray_pre *r, uint32_t skip,
-                                                             float tmax, const int lag)
+                                                             float tmax)
 {
     const bvhw_node *n = &w->nodes[a->stack[--a->sp]];
     a->nv++;
@@ -679,20 +679,9 @@ static inline __attribute__((always_inline)) void walkw_step(const bvhw *w, walk
     int m = nodew_clamped(n, r, tmax, tn);
     int leaves = m & nodew_leaves(n);
     a->sp = push_any(w, a->stack, a->sp, n, m & ~leaves);
-    if (lag == 0) {
-        for (; leaves; leaves &= leaves - 1) {
-            a->nv++;
-            if (leafw_transmittance(w, n->child[__builtin_ctz((unsigned)leaves)], r, skip, tmax, &a->t, &a->nt, 0)) {
-                a->sp = 0;
-                a->done = 1;
-                return;
-            }
-        }
-        return;
-    }
     for (int l = leaves; l; l &= l - 1)
         bvhw_prefetch(w, n->child[__builtin_ctz((unsigned)l)]);
-    const int ring = lag + 1;
+    const int ring = BVHW_LEAF_LAG + 1;
     int cur = a->cur;
     for (; leaves; leaves &= leaves - 1)
         a->pend[cur][a->npend[cur]++] = n->child[__builtin_ctz((unsigned)leaves)];
@@ -711,34 +700,15 @@ static inline __attribute__((always_inline)) void walkw_step(const bvhw *w, walk
 
 /* subtreew_loop's end for a walk whose stack ran out: the last nodes' leaves, oldest first. */
 static inline __attribute__((always_inline)) void walkw_drain(const bvhw *w, walkw *a, const ray_pre *r, uint32_t skip,
-                                                              float tmax, const int lag)
+                                                              float tmax)
 {
-    const int ring = lag + 1;
+    const int ring = BVHW_LEAF_LAG + 1;
     for (int q = 1; q < ring && !a->done; q++) {
         const int s = (a->cur + q) % ring;
         for (int k = 0; k < a->npend[s] && !a->done; k++) {
             a->nv++;
             a->done = leafw_transmittance(w, a->pend[s][k], r, skip, tmax, &a->t, &a->nt, 0);
         }
-    }
-}
-
-/* subtreew_walks at one lag. */
-static inline __attribute__((always_inline)) void walks_at(const bvhw *w, walkw *a, walkw *b, const ray_pre *ra,
-                                                           const ray_pre *rb, uint32_t sa, uint32_t sb, float ta,
-                                                           float tb, const int lag)
-{
-    while (a->sp > 0 && b->sp > 0) {
-        walkw_step(w, a, ra, sa, ta, lag);
-        walkw_step(w, b, rb, sb, tb, lag);
-    }
-    while (a->sp > 0)
-        walkw_step(w, a, ra, sa, ta, lag);
-    while (b->sp > 0)
-        walkw_step(w, b, rb, sb, tb, lag);
-    if (lag) {
-        walkw_drain(w, a, ra, sa, ta, lag);
-        walkw_drain(w, b, rb, sb, tb, lag);
     }
 }
 
@@ -758,7 +728,16 @@ static inline void subtreew_walks(const bvhw *w, uint32_t c, const ray_pre *ra, 
     walkw a, b;
     walkw_start(&a, c, T[0]);
     walkw_start(&b, c, T[1]);
-    walks_at(w, &a, &b, ra, rb, sa, sb, ta, tb, BVHW_LEAF_LAG);
+    while (a.sp > 0 && b.sp > 0) {
+        walkw_step(w, &a, ra, sa, ta);
+        walkw_step(w, &b, rb, sb, tb);
+    }
+    while (a.sp > 0)
+        walkw_step(w, &a, ra, sa, ta);
+    while (b.sp > 0)
+        walkw_step(w, &b, rb, sb, tb);
+    walkw_drain(w, &a, ra, sa, ta);
+    walkw_drain(w, &b, rb, sb, tb);
     T[0] = a.done ? 0.0f : a.t;
     T[1] = b.done ? 0.0f : b.t;
     *visits += a.nv + b.nv;
@@ -782,8 +761,8 @@ static inline void subtreew_walks(const bvhw *w, uint32_t c, const ray_pre *ra, 
 static inline void subtreew_packet2(const bvhw *w, uint32_t c, const ray_pre *ra, const ray_pre *rb, uint32_t sa,
                                     uint32_t sb, float ta, float tb, float T[2], uint64_t *visits, uint64_t *tests)
 {
-    uint32_t stack[BVHW_STACK * 2 + W];
-    uint8_t bits[BVHW_STACK * 2 + W];
+    uint32_t stack[BVHW_STACK]; /* a depth-first walk of the union of the two rays' trees: push_any's bound */
+    uint8_t bits[BVHW_STACK];
     int sp = 0;
     unsigned alive = (T[0] > 0.0f) | (unsigned)(T[1] > 0.0f) << 1;
     float t[2] = {T[0], T[1]};
@@ -810,6 +789,7 @@ static inline void subtreew_packet2(const bvhw *w, uint32_t c, const ray_pre *ra
             m1 = nodew_clamped(n, rb, tb, tn);
         }
         const int lf = nodew_leaves(n), inner = (m0 | m1) & ~lf;
+        assert(sp + __builtin_popcount((unsigned)inner) <= BVHW_STACK); /* depth <= BVH_MAX_DEPTH bounds it */
         /* inner children, descending slot order (the lowest popped first) */
         for (int q = inner; q;) {
             const int i = 31 - __builtin_clz((unsigned)q);
