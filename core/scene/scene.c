@@ -241,6 +241,13 @@ dp_scene *dp_scene_load_file(const char *path, dp_error *err)
     size_t len;
     if (dp_read_file(path, SCENE_MAX_FILE_BYTES, "scene", &buf, &len, err) != DP_OK)
         return NULL;
+    dp_scene *s = dp_scene_parse_as_file(buf, len, path, err);
+    free(buf);
+    return s;
+}
+
+dp_scene *dp_scene_parse_as_file(const char *json, size_t len, const char *path, dp_error *err)
+{
     char dir[PATH_MAX];
     snprintf(dir, sizeof dir, "%s", path);
     char *slash = strrchr(dir, '/');
@@ -249,9 +256,7 @@ dp_scene *dp_scene_load_file(const char *path, dp_error *err)
     else
         snprintf(dir, sizeof dir, ".");
     dp_load_opts o = {dir, 0, 0};
-    dp_scene *s = dp_scene_parse(buf, len, &o, err);
-    free(buf);
-    return s;
+    return dp_scene_parse(json, len, &o, err);
 }
 
 dp_status dp_scene_build(dp_scene *s, int threads, dp_error *err)

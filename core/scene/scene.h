@@ -77,6 +77,10 @@ dp_status dp_scene_parse_meta(const cJSON *root, dp_scene *s, dp_error *err);
 /* Reads and parses a scene file; mesh paths are relative to the file's folder. */
 dp_scene *dp_scene_load_file(const char *path, dp_error *err);
 
+/* Parses scene text (len bytes) as if it were the file at path: mesh paths
+ * relative to path's folder, as dp_scene_load_file reads them. */
+dp_scene *dp_scene_parse_as_file(const char *json, size_t len, const char *path, dp_error *err);
+
 /* Builds the scene's BVH with `threads` threads. Returns DP_OK or DP_ERR_NOMEM. */
 dp_status dp_scene_build(dp_scene *s, int threads, dp_error *err);
 

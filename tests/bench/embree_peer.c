@@ -123,34 +123,32 @@ static void occ_composite(occ_ctx *oc, const struct RTCFilterFunctionNArguments 
 {
     const unsigned N = args->N;
     const unsigned *prim = (const unsigned *)args->hit + 5 * N; /* SOA: Ng_x, Ng_y, Ng_z, u, v, primID */
-    {
-        uint32_t id = prim[i];
-        args->valid[i] = 0;
-        if (id == oc->skip)
-            return;
-        int dup = 0;
-        for (int k = 0; k < oc->nseen; k++)
-            if (oc->seen[k] == id) {
-                dup = 1;
-                break;
-            }
-        if (dup) {
-            oc->duplicates++;
-            return;
+    uint32_t id = prim[i];
+    args->valid[i] = 0;
+    if (id == oc->skip)
+        return;
+    int dup = 0;
+    for (int k = 0; k < oc->nseen; k++)
+        if (oc->seen[k] == id) {
+            dup = 1;
+            break;
         }
-        if (oc->nseen < SEEN_MAX)
-            oc->seen[oc->nseen++] = id;
-        float a = oc->e->alpha[id];
-        if (oc->e->tex) { /* SOA: u at hit[3N + i], v at hit[4N + i] */
-            const float *hf = (const float *)args->hit; /* SOA floats: Ng x y z, u, v */
-            float u = hf[3 * N + i], v = hf[4 * N + i];
-            a *= dp_alpha_coverage(oc->e->tex, id, 1.0f - u - v, u, v);
-        }
-        oc->T *= 1.0f - a;
-        if (oc->T < DP_T_CUTOFF) {
-            oc->T = 0.0f;
-            args->valid[i] = -1; /* accept: Embree ends the ray */
-        }
+    if (dup) {
+        oc->duplicates++;
+        return;
+    }
+    if (oc->nseen < SEEN_MAX)
+        oc->seen[oc->nseen++] = id;
+    float a = oc->e->alpha[id];
+    if (oc->e->tex) { /* SOA: u at hit[3N + i], v at hit[4N + i] */
+        const float *hf = (const float *)args->hit; /* SOA floats: Ng x y z, u, v */
+        float u = hf[3 * N + i], v = hf[4 * N + i];
+        a *= dp_alpha_coverage(oc->e->tex, id, 1.0f - u - v, u, v);
+    }
+    oc->T *= 1.0f - a;
+    if (oc->T < DP_T_CUTOFF) {
+        oc->T = 0.0f;
+        args->valid[i] = -1; /* accept: Embree ends the ray */
     }
 }
 

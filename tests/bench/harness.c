@@ -7,6 +7,7 @@
  * bit-identical to dp_render's. Keep the two in step if render.c changes. */
 #include "bench.h"
 
+#include <assert.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdatomic.h>
@@ -66,9 +67,7 @@ typedef struct ray_batch {
     float sum;
 } ray_batch;
 
-/* Traces a ray (now, or in batches: flush_batch) and adds its T to b->sum, in order. */
-static void trace_ray(const bh_tracer *tr, ray_batch *b, const dp_ray *ray, uint64_t key);
-
+/* Traces the rays b holds and adds each T to b->sum, in the order they came. */
 static void flush_batch(const bh_tracer *tr, ray_batch *b)
 {
     float T[16];
@@ -79,8 +78,10 @@ static void flush_batch(const bh_tracer *tr, ray_batch *b)
     b->n = 0;
 }
 
+/* Traces a ray (now, or in batches: flush_batch) and adds its T to b->sum, in order. */
 static void trace_ray(const bh_tracer *tr, ray_batch *b, const dp_ray *ray, uint64_t key)
 {
+    assert(tr->batch <= (int)(sizeof b->ray / sizeof b->ray[0]));
     if (tr->batch <= 1) {
         b->sum += tr->transmittance(tr->ctx, ray, key);
         return;

@@ -146,13 +146,13 @@ static void bias_table(FILE *f, const cJSON *arr)
     fprintf(f, "\n");
 }
 
-/* The split record of (scene, variant) at `rays`, or NULL. */
-static const cJSON *split_at(const cJSON *arr, const char *scene, const char *variant, int rays)
+/* The record of `kind` for (scene, variant) at `rays`, or NULL. */
+static const cJSON *record_at(const cJSON *arr, const char *kind, const char *scene, const char *variant, int rays)
 {
     const cJSON *o;
     cJSON_ArrayForEach(o, arr)
     {
-        if (!strcmp(rp_str(o, "kind"), "split") && !strcmp(rp_str(o, "scene"), scene) &&
+        if (!strcmp(rp_str(o, "kind"), kind) && !strcmp(rp_str(o, "scene"), scene) &&
             !strcmp(rp_str(o, "variant"), variant) && rp_num(o, "rays") == rays)
             return o;
     }
@@ -162,14 +162,7 @@ static const cJSON *split_at(const cJSON *arr, const char *scene, const char *va
 /* Field k of the sweep record of (scene, variant) at `rays`, or NAN. */
 static double sweep_at(const cJSON *arr, const char *scene, const char *variant, int rays, const char *k)
 {
-    const cJSON *o;
-    cJSON_ArrayForEach(o, arr)
-    {
-        if (!strcmp(rp_str(o, "kind"), "sweep") && !strcmp(rp_str(o, "scene"), scene) &&
-            !strcmp(rp_str(o, "variant"), variant) && rp_num(o, "rays") == rays)
-            return rp_num(o, k);
-    }
-    return NAN;
+    return rp_num(record_at(arr, "sweep", scene, variant, rays), k);
 }
 
 /* Where the error is (sweep "split" records at 9 rays): the pixels whose camera
@@ -182,7 +175,7 @@ static void split_table(FILE *f, const cJSON *arr)
     const char *scenes[RP_MAX], *vars[RP_MAX];
     int ns = rp_distinct(arr, "split", NULL, "scene", scenes, RP_MAX), rows = 0;
     for (int s = 0; s < ns; s++) {
-        const cJSON *sc = rp_find(arr, "scene", scenes[s], NULL), *o = split_at(arr, scenes[s], "ordinary", 9);
+        const cJSON *sc = rp_find(arr, "scene", scenes[s], NULL), *o = record_at(arr, "split", scenes[s], "ordinary", 9);
         if (!sc || !o)
             continue;
         const char *cls[3] = {"aggregate", "edge", "rest"};
@@ -209,7 +202,7 @@ static void split_table(FILE *f, const cJSON *arr)
                        "its CPU / ordinary's | ceiling |\n|---|---|---|---|---|---|---|---|\n");
         int nv = rp_distinct(arr, "split", scenes[s], "variant", vars, RP_MAX);
         for (int v = 0; v < nv; v++) {
-            const cJSON *x = split_at(arr, scenes[s], vars[v], 9);
+            const cJSON *x = record_at(arr, "split", scenes[s], vars[v], 9);
             if (!x || (strcmp(vars[v], "cube3") && strncmp(vars[v], "cube3-lambda=", 13)))
                 continue; /* the default basis, at lambda 1 and as each lambda row has it */
             double cut[3], left = 0.0;

@@ -470,16 +470,8 @@ static int aggregate_pixels(const dp_scene *s, const sweep_args *a, const char *
     cJSON_Delete(root);
     if (!dropped)
         return 0;
-    char dir[BH_PATH];
-    snprintf(dir, sizeof dir, "%s", a->scene);
-    char *slash = strrchr(dir, '/');
-    if (slash)
-        *slash = 0;
-    else
-        snprintf(dir, sizeof dir, ".");
-    dp_load_opts opts = {dir, 0, 0};
     dp_error err;
-    dp_scene *g = alone ? dp_scene_parse(alone, strlen(alone), &opts, &err) : NULL;
+    dp_scene *g = alone ? dp_scene_parse_as_file(alone, strlen(alone), a->scene, &err) : NULL;
     free(alone);
     size_t n = (size_t)a->width * (size_t)a->height;
     float *frac = malloc(n * sizeof *frac);
