@@ -261,7 +261,7 @@ typedef struct bvhw {
 /* A tree with at least this many bytes of wide nodes and blocks does not stay
  * in the cache (the AMD VM's L3 is 32 MiB): its ordinary traversal composites
  * leaves a few node visits after their blocks were asked for
- * (tracew_kernels.h, subtreew_loop). BVHW_LAG_BYTES, 64 MiB; tests set it
+ * (tracew_loops.h, subtreew_loop). BVHW_LAG_BYTES, 64 MiB; tests set it
  * to 0 to run that path on small trees. */
 #define BVHW_LAG_BYTES ((uint64_t)64 << 20)
 extern uint64_t bvhw_lag_bytes;

@@ -60,7 +60,7 @@ float dp_trace_transmittance(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stat
  * bits, visits and tests dp_trace_transmittance gives it: one stack for both
  * where the tree stays in the cache (each node fetched once), their walks
  * taking turns where it composites late (one waits on memory while the other
- * works): tracew_kernels.h, subtreew_packet2 and subtreew_walks. */
+ * works): tracew_loops.h, subtreew_packet2 and subtreew_walks. */
 void dp_trace_transmittance2(const dp_bvh *bvh, const dp_ray *ray0, const dp_ray *ray1, float T[2],
                              dp_trace_stats *st);
 

@@ -7,7 +7,7 @@
  * reproducible. */
 #include "trace.h"
 #include "tracew.h"
-#include "tracew_kernels.h"
+#include "tracew_loops.h"
 
 float TRACEW_FN(transmittance)(const dp_bvh *bvh, const dp_ray *ray, dp_trace_stats *st)
 {

@@ -4,7 +4,7 @@
 #include <assert.h>
 #include <math.h>
 
-#include "core/accel/tracew_kernels.h"
+#include "core/accel/tracew_loops.h"
 #include "core/util/sampling.h"
 #include "prefilter.h"
 #include "trace_pf_isa.h"

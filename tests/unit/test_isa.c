@@ -122,7 +122,7 @@ TEST(wide_traversal_equals_the_bvh2_it_was_collapsed_from)
 }
 
 /* A tree too large for the cache composites its leaves a few node visits
- * late (bvhw_lag_bytes, tracew_kernels.h's subtreew_loop). Forced on a small
+ * late (bvhw_lag_bytes, tracew_loops.h's subtreew_loop). Forced on a small
  * tree: with opacity 1/2 every product is exact, so the BVH2's transmittance
  * bit for bit on every path, the same triangles tested as the plain loop, and
  * at least its node visits (an opaque crossing ends the ray at most a few
