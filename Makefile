@@ -206,7 +206,7 @@ test: test-deps
 	HTTPLOAD=$(abspath $(HTTPLOAD)) DAPPLED=$(abspath $(DAPPLED)) DAPPLE=$(abspath $(DAPPLE)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
 
 # ---- make bench: bench-only packages (gnuplot, Embree 3) and binaries; `make test` never needs them ----
-BENCH_C     := bench_main harness sweep scale latency planner embree_peer report markdown plot planner_report
+BENCH_C     := bench_main harness split sweep scale latency planner embree_peer report markdown plot planner_report
 BENCH_OBJ   := $(BENCH_C:%=$(BUILD)/bench/obj/%.o)
 BENCHBIN    := $(BUILD)/dapple_bench
 HTTPLOAD    := $(BUILD)/dapple_httpload

@@ -66,6 +66,24 @@ dp_status bh_render(const dp_scene *s, const dp_render_params *p, uint64_t light
  * sweep's aggregate pixels: where camera rays meet the aggregate itself. */
 void bh_camera_coverage(const dp_scene *s, const dp_render_params *p, float *frac);
 
+/* split.c: where the error is. BH_SPLIT_AGGREGATE: every camera sample of the
+ * pixel meets the aggregate itself (the scene without its "ground" entries);
+ * BH_SPLIT_EDGE: some do (its silhouette); BH_SPLIT_REST: none (the ground,
+ * the sky). */
+enum { BH_SPLIT_REST, BH_SPLIT_EDGE, BH_SPLIT_AGGREGATE, BH_SPLIT_CLASSES };
+
+/* Classes the pixels of p's image (its camera, size, spp and seed; p->threads
+ * build the copy) into agg[] for the scene text (len bytes) of the file at
+ * path, with each class's count. Returns 1, 0 for a scene without a ground
+ * (nothing to split), -1 on an error (said on stderr). */
+int bh_aggregate_pixels(const dp_render_params *p, const char *text, size_t len, const char *path, unsigned char *agg,
+                        long count[BH_SPLIT_CLASSES]);
+
+/* The mean squared error of px against ref over the n pixels whose agg[i] is
+ * `which`, less the reference's own variance there (var[i]); NAN for none. */
+double bh_region_mse(const float *px, const float *ref, const float *var, const unsigned char *agg, int which,
+                     size_t n);
+
 /* Image differences of test against ref over n pixels. */
 typedef struct bh_diff {
     double rmse, bias, mae, max;

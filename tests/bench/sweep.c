@@ -14,7 +14,6 @@
 #include "bench.h"
 #include "core/render/lambda_auto.h"
 
-#include <cjson/cJSON.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -444,74 +443,6 @@ done:
     return rc;
 }
 
-/* Where the error is: agg[i] = SPLIT_AGGREGATE for the pixels whose camera
- * samples all meet the aggregate itself (the scene without its "ground"
- * entries, traced with the sweep's camera samples), SPLIT_EDGE where some do,
- * SPLIT_REST where none does (the ground, and the sky). On the aggregate a
- * shading point's occlusion rays start inside it, with cones too narrow to stop
- * at any node nearby. Fills count[] per class; returns 1, 0 for a scene
- * without a ground (no split is reported), -1 on an error. */
-enum { SPLIT_REST, SPLIT_EDGE, SPLIT_AGGREGATE, SPLIT_CLASSES };
-static int aggregate_pixels(const dp_scene *s, const sweep_args *a, const char *text, size_t len, unsigned char *agg,
-                            long count[SPLIT_CLASSES])
-{
-    cJSON *root = cJSON_ParseWithLength(text, len);
-    cJSON *geo = root ? cJSON_GetObjectItemCaseSensitive(root, "geometry") : NULL;
-    int dropped = 0;
-    for (cJSON *g = geo ? geo->child : NULL, *next; g; g = next) {
-        next = g->next;
-        const cJSON *kind = cJSON_GetObjectItemCaseSensitive(g, "procedural");
-        if (cJSON_IsString(kind) && !strcmp(kind->valuestring, "ground")) {
-            cJSON_Delete(cJSON_DetachItemViaPointer(geo, g));
-            dropped++;
-        }
-    }
-    char *alone = dropped ? cJSON_PrintUnformatted(root) : NULL;
-    cJSON_Delete(root);
-    if (!dropped)
-        return 0;
-    dp_error err;
-    dp_scene *g = alone ? dp_scene_parse_as_file(alone, strlen(alone), a->scene, &err) : NULL;
-    free(alone);
-    size_t n = (size_t)a->width * (size_t)a->height;
-    float *frac = malloc(n * sizeof *frac);
-    int rc = -1;
-    if (g && frac && dp_scene_build(g, a->threads, &err) == DP_OK) {
-        dp_render_params p;
-        params_for(s, a, DP_MODE_ORDINARY, 1, &p); /* the whole scene's camera */
-        bh_camera_coverage(g, &p, frac);
-        for (int c = 0; c < SPLIT_CLASSES; c++)
-            count[c] = 0;
-        for (size_t i = 0; i < n; i++) {
-            agg[i] = frac[i] == 1.0f ? SPLIT_AGGREGATE : frac[i] > 0.0f ? SPLIT_EDGE : SPLIT_REST;
-            count[agg[i]]++;
-        }
-        rc = 1;
-    } else {
-        fprintf(stderr, "sweep: the aggregate alone: %s\n", g || alone ? err.message : "out of memory");
-    }
-    free(frac);
-    dp_scene_free(g);
-    return rc;
-}
-
-/* The mean squared error of px against ref over the pixels where agg[i] ==
- * which, less the reference's own noise there (var[i]: the variance of pixel
- * i's reference, from its two halves). */
-static double region_mse(const float *px, const float *ref, const float *var, const unsigned char *agg, int which,
-                         size_t n)
-{
-    double sum = 0.0;
-    size_t k = 0;
-    for (size_t i = 0; i < n; i++)
-        if (agg[i] == which) {
-            double d = (double)px[i] - ref[i];
-            sum += d * d - var[i];
-            k++;
-        }
-    return k ? fmax(0.0, sum / (double)k) : NAN;
-}
-
 /* Peer check at a->peer_rays: Embree's image against ours with the same rays, and
  * ours with independent light samples (the noise level); Embree's packet
  * queries (4 and 8 rays) timed as well, its best being the peer's speed;
@@ -594,7 +525,7 @@ int bh_cmd_sweep(int argc, char **argv)
     float *ref = malloc(n * sizeof *ref), *half[2] = {malloc(n * sizeof(float)), malloc(n * sizeof(float))};
     float *px = malloc(n * sizeof *px), *refvar = malloc(n * sizeof *refvar);
     unsigned char *agg = malloc(n);
-    long nsplit[SPLIT_CLASSES] = {0};
+    long nsplit[BH_SPLIT_CLASSES] = {0};
     int split = 0;
     variant v[MAX_VARIANTS];
     int nv = 0;
@@ -637,7 +568,9 @@ int bh_cmd_sweep(int argc, char **argv)
 
     if (identity_check(s, &a, v, nv, out) != 0)
         goto done;
-    if (!refvar || !agg || (split = aggregate_pixels(s, &a, text, len, agg, nsplit)) < 0)
+    dp_render_params cam;
+    params_for(s, &a, DP_MODE_ORDINARY, 1, &cam); /* the whole scene's camera and samples */
+    if (!refvar || !agg || (split = bh_aggregate_pixels(&cam, text, len, a.scene, agg, nsplit)) < 0)
         goto done;
     for (int r = 0; r < a.nrays; r++) {
         for (int k = 0; k < nv; k++) {
@@ -661,8 +594,9 @@ int bh_cmd_sweep(int argc, char **argv)
                 bh_json_str(out, a.name);
                 fprintf(out, ",\"variant\":\"%s\",\"rays\":%d,\"mse_aggregate\":%.6g,\"mse_edge\":%.6g,"
                              "\"mse_rest\":%.6g}\n",
-                        v[k].name, a.rays[r], region_mse(px, ref, refvar, agg, SPLIT_AGGREGATE, n),
-                        region_mse(px, ref, refvar, agg, SPLIT_EDGE, n), region_mse(px, ref, refvar, agg, SPLIT_REST, n));
+                        v[k].name, a.rays[r], bh_region_mse(px, ref, refvar, agg, BH_SPLIT_AGGREGATE, n),
+                        bh_region_mse(px, ref, refvar, agg, BH_SPLIT_EDGE, n),
+                        bh_region_mse(px, ref, refvar, agg, BH_SPLIT_REST, n));
             }
             fprintf(stderr, "  %-12s rays %4d  %8.3f cpu-s %7.3f s  rmse %.5f  bias %+.5f\n", v[k].name, a.rays[r],
                     st.cpu, st.wall, d.rmse, d.bias);
@@ -684,8 +618,8 @@ int bh_cmd_sweep(int argc, char **argv)
             dp_effect_name(a.effect), a.width, a.height, a.spp, a.threads, (unsigned long long)a.seed, s->bvh.ntris,
             s->bvh.nnodes, s->load_seconds, s->bvh.build_seconds, bvh_bytes(&s->bvh), a.ref_rays, 2 * a.ref_rays,
             ref_seconds, cached[0] && cached[1] ? "true" : "false", hd.rmse, ref_sigma,
-            s->bvh.all_opaque ? "true" : "false", n, split ? nsplit[SPLIT_AGGREGATE] : 0L,
-            split ? nsplit[SPLIT_EDGE] : 0L, split ? nsplit[SPLIT_REST] : (long)n);
+            s->bvh.all_opaque ? "true" : "false", n, split ? nsplit[BH_SPLIT_AGGREGATE] : 0L,
+            split ? nsplit[BH_SPLIT_EDGE] : 0L, split ? nsplit[BH_SPLIT_REST] : (long)n);
     rc = 0;
 done:
     for (int k = 0; k < nv; k++)
