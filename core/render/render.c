@@ -301,7 +301,14 @@ static void ray_stratum(int halves, int k, int nrays, uint32_t pattern, uint32_t
 }
 
 /* A camera sample's ordinary occlusion rays, traced two at a time
- * (dp_trace_transmittance2): one is held until the next comes. */
+ * (dp_trace_transmittance2): one is held until the next comes. Not with
+ * estimate_error: there the even and the odd rays are two independent halves,
+ * and what a pair shares hangs on how the two halves' sample patterns line up,
+ * which changes with the ray count (hairball AO, 64x48, 1 spp, one thread:
+ * 0.330 us a ray at 128 rays, 0.394 at 323; paired within each half, 0.351 and
+ * 0.399). The planner prices rays by its pilot's halved renders at a few
+ * powers of two and drew its straight line through them: its budgets came out
+ * 15-50% over. One by one (0.398 / 0.424), halved renders cost as before. */
 typedef struct ray_queue {
     dp_ray held;
     float *acc; /* where the held ray's transmittance goes; NULL: none held */
@@ -309,14 +316,18 @@ typedef struct ray_queue {
 
 /* Traces one occlusion ray (prefiltered when the plan says so; key seeds its
  * blending) and adds its transmittance to *acc. An ordinary ray waits in q
- * for a second; each is added to its sum in the order the rays came, so every
- * sum has the bits of a one-by-one trace. */
+ * (q NULL: traced at once) for a second; each is added to its sum in the order
+ * the rays came, so every sum has the bits of a one-by-one trace. */
 static void add_ray(const render_job *job, const dp_ray *occ, uint64_t key, float *acc, ray_queue *q,
                     dp_trace_stats *ts)
 {
     const dp_scene *sc = job->s;
     if (job->plan.prefiltered) {
         *acc += dp_trace_transmittance_pf(&sc->bvh, &sc->pf, &job->traverse, occ, key, ts);
+        return;
+    }
+    if (!q) {
+        *acc += dp_trace_transmittance(&sc->bvh, occ, ts);
         return;
     }
     if (!q->acc) {
@@ -379,7 +390,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
     const int halves = p->estimate_error && nrays >= 2;
     uint32_t pattern_b = halves ? dp_rng_u32(&lr) : 0; /* drawn last: the other streams stay as they were */
     float sum = 0.0f, half[2] = {0.0f, 0.0f};
-    ray_queue q = {.acc = NULL};
+    ray_queue q = {.acc = NULL}, *qp = halves ? NULL : &q; /* halves: one by one (ray_queue) */
     dp_ray occ;
     occ.skip = hit.tri;
     occ.cone.width0 = w0;
@@ -396,7 +407,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             occ.d = v3_add(v3_add(v3_mul(t, l.x), v3_mul(b, l.y)), v3_mul(n, l.z));
             occ.o = dp_offset_origin(x, xerr, n, occ.d);
             occ.tmax = p->ao_distance;
-            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, &q, ts);
+            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, qp, ts);
         }
     } else {
         const dp_light *l = &sc->lights[p->light];
@@ -418,7 +429,7 @@ static float shade_sample(const render_job *job, int px, int py, int s, dp_rende
             }
             occ.d = dir;
             occ.tmax = dist;
-            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, &q, ts);
+            add_ray(job, &occ, key + (uint64_t)k, halves ? half + (k & 1) : &sum, qp, ts);
         }
     }
     flush_rays(job, &q, ts);
