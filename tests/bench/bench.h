@@ -119,11 +119,14 @@ int bh_embree_available(void);
 const char *bh_embree_version(void);
 
 /* Builds an Embree scene over bvh->tris in their order (primID == our triangle
- * index, so a ray's `skip` means the same triangle) with `threads` threads.
- * Returns NULL with why filled if Embree is unavailable or fails. Fills the
- * commit (BVH build) seconds and the bytes Embree allocated (buffers and BVH). */
-bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, size_t *bytes, char *why,
-                         size_t whylen);
+ * index, so a ray's `skip` means the same triangle) with `threads` threads;
+ * robust: with RTC_SCENE_FLAG_ROBUST, Embree's own exactness mode (its
+ * conservative box test and watertight triangle test, as ours are), else its
+ * default. Returns NULL with why filled if Embree is unavailable or fails.
+ * Fills the commit (BVH build) seconds and the bytes Embree allocated
+ * (buffers and BVH). */
+bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, int robust, double *build_seconds, size_t *bytes,
+                         char *why, size_t whylen);
 
 /* Fills *tr with Embree's tracer: rtcIntersect1 for camera rays; rtcOccluded1
  * with a filter that multiplies transmittance and rejects every hit, counting

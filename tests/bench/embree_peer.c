@@ -263,8 +263,8 @@ int bh_embree_available(void) { return 1; }
 
 const char *bh_embree_version(void) { return RTC_VERSION_STRING; }
 
-bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, size_t *bytes, char *why,
-                         size_t whylen)
+bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, int robust, double *build_seconds, size_t *bytes,
+                         char *why, size_t whylen)
 {
     bh_embree *e = calloc(1, sizeof *e);
     if (!e) {
@@ -326,6 +326,8 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, 
     }
     rtcCommitGeometry(g);
     e->scene = rtcNewScene(e->dev);
+    if (robust) /* "avoid optimizations that reduce arithmetic accuracy": its conservative box and triangle tests */
+        rtcSetSceneFlags(e->scene, RTC_SCENE_FLAG_ROBUST);
     rtcAttachGeometry(e->scene, g);
     rtcReleaseGeometry(g);
     double t0 = dp_now_seconds();
@@ -381,10 +383,10 @@ int bh_embree_available(void) { return 0; }
 
 const char *bh_embree_version(void) { return "unavailable"; }
 
-bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, double *build_seconds, size_t *bytes, char *why,
-                         size_t whylen)
+bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, int robust, double *build_seconds, size_t *bytes,
+                         char *why, size_t whylen)
 {
-    (void)bvh, (void)threads, (void)build_seconds, (void)bytes;
+    (void)bvh, (void)threads, (void)robust, (void)build_seconds, (void)bytes;
     snprintf(why, whylen, "built without Embree (install libembree-dev and rebuild)");
     return NULL;
 }

@@ -278,11 +278,14 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
                "rejects hits, counting a triangle once per ray. Rays = camera + occlusion rays. Ours traces a "
                "camera sample's occlusion rays two at a time, as `dp_render` does; Embree one at a time "
                "(rtcOccluded1) and in packets of 4 and 8 (rtcOccluded4/8), its best of the three being the "
-               "figure.\n\n"
+               "figure. The robust columns time the same three queries on a second Embree scene built with "
+               "RTC_SCENE_FLAG_ROBUST, Embree's own mode for the exactness ours always keeps (a conservative "
+               "box test and a watertight triangle test; its default mode is neither).\n\n"
                "| scene | triangles | BVH build s: ours / Embree | resident bytes per triangle: ours (BVH + "
                "triangles) / Embree | rays per CPU-second: ours / Embree 1 / 4 / 8 | ours / Embree's best | ours "
-               "/ Embree 1 | RMSE(Embree - ours) | noise level | duplicate hits |\n"
-               "|---|---|---|---|---|---|---|---|---|---|\n");
+               "/ Embree 1 | Embree robust 1 / 4 / 8 | ours / robust best | RMSE(Embree - ours) | noise level | "
+               "duplicate hits |\n"
+               "|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     const cJSON *o;
     cJSON_ArrayForEach(o, arr)
     {
@@ -314,6 +317,14 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
         fprintf(f, " | ");
         rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second"));
         fprintf(f, " | ");
+        rp_num_print(f, rp_num(o, "embree_robust1_rays_per_cpu_second"));
+        fprintf(f, " / ");
+        rp_num_print(f, rp_num(o, "embree_robust4_rays_per_cpu_second"));
+        fprintf(f, " / ");
+        rp_num_print(f, rp_num(o, "embree_robust8_rays_per_cpu_second"));
+        fprintf(f, " | ");
+        rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_robust_best_rays_per_cpu_second"));
+        fprintf(f, " | ");
         rp_num_print(f, rp_num(o, "rmse_embree_vs_ours"));
         fprintf(f, " | ");
         rp_num_print(f, rp_num(o, "rmse_noise_level"));
@@ -325,7 +336,15 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
         rp_num_print(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree"));
         fprintf(f, " in rays per CPU-second (Embree's best query; ");
         rp_num_print(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree1"));
-        fprintf(f, " against rtcOccluded1); BVH build seconds ours / Embree = ");
+        fprintf(f, " against rtcOccluded1)");
+        if (isfinite(rp_num(ps, "rays_per_cpu_second_ours_over_embree_robust"))) {
+            fprintf(f, "; against Embree's robust mode ");
+            rp_num_print(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree_robust"));
+            fprintf(f, " (its best query; ");
+            rp_num_print(f, rp_num(ps, "rays_per_cpu_second_ours_over_embree_robust1"));
+            fprintf(f, " against its rtcOccluded1, over %.0f scenes)", rp_num(ps, "robust_scenes"));
+        }
+        fprintf(f, "; BVH build seconds ours / Embree = ");
         rp_num_print(f, rp_num(ps, "build_seconds_ours_over_embree"));
         fprintf(f, ".\n");
     }

@@ -235,19 +235,27 @@ double peer_embree_best(const cJSON *peer)
 
 static void peer_summary(const cJSON *arr, cJSON *derived)
 {
-    double lr = 0, lr1 = 0, lb = 0;
-    int n = 0, nb = 0;
+    double lr = 0, lr1 = 0, lb = 0, lrr = 0, lrr1 = 0;
+    int n = 0, nb = 0, nr = 0;
     const cJSON *o;
     cJSON_ArrayForEach(o, arr)
     {
         if (strcmp(rp_str(o, "kind"), "peer"))
             continue;
-        double r = rp_num(o, "ours_rays_per_cpu_second") / peer_embree_best(o),
-               r1 = rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second");
+        const double ours = rp_num(o, "ours_rays_per_cpu_second");
+        double r = ours / peer_embree_best(o), r1 = ours / rp_num(o, "embree_rays_per_cpu_second");
         if (isfinite(r) && r > 0 && isfinite(r1) && r1 > 0) {
             lr += log(r);
             lr1 += log(r1);
             n++;
+        }
+        /* against Embree's robust mode, where the run measured it */
+        double rr = ours / rp_num(o, "embree_robust_best_rays_per_cpu_second"),
+               rr1 = ours / rp_num(o, "embree_robust1_rays_per_cpu_second");
+        if (isfinite(rr) && rr > 0 && isfinite(rr1) && rr1 > 0) {
+            lrr += log(rr);
+            lrr1 += log(rr1);
+            nr++;
         }
         const char *sn = rp_str(o, "scene");
         double b = rp_num(rp_find(arr, "scene", sn, NULL), "build_seconds") /
@@ -263,6 +271,11 @@ static void peer_summary(const cJSON *arr, cJSON *derived)
     cJSON_AddNumberToObject(r, "scenes", n);
     cJSON_AddNumberToObject(r, "rays_per_cpu_second_ours_over_embree", exp(lr / n));
     cJSON_AddNumberToObject(r, "rays_per_cpu_second_ours_over_embree1", exp(lr1 / n));
+    if (nr) {
+        cJSON_AddNumberToObject(r, "robust_scenes", nr);
+        cJSON_AddNumberToObject(r, "rays_per_cpu_second_ours_over_embree_robust", exp(lrr / nr));
+        cJSON_AddNumberToObject(r, "rays_per_cpu_second_ours_over_embree_robust1", exp(lrr1 / nr));
+    }
     if (nb)
         cJSON_AddNumberToObject(r, "build_seconds_ours_over_embree", exp(lb / nb));
 }

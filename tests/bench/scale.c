@@ -178,7 +178,7 @@ static int one_size(const scale_args *a, int leaves, FILE *out)
     size_t ebytes = 0, rss2 = rss1;
     if (a->embree && bh_embree_available()) {
         char why[256];
-        emb = bh_embree_new(&s->bvh, a->threads, &ebuild, &ebytes, why, sizeof why);
+        emb = bh_embree_new(&s->bvh, a->threads, 0, &ebuild, &ebytes, why, sizeof why);
         if (!emb)
             fprintf(stderr, "scale: Embree skipped: %s\n", why);
         rss2 = bh_rss_bytes();

@@ -278,7 +278,7 @@ static int setup_variants(dp_scene *s, const sweep_args *a, variant *v, bh_embre
             char why[256];
             double secs = 0;
             size_t bytes = 0;
-            *emb = bh_embree_new(&s->bvh, a->threads, &secs, &bytes, why, sizeof why);
+            *emb = bh_embree_new(&s->bvh, a->threads, 0, &secs, &bytes, why, sizeof why);
             fprintf(out, "{\"kind\":\"embree_build\",\"scene\":");
             bh_json_str(out, a->name);
             if (!*emb) {
@@ -443,15 +443,52 @@ done:
     return rc;
 }
 
+/* Embree's queries on the same rays as ours (rtcOccluded1, 4, 8; from query
+ * `first` on): rays per CPU-second and the RMSE of each image against ours
+ * (img: scratch). */
+typedef struct peer_queries {
+    double cpu[3], rps[3], rmse[3];
+} peer_queries;
+
+static const char *const peer_query_name[3] = {"rtcOccluded1", "rtcOccluded4", "rtcOccluded8"};
+
+/* Returns 0, or -1 with err filled. */
+static int peer_queries_run(dp_scene *s, const dp_render_params *p, uint64_t seed, bh_embree *e, int first,
+                            const float *ours, float *img, size_t n, peer_queries *q, dp_error *err)
+{
+    for (int k = first; k < 3; k++) {
+        bh_tracer t;
+        bh_stats st;
+        if (k == 0)
+            bh_embree_tracer(e, &t);
+        else
+            bh_embree_packet_tracer(e, k == 1 ? 4 : 8, &t);
+        if (bh_render(s, p, seed, &t, img, &st, err) != DP_OK)
+            return -1;
+        q->cpu[k] = st.cpu_seconds;
+        q->rps[k] = (double)(st.camera_rays + st.occlusion_rays) / st.cpu_seconds;
+        q->rmse[k] = bh_compare(img, ours, n).rmse;
+    }
+    return 0;
+}
+
+/* The fastest of the three queries. */
+static int peer_best(const peer_queries *q)
+{
+    return q->rps[0] >= q->rps[1] && q->rps[0] >= q->rps[2] ? 0 : q->rps[1] >= q->rps[2] ? 1 : 2;
+}
+
 /* Peer check at a->peer_rays: Embree's image against ours with the same rays, and
  * ours with independent light samples (the noise level); Embree's packet
- * queries (4 and 8 rays) timed as well, its best being the peer's speed;
- * writes a "peer" record. */
+ * queries (4 and 8 rays) timed as well, its best being the peer's speed; and
+ * the same three in Embree's robust mode (RTC_SCENE_FLAG_ROBUST, a scene of
+ * its own: the exactness ours keeps). Writes a "peer" record. */
 static void peer_check(dp_scene *s, const sweep_args *a, bh_embree *emb, const float *ref, FILE *out)
 {
     size_t n = (size_t)a->width * (size_t)a->height;
     float *ours = malloc(n * sizeof *ours), *ours2 = malloc(n * sizeof *ours2), *em = malloc(n * sizeof *em);
     float *pk = malloc(n * sizeof *pk);
+    bh_embree *rob = NULL;
     if (!ours || !ours2 || !em || !pk)
         goto done;
     dp_render_params p;
@@ -466,22 +503,23 @@ static void peer_check(dp_scene *s, const sweep_args *a, bh_embree *emb, const f
         bh_render(s, &p, a->seed, &te, em, &se, &err) != DP_OK ||
         bh_render(s, &p, a->seed + 7777, &to, ours2, &so2, &err) != DP_OK)
         goto done;
-    /* Embree's packet queries on the same rays: its best is the peer's figure */
-    bh_stats sp[2];
-    double rp[2];
-    bh_diff dp[2];
-    for (int k = 0; k < 2; k++) {
-        bh_tracer tp;
-        bh_embree_packet_tracer(emb, k ? 8 : 4, &tp);
-        if (bh_render(s, &p, a->seed, &tp, pk, &sp[k], &err) != DP_OK)
-            goto done;
-        dp[k] = bh_compare(pk, ours, n);
-        rp[k] = (double)(sp[k].camera_rays + sp[k].occlusion_rays) / sp[k].cpu_seconds;
-    }
     bh_diff de = bh_compare(em, ours, n), dn = bh_compare(ours2, ours, n);
     bh_diff dre = bh_compare(em, ref, n), dro = bh_compare(ours, ref, n);
     double ro = (double)(so.camera_rays + so.occlusion_rays) / so.cpu_seconds;
     double re = (double)(se.camera_rays + se.occlusion_rays) / se.cpu_seconds;
+    /* Embree's packet queries on the same rays: its best is the peer's figure */
+    peer_queries qd = {{se.cpu_seconds}, {re}, {de.rmse}}, qr;
+    if (peer_queries_run(s, &p, a->seed, emb, 1, ours, pk, n, &qd, &err) != 0)
+        goto done;
+    char why[256];
+    double rob_build = 0;
+    size_t rob_bytes = 0;
+    rob = bh_embree_new(&s->bvh, a->threads, 1, &rob_build, &rob_bytes, why, sizeof why);
+    if (!rob)
+        fprintf(stderr, "sweep: Embree's robust mode skipped: %s\n", why);
+    else if (peer_queries_run(s, &p, a->seed, rob, 0, ours, pk, n, &qr, &err) != 0)
+        goto done;
+    const int bd = peer_best(&qd), br = rob ? peer_best(&qr) : 0;
     fprintf(out, "{\"kind\":\"peer\",\"scene\":");
     bh_json_str(out, a->name);
     fprintf(out, ",\"rays\":%d,\"rmse_embree_vs_ours\":%.6g,\"max_embree_vs_ours\":%.6g,\"rmse_noise_level\":%.6g,"
@@ -491,14 +529,21 @@ static void peer_check(dp_scene *s, const sweep_args *a, bh_embree *emb, const f
                  "\"camera_rays\":%llu,\"occlusion_rays\":%llu,\"embree_duplicate_hits\":%llu,"
                  "\"embree4_cpu_seconds\":%.6f,\"embree4_rays_per_cpu_second\":%.1f,\"rmse_embree4_vs_ours\":%.6g,"
                  "\"embree8_cpu_seconds\":%.6f,\"embree8_rays_per_cpu_second\":%.1f,\"rmse_embree8_vs_ours\":%.6g,"
-                 "\"embree_best_rays_per_cpu_second\":%.1f,\"embree_best\":\"%s\"}\n",
+                 "\"embree_best_rays_per_cpu_second\":%.1f,\"embree_best\":\"%s\"",
             a->peer_rays, de.rmse, de.max, dn.rmse, dre.rmse, dro.rmse, so.cpu_seconds, so2.cpu_seconds, se.cpu_seconds,
             so.seconds, se.seconds, ro, re,
             (unsigned long long)so.camera_rays, (unsigned long long)so.occlusion_rays,
-            (unsigned long long)bh_embree_duplicates(emb), sp[0].cpu_seconds, rp[0], dp[0].rmse, sp[1].cpu_seconds,
-            rp[1], dp[1].rmse, fmax(re, fmax(rp[0], rp[1])),
-            re >= rp[0] && re >= rp[1] ? "rtcOccluded1" : rp[0] >= rp[1] ? "rtcOccluded4" : "rtcOccluded8");
+            (unsigned long long)bh_embree_duplicates(emb), qd.cpu[1], qd.rps[1], qd.rmse[1], qd.cpu[2], qd.rps[2],
+            qd.rmse[2], qd.rps[bd], peer_query_name[bd]);
+    if (rob)
+        fprintf(out, ",\"embree_robust_build_seconds\":%.6f,\"embree_robust_bytes\":%zu,"
+                     "\"embree_robust1_rays_per_cpu_second\":%.1f,\"embree_robust4_rays_per_cpu_second\":%.1f,"
+                     "\"embree_robust8_rays_per_cpu_second\":%.1f,\"embree_robust_best_rays_per_cpu_second\":%.1f,"
+                     "\"embree_robust_best\":\"%s\",\"rmse_embree_robust_vs_ours\":%.6g",
+                rob_build, rob_bytes, qr.rps[0], qr.rps[1], qr.rps[2], qr.rps[br], peer_query_name[br], qr.rmse[0]);
+    fprintf(out, "}\n");
 done:
+    bh_embree_free(rob);
     free(ours);
     free(ours2);
     free(em);
