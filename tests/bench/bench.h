@@ -120,9 +120,9 @@ const char *bh_embree_version(void);
 
 /* Builds an Embree scene over bvh->tris in their order (primID == our triangle
  * index, so a ray's `skip` means the same triangle) with `threads` threads;
- * robust: with RTC_SCENE_FLAG_ROBUST, Embree's own exactness mode (its
- * conservative box test and watertight triangle test, as ours are), else its
- * default. Returns NULL with why filled if Embree is unavailable or fails.
+ * robust: with RTC_SCENE_FLAG_ROBUST (robust traversal, no optimizations that
+ * reduce arithmetic accuracy: the nearest Embree comes to the exactness ours
+ * keeps), else its default. Returns NULL with why filled if Embree is unavailable or fails.
  * Fills the commit (BVH build) seconds and the bytes Embree allocated
  * (buffers and BVH). */
 bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, int robust, double *build_seconds, size_t *bytes,

@@ -326,7 +326,7 @@ bh_embree *bh_embree_new(const dp_bvh *bvh, int threads, int robust, double *bui
     }
     rtcCommitGeometry(g);
     e->scene = rtcNewScene(e->dev);
-    if (robust) /* "avoid optimizations that reduce arithmetic accuracy": its conservative box and triangle tests */
+    if (robust) /* robust traversal, "avoids optimizations that reduce arithmetic accuracy" */
         rtcSetSceneFlags(e->scene, RTC_SCENE_FLAG_ROBUST);
     rtcAttachGeometry(e->scene, g);
     rtcReleaseGeometry(g);
