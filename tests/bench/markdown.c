@@ -270,6 +270,16 @@ static void reference_table(FILE *f, const cJSON *arr)
     fprintf(f, "\n");
 }
 
+/* Fields keys[0..n) of o, joined by " / " ("-" for one that is missing). */
+static void joined_print(FILE *f, const cJSON *o, const char *const *keys, int n)
+{
+    for (int k = 0; k < n; k++) {
+        if (k)
+            fprintf(f, " / ");
+        rp_num_print(f, rp_num(o, keys[k]));
+    }
+}
+
 /* Embree against ours in ordinary mode: build, bytes, rays per CPU-second, agreement. */
 static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
 {
@@ -305,23 +315,17 @@ static void peer_table(FILE *f, const cJSON *arr, const cJSON *derived)
         fprintf(f, " / ");
         rp_num_print(f, rp_num(eb, "bytes") / tris);
         fprintf(f, " | ");
-        rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second"));
-        fprintf(f, " / ");
-        rp_num_print(f, rp_num(o, "embree_rays_per_cpu_second"));
-        fprintf(f, " / ");
-        rp_num_print(f, rp_num(o, "embree4_rays_per_cpu_second"));
-        fprintf(f, " / ");
-        rp_num_print(f, rp_num(o, "embree8_rays_per_cpu_second"));
+        static const char *const rays[] = {"ours_rays_per_cpu_second", "embree_rays_per_cpu_second",
+                                           "embree4_rays_per_cpu_second", "embree8_rays_per_cpu_second"};
+        static const char *const robust[] = {"embree_robust1_rays_per_cpu_second", "embree_robust4_rays_per_cpu_second",
+                                             "embree_robust8_rays_per_cpu_second"};
+        joined_print(f, o, rays, 4);
         fprintf(f, " | ");
         rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second") / peer_embree_best(o));
         fprintf(f, " | ");
         rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_rays_per_cpu_second"));
         fprintf(f, " | ");
-        rp_num_print(f, rp_num(o, "embree_robust1_rays_per_cpu_second"));
-        fprintf(f, " / ");
-        rp_num_print(f, rp_num(o, "embree_robust4_rays_per_cpu_second"));
-        fprintf(f, " / ");
-        rp_num_print(f, rp_num(o, "embree_robust8_rays_per_cpu_second"));
+        joined_print(f, o, robust, 3);
         fprintf(f, " | ");
         rp_num_print(f, rp_num(o, "ours_rays_per_cpu_second") / rp_num(o, "embree_robust_best_rays_per_cpu_second"));
         fprintf(f, " | ");
