@@ -482,7 +482,8 @@ static int peer_best(const peer_queries *q)
  * ours with independent light samples (the noise level); Embree's packet
  * queries (4 and 8 rays) timed as well, its best being the peer's speed; and
  * the same three in Embree's robust mode (RTC_SCENE_FLAG_ROBUST, a scene of
- * its own: the exactness ours keeps). Writes a "peer" record. */
+ * its own: the nearest Embree comes to the exactness ours keeps). Writes a
+ * "peer" record. */
 static void peer_check(dp_scene *s, const sweep_args *a, bh_embree *emb, const float *ref, FILE *out)
 {
     size_t n = (size_t)a->width * (size_t)a->height;
