@@ -127,14 +127,14 @@ TEST(estimated_rmse_agrees_with_true_noise_hairball)
     check_estimate("hair", DP_SHADOW);
 }
 
-/* CPU seconds of a fixed render of the frame (ordinary, 16 rays): the
- * machine's speed at that moment. */
-static double probe_cpu(const dp_scene *s, const dp_render_params *p)
+/* For qsort: doubles in increasing order. */
+static int by_value(const void *a, const void *b)
 {
-    dp_render_stats st;
-    free(render_halves(s, p, DP_MODE_ORDINARY, 16, &st));
-    return st.cpu_seconds;
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
 }
+
+#define BUDGET_TRIES 5
 
 /* The planner's renders for targets E (and a budget T): the image's true error
  * within [0.7, 1.3] E; pilot and render CPU seconds within 30% of T. */
@@ -171,34 +171,34 @@ static void check_targets(const char *scene, int effect, const double *targets, 
             px = h_render(s, &r.params, &st);
         } else {
             /* The plan prices rays by the pilot's CPU seconds, and the render
-             * spends them seconds later: on a shared machine the speed can
-             * change in between (neighbours, caches, frequency; a CI run once
-             * saw the same render 1.6x slower than its pilot). So a try counts
-             * only where a fixed probe render takes the same CPU time, within
-             * 15%, before the pilot and after the render. The pilot's own few
-             * hundredths of a second can still catch a burst (once, here, a
-             * steady try spent 1.5x its plan and the next ones met it): the
-             * budget fails where two steady tries miss it, before one meets
-             * it; up to five tries. */
-            int steady = 0, missed = 0, met = 0;
-            for (int k = 0; k < 5 && !met && missed < 2; k++) {
-                double before = probe_cpu(s, &p);
+             * spends them seconds later: on a shared machine the speed moves in
+             * between (neighbours, caches, frequency). CI runs saw one try's
+             * render 1.6x slower than its pilot, and the speed swing 0.14 <->
+             * 0.22 s on a fixed render every second or two, so that no probe
+             * before the pilot and after the render told a steady try from one
+             * that was not. So the budget is judged by the median over five
+             * plans and renders: a swing moves a try, not the median, unless it
+             * moves three of the five the same way. */
+            double ratio[BUDGET_TRIES], pilot_share[BUDGET_TRIES];
+            for (int k = 0; k < BUDGET_TRIES; k++) {
                 r = asked;
                 CHECK_MSG(api_render_plan_goal(s, &r, 0, &err) == DP_OK, "%s: %s", err.field, err.message);
                 free(px);
                 px = h_render(s, &r.params, &st);
-                double after = probe_cpu(s, &p), drift = after / before;
-                const int still = drift <= 1.15 && drift >= 1.0 / 1.15;
                 const double spent = st.cpu_seconds + r.autoplan.pilot_cpu_s;
-                steady += still;
-                met = still && fabs(spent / budget_s - 1.0) <= 0.3;
-                missed += still && !met;
-                printf("    %s budget: spent %.4f s of %.3f s (plan %.4f s); probe %.4f s before, %.4f s after%s\n",
-                       scene, spent, budget_s, r.autoplan.predicted_cpu_s + r.autoplan.pilot_cpu_s, before, after,
-                       still ? (met ? "" : ": missed") : ": the machine's speed moved, once more");
+                ratio[k] = spent / budget_s;
+                pilot_share[k] = r.autoplan.pilot_cpu_s / budget_s;
+                printf("    %s budget: spent %.4f s of %.3f s (%.2fx; plan %.4f s, pilot %.4f s) at %d rays\n", scene,
+                       spent, budget_s, ratio[k], r.autoplan.predicted_cpu_s + r.autoplan.pilot_cpu_s,
+                       r.autoplan.pilot_cpu_s, r.autoplan.rays);
             }
-            CHECK_MSG(steady, "%s: the machine's speed moved by over 15%% around each of five tries", scene);
-            CHECK_MSG(met, "%s: %d steady tries missed the budget by over 30%%", scene, missed);
+            qsort(ratio, BUDGET_TRIES, sizeof ratio[0], by_value);
+            qsort(pilot_share, BUDGET_TRIES, sizeof pilot_share[0], by_value);
+            const double med = ratio[BUDGET_TRIES / 2], pilot_med = pilot_share[BUDGET_TRIES / 2];
+            CHECK_MSG(fabs(med - 1.0) <= 0.3, "%s: the median of %d tries spent %.2fx the budget of %.3f s (tries "
+                      "%.2f to %.2f)", scene, BUDGET_TRIES, med, budget_s, ratio[0], ratio[BUDGET_TRIES - 1]);
+            CHECK_MSG(pilot_med <= 0.1, "%s: the median pilot took %.0f%% of %.3f s, over 10%%", scene,
+                      100.0 * pilot_med, budget_s);
         }
         double tru = true_rmse(px, ref, rn2), est = dp_render_estimated_rmse(&st);
         free(px);
@@ -209,9 +209,6 @@ static void check_targets(const char *scene, int effect, const double *targets, 
         if (i < nt) {
             CHECK_MSG(tru >= 0.7 * targets[i] && tru <= 1.3 * targets[i], "%s: target %.4f gave %.5f (%s at %d rays)",
                       scene, targets[i], tru, ap->mode == DP_MODE_ORDINARY ? "ordinary" : "prefiltered", ap->rays);
-        } else {
-            CHECK_MSG(ap->pilot_cpu_s <= 0.1 * budget_s, "%s: pilot %.4f s is over 10%% of %.3f s", scene,
-                      ap->pilot_cpu_s, budget_s);
         }
     }
     free(ref);
