@@ -422,15 +422,22 @@ dp_status dp_pilot_run(const dp_scene *s, const dp_render_params *req, const dp_
         }
         dp_pilot_design(pl, p, goal, &sc, &ref_rays, &npf, &want);
         units = (1.0 + ORD_RAYS_LOW) + (1.0 + ORD_RAYS) + (ref_rays > ORD_RAYS ? 1.0 + ref_rays : 0.0);
+        double pf_units = 0.0;
         for (int i = 0; i < npf; i++)
-            units += 1.0 + PF_RAYS[i];
+            pf_units += 1.0 + PF_RAYS[i];
+        /* CPU per pilot pixel: each mode's points at its own scout's price (a
+         * prefiltered ray costs 1.1-1.3x an ordinary one on bush-small, 1.5x on
+         * the hairball: at ordinary's price a budgeted pilot took 6.5% of the
+         * budget in a sanitized build, not its 6%). */
+        const double px_cpu = sc.co * units + (sc.cp > 0.0 ? sc.cp : sc.co) * pf_units;
+        units += pf_units;
         if (max_rays > 0) /* what is left of the limit after the scout (both modes: at most twice its ordinary) */
             allowed = fmax(DP_PILOT_TILE * DP_PILOT_TILE, ((double)max_rays - 2.0 * (double)(cal.camera_rays +
                            cal.occlusion_rays)) / (units * p->spp));
         if (goal->kind == DP_GOAL_TIME_BUDGET) {
-            double per_ray = sc.co, left = DP_PILOT_BUDGET_SHARE * goal->budget_cpu_s - pl->cpu_seconds;
-            if (per_ray > 0.0)
-                allowed = fmin(allowed, fmax(0.0, left) / (per_ray * units));
+            double left = DP_PILOT_BUDGET_SHARE * goal->budget_cpu_s - pl->cpu_seconds;
+            if (px_cpu > 0.0)
+                allowed = fmin(allowed, fmax(0.0, left) / px_cpu);
         }
     }
     double scout_s = pl->cpu_seconds;
