@@ -6,7 +6,11 @@
  * The OpenImageIO module is loaded once before the forks (each child would
  * otherwise load it again: 0.45 s a test that touches an image); a TEST_FRESH
  * test runs in the runner executed anew ($DAPPLE_TEST_FRESH names it), which
- * loads nothing first. */
+ * loads nothing first. A test that runs past $DAPPLE_TEST_TIMEOUT seconds
+ * (default 600; the slowest takes about 20 s in a sanitized build) is killed
+ * with its own children and fails: a hang must not hold the run. */
+#include <errno.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -63,6 +67,37 @@ void t_cleanup(t_fn fn)
 }
 
 
+/* Waits for child pid (SIGCHLD blocked by the caller) at most limit_s
+ * seconds; past that kills its process group. Its wait status; *timed_out. */
+static int wait_child(pid_t pid, double limit_s, const sigset_t *chld, int *timed_out)
+{
+    struct timespec t0, now;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    *timed_out = 0;
+    for (;;) {
+        int status = 0;
+        pid_t w = waitpid(pid, &status, WNOHANG);
+        if (w == pid)
+            return status;
+        if (w < 0 && errno != EINTR)
+            return -1;
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        double left = limit_s - ((double)(now.tv_sec - t0.tv_sec) + (double)(now.tv_nsec - t0.tv_nsec) * 1e-9);
+        if (left <= 0.0) {
+            *timed_out = 1;
+            kill(-pid, SIGKILL);
+            kill(pid, SIGKILL);
+            while (waitpid(pid, &status, 0) < 0 && errno == EINTR)
+                ;
+            return status;
+        }
+        /* A SIGCHLD (this child's, or a grandchild's reparented: none here)
+         * wakes the wait; a second at most between looks at the clock. */
+        struct timespec ts = {.tv_sec = left < 1.0 ? 0 : 1, .tv_nsec = left < 1.0 ? (long)(left * 1e9) : 0};
+        (void)sigtimedwait(chld, NULL, &ts);
+    }
+}
+
 /* Runs test i in this process; its exit status. */
 static int run_here(int i)
 {
@@ -101,6 +136,11 @@ int main(int argc, char **argv)
         filter = NULL;
     int passed = 0, failed = 0, matched = 0;
     setvbuf(stdout, NULL, _IOLBF, 0);
+    const char *lim = getenv("DAPPLE_TEST_TIMEOUT");
+    const double limit_s = lim && atof(lim) > 0.0 ? atof(lim) : 600.0;
+    sigset_t chld, old_mask;
+    sigemptyset(&chld);
+    sigaddset(&chld, SIGCHLD);
     (void)dp_image_preload(); /* a failure shows in the tests that need it */
     if (nlost) {
         printf("FAIL registry: %d tests past MAX_TESTS (%d) were not registered\n", nlost, MAX_TESTS);
@@ -114,8 +154,12 @@ int main(int argc, char **argv)
         clock_gettime(CLOCK_MONOTONIC, &t0);
         fflush(stdout);
         fflush(stderr);
+        sigprocmask(SIG_BLOCK, &chld, &old_mask);
         pid_t pid = fork();
+        const int fork_errno = errno;
         if (pid == 0) {
+            sigprocmask(SIG_SETMASK, &old_mask, NULL);
+            setpgid(0, 0); /* its own group: a timeout kills what it started too */
             if (tests[i].fresh) {
                 setenv("DAPPLE_TEST_FRESH", tests[i].name, 1);
                 execv("/proc/self/exe", argv);
@@ -124,8 +168,8 @@ int main(int argc, char **argv)
             }
             _exit(run_here(i));
         }
-        int status = 0;
-        waitpid(pid, &status, 0);
+        int timed_out = 0, status = pid < 0 ? -1 : wait_child(pid, limit_s, &chld, &timed_out);
+        sigprocmask(SIG_SETMASK, &old_mask, NULL);
         clock_gettime(CLOCK_MONOTONIC, &t1);
         double ms = (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-6;
         int ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
@@ -134,7 +178,11 @@ int main(int argc, char **argv)
             printf("ok   %-60s %8.1f ms\n", tests[i].name, ms);
         } else {
             failed++;
-            if (WIFSIGNALED(status))
+            if (timed_out)
+                printf("FAIL %-60s (timed out after %.0f s)\n", tests[i].name, limit_s);
+            else if (pid < 0)
+                printf("FAIL %-60s (fork: %s)\n", tests[i].name, strerror(fork_errno));
+            else if (WIFSIGNALED(status))
                 printf("FAIL %-60s (signal %d)\n", tests[i].name, WTERMSIG(status));
             else
                 printf("FAIL %-60s\n", tests[i].name);
