@@ -71,11 +71,13 @@ check mesh_symlink_to_a_device_is_refused is_error 400 bad_request 'geometry\[0\
 
 # 5. The budget bounds the load, not only its result: 16M leaves (32M triangles,
 # gigabytes) are refused at the budget's room within seconds and little memory.
-t0=$SECONDS
+t0=$(date +%s%3N)
 post_json "$U/v1/scenes?wait=1" '{"name":"huge","geometry":[{"procedural":"tree","leaves":16000000}]}' --max-time 60
+t1=$(date +%s%3N)
+echo "# the 32M-triangle scene refused in $((t1 - t0)) ms"
 check scene_over_budget_is_refused_while_loading is_error 413 too_large
 check budget_refusal_says_how_many_triangles_fit grep -q 'has room for [0-9]* triangles' "$BODY"
-check budget_refusal_is_prompt [ $((SECONDS - t0)) -le 2 ]
+check budget_refusal_is_prompt [ $((t1 - t0)) -lt 3000 ]
 hwm=$(awk '/VmHWM/ {print $2}' "/proc/$S_PID/status")
 check budget_refusal_allocated_little [ "${hwm:-999999}" -lt 400000 ]
 

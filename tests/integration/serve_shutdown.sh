@@ -4,6 +4,21 @@
 # with a short --drain-seconds a long render is cancelled (503) instead.
 . "$(dirname "$0")/lib.sh"
 
+# jobs_at URL N: waits (5 s at most) until the server holds N jobs, queued or
+# running: the requests sent in the background have arrived, so a signal
+# cannot beat them to the listening socket.
+jobs_at() {
+    local i body q r
+    for i in $(seq 1 100); do
+        body=$(curl -s --max-time 2 "$1/healthz")
+        q=$(printf '%s' "$body" | grep -o '"jobs_queued":[0-9]*' | cut -d: -f2)
+        r=$(printf '%s' "$body" | grep -o '"jobs_running":[0-9]*' | cut -d: -f2)
+        [ $((${q:-0} + ${r:-0})) -ge "$2" ] && return 0
+        sleep 0.05
+    done
+    return 1
+}
+
 start_server S --no-default-scene --workers 2 --drain-seconds 20 || exit 1
 U=$S_URL
 post_json "$U/v1/scenes?wait=1" "$SCENE_SMALL"
@@ -11,11 +26,15 @@ check setup_scene_ready [ "$CODE" = 201 ]
 curl -s -o "$T_TMP/r.png" -w '%{http_code}' --max-time 60 -H 'Content-Type: application/json' \
     --data-binary '{"scene":"small","width":256,"height":256,"spp":4,"rays":32}' "$U/v1/renders" >"$T_TMP/r.code" &
 BG=$!
-sleep 0.3
+check render_in_flight_before_the_signal jobs_at "$U" 1
 kill -TERM "$S_PID"
-sleep 0.1
-curl -s -o /dev/null --max-time 2 "$U/healthz"
-check new_connections_refused_while_draining [ $? = 7 ]
+# The listener closes at once: within a second, a connection is refused (curl's 7).
+for i in $(seq 1 20); do
+    sleep 0.05
+    rc=0; curl -s -o /dev/null --max-time 2 "$U/healthz" || rc=$?
+    [ "$rc" = 7 ] && break
+done
+check new_connections_refused_while_draining [ "$rc" = 7 ]
 wait "$BG"
 check render_in_flight_finishes_200 bash -c "[ \$(cat $T_TMP/r.code) = 200 ] && head -c 4 $T_TMP/r.png | grep -q PNG"
 rc=0; wait "$S_PID" || rc=$?
@@ -30,7 +49,7 @@ J=$(jget job)
 curl -s -o "$T_TMP/l.json" -w '%{http_code}' --max-time 60 -H 'Content-Type: application/json' \
     --data-binary '{"scene":"small","width":1024,"height":1024,"spp":16,"rays":32}' "$U/v1/renders" >"$T_TMP/l.code" &
 BG=$!
-sleep 0.3
+check both_renders_in_before_the_signal jobs_at "$U" 2
 t0=$(date +%s%3N)
 kill -TERM "$D_PID"
 rc=0; wait "$D_PID" || rc=$?
