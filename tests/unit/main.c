@@ -91,8 +91,8 @@ static int wait_child(pid_t pid, double limit_s, const sigset_t *chld, int *time
                 ;
             return status;
         }
-        /* A SIGCHLD (this child's, or a grandchild's reparented: none here)
-         * wakes the wait; a second at most between looks at the clock. */
+        /* The child's SIGCHLD wakes the wait at once; else the clock is
+         * looked at again within a second. */
         struct timespec ts = {.tv_sec = left < 1.0 ? 0 : 1, .tv_nsec = left < 1.0 ? (long)(left * 1e9) : 0};
         (void)sigtimedwait(chld, NULL, &ts);
     }
