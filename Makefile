@@ -76,6 +76,10 @@ DAPPLE_CMP := $(BUILD)/dapple-compare
 IMGSTAT    := $(BUILD)/imgstat
 TESTBIN    := $(BUILD)/dapple_tests
 PORT       ?= 8080
+# The recipes that build (run, test, bench, fuzz-build) do it in a sub-make on
+# every core, unless the command line gave its own -j.
+JOBS       ?= $(shell nproc 2>/dev/null || echo 1)
+SUBMAKE     = $(MAKE) --no-print-directory $(if $(filter -j%,$(MAKEFLAGS)),,-j$(JOBS))
 
 .PHONY: all deps test-deps run test bench bench-deps clean
 
@@ -164,7 +168,7 @@ $(BUILD)/%.o: %.cpp
 	$(CXX) $(CXXFLAGS_ALL) -c $< -o $@
 
 run: deps
-	@$(MAKE) --no-print-directory $(DAPPLED)
+	@$(SUBMAKE) $(DAPPLED)
 	@echo "starting dappled serve on http://127.0.0.1:$(PORT)/ with the default scene (ready in a few seconds; Ctrl-C stops it)"
 	@echo "  page:   http://127.0.0.1:$(PORT)/"
 	@echo "  render: curl -o shadow.png 'http://127.0.0.1:$(PORT)/v1/render?scene=default&effect=shadow&output=shaded&width=320&height=240'"
@@ -202,7 +206,7 @@ test-deps: deps
 	fi
 
 test: test-deps
-	@$(MAKE) --no-print-directory all $(HTTPLOAD)
+	@$(SUBMAKE) all $(HTTPLOAD)
 	HTTPLOAD=$(abspath $(HTTPLOAD)) DAPPLED=$(abspath $(DAPPLED)) DAPPLE=$(abspath $(DAPPLE)) DAPPLE_TESTBIN=$(abspath $(TESTBIN)) bash tests/run_all.sh
 
 # ---- make bench: bench-only packages (gnuplot, Embree 3) and binaries; `make test` never needs them ----
@@ -217,7 +221,7 @@ EMBREE_CFLAGS  = $(if $(EMBREE_OK),-DDP_HAVE_EMBREE $(shell pkg-config --cflags 
 EMBREE_LIBS    = $(if $(EMBREE_OK),$(shell pkg-config --libs embree3 2>/dev/null || echo -lembree3))
 
 bench: deps bench-deps
-	@$(MAKE) --no-print-directory $(DAPPLED) $(BENCHBIN) $(HTTPLOAD) $(OIIO_MOD)
+	@$(SUBMAKE) $(DAPPLED) $(BENCHBIN) $(HTTPLOAD) $(OIIO_MOD)
 	DAPPLED=$(abspath $(DAPPLED)) BENCH=$(abspath $(BENCHBIN)) HTTPLOAD=$(abspath $(HTTPLOAD)) \
 	  QUICK=$(QUICK) BENCH_ONLY=$(BENCH_ONLY) BENCH_OUT=$(abspath $(BUILD))/bench bash tests/bench/run.sh
 

@@ -41,7 +41,7 @@ fuzz-deps: deps
 	fi
 
 fuzz-build: fuzz-deps
-	@$(MAKE) --no-print-directory $(FZ_BINS)
+	@$(SUBMAKE) $(FZ_BINS)
 
 fuzz: fuzz-build
 	FUZZ_SECONDS=$(FUZZ_SECONDS) bash tests/fuzz/run.sh $(FZ_TARGETS)
