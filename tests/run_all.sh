@@ -65,7 +65,9 @@ if [ -z "${DAPPLE_TEST_FILTER:-}" ]; then
     # instead of holding the run: exit 124 counts as its failure.
     for t in "$here"/integration/*.sh; do
         [ -e "$t" ] || continue
+        t0=$SECONDS
         run timeout -k 10 900 bash "$t"
+        echo "# $(basename "$t"): $((SECONDS - t0)) s"
     done
 fi
 if [ "$skip" -gt 0 ]; then
