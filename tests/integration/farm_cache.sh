@@ -99,7 +99,9 @@ check "scene_file_at_start_up_renders_byte_identical" render_pair
 KCACHE="$T_TMP/kcache"
 start_server K --no-default-scene --workers 2 --cache-dir "$KCACHE" || exit 1
 caught=""
+tries=0
 for seed in 11 12 13 14 15 16; do
+    tries=$((tries + 1))
     scene='{"name":"kill'$seed'","geometry":[{"procedural":"tree","leaves":40000,"seed":'$seed'}],"effects":["ao"]}'
     post_json "$K_URL/v1/scenes" "$scene"
     kid=$(jget id)
@@ -121,6 +123,7 @@ done
 if [ -z "$caught" ]; then
     fail "kill_9_caught_mid_write" "no write was caught in progress in 6 tries"
 else
+    echo "# a write caught in progress on try $tries of 6"
     ok "kill_9_caught_mid_write"
     check "kill_9_mid_write_leaves_no_file_under_the_real_name" bash -c "[ ! -e '$KCACHE/$caught.dapple' ]"
     start_server K2 --no-default-scene --workers 2 --cache-dir "$KCACHE" || exit 1
