@@ -81,7 +81,6 @@ static void flush_batch(const bh_tracer *tr, ray_batch *b)
 /* Traces a ray (now, or in batches: flush_batch) and adds its T to b->sum, in order. */
 static void trace_ray(const bh_tracer *tr, ray_batch *b, const dp_ray *ray, uint64_t key)
 {
-    assert(tr->batch <= (int)(sizeof b->ray / sizeof b->ray[0]));
     if (tr->batch <= 1) {
         b->sum += tr->transmittance(tr->ctx, ray, key);
         return;
@@ -202,6 +201,7 @@ static float shade(const job *j, int px, int py, int s, uint64_t *nocc)
     uint64_t key = dp_rng_u64(&lr);
     const int nrays = j->nrays;
     ray_batch batch = {.n = 0, .sum = 0.0f};
+    assert(tr->batch <= (int)(sizeof batch.ray / sizeof batch.ray[0])); /* a tracer's batch fits */
     dp_ray occ;
     occ.skip = hit.tri;
     occ.cone.width0 = w0;

@@ -60,7 +60,7 @@ int bh_aggregate_pixels(const dp_render_params *p, const char *text, size_t len,
  * which, less the reference's own noise there (var[i]: the variance of pixel
  * i's reference, from its two halves). */
 double bh_region_mse(const float *px, const float *ref, const float *var, const unsigned char *agg, int which,
-                         size_t n)
+                     size_t n)
 {
     double sum = 0.0;
     size_t k = 0;

@@ -8,11 +8,10 @@
 # running: the requests sent in the background have arrived, so a signal
 # cannot beat them to the listening socket.
 jobs_at() {
-    local i body q r
+    local i q r
     for i in $(seq 1 100); do
-        body=$(curl -s --max-time 2 "$1/healthz")
-        q=$(printf '%s' "$body" | grep -o '"jobs_queued":[0-9]*' | cut -d: -f2)
-        r=$(printf '%s' "$body" | grep -o '"jobs_running":[0-9]*' | cut -d: -f2)
+        req GET "$1/healthz" --max-time 2
+        q=$(jget jobs_queued) r=$(jget jobs_running)
         [ $((${q:-0} + ${r:-0})) -ge "$2" ] && return 0
         sleep 0.05
     done
