@@ -200,7 +200,7 @@ static int leaf_valid(uint32_t c, uint8_t *block_used, uint32_t nb)
 static int slots_fit(unsigned mask) { return mask < (1u << BVHW_WIDTH); }
 
 /* Checks the wide tree: children after their parent and of one parent, no
- * deeper than BVH_MAX_DEPTH (the stacks of tracew_kernels.h and trace_pf_body.h
+ * deeper than BVH_MAX_DEPTH (the stacks of tracew_loops.h and trace_pf_body.h
  * are sized by it), an empty slot exactly as the builder leaves it (a box every
  * slab test misses), finite boxes, BVH2 references and folded records inside
  * their arrays, and the leaves partition the blocks. Returns NULL or why not. */
